@@ -1,0 +1,1 @@
+"""mts_bringup: the graph, the runner, experiments and the mts command line."""

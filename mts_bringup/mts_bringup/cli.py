@@ -1,0 +1,53 @@
+"""The ``mts`` command line: one verb per job, each in its own module.
+
+``./mts VERB ...`` (or ``mts VERB ...`` inside the venv) dispatches here. Every verb module
+exposes ``main(argv: list[str]) -> int`` and parses its own options, so ``mts VERB --help``
+explains that verb's options (with units).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# verb -> (module, one-line description). Modules are imported only when their verb runs,
+# so `mts --help` and the fast verbs do not pay for rclpy or matplotlib.
+VERBS: dict[str, tuple[str, str]] = {
+    "demo": ("mts_bringup.experiments.demo", "the main job: one sheet fed at 60 mm/s, 0.7 N, fuzzy4, recorded and reported"),
+    "sweep": ("mts_bringup.experiments.sweep", "open-loop slip over a grid of normal forces and roller speeds (Fig. 5)"),
+    "step": ("mts_bringup.experiments.step", "closed-loop runs of one or more controllers, plots and metrics (Figs. 9-13)"),
+    "analyze": ("mts_bringup.experiments.analyze", "summary, metrics and plots from any recorded bag"),
+    "launch": ("mts_bringup.runner", "start a graph (sim | rig | replay), each node its own process"),
+    "run": ("mts_bringup.run", "run one node executable, as `ros2 run PKG EXE` does"),
+    "bag": ("mts_bringup.cli_bag", "record, play, info, recover, export rosbag2 MCAP bags"),
+    "fuzzy": ("mts_bringup.cli_fuzzy", "evaluate, benchmark and plot fuzzy rule bases"),
+    "calibrate": ("mts_bringup.cli_calibrate", "build line-sensor look-up tables"),
+    "test": ("mts_bringup.cli_test", "run ruff, mypy on the core, and pytest"),
+}
+
+
+def usage() -> str:
+    width = max(len(v) for v in VERBS)
+    lines = ["usage: mts VERB [options]   (mts VERB --help for a verb's options)", "", "verbs:"]
+    lines += [f"  {verb:<{width}}  {desc}" for verb, (_, desc) in VERBS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    verb, rest = args[0], args[1:]
+    if verb not in VERBS:
+        print(f"mts: unknown verb {verb!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(VERBS[verb][0])
+    try:
+        return int(module.main(rest) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

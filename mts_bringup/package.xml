@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mts_bringup</name>
+  <version>0.1.0</version>
+  <description>Bringup of the mts rig: the graph, launch files, config, experiment runners and the mts command line.</description>
+  <maintainer email="mts@example.org">mts developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>mts_core</exec_depend>
+  <exec_depend>mts_nodes</exec_depend>
+  <exec_depend>mts_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
