@@ -65,8 +65,8 @@ build_inputs_hash() {
   # of installed data files. Python sources are symlinked (--symlink-install) and need none.
   (
     cd "$WS"
-    find mts_interfaces src mts_bringup -type f \
-      \( -path '*/__pycache__/*' -o -name '*.pyc' \) -prune -o -type f -print | sort
+    find mts_interfaces mts_bringup/config mts_bringup/launch src/*/resource mts_bringup/resource \
+      -type f ! -name '*.pyc' | sort
     cat mts_interfaces/CMakeLists.txt mts_interfaces/msg/* mts_interfaces/srv/* \
       */package.xml src/*/package.xml */setup.py src/*/setup.py */setup.cfg src/*/setup.cfg \
       colcon.meta
@@ -115,9 +115,14 @@ workspace_env() {
 }
 
 if [ -z "$PY" ]; then echo "mts: no python3 found on PATH" >&2; exit 1; fi
+# One set-up at a time: parallel calls wait here instead of building over each other.
+exec 9>"$WS/.mts-setup.lock"
+flock 9
 setup_venv
 fix_cmake_paths
 colcon_build
 install_console_script
+flock -u 9
+exec 9>&-
 workspace_env
 exec "$VENV/bin/python" -m mts_bringup.cli "$@"

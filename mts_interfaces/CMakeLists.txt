@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Slip.msg"
   "msg/ControllerState.msg"
   "msg/PlantTruth.msg"
+  "msg/RollerSpeeds.msg"
   "srv/SetTargetSpeed.srv"
   "srv/CalibrateSpan.srv"
   DEPENDENCIES builtin_interfaces std_msgs

@@ -1,0 +1,1 @@
+"""The simulated plant: stepper, rollers, nip contact, sheet models, device models."""

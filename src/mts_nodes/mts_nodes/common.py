@@ -1,0 +1,321 @@
+"""What every mts node shares: validated parameters, QoS profiles, diagnostics, and main().
+
+Nodes are thin adapters around mts_core. This module is the one place that knows how a
+parameter is declared and refused, how diagnostics are published, and how a node process
+starts and stops (including the safe-stop hook that runs on SIGINT/SIGTERM *before* the
+context is shut down, so a driver can still disable its output and say so).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+# --- QoS -----------------------------------------------------------------------------------
+# Device samples, state and commands are all RELIABLE on this rig: on loopback and a lab LAN
+# the cost is small, and lockstep simulation must never lose a sample (a lost sample would
+# stall the plant). KEEP_LAST deep enough to ride out a scheduling hiccup at 1 kHz.
+SAMPLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+COMMAND_QOS = SAMPLE_QOS
+STATE_QOS = SAMPLE_QOS
+# Latched configuration-like topics (e.g. the last state after a node stops).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+# --- Parameters ----------------------------------------------------------------------------
+@dataclass
+class Param:
+    """One declared parameter: default, description with unit, range, and optional checks.
+
+    ``lo``/``hi`` become the descriptor's range (inclusive; ROS refuses values outside it on
+    its own). ``choices`` restricts a string; ``check`` returns a reason string when a value
+    is refused, or None. ``read_only`` is for hardware constants fixed at start-up.
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: Sequence[str] | None = None
+    check: Callable[[Any], str | None] | None = None
+    read_only: bool = False
+    dynamic_typing: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def descriptor(self) -> ParameterDescriptor:
+        desc = self.description
+        if self.choices:
+            desc += f" (one of: {', '.join(self.choices)})"
+        d = ParameterDescriptor(description=desc, read_only=self.read_only, dynamic_typing=self.dynamic_typing)
+        if self.lo is not None or self.hi is not None:
+            lo = -math.inf if self.lo is None else self.lo
+            hi = math.inf if self.hi is None else self.hi
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=0)]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        return d
+
+    def validate(self, value: Any) -> str | None:
+        """Reason the value is refused, or None. Also enforced for the initial value."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} must be finite, got {value}"
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.lo is not None and value < self.lo:
+                return f"{self.name} = {value} is below its minimum {self.lo}"
+            if self.hi is not None and value > self.hi:
+                return f"{self.name} = {value} is above its maximum {self.hi}"
+        if self.choices is not None and value not in self.choices:
+            return f"{self.name} = {value!r} is not one of {', '.join(self.choices)}"
+        if self.check is not None:
+            return self.check(value)
+        return None
+
+
+class ParameterError(ValueError):
+    """A node's start-up parameter is invalid; the process exits naming it and its limit."""
+
+
+class Parameters:
+    """Declares a node's parameters and guards every later change.
+
+    A change is applied only if every parameter in the request passes its checks (and the
+    node's own ``on_change`` hook accepts it); otherwise the whole request is refused with a
+    reason and the old values are kept. Values are available as attributes of ``.values``.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        params: Sequence[Param],
+        on_change: Callable[[dict[str, Any]], str | None] | None = None,
+    ) -> None:
+        self._node = node
+        self._specs = {p.name: p for p in params}
+        self._on_change = on_change
+        self.values: dict[str, Any] = {}
+        for p in params:
+            node.declare_parameter(p.name, p.default, p.descriptor())
+            value = node.get_parameter(p.name).value
+            reason = p.validate(value)
+            if reason is not None:
+                raise ParameterError(f"{node.get_name()}: {reason}")
+            self.values[p.name] = value
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for param in params:
+            spec = self._specs.get(param.name)
+            if spec is None:
+                continue  # use_sim_time and other node-level parameters
+            value = param.value
+            if param.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False, reason=f"{param.name} cannot be undeclared")
+            expected = type(spec.default)
+            if not spec.dynamic_typing and not isinstance(value, expected):
+                if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                else:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f"{param.name} must be of type {expected.__name__}, got {type(value).__name__}",
+                    )
+            reason = spec.validate(value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[param.name] = value
+        if changes and self._on_change is not None:
+            reason = self._on_change(changes)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        self.values.update(changes)
+        return SetParametersResult(successful=True)
+
+
+def param_type_name(t: int) -> str:
+    return {
+        ParameterType.PARAMETER_BOOL: "bool",
+        ParameterType.PARAMETER_INTEGER: "int",
+        ParameterType.PARAMETER_DOUBLE: "float",
+        ParameterType.PARAMETER_STRING: "str",
+    }.get(t, str(t))
+
+
+# --- Diagnostics ---------------------------------------------------------------------------
+class Diagnostics:
+    """Publishes one DiagnosticStatus for the node on /diagnostics at a fixed rate.
+
+    ``count(name)`` counts dropped/invalid inputs; any count that grew since the last
+    publication raises the level to WARN with a message naming it. ``set(level, message)``
+    sets the node's own condition (e.g. watchdog tripped); ``kv`` holds extra values.
+    """
+
+    def __init__(self, node: Node, period: float = 1.0, hardware_id: str = "") -> None:
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.level = OK
+        self.message = "ok"
+        self.kv: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self._reported: dict[str, int] = {}
+        self.hardware_id = hardware_id
+        self._lock = threading.Lock()
+        self._timer = node.create_timer(period, self.publish)
+
+    def set(self, level: int, message: str) -> None:
+        with self._lock:
+            self.level = level
+            self.message = message
+
+    def count(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self.counts[name] = self.counts.get(name, 0) + n
+
+    def status(self) -> DiagnosticStatus:
+        with self._lock:
+            level, message = self.level, self.message
+            grown = [k for k, v in self.counts.items() if v > self._reported.get(k, 0)]
+            if grown and level == OK:
+                level = WARN
+                message = "dropped input: " + ", ".join(f"{k} ({self.counts[k]} total)" for k in grown)
+            self._reported = dict(self.counts)
+            values = [KeyValue(key=k, value=str(v)) for k, v in self.kv.items()]
+            values += [KeyValue(key=f"dropped.{k}", value=str(v)) for k, v in self.counts.items()]
+        return DiagnosticStatus(
+            level=bytes([level]),
+            name=f"{self._node.get_namespace().rstrip('/')}/{self._node.get_name()}",
+            message=message,
+            hardware_id=self.hardware_id,
+            values=values,
+        )
+
+    def publish(self) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        try:
+            self._pub.publish(msg)
+        except Exception:  # context already shut down at exit
+            pass
+
+
+# --- Values --------------------------------------------------------------------------------
+def finite(*values: float) -> bool:
+    """True when every value is a finite float (NaN and inf are sensor faults here)."""
+    return all(math.isfinite(v) for v in values)
+
+
+def stamp_to_sec(stamp: Any) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def sec_to_stamp(t: float, msg_type: Any = None) -> Any:
+    from builtin_interfaces.msg import Time
+
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec += 1
+        nsec -= 1_000_000_000
+    return Time(sec=int(sec), nanosec=nsec)
+
+
+# --- main() --------------------------------------------------------------------------------
+class _Stop:
+    def __init__(self) -> None:
+        self.requested = False
+        self.signum = 0
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.requested = True
+        self.signum = signum
+
+
+def run(
+    node_factory: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Any] = SingleThreadedExecutor,
+) -> int:
+    """Run one node in its own process until SIGINT/SIGTERM or shutdown.
+
+    On a stop signal the node's ``safe_stop()`` (if it has one) runs while the context is
+    still alive (a driver disables its output and publishes that), then the node is
+    destroyed and the context shut down. A ParameterError at start-up exits with status 2
+    and the reason on stderr.
+    """
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node: Node | None = None
+    rc = 0
+    try:
+        try:
+            node = node_factory()
+        except ParameterError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        executor = executor_factory()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.requested:
+            executor.spin_once(timeout_sec=0.05)
+        safe_stop = getattr(node, "safe_stop", None)
+        if callable(safe_stop) and rclpy.ok():
+            safe_stop()
+            # give the last messages a moment on the wire
+            end = node.get_clock().now().nanoseconds
+            for _ in range(5):
+                executor.spin_once(timeout_sec=0.01)
+            del end
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()
+    return rc
