@@ -4,6 +4,16 @@ package_name = "mts_nodes"
 
 # Every node executable; `ros2 run mts_nodes <exe>` finds them under lib/mts_nodes/.
 NODES = {
+    "sim_plant": "mts_nodes.sim_plant:main",
+    "stepper_driver": "mts_nodes.stepper_driver:main",
+    "encoder_reader": "mts_nodes.encoder_reader:main",
+    "load_cell_reader": "mts_nodes.load_cell_reader:main",
+    "line_velocity_estimator": "mts_nodes.line_velocity_estimator:main",
+    "slip_monitor": "mts_nodes.slip_monitor:main",
+    "fuzzy_controller": "mts_nodes.fuzzy_controller:main",
+    "bag_recorder": "mts_nodes.bag_recorder:main",
+    "bag_player": "mts_nodes.bag_player:main",
+    "foxglove_bridge": "mts_nodes.foxglove_bridge:main",
 }
 
 setup(

@@ -1,0 +1,80 @@
+"""Helpers for tests that start real node processes and talk DDS to them."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+WS = Path(__file__).resolve().parents[1]
+INSTALL = WS / "install"
+
+
+def node_executable(pkg: str, exe: str) -> Path:
+    """The executable `ros2 run pkg exe` would start in this workspace."""
+    return INSTALL / pkg / "lib" / pkg / exe
+
+
+def ros_args(params: dict[str, Any] | None = None, ns: str = "/rig", name: str | None = None,
+             remaps: dict[str, str] | None = None) -> list[str]:
+    args = ["--ros-args", "-r", f"__ns:={ns}"]
+    if name:
+        args += ["-r", f"__node:={name}"]
+    for k, v in (remaps or {}).items():
+        args += ["-r", f"{k}:={v}"]
+    for k, v in (params or {}).items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ",".join(repr(x) if isinstance(x, str) else str(x) for x in v) + "]"
+        args += ["-p", f"{k}:={v}"]
+    return args
+
+
+def start_node(exe: str, params: dict[str, Any] | None = None, ns: str = "/rig", pkg: str = "mts_nodes",
+               remaps: dict[str, str] | None = None, name: str | None = None,
+               log: Path | None = None) -> subprocess.Popen[bytes]:
+    """Start one node as its own process (the installed executable, as ros2 run would)."""
+    cmd = [sys.executable, str(node_executable(pkg, exe)), *ros_args(params, ns, name, remaps)]
+    out = open(log, "wb") if log else subprocess.DEVNULL
+    return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=os.environ.copy(),
+                            start_new_session=True)
+
+
+def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+@contextmanager
+def processes(*procs: subprocess.Popen[bytes]) -> Iterator[tuple[subprocess.Popen[bytes], ...]]:
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            stop(p)
+
+
+def wait_for(pred: Callable[[], bool], timeout: float, spin: Callable[[], None] | None = None,
+             what: str = "condition") -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if spin is not None:
+            spin()
+        else:
+            time.sleep(0.01)
+        if pred():
+            return
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
