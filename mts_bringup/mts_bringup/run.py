@@ -1,0 +1,29 @@
+"""``mts run PKG EXE [args...]``: run one node executable as ``ros2 run PKG EXE`` does.
+
+Arguments after EXE go to the node unchanged, e.g.
+``mts run mts_nodes sim_plant --ros-args -r __ns:=/rig -p normal_force:=0.7``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from mts_bringup.ament import NotFound, executable
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="mts run", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("package", help="package name, e.g. mts_nodes")
+    parser.add_argument("executable", help="executable name, e.g. sim_plant")
+    parser.add_argument("args", nargs=argparse.REMAINDER, help="passed to the node (--ros-args ...)")
+    ns = parser.parse_args(argv)
+    try:
+        path = executable(ns.package, ns.executable)
+    except NotFound as e:
+        print(f"mts run: {e}", file=sys.stderr)
+        return 1
+    os.execv(sys.executable, [sys.executable, str(path), *ns.args])
+    return 0  # not reached
