@@ -1,0 +1,99 @@
+# The rig's graph, defined once. mts_bringup.graph reads it; both the launch files
+# (ros2 launch mts_bringup sim.launch.py) and the pip-only runner (mts launch sim) build
+# their processes from what it returns. Parameters are SI.
+namespace: rig
+
+# Launch arguments: name -> default, description. Values are strings, as on a command line.
+arguments:
+  backend: {default: sim, description: "device backends: sim (the simulated plant) or hw (Linux sysfs/GPIO on the rig)"}
+  use_sim_time: {default: "false", description: "all nodes on /clock (true in lockstep)"}
+  lockstep: {default: "false", description: "sim only: the plant advances one period per answered sample, on /clock"}
+  controller: {default: fuzzy4, description: "fuzzy2 | fuzzy4 | pi | open_loop"}
+  normal_force: {default: "0.7", description: "sim only: total nip normal force, N"}
+  target_speed: {default: "0.06", description: "target sheet speed, m/s"}
+  record: {default: "false", description: "start bag_recorder on all topics"}
+  bag: {default: "", description: "replay: the bag directory to play; record: output directory (empty = bags/<timestamp>)"}
+  sample_period: {default: "0.002", description: "sim only: plant sample and control period, s"}
+  sheet_model: {default: rigid, description: "sim only: rigid | flexible"}
+  seed: {default: "0", description: "sim only: plant random seed"}
+
+# Which nodes each profile starts, in start order. Stopping goes motor first, then the
+# reverse of this order, and the recorder last.
+profiles:
+  sim: [sim_plant, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
+  rig: [stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
+  replay: [bag_player]
+
+# Per-backend choice of each driver's `backend` parameter.
+backends:
+  sim: {stepper_driver: sim, encoder_reader: sim, load_cell_reader: sim, line_velocity_estimator: sim}
+  hw: {stepper_driver: pwm_sysfs, encoder_reader: counter_sysfs, load_cell_reader: iio_sysfs, line_velocity_estimator: gpio}
+
+nodes:
+  sim_plant:
+    package: mts_nodes
+    executable: sim_plant
+    respawn: false
+    parameters:
+      normal_force: $(normal_force)
+      sheet_model: $(sheet_model)
+      seed: $(seed)
+      sample_period: $(sample_period)
+      lockstep: $(lockstep)
+      autofeed: true
+  stepper_driver:
+    package: mts_nodes
+    executable: stepper_driver
+    lifecycle: true
+    respawn: true
+    motor: true          # stopped first on shutdown
+    parameters:
+      roller_radius: 0.010
+      full_steps_per_rev: 200
+      microsteps: 16
+      command_timeout: 0.1
+  encoder_reader:
+    package: mts_nodes
+    executable: encoder_reader
+    lifecycle: true
+    respawn: true
+    parameters:
+      roller_radius: 0.010
+  load_cell_reader:
+    package: mts_nodes
+    executable: load_cell_reader
+    lifecycle: true
+    respawn: true
+    parameters: {}
+  line_velocity_estimator:
+    package: mts_nodes
+    executable: line_velocity_estimator
+    respawn: true
+    parameters: {}
+  slip_monitor:
+    package: mts_nodes
+    executable: slip_monitor
+    respawn: true
+    parameters: {}
+  fuzzy_controller:
+    package: mts_nodes
+    executable: fuzzy_controller
+    respawn: true
+    parameters:
+      controller: $(controller)
+      target_speed: $(target_speed)
+  bag_recorder:
+    package: mts_nodes
+    executable: bag_recorder
+    respawn: false
+    recorder: true       # stopped last, so the bag holds the shutdown
+    parameters:
+      output: $(bag)
+      all: true
+  bag_player:
+    package: mts_nodes
+    executable: bag_player
+    respawn: false
+    parameters:
+      bag: $(bag)
+      clock: true

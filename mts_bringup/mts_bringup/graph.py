@@ -1,0 +1,254 @@
+"""The rig's graph, defined once in ``config/graph.yaml`` and resolved here.
+
+Both worlds build their processes from :func:`load_graph`: the launch files for a full ROS 2
+install (``ros2 launch mts_bringup sim.launch.py``) and the pip-only runner
+(``mts launch sim``). Same nodes, same parameters, same remaps, same namespace.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ARG_RE = re.compile(r"\$\((\w+)\)")
+
+
+class GraphError(ValueError):
+    """A graph or parameter file is malformed; the message names the file and the line."""
+
+
+@dataclass
+class NodeSpec:
+    """One process of the graph."""
+
+    name: str
+    package: str
+    executable: str
+    namespace: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+    remaps: dict[str, str] = field(default_factory=dict)
+    lifecycle: bool = False
+    respawn: bool = False
+    respawn_delay: float = 1.0
+    motor: bool = False
+    recorder: bool = False
+
+    @property
+    def fqn(self) -> str:
+        return f"/{self.namespace}/{self.name}" if self.namespace else f"/{self.name}"
+
+    def ros_args(self, params_file: str | None = None) -> list[str]:
+        """The ``--ros-args`` a process needs: namespace, node name, remaps, parameters."""
+        args = ["--ros-args", "-r", f"__ns:=/{self.namespace}", "-r", f"__node:={self.name}"]
+        for src, dst in self.remaps.items():
+            args += ["-r", f"{src}:={dst}"]
+        if params_file:
+            args += ["--params-file", params_file]
+        else:
+            for k, v in self.parameters.items():
+                args += ["-p", f"{k}:={format_value(v)}"]
+        return args
+
+
+@dataclass
+class Graph:
+    profile: str
+    namespace: str
+    arguments: dict[str, str]
+    nodes: list[NodeSpec]
+
+    def node(self, name: str) -> NodeSpec:
+        for n in self.nodes:
+            if n.name == name:
+                return n
+        raise KeyError(f"no node {name!r} in the {self.profile} graph ({', '.join(n.name for n in self.nodes)})")
+
+    def params_yaml(self, node: NodeSpec) -> str:
+        """The node's parameters as a ROS 2 parameter file."""
+        return yaml.safe_dump({node.fqn: {"ros__parameters": node.parameters}}, sort_keys=True)
+
+
+def format_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(format_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return v if v else "''"
+    return repr(v)
+
+
+def default_graph_file() -> Path:
+    """config/graph.yaml: from the source tree when importable from it, else the install."""
+    here = Path(__file__).resolve().parents[1] / "config" / "graph.yaml"
+    if here.is_file():
+        return here
+    from mts_bringup.ament import package_share
+
+    return package_share("mts_bringup") / "config" / "graph.yaml"
+
+
+def config_dir() -> Path:
+    return default_graph_file().parent
+
+
+def read_yaml(path: Path) -> Any:
+    """YAML from a file; a syntax error names the file and the line."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise GraphError(f"{path}: cannot read: {e.strerror}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e)
+        raise GraphError(f"{path}{line}: malformed YAML: {problem}") from None
+
+
+def parse_scalar(text: str) -> Any:
+    """A command-line value as ROS would type it: true/false, int, float, list, else string."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if value is None:
+        return ""
+    return value
+
+
+def _line_of(path: Path, key: str) -> str:
+    try:
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if re.match(rf"\s*{re.escape(key)}\s*:", line):
+                return f"{path}:{i}"
+    except OSError:
+        pass
+    return str(path)
+
+
+def _substitute(value: Any, args: Mapping[str, str], path: Path, where: str) -> Any:
+    if isinstance(value, str):
+        m = ARG_RE.fullmatch(value.strip())
+        if m:
+            name = m.group(1)
+            if name not in args:
+                raise GraphError(f"{_line_of(path, where)}: unknown launch argument $({name}) in {where}")
+            return parse_scalar(args[name])
+        return ARG_RE.sub(lambda mm: str(args[mm.group(1)]), value)
+    if isinstance(value, list):
+        return [_substitute(v, args, path, where) for v in value]
+    if isinstance(value, dict):
+        return {k: _substitute(v, args, path, where) for k, v in value.items()}
+    return value
+
+
+def argument_defaults(path: Path | None = None) -> dict[str, tuple[str, str]]:
+    """name -> (default, description) of the graph's launch arguments."""
+    path = path or default_graph_file()
+    doc = read_yaml(path)
+    return {k: (str(v.get("default", "")), str(v.get("description", ""))) for k, v in doc["arguments"].items()}
+
+
+def read_params_file(path: Path) -> dict[str, dict[str, Any]]:
+    """A ROS 2 parameter file -> node name -> parameters. Node keys may be ``name``,
+    ``/ns/name``, ``ns/name`` or the wildcard ``/**``."""
+    doc = read_yaml(path)
+    if not isinstance(doc, dict):
+        raise GraphError(f"{path}:1: a parameter file maps node names to {{ros__parameters: ...}}")
+    out: dict[str, dict[str, Any]] = {}
+    for key, body in doc.items():
+        if not isinstance(body, dict) or "ros__parameters" not in body or not isinstance(body["ros__parameters"], dict):
+            raise GraphError(f"{_line_of(path, str(key))}: {key!r} has no ros__parameters mapping")
+        name = "**" if str(key).strip("/") in ("**", "*") else str(key).strip("/").split("/")[-1]
+        out.setdefault(name, {}).update(body["ros__parameters"])
+    return out
+
+
+def parse_param_override(text: str) -> tuple[str, str, Any]:
+    """``node.param:=value`` (or ``node.param=value``) -> (node, param, typed value)."""
+    m = re.fullmatch(r"([A-Za-z_]\w*)\.([A-Za-z_][\w.]*)\s*:?=(.*)", text)
+    if not m:
+        raise GraphError(f"parameter override {text!r}: expected NODE.PARAM:=VALUE")
+    return m.group(1), m.group(2), parse_scalar(m.group(3))
+
+
+def load_graph(
+    profile: str,
+    arguments: Mapping[str, str] | None = None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    path: Path | None = None,
+) -> Graph:
+    """Resolve a profile (sim | rig | replay) into its processes.
+
+    ``arguments``: launch arguments (strings, as typed). ``overrides``: node name (or
+    ``**`` for every node) -> parameters, applied last (from parameter files and -p).
+    """
+    path = path or default_graph_file()
+    doc = read_yaml(path)
+    if not isinstance(doc, dict) or "profiles" not in doc or "nodes" not in doc:
+        raise GraphError(f"{path}:1: a graph file needs 'profiles' and 'nodes'")
+    profiles = doc["profiles"]
+    if profile not in profiles:
+        raise GraphError(f"unknown profile {profile!r}: {path} defines {', '.join(profiles)}")
+    defaults = {k: str(v.get("default", "")) for k, v in doc.get("arguments", {}).items()}
+    args = dict(defaults)
+    for k, v in (arguments or {}).items():
+        if k not in defaults:
+            raise GraphError(f"unknown launch argument {k!r} (known: {', '.join(sorted(defaults))})")
+        args[k] = str(v)
+    if profile == "rig":
+        args.setdefault("backend", "hw")
+        if (arguments or {}).get("backend") is None:
+            args["backend"] = "hw"
+    backend = args.get("backend", "sim")
+    backends = doc.get("backends", {})
+    if backend not in backends:
+        raise GraphError(f"launch argument backend={backend!r}: one of {', '.join(backends)}")
+    if profile == "rig" and backend == "sim":
+        raise GraphError("the rig profile has no simulated plant: use backend=hw (or the sim profile)")
+    lockstep = parse_scalar(args.get("lockstep", "false")) is True
+    use_sim_time = lockstep or parse_scalar(args.get("use_sim_time", "false")) is True
+    names = list(profiles[profile])
+    if parse_scalar(args.get("record", "false")) is True and "bag_recorder" not in names:
+        names.append("bag_recorder")
+    namespace = str(doc.get("namespace", "rig"))
+    nodes: list[NodeSpec] = []
+    for name in names:
+        body = doc["nodes"].get(name)
+        if body is None:
+            raise GraphError(f"{_line_of(path, 'profiles')}: profile {profile} names node {name!r}, not defined under nodes")
+        params = _substitute(dict(body.get("parameters") or {}), args, path, name)
+        if name in backends[backend]:
+            params["backend"] = backends[backend][name]
+        params["use_sim_time"] = use_sim_time
+        for key in ("**", name):
+            params.update(dict((overrides or {}).get(key, {})))
+        nodes.append(
+            NodeSpec(
+                name=name,
+                package=str(body.get("package", "mts_nodes")),
+                executable=str(body.get("executable", name)),
+                namespace=namespace,
+                parameters=params,
+                remaps={str(k): str(v) for k, v in (body.get("remaps") or {}).items()},
+                lifecycle=bool(body.get("lifecycle", False)),
+                respawn=bool(body.get("respawn", False)),
+                respawn_delay=float(body.get("respawn_delay", 1.0)),
+                motor=bool(body.get("motor", False)),
+                recorder=bool(body.get("recorder", False)),
+            )
+        )
+    return Graph(profile=profile, namespace=namespace, arguments=args, nodes=nodes)
+
+
+def workspace_root() -> Path | None:
+    ws = os.environ.get("MTS_WORKSPACE")
+    return Path(ws) if ws else None

@@ -1,0 +1,355 @@
+"""``mts launch sim|rig|replay``: the pip-only stand-in for ``ros2 launch``.
+
+Each node of the graph (config/graph.yaml, the same definition the launch files read) runs in
+its own process with the same parameters and remaps; its output lines are prefixed with its
+name; lifecycle drivers are configured and activated; a node that dies is restarted when its
+respawn policy says so. Ctrl-C or SIGTERM stops the motor first (the stepper driver is
+deactivated, then stopped), then the other nodes in reverse start order, and the recorder
+last so the bag is closed cleanly and holds the shutdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+from mts_bringup.ament import NotFound, executable
+from mts_bringup.graph import (
+    Graph,
+    GraphError,
+    NodeSpec,
+    argument_defaults,
+    load_graph,
+    parse_param_override,
+    read_params_file,
+)
+
+TRANSITION_CONFIGURE = 1
+TRANSITION_ACTIVATE = 3
+TRANSITION_DEACTIVATE = 4
+
+
+class Proc:
+    """One node process and the thread that relays its output."""
+
+    def __init__(self, spec: NodeSpec, params_dir: Path, out: IO[str], log_dir: Path | None) -> None:
+        self.spec = spec
+        self.params_file = params_dir / f"{spec.name}.yaml"
+        self.out = out
+        self.log_dir = log_dir
+        self.popen: subprocess.Popen[bytes] | None = None
+        self.restarts = 0
+        self.stopping = False
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    def start(self, graph: Graph) -> None:
+        self.params_file.write_text(graph.params_yaml(self.spec), encoding="utf-8")
+        exe = executable(self.spec.package, self.spec.executable)
+        cmd = [sys.executable, str(exe), *self.spec.ros_args(str(self.params_file))]
+        env = dict(os.environ)
+        env["PYTHONUNBUFFERED"] = "1"
+        env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] {message}")
+        self.popen = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
+        self._thread = threading.Thread(target=self._relay, args=(self.popen,), daemon=True)
+        self._thread.start()
+
+    def _relay(self, popen: subprocess.Popen[bytes]) -> None:
+        assert popen.stdout is not None
+        log = open(self.log_dir / f"{self.spec.name}.log", "ab") if self.log_dir else None
+        prefix = f"[{self.spec.name}] "
+        for raw in iter(popen.stdout.readline, b""):
+            if log:
+                log.write(raw)
+                log.flush()
+            line = raw.decode("utf-8", "replace").rstrip("\n")
+            with self._lock:
+                try:
+                    self.out.write(prefix + line + "\n")
+                    self.out.flush()
+                except ValueError:
+                    pass
+        if log:
+            log.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self.popen.pid if self.popen else None
+
+    def alive(self) -> bool:
+        return self.popen is not None and self.popen.poll() is None
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            assert self.popen is not None
+            try:
+                self.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def wait(self, timeout: float) -> int | None:
+        if self.popen is None:
+            return None
+        try:
+            rc = self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            rc = self.popen.wait()
+        if self._thread:
+            self._thread.join(timeout=2.0)
+        return rc
+
+
+class Runner:
+    """Starts a graph's processes, keeps them alive, and stops them in a safe order.
+
+    Usable as a context manager by the experiment runners; ``node`` is the runner's own rclpy
+    node (for lifecycle calls, and for experiments that want to watch topics).
+    """
+
+    def __init__(
+        self,
+        graph: Graph,
+        out: IO[str] | None = None,
+        log_dir: Path | None = None,
+        lifecycle_timeout: float = 20.0,
+    ) -> None:
+        self.graph = graph
+        self.out = out or sys.stdout
+        self.log_dir = log_dir
+        if log_dir:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        self._tmp = tempfile.TemporaryDirectory(prefix="mts-launch-")
+        self.procs = [Proc(spec, Path(self._tmp.name), self.out, log_dir) for spec in graph.nodes]
+        self.lifecycle_timeout = lifecycle_timeout
+        self.node: Any = None
+        self._rclpy_owned = False
+        self.shutting_down = False
+        self.exit_codes: dict[str, int | None] = {}
+        self._pending_bringup: list[Proc] = []
+
+    # --- output ------------------------------------------------------------------------
+    def say(self, text: str) -> None:
+        try:
+            self.out.write(f"[mts launch] {text}\n")
+            self.out.flush()
+        except ValueError:
+            pass
+
+    # --- rclpy side ----------------------------------------------------------------------
+    def _init_rclpy(self) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        if not rclpy.ok():
+            rclpy.init(args=["--ros-args", "-p", "use_sim_time:=false"], signal_handler_options=SignalHandlerOptions.NO)
+            self._rclpy_owned = True
+        self.node = rclpy.create_node("mts_launch", namespace=f"/{self.graph.namespace}")
+
+    def spin_once(self, timeout: float = 0.05) -> None:
+        import rclpy
+
+        if self.node is not None and rclpy.ok():
+            rclpy.spin_once(self.node, timeout_sec=timeout)
+        else:
+            time.sleep(timeout)
+
+    def change_state(self, proc: Proc, transition: int, timeout: float) -> bool:
+        from lifecycle_msgs.srv import ChangeState
+
+        client = self.node.create_client(ChangeState, f"{proc.spec.fqn}/change_state")
+        try:
+            end = time.monotonic() + timeout
+            while not client.wait_for_service(timeout_sec=0.1):
+                if time.monotonic() > end or not proc.alive():
+                    return False
+            req = ChangeState.Request()
+            req.transition.id = transition
+            future = client.call_async(req)
+            while not future.done():
+                if time.monotonic() > end:
+                    return False
+                self.spin_once(0.02)
+            result = future.result()
+            return bool(result is not None and result.success)
+        finally:
+            self.node.destroy_client(client)
+
+    def bring_up(self, proc: Proc) -> None:
+        """Configure and activate a lifecycle node."""
+        for transition, label in ((TRANSITION_CONFIGURE, "configure"), (TRANSITION_ACTIVATE, "activate")):
+            if not self.change_state(proc, transition, self.lifecycle_timeout):
+                self.say(f"{proc.spec.name}: lifecycle {label} failed")
+                return
+        self.say(f"{proc.spec.name}: configured and active")
+
+    # --- life cycle of the graph -------------------------------------------------------
+    def start(self) -> None:
+        self._init_rclpy()
+        for proc in self.procs:
+            proc.start(self.graph)
+            self.say(f"started {proc.spec.name} (pid {proc.pid})")
+        for proc in self.procs:
+            if proc.spec.lifecycle:
+                self.bring_up(proc)
+
+    def poll(self) -> None:
+        """Respawn dead nodes whose policy says so; note the others."""
+        for proc in self.procs:
+            if proc.popen is None or proc.alive() or proc.stopping or self.shutting_down:
+                continue
+            rc = proc.popen.returncode
+            if proc.spec.respawn:
+                self.say(f"{proc.spec.name} exited with {rc}; respawning in {proc.spec.respawn_delay:.1f} s")
+                proc.popen = None
+                threading.Timer(proc.spec.respawn_delay, self._respawn, args=(proc,)).start()
+            else:
+                self.say(f"{proc.spec.name} exited with {rc} (no respawn)")
+                proc.stopping = True
+                self.exit_codes[proc.spec.name] = rc
+
+    def _respawn(self, proc: Proc) -> None:
+        if self.shutting_down:
+            return
+        proc.restarts += 1
+        proc.start(self.graph)
+        self.say(f"restarted {proc.spec.name} (pid {proc.pid}, restart {proc.restarts})")
+        if proc.spec.lifecycle:
+            self._pending_bringup.append(proc)
+
+    def run(self, until: Callable[[], bool], period: float = 0.05) -> None:
+        """Spin and supervise until ``until()`` is true."""
+        while not until():
+            self.spin_once(period)
+            self.poll()
+            while self._pending_bringup:
+                self.bring_up(self._pending_bringup.pop(0))
+
+    def shutdown(self, timeout: float = 10.0) -> dict[str, int | None]:
+        """Motor first, then the rest in reverse start order, the recorder last."""
+        if self.shutting_down:
+            return self.exit_codes
+        self.shutting_down = True
+        motors = [p for p in self.procs if p.spec.motor]
+        recorders = [p for p in self.procs if p.spec.recorder]
+        others = [p for p in reversed(self.procs) if p not in motors and p not in recorders]
+        for proc in motors:
+            if proc.alive() and proc.spec.lifecycle and self.node is not None:
+                if self.change_state(proc, TRANSITION_DEACTIVATE, 2.0):
+                    self.say(f"{proc.spec.name}: deactivated (motor stopped)")
+            self._stop(proc, timeout)
+        for group in (others, recorders):
+            for proc in group:
+                proc.stopping = True
+                proc.signal(signal.SIGINT)
+            for proc in group:
+                self._stop(proc, timeout)
+        if self.node is not None:
+            self.node.destroy_node()
+            self.node = None
+        if self._rclpy_owned:
+            import rclpy
+
+            rclpy.try_shutdown()
+        self._tmp.cleanup()
+        return self.exit_codes
+
+    def _stop(self, proc: Proc, timeout: float) -> None:
+        proc.stopping = True
+        if proc.popen is None:
+            return
+        proc.signal(signal.SIGINT)
+        rc = proc.wait(timeout)
+        self.exit_codes[proc.spec.name] = rc
+        self.say(f"stopped {proc.spec.name} (exit {rc})")
+
+    def __enter__(self) -> Runner:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.shutdown()
+
+
+def build_graph_from_cli(profile: str, arg_items: Sequence[str], param_items: Sequence[str],
+                         params_files: Sequence[str]) -> Graph:
+    arguments: dict[str, str] = {}
+    for item in arg_items:
+        if ":=" not in item and "=" not in item:
+            raise GraphError(f"launch argument {item!r}: expected NAME:=VALUE")
+        k, v = item.split(":=", 1) if ":=" in item else item.split("=", 1)
+        arguments[k.strip()] = v.strip()
+    overrides: dict[str, dict[str, Any]] = {}
+    for f in params_files:
+        for node, params in read_params_file(Path(f)).items():
+            overrides.setdefault(node, {}).update(params)
+    for item in param_items:
+        node, param, value = parse_param_override(item)
+        overrides.setdefault(node, {})[param] = value
+    return load_graph(profile, arguments, overrides)
+
+
+def main(argv: list[str]) -> int:
+    args_help = "\n".join(f"  {k} (default {d!r}): {desc}" for k, (d, desc) in argument_defaults().items())
+    parser = argparse.ArgumentParser(
+        prog="mts launch",
+        description=__doc__,
+        epilog="launch arguments (NAME:=VALUE):\n" + args_help,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("profile", choices=["sim", "rig", "replay"], help="which graph to start")
+    parser.add_argument("arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE.PARAM:=VALUE",
+                        help="override one node parameter (SI units), e.g. -p sim_plant.normal_force:=0.3")
+    parser.add_argument("--params-file", action="append", default=[], metavar="FILE",
+                        help="a ROS 2 parameter YAML file (node: {ros__parameters: ...}); applied before -p")
+    parser.add_argument("--duration", type=float, default=0.0, metavar="S",
+                        help="stop by itself after S wall-clock seconds (0 = until Ctrl-C)")
+    parser.add_argument("--log-dir", type=Path, default=None, help="also write each node's output to DIR/<node>.log")
+    parser.add_argument("--dry-run", action="store_true", help="print the processes and their parameters, start nothing")
+    ns = parser.parse_args(argv)
+    try:
+        graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
+        for spec in graph.nodes:
+            executable(spec.package, spec.executable)
+    except (GraphError, NotFound) as e:
+        print(f"mts launch: {e}", file=sys.stderr)
+        return 2
+    if ns.dry_run:
+        for spec in graph.nodes:
+            print(f"{spec.fqn}: {spec.package}/{spec.executable} {' '.join(spec.ros_args())}")
+        return 0
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    runner = Runner(graph, log_dir=ns.log_dir)
+    deadline = time.monotonic() + ns.duration if ns.duration > 0 else None
+    try:
+        runner.start()
+        runner.say(f"{graph.profile} graph up: {len(graph.nodes)} nodes under /{graph.namespace}; Ctrl-C stops")
+        runner.run(lambda: stop.is_set() or (deadline is not None and time.monotonic() > deadline))
+    finally:
+        runner.say("stopping: motor first")
+        codes = runner.shutdown()
+    bad = {k: v for k, v in codes.items() if v not in (0, None, -signal.SIGINT)}
+    if bad:
+        runner.say("nodes that did not exit cleanly: " + ", ".join(f"{k} ({v})" for k, v in bad.items()))
+        return 1
+    runner.say("all nodes stopped cleanly")
+    return 0
