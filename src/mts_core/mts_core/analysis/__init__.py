@@ -1,0 +1,1 @@
+"""Analysis of runs: time series from bags, step-response metrics, report figures."""

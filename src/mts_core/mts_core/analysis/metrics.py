@@ -1,0 +1,104 @@
+"""Step-response and steady-state metrics of a sheet-speed run.
+
+All inputs SI: times in s, speeds in m/s. A run is the sheet speed ``v(t)`` measured while
+the sheet is under the line sensors, against a constant target ``r``. Definitions (stated
+so that runs from the simulation and from the rig are compared alike):
+
+- steady window: the last ``steady_fraction`` of the measured interval;
+- steady-state error (%): ``100 * (mean(v) - r) / r`` over the steady window (signed; the
+  summary reports it signed and its magnitude is what the 0.5 % target bounds);
+- rise time (s): from the first measurement until ``v`` first comes within 10 % of the
+  initial gap ``|r - v0|`` of the target (the 90 % point of the correction). Zero when the
+  run starts within ``band`` of the target; NaN when it never gets there;
+- overshoot (%): ``100 * max(v - r) / r`` after the rise point when ``v0 < r`` (mirror for
+  ``v0 > r``), 0 when there is none;
+- settling time (s): from the first measurement until ``v`` stays within ``band`` of ``r``;
+- IAE (m): integral of ``|r - v|`` over the measured interval (trapezoidal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    target_mps: float
+    sheet_speed_mean_mps: float
+    steady_state_error_pct: float
+    rise_time_s: float
+    overshoot_pct: float
+    settling_time_s: float
+    iae_m: float
+    duration_s: float
+    samples: int
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(v) for k, v in asdict(self).items()}
+
+
+def steady_slice(t: np.ndarray, steady_fraction: float) -> slice:
+    if t.size == 0:
+        return slice(0, 0)
+    t_start = t[0] + (1.0 - steady_fraction) * (t[-1] - t[0])
+    i0 = int(np.searchsorted(t, t_start, side="left"))
+    return slice(min(i0, t.size - 1), t.size)
+
+
+def step_metrics(t: ArrayLike, v: ArrayLike, target: float, steady_fraction: float = 0.4,
+                 band: float = 0.02) -> StepMetrics:
+    """Metrics of the measured sheet speed ``v(t)`` against the constant ``target``."""
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if t.shape != v.shape or t.ndim != 1:
+        raise ValueError(f"t and v must be 1-D of equal length, got {t.shape} and {v.shape}")
+    if not target > 0:
+        raise ValueError(f"target must be > 0 m/s, got {target}")
+    ok = np.isfinite(t) & np.isfinite(v)
+    t, v = t[ok], v[ok]
+    if t.size < 2:
+        nan = math.nan
+        return StepMetrics(target, nan, nan, nan, nan, nan, nan, 0.0, int(t.size))
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
+    ss = steady_slice(t, steady_fraction)
+    mean_ss = float(np.mean(v[ss]))
+    sse = 100.0 * (mean_ss - target) / target
+    err = target - v
+    iae = float(np.sum(0.5 * (np.abs(err[1:]) + np.abs(err[:-1])) * np.diff(t)))
+    v0 = float(v[0])
+    gap = target - v0
+    if abs(gap) <= band * target:
+        rise = 0.0
+        i_rise = 0
+    else:
+        reached = np.nonzero(np.sign(gap) * (v - (target - 0.1 * gap)) >= 0)[0]
+        i_rise = int(reached[0]) if reached.size else -1
+        rise = float(t[i_rise] - t[0]) if i_rise >= 0 else math.nan
+    if i_rise >= 0:
+        beyond = np.sign(gap if gap != 0 else 1.0) * (v[i_rise:] - target)
+        overshoot = max(0.0, 100.0 * float(np.max(beyond)) / target)
+    else:
+        overshoot = 0.0
+    outside = np.nonzero(np.abs(v - target) > band * target)[0]
+    if outside.size == 0:
+        settling = 0.0
+    elif outside[-1] == t.size - 1:
+        settling = math.nan
+    else:
+        settling = float(t[outside[-1] + 1] - t[0])
+    return StepMetrics(
+        target_mps=float(target),
+        sheet_speed_mean_mps=mean_ss,
+        steady_state_error_pct=sse,
+        rise_time_s=rise,
+        overshoot_pct=overshoot,
+        settling_time_s=settling,
+        iae_m=iae,
+        duration_s=float(t[-1] - t[0]),
+        samples=int(t.size),
+    )

@@ -1,0 +1,52 @@
+"""Step-response metrics against responses whose metrics are known in closed form."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mts_core.analysis.metrics import step_metrics
+
+
+def test_constant_offset_gives_its_steady_error_and_iae() -> None:
+    t = np.linspace(0.0, 4.0, 4001)
+    v = np.full_like(t, 0.057)  # 5 % slow, never corrected
+    m = step_metrics(t, v, 0.06)
+    assert m.steady_state_error_pct == pytest.approx(-5.0, abs=1e-9)
+    assert math.isnan(m.rise_time_s) and math.isnan(m.settling_time_s)
+    assert m.iae_m == pytest.approx(0.003 * 4.0, rel=1e-9)
+    assert m.overshoot_pct == 0.0
+
+
+def test_first_order_rise_time_is_tau_ln10() -> None:
+    tau, r, v0 = 0.2, 0.06, 0.054
+    t = np.linspace(0.0, 3.0, 30001)
+    v = r - (r - v0) * np.exp(-t / tau)
+    m = step_metrics(t, v, r)
+    assert m.rise_time_s == pytest.approx(tau * math.log(10.0), abs=2e-4)
+    assert m.overshoot_pct == pytest.approx(0.0, abs=1e-9)
+    assert m.steady_state_error_pct == pytest.approx(0.0, abs=1e-3)  # exp(-9) residue
+    # IAE of a first-order approach: (r - v0) * tau (1 - exp(-T/tau))
+    assert m.iae_m == pytest.approx((r - v0) * tau * (1 - math.exp(-3.0 / tau)), rel=1e-5)
+    # settling into 2 % of r: |r - v0| exp(-t/tau) = 0.02 r
+    assert m.settling_time_s == pytest.approx(tau * math.log((r - v0) / (0.02 * r)), abs=2e-4)
+
+
+def test_second_order_overshoot_matches_damping() -> None:
+    zeta, wn, r, v0 = 0.3, 20.0, 0.06, 0.054
+    t = np.linspace(0.0, 3.0, 60001)
+    wd = wn * math.sqrt(1 - zeta**2)
+    y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    v = v0 + (r - v0) * y
+    m = step_metrics(t, v, r)
+    expected = 100.0 * (r - v0) * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)) / r
+    assert m.overshoot_pct == pytest.approx(expected, rel=1e-3)
+
+
+def test_bad_input_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="target must be > 0"):
+        step_metrics([0, 1], [0, 1], 0.0)
+    with pytest.raises(ValueError, match="equal length"):
+        step_metrics([0, 1, 2], [0, 1], 0.06)
