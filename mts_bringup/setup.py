@@ -12,7 +12,10 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
-        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.csv") + glob("config/*.fis") + glob("config/*.json")),
+        (
+            "share/" + package_name + "/config",
+            glob("config/*.yaml") + glob("config/*.csv") + glob("config/*.fis") + glob("config/*.json"),
+        ),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -21,8 +21,12 @@ def node_executable(pkg: str, exe: str) -> Path:
     return INSTALL / pkg / "lib" / pkg / exe
 
 
-def ros_args(params: dict[str, Any] | None = None, ns: str = "/rig", name: str | None = None,
-             remaps: dict[str, str] | None = None) -> list[str]:
+def ros_args(
+    params: dict[str, Any] | None = None,
+    ns: str = "/rig",
+    name: str | None = None,
+    remaps: dict[str, str] | None = None,
+) -> list[str]:
     args = ["--ros-args", "-r", f"__ns:={ns}"]
     if name:
         args += ["-r", f"__node:={name}"]
@@ -37,14 +41,21 @@ def ros_args(params: dict[str, Any] | None = None, ns: str = "/rig", name: str |
     return args
 
 
-def start_node(exe: str, params: dict[str, Any] | None = None, ns: str = "/rig", pkg: str = "mts_nodes",
-               remaps: dict[str, str] | None = None, name: str | None = None,
-               log: Path | None = None) -> subprocess.Popen[bytes]:
+def start_node(
+    exe: str,
+    params: dict[str, Any] | None = None,
+    ns: str = "/rig",
+    pkg: str = "mts_nodes",
+    remaps: dict[str, str] | None = None,
+    name: str | None = None,
+    log: Path | None = None,
+) -> subprocess.Popen[bytes]:
     """Start one node as its own process (the installed executable, as ros2 run would)."""
     cmd = [sys.executable, str(node_executable(pkg, exe)), *ros_args(params, ns, name, remaps)]
     out = open(log, "wb") if log else subprocess.DEVNULL
-    return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=os.environ.copy(),
-                            start_new_session=True)
+    return subprocess.Popen(
+        cmd, stdout=out, stderr=subprocess.STDOUT, env=os.environ.copy(), start_new_session=True
+    )
 
 
 def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
@@ -67,8 +78,9 @@ def processes(*procs: subprocess.Popen[bytes]) -> Iterator[tuple[subprocess.Pope
             stop(p)
 
 
-def wait_for(pred: Callable[[], bool], timeout: float, spin: Callable[[], None] | None = None,
-             what: str = "condition") -> None:
+def wait_for(
+    pred: Callable[[], bool], timeout: float, spin: Callable[[], None] | None = None, what: str = "condition"
+) -> None:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if spin is not None:

@@ -7,7 +7,6 @@ import textwrap
 from pathlib import Path
 
 import pytest
-
 from mts_bringup.graph import GraphError, load_graph, parse_param_override, read_params_file
 from mts_bringup.launch_support import node_actions
 
@@ -43,7 +42,9 @@ def test_rig_profile_uses_hardware_backends_and_no_plant() -> None:
 
 
 def test_arguments_reach_node_parameters_typed() -> None:
-    graph = load_graph("sim", {"normal_force": "0.3", "controller": "pi", "lockstep": "true", "record": "true"})
+    graph = load_graph(
+        "sim", {"normal_force": "0.3", "controller": "pi", "lockstep": "true", "record": "true"}
+    )
     assert graph.node("sim_plant").parameters["normal_force"] == pytest.approx(0.3)
     assert graph.node("sim_plant").parameters["lockstep"] is True
     assert graph.node("fuzzy_controller").parameters["controller"] == "pi"
@@ -53,7 +54,9 @@ def test_arguments_reach_node_parameters_typed() -> None:
 
 def test_overrides_from_params_file_and_command_line(tmp_path: Path) -> None:
     f = tmp_path / "p.yaml"
-    f.write_text("/rig/sim_plant:\n  ros__parameters:\n    normal_force: 1.0\n/**:\n  ros__parameters:\n    seed_x: 3\n")
+    f.write_text(
+        "/rig/sim_plant:\n  ros__parameters:\n    normal_force: 1.0\n/**:\n  ros__parameters:\n    seed_x: 3\n"
+    )
     overrides = read_params_file(f)
     node, param, value = parse_param_override("fuzzy_controller.target_speed:=0.12")
     overrides.setdefault(node, {})[param] = value
@@ -70,18 +73,22 @@ def test_unknown_argument_is_refused_by_name() -> None:
 
 def test_malformed_params_file_names_file_and_line(tmp_path: Path) -> None:
     f = tmp_path / "bad.yaml"
-    f.write_text(textwrap.dedent("""\
+    f.write_text(
+        textwrap.dedent("""\
         sim_plant:
           ros__parameters:
             normal_force: [1.0
             seed: 2
-        """))
+        """)
+    )
     with pytest.raises(GraphError, match=rf"{f}:\d+: malformed YAML"):
         read_params_file(f)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("launch_ros") is None,
-                    reason="launch_ros is not installed (pip-only ROS 2: no launch); the docker image runs these")
+@pytest.mark.skipif(
+    importlib.util.find_spec("launch_ros") is None,
+    reason="launch_ros is not installed (pip-only ROS 2: no launch); the docker image runs these",
+)
 @pytest.mark.parametrize("profile", ["sim", "rig", "replay"])
 def test_launch_description_builds(profile: str) -> None:
     from launch import LaunchContext

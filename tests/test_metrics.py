@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.analysis.metrics import step_metrics
 
 

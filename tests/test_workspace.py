@@ -39,8 +39,11 @@ def ros2_run_lookup(pkg: str, exe: str) -> Path:
 def test_every_package_is_in_the_ament_index() -> None:
     for pkg in ("mts_interfaces", "mts_core", "mts_nodes", "mts_bringup"):
         prefix = next(
-            (p for p in os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)
-             if Path(p, "share/ament_index/resource_index/packages", pkg).is_file()),
+            (
+                p
+                for p in os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)
+                if Path(p, "share/ament_index/resource_index/packages", pkg).is_file()
+            ),
             None,
         )
         assert prefix is not None, pkg

@@ -24,7 +24,9 @@ def package_prefix(pkg: str) -> Path:
     for prefix in prefixes():
         if (prefix / "share" / "ament_index" / "resource_index" / "packages" / pkg).is_file():
             return prefix
-    raise NotFound(f"package {pkg!r} not found in the ament index (AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r})")
+    raise NotFound(
+        f"package {pkg!r} not found in the ament index (AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r})"
+    )
 
 
 def package_share(pkg: str) -> Path:

@@ -13,9 +13,18 @@ import sys
 # verb -> (module, one-line description). Modules are imported only when their verb runs,
 # so `mts --help` and the fast verbs do not pay for rclpy or matplotlib.
 VERBS: dict[str, tuple[str, str]] = {
-    "demo": ("mts_bringup.experiments.demo", "the main job: one sheet fed at 60 mm/s, 0.7 N, fuzzy4, recorded and reported"),
-    "sweep": ("mts_bringup.experiments.sweep", "open-loop slip over a grid of normal forces and roller speeds (Fig. 5)"),
-    "step": ("mts_bringup.experiments.step", "closed-loop runs of one or more controllers, plots and metrics (Figs. 9-13)"),
+    "demo": (
+        "mts_bringup.experiments.demo",
+        "the main job: one sheet fed at 60 mm/s, 0.7 N, fuzzy4, recorded and reported",
+    ),
+    "sweep": (
+        "mts_bringup.experiments.sweep",
+        "open-loop slip over a grid of normal forces and roller speeds (Fig. 5)",
+    ),
+    "step": (
+        "mts_bringup.experiments.step",
+        "closed-loop runs of one or more controllers, plots and metrics (Figs. 9-13)",
+    ),
     "analyze": ("mts_bringup.experiments.analyze", "summary, metrics and plots from any recorded bag"),
     "launch": ("mts_bringup.runner", "start a graph (sim | rig | replay), each node its own process"),
     "run": ("mts_bringup.run", "run one node executable, as `ros2 run PKG EXE` does"),

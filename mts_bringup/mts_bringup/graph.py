@@ -67,7 +67,9 @@ class Graph:
         for n in self.nodes:
             if n.name == name:
                 return n
-        raise KeyError(f"no node {name!r} in the {self.profile} graph ({', '.join(n.name for n in self.nodes)})")
+        raise KeyError(
+            f"no node {name!r} in the {self.profile} graph ({', '.join(n.name for n in self.nodes)})"
+        )
 
     def params_yaml(self, node: NodeSpec) -> str:
         """The node's parameters as a ROS 2 parameter file."""
@@ -154,7 +156,9 @@ def argument_defaults(path: Path | None = None) -> dict[str, tuple[str, str]]:
     """name -> (default, description) of the graph's launch arguments."""
     path = path or default_graph_file()
     doc = read_yaml(path)
-    return {k: (str(v.get("default", "")), str(v.get("description", ""))) for k, v in doc["arguments"].items()}
+    return {
+        k: (str(v.get("default", "")), str(v.get("description", ""))) for k, v in doc["arguments"].items()
+    }
 
 
 def read_params_file(path: Path) -> dict[str, dict[str, Any]]:
@@ -165,7 +169,11 @@ def read_params_file(path: Path) -> dict[str, dict[str, Any]]:
         raise GraphError(f"{path}:1: a parameter file maps node names to {{ros__parameters: ...}}")
     out: dict[str, dict[str, Any]] = {}
     for key, body in doc.items():
-        if not isinstance(body, dict) or "ros__parameters" not in body or not isinstance(body["ros__parameters"], dict):
+        if (
+            not isinstance(body, dict)
+            or "ros__parameters" not in body
+            or not isinstance(body["ros__parameters"], dict)
+        ):
             raise GraphError(f"{_line_of(path, str(key))}: {key!r} has no ros__parameters mapping")
         name = "**" if str(key).strip("/") in ("**", "*") else str(key).strip("/").split("/")[-1]
         out.setdefault(name, {}).update(body["ros__parameters"])
@@ -224,7 +232,9 @@ def load_graph(
     for name in names:
         body = doc["nodes"].get(name)
         if body is None:
-            raise GraphError(f"{_line_of(path, 'profiles')}: profile {profile} names node {name!r}, not defined under nodes")
+            raise GraphError(
+                f"{_line_of(path, 'profiles')}: profile {profile} names node {name!r}, not defined under nodes"
+            )
         params = _substitute(dict(body.get("parameters") or {}), args, path, name)
         if name in backends[backend]:
             params["backend"] = backends[backend][name]

@@ -58,8 +58,11 @@ def generate(profile: str) -> Any:
         return actions
 
     declared = [
-        DeclareLaunchArgument(name, default_value=("hw" if profile == "rig" and name == "backend" else default),
-                              description=desc)
+        DeclareLaunchArgument(
+            name,
+            default_value=("hw" if profile == "rig" and name == "backend" else default),
+            description=desc,
+        )
         for name, (default, desc) in defaults.items()
     ]
     return LaunchDescription([*declared, OpaqueFunction(function=build)])

@@ -14,8 +14,9 @@ from mts_bringup.ament import NotFound, executable
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="mts run", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="mts run", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("package", help="package name, e.g. mts_nodes")
     parser.add_argument("executable", help="executable name, e.g. sim_plant")
     parser.add_argument("args", nargs=argparse.REMAINDER, help="passed to the node (--ros-args ...)")

@@ -153,7 +153,10 @@ class Runner:
         from rclpy.signals import SignalHandlerOptions
 
         if not rclpy.ok():
-            rclpy.init(args=["--ros-args", "-p", "use_sim_time:=false"], signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(
+                args=["--ros-args", "-p", "use_sim_time:=false"],
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
             self._rclpy_owned = True
         self.node = rclpy.create_node("mts_launch", namespace=f"/{self.graph.namespace}")
 
@@ -282,8 +285,9 @@ class Runner:
         self.shutdown()
 
 
-def build_graph_from_cli(profile: str, arg_items: Sequence[str], param_items: Sequence[str],
-                         params_files: Sequence[str]) -> Graph:
+def build_graph_from_cli(
+    profile: str, arg_items: Sequence[str], param_items: Sequence[str], params_files: Sequence[str]
+) -> Graph:
     arguments: dict[str, str] = {}
     for item in arg_items:
         if ":=" not in item and "=" not in item:
@@ -309,15 +313,37 @@ def main(argv: list[str]) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("profile", choices=["sim", "rig", "replay"], help="which graph to start")
-    parser.add_argument("arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi")
-    parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE.PARAM:=VALUE",
-                        help="override one node parameter (SI units), e.g. -p sim_plant.normal_force:=0.3")
-    parser.add_argument("--params-file", action="append", default=[], metavar="FILE",
-                        help="a ROS 2 parameter YAML file (node: {ros__parameters: ...}); applied before -p")
-    parser.add_argument("--duration", type=float, default=0.0, metavar="S",
-                        help="stop by itself after S wall-clock seconds (0 = until Ctrl-C)")
-    parser.add_argument("--log-dir", type=Path, default=None, help="also write each node's output to DIR/<node>.log")
-    parser.add_argument("--dry-run", action="store_true", help="print the processes and their parameters, start nothing")
+    parser.add_argument(
+        "arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi"
+    )
+    parser.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NODE.PARAM:=VALUE",
+        help="override one node parameter (SI units), e.g. -p sim_plant.normal_force:=0.3",
+    )
+    parser.add_argument(
+        "--params-file",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a ROS 2 parameter YAML file (node: {ros__parameters: ...}); applied before -p",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="stop by itself after S wall-clock seconds (0 = until Ctrl-C)",
+    )
+    parser.add_argument(
+        "--log-dir", type=Path, default=None, help="also write each node's output to DIR/<node>.log"
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true", help="print the processes and their parameters, start nothing"
+    )
     ns = parser.parse_args(argv)
     try:
         graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
@@ -342,7 +368,9 @@ def main(argv: list[str]) -> int:
     deadline = time.monotonic() + ns.duration if ns.duration > 0 else None
     try:
         runner.start()
-        runner.say(f"{graph.profile} graph up: {len(graph.nodes)} nodes under /{graph.namespace}; Ctrl-C stops")
+        runner.say(
+            f"{graph.profile} graph up: {len(graph.nodes)} nodes under /{graph.namespace}; Ctrl-C stops"
+        )
         runner.run(lambda: stop.is_set() or (deadline is not None and time.monotonic() > deadline))
     finally:
         runner.say("stopping: motor first")

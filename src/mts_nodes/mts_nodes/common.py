@@ -82,16 +82,22 @@ class Param:
         desc = self.description
         if self.choices:
             desc += f" (one of: {', '.join(self.choices)})"
-        d = ParameterDescriptor(description=desc, read_only=self.read_only, dynamic_typing=self.dynamic_typing)
+        d = ParameterDescriptor(
+            description=desc, read_only=self.read_only, dynamic_typing=self.dynamic_typing
+        )
         if self.lo is not None or self.hi is not None:
             lo = -math.inf if self.lo is None else self.lo
             hi = math.inf if self.hi is None else self.hi
             if isinstance(self.default, bool):
                 pass
             elif isinstance(self.default, int):
-                d.integer_range = [IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=0)]
+                d.integer_range = [
+                    IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=0)
+                ]
             elif isinstance(self.default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+                d.floating_point_range = [
+                    FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+                ]
         return d
 
     def validate(self, value: Any) -> str | None:

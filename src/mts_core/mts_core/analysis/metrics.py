@@ -22,7 +22,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ class StepMetrics:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
-def steady_slice(t: np.ndarray, steady_fraction: float) -> slice:
+def steady_slice(t: NDArray[np.float64], steady_fraction: float) -> slice:
     if t.size == 0:
         return slice(0, 0)
     t_start = t[0] + (1.0 - steady_fraction) * (t[-1] - t[0])
@@ -49,11 +49,12 @@ def steady_slice(t: np.ndarray, steady_fraction: float) -> slice:
     return slice(min(i0, t.size - 1), t.size)
 
 
-def step_metrics(t: ArrayLike, v: ArrayLike, target: float, steady_fraction: float = 0.4,
-                 band: float = 0.02) -> StepMetrics:
+def step_metrics(
+    t_in: ArrayLike, v_in: ArrayLike, target: float, steady_fraction: float = 0.4, band: float = 0.02
+) -> StepMetrics:
     """Metrics of the measured sheet speed ``v(t)`` against the constant ``target``."""
-    t = np.asarray(t, dtype=float)
-    v = np.asarray(v, dtype=float)
+    t: NDArray[np.float64] = np.asarray(t_in, dtype=float)
+    v: NDArray[np.float64] = np.asarray(v_in, dtype=float)
     if t.shape != v.shape or t.ndim != 1:
         raise ValueError(f"t and v must be 1-D of equal length, got {t.shape} and {v.shape}")
     if not target > 0:

@@ -23,7 +23,9 @@ QUADRATURE_X4 = "quadrature x4"
 class CounterEncoder:
     """One count of one counter device, read on demand."""
 
-    def __init__(self, root: str | Path = "/sys/bus/counter/devices", device: int = 0, count: int = 0) -> None:
+    def __init__(
+        self, root: str | Path = "/sys/bus/counter/devices", device: int = 0, count: int = 0
+    ) -> None:
         self.count_dir = Path(root) / f"counter{device}" / f"count{count}"
         self.count_path = self.count_dir / "count"
         self.modulus = COUNT_MODULUS

@@ -1,0 +1,174 @@
+"""Summary, metrics and the report figure of one run (as the paper's Figs. 9-13)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mts_core.analysis.metrics import StepMetrics, steady_slice, step_metrics
+from mts_core.analysis.series import Run, iter_decoded
+
+
+def measured_window(run: Run) -> NDArray[np.bool_]:
+    """Mask of sheet/state samples taken while the sheet was being read (present, quality > 0)."""
+    s = run["sheet"]
+    if len(s) == 0:
+        return np.zeros(0, dtype=bool)
+    mask = (s["sheet_present"] > 0.5) & (s["quality"] > 0.0) & np.isfinite(s["velocity"])
+    idx = np.nonzero(mask)[0]
+    if idx.size == 0:
+        return mask
+    out = np.zeros_like(mask)
+    out[idx[0] : idx[-1] + 1] = mask[idx[0] : idx[-1] + 1]
+    return out
+
+
+def run_target(run: Run, default: float | None = None) -> float:
+    if run.has("controller"):
+        return float(np.median(run["controller"]["target_speed"]))
+    if default is not None:
+        return default
+    raise ValueError("the bag has no controller/state: give the target speed")
+
+
+def controller_name(bag: Path, namespace: str) -> str:
+    for _topic, msg, _ in iter_decoded(bag, [f"{namespace}/controller/state"]):
+        return str(msg.controller)
+    return "unknown"
+
+
+def normal_force(bag: Path, namespace: str) -> float:
+    vals = [float(msg.wrench.force.z) for _t, msg, _ in iter_decoded(bag, [f"{namespace}/nip/force"])]
+    if vals:
+        return float(np.median(vals))
+    return math.nan
+
+
+def sheet_metrics(run: Run, target: float, steady_fraction: float = 0.4) -> StepMetrics:
+    s = run["sheet"]
+    m = measured_window(run)
+    return step_metrics(s.t[m], s["velocity"][m], target, steady_fraction=steady_fraction)
+
+
+def steady_mean(
+    series_t: NDArray[np.float64],
+    values: NDArray[np.float64],
+    t0: float,
+    t1: float,
+    steady_fraction: float = 0.4,
+) -> float:
+    sel = (series_t >= t0) & (series_t <= t1) & np.isfinite(values)
+    t, v = series_t[sel], values[sel]
+    if t.size == 0:
+        return math.nan
+    return float(np.mean(v[steady_slice(t, steady_fraction)]))
+
+
+def summarize(
+    run: Run, bag: Path, target: float | None = None, steady_fraction: float = 0.4
+) -> dict[str, Any]:
+    """The run's summary.json content (SI units, percentages in %)."""
+    r = run_target(run, target)
+    met = sheet_metrics(run, r, steady_fraction)
+    s = run["sheet"]
+    mask = measured_window(run)
+    t0, t1 = (float(s.t[mask][0]), float(s.t[mask][-1])) if mask.any() else (math.nan, math.nan)
+    slip_pct = slip_mps = roller = math.nan
+    if run.has("slip") and mask.any():
+        sl = run["slip"]
+        valid = sl["valid"] > 0.5
+        slip_pct = steady_mean(sl.t[valid], sl["slip_percent"][valid], t0, t1, steady_fraction)
+        slip_mps = steady_mean(sl.t[valid], sl["slip"][valid], t0, t1, steady_fraction)
+    if run.has("rollers") and mask.any():
+        roller = steady_mean(run["rollers"].t, run["rollers"]["driving"], t0, t1, steady_fraction)
+    truth_speed = math.nan
+    if run.has("truth") and mask.any():
+        truth_speed = steady_mean(run["truth"].t, run["truth"]["sheet_velocity"], t0, t1, steady_fraction)
+    out: dict[str, Any] = {
+        "controller": controller_name(bag, run.namespace),
+        "normal_force_n": normal_force(bag, run.namespace),
+        "target_speed_mps": r,
+        "sheet_speed_mean_mps": met.sheet_speed_mean_mps,
+        "steady_state_error_pct": met.steady_state_error_pct,
+        "slip_pct": slip_pct,
+        "slip_mps": slip_mps,
+        "roller_speed_mean_mps": roller,
+        "true_sheet_speed_mean_mps": truth_speed,
+        "rise_time_s": met.rise_time_s,
+        "overshoot_pct": met.overshoot_pct,
+        "settling_time_s": met.settling_time_s,
+        "iae_m": met.iae_m,
+        "measured_from_s": t0,
+        "measured_to_s": t1,
+        "steady_fraction": steady_fraction,
+        "bag": str(bag),
+    }
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+
+
+def plot_report(run: Run, path: Path, title: str, target: float | None = None) -> Path:
+    """Sheet speed, roller speeds, slip and command against time (the paper's Fig. 13)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True, constrained_layout=True)
+    s = run["sheet"]
+    mask = measured_window(run)
+    t_ref = float(s.t[mask][0]) if mask.any() else (float(s.t[0]) if len(s) else 0.0)
+    r = run_target(run, target) if (run.has("controller") or target is not None) else None
+    ax = axes[0]
+    if mask.any():
+        ax.plot(s.t[mask] - t_ref, 1e3 * s["velocity"][mask], lw=1.0, label="sheet (line sensors)")
+    if run.has("truth"):
+        tr = run["truth"]
+        sel = tr["sheet_in_nip"] > 0.5
+        ax.plot(
+            tr.t[sel] - t_ref, 1e3 * tr["sheet_velocity"][sel], lw=0.8, alpha=0.7, label="sheet (plant truth)"
+        )
+    if r is not None:
+        ax.axhline(1e3 * r, color="k", ls="--", lw=0.8, label=f"target {1e3 * r:.0f} mm/s")
+    ax.set_ylabel("sheet speed (mm/s)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax = axes[1]
+    if run.has("rollers"):
+        ro = run["rollers"]
+        ax.plot(ro.t - t_ref, 1e3 * ro["driving"], lw=1.0, label="driving roller")
+        ax.plot(ro.t - t_ref, 1e3 * ro["driven"], lw=0.8, label="driven roller")
+    ax.set_ylabel("roller surface speed (mm/s)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax = axes[2]
+    if run.has("slip"):
+        sl = run["slip"]
+        valid = sl["valid"] > 0.5
+        ax.plot(sl.t[valid] - t_ref, 1e3 * sl["slip"][valid], lw=1.0, label="slip (measured)")
+    if run.has("truth"):
+        tr = run["truth"]
+        sel = tr["sheet_in_nip"] > 0.5
+        ax.plot(tr.t[sel] - t_ref, 1e3 * tr["slip"][sel], lw=0.8, alpha=0.7, label="slip (plant truth)")
+    ax.set_ylabel("slip (mm/s)")
+    ax.legend(loc="upper right", fontsize=8)
+    ax = axes[3]
+    if run.has("command"):
+        c = run["command"]
+        ax.plot(c.t - t_ref, 1e3 * c["speed"], lw=1.0, label="speed command")
+    if run.has("controller"):
+        cs = run["controller"]
+        ax.plot(cs.t - t_ref, 1e3 * cs["trim"], lw=0.8, label="trim")
+    ax.set_ylabel("command (mm/s)")
+    ax.set_xlabel("time since the first line was read (s)")
+    ax.legend(loc="center right", fontsize=8)
+    if mask.any():
+        axes[0].set_xlim(min(-0.2, float(axes[0].get_xlim()[0])), float(s.t[mask][-1] - t_ref) + 0.3)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

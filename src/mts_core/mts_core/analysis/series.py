@@ -1,0 +1,136 @@
+"""Time series of a run, read from its rosbag2 MCAP bag (simulated or from the rig).
+
+Messages are decoded with the ros2msg schemas stored in the file itself (mcap_ros2), so no
+ROS installation is needed to analyse a bag. Times are the messages' header stamps (the
+sample instant; sim time in lockstep), in seconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+TOPICS = {
+    "sheet": "sheet/state",
+    "slip": "sheet/slip",
+    "rollers": "rollers/surface_speeds",
+    "command": "feed/speed_command",
+    "controller": "controller/state",
+    "truth": "sim/truth",
+    "force": "nip/force",
+}
+
+
+def mcap_files(bag: Path) -> list[Path]:
+    """The .mcap files of a bag directory (in split order), or the file itself."""
+    bag = Path(bag)
+    if bag.is_file():
+        return [bag]
+    files = sorted(bag.glob("*.mcap"))
+    if not files:
+        raise FileNotFoundError(f"{bag}: no .mcap file (not a rosbag2 MCAP bag)")
+    return files
+
+
+def iter_decoded(bag: Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, Any, int]]:
+    """(topic, decoded message, log_time ns) for every message, in log-time order per file."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    wanted = set(topics) if topics is not None else None
+    for path in mcap_files(bag):
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _schema, channel, message, decoded in reader.iter_decoded_messages(
+                topics=list(wanted) if wanted else None
+            ):
+                yield channel.topic, decoded, message.log_time
+
+
+def _stamp(msg: Any) -> float:
+    s = msg.header.stamp
+    return float(s.sec) + 1e-9 * float(s.nanosec)
+
+
+@dataclass
+class Series:
+    """Columns of one topic: ``t`` (s) and one array per field read."""
+
+    t: NDArray[np.float64]
+    cols: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> NDArray[np.float64]:
+        return self.cols[name]
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+FIELDS: dict[str, list[str]] = {
+    "sheet": ["position", "velocity", "acceleration", "skew", "sheet_present", "quality", "extrapolated"],
+    "slip": ["roller_speed", "sheet_speed", "slip", "slip_percent", "valid"],
+    "rollers": ["driving", "driven"],
+    "command": ["speed"],
+    "controller": ["target_speed", "feedforward", "trim", "command", "error", "stale_input", "saturated"],
+    "truth": [
+        "sheet_position",
+        "sheet_velocity",
+        "driving_roller_speed",
+        "driven_roller_speed",
+        "slip",
+        "slip_percent",
+        "normal_force",
+        "sheet_in_nip",
+    ],
+}
+
+
+@dataclass
+class Run:
+    """Everything a report needs from one bag; missing topics give empty series."""
+
+    series: dict[str, Series]
+    namespace: str
+
+    def __getitem__(self, key: str) -> Series:
+        return self.series[key]
+
+    def has(self, key: str) -> bool:
+        return key in self.series and len(self.series[key]) > 0
+
+
+def load_run(bag: Path, namespace: str | None = None) -> Run:
+    """Read the rig topics of a bag. The namespace is found from the topics when not given
+    (the first ``/<ns>/sheet/state``)."""
+    rows: dict[str, list[tuple[float, list[float]]]] = {k: [] for k in FIELDS}
+    ns = namespace
+    by_topic: dict[str, str] = {}
+    for topic, msg, _log in iter_decoded(bag):
+        if ns is None:
+            for _key, rel in TOPICS.items():
+                if topic.endswith("/" + rel):
+                    ns = topic[: -len(rel) - 1]
+                    break
+            if ns is None:
+                continue
+        if not by_topic:
+            by_topic = {f"{ns}/{rel}": key for key, rel in TOPICS.items()}
+        key = by_topic.get(topic)
+        if key is None or key not in FIELDS:
+            continue
+        try:
+            rows[key].append((_stamp(msg), [float(getattr(msg, f)) for f in FIELDS[key]]))
+        except (AttributeError, TypeError, ValueError):
+            continue
+    series: dict[str, Series] = {}
+    for key, data in rows.items():
+        data.sort(key=lambda r: r[0])
+        t = np.array([r[0] for r in data], dtype=float)
+        vals = np.array([r[1] for r in data], dtype=float).reshape(len(data), len(FIELDS[key]))
+        series[key] = Series(t=t, cols={f: vals[:, i] for i, f in enumerate(FIELDS[key])})
+    return Run(series=series, namespace=ns or "")
