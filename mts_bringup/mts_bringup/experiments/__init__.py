@@ -1,0 +1,1 @@
+"""The experiments a lab runs the rig for: demo, sweep, step, analyze."""

@@ -1,0 +1,78 @@
+"""``mts analyze BAG``: summary, step metrics and the report figure from any recorded bag.
+
+Works on bags from the simulated rig and from the hardware (it needs sheet/state; it uses
+sheet/slip, rollers/surface_speeds, feed/speed_command, controller/state, nip/force and
+sim/truth when present). Writes summary.json and report.png next to the bag (or to --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from mts_bringup.experiments.common import write_json
+
+
+def analyze(bag: Path, out: Path, title: str | None = None, target: float | None = None) -> dict[str, Any]:
+    from mts_core.analysis.report import plot_report, summarize
+    from mts_core.analysis.series import load_run
+
+    run = load_run(bag)
+    if not run.has("sheet"):
+        raise ValueError(f"{bag}: no sheet/state messages: nothing to analyse")
+    summary = summarize(run, bag, target=target)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "summary.json", summary)
+    plot_report(
+        run,
+        out / "report.png",
+        title or f"{summary['controller']}, {bag}",
+        target=summary["target_speed_mps"],
+    )
+    return summary
+
+
+def print_summary(summary: dict[str, Any], out: Path) -> None:
+    def f(key: str, scale: float = 1.0, fmt: str = ".3f") -> str:
+        v = summary.get(key)
+        return "n/a" if v is None else format(v * scale, fmt)
+
+    print(
+        f"controller {summary['controller']}, normal force {f('normal_force_n', fmt='.2f')} N, "
+        f"target {f('target_speed_mps', 1e3, '.1f')} mm/s\n"
+        f"  sheet speed (steady, measured) {f('sheet_speed_mean_mps', 1e3, '.3f')} mm/s, "
+        f"steady-state error {f('steady_state_error_pct', fmt='+.3f')} %\n"
+        f"  slip {f('slip_mps', 1e3, '.3f')} mm/s = {f('slip_pct', fmt='.2f')} % of roller speed, "
+        f"rise {f('rise_time_s', fmt='.3f')} s, overshoot {f('overshoot_pct', fmt='.2f')} %, IAE {f('iae_m', 1e3, '.4f')} mm\n"
+        f"  files: {out}/summary.json, {out}/report.png, bag {summary['bag']}"
+    )
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts analyze", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("bag", type=Path, help="a rosbag2 MCAP bag directory or .mcap file")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: the bag's parent)")
+    p.add_argument(
+        "--target", type=float, default=None, help="target sheet speed, m/s (default: from controller/state)"
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    ns = p.parse_args(argv)
+    if not ns.bag.exists():
+        print(f"mts analyze: {ns.bag}: no such bag", file=sys.stderr)
+        return 2
+    out = ns.out or (ns.bag.parent if ns.bag.is_dir() else ns.bag.parent)
+    try:
+        summary = analyze(ns.bag, out, target=ns.target)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"mts analyze: {e}", file=sys.stderr)
+        return 2
+    if ns.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print_summary(summary, out)
+    return 0

@@ -1,0 +1,176 @@
+"""What every experiment does: start the graph recorded, feed a sheet, wait, stop, analyse.
+
+In simulation a run is a lockstep graph run (deterministic, faster than real time): the
+plant feeds one sheet and the run ends once the sheet's trailing edge has left the nip and
+the sheet has coasted clear of the line sensors. On the rig (``rig=True``) the operator
+feeds the sheet; the run ends when the line sensors have lost the sheet.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import sys
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from mts_bringup.graph import load_graph
+from mts_bringup.runner import Runner
+
+SHEET_LENGTH = 0.294  # m, paper section 2.2
+
+
+def run_dir(kind: str, out: Path | None) -> Path:
+    if out is not None:
+        path = Path(out)
+    else:
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        path = Path.cwd() / "runs" / f"{stamp}-{kind}"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+class Progress:
+    """A one-line progress bar on a terminal (plain lines when not a terminal)."""
+
+    def __init__(self, label: str, stream: IO[str] | None = None, width: int = 30) -> None:
+        self.label = label
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last = -1
+
+    def update(self, fraction: float, note: str = "") -> None:
+        f = min(1.0, max(0.0, fraction))
+        pct = int(100 * f)
+        if self.tty:
+            n = int(self.width * f)
+            self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {pct:3d}% {note}   ")
+            self.stream.flush()
+        elif pct // 10 != self._last // 10:
+            self.stream.write(f"{self.label}: {pct}% {note}\n")
+            self.stream.flush()
+        self._last = pct
+
+    def done(self, note: str = "done") -> None:
+        if self.tty:
+            self.update(1.0, note)
+            self.stream.write("\n")
+            self.stream.flush()
+        else:
+            self.stream.write(f"{self.label}: {note}\n")
+
+
+@dataclass
+class RunResult:
+    bag: Path
+    sim_time_s: float
+    wall_time_s: float
+    completed: bool
+
+
+class _Watch:
+    """Follows sim/truth (simulation) or sheet/state (rig) from the runner's node."""
+
+    def __init__(self, runner: Runner, rig: bool) -> None:
+        self.lock = threading.Lock()
+        self.sim_time = 0.0
+        self.position = -math.inf
+        self.seen_sheet = False
+        self.sheet_gone_at: float | None = None
+        self.last_msg_wall = time.monotonic()
+        ns = f"/{runner.graph.namespace}"
+        from mts_nodes.common import SAMPLE_QOS
+
+        if rig:
+            from mts_interfaces.msg import SheetState
+
+            runner.node.create_subscription(SheetState, f"{ns}/sheet/state", self._on_state, SAMPLE_QOS)
+        else:
+            from mts_interfaces.msg import PlantTruth
+
+            runner.node.create_subscription(PlantTruth, f"{ns}/sim/truth", self._on_truth, SAMPLE_QOS)
+
+    def _on_truth(self, msg: Any) -> None:
+        with self.lock:
+            self.sim_time = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.position = msg.sheet_position
+            self.last_msg_wall = time.monotonic()
+            if msg.sheet_in_nip:
+                self.seen_sheet = True
+
+    def _on_state(self, msg: Any) -> None:
+        with self.lock:
+            self.sim_time = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.position = msg.position
+            self.last_msg_wall = time.monotonic()
+            if msg.sheet_present:
+                self.seen_sheet = True
+                self.sheet_gone_at = None
+            elif self.seen_sheet and self.sheet_gone_at is None:
+                self.sheet_gone_at = self.sim_time
+
+
+def run_recorded(
+    out: Path,
+    arguments: Mapping[str, str],
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    rig: bool = False,
+    max_sim_time: float = 12.0,
+    settle_after: float = 0.3,
+    wall_timeout: float = 180.0,
+    progress: Progress | None = None,
+    quiet: bool = True,
+) -> RunResult:
+    """Start the graph recorded to ``out/bag``, feed one sheet, stop when it has gone."""
+    args = dict(arguments)
+    args["record"] = "true"
+    args["bag"] = str(out / "bag")
+    if not rig:
+        args.setdefault("lockstep", "true")
+    graph = load_graph("rig" if rig else "sim", args, overrides)
+    log_dir = out / "logs"
+    sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if quiet else sys.stdout  # noqa: SIM115
+    t_wall = time.monotonic()
+    runner = Runner(graph, out=sink, log_dir=log_dir)
+    completed = False
+    watch: _Watch | None = None
+    try:
+        runner.start()
+        watch = _Watch(runner, rig)
+        end_position = SHEET_LENGTH + 0.02  # trailing edge 20 mm past the nip: clear of the sensors
+        done_at: list[float] = []
+
+        def finished() -> bool:
+            nonlocal completed
+            assert watch is not None
+            with watch.lock:
+                st, pos, seen, gone = watch.sim_time, watch.position, watch.seen_sheet, watch.sheet_gone_at
+            if progress is not None:
+                frac = max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
+                progress.update(frac, f"t = {st:5.2f} s")
+            if not done_at:
+                if (not rig and pos >= end_position) or (rig and gone is not None) or st >= max_sim_time:
+                    completed = st < max_sim_time
+                    done_at.append(st)
+                return time.monotonic() - t_wall > wall_timeout
+            return st >= done_at[0] + settle_after or time.monotonic() - t_wall > wall_timeout
+
+        runner.run(finished)
+    finally:
+        runner.shutdown()
+        if quiet:
+            sink.close()
+    sim_time = watch.sim_time if watch is not None else 0.0
+    return RunResult(
+        bag=out / "bag", sim_time_s=sim_time, wall_time_s=time.monotonic() - t_wall, completed=completed
+    )
+
+
+def write_json(path: Path, data: Mapping[str, Any]) -> None:
+    path.write_text(json.dumps(dict(data), indent=2, sort_keys=False) + "\n", encoding="utf-8")

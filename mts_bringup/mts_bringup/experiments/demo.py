@@ -1,0 +1,63 @@
+"""``mts demo``: the main job on the simulated rig.
+
+One sheet fed through at a 60 mm/s target with 0.7 N of total normal force under the 4-input
+fuzzy controller, the whole graph recorded (lockstep simulation, deterministic). Writes
+runs/<timestamp>-demo/ (or --out DIR): bag/ (rosbag2 MCAP), report.png (as the paper's
+Fig. 13) and summary.json; prints a short summary. With --rig it runs on the hardware.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mts_bringup.experiments.analyze import analyze, print_summary
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-demo)")
+    p.add_argument(
+        "--controller",
+        default="fuzzy4",
+        choices=["fuzzy4", "fuzzy2", "pi", "open_loop"],
+        help="controller (default fuzzy4)",
+    )
+    p.add_argument(
+        "--force", type=float, default=0.7, help="total nip normal force, N (default 0.7; sim only)"
+    )
+    p.add_argument("--speed", type=float, default=0.06, help="target sheet speed, m/s (default 0.06)")
+    p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
+    p.add_argument("--seed", type=int, default=0, help="plant random seed (sim only)")
+    p.add_argument(
+        "--rig", action="store_true", help="run on the hardware (backends hw); feed the sheet by hand"
+    )
+    p.add_argument("--verbose", action="store_true", help="show every node's log lines")
+    ns = p.parse_args(argv)
+    out = run_dir("demo", ns.out)
+    args = {"controller": ns.controller, "target_speed": str(ns.speed)}
+    if not ns.rig:
+        args.update(normal_force=str(ns.force), sheet_model=ns.model, seed=str(ns.seed))
+    print(
+        f"mts demo: {'rig' if ns.rig else 'simulated rig'}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s target, "
+        f"{ns.controller}; writing {out}"
+    )
+    result = run_recorded(out, args, rig=ns.rig, progress=Progress("feeding one sheet"), quiet=not ns.verbose)
+    if not result.completed:
+        print(
+            f"mts demo: the sheet did not get through within the time limit (see {out}/logs)", file=sys.stderr
+        )
+    try:
+        summary = analyze(
+            result.bag, out, title=f"mts demo: {ns.controller}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s"
+        )
+    except (ValueError, FileNotFoundError) as e:
+        print(f"mts demo: cannot analyse the run: {e} (logs in {out}/logs)", file=sys.stderr)
+        return 1
+    print(f"simulated {result.sim_time_s:.2f} s in {result.wall_time_s:.1f} s wall")
+    print_summary(summary, out)
+    return 0 if result.completed else 1

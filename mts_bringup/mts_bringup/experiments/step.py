@@ -1,0 +1,135 @@
+"""``mts step``: closed-loop runs, their plot and a metrics table (the paper's Figs. 9-13).
+
+One controller (``--controller``) or several side by side (``--compare a,b,c``) at the same
+normal force and target speed, each a recorded graph run of one sheet. Writes per run
+DIR/<controller>/ (bag, summary.json, report.png), and DIR/compare.png (sheet speed of every
+run against time), DIR/metrics.csv and DIR/metrics.png (steady-state error, rise time,
+overshoot, settling time, IAE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+from typing import Any
+
+from mts_bringup.experiments.analyze import analyze
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded
+
+CONTROLLERS = ["open_loop", "pi", "fuzzy2", "fuzzy4"]
+METRICS = [
+    ("steady_state_error_pct", "steady-state error (%)", "{:+.3f}"),
+    ("rise_time_s", "rise time (s)", "{:.3f}"),
+    ("overshoot_pct", "overshoot (%)", "{:.2f}"),
+    ("settling_time_s", "settling time 2 % (s)", "{:.3f}"),
+    ("iae_m", "IAE (mm)", "{:.4f}"),
+    ("slip_pct", "slip (% of roller)", "{:.2f}"),
+]
+
+
+def fmt(v: Any, pattern: str, scale: float = 1.0) -> str:
+    return "n/a" if v is None else pattern.format(v * scale)
+
+
+def plot_compare(results: dict[str, dict[str, Any]], out: Path, target: float, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mts_core.analysis.report import measured_window
+    from mts_core.analysis.series import load_run
+
+    fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
+    for name, summary in results.items():
+        run = load_run(Path(summary["bag"]))
+        s = run["sheet"]
+        m = measured_window(run)
+        if m.any():
+            ax.plot(s.t[m] - s.t[m][0], 1e3 * s["velocity"][m], lw=1.0, label=name)
+    ax.axhline(1e3 * target, color="k", ls="--", lw=0.8, label="target")
+    ax.set_xlabel("time since the first line was read (s)")
+    ax.set_ylabel("sheet speed (mm/s)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(title)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def plot_table(results: dict[str, dict[str, Any]], out: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(results)
+    cells = [[fmt(results[n].get(k), p, 1e3 if k == "iae_m" else 1.0) for k, _, p in METRICS] for n in names]
+    fig, ax = plt.subplots(figsize=(10, 0.6 + 0.45 * (len(names) + 1)))
+    ax.axis("off")
+    table = ax.table(
+        cellText=cells, rowLabels=names, colLabels=[label for _, label, _ in METRICS], loc="center"
+    )
+    table.auto_set_font_size(False)
+    table.set_fontsize(9)
+    table.scale(1.0, 1.4)
+    ax.set_title(title, fontsize=10)
+    fig.savefig(out, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts step", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--controller", default="fuzzy4", choices=CONTROLLERS, help="one controller (default fuzzy4)"
+    )
+    p.add_argument(
+        "--compare",
+        default=None,
+        help=f"comma-separated controllers to run side by side ({','.join(CONTROLLERS)})",
+    )
+    p.add_argument(
+        "--force", type=float, default=0.7, help="total nip normal force, N (sim only; default 0.7)"
+    )
+    p.add_argument("--speed", type=float, default=0.06, help="target sheet speed, m/s (default 0.06)")
+    p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
+    p.add_argument("--seed", type=int, default=0, help="plant random seed (sim only)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-step)")
+    p.add_argument("--rig", action="store_true", help="on the hardware; feed each sheet by hand")
+    ns = p.parse_args(argv)
+    names = [c.strip() for c in ns.compare.split(",")] if ns.compare else [ns.controller]
+    for n in names:
+        if n not in CONTROLLERS:
+            raise SystemExit(f"mts step: unknown controller {n!r} (one of {', '.join(CONTROLLERS)})")
+    out = run_dir("step", ns.out)
+    bar = Progress(f"step ({len(names)} runs)")
+    results: dict[str, dict[str, Any]] = {}
+    for i, name in enumerate(names):
+        bar.update(i / len(names), name)
+        run_out = out / name
+        run_out.mkdir(parents=True, exist_ok=True)
+        args = {"controller": name, "target_speed": str(ns.speed)}
+        if not ns.rig:
+            args.update(normal_force=str(ns.force), sheet_model=ns.model, seed=str(ns.seed))
+        res = run_recorded(run_out, args, rig=ns.rig)
+        results[name] = analyze(res.bag, run_out, title=f"{name}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s")
+        results[name]["completed"] = res.completed
+    bar.done()
+    title = f"{ns.force} N, target {ns.speed * 1e3:.0f} mm/s ({'rig' if ns.rig else 'simulation'})"
+    with open(out / "metrics.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["controller", *[k for k, _, _ in METRICS], "sheet_speed_mean_mps"])
+        for n, s in results.items():
+            w.writerow([n, *[s.get(k) for k, _, _ in METRICS], s.get("sheet_speed_mean_mps")])
+    plot_compare(results, out / "compare.png", ns.speed, title)
+    plot_table(results, out / "metrics.png", title)
+    print(f"{'controller':<10} " + " ".join(f"{label:>22}" for _, label, _ in METRICS))
+    for n, s in results.items():
+        print(
+            f"{n:<10} "
+            + " ".join(f"{fmt(s.get(k), p, 1e3 if k == 'iae_m' else 1.0):>22}" for k, _, p in METRICS)
+        )
+    print(f"files: {out}/metrics.csv, {out}/metrics.png, {out}/compare.png, {out}/<controller>/")
+    return 0 if all(s["completed"] for s in results.values()) else 1

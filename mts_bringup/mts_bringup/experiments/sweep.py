@@ -1,0 +1,188 @@
+"""``mts sweep``: open-loop slip over a grid of normal forces and roller speeds (Fig. 5/7).
+
+For each (normal force, roller speed) one recorded graph run feeds one sheet open loop (the
+roller is commanded at the given speed); the slip is the steady mean over the last part of
+the measured interval. Writes DIR/results.csv (normal_force_n, roller_speed_mps, slip_mps,
+slip_pct, sheet_speed_mps, and the plant's true values in simulation), DIR/slip.png in the
+style of the paper's Fig. 5, and each run under DIR/runs/. With --rig the operator sets each
+normal force with the position adjuster; the runner confirms it from the load cells first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded
+
+COLUMNS = [
+    "normal_force_n",
+    "roller_speed_mps",
+    "slip_mps",
+    "slip_pct",
+    "sheet_speed_mps",
+    "roller_speed_measured_mps",
+    "true_slip_mps",
+    "true_slip_pct",
+    "measured_normal_force_n",
+    "completed",
+    "bag",
+]
+
+
+def parse_list(text: str, what: str, lo: float, hi: float) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise SystemExit(f"mts sweep: --{what} must be comma-separated numbers, got {text!r}") from None
+    for v in vals:
+        if not lo <= v <= hi:
+            raise SystemExit(f"mts sweep: --{what} value {v} outside [{lo}, {hi}]")
+    if not vals:
+        raise SystemExit(f"mts sweep: --{what} is empty")
+    return vals
+
+
+def steady_truth(bag: Path) -> tuple[float, float]:
+    from mts_core.analysis.report import measured_window, steady_mean
+    from mts_core.analysis.series import load_run
+
+    run = load_run(bag)
+    if not run.has("truth") or not run.has("sheet"):
+        return math.nan, math.nan
+    m = measured_window(run)
+    if not m.any():
+        return math.nan, math.nan
+    t0, t1 = float(run["sheet"].t[m][0]), float(run["sheet"].t[m][-1])
+    tr = run["truth"]
+    return (steady_mean(tr.t, tr["slip"], t0, t1), steady_mean(tr.t, tr["slip_percent"], t0, t1))
+
+
+def confirm_force(force: float, tolerance: float) -> None:
+    """On the rig: ask the operator to set the force, then read it from the load cells."""
+    from mts_bringup.experiments.rigio import read_nip_force
+
+    while True:
+        input(f"Set the normal force to {force:.2f} N with the position adjuster, then press Enter: ")
+        measured = read_nip_force()
+        if abs(measured - force) <= tolerance:
+            print(f"  load cells read {measured:.3f} N: ok")
+            return
+        print(f"  load cells read {measured:.3f} N, not within {tolerance} N of {force} N; adjust again")
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    speeds = sorted({r["roller_speed_mps"] for r in rows})
+    for v in speeds:
+        sel = sorted((r for r in rows if r["roller_speed_mps"] == v), key=lambda r: r["normal_force_n"])
+        f = [r["normal_force_n"] for r in sel]
+        (line,) = axes[0].plot(f, [1e3 * r["slip_mps"] for r in sel], "o-", label=f"{1e3 * v:.0f} mm/s")
+        if any(math.isfinite(r["true_slip_mps"]) for r in sel):
+            axes[0].plot(f, [1e3 * r["true_slip_mps"] for r in sel], "x:", color=line.get_color(), alpha=0.6)
+        axes[1].plot(
+            f, [r["slip_pct"] for r in sel], "o-", color=line.get_color(), label=f"{1e3 * v:.0f} mm/s"
+        )
+    axes[0].set_xlabel("normal force (N)")
+    axes[0].set_ylabel("slip (mm/s)")
+    axes[0].set_title("slip: line sensors (o), plant truth (x)")
+    axes[1].set_xlabel("normal force (N)")
+    axes[1].set_ylabel("slip (% of roller speed)")
+    axes[1].set_title("slip ratio")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(title="roller speed", fontsize=8)
+    fig.suptitle("Open-loop slip between the driving rollers and the sheet (cf. Fig. 5)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--forces", default="0.1,0.3,0.7,1.0", help="total normal forces, N, comma-separated")
+    p.add_argument(
+        "--speeds", default="0.03,0.06,0.12,0.15", help="roller surface speeds, m/s, comma-separated"
+    )
+    p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
+    p.add_argument("--seed", type=int, default=0, help="plant random seed (sim only)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-sweep)")
+    p.add_argument("--rig", action="store_true", help="on the hardware: the operator sets each force")
+    p.add_argument("--force-tolerance", type=float, default=0.05, help="rig: accepted force error, N")
+    ns = p.parse_args(argv)
+    forces = parse_list(ns.forces, "forces", 0.0, 20.0)
+    speeds = parse_list(ns.speeds, "speeds", 0.001, 0.5)
+    out = run_dir("sweep", ns.out)
+    from mts_core.analysis.report import summarize
+    from mts_core.analysis.series import load_run
+
+    conditions = [(f, v) for f in forces for v in speeds]
+    bar = Progress(f"sweep ({len(conditions)} runs)")
+    rows: list[dict[str, Any]] = []
+    for i, (force, speed) in enumerate(conditions):
+        if ns.rig:
+            confirm_force(force, ns.force_tolerance)
+        bar.update(i / len(conditions), f"{force} N, {speed * 1e3:.0f} mm/s")
+        run_out = out / "runs" / f"f{force:g}_v{speed * 1e3:g}"
+        run_out.mkdir(parents=True, exist_ok=True)
+        args = {"controller": "open_loop", "target_speed": str(speed)}
+        if not ns.rig:
+            args.update(normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed))
+        res = run_recorded(run_out, args, rig=ns.rig, max_sim_time=0.6 / speed + 3.0)
+        s = summarize(load_run(res.bag), res.bag, target=speed)
+        ts, tp = steady_truth(res.bag)
+        rows.append(
+            {
+                "normal_force_n": force,
+                "roller_speed_mps": speed,
+                "slip_mps": s["slip_mps"] if s["slip_mps"] is not None else math.nan,
+                "slip_pct": s["slip_pct"] if s["slip_pct"] is not None else math.nan,
+                "sheet_speed_mps": s["sheet_speed_mean_mps"]
+                if s["sheet_speed_mean_mps"] is not None
+                else math.nan,
+                "roller_speed_measured_mps": s["roller_speed_mean_mps"]
+                if s["roller_speed_mean_mps"] is not None
+                else math.nan,
+                "true_slip_mps": ts,
+                "true_slip_pct": tp,
+                "measured_normal_force_n": s["normal_force_n"]
+                if s["normal_force_n"] is not None
+                else math.nan,
+                "completed": res.completed,
+                "bag": str(res.bag),
+            }
+        )
+    bar.done(f"{len(conditions)} runs")
+    with open(out / "results.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    plot(rows, out / "slip.png")
+    print(
+        f"{'force N':>8} "
+        + " ".join(f"{1e3 * v:>9.0f}" for v in speeds)
+        + "   (slip mm/s at roller speed mm/s)"
+    )
+    for force in forces:
+        vals = [
+            next(r for r in rows if r["normal_force_n"] == force and r["roller_speed_mps"] == v)
+            for v in speeds
+        ]
+        print(f"{force:>8.2f} " + " ".join(f"{1e3 * r['slip_mps']:>9.3f}" for r in vals))
+    print(f"results: {out / 'results.csv'}, figure: {out / 'slip.png'}")
+    incomplete = [r for r in rows if not r["completed"]]
+    if incomplete:
+        print(f"mts sweep: {len(incomplete)} runs did not complete", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,375 @@
+"""Plant parameters: dataclasses with SI fields, loaded from ``mts_bringup/config/plant.yaml``.
+
+The YAML file groups parameters by section (``motor``, ``rollers``, ``contact``, ``sheet``,
+``flexible``, ``guide``, ``encoders``, ``load_cells``, ``line_sensors``, ``integration``). A key
+ending in ``_mm`` is in millimetres and is converted to metres once, here, at load (the field
+name drops the suffix). Every value is checked: a non-physical value (negative mass, friction
+coefficient outside [0, 2], negative force, ...) raises ``ValueError`` naming the parameter,
+its limit and, when it came from a file, the file and line.
+
+Two readings of the paper's numbers are fixed here (see docs/plant.md):
+
+* density: the paper's "8e-6 g/mm^3" cannot be 80 g/m^2 paper 0.1 mm thick (that is
+  8e-4 g/mm^3 = 800 kg/m^3). The plant derives the density from grammage / thickness.
+* bending stiffness: ``ei_model: plate`` uses E t^3 / 12 (E = 2250 MPa, the paper's
+  section 3.2) times the full sheet width, so that the mass and the stiffness of the 2-D
+  model refer to the same width basis and forces come out in newtons for the whole sheet.
+  ``okuna_v`` / ``okuna_h`` use the paper's eqs. (1)-(2), read as N m^2 per metre of width.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+G = 9.80665  # m/s^2, standard gravity
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """Stepper motor and drive (hybrid stepper, 1.8 deg, micro-stepping drive)."""
+
+    full_steps_per_rev: int = 200  # 1, 1.8 deg full step (paper, section 2.1)
+    microsteps: int = 16  # 1, microsteps per full step of the drive
+    holding_torque: float = 0.40  # N m, peak static torque at standstill (NEMA 17 class)
+    pullout_corner: float = 1500.0  # full steps/s at which the pull-out torque falls to 1/sqrt(2)
+    rotor_inertia: float = 5.7e-6  # kg m^2, rotor (NEMA 17 class, 57 g cm^2)
+    em_damping: float = 5.0e-3  # N m s/rad, electromagnetic damping of rotor vs. field speed
+
+
+@dataclass(frozen=True)
+class RollerConfig:
+    """Both shafts: three urethane rollers each (paper, section 2.1)."""
+
+    radius_driving: float = 0.010  # m, R1
+    radius_driven: float = 0.010  # m, R2
+    roller_mass: float = 0.010  # kg, M1 = M2, one roller (I_G = M R^2 / 2, eqs. 3 and 5)
+    n_pairs: int = 3  # 1, roller pairs sharing the normal force
+    shaft_inertia: float = 2.5e-7  # kg m^2, each shaft without rollers
+    bearing_torque_driving: float = 3.0e-5  # N m, Coulomb bearing torque, driving shaft
+    bearing_viscous_driving: float = 1.0e-5  # N m s/rad, viscous drag, driving shaft
+    bearing_torque_driven: float = 3.0e-5  # N m, Coulomb bearing torque, driven shaft
+    bearing_viscous_driven: float = 1.0e-5  # N m s/rad, viscous drag, driven shaft
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """Nip contact law (creep with micro-slip, or the paper's Coulomb sgn())."""
+
+    law: str = "creep"  # creep | coulomb
+    normal_force: float = 0.7  # N, total nip normal force N (all three pairs)
+    mu_driving: float = 0.44  # 1, mu1, driving roller on paper (paper, section 3.2)
+    mu_driven: float = 0.44  # 1, mu2, driven roller on paper
+    mu_roller_roller: float = 0.8  # 1, urethane on urethane when no sheet is in the nip
+    creep_coefficient: float = 0.62  # N per unit slip ratio at normal_force_ref (calibrated)
+    normal_force_ref: float = 0.7  # N, force at which creep_coefficient holds
+    creep_exponent: float = 0.5  # 1, creep coefficient ~ N^exponent (Hertz line contact: 1/2)
+    creep_speed_min: float = 1.0e-3  # m/s, rolling speed floor of the slip ratio (standstill)
+    coulomb_velocity: float = 1.0e-5  # m/s, regularisation of sgn() for the implicit integrator
+
+
+@dataclass(frozen=True)
+class SheetConfig:
+    """The sheet (paper, section 2.2): 80 g/m^2, 210 x 294 mm, 0.1 mm."""
+
+    model: str = "rigid"  # rigid | flexible
+    length: float = 0.294  # m, along the feed direction
+    width: float = 0.210  # m
+    thickness: float = 1.0e-4  # m
+    grammage: float = 0.080  # kg/m^2
+    youngs_modulus: float = 2.25e9  # Pa, E (paper, section 3.2: 2250, read as MPa)
+    ei_model: str = "plate"  # plate | okuna_v | okuna_h
+    start_gap: float = 2.0e-3  # m, leading edge this far upstream of the nip at feed_sheet()
+
+    @property
+    def density(self) -> float:
+        """kg/m^3, grammage / thickness (800 kg/m^3 for 80 g/m^2 at 0.1 mm)."""
+        return self.grammage / self.thickness
+
+    @property
+    def mass(self) -> float:
+        """kg, m of eq. (4): grammage x width x length."""
+        return self.grammage * self.width * self.length
+
+    @property
+    def mass_per_length(self) -> float:
+        """kg/m, along the feed direction (whole width)."""
+        return self.grammage * self.width
+
+    @property
+    def ei(self) -> float:
+        """N m^2, bending stiffness of the whole sheet width about the cross-feed axis."""
+        if self.ei_model == "plate":
+            return self.youngs_modulus * self.thickness**3 / 12.0 * self.width
+        w_gsm = self.grammage * 1000.0
+        coef = 2.27e-10 if self.ei_model == "okuna_v" else 1.92e-10  # eqs. (1), (2)
+        return coef * w_gsm**2.93 * self.width
+
+
+@dataclass(frozen=True)
+class FlexibleConfig:
+    """The paper's flexible sheet: rigid segments, rotational springs and dampers (k = EI/L)."""
+
+    n_segments: int = 99  # 1 (paper, section 3.2)
+    segment_length: float = 3.0e-3  # m (paper, section 3.2); 99 x 3 mm = 297 mm ~ the sheet
+    damping_time: float = 1.0e-3  # s, joint damper c = k * damping_time
+    contact_stiffness: float = 50.0  # N/m per node, penalty against guide and lower roller
+    contact_damping: float = 0.02  # N s/m per node
+    theta: float = 0.6  # 1, implicit theta-method weight (0.5 trapezoid, 1 backward Euler)
+
+
+@dataclass(frozen=True)
+class GuideConfig:
+    """Guide track under the sheet: F_k3 = mu3 N3 (eq. 4)."""
+
+    mu: float = 0.20  # 1, mu3, paper on the guide
+    drop: float = 1.5e-3  # m, downstream guide this far below the nip line (flexible model)
+    start: float = 12.0e-3  # m, downstream guide starts this far past the nip line
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Quadrature encoders on both shafts (E40S class)."""
+
+    pulses_per_rev: int = 2500  # 1, lines per revolution; x4 counting -> 10000 counts/rev
+
+
+@dataclass(frozen=True)
+class LoadCellConfig:
+    """Two load cells at the ends of the driven shaft, HX711-class 24-bit ADC."""
+
+    rate: float = 80.0  # Hz, conversion rate
+    scale: float = 7400.0  # counts/N
+    offset_left: int = 12000  # counts at zero force
+    offset_right: int = -8000  # counts at zero force
+    noise: float = 8.0  # counts, standard deviation of conversion noise
+
+
+@dataclass(frozen=True)
+class LineSensorConfig:
+    """Two laser line sensors over the printed lines (paper, section 4.1)."""
+
+    x_sensor: float = -5.0e-3  # m, position along the path relative to the nip line
+    spacing: float = 50.0e-3  # m, distance between the two sensors across the width
+    spot: float = 0.2e-3  # m, laser spot diameter
+    threshold: float = 0.5  # 1, dark fraction of the spot at which the output switches
+    jitter: float = 10.0e-6  # s, standard deviation of the edge timestamps
+    sheet_skew: float = 0.0  # rad, sheet yaw (sensor 1 sees lines shifted by spacing*tan)
+    line_sigma: float = 0.03  # 1, spacing irregularity of the printed pattern (fraction)
+
+
+@dataclass(frozen=True)
+class IntegrationConfig:
+    """Internal time stepping."""
+
+    max_substep: float = 1.0e-3  # s, longest internal step (the sample period is divided)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """All plant parameters, SI units. See the section dataclasses for each field's unit."""
+
+    motor: MotorConfig = field(default_factory=MotorConfig)
+    rollers: RollerConfig = field(default_factory=RollerConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    sheet: SheetConfig = field(default_factory=SheetConfig)
+    flexible: FlexibleConfig = field(default_factory=FlexibleConfig)
+    guide: GuideConfig = field(default_factory=GuideConfig)
+    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    load_cells: LoadCellConfig = field(default_factory=LoadCellConfig)
+    line_sensors: LineSensorConfig = field(default_factory=LineSensorConfig)
+    integration: IntegrationConfig = field(default_factory=IntegrationConfig)
+
+    def validate(self) -> PlantConfig:
+        """Raise ValueError naming the first non-physical parameter and its limit."""
+        for section, limits in _LIMITS.items():
+            obj = getattr(self, section)
+            for name, (lo, hi) in limits.items():
+                _check(f"{section}.{name}", getattr(obj, name), lo, hi)
+        for section, choices in _CHOICES.items():
+            for name, allowed in choices.items():
+                v = getattr(getattr(self, section), name)
+                if v not in allowed:
+                    raise ValueError(f"{section}.{name} = {v!r} is not one of {', '.join(allowed)}")
+        return self
+
+    def with_overrides(self, overrides: dict[str, Any]) -> PlantConfig:
+        """A copy with dotted-name overrides applied, e.g. {"contact.normal_force": 0.3},
+        then validated. Values are SI (no _mm keys here)."""
+        cfg = self
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if not name or not hasattr(cfg, section):
+                raise ValueError(f"unknown plant parameter {key!r} (expected section.name)")
+            sub = getattr(cfg, section)
+            if name not in {f.name for f in fields(sub)}:
+                raise ValueError(f"unknown plant parameter {key!r}")
+            cfg = replace(cfg, **{section: replace(sub, **{name: _coerce(key, getattr(sub, name), value)})})
+        return cfg.validate()
+
+
+_INF = math.inf
+# section -> name -> (lo, hi), inclusive. Masses, inertias, forces, stiffnesses >= 0;
+# friction coefficients in [0, 2] (an elastomer on paper rarely exceeds 1.5).
+_LIMITS: dict[str, dict[str, tuple[float, float]]] = {
+    "motor": {
+        "full_steps_per_rev": (4, 1000),
+        "microsteps": (1, 256),
+        "holding_torque": (0.0, 50.0),
+        "pullout_corner": (1.0, 1e6),
+        "rotor_inertia": (1e-9, 1.0),
+        "em_damping": (0.0, 10.0),
+    },
+    "rollers": {
+        "radius_driving": (1e-3, 0.5),
+        "radius_driven": (1e-3, 0.5),
+        "roller_mass": (0.0, 100.0),
+        "n_pairs": (1, 20),
+        "shaft_inertia": (0.0, 1.0),
+        "bearing_torque_driving": (0.0, 10.0),
+        "bearing_viscous_driving": (0.0, 10.0),
+        "bearing_torque_driven": (0.0, 10.0),
+        "bearing_viscous_driven": (0.0, 10.0),
+    },
+    "contact": {
+        "normal_force": (0.0, 1000.0),
+        "mu_driving": (0.0, 2.0),
+        "mu_driven": (0.0, 2.0),
+        "mu_roller_roller": (0.0, 2.0),
+        "creep_coefficient": (1e-6, 1e6),
+        "normal_force_ref": (1e-6, 1000.0),
+        "creep_exponent": (0.0, 2.0),
+        "creep_speed_min": (1e-6, 1.0),
+        "coulomb_velocity": (1e-9, 1.0),
+    },
+    "sheet": {
+        "length": (0.01, 2.0),
+        "width": (0.01, 2.0),
+        "thickness": (1e-6, 0.01),
+        "grammage": (1e-3, 2.0),
+        "youngs_modulus": (1e6, 1e12),
+        "start_gap": (0.0, 0.1),
+    },
+    "flexible": {
+        "n_segments": (2, 1000),
+        "segment_length": (1e-4, 0.1),
+        "damping_time": (0.0, 10.0),
+        "contact_stiffness": (0.0, 1e6),
+        "contact_damping": (0.0, 1e3),
+        "theta": (0.5, 1.0),
+    },
+    "guide": {"mu": (0.0, 2.0), "drop": (0.0, 0.1), "start": (0.0, 0.5)},
+    "encoders": {"pulses_per_rev": (1, 1_000_000)},
+    "load_cells": {
+        "rate": (0.1, 10000.0),
+        "scale": (1e-3, 1e9),
+        "offset_left": (-(2**23), 2**23 - 1),
+        "offset_right": (-(2**23), 2**23 - 1),
+        "noise": (0.0, 1e6),
+    },
+    "line_sensors": {
+        "x_sensor": (-0.5, 0.0),
+        "spacing": (0.0, 1.0),
+        "spot": (0.0, 0.29e-3),
+        "threshold": (0.01, 0.99),
+        "jitter": (0.0, 1e-2),
+        "sheet_skew": (-0.5, 0.5),
+        "line_sigma": (0.0, 0.29),
+    },
+    "integration": {"max_substep": (1e-6, 0.01)},
+}
+_CHOICES: dict[str, dict[str, tuple[str, ...]]] = {
+    "contact": {"law": ("creep", "coulomb")},
+    "sheet": {"model": ("rigid", "flexible"), "ei_model": ("plate", "okuna_v", "okuna_h")},
+}
+
+
+def _check(name: str, value: Any, lo: float, hi: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    if value < lo:
+        raise ValueError(f"{name} = {value} is below its limit {lo}")
+    if value > hi:
+        raise ValueError(f"{name} = {value} is above its limit {hi}")
+
+
+def _coerce(key: str, current: Any, value: Any) -> Any:
+    if isinstance(current, str):
+        if not isinstance(value, str):
+            raise ValueError(f"{key} must be a string, got {value!r}")
+        return value
+    if isinstance(current, int) and not isinstance(current, bool):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+            raise ValueError(f"{key} must be an integer, got {value!r}")
+        return int(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{key} must be a number, got {value!r}")
+    return float(value)
+
+
+def load_plant_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> PlantConfig:
+    """Read plant.yaml (None: the defaults of the dataclasses), apply overrides, validate.
+
+    Args:
+        path: the YAML file. Sections and keys as the dataclasses; ``*_mm`` keys in mm.
+        overrides: dotted SI names -> values, e.g. ``{"contact.normal_force": 0.3}``.
+
+    Raises:
+        ValueError: a YAML syntax error, an unknown key or a bad value, naming the file and
+            line; or a bad override naming the parameter and its limit.
+    """
+    cfg = PlantConfig()
+    if path is not None:
+        cfg = _load_file(Path(path))
+    return cfg.with_overrides(overrides or {})
+
+
+def _load_file(path: Path) -> PlantConfig:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read plant config: {e}") from e
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"{path}{line}: YAML error: {getattr(e, 'problem', e)}") from e
+    cfg = PlantConfig()
+    if root is None:
+        return cfg
+    if not isinstance(root, yaml.MappingNode):
+        raise ValueError(f"{path}:{root.start_mark.line + 1}: the plant config must be a mapping of sections")
+    for knode, vnode in root.value:
+        section = knode.value
+        where = f"{path}:{knode.start_mark.line + 1}"
+        if section not in {f.name for f in fields(cfg)}:
+            raise ValueError(f"{where}: unknown section {section!r}")
+        if not isinstance(vnode, yaml.MappingNode):
+            raise ValueError(f"{where}: section {section!r} must be a mapping")
+        sub = getattr(cfg, section)
+        names = {f.name for f in fields(sub)}
+        for k2, v2 in vnode.value:
+            key = k2.value
+            where = f"{path}:{k2.start_mark.line + 1}"
+            name, scale = (key[:-3], 1e-3) if key.endswith("_mm") else (key, 1.0)
+            if name not in names:
+                raise ValueError(f"{where}: unknown parameter {section}.{key}")
+            try:
+                value = yaml.safe_load(yaml.serialize(v2))
+                value = _coerce(f"{section}.{name}", getattr(sub, name), value)
+                if scale != 1.0:
+                    value = float(value) * scale
+                sub = replace(sub, **{name: value})
+                dataclasses.replace(cfg, **{section: sub}).validate()
+            except (ValueError, TypeError) as e:
+                raise ValueError(f"{where}: {e}") from e
+        cfg = replace(cfg, **{section: sub})
+    return cfg

@@ -1,0 +1,63 @@
+"""Friction laws of the nip and the guide, with their slopes for the implicit integrator.
+
+Each law returns ``(F, dF/d(dv))``: the tangential force in N that a surface moving faster by
+``dv`` (m/s) exerts on the slower one, and its derivative with respect to ``dv``.
+
+* ``coulomb``: the paper's law, F = mu N sgn(dv) (eqs. 3-5). sgn() is regularised linearly over
+  ``coulomb_velocity`` so an implicit step can stick; below that speed the contact sticks.
+  A pure Coulomb nip never slips in steady state unless the load exceeds mu N.
+* ``creep``: elastic creep in Carter's form. With the slip ratio xi = dv / V (V the rolling
+  speed) and the creep limit xi_c = 2 mu N / C(N),
+
+      F = mu N (1 - (1 - |xi|/xi_c)^2) sgn(xi)   for |xi| < xi_c,   mu N sgn(xi) beyond,
+
+  so F ~ C xi for small slip and F saturates smoothly at gross sliding. The creep coefficient
+  C(N) = C_ref (N / N_ref)^n grows with the contact width (Hertz line contact: a ~ sqrt(N),
+  n = 1/2). For a load F below mu N the steady slip ratio is
+  xi = xi_c (1 - sqrt(1 - F / (mu N))) ~ F / C(N): it falls as N rises, and the slip
+  dv = xi V grows with the rolling speed (and with the speed-dependent part of the load).
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def coulomb(dv: float, mu_n: float, v_eps: float) -> tuple[float, float]:
+    """F = mu N sgn(dv), regularised: linear with slope mu N / v_eps for |dv| < v_eps."""
+    if dv > v_eps:
+        return mu_n, 0.0
+    if dv < -v_eps:
+        return -mu_n, 0.0
+    k = mu_n / v_eps
+    return k * dv, k
+
+
+def creep(dv: float, v_roll: float, mu_n: float, c_creep: float, v_min: float) -> tuple[float, float]:
+    """Carter creep law. ``v_roll`` m/s rolling speed (floored at ``v_min``), ``mu_n`` = mu N in
+    N, ``c_creep`` = C(N) in N per unit slip ratio. Returns (F, dF/d(dv))."""
+    if mu_n <= 0.0:
+        return 0.0, 0.0
+    vr = v_roll if v_roll > v_min else v_min
+    xi = dv / vr
+    xi_c = 2.0 * mu_n / c_creep
+    a = abs(xi)
+    if a >= xi_c:
+        return (mu_n if xi > 0 else -mu_n), 0.0
+    r = 1.0 - a / xi_c
+    f = mu_n * (1.0 - r * r)
+    slope = 2.0 * mu_n * r / (xi_c * vr)
+    return (f if xi >= 0 else -f), slope
+
+
+def creep_coefficient(normal_force: float, c_ref: float, n_ref: float, exponent: float) -> float:
+    """C(N) = C_ref (N / N_ref)^exponent, N per unit slip ratio."""
+    return c_ref * math.pow(max(normal_force, 0.0) / n_ref, exponent) if normal_force > 0 else 0.0
+
+
+def steady_creep_slip_ratio(load: float, mu_n: float, c_creep: float) -> float:
+    """The steady slip ratio that carries ``load`` (N) through a creep contact (1 = gross)."""
+    if load >= mu_n:
+        return math.inf
+    xi_c = 2.0 * mu_n / c_creep
+    return xi_c * (1.0 - math.sqrt(1.0 - load / mu_n))

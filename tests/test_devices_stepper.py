@@ -1,0 +1,145 @@
+"""Stepper logic (mts_core.devices.stepper): conversion, ramp, limits, watchdog, e-stop."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mts_core.devices.stepper import StepperGeometry, StepperLogic, ramp
+
+RIG = StepperGeometry(roller_radius=0.010, full_steps_per_rev=200, microsteps=16)
+
+
+def run_until(logic: StepperLogic, t0: float, t1: float, dt: float = 0.002) -> list[tuple[float, object]]:
+    out = []
+    n = int(round((t1 - t0) / dt))
+    for i in range(1, n + 1):
+        t = t0 + i * dt
+        out.append((t, logic.update(t)))
+    return out
+
+
+def test_step_rate_of_60_mm_per_s_is_v_over_2_pi_r_times_3200():
+    # 0.06 / (2 pi 0.01) rev/s x 3200 microsteps/rev = 3055.77 microsteps/s
+    assert RIG.step_rate(0.06) == pytest.approx(0.06 / (2 * math.pi * 0.01) * 3200, rel=1e-12)
+    assert RIG.step_rate(0.06) == pytest.approx(3055.775, abs=1e-3)
+    assert RIG.speed(RIG.step_rate(-0.03)) == pytest.approx(-0.03, rel=1e-12)
+
+
+@pytest.mark.parametrize("kwargs", [{"roller_radius": 0.0}, {"roller_radius": -0.01},
+                                    {"full_steps_per_rev": 0}, {"microsteps": -16}, {"microsteps": 12}])
+def test_bad_geometry_is_refused_naming_the_parameter(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        StepperGeometry(**kwargs)
+
+
+def test_ramp_moves_by_at_most_accel_times_dt():
+    assert ramp(0.0, 0.06, 2.0, 0.002) == pytest.approx(0.004)
+    assert ramp(0.05, 0.06, 2.0, 0.01) == pytest.approx(0.06)
+    assert ramp(0.06, -0.06, 2.0, 0.002) == pytest.approx(0.056)
+
+
+def test_command_is_reached_after_v_over_a_seconds():
+    logic = StepperLogic(RIG, accel_limit=2.0, max_speed=0.3)
+    logic.reset(0.0)
+    logic.command(0.06, 0.0)
+    states = []
+    for i in range(1, 20):
+        logic.command(0.06, i * 0.002)
+        states.append(logic.update(i * 0.002))
+    # 0.06 m/s at 2 m/s^2 takes 30 ms = 15 steps of 2 ms
+    assert states[13].speed == pytest.approx(0.056)
+    assert states[14].speed == pytest.approx(0.06)
+    assert states[-1].step_rate == pytest.approx(RIG.step_rate(0.06), rel=1e-12)
+    assert all(s.enabled for s in states)
+
+
+def test_command_is_clipped_to_max_speed_in_both_directions():
+    logic = StepperLogic(RIG, accel_limit=1000.0, max_speed=0.3)
+    logic.reset(0.0)
+    logic.command(1.0, 0.0)
+    assert logic.update(0.01).speed == pytest.approx(0.3)
+    logic.command(-1.0, 0.01)
+    s = logic.update(0.02)
+    assert s.speed == pytest.approx(-0.3)
+    assert s.step_rate < 0
+
+
+def test_non_finite_command_is_refused_and_target_kept():
+    logic = StepperLogic(RIG)
+    logic.reset(0.0)
+    assert logic.command(0.05, 0.0)
+    assert not logic.command(math.nan, 0.001)
+    assert not logic.command(math.inf, 0.001)
+    assert logic.target == 0.05
+
+
+def test_before_the_first_command_the_output_holds_enabled_at_zero():
+    logic = StepperLogic(RIG, command_timeout=0.1)
+    logic.reset(0.0)
+    s = logic.update(1.0)
+    assert (s.enabled, s.step_rate, s.reason) == (True, 0.0, "holding")
+
+
+def test_watchdog_ramps_to_zero_then_disables_and_a_new_command_resumes():
+    logic = StepperLogic(RIG, accel_limit=2.0, command_timeout=0.1)
+    logic.reset(0.0)
+    t = 0.0
+    for _ in range(50):  # 100 ms at 500 Hz: up to speed
+        logic.command(0.06, t)
+        logic.update(t)
+        t += 0.002
+    last_cmd = t - 0.002
+    out = run_until(logic, t - 0.002, t + 0.3)
+    # still running until the 100 ms timeout expires
+    assert all(s.speed == pytest.approx(0.06) for tt, s in out if tt - last_cmd <= 0.1)
+    off = next(tt for tt, s in out if not s.enabled)
+    zero = next(tt for tt, s in out if s.step_rate == 0.0)
+    # timeout 100 ms + ramp 0.06 / 2 = 30 ms, on a 2 ms tick
+    assert off - last_cmd == pytest.approx(0.13, abs=0.0041)
+    assert zero <= off
+    assert logic.watchdog_tripped and logic.watchdog_trips == 1
+    end = out[-1][0]
+    logic.command(0.06, end + 0.002)
+    s = logic.update(end + 0.004)
+    assert s.enabled and s.speed == pytest.approx(0.008)  # from rest, 4 ms at 2 m/s^2
+    assert not logic.watchdog_tripped
+
+
+def test_estop_disables_at_once_and_latches_until_enable():
+    logic = StepperLogic(RIG, accel_limit=2.0)
+    logic.reset(0.0)
+    logic.command(0.06, 0.0)
+    logic.update(0.05)
+    logic.estop()
+    s = logic.update(0.052)
+    assert (s.enabled, s.step_rate, s.reason) == (False, 0.0, "estop")
+    logic.command(0.06, 0.054)
+    assert not logic.update(0.056).enabled  # latched: commands do not clear it
+    logic.set_enabled(True)
+    logic.command(0.06, 0.058)
+    s = logic.update(0.060)
+    assert s.enabled and s.speed == pytest.approx(0.008)  # ramps up again from rest (4 ms at 2 m/s^2)
+
+
+def test_disable_ramps_to_stop_then_turns_the_output_off():
+    logic = StepperLogic(RIG, accel_limit=2.0)
+    logic.reset(0.0)
+    logic.command(0.06, 0.0)
+    logic.update(0.05)
+    logic.set_enabled(False)
+    s = logic.update(0.06)
+    assert s.enabled and s.speed == pytest.approx(0.04)
+    s = logic.update(0.08)
+    assert (s.enabled, s.step_rate, s.reason) == (False, 0.0, "disabled")
+    logic.command(0.06, 0.09)
+    assert not logic.update(0.1).enabled
+
+
+def test_time_going_backwards_never_ramps():
+    logic = StepperLogic(RIG, accel_limit=2.0)
+    logic.reset(1.0)
+    logic.command(0.06, 1.0)
+    assert logic.update(0.5).speed == 0.0
+    assert logic.update(1.002).speed == pytest.approx(0.004)
