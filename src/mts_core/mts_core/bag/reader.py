@@ -111,12 +111,18 @@ class Bag:
         for f in self.files:
             check_mcap_file(f)
         self._summaries: list[Any] = []
+        self.rosbag2_records: list[str] = []  # serialized_metadata of the files' rosbag2 records
         from mcap.reader import make_reader
 
         for f in self.files:
             try:
                 with open(f, "rb") as fh:
-                    summary = make_reader(fh).get_summary()
+                    reader = make_reader(fh)
+                    summary = reader.get_summary()
+                    if summary is not None and summary.metadata_indexes:
+                        for rec in reader.iter_metadata():
+                            if rec.name == "rosbag2" and "serialized_metadata" in rec.metadata:
+                                self.rosbag2_records.append(rec.metadata["serialized_metadata"])
             except Exception as e:
                 raise _wrap(f, e) from e
             if summary is None:
@@ -156,8 +162,13 @@ class Bag:
                         type_description_hash=ch.metadata.get("topic_type_hash", ""),
                     )
                 t.message_count += counts.get(cid, 0)
+        if self.rosbag2_records:
+            try:
+                distro = BagMetadata.from_yaml(self.rosbag2_records[-1], "rosbag2 record").ros_distro
+            except ValueError:
+                distro = ""
         if self.metadata is not None:
-            distro = self.metadata.ros_distro
+            distro = self.metadata.ros_distro or distro
             # topics recorded with no message appear in metadata.yaml only for older writers
             for mt in self.metadata.topics:
                 topics.setdefault(mt.name, TopicInfo(mt.name, mt.type, mt.serialization_format,

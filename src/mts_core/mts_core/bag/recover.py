@@ -1,0 +1,106 @@
+"""``mts bag recover``: a truncated or crashed bag -> a complete, indexed bag with metadata.yaml.
+
+Each .mcap file is scanned record by record (mcap_io.scan): every complete chunk is kept
+with the schemas, channels and ``rosbag2`` metadata records seen; the scan stops at the
+first record cut off by the end of the file (what a SIGKILL leaves: the open chunk, at most
+one flush interval of messages) or at the first corrupt chunk. The messages are rewritten
+with their original channels (topic, type, schema text, QoS, type hash) and times into a
+new bag directory, by default ``<bag>_recovered`` beside the original (never in place).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mts_core.bag.mcap_io import McapFormatError, scan
+from mts_core.bag.metadata import BagMetadata, parse_qos_profiles
+from mts_core.bag.reader import BagError
+from mts_core.bag.writer import BagWriter
+
+
+@dataclass
+class FileReport:
+    path: Path
+    complete: bool
+    messages: int
+    problem: str
+
+
+@dataclass
+class RecoverReport:
+    output: Path
+    messages: int
+    files: list[FileReport] = field(default_factory=list)
+
+    def summary(self) -> str:
+        lines = [f"recovered {self.messages} messages into {self.output}"]
+        for f in self.files:
+            state = "complete" if f.complete else f"incomplete: {f.problem}"
+            lines.append(f"  {f.path.name}: {f.messages} messages ({state})")
+        return "\n".join(lines)
+
+
+def _source_files(src: Path) -> list[Path]:
+    if not src.exists():
+        raise BagError(f"{src}: no such bag (directory or .mcap file)")
+    if src.is_file():
+        return [src]
+    files = sorted(src.glob("*.mcap"), key=lambda p: (len(p.name), p.name))
+    if not files:
+        raise BagError(f"{src}: no .mcap files in this directory to recover")
+    return files
+
+
+def recover(src: str | os.PathLike[str], output: str | os.PathLike[str] | None = None,
+            compression: str = "none") -> RecoverReport:
+    """Rebuild ``src`` (bag directory or .mcap file) as a complete bag; returns what was kept."""
+    src_p = Path(src)
+    files = _source_files(src_p)
+    out = Path(output) if output is not None else src_p.with_name(src_p.stem + "_recovered")
+    if out.exists():
+        raise BagError(f"{out}: output already exists; choose another with --output")
+    scans = []
+    for f in files:
+        try:
+            scans.append((f, scan(str(f))))
+        except (McapFormatError, OSError) as e:
+            raise BagError(f"{f}: cannot be recovered: {e}") from e
+    custom: dict[str, str] = {}
+    distro: str | None = None
+    for _, s in scans:
+        for m in s.metadata:
+            if m.name == "rosbag2" and "serialized_metadata" in m.metadata:
+                try:
+                    md = BagMetadata.from_yaml(m.metadata["serialized_metadata"], "rosbag2 record")
+                except ValueError:
+                    continue
+                custom = md.custom_data or custom
+                distro = md.ros_distro or distro
+    report = RecoverReport(output=out, messages=0)
+    with BagWriter(out, compression=compression, flush_interval=0.0, custom_data=custom, ros_distro=distro) as w:
+        for f, s in scans:
+            n = 0
+            for msg in s.messages:
+                ch = s.channels.get(msg.channel_id)
+                if ch is None:
+                    continue
+                schema = s.schemas.get(ch.schema_id)
+                try:
+                    qos = parse_qos_profiles(ch.metadata.get("offered_qos_profiles", ""))
+                except Exception:
+                    qos = []
+                w.add_topic(
+                    ch.topic,
+                    schema.name if schema else "",
+                    qos,
+                    ch.metadata.get("topic_type_hash", ""),
+                    ch.message_encoding,
+                    definition=(schema.encoding, schema.data.decode("utf-8", "replace")) if schema else ("", ""),
+                )
+                w.write(ch.topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
+                n += 1
+            report.files.append(FileReport(f, s.complete, n, s.problem))
+            report.messages += n
+    return report

@@ -1,0 +1,482 @@
+"""Sheet position, velocity, acceleration and skew from two line sensors' edge timestamps.
+
+Each line of the printed pattern has two edges (leading, trailing) whose positions along the
+sheet come from the look-up table (seed paper, section 2.2: the profile-machine measurement
+that corrects the uneven spacing). An edge event therefore is a *position measurement at a
+known time*: the sheet coordinate under the sensor equals the table position of the edge it
+just crossed. Velocity and acceleration come from a filter on those (time, position) pairs.
+
+Filter: a Kalman filter per sensor with a constant-acceleration (white-jerk) model,
+state X = [x, v, a] (m, m/s, m/s^2), transition over tau seconds
+
+    F = [[1, tau, tau^2/2], [0, 1, tau], [0, 0, 1]],
+    Q = q [[tau^5/20, tau^4/8, tau^3/6], [tau^4/8, tau^3/3, tau^2/2], [tau^3/6, tau^2/2, tau]]
+
+(q = ``jerk_psd``, m^2/s^5) and measurement z = x + e, var(e) = sigma_x^2 + (v sigma_t)^2
+(table accuracy and timestamp jitter seen as position). Edge intervals are irregular (lines
+and gaps differ, edges go missing, the speed changes the rate): the Kalman gain follows the
+actual interval, which a fixed-gain alpha-beta-gamma filter cannot; the figures that decided
+this are in docs/estimator.md. The alpha-beta-gamma filter (gains from alpha by the
+Gray-Murray relations) is kept selectable for comparison (``filter="alpha_beta"``).
+
+Data association (which table edge did this event cross?): by polarity and direction
+(moving forward a rising edge is a leading edge, a falling one a trailing edge; moving
+backward the reverse), the table edge nearest the filter's prediction, accepted if the
+innovation is inside the gate max(gate_min, gate_sigma * sqrt(S)). So a missed edge (a gap
+longer than expected) advances the index by what the speed implies; a spurious edge far from
+any expected edge is rejected; an edge sooner than the minimum pulse width
+``pulse_fraction * spot_size / |v|`` after the last one on that sensor is a bounce (the
+comparator chattering while the 0.2 mm spot crosses a line edge) and is rejected. After
+``reacquire_after`` consecutive rejections the tracker re-acquires.
+
+Between edges the state is extrapolated (``predict``). When no edge arrives although the
+sheet should have reached the next table edge, the sheet has slowed or stopped: the speed is
+bounded by the distance to that edge over the time since the last one (it decays as 1/t), and
+the next edge is taken as the next table edge in the direction of motion. The direction is
+not observable from single-channel line sensors while the sheet is still: after a stop the
+sheet is assumed to resume in its previous direction (``set_direction`` overrides it, e.g.
+from the roller encoder). A smooth reversal while moving is followed by the filter.
+
+Sheet leaving: after the last line has been crossed (forward) or the first (backward), no edge
+for ``leave_periods`` expected line periods means the sheet has gone; no edge at all for
+``lost_timeout`` seconds means it is lost. Either way sheet_present becomes false, quality 0,
+and the next edge starts a new sheet.
+
+Coordinates: ``position`` is the distance along the sheet from its leading edge to the point
+under sensor 0 (m, table-corrected); velocity positive when feeding. Skew (rad) is
+atan((x0 - x1) / spacing), x1 the coordinate under sensor 1: positive when sensor 1 reads a
+point nearer the sheet's leading edge.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mts_core.estimation.lut import LineTable
+
+FILTERS = ("kalman", "alpha_beta")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Estimator settings. Lengths m, times s, speeds m/s.
+
+    Attributes:
+        table: line positions (look-up table).
+        sensor_spacing: m, distance between the two sensors across the sheet (skew baseline).
+        spot_size: m, laser spot diameter (bounce window scale).
+        pulse_fraction: minimum pulse width = pulse_fraction * spot_size / |v|.
+        v_max: m/s, fastest plausible sheet speed (bounds the pulse width before a speed is known).
+        v_min: m/s, speed below which the sheet counts as still.
+        filter: "kalman" (default) or "alpha_beta".
+        jerk_psd: m^2/s^5, Kalman process noise (white jerk spectral density).
+        position_noise: m, standard deviation of a table edge position (LUT accuracy).
+        timing_noise: s, standard deviation of an edge timestamp.
+        alpha: position gain of the alpha-beta-gamma filter.
+        gate_sigma: gate in innovation standard deviations.
+        gate_min: m, the gate never narrower than this.
+        reacquire_after: consecutive rejected edges on one sensor before it re-acquires.
+        stale_margin: fraction of the expected interval after which extrapolation is bounded.
+        leave_periods: line periods without an edge after the last line: the sheet has gone.
+        lost_timeout: s without any edge: the sheet is lost.
+        acquire_edges: edges associated sequentially when a tracker (re)starts.
+    """
+
+    table: LineTable
+    sensor_spacing: float = 0.05
+    spot_size: float = 0.2e-3
+    pulse_fraction: float = 0.5
+    v_max: float = 0.5
+    v_min: float = 1e-3
+    filter: str = "kalman"
+    jerk_psd: float = 2.0
+    position_noise: float = 2e-6
+    timing_noise: float = 10e-6
+    alpha: float = 0.5
+    gate_sigma: float = 5.0
+    gate_min: float = 30e-6
+    reacquire_after: int = 3
+    stale_margin: float = 0.25
+    leave_periods: float = 3.0
+    lost_timeout: float = 2.0
+    acquire_edges: int = 3
+
+    def __post_init__(self) -> None:
+        checks = {
+            "sensor_spacing": self.sensor_spacing > 0.0,
+            "spot_size": self.spot_size > 0.0,
+            "pulse_fraction": 0.0 <= self.pulse_fraction < 1.0,
+            "v_max": self.v_max > 0.0,
+            "v_min": 0.0 < self.v_min < self.v_max,
+            "jerk_psd": self.jerk_psd > 0.0,
+            "position_noise": self.position_noise > 0.0,
+            "timing_noise": self.timing_noise >= 0.0,
+            "alpha": 0.0 < self.alpha < 1.0,
+            "gate_sigma": self.gate_sigma > 0.0,
+            "gate_min": self.gate_min > 0.0,
+            "reacquire_after": self.reacquire_after >= 1,
+            "stale_margin": self.stale_margin >= 0.0,
+            "leave_periods": self.leave_periods > 1.0,
+            "lost_timeout": self.lost_timeout > 0.0,
+            "acquire_edges": self.acquire_edges >= 2,
+        }
+        for name, ok in checks.items():
+            if not ok or not math.isfinite(float(getattr(self, name))):
+                raise ValueError(f"EstimatorConfig.{name} = {getattr(self, name)} is out of range")
+        if self.filter not in FILTERS:
+            raise ValueError(f"EstimatorConfig.filter must be one of {FILTERS}, got {self.filter!r}")
+        if self.pulse_fraction * self.spot_size >= 0.9 * _min_feature(self.table):
+            raise ValueError(
+                f"pulse_fraction * spot_size = {self.pulse_fraction * self.spot_size} m would reject real "
+                f"edges (shortest line or gap {_min_feature(self.table)} m)"
+            )
+
+
+def _min_feature(table: LineTable) -> float:
+    feats = _features(table)
+    return float(np.min(np.diff(feats)))
+
+
+def _features(table: LineTable) -> NDArray[np.float64]:
+    """All edges in order: index 2i = leading edge of line i, 2i+1 = its trailing edge."""
+    f = np.empty(2 * table.n_lines)
+    f[0::2] = table.leading
+    f[1::2] = table.trailing
+    return f
+
+
+@dataclass
+class Estimate:
+    """The sheet state at time t (the fields of mts_interfaces/SheetState)."""
+
+    t: float  # s
+    position: float  # m, sheet coordinate under sensor 0 (from the sheet's leading edge)
+    velocity: float  # m/s, positive = feeding
+    acceleration: float  # m/s^2
+    skew: float  # rad
+    sheet_present: bool
+    quality: float  # 0..1
+    extrapolated: bool
+    line_index: int  # last line crossed by sensor 0, -1 = none
+    edges_accepted: int  # since the sheet arrived
+    edges_rejected: int  # since start
+
+
+@dataclass
+class _Tracker:
+    """One sensor's filter and association state."""
+
+    feats: NDArray[np.float64]
+    active: bool = False
+    X: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    P: NDArray[np.float64] = field(default_factory=lambda: np.eye(3))
+    t: float = 0.0  # s, time of the state (last accepted edge)
+    k: int = -1  # feature index of the last accepted edge
+    direction: int = 1  # +1 feeding, -1 backward
+    acquiring: int = 0  # edges still to associate sequentially
+    rejects: int = 0  # consecutive rejections
+    t_seen: float = -math.inf  # s, latest timestamp seen on this sensor
+    reject_ema: float = 0.0
+    done: bool = False  # passed the end of the pattern
+    speed_known: bool = False  # at least two edges since the start
+
+    def predict(self, t: float, q: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        tau = t - self.t
+        F = np.array([[1.0, tau, 0.5 * tau * tau], [0.0, 1.0, tau], [0.0, 0.0, 1.0]])
+        t2, t3 = tau * tau, tau * tau * tau
+        Q = q * np.array(
+            [
+                [t3 * t2 / 20.0, t2 * t2 / 8.0, t3 / 6.0],
+                [t2 * t2 / 8.0, t3 / 3.0, t2 / 2.0],
+                [t3 / 6.0, t2 / 2.0, abs(tau)],
+            ]
+        )
+        return F @ self.X, F @ self.P @ F.T + Q
+
+    def next_feature(self, direction: int) -> int:
+        return self.k + direction
+
+
+class Estimator:
+    """Line-sensor sheet-state estimator. ``on_edge`` for each event (in time order per
+    sensor), ``predict`` for the state at any later time."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self._feats = _features(config.table)
+        self._trackers = [_Tracker(self._feats), _Tracker(self._feats)]
+        self.present = False
+        self.edges_accepted = 0
+        self.edges_rejected = 0
+        self.counts: dict[str, int] = {}
+        self._t_last_edge = -math.inf
+        self._hint: int | None = None
+        self._skew = 0.0
+        # alpha-beta-gamma gains (Gray & Murray): beta = 2(2 - a) - 4 sqrt(1 - a), gamma = beta^2 / (2 a)
+        a = config.alpha
+        self._abg = (a, 2.0 * (2.0 - a) - 4.0 * math.sqrt(1.0 - a), 0.0)
+        self._abg = (a, self._abg[1], self._abg[1] ** 2 / (2.0 * a))
+
+    # --- public API ----------------------------------------------------------------------
+    def set_direction(self, direction: int | None) -> None:
+        """Direction hint (+1 feeding, -1 backward, None = infer) used when the sheet restarts
+        after a stop, e.g. from the sign of the roller speed."""
+        if direction not in (None, 1, -1):
+            raise ValueError(f"direction must be +1, -1 or None, got {direction}")
+        self._hint = direction
+
+    def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
+        """Process one edge: t (s), sensor 0/1, rising = spot entered a dark line.
+
+        Returns the state at t (extrapolated=False) when the edge is accepted, None when it
+        is dropped (invalid, bounce, spurious); ``counts`` says why."""
+        if sensor not in (0, 1):
+            return self._drop("bad_sensor")
+        if not math.isfinite(t):
+            return self._drop("nan_stamp")
+        tr = self._trackers[sensor]
+        if t < tr.t_seen:
+            return self._drop("backwards_stamp")
+        tr.t_seen = t
+        self._check_gone(t)
+        if not tr.active:
+            if not self._start(tr, t, bool(rising)):
+                return self._reject(tr, "spurious")
+            return self._accepted(t)
+        c = self.config
+        Xp, Pp = tr.predict(t, c.jerk_psd)
+        tau = t - tr.t
+        speed = min(max(abs(float(Xp[1])), c.v_min), c.v_max)
+        if not tr.speed_known:  # only the first edge seen: bound the pulse width by v_max
+            speed = c.v_max
+        if tau < c.pulse_fraction * c.spot_size / speed:
+            return self._reject(tr, "bounce")
+        stale = self._stale(tr, t)
+        if tr.acquiring > 0 or stale:
+            direction = tr.direction if self._hint is None else self._hint
+            k = tr.k + direction
+            if self._parity(bool(rising), direction) != k % 2:
+                # the polarity says a line edge was missed: skip it
+                k += direction
+            if not 0 <= k < self._feats.size:
+                return self._reject(tr, "spurious")
+            if stale and tr.acquiring == 0:
+                self._restart(tr, t, k, direction)
+                return self._accepted(t)
+            self._update(tr, t, k, Xp, Pp, sequential=True)
+            tr.acquiring = max(tr.acquiring - 1, 0)
+            return self._accepted(t)
+        k = self._associate(tr, bool(rising), Xp)
+        if k is None:
+            return self._reject(tr, "spurious")
+        y = self._feats[k] - float(Xp[0])
+        S = float(Pp[0, 0]) + self._R(float(Xp[1]))
+        gate = max(c.gate_min, c.gate_sigma * math.sqrt(S))
+        if abs(y) > gate:
+            if tr.rejects + 1 >= c.reacquire_after:
+                # lost lock: trust the polarity and the prediction, restart the filter there
+                self._restart(tr, t, k, 1 if float(Xp[1]) >= 0.0 else -1, keep_speed=True)
+                return self._accepted(t)
+            return self._reject(tr, "spurious")
+        self._update(tr, t, k, Xp, Pp, sequential=False)
+        return self._accepted(t)
+
+    def predict(self, t: float) -> Estimate:
+        """The state at t (s), extrapolated from the last edges (extrapolated=True)."""
+        if math.isfinite(t):
+            self._check_gone(t)
+        return self._estimate(t, extrapolated=True)
+
+    # --- internals -----------------------------------------------------------------------
+    def _drop(self, reason: str) -> None:
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        self.edges_rejected += 1
+        return None
+
+    def _reject(self, tr: _Tracker, reason: str) -> None:
+        tr.rejects += 1
+        tr.reject_ema += 0.1 * (1.0 - tr.reject_ema)
+        return self._drop(reason)
+
+    def _accepted(self, t: float) -> Estimate:
+        self.edges_accepted += 1
+        self._t_last_edge = max(self._t_last_edge, t)
+        return self._estimate(t, extrapolated=False)
+
+    @staticmethod
+    def _parity(rising: bool, direction: int) -> int:
+        """Feature parity an edge crosses: 0 = leading edges, 1 = trailing edges."""
+        return 0 if rising == (direction > 0) else 1
+
+    def _R(self, v: float) -> float:
+        c = self.config
+        return c.position_noise**2 + (v * c.timing_noise) ** 2
+
+    def _start(self, tr: _Tracker, t: float, rising: bool) -> bool:
+        """First edge of a sheet on this sensor: the leading edge of line 0, entered feeding."""
+        if not rising:
+            return False
+        if not self.present:
+            self.present = True
+            self.edges_accepted = 0
+        c = self.config
+        tr.active, tr.done = True, False
+        tr.k, tr.direction, tr.t = 0, 1, t
+        tr.X = np.array([self._feats[0], 0.0, 0.0])
+        tr.P = np.diag([self._R(c.v_max), c.v_max**2, (c.v_max / 0.01) ** 2])
+        tr.acquiring = c.acquire_edges - 1
+        tr.rejects = 0
+        tr.reject_ema = 0.0
+        tr.speed_known = False
+        return True
+
+    def _restart(self, tr: _Tracker, t: float, k: int, direction: int, keep_speed: bool = False) -> None:
+        """Re-acquire at feature k after a stop or a lost lock: the speed is the average over
+        the gap (or the predicted one), its uncertainty wide open."""
+        c = self.config
+        tau = max(t - tr.t, 1e-9)
+        v = float(tr.X[1] + tr.X[2] * tau) if keep_speed else (self._feats[k] - self._feats[tr.k]) / tau
+        tr.X = np.array([self._feats[k], v, 0.0])
+        tr.P = np.diag([self._R(v), max(v * v, (10 * c.v_min) ** 2), (c.v_max / 0.01) ** 2])
+        tr.t, tr.k, tr.direction = t, k, direction
+        tr.acquiring = c.acquire_edges - 1
+        tr.rejects = 0
+        tr.reject_ema += 0.1 * (1.0 - tr.reject_ema)
+
+    def _associate(self, tr: _Tracker, rising: bool, Xp: NDArray[np.float64]) -> int | None:
+        x, v = float(Xp[0]), float(Xp[1])
+        dirs = [1 if v >= 0.0 else -1]
+        if abs(v) < max(self.config.v_min, 0.02 * abs(float(tr.X[1])) + self.config.v_min):
+            dirs.append(-dirs[0])
+        best: int | None = None
+        best_err = math.inf
+        for d in dirs:
+            par = self._parity(rising, d)
+            sub = self._feats[par::2]
+            j = int(np.clip(np.searchsorted(sub, x), 1, sub.size - 1))
+            for jj in (j - 1, j):
+                err = abs(sub[jj] - x)
+                if err < best_err:
+                    best_err, best = err, 2 * jj + par
+        return best
+
+    def _update(
+        self, tr: _Tracker, t: float, k: int, Xp: NDArray[np.float64], Pp: NDArray[np.float64], sequential: bool
+    ) -> None:
+        c = self.config
+        z = self._feats[k]
+        y = z - float(Xp[0])
+        tau = t - tr.t
+        if c.filter == "kalman" or sequential:
+            S = float(Pp[0, 0]) + self._R(float(Xp[1]))
+            K = Pp[:, 0] / S
+            X = Xp + K * y
+            IKH = np.eye(3) - np.outer(K, np.array([1.0, 0.0, 0.0]))
+            P = IKH @ Pp @ IKH.T + self._R(float(Xp[1])) * np.outer(K, K)
+        else:
+            a, b, g = self._abg
+            tau = max(tau, 1e-9)
+            X = Xp + np.array([a * y, b * y / tau, 2.0 * g * y / (tau * tau)])
+            P = Pp  # kept only for the gate of the next edge
+            P = np.diag([self._R(float(X[1])) * 4.0, float(P[1, 1]), float(P[2, 2])])
+        tr.X, tr.P, tr.t = X, 0.5 * (P + P.T), t
+        if k != tr.k:
+            tr.direction = 1 if k > tr.k else -1
+        tr.k = k
+        tr.rejects = 0
+        tr.reject_ema *= 0.9
+        tr.speed_known = True
+
+    def _interval(self, tr: _Tracker) -> float:
+        """s, expected time from the last accepted edge to the next one at the current speed."""
+        k2 = tr.k + tr.direction
+        if not 0 <= k2 < self._feats.size:
+            gap = self.config.table.pitch / 2.0
+        else:
+            gap = abs(self._feats[k2] - self._feats[tr.k])
+        return gap / max(abs(float(tr.X[1])), self.config.v_min)
+
+    def _stale(self, tr: _Tracker, t: float) -> bool:
+        return t - tr.t > (1.0 + self.config.stale_margin) * self._interval(tr)
+
+    def _check_gone(self, t: float) -> None:
+        if not self.present:
+            return
+        c = self.config
+        if t - self._t_last_edge > c.lost_timeout:
+            self._gone()
+            return
+        act = [tr for tr in self._trackers if tr.active]
+        for tr in act:
+            at_end = (tr.k == self._feats.size - 1 and tr.direction > 0) or (tr.k == 0 and tr.direction < 0)
+            period = c.table.pitch / max(abs(float(tr.X[1])), c.v_min)
+            if at_end and t - tr.t > c.leave_periods * period:
+                tr.done = True
+        if act and all(tr.done for tr in act):
+            self._gone()
+
+    def _gone(self) -> None:
+        self.present = False
+        for tr in self._trackers:
+            tr.active = False
+            tr.done = False
+
+    def _state(self, tr: _Tracker, t: float) -> tuple[float, float, float, bool]:
+        """(x, v, a, fresh) of one tracker at t, extrapolation bounded when it is overdue."""
+        tau = t - tr.t
+        x = float(tr.X[0] + tr.X[1] * tau + 0.5 * tr.X[2] * tau * tau)
+        v = float(tr.X[1] + tr.X[2] * tau)
+        a = float(tr.X[2])
+        if tau <= 0.0:
+            return float(tr.X[0] + tr.X[1] * tau), float(tr.X[1]), a, True
+        T = self._interval(tr)
+        lim = (1.0 + self.config.stale_margin) * T
+        if tau > lim:
+            k2 = tr.k + tr.direction
+            gap = abs(self._feats[k2] - self._feats[tr.k]) if 0 <= k2 < self._feats.size else self.config.table.pitch
+            vb = gap * (1.0 + self.config.stale_margin) / tau
+            if abs(v) > vb or v * tr.direction < 0.0:
+                v = math.copysign(vb, tr.direction)
+                a = -v / tau
+            x0 = self._feats[tr.k]
+            x = x0 + tr.direction * min(abs(x - x0), gap)
+            return x, v, a, False
+        return x, v, a, True
+
+    def _estimate(self, t: float, extrapolated: bool) -> Estimate:
+        tr0, tr1 = self._trackers
+        line_index = tr0.k // 2 if tr0.active else -1
+        if not self.present or not (tr0.active or tr1.active):
+            return Estimate(t, 0.0, 0.0, 0.0, self._skew, False, 0.0, extrapolated, line_index,
+                            self.edges_accepted, self.edges_rejected)  # fmt: skip
+        states = [(tr, self._state(tr, t)) for tr in (tr0, tr1) if tr.active and tr.acquiring < self.config.acquire_edges - 1]
+        if not states:
+            tr = tr0 if tr0.active else tr1
+            x = float(self._feats[tr.k])
+            return Estimate(t, x, 0.0, 0.0, self._skew, True, 0.1, extrapolated, line_index,
+                            self.edges_accepted, self.edges_rejected)  # fmt: skip
+        v = sum(s[1] for _, s in states) / len(states)
+        a = sum(s[2] for _, s in states) / len(states)
+        by_sensor = {id(tr): s for tr, s in states}
+        s0, s1 = by_sensor.get(id(tr0)), by_sensor.get(id(tr1))
+        if s0 is not None and s1 is not None and s0[3] and s1[3]:
+            self._skew = math.atan((s0[0] - s1[0]) / self.config.sensor_spacing)
+        if s0 is not None:
+            x = s0[0]
+        else:
+            assert s1 is not None
+            x = s1[0] + self.config.sensor_spacing * math.tan(self._skew)
+        fresh = all(s[3] for _, s in states)
+        q = (1.0 if fresh else 0.5) * (1.0 if len(states) == 2 else 0.7)
+        q *= 1.0 - max(tr.reject_ema for tr, _ in states)
+        return Estimate(t, x, v, a, self._skew, True, float(min(max(q, 0.0), 1.0)), extrapolated,
+                        line_index, self.edges_accepted, self.edges_rejected)  # fmt: skip
+
+
+def with_table(config: EstimatorConfig, table: LineTable) -> EstimatorConfig:
+    """The same settings over another table."""
+    return replace(config, table=table)

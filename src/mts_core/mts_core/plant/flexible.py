@@ -1,0 +1,250 @@
+"""The paper's flexible sheet (section 3.2): a chain of rigid segments in the vertical plane,
+joined by rotational springs k = EI / L and dampers, under gravity, in contact with the lower
+roller and the guide.
+
+Coordinates. Segments are numbered in material order from the sheet's leading edge
+(``p = 0`` is the leading segment). Only the *overhang*, the ``n`` segments already past the
+nip, is free; the rest lies flat on the upstream guide or is clamped in the nip. The free
+chain hangs from its root hinge at ``(base_x, 0)`` (``base_x`` m past the nip line, on the nip
+line); segment ``p`` points from its root-side hinge towards the leading edge at the absolute
+angle ``theta[p]`` (rad, 0 = along the feed, negative = drooping). The nip clamps the chain
+horizontally: the root hinge's spring is ``2 k`` because it carries half a segment of bending
+length (this makes the discrete cantilever's error O(1/n^2) instead of O(1/n)).
+
+Equations of motion (Lagrange, uniform rods of mass m and length L, absolute angles):
+
+    M(theta) theta'' = Q_springs + Q_dampers + Q_gravity + Q_base + Q_centrifugal + Q_contact
+
+with ``M_pq = m L^2 A_pq cos(theta_p - theta_q)``, ``A_pp = 1/3 + p`` and
+``A_pq = 1/2 + min(p, q)``: independent of ``n`` in material order, so one 99 x 99 table
+serves every overhang length. The base (the nip) moves along the feed with the sheet, which
+appears as a pseudo-force -m a_base on every segment. Integration: a linearly implicit
+theta-method on the velocities (one Newton step per step; ``theta = 0.5`` is the trapezoid
+rule, which conserves energy for the linearised system; larger values damp the chain's
+highest, unresolved modes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mts_core.plant.config import G
+
+FloatArray = NDArray[np.float64]
+Floor = Callable[[FloatArray], FloatArray]
+
+
+class SegmentChain:
+    """Free overhang of a segmented sheet; see the module docstring for coordinates.
+
+    Args:
+        n_segments: 1, segments in the whole sheet (the paper: 99).
+        segment_length: m, L (the paper: 3 mm).
+        ei: N m^2, bending stiffness of the whole width; joint spring k = EI / L.
+        mass_per_length: kg/m, of the whole width; segment mass m = mass_per_length * L.
+        damping_time: s, joint damper c = k * damping_time.
+        contact_stiffness: N/m, penalty stiffness per node against the floor.
+        contact_damping: N s/m, penalty damping per node.
+        theta: 1, implicit weight in [0.5, 1].
+        floor: maps node x positions (m) to the floor height (m, -inf where there is none),
+            or None for no contact.
+        gravity: m/s^2, downward.
+    """
+
+    def __init__(
+        self,
+        n_segments: int,
+        segment_length: float,
+        ei: float,
+        mass_per_length: float,
+        damping_time: float = 0.0,
+        contact_stiffness: float = 0.0,
+        contact_damping: float = 0.0,
+        theta: float = 0.5,
+        floor: Floor | None = None,
+        gravity: float = G,
+    ) -> None:
+        for name, value, lo in (
+            ("n_segments", n_segments, 1),
+            ("segment_length", segment_length, 1e-9),
+            ("ei", ei, 1e-15),
+            ("mass_per_length", mass_per_length, 1e-12),
+            ("damping_time", damping_time, 0.0),
+            ("contact_stiffness", contact_stiffness, 0.0),
+            ("contact_damping", contact_damping, 0.0),
+        ):
+            if not value >= lo:
+                raise ValueError(f"{name} = {value} is below its limit {lo}")
+        if not 0.5 <= theta <= 1.0:
+            raise ValueError(f"theta = {theta} is outside its limits [0.5, 1]")
+        self.n_segments = n_segments
+        self.L = segment_length
+        self.m = mass_per_length * segment_length
+        self.k = ei / segment_length
+        self.c = self.k * damping_time
+        self.kc = contact_stiffness
+        self.cc = contact_damping
+        self.alpha = theta
+        self.floor = floor
+        self.g = gravity
+        p = np.arange(n_segments, dtype=np.float64)
+        self._A = 0.5 + np.minimum.outer(p, p)
+        np.fill_diagonal(self._A, 1.0 / 3.0 + p)
+        self._pw = p + 0.5  # segments distal of p, counting p as one half
+        self._min = np.minimum.outer(np.arange(n_segments), np.arange(n_segments))
+        self.theta = np.zeros(n_segments)
+        self.omega = np.zeros(n_segments)
+        self.n = 0  # free segments
+        self.base_x = 0.0
+        self.contact_force = 0.0  # N, total floor reaction on the free chain (last step)
+
+    # --- state -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Flat and at rest, nothing free."""
+        self.theta[:] = 0.0
+        self.omega[:] = 0.0
+        self.n = 0
+        self.contact_force = 0.0
+
+    def set_free(self, n: int) -> None:
+        """Free the leading ``n`` segments. Newly freed segments start flat and at rest
+        (they were clamped in the nip: horizontal and not rotating)."""
+        n = max(0, min(int(n), self.n_segments))
+        if n > self.n:
+            self.theta[self.n : n] = 0.0
+            self.omega[self.n : n] = 0.0
+        self.n = n
+
+    def _spring_vectors(self, n: int) -> tuple[FloatArray, FloatArray]:
+        kh = np.full(n, self.k)
+        kh[n - 1] = 2.0 * self.k
+        return kh, kh * (self.c / self.k if self.k > 0 else 0.0)
+
+    def nodes(self) -> tuple[FloatArray, FloatArray]:
+        """m, (x, y) of each free segment's leading-side hinge (index p; p = 0 is the tip)."""
+        n = self.n
+        if n == 0:
+            return np.zeros(0), np.zeros(0)
+        th = self.theta[:n]
+        dx = self.L * np.cos(th)
+        dy = self.L * np.sin(th)
+        x = self.base_x + np.cumsum(dx[::-1])[::-1]
+        y = np.cumsum(dy[::-1])[::-1]
+        return x, y
+
+    def tip(self) -> tuple[float, float]:
+        """m, (x, y) of the leading edge (the base when nothing is free)."""
+        if self.n == 0:
+            return self.base_x, 0.0
+        x, y = self.nodes()
+        return float(x[0]), float(y[0])
+
+    def energy(self) -> tuple[float, float, float]:
+        """J, (kinetic, spring, gravity) of the free chain; gravity relative to the nip line."""
+        n = self.n
+        if n == 0:
+            return 0.0, 0.0, 0.0
+        th, om = self.theta[:n], self.omega[:n]
+        c, s = np.cos(th), np.sin(th)
+        M = self.m * self.L**2 * self._A[:n, :n] * (np.outer(c, c) + np.outer(s, s))
+        kin = 0.5 * float(om @ M @ om)
+        kh, _ = self._spring_vectors(n)
+        phi = th.copy()
+        phi[: n - 1] -= th[1:n]
+        spring = 0.5 * float(np.sum(kh * phi * phi))
+        _, y = self.nodes()
+        yc = y - 0.5 * self.L * s  # segment centres
+        grav = self.m * self.g * float(np.sum(yc))
+        return kin, spring, grav
+
+    # --- dynamics ----------------------------------------------------------------------
+    def step(self, h: float, base_accel: float = 0.0) -> float:
+        """Advance the free chain by ``h`` s with the base accelerating at ``base_accel``
+        m/s^2 along the feed. Returns the total floor reaction in N (>= 0)."""
+        n = self.n
+        if n == 0:
+            self.contact_force = 0.0
+            return 0.0
+        L, m, a = self.L, self.m, self.alpha
+        th = self.theta[:n]
+        om = self.omega[:n]
+        c = np.cos(th)
+        s = np.sin(th)
+        A = self._A[:n, :n]
+        mL2 = m * L * L
+        M = mL2 * (A * (np.outer(c, c) + np.outer(s, s)))
+        om2 = om * om
+        pw = self._pw[:n]
+        # gravity + base pseudo-force, centrifugal terms
+        Q = m * L * pw * (base_accel * s - self.g * c)
+        Q -= mL2 * (s * (A @ (c * om2)) - c * (A @ (s * om2)))
+        # springs and dampers: phi_p = theta_p - theta_{p+1}, root phi = theta_{n-1}
+        kh, ch = self._spring_vectors(n)
+        phi = th.copy()
+        phi[: n - 1] -= th[1:n]
+        dphi = om.copy()
+        dphi[: n - 1] -= om[1:n]
+        tq = kh * phi + ch * dphi
+        Q -= tq
+        Q[1:] += tq[: n - 1]
+        # tangent matrix: LHS = M + h a C + h^2 a^2 K
+        w_k = h * h * a * a
+        w_c = h * a
+        lhs = M
+        di = np.arange(n)
+        diag = w_k * kh + w_c * ch
+        diag[1:] += w_k * kh[: n - 1] + w_c * ch[: n - 1]
+        diag += w_k * (-m * L * pw * (base_accel * c + self.g * s))  # gravity stiffness
+        lhs[di, di] += diag
+        off = -(w_k * kh[: n - 1] + w_c * ch[: n - 1])
+        lhs[di[:-1], di[1:]] += off
+        lhs[di[1:], di[:-1]] += off
+        # K omega for the theta-method right-hand side (springs + gravity)
+        k_om = kh * (om - np.concatenate((om[1:], [0.0])))
+        k_om[1:] -= kh[: n - 1] * (om[: n - 1] - om[1:n])
+        k_om += -m * L * pw * (base_accel * c + self.g * s) * om
+        # contact with the floor at the nodes (leading-side hinge of each segment)
+        fn_total = 0.0
+        if self.floor is not None and (self.kc > 0.0 or self.cc > 0.0):
+            dx = L * c
+            dy = L * s
+            x = self.base_x + np.cumsum(dx[::-1])[::-1]
+            y = np.cumsum(dy[::-1])[::-1]
+            yf = self.floor(x)
+            pen = yf - y
+            act = pen > 0.0
+            if np.any(act):
+                vy = np.cumsum((dx * om)[::-1])[::-1]
+                fn = np.where(act, self.kc * pen - self.cc * vy, 0.0)
+                fn = np.maximum(fn, 0.0)
+                fn_total = float(np.sum(fn))
+                Q += L * c * np.cumsum(fn)
+                d = np.cumsum(np.where(act, 1.0, 0.0))[self._min[:n, :n]]
+                cc_ = L * L * np.outer(c, c) * d
+                lhs += (w_k * self.kc + w_c * self.cc) * cc_
+                k_om += self.kc * (cc_ @ om)
+        rhs = h * (Q - a * h * k_om)
+        d_om = np.linalg.solve(lhs, rhs)
+        self.theta[:n] = th + h * (om + a * d_om)
+        self.omega[:n] = om + d_om
+        self.contact_force = fn_total
+        return fn_total
+
+
+def feed_floor(roller_radius: float, guide_drop: float, guide_start: float) -> Floor:
+    """Floor under the overhang past the nip: the lower roller's surface near the nip line
+    (y = -(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (y = -guide_drop for
+    x >= guide_start). m in, m out; -inf where there is nothing."""
+    r2 = roller_radius * roller_radius
+
+    def floor(x: FloatArray) -> FloatArray:
+        roller = np.where(
+            x < roller_radius, -(roller_radius - np.sqrt(np.maximum(r2 - x * x, 0.0))), -math.inf
+        )
+        return np.where(x >= guide_start, np.maximum(roller, -guide_drop), roller)
+
+    return floor

@@ -1,0 +1,80 @@
+"""The whole simulated rig started by the runner, as a user starts it (real processes, DDS)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mts_bringup.experiments.common import run_recorded
+from mts_core.analysis.series import load_run
+
+pytestmark = pytest.mark.graph
+
+
+def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Path) -> None:
+    import rclpy
+    from rclpy.node import Node
+
+    from mts_interfaces.msg import ControllerState, SheetState
+    from mts_nodes.common import SAMPLE_QOS
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mts_bringup.cli", "launch", "sim", "controller:=fuzzy4"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ.copy(), start_new_session=True,
+    )
+    rclpy.init()
+    try:
+        node = Node("bringup_probe")
+        states: list[SheetState] = []
+        ctrl: list[ControllerState] = []
+        node.create_subscription(SheetState, "/rig/sheet/state", states.append, SAMPLE_QOS)
+        node.create_subscription(ControllerState, "/rig/controller/state", ctrl.append, SAMPLE_QOS)
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            closed = [c for c in ctrl if not c.stale_input and abs(c.trim) > 1e-6]
+            if len(closed) > 50 and any(s.sheet_present for s in states):
+                break
+        assert any(s.sheet_present for s in states), "the estimator never saw the sheet"
+        closed = [c for c in ctrl if not c.stale_input and abs(c.trim) > 1e-6]
+        assert len(closed) > 50, "the controller never trimmed the roller speed on fresh sheet state"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, _ = proc.communicate()
+    text = out.decode("utf-8", "replace")
+    assert proc.returncode == 0, text[-3000:]
+    assert "all nodes stopped cleanly" in text
+    # the motor goes first
+    stops = [line for line in text.splitlines() if line.startswith("[mts launch] stopped ")]
+    assert stops and "stepper_driver" in stops[0], stops
+    # every node's lines are prefixed with its name
+    assert "[sim_plant] " in text and "[fuzzy_controller] " in text
+
+
+def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:
+    values = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        out.mkdir()
+        res = run_recorded(out, {"controller": "fuzzy4", "normal_force": "0.7", "seed": "3"}, max_sim_time=2.0,
+                           settle_after=0.0)
+        run = load_run(res.bag)
+        s = run["sheet"]
+        assert len(s) > 500, f"run {k}: only {len(s)} sheet/state messages"
+        values.append(np.column_stack([s.t, s["position"], s["velocity"], s["acceleration"]]))
+    n = min(len(values[0]), len(values[1]))
+    assert n > 500
+    np.testing.assert_array_equal(values[0][:n], values[1][:n])
