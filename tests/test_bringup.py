@@ -75,6 +75,7 @@ def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:
         s = run["sheet"]
         assert len(s) > 500, f"run {k}: only {len(s)} sheet/state messages"
         values.append(np.column_stack([s.t, s["position"], s["velocity"], s["acceleration"]]))
-    n = min(len(values[0]), len(values[1]))
-    assert n > 500
-    np.testing.assert_array_equal(values[0][:n], values[1][:n])
+    # the recorder may join a few samples later in one run: compare at the common stamps
+    common, i0, i1 = np.intersect1d(values[0][:, 0], values[1][:, 0], return_indices=True)
+    assert common.size > 500
+    np.testing.assert_array_equal(values[0][i0], values[1][i1])

@@ -51,10 +51,15 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
-OK = DiagnosticStatus.OK
-WARN = DiagnosticStatus.WARN
-ERROR = DiagnosticStatus.ERROR
-STALE = DiagnosticStatus.STALE
+# Levels as ints (DiagnosticStatus.OK etc. are 1-byte ``bytes`` in Jazzy's Python API).
+OK = 0
+WARN = 1
+ERROR = 2
+STALE = 3
+
+
+def _level(level: int | bytes) -> int:
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
 
 
 # --- Parameters ----------------------------------------------------------------------------
@@ -210,9 +215,9 @@ class Diagnostics:
         self._lock = threading.Lock()
         self._timer = node.create_timer(period, self.publish)
 
-    def set(self, level: int, message: str) -> None:
+    def set(self, level: int | bytes, message: str) -> None:
         with self._lock:
-            self.level = level
+            self.level = _level(level)
             self.message = message
 
     def count(self, name: str, n: int = 1) -> None:
@@ -221,7 +226,7 @@ class Diagnostics:
 
     def status(self) -> DiagnosticStatus:
         with self._lock:
-            level, message = self.level, self.message
+            level, message = _level(self.level), self.message
             grown = [k for k, v in self.counts.items() if v > self._reported.get(k, 0)]
             if grown and level == OK:
                 level = WARN

@@ -43,8 +43,9 @@ def csv_name(topic: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", topic.strip("/")) + ".csv" if topic.strip("/") else "root.csv"
 
 
-def export_csv(bag: str | os.PathLike[str], out_dir: str | os.PathLike[str],
-               topics: list[str] | None = None) -> dict[str, tuple[Path, int]]:
+def export_csv(
+    bag: str | os.PathLike[str], out_dir: str | os.PathLike[str], topics: list[str] | None = None
+) -> dict[str, tuple[Path, int]]:
     """Write one CSV per topic into out_dir; returns topic -> (file, rows)."""
     b = open_bag(bag)
     out = Path(out_dir)
@@ -64,7 +65,9 @@ def export_csv(bag: str | os.PathLike[str], out_dir: str | os.PathLike[str],
             path = out / csv_name(topic)
             fh = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed below
             files[topic] = fh
-            w = csv.DictWriter(fh, fieldnames=["log_time", "log_time_ns", "publish_time_ns", *cols], restval="")
+            w = csv.DictWriter(
+                fh, fieldnames=["log_time", "log_time_ns", "publish_time_ns", *cols], restval=""
+            )
             w.writeheader()
             writers[topic] = w
             result[topic] = (path, counts[topic])

@@ -47,8 +47,10 @@ def format_info(info: BagInfo) -> str:
     ]
     lines.append(f"{'Topic information:':<{pad}}" + f"\n{'':<{pad}}".join(rows))
     lines.append(f"{'Service:':<{pad}}{len(services)}")
-    srows = [f"Service: {t.name[: -len('/_service_event')]} | Type: {t.type} | Event Count: {t.message_count}"
-             for t in services]
+    srows = [
+        f"Service: {t.name[: -len('/_service_event')]} | Type: {t.type} | Event Count: {t.message_count}"
+        for t in services
+    ]
     lines.append(f"{'Service information:':<{pad}}" + f"\n{'':<{pad}}".join(srows))
     return "\n".join(lines)
 

@@ -76,9 +76,12 @@ def schema_record(schema_id: int, name: str, encoding: str, data: bytes) -> byte
     return _record(OP_SCHEMA, _U16.pack(schema_id) + _s(name) + _s(encoding) + _U32.pack(len(data)) + data)
 
 
-def channel_record(channel_id: int, schema_id: int, topic: str, encoding: str, metadata: dict[str, str]) -> bytes:
+def channel_record(
+    channel_id: int, schema_id: int, topic: str, encoding: str, metadata: dict[str, str]
+) -> bytes:
     return _record(
-        OP_CHANNEL, _U16.pack(channel_id) + _U16.pack(schema_id) + _s(topic) + _s(encoding) + _map_ss(metadata)
+        OP_CHANNEL,
+        _U16.pack(channel_id) + _U16.pack(schema_id) + _s(topic) + _s(encoding) + _map_ss(metadata),
     )
 
 
@@ -230,12 +233,16 @@ class McapWriter:
         self._schemas[schema_id] = rec
         self._chunk_add(rec)
 
-    def add_channel(self, channel_id: int, schema_id: int, topic: str, encoding: str, metadata: dict[str, str]) -> None:
+    def add_channel(
+        self, channel_id: int, schema_id: int, topic: str, encoding: str, metadata: dict[str, str]
+    ) -> None:
         rec = channel_record(channel_id, schema_id, topic, encoding, metadata)
         self._channels[channel_id] = rec
         self._chunk_add(rec)
 
-    def add_message(self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+    def add_message(
+        self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0
+    ) -> None:
         buf = self._buf
         if not buf:
             self._c_opened = time.monotonic()
@@ -280,7 +287,11 @@ class McapWriter:
 
     def tick(self) -> None:
         """Close the open chunk if it is older than the flush interval (call when idle)."""
-        if self._buf and self._flush_interval > 0 and time.monotonic() - self._c_opened >= self._flush_interval:
+        if (
+            self._buf
+            and self._flush_interval > 0
+            and time.monotonic() - self._c_opened >= self._flush_interval
+        ):
             self.close_chunk()
 
     def close_chunk(self) -> None:
@@ -378,7 +389,10 @@ class McapWriter:
         group(OP_CHUNK_INDEX, chunk_recs)
         group(
             OP_METADATA_INDEX,
-            [_record(OP_METADATA_INDEX, _QQ.pack(off, ln) + _s(name)) for off, ln, name in self._metadata_indexes],
+            [
+                _record(OP_METADATA_INDEX, _QQ.pack(off, ln) + _s(name))
+                for off, ln, name in self._metadata_indexes
+            ],
         )
         offsets_start = summary_start + len(summary)
         for opcode, start, length in groups:
@@ -535,5 +549,9 @@ def scan(path: str) -> ScanResult:
             out.problem = f"record at byte {off} is corrupt: {e}"
             return out
     out.stopped_at = pos
-    out.problem = f"file ends at byte {len(data)} inside a record (truncated)" if pos < len(data) else "file ends without a footer (truncated)"
+    out.problem = (
+        f"file ends at byte {len(data)} inside a record (truncated)"
+        if pos < len(data)
+        else "file ends without a footer (truncated)"
+    )
     return out

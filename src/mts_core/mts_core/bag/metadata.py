@@ -34,7 +34,12 @@ LIVELINESS = {
     4: "unknown",
     5: "best_available",
 }
-_POLICIES = {"history": HISTORY, "reliability": RELIABILITY, "durability": DURABILITY, "liveliness": LIVELINESS}
+_POLICIES = {
+    "history": HISTORY,
+    "reliability": RELIABILITY,
+    "durability": DURABILITY,
+    "liveliness": LIVELINESS,
+}
 
 
 def default_qos() -> dict[str, Any]:

@@ -171,8 +171,17 @@ class Bag:
             distro = self.metadata.ros_distro or distro
             # topics recorded with no message appear in metadata.yaml only for older writers
             for mt in self.metadata.topics:
-                topics.setdefault(mt.name, TopicInfo(mt.name, mt.type, mt.serialization_format,
-                                                     mt.offered_qos_profiles, mt.type_description_hash, 0))
+                topics.setdefault(
+                    mt.name,
+                    TopicInfo(
+                        mt.name,
+                        mt.type,
+                        mt.serialization_format,
+                        mt.offered_qos_profiles,
+                        mt.type_description_hash,
+                        0,
+                    ),
+                )
         return BagInfo(
             path=self.path,
             files=self.files,
@@ -191,8 +200,9 @@ class Bag:
         """topic -> type name as stored (schema name, e.g. 'pkg/msg/T' or 'pkg/T')."""
         return {t.name: t.type for t in self.info().topics}
 
-    def _iter_file(self, f: Path, topics: set[str] | None, start_ns: int | None, end_ns: int | None,
-                   decoded: bool) -> Iterator[tuple[int, int, tuple[Any, ...]]]:
+    def _iter_file(
+        self, f: Path, topics: set[str] | None, start_ns: int | None, end_ns: int | None, decoded: bool
+    ) -> Iterator[tuple[int, int, tuple[Any, ...]]]:
         from mcap.reader import make_reader
 
         factories: list[Any] = []
@@ -207,44 +217,59 @@ class Bag:
                 if decoded:
                     it = reader.iter_decoded_messages(
                         topics=sorted(topics) if topics is not None else None,
-                        start_time=start_ns, end_time=end_ns, log_time_order=True,
+                        start_time=start_ns,
+                        end_time=end_ns,
+                        log_time_order=True,
                     )
                 else:
                     it = reader.iter_messages(
                         topics=sorted(topics) if topics is not None else None,
-                        start_time=start_ns, end_time=end_ns, log_time_order=True,
+                        start_time=start_ns,
+                        end_time=end_ns,
+                        log_time_order=True,
                     )
-                for n, item in enumerate(it):
+                for n, rec in enumerate(it):
+                    item: Any = rec
                     schema, channel, message = item[0], item[1], item[2]
-                    row = (channel.topic, schema.name if schema else "", message.log_time, message.publish_time,
-                           item[3] if decoded else message.data)
+                    row = (
+                        channel.topic,
+                        schema.name if schema else "",
+                        message.log_time,
+                        message.publish_time,
+                        item[3] if decoded else message.data,
+                    )
                     yield message.log_time, n, row
         except BagError:
             raise
         except (Exception, struct.error) as e:
             raise _wrap(f, e) from e
 
-    def _merged(self, topics: Iterable[str] | None, start_ns: int | None, end_ns: int | None,
-                decoded: bool) -> Iterator[tuple[Any, ...]]:
+    def _merged(
+        self, topics: Iterable[str] | None, start_ns: int | None, end_ns: int | None, decoded: bool
+    ) -> Iterator[tuple[Any, ...]]:
         wanted = set(topics) if topics is not None else None
         its = [self._iter_file(f, wanted, start_ns, end_ns, decoded) for f in self.files]
         if len(its) == 1:
             for _, _, row in its[0]:
                 yield row
             return
-        merged = heapq.merge(*[((t, i, n, row) for t, n, row in it) for i, it in enumerate(its)],
-                             key=lambda x: (x[0], x[1], x[2]))
+        merged = heapq.merge(
+            *[((t, i, n, row) for t, n, row in it) for i, it in enumerate(its)],
+            key=lambda x: (x[0], x[1], x[2]),
+        )
         for _, _, _, row in merged:
             yield row
 
-    def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
-                 end_ns: int | None = None) -> Iterator[RawMessage]:
+    def messages(
+        self, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[RawMessage]:
         """(topic, msgtype, log_time_ns, publish_time_ns, raw_cdr) in log-time order."""
         for row in self._merged(topics, start_ns, end_ns, decoded=False):
             yield row[0], row[1], row[2], row[3], bytes(row[4])
 
-    def decoded(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
-                end_ns: int | None = None) -> Iterator[tuple[str, str, int, int, Any]]:
+    def decoded(
+        self, topics: Iterable[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, str, int, int, Any]]:
         """Like messages(), with each message decoded from its stored schema (mcap_ros2)."""
         yield from self._merged(topics, start_ns, end_ns, decoded=True)
 
@@ -253,7 +278,9 @@ def open_bag(path: str | os.PathLike[str]) -> Bag:
     return Bag(path)
 
 
-def read_messages(bag_path: str | os.PathLike[str], topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+def read_messages(
+    bag_path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[RawMessage]:
     """Every message of a bag as (topic, msgtype, log_time_ns, publish_time_ns, raw_cdr).
 
     ``msgtype`` is normalized to ``pkg/msg/Type``. Raises BagError for unreadable bags.
@@ -266,7 +293,8 @@ def read_messages(bag_path: str | os.PathLike[str], topics: Iterable[str] | None
         yield topic, msgtype, log_t, pub_t, data
 
 
-def decode_messages(bag_path: str | os.PathLike[str],
-                    topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, int, Any]]:
+def decode_messages(
+    bag_path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[tuple[str, str, int, int, Any]]:
     """Like read_messages, with the CDR decoded by mcap_ros2 from the bag's own schemas."""
     yield from Bag(bag_path).decoded(topics)

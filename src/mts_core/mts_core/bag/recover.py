@@ -53,8 +53,9 @@ def _source_files(src: Path) -> list[Path]:
     return files
 
 
-def recover(src: str | os.PathLike[str], output: str | os.PathLike[str] | None = None,
-            compression: str = "none") -> RecoverReport:
+def recover(
+    src: str | os.PathLike[str], output: str | os.PathLike[str] | None = None, compression: str = "none"
+) -> RecoverReport:
     """Rebuild ``src`` (bag directory or .mcap file) as a complete bag; returns what was kept."""
     src_p = Path(src)
     files = _source_files(src_p)
@@ -79,7 +80,9 @@ def recover(src: str | os.PathLike[str], output: str | os.PathLike[str] | None =
                 custom = md.custom_data or custom
                 distro = md.ros_distro or distro
     report = RecoverReport(output=out, messages=0)
-    with BagWriter(out, compression=compression, flush_interval=0.0, custom_data=custom, ros_distro=distro) as w:
+    with BagWriter(
+        out, compression=compression, flush_interval=0.0, custom_data=custom, ros_distro=distro
+    ) as w:
         for f, s in scans:
             n = 0
             for msg in s.messages:
@@ -97,7 +100,9 @@ def recover(src: str | os.PathLike[str], output: str | os.PathLike[str] | None =
                     qos,
                     ch.metadata.get("topic_type_hash", ""),
                     ch.message_encoding,
-                    definition=(schema.encoding, schema.data.decode("utf-8", "replace")) if schema else ("", ""),
+                    definition=(schema.encoding, schema.data.decode("utf-8", "replace"))
+                    if schema
+                    else ("", ""),
                 )
                 w.write(ch.topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
                 n += 1

@@ -75,7 +75,9 @@ def interface_file(type_name: str, ext: str) -> Path:
     pkg, ns, name = split_type(type_name)
     share = _share_dir(pkg, tuple(ament_prefixes()))
     if share is None:
-        raise DefinitionNotFoundError(f"package {pkg!r} of {type_name} is not in the ament index (AMENT_PREFIX_PATH)")
+        raise DefinitionNotFoundError(
+            f"package {pkg!r} of {type_name} is not in the ament index (AMENT_PREFIX_PATH)"
+        )
     path = share / ns / f"{name}{ext}"
     if not path.is_file():
         raise DefinitionNotFoundError(f"{type_name}: {path} does not exist")

@@ -69,7 +69,9 @@ class BagWriter:
         if compression not in COMPRESSIONS:
             raise ValueError(f"compression {compression!r} is not one of {', '.join(COMPRESSIONS)}")
         if max_bag_size < 0 or (0 < max_bag_size < MIN_SPLIT_SIZE):
-            raise ValueError(f"max_bag_size {max_bag_size} B must be 0 (no split) or at least {MIN_SPLIT_SIZE} B")
+            raise ValueError(
+                f"max_bag_size {max_bag_size} B must be 0 (no split) or at least {MIN_SPLIT_SIZE} B"
+            )
         if max_bag_duration < 0:
             raise ValueError(f"max_bag_duration {max_bag_duration} s must be 0 (no split) or positive")
         if flush_interval < 0:
@@ -86,7 +88,9 @@ class BagWriter:
         self.chunk_size = chunk_size
         self.metadata = BagMetadata(
             custom_data=dict(custom_data or {}),
-            ros_distro=ros_distro if ros_distro is not None else os.environ.get("ROS_DISTRO", "jazzy") or "jazzy",
+            ros_distro=ros_distro
+            if ros_distro is not None
+            else os.environ.get("ROS_DISTRO", "jazzy") or "jazzy",
         )
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
@@ -157,7 +161,10 @@ class BagWriter:
             sid,
             t.name,
             t.serialization_format,
-            {"offered_qos_profiles": qos_profiles_yaml(t.offered_qos_profiles), "topic_type_hash": t.type_description_hash},
+            {
+                "offered_qos_profiles": qos_profiles_yaml(t.offered_qos_profiles),
+                "topic_type_hash": t.type_description_hash,
+            },
         )
 
     def add_topic(
@@ -189,7 +196,9 @@ class BagWriter:
         self._register(topic)
         return topic.channel_id
 
-    def write(self, topic: str, log_time_ns: int, publish_time_ns: int, data: bytes, sequence: int = 0) -> None:
+    def write(
+        self, topic: str, log_time_ns: int, publish_time_ns: int, data: bytes, sequence: int = 0
+    ) -> None:
         """Append one serialized message (the topic must have been added)."""
         t = self._topics.get(topic)
         if t is None:

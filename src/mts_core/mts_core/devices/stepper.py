@@ -25,6 +25,7 @@ MICROSTEPS = 16
 ACCEL_LIMIT = 2.0  # m/s^2 at the roller surface (see docs/drivers.md for the choice)
 MAX_SPEED = 0.3  # m/s
 COMMAND_TIMEOUT = 0.1  # s
+MAX_DT = 0.01  # s, longest interval one update may ramp over (see StepperLogic.update)
 
 
 def valid_microsteps(m: int) -> bool:
@@ -118,8 +119,10 @@ class StepperLogic:
         accel_limit: float = ACCEL_LIMIT,
         max_speed: float = MAX_SPEED,
         command_timeout: float = COMMAND_TIMEOUT,
+        max_dt: float = MAX_DT,
     ) -> None:
         self.geometry = geometry
+        self.max_dt = max_dt
         self.accel_limit = accel_limit
         self.max_speed = max_speed
         self.command_timeout = command_timeout
@@ -175,12 +178,18 @@ class StepperLogic:
         return self.last_command_time is not None and t - self.last_command_time > self.command_timeout
 
     def update(self, t: float) -> StepperState:
-        """Advance the ramp to time t (s) and return the drive output at t."""
+        """Advance the ramp to time t (s) and return the drive output at t.
+
+        The ramp covers at most ``max_dt`` per update: after a gap (the first sample of a
+        sim-time run activated long before, a clock jump, a stalled process) the speed moves
+        by ``accel_limit * max_dt``, never by a step the motor could not follow.
+        """
         dt = 0.0 if self._last_update is None else t - self._last_update
         if dt < 0.0:
             dt = 0.0  # clock stepped back (sim time reset): hold, never ramp backwards
         else:
             self._last_update = t
+        dt = min(dt, self.max_dt)
         if not self.watchdog_tripped and self.watchdog_expired(t):
             self.watchdog_tripped = True
             self.watchdog_trips += 1

@@ -79,8 +79,11 @@ class EstimatorConfig:
         alpha: position gain of the alpha-beta-gamma filter.
         gate_sigma: gate in innovation standard deviations.
         gate_min: m, the gate never narrower than this.
+        a_max: m/s^2, acceleration change the gate allows for (0.5 a_max tau^2 added).
         reacquire_after: consecutive rejected edges on one sensor before it re-acquires.
-        stale_margin: fraction of the expected interval after which extrapolation is bounded.
+        max_missed: consecutive missed edges still bridged by the prediction; no edge within
+            the time the sheet needs to cross max_missed + 1 edges means it slowed or stopped.
+        stale_margin: fraction of that time added before extrapolation is bounded.
         leave_periods: line periods without an edge after the last line: the sheet has gone.
         lost_timeout: s without any edge: the sheet is lost.
         acquire_edges: edges associated sequentially when a tracker (re)starts.
@@ -93,13 +96,15 @@ class EstimatorConfig:
     v_max: float = 0.5
     v_min: float = 1e-3
     filter: str = "kalman"
-    jerk_psd: float = 2.0
+    jerk_psd: float = 0.03
     position_noise: float = 2e-6
     timing_noise: float = 10e-6
     alpha: float = 0.5
     gate_sigma: float = 5.0
     gate_min: float = 30e-6
+    a_max: float = 1.0
     reacquire_after: int = 3
+    max_missed: int = 3
     stale_margin: float = 0.25
     leave_periods: float = 3.0
     lost_timeout: float = 2.0
@@ -118,8 +123,10 @@ class EstimatorConfig:
             "alpha": 0.0 < self.alpha < 1.0,
             "gate_sigma": self.gate_sigma > 0.0,
             "gate_min": self.gate_min > 0.0,
+            "a_max": self.a_max >= 0.0,
             "reacquire_after": self.reacquire_after >= 1,
             "stale_margin": self.stale_margin >= 0.0,
+            "max_missed": self.max_missed >= 0,
             "leave_periods": self.leave_periods > 1.0,
             "lost_timeout": self.lost_timeout > 0.0,
             "acquire_edges": self.acquire_edges >= 2,
@@ -241,7 +248,7 @@ class Estimator:
         tr = self._trackers[sensor]
         if t < tr.t_seen:
             return self._drop("backwards_stamp")
-        tr.t_seen = t
+        t_prev, tr.t_seen = tr.t_seen, t
         self._check_gone(t)
         if not tr.active:
             if not self._start(tr, t, bool(rising)):
@@ -251,35 +258,42 @@ class Estimator:
         Xp, Pp = tr.predict(t, c.jerk_psd)
         tau = t - tr.t
         speed = min(max(abs(float(Xp[1])), c.v_min), c.v_max)
-        if not tr.speed_known:  # only the first edge seen: bound the pulse width by v_max
+        if tr.acquiring > 0:  # (re)starting: the speed is not known yet, bound the pulse width by v_max
             speed = c.v_max
-        if tau < c.pulse_fraction * c.spot_size / speed:
+        # a real edge is never sooner than the minimum pulse width after the previous one on
+        # this sensor, accepted or not (chatter and specks come as short pulses)
+        if t - max(t_prev, tr.t) < c.pulse_fraction * c.spot_size / speed:
             return self._reject(tr, "bounce")
         stale = self._stale(tr, t)
         if tr.acquiring > 0 or stale:
-            direction = tr.direction if self._hint is None else self._hint
-            k = tr.k + direction
+            reverse = self._reversal(tr, tau)
+            direction = -tr.direction if reverse else tr.direction
+            # a reversal re-crosses the last edge; otherwise the next edge in the direction
+            k = tr.k if reverse else tr.k + direction
             if self._parity(bool(rising), direction) != k % 2:
                 # the polarity says a line edge was missed: skip it
                 k += direction
             if not 0 <= k < self._feats.size:
                 return self._reject(tr, "spurious")
-            if stale and tr.acquiring == 0:
+            if stale and not reverse:
                 self._restart(tr, t, k, direction)
                 return self._accepted(t)
             self._update(tr, t, k, Xp, Pp, sequential=True)
+            tr.direction = direction
             tr.acquiring = max(tr.acquiring - 1, 0)
             return self._accepted(t)
-        k = self._associate(tr, bool(rising), Xp)
-        if k is None:
+        found = self._associate(tr, bool(rising), Xp)
+        if found is None:
             return self._reject(tr, "spurious")
+        k = found
         y = self._feats[k] - float(Xp[0])
         S = float(Pp[0, 0]) + self._R(float(Xp[1]))
-        gate = max(c.gate_min, c.gate_sigma * math.sqrt(S))
+        # plus what an unmodelled acceleration change of a_max does over the interval
+        gate = max(c.gate_min, c.gate_sigma * math.sqrt(S)) + 0.5 * c.a_max * tau * tau
         if abs(y) > gate:
             if tr.rejects + 1 >= c.reacquire_after:
                 # lost lock: trust the polarity and the prediction, restart the filter there
-                self._restart(tr, t, k, 1 if float(Xp[1]) >= 0.0 else -1, keep_speed=True)
+                self._restart(tr, t, k, 1 if float(Xp[1]) >= 0.0 else -1)
                 return self._accepted(t)
             return self._reject(tr, "spurious")
         self._update(tr, t, k, Xp, Pp, sequential=False)
@@ -292,13 +306,14 @@ class Estimator:
         return self._estimate(t, extrapolated=True)
 
     # --- internals -----------------------------------------------------------------------
-    def _drop(self, reason: str) -> None:
+    def _drop(self, reason: str) -> Estimate | None:
         self.counts[reason] = self.counts.get(reason, 0) + 1
         self.edges_rejected += 1
         return None
 
-    def _reject(self, tr: _Tracker, reason: str) -> None:
-        tr.rejects += 1
+    def _reject(self, tr: _Tracker, reason: str) -> Estimate | None:
+        if reason == "spurious":
+            tr.rejects += 1
         tr.reject_ema += 0.1 * (1.0 - tr.reject_ema)
         return self._drop(reason)
 
@@ -334,18 +349,36 @@ class Estimator:
         tr.speed_known = False
         return True
 
-    def _restart(self, tr: _Tracker, t: float, k: int, direction: int, keep_speed: bool = False) -> None:
+    def _restart(self, tr: _Tracker, t: float, k: int, direction: int) -> None:
         """Re-acquire at feature k after a stop or a lost lock: the speed is the average over
-        the gap (or the predicted one), its uncertainty wide open."""
+        the gap since the last accepted edge, its uncertainty wide open."""
         c = self.config
         tau = max(t - tr.t, 1e-9)
-        v = float(tr.X[1] + tr.X[2] * tau) if keep_speed else (self._feats[k] - self._feats[tr.k]) / tau
+        v = (self._feats[k] - self._feats[tr.k]) / tau
         tr.X = np.array([self._feats[k], v, 0.0])
         tr.P = np.diag([self._R(v), max(v * v, (10 * c.v_min) ** 2), (c.v_max / 0.01) ** 2])
         tr.t, tr.k, tr.direction = t, k, direction
         tr.acquiring = c.acquire_edges - 1
         tr.rejects = 0
         tr.reject_ema += 0.1 * (1.0 - tr.reject_ema)
+        tr.speed_known = True
+
+    def _reversal(self, tr: _Tracker, tau: float) -> bool:
+        """Does the overdue edge come from the sheet turning back over the last edge?
+
+        With a direction hint, the hint decides. Otherwise: when the filter has the sheet
+        decelerating, constant deceleration brings it back over the last edge after
+        tau_r = -2 v / a; an edge near that time (0.5 to 2 tau_r) is the reversal. A sheet
+        that stopped and stood still delivers its next edge much later: it resumes."""
+        if self._hint is not None:
+            return self._hint != tr.direction
+        if not tr.speed_known:
+            return False
+        v, a = float(tr.X[1]) * tr.direction, float(tr.X[2]) * tr.direction
+        if v <= 0.0 or a >= 0.0:
+            return False
+        tau_r = -2.0 * v / a
+        return 0.5 * tau_r <= tau <= 2.0 * tau_r
 
     def _associate(self, tr: _Tracker, rising: bool, Xp: NDArray[np.float64]) -> int | None:
         x, v = float(Xp[0]), float(Xp[1])
@@ -365,7 +398,13 @@ class Estimator:
         return best
 
     def _update(
-        self, tr: _Tracker, t: float, k: int, Xp: NDArray[np.float64], Pp: NDArray[np.float64], sequential: bool
+        self,
+        tr: _Tracker,
+        t: float,
+        k: int,
+        Xp: NDArray[np.float64],
+        Pp: NDArray[np.float64],
+        sequential: bool,
     ) -> None:
         c = self.config
         z = self._feats[k]
@@ -391,14 +430,17 @@ class Estimator:
         tr.reject_ema *= 0.9
         tr.speed_known = True
 
-    def _interval(self, tr: _Tracker) -> float:
-        """s, expected time from the last accepted edge to the next one at the current speed."""
-        k2 = tr.k + tr.direction
+    def _horizon_gap(self, tr: _Tracker) -> float:
+        """m, distance from the last accepted edge to the (max_missed + 1)-th edge ahead."""
+        n = self.config.max_missed + 1
+        k2 = tr.k + tr.direction * n
         if not 0 <= k2 < self._feats.size:
-            gap = self.config.table.pitch / 2.0
-        else:
-            gap = abs(self._feats[k2] - self._feats[tr.k])
-        return gap / max(abs(float(tr.X[1])), self.config.v_min)
+            return n * self.config.table.pitch / 2.0
+        return float(abs(self._feats[k2] - self._feats[tr.k]))
+
+    def _interval(self, tr: _Tracker) -> float:
+        """s, time the sheet needs at its current speed to cross max_missed + 1 edges."""
+        return self._horizon_gap(tr) / max(abs(float(tr.X[1])), self.config.v_min)
 
     def _stale(self, tr: _Tracker, t: float) -> bool:
         return t - tr.t > (1.0 + self.config.stale_margin) * self._interval(tr)
@@ -436,8 +478,7 @@ class Estimator:
         T = self._interval(tr)
         lim = (1.0 + self.config.stale_margin) * T
         if tau > lim:
-            k2 = tr.k + tr.direction
-            gap = abs(self._feats[k2] - self._feats[tr.k]) if 0 <= k2 < self._feats.size else self.config.table.pitch
+            gap = self._horizon_gap(tr)
             vb = gap * (1.0 + self.config.stale_margin) / tau
             if abs(v) > vb or v * tr.direction < 0.0:
                 v = math.copysign(vb, tr.direction)
@@ -453,7 +494,7 @@ class Estimator:
         if not self.present or not (tr0.active or tr1.active):
             return Estimate(t, 0.0, 0.0, 0.0, self._skew, False, 0.0, extrapolated, line_index,
                             self.edges_accepted, self.edges_rejected)  # fmt: skip
-        states = [(tr, self._state(tr, t)) for tr in (tr0, tr1) if tr.active and tr.acquiring < self.config.acquire_edges - 1]
+        states = [(tr, self._state(tr, t)) for tr in (tr0, tr1) if tr.active and tr.speed_known]
         if not states:
             tr = tr0 if tr0.active else tr1
             x = float(self._feats[tr.k])
@@ -470,7 +511,12 @@ class Estimator:
         else:
             assert s1 is not None
             x = s1[0] + self.config.sensor_spacing * math.tan(self._skew)
-        fresh = all(s[3] for _, s in states)
+        fresh_states = [(tr, s) for tr, s in states if s[3]]
+        fresh = len(fresh_states) == len(states)
+        if fresh_states and not fresh:  # an overdue sensor must not drag a fresh one
+            v = sum(s[1] for _, s in fresh_states) / len(fresh_states)
+            a = sum(s[2] for _, s in fresh_states) / len(fresh_states)
+            fresh = True
         q = (1.0 if fresh else 0.5) * (1.0 if len(states) == 2 else 0.7)
         q *= 1.0 - max(tr.reject_ema for tr, _ in states)
         return Estimate(t, x, v, a, self._skew, True, float(min(max(q, 0.0), 1.0)), extrapolated,

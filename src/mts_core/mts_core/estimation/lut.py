@@ -139,11 +139,15 @@ def load_lut(path: str | Path, thickness: float = LINE_THICKNESS) -> LineTable:
         cells = [c.strip() for c in line.split(",")]
         if header is None:
             if ",".join(cells) not in (HEADER, HEADER_TRAILING):
-                raise LutError(f"{p}:{lineno}: expected header {HEADER!r} or {HEADER_TRAILING!r}, got {line!r}")
+                raise LutError(
+                    f"{p}:{lineno}: expected header {HEADER!r} or {HEADER_TRAILING!r}, got {line!r}"
+                )
             header = cells
             continue
         if len(cells) != len(header):
-            raise LutError(f"{p}:{lineno}: expected {len(header)} columns ({','.join(header)}), got {len(cells)}")
+            raise LutError(
+                f"{p}:{lineno}: expected {len(header)} columns ({','.join(header)}), got {len(cells)}"
+            )
         try:
             index = int(cells[0])
         except ValueError:
@@ -167,7 +171,9 @@ def load_lut(path: str | Path, thickness: float = LINE_THICKNESS) -> LineTable:
         if tr <= values[0]:
             raise LutError(f"{p}:{lineno}: trailing_m {tr} is not beyond position_m {values[0]}")
         if trail and values[0] <= trail[-1]:
-            raise LutError(f"{p}:{lineno}: line {index} starts at {values[0]} inside line {index - 1} (ends {trail[-1]})")
+            raise LutError(
+                f"{p}:{lineno}: line {index} starts at {values[0]} inside line {index - 1} (ends {trail[-1]})"
+            )
         lead.append(values[0])
         trail.append(tr)
     if header is None:
@@ -242,13 +248,17 @@ def load_profile_csv(path: str | Path) -> LineTable:
         raise LutError(f"{p}: a look-up table needs at least 2 measured lines, found {len(numbers)}")
     missing = sorted(set(range(numbers[0], numbers[-1] + 1)) - set(numbers))
     if missing:
-        raise LutError(f"{p}: line numbers are not consecutive (missing L{missing[0]:03d} and {len(missing) - 1} more)")
+        raise LutError(
+            f"{p}: line numbers are not consecutive (missing L{missing[0]:03d} and {len(missing) - 1} more)"
+        )
     lead, trail = [], []
     for n in numbers:
-        e = edges[n]
-        if set(e) != {1, 2}:
-            raise LutError(f"{p}:{next(iter(e.values()))[1]}: line L{n:03d} has only edge E{next(iter(e))}")
-        a, b = abs(e[1][0] - datum), abs(e[2][0] - datum)
+        pair = edges[n]
+        if set(pair) != {1, 2}:
+            raise LutError(
+                f"{p}:{next(iter(pair.values()))[1]}: line L{n:03d} has only edge E{next(iter(pair))}"
+            )
+        a, b = abs(pair[1][0] - datum), abs(pair[2][0] - datum)
         lead.append(min(a, b))
         trail.append(max(a, b))
     try:
@@ -257,7 +267,9 @@ def load_profile_csv(path: str | Path) -> LineTable:
         raise LutError(f"{p}: {e}") from e
 
 
-def write_profile_csv(table: LineTable, path: str | Path, datum_x_mm: float = 0.0, part: str = "sheet") -> None:
+def write_profile_csv(
+    table: LineTable, path: str | Path, datum_x_mm: float = 0.0, part: str = "sheet"
+) -> None:
     """Write a table as a profile-machine export (for tests and examples of the format)."""
     rows = [
         "Program;MTS line sheet",

@@ -14,7 +14,9 @@ that the estimator is measured against an independent, exact reference.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,10 +121,14 @@ class EdgeStream:
         ).sorted()
 
     def select(self, keep: NDArray[np.bool_]) -> EdgeStream:
-        return EdgeStream(self.t[keep], self.sensor[keep], self.rising[keep], self.line[keep], self.leading[keep])
+        return EdgeStream(
+            self.t[keep], self.sensor[keep], self.rising[keep], self.line[keep], self.leading[keep]
+        )
 
 
-def _crossings(motion: Motion, features: NDArray[np.float64], offset: float) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
+def _crossings(
+    motion: Motion, features: NDArray[np.float64], offset: float
+) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64]]:
     """Times at which u0(t) - offset crosses each feature; returns (t, feature index, velocity)."""
     ts: list[NDArray[np.float64]] = []
     idx: list[NDArray[np.intp]] = []
@@ -193,7 +199,9 @@ def edges(
         out = out.concat(p)
     if jitter > 0.0:
         rng = np.random.default_rng(seed)
-        out = EdgeStream(out.t + jitter * rng.standard_normal(out.t.size), out.sensor, out.rising, out.line, out.leading).sorted()
+        out = EdgeStream(
+            out.t + jitter * rng.standard_normal(out.t.size), out.sensor, out.rising, out.line, out.leading
+        ).sorted()
     return out
 
 
@@ -232,7 +240,56 @@ def add_bounce(stream: EdgeStream, which: NDArray[np.intp], chatter: float, n_pa
             rs.append(bool(r) if j % 2 else not bool(r))
     m = len(ts)
     extra = EdgeStream(
-        np.array(ts), np.array(ss, dtype=np.int64), np.array(rs, dtype=np.bool_),
-        np.full(m, -1, dtype=np.int64), np.zeros(m, dtype=np.bool_),
+        np.array(ts),
+        np.array(ss, dtype=np.int64),
+        np.array(rs, dtype=np.bool_),
+        np.full(m, -1, dtype=np.int64),
+        np.zeros(m, dtype=np.bool_),
     )
     return stream.concat(extra)
+
+
+@dataclass
+class Trace:
+    """Estimator outputs over a stream. t s; velocity m/s; at_edge: output of an accepted edge."""
+
+    t: NDArray[np.float64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    skew: NDArray[np.float64]
+    present: NDArray[np.bool_]
+    line_index: NDArray[np.int64]
+    at_edge: NDArray[np.bool_]
+
+
+def run_estimator(est: Any, stream: EdgeStream, period: float | None = None, t_end: float | None = None) -> Trace:
+    """Feed a stream to an Estimator; record its output at every accepted edge and, with
+    ``period`` (s), also at a fixed rate in between (``predict``) until ``t_end``."""
+    rows: list[tuple[float, float, float, float, float, bool, int, bool]] = []
+
+    def rec(e: Any, edge: bool) -> None:
+        rows.append((e.t, e.position, e.velocity, e.acceleration, e.skew, e.sheet_present, e.line_index, edge))
+
+    n = len(stream)
+    t_next = float(stream.t[0]) if period and n else math.inf
+    end = t_end if t_end is not None else (float(stream.t[-1]) if n else 0.0)
+    for i in range(n):
+        t = float(stream.t[i])
+        while t_next < t:
+            rec(est.predict(t_next), False)
+            t_next += period or math.inf
+        e = est.on_edge(t, int(stream.sensor[i]), bool(stream.rising[i]))
+        if e is not None:
+            rec(e, True)
+    while period and t_next <= end:
+        rec(est.predict(t_next), False)
+        t_next += period
+    if not rows:
+        z = np.zeros(0)
+        return Trace(z, z, z, z, z, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_))
+    c = list(zip(*rows, strict=True))
+    return Trace(
+        np.array(c[0]), np.array(c[1]), np.array(c[2]), np.array(c[3]), np.array(c[4]),
+        np.array(c[5], dtype=np.bool_), np.array(c[6], dtype=np.int64), np.array(c[7], dtype=np.bool_),
+    )  # fmt: skip

@@ -188,3 +188,8 @@ def sample_matlab(kind: str, params: Sequence[float], universe: FloatArray) -> F
     """MATLAB's membership function evaluated on each point of ``universe``."""
     p = check_params(kind, params)
     return np.array([eval_matlab(kind, p, float(v)) for v in universe], dtype=np.float64)
+
+
+def skfuzzy_to_matlab(kind: str, params: Sequence[float]) -> list[float]:
+    """Inverse of :func:`matlab_to_skfuzzy` (every reordering above is its own inverse)."""
+    return matlab_to_skfuzzy(kind, params)

@@ -167,7 +167,7 @@ class LineSensorConfig:
 class IntegrationConfig:
     """Internal time stepping."""
 
-    max_substep: float = 1.0e-3  # s, longest internal step (the sample period is divided)
+    max_substep: float = 2.0e-3  # s, longest internal step (the sample period is divided)
 
 
 @dataclass(frozen=True)
@@ -301,6 +301,11 @@ def _check(name: str, value: Any, lo: float, hi: float) -> None:
 
 
 def _coerce(key: str, current: Any, value: Any) -> Any:
+    if isinstance(value, str) and not isinstance(current, str):
+        try:  # YAML 1.1 reads "2.25e9" (no exponent sign) as a string
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(current, str):
         if not isinstance(value, str):
             raise ValueError(f"{key} must be a string, got {value!r}")

@@ -1,0 +1,249 @@
+"""``mts bag``: record, play, info, recover and export rosbag2 MCAP bags (no rosbag2 needed).
+
+  mts bag record [-o DIR] [-a | TOPIC ... | -e REGEX] [-x REGEX] [--compression zstd] ...
+  mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
+  mts bag info BAG
+  mts bag recover BAG [-o DIR]
+  mts bag export BAG --csv DIR [--topics T ...]
+
+BAG is a bag directory (metadata.yaml + .mcap files) or a single .mcap file. What `record`
+writes is what `ros2 bag record -s mcap` writes on Jazzy; real rosbag2, Foxglove, rosbags
+and @mcap/core read it. record and play run the bag_recorder / bag_player node in this
+process (Ctrl-C stops recording and closes the bag cleanly).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+FORMATTER = argparse.RawDescriptionHelpFormatter
+
+
+def _ros_args(params: dict[str, Any], ns: str) -> list[str]:
+    args = ["--ros-args"]
+    if ns:
+        args += ["-r", f"__ns:={ns}"]
+    for k, v in params.items():
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, (int, float)):
+            text = repr(v)
+        else:
+            text = json.dumps(v)  # JSON is YAML: strings and lists arrive typed and unmangled
+        args += ["-p", f"{k}:={text}"]
+    return args
+
+
+def _record(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts bag record",
+        description="Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process).",
+        formatter_class=FORMATTER,
+    )
+    p.add_argument("topics", nargs="*", help="topics to record (relative names resolve in --ns)")
+    p.add_argument(
+        "-o", "--output", default="", help="bag directory to create (default rosbag2_<date>-<time>)"
+    )
+    p.add_argument(
+        "-a", "--all", action="store_true", help="record every topic (the default without topics/-e)"
+    )
+    p.add_argument(
+        "-e", "--regex", default="", help="also record topics whose absolute name fully matches REGEX"
+    )
+    p.add_argument("-x", "--exclude", default="", help="never record topics fully matching REGEX")
+    p.add_argument(
+        "--compression", choices=["none", "zstd", "lz4"], default="none", help="MCAP chunk compression"
+    )
+    p.add_argument(
+        "--max-bag-size",
+        type=int,
+        default=0,
+        metavar="BYTES",
+        help="split into a new .mcap file after BYTES bytes (0 = never; minimum 1024)",
+    )
+    p.add_argument(
+        "--max-bag-duration",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="split into a new .mcap file after S seconds of log time (0 = never)",
+    )
+    p.add_argument(
+        "--flush-interval",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="write and flush an open chunk at most S seconds after its first message: "
+        "the most a crash can lose (default 0.5 s)",
+    )
+    p.add_argument(
+        "--discovery-period",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="look for new topics every S seconds (default 0.5 s)",
+    )
+    p.add_argument("--start-paused", action="store_true", help="drop messages until bag_recorder/pause false")
+    p.add_argument("--ns", default="", help="node namespace, e.g. /rig (relative topics resolve in it)")
+    p.add_argument(
+        "--use-sim-time", action="store_true", help="stamp log_time with /clock instead of receive time"
+    )
+    a = p.parse_args(argv)
+    params: dict[str, Any] = {
+        "output": a.output,
+        "all": True,
+        "compression": a.compression,
+        "max_bag_size": a.max_bag_size,
+        "max_bag_duration": a.max_bag_duration,
+        "flush_interval": a.flush_interval,
+        "discovery_period": a.discovery_period,
+        "start_paused": a.start_paused,
+        "use_sim_time": a.use_sim_time,
+    }
+    if a.topics:
+        params["topics"] = list(a.topics)
+    if a.regex:
+        params["regex"] = a.regex
+    if a.exclude:
+        params["exclude"] = a.exclude
+    from mts_nodes.bag_recorder import main as recorder_main
+
+    return int(recorder_main(["mts_bag_record", *_ros_args(params, a.ns)]) or 0)
+
+
+def _play(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts bag play",
+        description="Replay a bag paced by its log time (the bag_player node in this process).",
+        formatter_class=FORMATTER,
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1.0)")
+    p.add_argument("-l", "--loop", action="store_true", help="start over at the end")
+    p.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
+    p.add_argument("--topics", nargs="+", default=[], help="play only these topics")
+    p.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="rename topics")
+    p.add_argument(
+        "--clock",
+        nargs="?",
+        type=float,
+        const=100.0,
+        default=0.0,
+        metavar="HZ",
+        help="publish /clock at HZ (default 100 Hz when given without a value)",
+    )
+    p.add_argument("--start-paused", action="store_true", help="wait for bag_player/resume")
+    p.add_argument("--ns", default="", help="node namespace (its services live there)")
+    a = p.parse_args(argv)
+    from mts_core.bag.reader import BagError, open_bag
+
+    try:
+        open_bag(a.bag).info()
+    except BagError as e:
+        print(f"mts bag play: {e}", file=sys.stderr)
+        return 1
+    if a.rate <= 0:
+        print(f"mts bag play: --rate {a.rate} must be positive", file=sys.stderr)
+        return 2
+    params: dict[str, Any] = {
+        "bag": a.bag,
+        "rate": a.rate,
+        "loop": a.loop,
+        "start_offset": a.start_offset,
+        "clock": a.clock > 0,
+        "start_paused": a.start_paused,
+    }
+    if a.clock > 0:
+        params["clock_rate"] = a.clock
+    if a.topics:
+        params["topics"] = list(a.topics)
+    if a.remap:
+        params["remap"] = list(a.remap)
+    from mts_nodes.bag_player import main as player_main
+
+    return int(player_main(["mts_bag_play", *_ros_args(params, a.ns)]) or 0)
+
+
+def _info(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts bag info",
+        description="What `ros2 bag info` shows: files, size, duration, start/end, counts per topic.",
+        formatter_class=FORMATTER,
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    a = p.parse_args(argv)
+    from mts_core.bag.info import bag_info
+    from mts_core.bag.reader import BagError
+
+    try:
+        print(bag_info(a.bag))
+    except BagError as e:
+        print(f"mts bag info: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _recover(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts bag recover",
+        description="Rebuild a truncated bag (e.g. a recorder "
+        "killed mid-run) as a complete, indexed bag with metadata.yaml. Every complete "
+        "chunk is kept; only the chunk open at the crash (at most one flush interval) "
+        "is lost.",
+        formatter_class=FORMATTER,
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("-o", "--output", default=None, help="new bag directory (default <bag>_recovered)")
+    p.add_argument("--compression", choices=["none", "zstd", "lz4"], default="none", help="chunk compression")
+    a = p.parse_args(argv)
+    from mts_core.bag.reader import BagError
+    from mts_core.bag.recover import recover
+
+    try:
+        report = recover(a.bag, a.output, a.compression)
+    except BagError as e:
+        print(f"mts bag recover: {e}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    return 0
+
+
+def _export(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts bag export",
+        description="One CSV file per topic, fields flattened "
+        "(header.stamp.sec, position.0, ...); times in ns and s.",
+        formatter_class=FORMATTER,
+    )
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("--csv", required=True, metavar="DIR", help="directory for the CSV files (created)")
+    p.add_argument("--topics", nargs="+", default=None, help="export only these topics")
+    a = p.parse_args(argv)
+    from mts_core.bag.export import export_csv
+    from mts_core.bag.reader import BagError
+
+    try:
+        result = export_csv(a.bag, a.csv, a.topics)
+    except BagError as e:
+        print(f"mts bag export: {e}", file=sys.stderr)
+        return 1
+    for topic, (path, rows) in sorted(result.items()):
+        print(f"{topic}: {rows} rows -> {path}")
+    return 0
+
+
+COMMANDS = {"record": _record, "play": _play, "info": _info, "recover": _recover, "export": _export}
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0
+    cmd = COMMANDS.get(argv[0])
+    if cmd is None:
+        print(f"mts bag: unknown command {argv[0]!r} (one of {', '.join(COMMANDS)})", file=sys.stderr)
+        return 2
+    return cmd(argv[1:])

@@ -1,0 +1,261 @@
+"""``mts fuzzy``: evaluate, benchmark and plot fuzzy rule bases (project YAML or MATLAB .fis).
+
+  mts fuzzy eval RULEBASE --csv IN.csv [--semantics skfuzzy|matlab] [--points N]
+  mts fuzzy bench RULEBASE [--calls N] [--points N]
+  mts fuzzy surface RULEBASE --out surface.png [--x NAME --y NAME] [--grid N]
+
+RULEBASE is a path, or a bare name looked up in mts_bringup's config (``fuzzy4`` ->
+config/fuzzy4.yaml). A project YAML is evaluated in physical units (its scaling gains
+applied); a .fis in its own units. For a .fis under skfuzzy semantics every universe is
+numpy.linspace(lo, hi, N) over the variable's Range, N = --points (default 1001); under
+matlab semantics --points is evalfis' NumSamplePoints (default 101). Project YAML files keep
+their own universes under skfuzzy semantics unless --points is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+import time
+from pathlib import Path
+
+FIS_SKFUZZY_POINTS = 1001
+
+
+def _resolve(name: str) -> Path:
+    p = Path(name)
+    if p.exists():
+        return p
+    here = Path(__file__).resolve().parents[1] / "config"
+    for cand in (here / name, here / f"{name}.yaml", here / f"{name}.fis"):
+        if cand.exists():
+            return cand
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("mts_bringup")) / "config"
+        for cand in (share / name, share / f"{name}.yaml", share / f"{name}.fis"):
+            if cand.exists():
+                return cand
+    except Exception:
+        pass
+    raise FileNotFoundError(f"rule base {name!r} not found (a path, or a name in mts_bringup/config)")
+
+
+def _load(path: Path):  # type: ignore[no-untyped-def]
+    from mts_core.fuzzy import load_rule_base
+
+    return load_rule_base(path)
+
+
+def _points(path: Path, semantics: str, points: int | None) -> int | None:
+    if points is not None:
+        return points
+    if semantics == "skfuzzy" and path.suffix.lower() == ".fis":
+        return FIS_SKFUZZY_POINTS
+    return None
+
+
+def cmd_eval(a: argparse.Namespace) -> int:
+    path = _resolve(a.rulebase)
+    model = _load(path)
+    ev = model.engine(a.semantics, _points(path, a.semantics, a.points))
+    src = sys.stdin if a.csv == "-" else open(a.csv, newline="")
+    with src:
+        reader = csv.reader(src)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            print(f"error: {a.csv}: empty file (need a header row of input names)", file=sys.stderr)
+            return 2
+        missing = [n for n in model.input_names if n not in header]
+        if missing:
+            print(
+                f"error: {a.csv}:1: header lacks input(s) {', '.join(missing)} "
+                f"(inputs: {', '.join(model.input_names)})",
+                file=sys.stderr,
+            )
+            return 2
+        cols = [header.index(n) for n in model.input_names]
+        out = io.StringIO()
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(model.output_names + (["no_rule_fired"] if a.flags else []))
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            try:
+                x = [float(row[c]) for c in cols]
+            except (ValueError, IndexError):
+                print(f"error: {a.csv}:{lineno}: not a number in {row}", file=sys.stderr)
+                return 2
+            if not all(math.isfinite(v) for v in x):
+                print(f"error: {a.csv}:{lineno}: non-finite input {x}", file=sys.stderr)
+                return 2
+            y, nf = ev.evaluate(x)
+            w.writerow([repr(float(v)) for v in y] + ([int(any(nf))] if a.flags else []))
+        sys.stdout.write(out.getvalue())
+    return 0
+
+
+def cmd_bench(a: argparse.Namespace) -> int:
+    import numpy as np
+    import skfuzzy.control as ctrl
+    from mts_core.fuzzy import compile_control_system
+
+    path = _resolve(a.rulebase)
+    model = _load(path)
+    cs = model.control_system(_points(path, "skfuzzy", a.points))
+    eng = compile_control_system(cs, model.input_names)
+    sim = ctrl.ControlSystemSimulation(cs)
+    rng = np.random.default_rng(a.seed)
+    lo = np.array([v.lo for v in model.inputs])
+    hi = np.array([v.hi for v in model.inputs])
+    span = hi - lo
+    X = rng.uniform(lo - 0.1 * span, hi + 0.1 * span, size=(a.calls, len(lo)))  # 10 % out of range
+    rows = X.tolist()
+    names = model.input_names
+    t0 = time.perf_counter()
+    ref = []
+    n_ref = min(a.calls, a.reference_calls)
+    for x in rows[:n_ref]:
+        for n, v in zip(names, x, strict=True):
+            sim.input[n] = v
+        try:
+            sim.compute()
+            ref.append([sim.output.get(o, math.nan) for o in model.output_names])
+        except Exception:
+            ref.append([math.nan] * len(model.output_names))
+    t_sk = (time.perf_counter() - t0) / n_ref
+    for x in rows[:200]:  # warm-up
+        eng.evaluate(x)
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for x in rows:
+            eng.evaluate(x)
+        best = min(best, (time.perf_counter() - t0) / len(rows))
+    diff = 0.0
+    nofire = 0
+    for x, r in zip(rows[:n_ref], ref, strict=True):
+        e = eng.evaluate(x)
+        for v, rv, nf in zip(e.outputs, r, e.no_fire, strict=True):
+            if nf and math.isnan(rv):
+                nofire += 1
+                continue
+            diff = max(diff, abs(v - rv))
+    print(f"rule base        : {path} ({len(model.inputs)} inputs, {len(model.rules)} rules)")
+    print(f"skfuzzy compute(): {t_sk * 1e6:10.1f} us/call  ({n_ref} calls)")
+    print(f"mts engine       : {best * 1e6:10.2f} us/call  (best of 5 x {len(rows)} calls)")
+    print(f"ratio            : {t_sk / best:10.0f} x")
+    print(
+        f"max |difference| : {diff:10.3g}  over {n_ref} inputs ({nofire} no-fire cases flagged, "
+        "where compute() gives no output)"
+    )
+    return 0
+
+
+def cmd_surface(a: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    path = _resolve(a.rulebase)
+    model = _load(path)
+    ev = model.engine(a.semantics, _points(path, a.semantics, a.points))
+    names = model.input_names
+    xn = a.x or names[0]
+    yn = a.y or (names[1] if len(names) > 1 else names[0])
+    for n in (xn, yn):
+        if n not in names:
+            print(f"error: {n!r} is not an input of {path} ({', '.join(names)})", file=sys.stderr)
+            return 2
+    xi, yi = names.index(xn), names.index(yn)
+    vx, vy = model.inputs[xi], model.inputs[yi]
+    gx = np.linspace(vx.lo / vx.gain, vx.hi / vx.gain, a.grid)
+    gy = np.linspace(vy.lo / vy.gain, vy.hi / vy.gain, a.grid)
+    Z = np.empty((a.grid, a.grid))
+    base = [0.0] * len(names)
+    for i, yv in enumerate(gy):
+        for j, xv in enumerate(gx):
+            x = list(base)
+            x[xi] = float(xv)
+            x[yi] = float(yv)
+            Z[i, j] = ev.evaluate(x)[0][0]
+    out_v = model.outputs[0]
+    fig = plt.figure(figsize=(7, 5))
+    ax = fig.add_subplot(111, projection="3d")
+    GX, GY = np.meshgrid(gx, gy)
+    ax.plot_surface(GX, GY, Z, cmap="viridis", linewidth=0, antialiased=True)
+    ax.set_xlabel(f"{xn} ({model.inputs[xi].unit})")
+    ax.set_ylabel(f"{yn} ({model.inputs[yi].unit})")
+    ax.set_zlabel(f"{out_v.name} ({out_v.unit})")
+    others = [n for n in names if n not in (xn, yn)]
+    ax.set_title(f"{model.name}: output surface" + (f" ({', '.join(others)} = 0)" if others else ""))
+    fig.tight_layout()
+    fig.savefig(a.out, dpi=120)
+    print(f"wrote {a.out}")
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts fuzzy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = p.add_subparsers(dest="verb", required=True)
+
+    def common(sp: argparse.ArgumentParser, semantics: bool = True) -> None:
+        sp.add_argument(
+            "rulebase", help="project YAML or MATLAB .fis (path, or a name in mts_bringup/config)"
+        )
+        if semantics:
+            sp.add_argument(
+                "--semantics",
+                choices=("skfuzzy", "matlab"),
+                default="skfuzzy",
+                help="skfuzzy: ControlSystemSimulation.compute(); matlab: evalfis (default skfuzzy)",
+            )
+        sp.add_argument(
+            "--points",
+            type=int,
+            default=None,
+            help=f"universe samples: .fis under skfuzzy, every universe (default {FIS_SKFUZZY_POINTS}); "
+            "matlab, NumSamplePoints (default 101); YAML, overrides its universes",
+        )
+
+    e = sub.add_parser("eval", help="evaluate rows of a CSV, print one column per output")
+    common(e)
+    e.add_argument(
+        "--csv",
+        required=True,
+        help="input CSV with a header row of input names ('-' = stdin); "
+        "values in the rule base's physical units (YAML: SI, e.g. m/s, m/s^2)",
+    )
+    e.add_argument("--flags", action="store_true", help="add a no_rule_fired column (1 = no rule fired)")
+    b = sub.add_parser(
+        "bench", help="per-call time of the engine and of skfuzzy compute(), ratio, max difference"
+    )
+    common(b, semantics=False)
+    b.add_argument("--calls", type=int, default=20000, help="engine calls timed (default 20000)")
+    b.add_argument("--reference-calls", type=int, default=500, help="skfuzzy compute() calls (default 500)")
+    b.add_argument("--seed", type=int, default=0, help="random input seed (default 0)")
+    s = sub.add_parser("surface", help="plot the control surface (the paper's Fig. 12)")
+    common(s)
+    s.add_argument("--out", required=True, help="output image (png, svg, pdf)")
+    s.add_argument("--x", help="input on the x axis (default: the first)")
+    s.add_argument("--y", help="input on the y axis (default: the second); other inputs are held at 0")
+    s.add_argument("--grid", type=int, default=41, help="grid points per axis (default 41)")
+    a = p.parse_args(argv)
+    if a.points is not None and a.points < 2:
+        p.error(f"--points must be >= 2, got {a.points}")
+    from mts_core.fuzzy import ModelError
+
+    try:
+        return {"eval": cmd_eval, "bench": cmd_bench, "surface": cmd_surface}[a.verb](a)
+    except (ModelError, FileNotFoundError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2

@@ -1,0 +1,22 @@
+"""Fuzzy inference for the rig: a fast exact scikit-fuzzy engine, MATLAB evalfis semantics,
+project YAML rule bases and MATLAB .fis import. See docs/fuzzy.md."""
+
+from .engine import EngineError, Evaluation, FuzzyEngine, compile_control_system, probor
+from .fis import FisError, read_fis
+from .model import FuzzyModel, ModelError, ScaledEvaluator
+from .rulebase import RuleBaseError, load_rule_base
+
+__all__ = [
+    "EngineError",
+    "Evaluation",
+    "FisError",
+    "FuzzyEngine",
+    "FuzzyModel",
+    "ModelError",
+    "RuleBaseError",
+    "ScaledEvaluator",
+    "compile_control_system",
+    "load_rule_base",
+    "probor",
+    "read_fis",
+]

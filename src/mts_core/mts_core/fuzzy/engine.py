@@ -1,0 +1,592 @@
+"""A fast, exact evaluator for scikit-fuzzy Mamdani control systems.
+
+:func:`compile_control_system` turns a ``skfuzzy.control.ControlSystem`` into a
+:class:`FuzzyEngine` whose :meth:`FuzzyEngine.evaluate` reproduces
+``ControlSystemSimulation(ctrl).compute()`` (default ``clip_to_bounds=True``) to within
+rounding (|difference| well below 1e-9), at a small fraction of its cost.
+
+What ``compute()`` does, and what is reproduced (scikit-fuzzy 0.5.0, ``skfuzzy/control``):
+
+1. Each crisp input is clipped to its antecedent's universe ``[min, max]``.
+2. Fuzzification: every term's membership is ``np.interp(value, universe, term.mf)``
+   (linear interpolation of the *sampled* MF, zero outside).
+3. Rules, in ``ctrl.rules`` order: the antecedent tree is combined with the rule's
+   ``and_func`` / ``or_func`` (NOT is ``1 - mu``); the firing strength times the consequent
+   weight is the activation; a term's cut is the accumulation (``fmax``) of its activations.
+   Terms no rule names take no part.
+4. Output: the universe is upsampled with the points where each term's sampled MF crosses
+   its cut (``_interp_universe_fast``, ``np.union1d``); the aggregate is
+   ``max_t min(cut_t, interp(term_t))`` on that universe, defuzzified by the exact
+   piecewise-linear centroid (or bisector, mom, som, lom).
+5. If the aggregate is identically zero ("no rule fired") ``compute()`` raises for
+   centroid/bisector (the output is missing from ``sim.output``). Here the output takes a
+   defined value instead -- the midpoint of the output universe, as MATLAB's ``evalfis``
+   does -- and :attr:`Evaluation.no_fire` is set. (For mom/som/lom scikit-fuzzy returns a
+   value of its own in that case; it is reproduced, and the flag is set too.)
+
+How it is made fast (one input vector per call, the 500 Hz loop case):
+
+* The fuzzification and the rule base are generated as one straight-line Python function
+  (no numpy scalars: numpy's per-call overhead dominates at this size).
+* The centroid needs no upsampled universe: the trapezoid sums on the original grid are
+  linear in the grid values (two precomputed weight vectors and one ``W @ y``), and each
+  inserted cut-crossing point only changes its own grid segment, by a correction computed
+  in closed form. Crossings of a unimodal sampled MF are found by bisection.
+  Points inserted for zero cuts lie on (or within an ulp of) grid points and change the
+  trapezoid sums by less than 1e-15; they are ignored on this path only.
+* bisector, mom, som and lom use the exact upsampled path (vectorised numpy).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
+_EPS = float(np.finfo(float).eps)
+
+
+def probor(a: Any, b: Any) -> Any:
+    """Probabilistic OR, ``a + b - a*b`` (MATLAB's ``probor``); usable as a Rule ``or_func``."""
+    return a + b - a * b
+
+
+class EngineError(ValueError):
+    """The control system cannot be compiled (names the variable/rule and the reason)."""
+
+
+@dataclass
+class Evaluation:
+    """Result of one evaluation: crisp outputs (in output order) and per-output no-fire flags."""
+
+    outputs: list[float]
+    no_fire: list[bool]
+
+    @property
+    def any_no_fire(self) -> bool:
+        return any(self.no_fire)
+
+
+@dataclass
+class _Output:
+    name: str
+    method: str
+    x: FloatArray
+    xl: list[float]
+    default: float
+    term_names: list[str]
+    M: FloatArray  # (T, N) sampled MFs of the terms rules name, in the variable's term order
+    rows: list[FloatArray] = field(default_factory=list)  # the rows of M, contiguous
+    tmp: FloatArray = field(default_factory=lambda: np.zeros(0))  # scratch, one row
+    # inclusion-exclusion tables (empty when more than two terms overlap somewhere)
+    single: list[_Table] = field(default_factory=list)
+    pairs: list[tuple[int, int, _Table]] = field(default_factory=list)
+    ml: list[list[float]] = field(default_factory=list)
+    sl: list[list[float]] = field(default_factory=list)
+    peak: list[int] = field(default_factory=list)  # -1: not unimodal
+    rise: list[list[float]] = field(default_factory=list)
+    fall_neg: list[list[float]] = field(default_factory=list)
+    W: FloatArray = field(default_factory=lambda: np.zeros((2, 0)))
+
+
+_Table = tuple[list[float], list[float], list[float], list[float], list[float]]
+
+
+def _h_table(P: FloatArray, W: FloatArray) -> _Table:
+    """Tables giving ``sum_i W[r, i] * min(c, P_i)`` for any c by one bisection.
+
+    Sorted values ``ps``; prefix sums of ``w * P`` over the k smallest, suffix sums of ``w``
+    over the rest: ``H(c) = cp[k] + c * sw[k]`` with ``k = bisect_right(ps, c)``.
+    """
+    order = np.argsort(P, kind="stable")
+    ps = P[order]
+    out: list[list[float]] = [ps.tolist()]
+    cps: list[list[float]] = []
+    sws: list[list[float]] = []
+    for r in range(2):
+        w = W[r][order]
+        cps.append(np.concatenate([[0.0], np.cumsum(w * ps)]).tolist())
+        sws.append(np.concatenate([np.cumsum(w[::-1])[::-1], [0.0]]).tolist())
+    return (out[0], cps[0], cps[1], sws[0], sws[1])
+
+
+def _is_increasing(x: FloatArray) -> bool:
+    return bool(x.size >= 2 and np.all(np.diff(x) > 0))
+
+
+def _unimodal_peak(m: FloatArray) -> int:
+    """First argmax if ``m`` is non-decreasing up to it and non-increasing after, else -1."""
+    p = int(np.argmax(m))
+    if np.all(np.diff(m[: p + 1]) >= 0) and np.all(np.diff(m[p:]) <= 0):
+        return p
+    return -1
+
+
+def _grid_weights(x: FloatArray) -> FloatArray:
+    """Rows (area, moment): trapezoid sums over the grid are ``W @ y`` for grid values y."""
+    dx = np.diff(x)
+    x1, x2 = x[:-1], x[1:]
+    wa = np.zeros_like(x)
+    wm = np.zeros_like(x)
+    wa[:-1] += 0.5 * dx
+    wa[1:] += 0.5 * dx
+    wm[:-1] += dx * (2.0 * x1 + x2) / 6.0
+    wm[1:] += dx * (x1 + 2.0 * x2) / 6.0
+    return np.ascontiguousarray(np.vstack([wa, wm]))
+
+
+def _poly_sums(u: Sequence[float], w: Sequence[float]) -> tuple[float, float]:
+    """Exact area and first moment of the polyline through (u_k, w_k)."""
+    area = 0.0
+    mom = 0.0
+    for k in range(len(u) - 1):
+        x1, x2, y1, y2 = u[k], u[k + 1], w[k], w[k + 1]
+        dx = x2 - x1
+        area += 0.5 * dx * (y1 + y2)
+        mom += dx * (y1 * (2.0 * x1 + x2) + y2 * (x1 + 2.0 * x2)) / 6.0
+    return area, mom
+
+
+_AND = {
+    "fmin": "min",
+    "minimum": "min",
+    "min": "min",
+    "multiply": "prod",
+    "accumulation_mult": "prod",
+    "mult": "prod",
+    "prod": "prod",
+}
+_OR = {"fmax": "max", "maximum": "max", "max": "max", "accumulation_max": "max", "probor": "probor"}
+
+
+def _func_kind(f: Callable[..., Any], table: dict[str, str]) -> str | None:
+    if f is probor:
+        return "probor"
+    name = getattr(f, "__name__", "")
+    mod = getattr(f, "__module__", "") or ""
+    if name in table and (
+        mod.startswith(("numpy", "skfuzzy", "builtins", __name__)) or isinstance(f, np.ufunc)
+    ):
+        return table[name]
+    return None
+
+
+class FuzzyEngine:
+    """A compiled Mamdani system. Build with :func:`compile_control_system`."""
+
+    def __init__(self) -> None:
+        self.input_names: list[str] = []
+        self.output_names: list[str] = []
+        self.input_ranges: list[tuple[float, float]] = []
+        self._outputs: list[_Output] = []
+        self._cuts: Callable[..., tuple[float, ...]] = lambda *a: ()
+        self._cut_slices: list[tuple[int, int]] = []
+        self.source = ""
+        self._single_centroid = False
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, values: Sequence[float]) -> Evaluation:
+        """Evaluate one input vector (in :attr:`input_names` order). Values must be finite."""
+        if len(values) != len(self.input_names):
+            raise ValueError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(values)}")
+        if not math.isfinite(math.fsum(values)):
+            for name, v in zip(self.input_names, values, strict=True):
+                if not math.isfinite(v):
+                    raise ValueError(f"input {name} = {v} is not finite")
+        cuts = self._cuts(*values)
+        if self._single_centroid:
+            v, nf = self._centroid_fast(self._outputs[0], cuts)
+            return Evaluation([v], [nf])
+        outs: list[float] = []
+        flags: list[bool] = []
+        for o, (a, b) in zip(self._outputs, self._cut_slices, strict=True):
+            c = cuts[a:b]
+            if o.method == "centroid":
+                v, nf = self._centroid_fast(o, c)
+            else:
+                v, nf = self._defuzz_exact(o, c)
+            outs.append(v)
+            flags.append(nf)
+        return Evaluation(outs, flags)
+
+    def __call__(self, *values: float) -> float:
+        """First output for one input vector (no-fire gives the documented default)."""
+        return self.evaluate(values).outputs[0]
+
+    def evaluate_many(self, X: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """Rows of inputs -> (outputs (n, n_out), no_fire (n, n_out))."""
+        A = np.asarray(X, dtype=np.float64)
+        if A.ndim != 2 or A.shape[1] != len(self.input_names):
+            raise ValueError(f"expected an (n, {len(self.input_names)}) array, got shape {A.shape}")
+        Y = np.empty((A.shape[0], len(self.output_names)))
+        F = np.zeros((A.shape[0], len(self.output_names)), dtype=bool)
+        for i, row in enumerate(A.tolist()):
+            r = self.evaluate(row)
+            Y[i] = r.outputs
+            F[i] = r.no_fire
+        return Y, F
+
+    def cuts(self, values: Sequence[float]) -> list[list[float]]:
+        """Per output, the cut (accumulated activation) of each rule-named term."""
+        c = self._cuts(*values)
+        return [list(c[a:b]) for a, b in self._cut_slices]
+
+    # ------------------------------------------------------------------ defuzzification
+    def _centroid_fast(self, o: _Output, c: Sequence[float]) -> tuple[float, bool]:
+        fired = [t for t in range(len(c)) if c[t] > 0.0]
+        if not fired:
+            return o.default, True
+        ml = o.ml
+        if o.single:
+            # inclusion-exclusion: max(z_t, z_s) = z_t + z_s - min(z_t, z_s) wherever at most
+            # two terms overlap; each sum is a precomputed piecewise-linear function of a cut
+            sa = 0.0
+            sm = 0.0
+            for t in fired:
+                ct = c[t]
+                ps, cpa, cpm, swa, swm = o.single[t]
+                k = bisect.bisect_right(ps, ct)
+                sa += cpa[k] + ct * swa[k]
+                sm += cpm[k] + ct * swm[k]
+            if len(fired) > 1:
+                for t, s_, tab in o.pairs:
+                    ct = c[t]
+                    cs = c[s_]
+                    if ct > 0.0 and cs > 0.0:
+                        if cs < ct:
+                            ct = cs
+                        ps, cpa, cpm, swa, swm = tab
+                        k = bisect.bisect_right(ps, ct)
+                        sa -= cpa[k] + ct * swa[k]
+                        sm -= cpm[k] + ct * swm[k]
+            if sa <= 0.0 and not any(max(ml[t]) > 0.0 for t in fired):
+                return o.default, True
+        else:
+            rows = o.rows
+            t0 = fired[0]
+            y = np.minimum(rows[t0], c[t0])
+            if len(fired) > 1:
+                tmp = o.tmp
+                for t in fired[1:]:
+                    np.minimum(rows[t], c[t], out=tmp)
+                    np.maximum(y, tmp, out=y)
+            sa, sm = (o.W @ y).tolist()
+            if sa == 0.0 and not np.any(y):
+                return o.default, True
+        # inserted cut-crossing points: (segment, point)
+        xl = o.xl
+        n = len(xl)
+        kinks: list[tuple[int, float]] = []
+        for t in fired:
+            ct = c[t]
+            m = ml[t]
+            p = o.peak[t]
+            if p >= 0:
+                lo = bisect.bisect_left(o.rise[t], ct)
+                if lo > p:
+                    continue  # cut above the sampled maximum: no crossing
+                hi = p + bisect.bisect_right(o.fall_neg[t], -ct) - 1
+                if lo > 0:
+                    i = lo - 1
+                    q = xl[i] + (ct - m[i]) * (xl[i + 1] - xl[i]) / (m[i + 1] - m[i])
+                    if xl[i] < q < xl[i + 1]:
+                        kinks.append((i, q))
+                if hi < n - 1:
+                    i = hi
+                    q = xl[i] + (ct - m[i]) * (xl[i + 1] - xl[i]) / (m[i + 1] - m[i])
+                    if xl[i] < q < xl[i + 1]:
+                        kinks.append((i, q))
+            else:
+                for i in np.nonzero(np.diff(o.M[t] >= ct))[0].tolist():
+                    q = xl[i] + (ct - m[i]) * (xl[i + 1] - xl[i]) / (m[i + 1] - m[i])
+                    if xl[i] < q < xl[i + 1]:
+                        kinks.append((i, q))
+        if kinks:
+            sl = o.sl
+            if len(kinks) > 1:
+                kinks.sort()
+            segs = [k_[0] for k_ in kinks]
+            shared = len(set(segs)) != len(segs)
+            j = 0
+            while j < len(kinks):
+                i = kinks[j][0]
+                qs = [kinks[j][1]]
+                j += 1
+                while shared and j < len(kinks) and kinks[j][0] == i:
+                    qs.append(kinks[j][1])
+                    j += 1
+                x1 = xl[i]
+                x2 = xl[i + 1]
+                y1 = 0.0
+                y2 = 0.0
+                for s_ in fired:
+                    cs = c[s_]
+                    v = ml[s_][i]
+                    v = cs if cs < v else v
+                    if v > y1:
+                        y1 = v
+                    v = ml[s_][i + 1]
+                    v = cs if cs < v else v
+                    if v > y2:
+                        y2 = v
+                wq = []
+                for q in qs:
+                    d = q - x1
+                    best = 0.0
+                    for s_ in fired:
+                        v = sl[s_][i] * d + ml[s_][i]
+                        cs = c[s_]
+                        if cs < v:
+                            v = cs
+                        if v > best:
+                            best = v
+                    wq.append(best)
+                if len(qs) == 1:
+                    # refined minus coarse polyline: one triangle (x1,y1), (q,yq), (x2,y2)
+                    q = qs[0]
+                    da = 0.5 * (x2 - x1) * (wq[0] - (y1 + (y2 - y1) * (q - x1) / (x2 - x1)))
+                    sa += da
+                    sm += da * (x1 + q + x2) / 3.0
+                else:
+                    ra, rm = _poly_sums([x1, *qs, x2], [y1, *wq, y2])
+                    ca, cm = _poly_sums((x1, x2), (y1, y2))
+                    sa += ra - ca
+                    sm += rm - cm
+        return sm / max(sa, _EPS), False
+
+    def _aggregate_exact(self, o: _Output, c: Sequence[float]) -> tuple[FloatArray, FloatArray]:
+        """scikit-fuzzy's find_memberships(): upsampled universe and aggregate, bit-exact."""
+        new_values: list[float] = []
+        for t in range(len(c)):
+            ct = float(c[t])
+            m = o.M[t]
+            d = np.diff(m > ct) if ct == 0.0 else np.diff(m >= ct)
+            idx = np.where(d)[0]
+            pts = o.x[idx] + (ct - m[idx]) * (o.x[idx + 1] - o.x[idx]) / (m[idx + 1] - m[idx])
+            new_values.extend(pts.tolist())
+        u = np.union1d(o.x, new_values)
+        agg = np.zeros_like(u)
+        for t in range(len(c)):
+            np.maximum(agg, np.minimum(c[t], np.interp(u, o.x, o.M[t], left=0.0, right=0.0)), out=agg)
+        return u, agg
+
+    def _defuzz_exact(self, o: _Output, c: Sequence[float]) -> tuple[float, bool]:
+        if len(c) == 0:
+            return o.default, True
+        u, agg = self._aggregate_exact(o, c)
+        empty = bool(agg.sum() == 0)
+        if o.method in ("mom", "som", "lom"):
+            sel = u[agg == agg.max()]
+            v = float(np.mean(sel) if o.method == "mom" else (sel.min() if o.method == "som" else sel.max()))
+            return v, empty
+        if empty:
+            return o.default, True
+        if o.method == "centroid":
+            sa, sm = _poly_sums(u.tolist(), agg.tolist())
+            return sm / max(sa, _EPS), False
+        return _bisector_skfuzzy(u, agg), False
+
+
+def _bisector_skfuzzy(x: FloatArray, y: FloatArray) -> float:
+    """scikit-fuzzy's ``bisector`` (including its zero-segment bookkeeping), vectorised."""
+    if len(x) == 1:
+        return float(x[0])
+    dx = np.diff(x)
+    y1, y2 = y[:-1], y[1:]
+    skip = ((y1 == 0.0) & (y2 == 0.0)) | (dx == 0.0)
+    area = np.where(skip, 0.0, 0.5 * dx * (y1 + y2))
+    # rectangle / triangle cases of skfuzzy give the same products bit for bit
+    rect = (~skip) & (y1 == y2)
+    area = np.where(rect, dx * y1, area)
+    run = np.cumsum(area)
+    total = float(run[-1])
+    accum = np.where(skip, 0.0, run)
+    index = int(np.nonzero(accum >= total / 2.0)[0][0])
+    sub = 0.0 if index == 0 else float(accum[index - 1])
+    xa, xb, ya, yb = float(x[index]), float(x[index + 1]), float(y[index]), float(y[index + 1])
+    sub = total / 2.0 - sub
+    w = xb - xa
+    if ya == yb:
+        return sub / ya + xa
+    if ya == 0.0 and yb != 0.0:
+        return xa + math.sqrt(2.0 * sub * w / yb)
+    if yb == 0.0 and ya != 0.0:
+        return xb - math.sqrt(w * w - (2.0 * sub * w / ya))
+    m = (yb - ya) / w
+    return xa - (ya - math.sqrt(ya * ya + 2.0 * m * sub)) / m
+
+
+# ---------------------------------------------------------------------- compilation
+def compile_control_system(
+    ctrl: Any,
+    input_order: Sequence[str] | None = None,
+    defaults: dict[str, float] | None = None,
+) -> FuzzyEngine:
+    """Compile a ``skfuzzy.control.ControlSystem`` into a :class:`FuzzyEngine`.
+
+    ``input_order`` fixes the order of :meth:`FuzzyEngine.evaluate`'s arguments (default:
+    antecedent labels sorted). ``defaults`` overrides the no-fire value of an output (default:
+    the midpoint of its universe).
+    """
+    from skfuzzy.control import Antecedent, Consequent
+    from skfuzzy.control.term import Term, TermAggregate
+
+    rules = list(ctrl.rules)
+    if not rules:
+        raise EngineError("the control system has no rules")
+    antecedents = {a.label: a for a in ctrl.antecedents}
+    consequents = list(ctrl.consequents)
+    names = list(input_order) if input_order is not None else sorted(antecedents)
+    if sorted(names) != sorted(antecedents):
+        raise EngineError(f"input_order {names} does not match the antecedents {sorted(antecedents)}")
+    eng = FuzzyEngine()
+    eng.input_names = names
+    eng.output_names = [c.label for c in consequents]
+    consts: dict[str, Any] = {"_bisect_right": bisect.bisect_right}
+    src: list[str] = [f"def _cuts({', '.join(f'v{i}' for i in range(len(names)))}):"]
+    mu_name: dict[int, str] = {}  # id(term) -> local variable
+    for i, name in enumerate(names):
+        var = antecedents[name]
+        x = np.asarray(var.universe, dtype=np.float64).ravel()
+        if not _is_increasing(x):
+            raise EngineError(f"antecedent {name}: universe must be strictly increasing with >= 2 points")
+        lo, hi = float(x.min()), float(x.max())
+        eng.input_ranges.append((lo, hi))
+        consts[f"X{i}"] = x.tolist()
+        n = len(x)
+        src.append(f"    if v{i} < {lo!r}: v{i} = {lo!r}")
+        src.append(f"    elif v{i} > {hi!r}: v{i} = {hi!r}")
+        src.append(f"    j = _bisect_right(X{i}, v{i}) - 1")
+        terms = list(var.terms.values())
+        last: list[str] = []
+        mid: list[str] = []
+        for k, term in enumerate(terms):
+            m = np.asarray(term.mf, dtype=np.float64).ravel()
+            if m.size != n:
+                raise EngineError(f"antecedent {name}[{term.label}]: MF has {m.size} samples, universe {n}")
+            s = (np.diff(m) / np.diff(x)).tolist() + [0.0]
+            consts[f"M{i}_{k}"] = m.tolist()
+            consts[f"S{i}_{k}"] = s
+            mv = f"m{i}_{k}"
+            mu_name[id(term)] = mv
+            last.append(f"{mv} = {float(m[-1])!r}")
+            mid.append(f"{mv} = S{i}_{k}[j] * d + M{i}_{k}[j]")
+        src.append(f"    if j >= {n - 1}:")
+        src += [f"        {s_}" for s_ in last]
+        src.append("    else:")
+        src.append(f"        d = v{i} - X{i}[j]")
+        src += [f"        {s_}" for s_ in mid]
+
+    generic: list[Callable[..., Any]] = []
+
+    def fn(kind: str | None, f: Callable[..., Any], a: str, b: str) -> str:
+        if kind == "min":
+            return (
+                f"({a} if {a} < {b} else {b})" if a.isidentifier() and b.isidentifier() else f"min({a}, {b})"
+            )
+        if kind == "prod":
+            return f"({a} * {b})"
+        if kind == "max":
+            return (
+                f"({a} if {a} > {b} else {b})" if a.isidentifier() and b.isidentifier() else f"max({a}, {b})"
+            )
+        if kind == "probor":
+            return f"({a} + {b} - {a} * {b})"
+        generic.append(f)
+        return f"float(_G{len(generic) - 1}({a}, {b}))"
+
+    def expr(node: Any, and_f: Callable[..., Any], or_f: Callable[..., Any], rlabel: str) -> str:
+        if isinstance(node, Term):
+            if not isinstance(node.parent, Antecedent):
+                raise EngineError(
+                    f"rule {rlabel}: {node.full_label} is not an antecedent term "
+                    "(intermediate variables are not supported)"
+                )
+            return mu_name[id(node)]
+        if isinstance(node, TermAggregate):
+            if node.kind == "not":
+                return f"(1.0 - {expr(node.term1, and_f, or_f, rlabel)})"
+            a = expr(node.term1, and_f, or_f, rlabel)
+            b = expr(node.term2, and_f, or_f, rlabel)
+            if node.kind == "and":
+                return fn(_func_kind(and_f, _AND), and_f, a, b)
+            return fn(_func_kind(or_f, _OR), or_f, a, b)
+        raise EngineError(f"rule {rlabel}: unsupported antecedent {node!r}")
+
+    # cuts: one local per rule-named consequent term
+    cut_var: dict[int, str] = {}
+
+    for r_i, rule in enumerate(rules):
+        label = str(rule.label)
+        src.append(f"    r{r_i} = {expr(rule.antecedent, rule.and_func, rule.or_func, label)}")
+        for wt in rule.consequent:
+            term = wt.term
+            if not isinstance(term.parent, Consequent):
+                raise EngineError(f"rule {label}: consequent {term.full_label} is not a Consequent term")
+            act = f"r{r_i} * {float(wt.weight)!r}"
+            if id(term) not in cut_var:
+                cv = f"c{len(cut_var)}"
+                cut_var[id(term)] = cv
+                src.append(f"    {cv} = {act}")
+            else:
+                cv = cut_var[id(term)]
+                accu = term.parent.accumulation_method
+                kind = _func_kind(accu, _OR)
+                src.append(f"    a_ = {act}")
+                src.append(f"    {cv} = {fn(kind, accu, 'a_', cv)}")
+    ret: list[str] = []
+    start = 0
+    for cons in consequents:
+        x = np.asarray(cons.universe, dtype=np.float64).ravel()
+        if not _is_increasing(x):
+            raise EngineError(
+                f"consequent {cons.label}: universe must be strictly increasing with >= 2 points"
+            )
+        method = str(cons.defuzzify_method).lower()
+        if method not in DEFUZZ_METHODS:
+            raise EngineError(
+                f"consequent {cons.label}: defuzzify method {method!r} not one of {DEFUZZ_METHODS}"
+            )
+        used = [t for t in cons.terms.values() if id(t) in cut_var]
+        M = np.array([np.asarray(t.mf, dtype=np.float64).ravel() for t in used]).reshape(len(used), x.size)
+        default = (defaults or {}).get(cons.label, 0.5 * (float(x.min()) + float(x.max())))
+        o = _Output(cons.label, method, x, x.tolist(), float(default), [t.label for t in used], M)
+        o.rows = [np.ascontiguousarray(r) for r in M]
+        o.tmp = np.zeros(x.size)
+        for row in M:
+            o.ml.append(row.tolist())
+            o.sl.append((np.diff(row) / np.diff(x)).tolist() + [0.0])
+            p = _unimodal_peak(row)
+            o.peak.append(p)
+            o.rise.append(row[: p + 1].tolist() if p >= 0 else [])
+            o.fall_neg.append((-row[p:]).tolist() if p >= 0 else [])
+        o.W = _grid_weights(x)
+        if len(used) and int((M > 0).sum(axis=0).max()) <= 2:
+            o.single = [_h_table(row, o.W) for row in M]
+            for t in range(len(used)):
+                for u_ in range(t + 1, len(used)):
+                    P = np.minimum(M[t], M[u_])
+                    if np.any(P > 0):
+                        o.pairs.append((t, u_, _h_table(P, o.W)))
+        eng._outputs.append(o)
+        ret += [cut_var[id(t)] for t in used]
+        eng._cut_slices.append((start, start + len(used)))
+        start += len(used)
+    src.append(f"    return ({', '.join(ret)}{',' if len(ret) == 1 else ''})")
+    for g_i, g in enumerate(generic):
+        consts[f"_G{g_i}"] = g
+    code = "\n".join(src)
+    ns: dict[str, Any] = dict(consts)
+    exec(compile(code, "<mts_core.fuzzy compiled rule base>", "exec"), ns)  # noqa: S102 - generated from the rule base
+    eng._cuts = ns["_cuts"]
+    eng._single_centroid = len(eng._outputs) == 1 and eng._outputs[0].method == "centroid"
+    eng.source = code
+    return eng

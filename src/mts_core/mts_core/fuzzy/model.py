@@ -1,0 +1,240 @@
+"""One in-memory model of a Mamdani system, whatever it was read from (project YAML or .fis).
+
+Membership parameters are held in scikit-fuzzy's order (see :mod:`.membership`). Scaling
+gains are explicit: an input's normalised value is ``gain * physical``; an output's physical
+value is ``gain * normalised``. A .fis has gains of 1.
+
+From the model:
+
+* :meth:`FuzzyModel.control_system` builds the ``skfuzzy.control.ControlSystem``;
+* :meth:`FuzzyModel.engine` compiles it (``semantics="skfuzzy"``) or builds the MATLAB
+  ``evalfis`` evaluator (``semantics="matlab"``), wrapped with the gains by
+  :class:`ScaledEvaluator`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .membership import check_params, sample_skfuzzy
+
+FloatArray = npt.NDArray[np.float64]
+
+# antecedent tree: ("term", var, term) | ("not", node) | ("and"|"or", a, b)
+Node = tuple[str, int, int] | tuple[str, Any] | tuple[str, Any, Any]
+
+
+class ModelError(ValueError):
+    """The rule base is inconsistent; the message names the file/line or item."""
+
+
+@dataclass
+class Term:
+    name: str
+    kind: str
+    params: list[float]  # scikit-fuzzy order
+
+
+@dataclass
+class Variable:
+    name: str
+    lo: float
+    hi: float
+    terms: list[Term]
+    points: int | None = None  # None: chosen by the caller (e.g. --points for a .fis)
+    gain: float = 1.0
+    unit: str = ""
+    description: str = ""
+    defuzzify: str = "centroid"  # outputs only
+    no_fire: float | None = None  # outputs only; None = midpoint of the range
+
+    def term_index(self, name: str) -> int:
+        for i, t in enumerate(self.terms):
+            if t.name == name:
+                return i
+        raise ModelError(f"{self.name} has no term {name!r} (terms: {', '.join(t.name for t in self.terms)})")
+
+    def universe(self, points: int | None = None) -> FloatArray:
+        n = points if points is not None else self.points
+        if n is None or n < 2:
+            raise ModelError(f"{self.name}: universe needs at least 2 points, got {n}")
+        return np.linspace(self.lo, self.hi, int(n))
+
+
+@dataclass
+class Consequence:
+    output: int
+    term: int
+    negated: bool = False
+
+
+@dataclass
+class Rule:
+    antecedent: Node
+    consequents: list[Consequence]
+    weight: float = 1.0
+    label: str = ""
+
+
+@dataclass
+class FuzzyModel:
+    name: str
+    inputs: list[Variable]
+    outputs: list[Variable]
+    rules: list[Rule]
+    and_method: str = "min"  # min | prod
+    or_method: str = "max"  # max | probor
+    imp_method: str = "min"  # min | prod (MATLAB semantics only; skfuzzy clips)
+    agg_method: str = "max"  # max | sum | probor (MATLAB semantics only)
+    source: str = ""
+    description: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def input_names(self) -> list[str]:
+        return [v.name for v in self.inputs]
+
+    @property
+    def output_names(self) -> list[str]:
+        return [v.name for v in self.outputs]
+
+    def validate(self) -> None:
+        if self.and_method not in ("min", "prod"):
+            raise ModelError(f"{self.source}: AND method {self.and_method!r} must be min or prod")
+        if self.or_method not in ("max", "probor"):
+            raise ModelError(f"{self.source}: OR method {self.or_method!r} must be max or probor")
+        for v in self.inputs + self.outputs:
+            if not (math.isfinite(v.lo) and math.isfinite(v.hi) and v.lo < v.hi):
+                raise ModelError(f"{self.source}: {v.name} range [{v.lo}, {v.hi}] must have lo < hi")
+            if not v.terms:
+                raise ModelError(f"{self.source}: {v.name} has no terms")
+            for t in v.terms:
+                check_params(t.kind, t.params, f"{self.source}: {v.name}[{t.name}]: ")
+        if not self.rules:
+            raise ModelError(f"{self.source}: no rules")
+
+    # ------------------------------------------------------------------ scikit-fuzzy
+    def control_system(self, points: int | None = None) -> Any:
+        """The equivalent ``skfuzzy.control.ControlSystem`` (normalised units).
+
+        ``points`` overrides every variable's universe size (every universe is then
+        ``numpy.linspace(lo, hi, points)``).
+        """
+        import skfuzzy.control as ctrl
+
+        from .engine import probor
+
+        if self.imp_method != "min" or self.agg_method != "max":
+            raise ModelError(
+                f"{self.source}: scikit-fuzzy semantics needs ImpMethod min and AggMethod max "
+                f"(got {self.imp_method}, {self.agg_method}); use --semantics matlab"
+            )
+        ants = []
+        for v in self.inputs:
+            a = ctrl.Antecedent(v.universe(points), v.name)
+            for t in v.terms:
+                a[t.name] = sample_skfuzzy(t.kind, t.params, a.universe)
+            ants.append(a)
+        cons = []
+        for v in self.outputs:
+            c = ctrl.Consequent(v.universe(points), v.name, defuzzify_method=v.defuzzify)
+            for t in v.terms:
+                c[t.name] = sample_skfuzzy(t.kind, t.params, c.universe)
+            cons.append(c)
+        and_f = np.fmin if self.and_method == "min" else np.multiply
+        or_f = np.fmax if self.or_method == "max" else probor
+
+        def build(node: Any) -> Any:
+            if node[0] == "term":
+                a = ants[node[1]]
+                return a[self.inputs[node[1]].terms[node[2]].name]
+            if node[0] == "not":
+                return ~build(node[1])
+            if node[0] == "and":
+                return build(node[1]) & build(node[2])
+            return build(node[1]) | build(node[2])
+
+        rules = []
+        for i, r in enumerate(self.rules):
+            out = []
+            for q in r.consequents:
+                if q.negated:
+                    raise ModelError(
+                        f"{self.source}: rule {i + 1}: negated consequents exist only in MATLAB semantics"
+                    )
+                term = cons[q.output][self.outputs[q.output].terms[q.term].name]
+                out.append(term % float(r.weight) if r.weight != 1.0 else term)
+            rules.append(
+                ctrl.Rule(
+                    build(r.antecedent),
+                    out if len(out) > 1 else out[0],
+                    label=r.label or f"rule{i + 1}",
+                    and_func=and_f,
+                    or_func=or_f,
+                )
+            )
+        return ctrl.ControlSystem(rules)
+
+    def engine(self, semantics: str = "skfuzzy", points: int | None = None) -> ScaledEvaluator:
+        """An evaluator in physical units: ``semantics`` is ``skfuzzy`` or ``matlab``.
+
+        For ``matlab``, ``points`` is evalfis' NumSamplePoints (default 101).
+        """
+        self.validate()
+        if semantics == "skfuzzy":
+            from .engine import compile_control_system
+
+            defaults = {}
+            for v in self.outputs:
+                if v.no_fire is not None:
+                    defaults[v.name] = v.no_fire
+            eng = compile_control_system(self.control_system(points), self.input_names, defaults)
+            return ScaledEvaluator(self, eng.evaluate, eng)
+        if semantics == "matlab":
+            from .matlab import MatlabEngine
+
+            m = MatlabEngine(self, points if points is not None else 101)
+            return ScaledEvaluator(self, m.evaluate, m)
+        raise ModelError(f"semantics {semantics!r} must be skfuzzy or matlab")
+
+
+class ScaledEvaluator:
+    """Applies the model's scaling gains around an engine (physical units in and out)."""
+
+    def __init__(self, model: FuzzyModel, fn: Any, engine: Any) -> None:
+        self.model = model
+        self.engine = engine
+        self._fn = fn
+        self.input_names = model.input_names
+        self.output_names = model.output_names
+        self._gin = [v.gain for v in model.inputs]
+        self._gout = [v.gain for v in model.outputs]
+        self._unity = all(g == 1.0 for g in self._gin + self._gout)
+
+    def evaluate(self, values: Sequence[float]) -> tuple[list[float], list[bool]]:
+        """Physical inputs -> (physical outputs, no-fire flags)."""
+        if self._unity:
+            r = self._fn(values)
+            return r.outputs, r.no_fire
+        r = self._fn([g * v for g, v in zip(self._gin, values, strict=True)])
+        return [g * v for g, v in zip(self._gout, r.outputs, strict=True)], r.no_fire
+
+    def evaluate_many(self, X: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        A = np.asarray(X, dtype=np.float64)
+        if A.ndim != 2 or A.shape[1] != len(self.input_names):
+            raise ValueError(
+                f"expected an (n, {len(self.input_names)}) array of {self.input_names}, got {A.shape}"
+            )
+        Y = np.empty((A.shape[0], len(self.output_names)))
+        F = np.zeros(Y.shape, dtype=bool)
+        for i, row in enumerate(A.tolist()):
+            y, f = self.evaluate(row)
+            Y[i] = y
+            F[i] = f
+        return Y, F

@@ -1,0 +1,526 @@
+"""The simulated plant: stepper drive, two roller shafts, the nip, the sheet, the devices.
+
+Geometry. ``s`` (m) is the sheet's leading edge relative to the nip line, positive
+downstream. A line at distance ``u`` from the leading edge is under line sensor 0 when
+``s - u = x_sensor`` (x_sensor = -5 mm: upstream of the nip); sensor 1, ``spacing`` across the
+width, sees the lines shifted by ``spacing * tan(sheet_skew)``.
+
+Sheet life. :meth:`Plant.feed_sheet` places the leading edge ``start_gap`` upstream of the nip;
+an upstream feeder pushes it at the driving-roller surface speed (kinematically) until the
+leading edge reaches the nip line, where the nip grips it and the dynamics take over. The sheet
+is in the nip while ``0 <= s < length``; after its trailing edge passes the nip it coasts to a
+stop on the guide under Coulomb friction. Without a sheet the rollers touch each other.
+
+Dynamics (paper, eqs. 3-8, with signs such that both surface speeds are positive when feeding
+and every friction force is positive when it drives the sheet forward / resists it):
+
+    J1 omega1' = T_em + T_d - T_b1 - R1 F_k1                  (3)  J1 = J_rotor + I_G1 + shaft
+    m  v'      = F_k1 - F_k2 - F_k3                           (4)
+    J2 omega2' = R2 F_k2 - T_b2                               (5)  J2 = I_G2 + shaft
+
+with ``I_G = n_pairs M R^2 / 2``, F_k1 = law(R1 omega1 - v), F_k2 = law(v - R2 omega2) (the
+driven roller is dragged by the sheet) and F_k3 = mu3 N3 sgn(v). ``law`` is the creep law or the
+paper's Coulomb law (:mod:`mts_core.plant.contact`). The three roller pairs share the normal
+force N; the nip's friction limit is mu N. The stepper: the field stands at an integer number
+of microsteps (a microstep is 2 pi / (full_steps_per_rev * microsteps)); the rotor feels
+T_em = T_po(f) sin(N_r (theta_field - theta1)) with N_r = full_steps_per_rev / 4 rotor teeth and
+the pull-out torque T_po(f) = T_hold / sqrt(1 + (f / f_c)^2) falling with the full-step rate f;
+a load angle beyond +-pi loses one electrical cycle (4 full steps). Integration: linearly
+implicit backward Euler on (omega1, v, omega2) with the nip, guide and motor slopes (the nip
+creep is stiff: its time constant is microseconds), substeps of at most ``max_substep``.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from bisect import bisect_right
+from dataclasses import dataclass, field
+
+from mts_core.plant import contact, lines
+from mts_core.plant.config import G, PlantConfig
+from mts_core.plant.devices import LineSensorModel, encoder_count, hx711_counts
+from mts_core.plant.flexible import SegmentChain, feed_floor
+
+TWO_PI = 2.0 * math.pi
+MAX_ELECTRICAL_ADVANCE = 1.0  # rad (electrical) of field or rotor travel per substep
+_creep = contact.creep
+_coulomb = contact.coulomb
+
+
+class _Constants:
+    """Flat copies of the parameters the inner loop reads (attribute look-ups are costly)."""
+
+    def __init__(self, cfg: PlantConfig) -> None:
+        mo, ro, co = cfg.motor, cfg.rollers, cfg.contact
+        self.max_substep = cfg.integration.max_substep
+        self.microsteps = mo.microsteps
+        self.holding_torque = mo.holding_torque
+        self.pullout_corner = mo.pullout_corner
+        self.em_damping = mo.em_damping
+        self.tc1, self.cv1 = ro.bearing_torque_driving, ro.bearing_viscous_driving
+        self.tc2, self.cv2 = ro.bearing_torque_driven, ro.bearing_viscous_driven
+        self.v_eps = co.coulomb_velocity
+        self.w_eps1 = co.coulomb_velocity / ro.radius_driving
+        self.w_eps2 = co.coulomb_velocity / ro.radius_driven
+        self.v_min = co.creep_speed_min
+        self.mu3 = cfg.guide.mu
+        self.length = cfg.sheet.length
+
+
+@dataclass(slots=True)
+class PlantTruth:
+    """Ground truth of one sample (SI). Mirrors mts_interfaces/PlantTruth."""
+
+    sheet_id: int  # 1, increments at every feed_sheet()
+    sheet_in_nip: bool  # any part of the sheet between the rollers
+    sheet_position: float  # m, s: leading edge past the nip line
+    sheet_velocity: float  # m/s
+    sheet_acceleration: float  # m/s^2
+    driving_roller_speed: float  # m/s, R1 omega1
+    driven_roller_speed: float  # m/s, R2 omega2
+    slip: float  # m/s, driving_roller_speed - sheet_velocity
+    slip_percent: float  # %, 100 slip / driving_roller_speed (0 when the roller is still)
+    normal_force: float  # N, total nip normal force
+    friction_driving: float  # N, F_k1
+    friction_driven: float  # N, F_k2
+    friction_guide: float  # N, F_k3
+    motor_torque: float  # N m, electromagnetic torque on the rotor
+    load_angle: float  # rad, electrical lag of the rotor behind the field, wrapped to (-pi, pi]
+    lost_steps: int  # 1, full steps lost since start
+
+
+@dataclass(slots=True)
+class PlantSample:
+    """What the devices report for one sample period, plus the truth at its end.
+
+    Attributes:
+        t: s, end of the period.
+        encoder_counts: uint32 x4 counts, (driving, driven).
+        load_cells: int24 ADC counts (left, right) of the newest conversion that completed
+            during the period, or None when none did (conversions at ``load_cells.rate``).
+        load_cell_t: s, instant of that conversion (None with load_cells).
+        line_edges: edges during the period, oldest first: (t_edge s, sensor 0|1, rising).
+        truth: the plant's true state at ``t``.
+    """
+
+    t: float
+    encoder_counts: tuple[int, int]
+    load_cells: tuple[int, int] | None
+    load_cell_t: float | None
+    line_edges: list[tuple[float, int, bool]]
+    truth: PlantTruth = field(repr=False)
+
+
+class Plant:
+    """The rig at the device level. Deterministic for a given config, seed and inputs.
+
+    Args:
+        config: validated parameters (:func:`mts_core.plant.config.load_plant_config`).
+        seed: seeds the printed line pattern (``plant.lines``, the same for every sheet) and
+            the device noise (load-cell noise, edge-time jitter).
+    """
+
+    def __init__(self, config: PlantConfig, seed: int = 0) -> None:
+        self.config = config.validate()
+        self.seed = int(seed)
+        cfg = self.config
+        mo, ro, co, sh = cfg.motor, cfg.rollers, cfg.contact, cfg.sheet
+        self.lines = lines.generate(seed=self.seed, sigma_frac=cfg.line_sensors.line_sigma)
+        self._rng = random.Random(f"mts-plant-noise-{self.seed}")
+        ls = cfg.line_sensors
+        self._sensors = (
+            LineSensorModel(self.lines, ls.spot, ls.threshold, 0.0),
+            LineSensorModel(self.lines, ls.spot, ls.threshold, ls.spacing * math.tan(ls.sheet_skew)),
+        )
+        # constants
+        self.R1, self.R2 = ro.radius_driving, ro.radius_driven
+        self.I_G1 = ro.n_pairs * ro.roller_mass * self.R1**2 / 2.0  # eq. (3)
+        self.I_G2 = ro.n_pairs * ro.roller_mass * self.R2**2 / 2.0  # eq. (5)
+        self.J1 = mo.rotor_inertia + self.I_G1 + ro.shaft_inertia
+        self.J2 = self.I_G2 + ro.shaft_inertia
+        self.m = sh.mass
+        self.step_angle = TWO_PI / (mo.full_steps_per_rev * mo.microsteps)
+        self.n_r = mo.full_steps_per_rev / 4.0
+        self.counts_per_rev = 4 * cfg.encoders.pulses_per_rev
+        self.normal_force = co.normal_force
+        self._set_contact()
+        # flexible sheet
+        fx = cfg.flexible
+        self.chain: SegmentChain | None = None
+        if sh.model == "flexible":
+            self.chain = SegmentChain(
+                fx.n_segments,
+                fx.segment_length,
+                sh.ei,
+                sh.mass_per_length,
+                fx.damping_time,
+                fx.contact_stiffness,
+                fx.contact_damping,
+                fx.theta,
+                feed_floor(self.R2, cfg.guide.drop, cfg.guide.start),
+            )
+        # state
+        self.t = 0.0
+        self.theta1 = 0.0
+        self.omega1 = 0.0
+        self.theta2 = 0.0
+        self.omega2 = 0.0
+        self.s = 0.0
+        self.v = 0.0
+        self.a = 0.0
+        self.sheet_present = False
+        self.sheet_id = 0
+        self._micro = 0  # field position, microsteps
+        self._acc = 0.0  # fractional microsteps not yet issued
+        self._k_wrap = 0
+        self.lost_steps = 0
+        self._F1 = self._F2 = self._F3 = 0.0
+        self._T_em = 0.0
+        self._load_angle = 0.0
+        self._next_conv = 1.0 / cfg.load_cells.rate
+        self._k = _Constants(cfg)
+        self._x_sensor = ls.x_sensor
+        self._jitter = ls.jitter
+
+    def _set_contact(self) -> None:
+        co = self.config.contact
+        n = self.normal_force
+        self._coulomb = co.law == "coulomb"
+        self._mu1n = co.mu_driving * n
+        self._mu2n = co.mu_driven * n
+        self._murrn = co.mu_roller_roller * n
+        self._c_creep = contact.creep_coefficient(n, co.creep_coefficient, co.normal_force_ref, co.creep_exponent)
+
+    def set_normal_force(self, normal_force: float) -> None:
+        """Change N (N, >= 0), e.g. the position adjuster moved."""
+        if not (math.isfinite(normal_force) and normal_force >= 0.0):
+            raise ValueError(f"normal_force = {normal_force} N is below its limit 0 (or not finite)")
+        self.normal_force = float(normal_force)
+        self._set_contact()
+
+    def feed_sheet(self) -> int:
+        """Place a new sheet ``start_gap`` upstream of the nip, pushed by the feeder at the
+        driving-roller surface speed until the nip grips it. Returns the new sheet id."""
+        self.sheet_id += 1
+        self.sheet_present = True
+        self.s = -self.config.sheet.start_gap
+        self.v = self.R1 * self.omega1
+        self.a = 0.0
+        if self.chain is not None:
+            self.chain.reset()
+        return self.sheet_id
+
+    @property
+    def sheet_in_nip(self) -> bool:
+        return self.sheet_present and 0.0 <= self.s < self.config.sheet.length
+
+    # --- contact helpers ----------------------------------------------------------------
+    def _guide_normal(self) -> float:
+        """N3 in N: the rigid sheet lies wholly on the guide; the flexible one carries the
+        weight of its upstream part on the upstream guide plus the floor reaction under its
+        overhang (the nip carries the rest)."""
+        w = self.m * G
+        if self.chain is None or not self.sheet_in_nip:
+            return w
+        length = self.config.sheet.length
+        return w * max(length - self.s, 0.0) / length + self.chain.contact_force
+
+    # --- stepping -----------------------------------------------------------------------
+    def step(self, step_rate: float, enabled: bool, dt: float, load_torque: float = 0.0) -> PlantSample:
+        """Advance one sample period.
+
+        Args:
+            step_rate: microsteps/s of the drive, signed (positive = feeding).
+            enabled: False: coils off (no torque, the field follows the rotor).
+            dt: s, the sample period (> 0); divided into substeps of at most max_substep.
+            load_torque: N m, an extra torque on the driving shaft, positive in the feeding
+                direction (a disturbance; tests use it as a constant driving torque).
+        """
+        if not math.isfinite(step_rate):
+            raise ValueError(f"step_rate must be finite, got {step_rate}")
+        if not math.isfinite(load_torque):
+            raise ValueError(f"load_torque must be finite, got {load_torque}")
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+        k = self._k
+        R1, R2, J1, J2, m = self.R1, self.R2, self.J1, self.J2, self.m
+        sa, n_r = self.step_angle, self.n_r
+        w_c = step_rate * sa
+        # substeps: at most max_substep, and at most MAX_ELECTRICAL_ADVANCE rad of field or rotor
+        # travel (electrical) per substep, so a slipping rotor cannot alias onto the field
+        w_max = max(abs(w_c), abs(self.omega1))
+        n_sub = max(1, math.ceil(dt / k.max_substep - 1e-9), math.ceil(n_r * w_max * dt / MAX_ELECTRICAL_ADVANCE))
+        h = dt / n_sub
+        f_full = abs(step_rate) / k.microsteps
+        T_po = k.holding_torque / math.sqrt(1.0 + (f_full / k.pullout_corner) ** 2)
+        c_d = k.em_damping if enabled else 0.0
+        tc1, cv1, tc2, cv2 = k.tc1, k.cv1, k.tc2, k.cv2
+        w_eps1, w_eps2, v_eps = k.w_eps1, k.w_eps2, k.v_eps
+        mu3, length = k.mu3, k.length
+        coulomb = self._coulomb
+        mu1n, mu2n, murrn, c_creep, v_min = self._mu1n, self._mu2n, self._murrn, self._c_creep, k.v_min
+        chain = self.chain
+        mu_n3_rigid = mu3 * m * G
+        t0 = self.t
+        s_hist = [self.s]
+        present = self.sheet_present
+        v_start = self.v
+        micro, acc = self._micro, self._acc
+        fast = abs(step_rate) * h > 1.0
+        th1, om1, th2, om2, s, v = self.theta1, self.omega1, self.theta2, self.omega2, self.s, self.v
+        F1 = F2 = F3 = T_em = 0.0
+        for _ in range(n_sub):
+            # --- field and motor torque (linearised in omega1')
+            if enabled:
+                acc += step_rate * h
+                whole = int(acc)
+                micro += whole
+                acc -= whole
+                # the field stands on whole microsteps; when several are issued per substep the
+                # staircase is not resolved and the field is taken as the ideal ramp
+                # linearised about the rotor coasting at its present speed (exact in steady
+                # running, however many microsteps pass per substep)
+                e = n_r * ((micro + acc if fast else micro) * sa - th1 - h * om1)
+                T0 = T_po * math.sin(e)
+                k_m = T_po * n_r * math.cos(e)
+                if k_m < 0.0:
+                    k_m = 0.0
+                T0 += k_m * h * om1
+            else:
+                micro = round(th1 / sa)
+                acc = 0.0
+                self._k_wrap = 0
+                T0 = k_m = 0.0
+            # bearings: Coulomb (regularised) + viscous, linearised
+            if om1 > w_eps1:
+                Tb1, dTb1 = tc1 + cv1 * om1, cv1
+            elif om1 < -w_eps1:
+                Tb1, dTb1 = -tc1 + cv1 * om1, cv1
+            else:
+                Tb1, dTb1 = (tc1 / w_eps1 + cv1) * om1, tc1 / w_eps1 + cv1
+            if om2 > w_eps2:
+                Tb2, dTb2 = tc2 + cv2 * om2, cv2
+            elif om2 < -w_eps2:
+                Tb2, dTb2 = -tc2 + cv2 * om2, cv2
+            else:
+                Tb2, dTb2 = (tc2 / w_eps2 + cv2) * om2, tc2 / w_eps2 + cv2
+            a1 = J1 / h + k_m * h + c_d + dTb1
+            r1 = J1 / h * om1 + T0 + c_d * w_c - Tb1 + dTb1 * om1 + load_torque
+            a3 = J2 / h + dTb2
+            r3 = J2 / h * om2 - Tb2 + dTb2 * om2
+            if present and 0.0 <= s < length:
+                vr1 = R1 * om1
+                vr2 = R2 * om2
+                dv1 = vr1 - v
+                dv2 = v - vr2
+                if coulomb:
+                    F10, D1 = _coulomb(dv1, mu1n, v_eps)
+                    F20, D2 = _coulomb(dv2, mu2n, v_eps)
+                else:
+                    # creep law (contact.creep), inlined for speed
+                    vr = 0.5 * (abs(vr1) + abs(v))
+                    if vr < v_min:
+                        vr = v_min
+                    xi_c = 2.0 * mu1n / c_creep if c_creep > 0.0 else 0.0
+                    xa = abs(dv1) / vr
+                    if xa >= xi_c:
+                        F10 = mu1n if dv1 > 0.0 else -mu1n
+                        D1 = 0.0
+                    else:
+                        r = 1.0 - xa / xi_c
+                        F10 = mu1n * (1.0 - r * r)
+                        if dv1 < 0.0:
+                            F10 = -F10
+                        D1 = 2.0 * mu1n * r / (xi_c * vr)
+                    vr = 0.5 * (abs(vr2) + abs(v))
+                    if vr < v_min:
+                        vr = v_min
+                    xi_c = 2.0 * mu2n / c_creep if c_creep > 0.0 else 0.0
+                    xa = abs(dv2) / vr
+                    if xa >= xi_c:
+                        F20 = mu2n if dv2 > 0.0 else -mu2n
+                        D2 = 0.0
+                    else:
+                        r = 1.0 - xa / xi_c
+                        F20 = mu2n * (1.0 - r * r)
+                        if dv2 < 0.0:
+                            F20 = -F20
+                        D2 = 2.0 * mu2n * r / (xi_c * vr)
+                mu_n3 = mu_n3_rigid if chain is None else mu3 * self._guide_normal()
+                if v > v_eps:
+                    F30, D3 = mu_n3, 0.0
+                elif v < -v_eps:
+                    F30, D3 = -mu_n3, 0.0
+                else:
+                    D3 = mu_n3 / v_eps
+                    F30 = D3 * v
+                a1 += R1 * R1 * D1
+                r1 += -R1 * F10 + R1 * D1 * dv1
+                b1 = c2 = -R1 * D1
+                a2 = m / h + D1 + D2 + D3
+                b2 = c3 = -R2 * D2
+                r2 = m / h * v + F10 - D1 * dv1 - F20 + D2 * dv2 - F30 + D3 * v
+                a3 += R2 * R2 * D2
+                r3 += R2 * F20 - R2 * D2 * dv2
+                v_n = (r2 - c2 * r1 / a1 - b2 * r3 / a3) / (a2 - c2 * b1 / a1 - b2 * c3 / a3)
+                om1_n = (r1 - b1 * v_n) / a1
+                om2_n = (r3 - c3 * v_n) / a3
+                F1 = F10 + D1 * (R1 * om1_n - v_n - dv1)
+                F2 = F20 + D2 * (v_n - R2 * om2_n - dv2)
+                F3 = F30 + D3 * (v_n - v)
+            else:
+                # rollers touch each other: F12 = law(R1 omega1 - R2 omega2) drives the lower one
+                vr1 = R1 * om1
+                vr2 = R2 * om2
+                dv = vr1 - vr2
+                if coulomb:
+                    F0, D = _coulomb(dv, murrn, v_eps)
+                else:
+                    F0, D = _creep(dv, 0.5 * (abs(vr1) + abs(vr2)), murrn, c_creep, v_min)
+                a1 += R1 * R1 * D
+                r1 += -R1 * F0 + R1 * D * dv
+                a3 += R2 * R2 * D
+                r3 += R2 * F0 - R2 * D * dv
+                # a1 om1' - k12 om2' = r1 ;  -k12 om1' + a3 om2' = r3
+                k12 = R1 * R2 * D
+                det = a1 * a3 - k12 * k12
+                om1_n = (r1 * a3 + k12 * r3) / det
+                om2_n = (a1 * r3 + k12 * r1) / det
+                F1 = F2 = 0.0
+                if present and s < 0.0:
+                    v_n = R1 * om1_n  # the upstream feeder pushes at the roller surface speed
+                    F3 = 0.0
+                elif present:
+                    # coasting on the guide: set-valued Coulomb friction, it stops and sticks
+                    F3 = mu_n3_rigid if v > 0.0 else -mu_n3_rigid
+                    v_n = v - h * F3 / m
+                    if v == 0.0 or v_n * v < 0.0:
+                        v_n = 0.0
+                        F3 = m * v / h
+                else:
+                    v_n = 0.0
+                    F3 = 0.0
+            T_em = T0 - k_m * h * om1_n
+            # positions: backward Euler for the rotor (consistent with the motor's implicit
+            # spring), trapezoidal for the driven shaft and the sheet (exact under constant
+            # acceleration; nothing stiff depends on them)
+            th1 += h * om1_n
+            th2 += 0.5 * h * (om2 + om2_n)
+            if present:
+                s += 0.5 * h * (v + v_n)
+                s_hist.append(s)
+            om1, om2, v = om1_n, om2_n, v_n
+            if enabled:
+                e = n_r * ((micro + acc if fast else micro) * sa - th1)
+                kw = round(e / TWO_PI)
+                if kw != self._k_wrap:
+                    self.lost_steps += 4 * abs(kw - self._k_wrap)
+                    self._k_wrap = kw
+                self._load_angle = e - TWO_PI * kw
+            else:
+                self._load_angle = 0.0
+        self.theta1, self.omega1, self.theta2, self.omega2, self.s, self.v = th1, om1, th2, om2, s, v
+        if chain is not None and present:
+            # the overhang is stepped once per sample (its modes are slow next to the
+            # motor's); it feeds N3 back to the next sample's substeps
+            if 0.0 <= s < length:
+                L_seg = chain.L
+                n_free = min(int(s / L_seg), chain.n_segments - 1)
+                chain.set_free(n_free)
+                chain.base_x = s - n_free * L_seg
+                n_ch = max(1, math.ceil(dt / k.max_substep - 1e-9))
+                for _ in range(n_ch):
+                    chain.step(dt / n_ch, (v - v_start) / dt)
+            elif chain.n:
+                chain.reset()
+        self._micro, self._acc = micro, acc
+        self.a = (v - v_start) / dt if present else 0.0
+        self._F1, self._F2, self._F3, self._T_em = F1, F2, F3, T_em
+        t1 = t0 + dt
+        self.t = t1
+        return PlantSample(
+            t=t1,
+            encoder_counts=(
+                encoder_count(th1, self.counts_per_rev),
+                encoder_count(th2, self.counts_per_rev),
+            ),
+            load_cells=self._load_cells(t1),
+            load_cell_t=self._last_conv_t,
+            line_edges=self._edges(t0, h, s_hist) if present else [],
+            truth=self._truth(th1, om1, om2, s, v, present, length),
+        )
+
+    _last_conv_t: float | None = None
+
+    def _load_cells(self, t1: float) -> tuple[int, int] | None:
+        if self._next_conv > t1 + 1e-12:
+            self._last_conv_t = None
+            return None
+        lc = self.config.load_cells
+        period = 1.0 / lc.rate
+        while self._next_conv + period <= t1 + 1e-12:
+            self._next_conv += period  # only the newest conversion of the period is read
+        tc = self._next_conv
+        self._next_conv += period
+        self._last_conv_t = tc
+        half = 0.5 * self.normal_force
+        return (
+            hx711_counts(half, lc.offset_left, lc.scale, lc.noise, self._rng),
+            hx711_counts(half, lc.offset_right, lc.scale, lc.noise, self._rng),
+        )
+
+    def _edges(self, t0: float, h: float, s_hist: list[float]) -> list[tuple[float, int, bool]]:
+        x0 = self._x_sensor
+        s_a, s_b = s_hist[0], s_hist[-1]
+        lo, hi = (s_a - x0, s_b - x0) if s_b >= s_a else (s_b - x0, s_a - x0)
+        out: list[tuple[float, int, bool]] = []
+        for idx, sens in enumerate(self._sensors):
+            pos = sens.positions
+            if bisect_right(pos, lo) == bisect_right(pos, hi):
+                continue  # no edge of this sensor in the swept interval
+            for k in range(len(s_hist) - 1):
+                for frac, rising in sens.crossings(s_hist[k] - x0, s_hist[k + 1] - x0):
+                    out.append((t0 + h * (k + frac), idx, rising))
+        if not out:
+            return out
+        jit = self._jitter
+        if jit > 0.0:
+            t_end = t0 + h * (len(s_hist) - 1)
+            gauss = self._rng.gauss
+            out = [(min(max(te + gauss(0.0, jit), t0), t_end), i, r) for te, i, r in out]
+        out.sort()
+        return out
+
+    def truth(self) -> PlantTruth:
+        """The true state now."""
+        return self._truth(
+            self.theta1, self.omega1, self.omega2, self.s, self.v, self.sheet_present, self.config.sheet.length
+        )
+
+    def _truth(
+        self, th1: float, om1: float, om2: float, s: float, v: float, present: bool, length: float
+    ) -> PlantTruth:
+        vr1 = self.R1 * om1
+        if not present:
+            v = s = 0.0
+        slip = vr1 - v
+        return PlantTruth(
+            self.sheet_id,
+            present and 0.0 <= s < length,
+            s,
+            v,
+            self.a,
+            vr1,
+            self.R2 * om2,
+            slip,
+            100.0 * slip / vr1 if abs(vr1) > 1e-9 else 0.0,
+            self.normal_force,
+            self._F1,
+            self._F2,
+            self._F3,
+            self._T_em,
+            self._load_angle,
+            self.lost_steps,
+        )
+

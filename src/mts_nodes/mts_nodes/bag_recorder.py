@@ -1,0 +1,403 @@
+"""bag_recorder: records topics (raw CDR) into a rosbag2 MCAP bag, as `ros2 bag record -s mcap`.
+
+Topics are discovered every ``discovery_period`` seconds, so topics that appear later are
+picked up. Selection: ``topics`` (names, relative ones resolved in the node's namespace)
+and/or ``regex`` (full match on the absolute name); when both are empty, ``all`` records
+every topic. ``exclude`` (regex) removes topics from any selection; hidden topics are never
+recorded. Subscription QoS follows what the publishers offer (rosbag2's rule): RELIABLE only
+if every publisher is reliable, TRANSIENT_LOCAL only if every publisher is; KEEP_LAST 10000 (half a second at 20 kHz, so a
+scheduling hiccup of the recorder does not overwrite unread samples).
+
+Each subscription callback takes every message waiting in its reader (``take_message``
+until None), so one wait-set pass can drain thousands of messages; the messages go onto a
+queue that a writer thread drains into mts_core.bag.BagWriter. The executor never does file
+I/O. log_time is the receive time (rmw's received_timestamp, or the node's clock when
+use_sim_time is set), publish_time the source timestamp.
+
+Services: bag_recorder/start, bag_recorder/stop (std_srvs/Trigger; stop closes the bag,
+start opens a new one, ``<output>_<n>`` after the first), bag_recorder/pause
+(std_srvs/SetBool; true pauses: messages are dropped until resumed). On SIGINT/SIGTERM the
+bag is closed cleanly (summary + metadata.yaml).
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import re
+import threading
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from mts_core.bag.mcap_io import COMPRESSIONS
+from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
+from mts_core.bag.schema import type_description_hash
+from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool, Trigger
+
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, run
+
+# DiagnosticStatus levels as ints: common.Diagnostics packs them with bytes([level]), and the
+# Jazzy constants DiagnosticStatus.OK/WARN/ERROR are already bytes.
+OK, WARN, ERROR = 0, 1, 2
+
+
+def import_message(type_name: str) -> Any:
+    """'pkg/msg/Type' -> the generated Python class (ImportError/AttributeError if absent)."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3:
+        raise ImportError(f"{type_name!r} is not a message type name")
+    module = importlib.import_module(f"{parts[0]}.{parts[1]}")
+    return getattr(module, parts[2])
+
+
+def _duration(d: Any) -> dict[str, int]:
+    ns = int(d.nanoseconds)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def qos_to_dict(q: QoSProfile) -> dict[str, Any]:
+    """An rclpy QoSProfile (as discovery reports it) -> the bag's QoS dict (policy names)."""
+    d = default_qos()
+    d.update(
+        history=HISTORY.get(int(q.history), "unknown"),
+        depth=int(q.depth),
+        reliability=RELIABILITY.get(int(q.reliability), "unknown"),
+        durability=DURABILITY.get(int(q.durability), "unknown"),
+        deadline=_duration(q.deadline),
+        lifespan=_duration(q.lifespan),
+        liveliness=LIVELINESS.get(int(q.liveliness), "unknown"),
+        liveliness_lease_duration=_duration(q.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
+    )
+    return d
+
+
+def adapted_qos(offered: list[QoSProfile], depth: int = 10000) -> QoSProfile:
+    """Subscription QoS compatible with every offer (rosbag2's adapt_request_to_offers)."""
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def _check_regex(value: Any) -> str | None:
+    try:
+        re.compile(value)
+    except re.error as e:
+        return f"not a valid regular expression: {e}"
+    return None
+
+
+def _check_size(value: Any) -> str | None:
+    if value != 0 and value < MIN_SPLIT_SIZE:
+        return f"max_bag_size = {value} B: must be 0 (no split) or at least {MIN_SPLIT_SIZE} B"
+    return None
+
+
+PARAMS = [
+    Param(
+        "output", "", "bag directory to create (empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory)"
+    ),
+    Param("topics", [""], "topics to record (relative names resolve in the node's namespace; [''] = none)"),
+    Param(
+        "regex",
+        "",
+        "record topics whose absolute name fully matches this regular expression",
+        check=_check_regex,
+    ),
+    Param(
+        "exclude",
+        "",
+        "never record topics whose absolute name fully matches this regular expression",
+        check=_check_regex,
+    ),
+    Param("all", True, "record every topic when topics and regex are empty"),
+    Param("compression", "none", "MCAP chunk compression", choices=COMPRESSIONS),
+    Param(
+        "max_bag_size",
+        0,
+        "split to a new .mcap file after this many bytes (0 = never)",
+        lo=0,
+        check=_check_size,
+    ),
+    Param(
+        "max_bag_duration", 0.0, "split to a new .mcap file after this much log time, s (0 = never)", lo=0.0
+    ),
+    Param(
+        "flush_interval",
+        0.5,
+        "an open chunk is written and flushed at most this long after its first message, "
+        "s (the most a crash can lose)",
+        lo=0.01,
+        hi=60.0,
+    ),
+    Param("discovery_period", 0.5, "how often new topics are looked for, s", lo=0.05, hi=60.0),
+    Param("start_paused", False, "open the bag but drop messages until bag_recorder/pause false"),
+]
+
+
+class BagRecorder(Node):
+    def __init__(self) -> None:
+        super().__init__("bag_recorder")
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self.diag = Diagnostics(self)
+        self.diag.set(OK, "starting")
+        self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._wake = threading.Event()
+        self._lock = threading.Lock()
+        self._subs: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
+        self._recording = False
+        self._paused = bool(self.params["start_paused"])
+        self._bags_opened = 0
+        self._received = 0
+        self._writer: BagWriter | None = None
+        self._writer_error = ""
+        self._bag_dir: Path | None = None
+        self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._thread = threading.Thread(target=self._write_loop, name="bag_writer", daemon=True)
+        self._running = True
+        self._thread.start()
+        self.create_service(Trigger, "bag_recorder/start", self._srv_start)
+        self.create_service(Trigger, "bag_recorder/stop", self._srv_stop)
+        self.create_service(SetBool, "bag_recorder/pause", self._srv_pause)
+        reason = self._start()
+        if reason:
+            self._running = False
+            raise ParameterError(f"bag_recorder: {reason}")
+        self._discover()
+        self._timer = self.create_timer(float(self.params["discovery_period"]), self._discover)
+        self.create_timer(1.0, self._update_diag)
+
+    # -- parameters ------------------------------------------------------------------------
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        if "discovery_period" in changes:
+            self._timer.cancel()
+            self._timer = self.create_timer(float(changes["discovery_period"]), self._discover)
+        return None
+
+    def _selected(self, name: str) -> bool:
+        if any(part.startswith("_") for part in name.split("/")):
+            return False
+        exclude = self.params["exclude"]
+        if exclude and re.fullmatch(exclude, name):
+            return False
+        listed = [t for t in self.params["topics"] if t]
+        regex = self.params["regex"]
+        if listed or regex:
+            wanted = {self.resolve_topic_name(t) for t in listed}
+            return name in wanted or bool(regex and re.fullmatch(regex, name))
+        return bool(self.params["all"])
+
+    # -- discovery and subscriptions -----------------------------------------------------------
+    def _discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            if name in self._subs or not types or not self._selected(name):
+                continue
+            type_name = types[0]
+            infos = [i for i in self.get_publishers_info_by_topic(name) if i.topic_type == type_name]
+            if not infos:
+                continue  # no publisher discovered yet: its QoS decides ours, so wait for it
+            try:
+                msg_type = import_message(type_name)
+            except (ImportError, AttributeError):
+                self.diag.count(f"unknown type {type_name}")
+                self._subs[name] = None
+                continue
+            offered = [i.qos_profile for i in infos]
+            hashes = [str(i.topic_type_hash) for i in infos]
+            type_hash = next((h for h in hashes if h.startswith("RIHS")), "") or type_description_hash(
+                type_name
+            )
+            self._queue.append(("topic", name, type_name, [qos_to_dict(q) for q in offered], type_hash))
+            self._types[name] = type_name
+            self._subs[name] = self._subscribe(name, msg_type, adapted_qos(offered))
+            self.get_logger().info(f"recording {name} [{type_name}]")
+
+    def _subscribe(self, name: str, msg_type: Any, qos: QoSProfile) -> Any:
+        holder: list[Any] = []
+        queue = self._queue
+        wake = self._wake
+        sim = self._use_sim_time
+        clock = self.get_clock()
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            if not self._recording or self._paused:
+                return
+            sub = holder[0]
+            n = 1
+            log = clock.now().nanoseconds if sim else info["received_timestamp"]
+            queue.append((name, log, info["source_timestamp"], data))
+            handle = sub.handle
+            while True:  # drain everything this reader holds: one wait-set pass per burst
+                taken = handle.take_message(msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                log = clock.now().nanoseconds if sim else info["received_timestamp"]
+                queue.append((name, log, info["source_timestamp"], data))
+                n += 1
+            self._received += n
+            wake.set()
+
+        sub = self.create_subscription(msg_type, name, on_message, qos, raw=True)
+        holder.append(sub)
+        return sub
+
+    # -- writer thread ----------------------------------------------------------------------------
+    def _write_loop(self) -> None:
+        topics: dict[str, tuple[Any, ...]] = {}
+        while self._running or self._queue:
+            self._wake.wait(timeout=0.05)
+            self._wake.clear()
+            w = self._writer
+            try:
+                while self._queue:
+                    item = self._queue.popleft()
+                    if item[0] == "topic":
+                        topics[item[1]] = item
+                        if w is not None:
+                            w.add_topic(item[1], item[2], item[3], item[4])
+                    elif item[0] == "open":
+                        w = self._writer = item[1]
+                        for t in topics.values():
+                            w.add_topic(t[1], t[2], t[3], t[4])
+                        item[2].set()
+                    elif item[0] == "close":
+                        if w is not None:
+                            w.close()
+                        w = self._writer = None
+                        item[1].set()
+                    elif w is not None:
+                        w.write(item[0], item[1], item[2], item[3])
+                if w is not None:
+                    w.tick()
+            except Exception as e:  # disk full, permissions: report, stop writing
+                self._writer_error = f"{type(e).__name__}: {e}"
+                self._recording = False
+                try:
+                    if w is not None:
+                        w.close()
+                except Exception:
+                    pass
+                w = self._writer = None
+
+    def _next_dir(self) -> Path:
+        out = self.params["output"] or datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+        path = Path(out) if self._bags_opened == 0 else Path(f"{out}_{self._bags_opened}")
+        return path.expanduser().resolve()
+
+    def _start(self) -> str:
+        with self._lock:
+            if self._recording:
+                return ""
+            path = self._next_dir()
+            try:
+                w = BagWriter(
+                    path,
+                    compression=self.params["compression"],
+                    max_bag_size=int(self.params["max_bag_size"]),
+                    max_bag_duration=float(self.params["max_bag_duration"]),
+                    flush_interval=float(self.params["flush_interval"]),
+                )
+            except (OSError, ValueError) as e:
+                return f"cannot create bag {path}: {e}"
+            done = threading.Event()
+            self._queue.append(("open", w, done))
+            self._wake.set()
+            done.wait(5.0)
+            self._bags_opened += 1
+            self._bag_dir = path
+            self._writer_error = ""
+            self._recording = True
+            self.get_logger().info(f"recording into {path}")
+            return ""
+
+    def _stop(self, timeout: float = 30.0) -> bool:
+        with self._lock:
+            if not self._recording and self._writer is None:
+                return False
+            self._recording = False
+            done = threading.Event()
+            self._queue.append(("close", done))
+            self._wake.set()
+            ok = done.wait(timeout)
+            self.get_logger().info(f"closed bag {self._bag_dir} ({self._received} messages received so far)")
+            return ok
+
+    # -- services -----------------------------------------------------------------------------------
+    def _srv_start(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self._recording:
+            res.success, res.message = False, f"already recording into {self._bag_dir}"
+            return res
+        reason = self._start()
+        res.success = not reason
+        res.message = reason or f"recording into {self._bag_dir}"
+        return res
+
+    def _srv_stop(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if not self._recording:
+            res.success, res.message = False, "not recording"
+            return res
+        ok = self._stop()
+        res.success = ok
+        res.message = f"closed {self._bag_dir}" if ok else f"timed out closing {self._bag_dir}"
+        return res
+
+    def _srv_pause(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        self._paused = bool(req.data)
+        res.success = True
+        res.message = "paused" if self._paused else "recording"
+        return res
+
+    def _update_diag(self) -> None:
+        w = self._writer
+        self.diag.kv.update(
+            bag=str(self._bag_dir or ""),
+            topics=len([s for s in self._subs.values() if s is not None]),
+            received=self._received,
+            written=w.message_count if w is not None else 0,
+            queued=len(self._queue),
+            paused=self._paused,
+        )
+        if self._writer_error:
+            self.diag.set(ERROR, f"writing failed: {self._writer_error}")
+        elif self._paused:
+            self.diag.set(WARN, "paused")
+        elif self._recording:
+            self.diag.set(OK, "recording")
+        else:
+            self.diag.set(OK, "stopped")
+
+    # -- shutdown ---------------------------------------------------------------------------------------
+    def safe_stop(self) -> None:
+        """Close the bag cleanly (summary + metadata.yaml) before the context shuts down."""
+        self._stop()
+        self._running = False
+        self._wake.set()
+        self._thread.join(timeout=30.0)
+
+    def destroy_node(self) -> None:
+        if self._running:
+            self.safe_stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(BagRecorder, args)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

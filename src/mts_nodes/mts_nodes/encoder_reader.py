@@ -1,0 +1,223 @@
+"""encoder_reader: the two shaft encoders to rollers/joint_states and rollers/surface_speeds.
+
+A lifecycle node with one backend (parameter ``backend``):
+
+* ``sim``: subscribes sim/encoders (mts_interfaces/EncoderCounts, names driving/driven) and
+  answers every sample at once, stamped with the sample's stamp (lockstep, docs/graph.md).
+* ``counter_sysfs``: polls the Linux counter subsystem at ``rate`` (two counter devices,
+  quadrature x4), stamping with the node clock at the read.
+
+Counts become angle, angular velocity (M method over an adaptive window, see
+mts_core.devices.encoder and docs/drivers.md) and surface speed R * omega, positive when
+feeding. Invalid samples (negative or out-of-range counts, time not moving forward, unknown
+names) are dropped, counted and reported as WARN on /diagnostics.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mts_core.devices.counter_sysfs import CounterEncoder
+from mts_core.devices.encoder import (
+    COUNTS_PER_REV,
+    MAX_WINDOW,
+    MIN_COUNTS,
+    ROLLER_RADIUS,
+    EncoderChannel,
+    EncoderSample,
+)
+from mts_core.devices.sysfs import DeviceError
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+
+from mts_interfaces.msg import EncoderCounts, RollerSpeeds
+from mts_nodes.common import ERROR, OK, SAMPLE_QOS, Param, ParameterError, Parameters, run, stamp_to_sec
+from mts_nodes.stepper_driver import DriverDiagnostics
+
+BACKENDS = ("sim", "counter_sysfs")
+SHAFTS = ("driving", "driven")  # EncoderCounts names
+JOINTS = ("driving_roller", "driven_roller")  # JointState names
+DEVICE_PARAMS = {
+    "backend", "roller_radius", "driven_roller_radius", "counts_per_rev", "driving_direction",
+    "driven_direction", "velocity_min_counts", "velocity_max_window", "counter_root",
+    "driving_counter", "driven_counter", "count_index", "rate",
+}  # fmt: skip
+
+
+def _direction(v: Any) -> str | None:
+    return None if v in (1, -1) else f"direction must be 1 or -1, got {v}"
+
+
+PARAMS = [
+    Param("backend", "sim", "device backend", choices=BACKENDS),
+    Param("roller_radius", ROLLER_RADIUS, "m, driving-roller radius R1", lo=1e-4, hi=0.5),
+    Param("driven_roller_radius", ROLLER_RADIUS, "m, driven-roller radius R2", lo=1e-4, hi=0.5),
+    Param("counts_per_rev", COUNTS_PER_REV, "counts per shaft revolution (pulses x 4)", lo=4, hi=2**30),
+    Param("driving_direction", 1, "+1 or -1: sign that makes the driving shaft positive when feeding",
+          lo=-1, hi=1, check=_direction),
+    Param("driven_direction", 1, "+1 or -1: sign that makes the driven shaft positive when feeding",
+          lo=-1, hi=1, check=_direction),
+    Param("velocity_min_counts", MIN_COUNTS, "counts the velocity window must hold (resolution 1/N)",
+          lo=1, hi=10**7),
+    Param("velocity_max_window", MAX_WINDOW, "s, longest velocity window (sets the slow-speed lag)",
+          lo=0.001, hi=10.0),
+    Param("counter_root", "/sys/bus/counter/devices", "counter_sysfs: counter bus directory"),
+    Param("driving_counter", 0, "counter_sysfs: counter device index of the driving shaft", lo=0, hi=1023),
+    Param("driven_counter", 1, "counter_sysfs: counter device index of the driven shaft", lo=0, hi=1023),
+    Param("count_index", 0, "counter_sysfs: count<K> within each device", lo=0, hi=63),
+    Param("rate", 500.0, "Hz, counter_sysfs polling rate", lo=1.0, hi=10000.0),
+    Param("autostart", False, "configure and activate at start"),
+]  # fmt: skip
+
+
+class EncoderReader(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("encoder_reader")
+        self._stage = "unconfigured"
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self.diag = DriverDiagnostics(self, hardware_id="encoders")
+        self.channels: dict[str, EncoderChannel] = {}
+        self.counters: dict[str, CounterEncoder] = {}
+        self._joint_pub = self.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
+        self._speed_pub = self.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
+        self._sub: Any = None
+        self._timer: Any = None
+        self._read_errors = 0
+        self.diag.set(OK, "unconfigured")
+        if self.params["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"encoder_reader: configure failed: {self.diag.message}")
+            self.trigger_activate()
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        fixed = sorted(set(changes) & DEVICE_PARAMS)
+        if fixed and self._stage != "unconfigured":
+            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        return None
+
+    # -- lifecycle ---------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.params.values
+        try:
+            if p["backend"] == "counter_sysfs":
+                self.counters = {
+                    "driving": CounterEncoder(p["counter_root"], p["driving_counter"], p["count_index"]),
+                    "driven": CounterEncoder(p["counter_root"], p["driven_counter"], p["count_index"]),
+                }
+                for c in self.counters.values():
+                    c.open()
+            mod = {k: c.modulus for k, c in self.counters.items()}
+            radius = {"driving": p["roller_radius"], "driven": p["driven_roller_radius"]}
+            self.channels = {
+                s: EncoderChannel(p["counts_per_rev"], radius[s], p[f"{s}_direction"], mod.get(s, 2**32),
+                                  p["velocity_min_counts"], p["velocity_max_window"])
+                for s in SHAFTS
+            }  # fmt: skip
+        except (DeviceError, ValueError) as e:
+            self.counters = {}
+            self.get_logger().error(f"configure failed: {e}")
+            self.diag.set(ERROR, f"configure failed: {e}")
+            return TransitionCallbackReturn.FAILURE
+        self._stage = "inactive"
+        self.diag.hardware_id = f"encoders/{p['backend']}"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for ch in self.channels.values():
+            ch.reset()
+        self._read_errors = 0
+        if self.params["backend"] == "sim":
+            self._sub = self.create_subscription(EncoderCounts, "sim/encoders", self._on_sim, SAMPLE_QOS)
+        else:
+            self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
+        self._stage = "active"
+        self.diag.set(OK, "active")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+            self._sub = None
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._stage = "inactive"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        for c in self.counters.values():
+            c.close()
+        self.counters = {}
+        self.channels = {}
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.on_cleanup(state)
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
+    # -- samples -----------------------------------------------------------------------
+    def _on_sim(self, msg: EncoderCounts) -> None:
+        if len(msg.name) != len(msg.count) or any(s not in msg.name for s in SHAFTS):
+            self.diag.count("bad_names")
+            return
+        raw = {n: int(c) for n, c in zip(msg.name, msg.count, strict=True)}
+        self._process(raw, stamp_to_sec(msg.header.stamp), msg.header.stamp)
+
+    def _on_poll(self) -> None:
+        now = self.get_clock().now()
+        try:
+            raw = {s: c.read() for s, c in self.counters.items()}
+        except DeviceError as e:
+            self.diag.count("read_error")
+            self._read_errors += 1
+            if self._read_errors == 1 or self._read_errors % 500 == 0:
+                self.get_logger().error(str(e))
+            self.diag.set(ERROR, f"counter read failed: {e}")
+            return
+        if self._read_errors:
+            self._read_errors = 0
+            self.diag.set(OK, "active")
+        self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
+
+    def _process(self, raw: dict[str, int], t: float, stamp: Any) -> None:
+        out: dict[str, EncoderSample] = {}
+        for s in SHAFTS:
+            ch = self.channels[s]
+            sample = ch.update(raw[s], t)
+            if sample is None:
+                self.diag.count(f"{s}.{ch.last_rejection}")
+                return
+            out[s] = sample
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = list(JOINTS)
+        js.position = [out[s].position for s in SHAFTS]
+        js.velocity = [out[s].velocity for s in SHAFTS]
+        self._joint_pub.publish(js)
+        rs = RollerSpeeds()
+        rs.header.stamp = stamp
+        rs.driving = out["driving"].surface_speed
+        rs.driven = out["driven"].surface_speed
+        self._speed_pub.publish(rs)
+        self.diag.kv.update(driving_speed=f"{rs.driving:.6f}", driven_speed=f"{rs.driven:.6f}",
+                            velocity_window=f"{out['driving'].window:.4f}")  # fmt: skip
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(EncoderReader, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

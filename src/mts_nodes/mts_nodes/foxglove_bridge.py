@@ -1,0 +1,333 @@
+"""foxglove_bridge: relays the rig's topics to the Foxglove app over a WebSocket, live.
+
+The node runs foxglove-sdk's WebSocket server (Foxglove WebSocket protocol,
+``foxglove.websocket.v1``) in its own process. Every ``discovery_period`` it lists the ROS
+graph's topics; each topic under the node's namespace (plus ``/diagnostics``) whose name
+matches the ``topics`` regex becomes one Foxglove channel, advertised with
+
+- message encoding ``cdr`` (the bytes exactly as they came off DDS), and
+- a schema of encoding ``ros2msg`` named ``pkg/msg/Type`` whose text is the complete
+  dependent definition as rosbag2 writes it (``mts_core.bag.schema.ros2msg_definition``),
+
+so any Foxglove client decodes the messages itself. Nothing is deserialized here.
+
+Cheap when nobody is watching: a topic's ROS subscription (raw, serialized CDR bytes) exists
+only while at least one WebSocket client is subscribed to its channel; when the last client
+unsubscribes or disconnects the subscription is destroyed, so an idle bridge costs the rig's
+publishers nothing. Each message is logged with its receive time on the node clock (ns; the
+simulated clock when ``use_sim_time`` is true, so a lockstep run shows simulated time).
+
+Parameters: ``port`` (default 8765; 0 = any free port, logged), ``host`` (default 127.0.0.1,
+loopback only; the rig's operator sets 0.0.0.0 to serve the lab LAN, knowing the protocol has
+no authentication), ``topics`` (regex searched in the absolute topic name), and
+``discovery_period`` (s).
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import foxglove
+from mts_core.bag.schema import DefinitionNotFoundError, ros2msg_definition
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, run
+
+DIAGNOSTICS_TOPIC = "/diagnostics"
+DRAIN_MAX = 1000  # messages taken per callback at most, so other topics get their turn
+
+
+def _regex_reason(value: str) -> str | None:
+    try:
+        re.compile(value)
+    except re.error as e:
+        return f"topics = {value!r} is not a valid regular expression: {e}"
+    return None
+
+
+def _host_reason(value: str) -> str | None:
+    if not value.strip():
+        return "host must be an address to bind, e.g. 127.0.0.1 (loopback) or 0.0.0.0 (all interfaces)"
+    return None
+
+
+PARAMS = [
+    Param(
+        "port",
+        8765,
+        "TCP port of the WebSocket server (0 = any free port, logged at start)",
+        lo=0,
+        hi=65535,
+        read_only=True,
+    ),
+    Param(
+        "host",
+        "127.0.0.1",
+        "address the WebSocket server binds: 127.0.0.1 = this machine only; 0.0.0.0 = every "
+        "interface (the protocol has no authentication: set it consciously)",
+        check=_host_reason,
+        read_only=True,
+    ),
+    Param(
+        "topics",
+        ".*",
+        "regular expression searched in each absolute topic name under the node's namespace "
+        "(and /diagnostics); matching topics are relayed",
+        check=_regex_reason,
+    ),
+    Param(
+        "discovery_period",
+        1.0,
+        "s, period of the ROS graph scan for new or vanished topics",
+        lo=0.05,
+        hi=60.0,
+    ),
+]
+
+
+def message_class(type_name: str) -> Any:
+    """The generated Python class of 'pkg/msg/Type' (ImportError/AttributeError if absent)."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+@dataclass
+class _Relay:
+    """One relayed topic: its Foxglove channel and, while watched, its raw ROS subscription."""
+
+    topic: str
+    type_name: str
+    channel: foxglove.Channel
+    subscription: Subscription | None = None
+    messages: int = 0
+
+
+class _Listener:
+    """Foxglove server callbacks (called on the server's own threads).
+
+    They only record who watches which channel and wake the executor, which then creates or
+    destroys the ROS subscriptions on its own thread (rclpy entities are not touched here).
+    """
+
+    def __init__(self, wake: Any) -> None:
+        self._lock = threading.Lock()
+        self._watchers: dict[int, set[int]] = {}
+        self._wake = wake
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        with self._lock:
+            self._watchers.setdefault(int(channel.id), set()).add(int(client.id))
+        self._wake.trigger()
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        with self._lock:
+            watchers = self._watchers.get(int(channel.id))
+            if watchers is not None:
+                watchers.discard(int(client.id))
+                if not watchers:
+                    del self._watchers[int(channel.id)]
+        self._wake.trigger()
+
+    def watched(self) -> set[int]:
+        with self._lock:
+            return set(self._watchers)
+
+    def clients(self) -> int:
+        with self._lock:
+            return len(set().union(*self._watchers.values())) if self._watchers else 0
+
+
+class FoxgloveBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("foxglove_bridge")
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self._topic_re = re.compile(self.params["topics"])
+        self._relays: dict[str, _Relay] = {}
+        self._unsupported: set[tuple[str, str]] = set()
+        self._fox_context = foxglove.Context()
+        self.diagnostics = Diagnostics(self)
+        self._wake = self.create_guard_condition(self._sync_subscriptions)
+        self._listener = _Listener(self._wake)
+        host, port = self.params["host"], self.params["port"]
+        try:
+            self._server: Any = foxglove.start_server(
+                name=f"mts {self.get_namespace()}",
+                host=host,
+                port=port,
+                context=self._fox_context,
+                server_listener=self._listener,
+            )
+        except RuntimeError as e:
+            raise ParameterError(f"cannot serve WebSocket on host {host} port {port}: {e}") from e
+        self.port = int(self._server.port)
+        self.url = f"ws://{host}:{self.port}"
+        self.diagnostics.kv["url"] = self.url
+        self.get_logger().info(f"Foxglove WebSocket server on {self.url}")
+        self._discovery_timer = self.create_timer(self.params["discovery_period"], self.discover)
+        self._stopped = False
+        self.discover()
+
+    # --- parameters ------------------------------------------------------------------------
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        if "topics" in changes:
+            self._topic_re = re.compile(changes["topics"])  # checked by Param already
+        if "discovery_period" in changes:
+            self.destroy_timer(self._discovery_timer)
+            self._discovery_timer = self.create_timer(changes["discovery_period"], self.discover)
+        return None
+
+    # --- discovery -------------------------------------------------------------------------
+    def wanted(self, topic: str) -> bool:
+        """True for a topic this bridge relays: under the namespace (or /diagnostics), matching."""
+        ns = self.get_namespace().rstrip("/")
+        inside = topic == DIAGNOSTICS_TOPIC or topic.startswith(ns + "/")
+        return inside and self._topic_re.search(topic) is not None
+
+    def discover(self) -> None:
+        """Advertise new topics and close channels of topics gone, changed or unwanted."""
+        if self._stopped:
+            return
+        graph: dict[str, str] = {}
+        for topic, types in self.get_topic_names_and_types():
+            if not self.wanted(topic):
+                continue
+            if len(types) != 1:
+                self._skip(topic, "|".join(types), "the topic has more than one type")
+                continue
+            if self.count_publishers(topic) == 0:
+                continue  # only our own (or other) subscriptions left: nothing to relay
+            graph[topic] = types[0]
+        for topic, relay in list(self._relays.items()):
+            if graph.get(topic) != relay.type_name:
+                self._close(relay)
+        for topic, type_name in graph.items():
+            if topic not in self._relays and (topic, type_name) not in self._unsupported:
+                self._open(topic, type_name)
+        self._sync_subscriptions()
+
+    def _skip(self, topic: str, type_name: str, reason: str) -> None:
+        if (topic, type_name) in self._unsupported:
+            return
+        self._unsupported.add((topic, type_name))
+        self.diagnostics.count("unsupported_topic")
+        self.get_logger().warning(f"not relaying {topic} ({type_name}): {reason}")
+
+    def _open(self, topic: str, type_name: str) -> None:
+        try:
+            message_class(type_name)
+            definition = ros2msg_definition(type_name)
+        except (ImportError, AttributeError, ValueError, DefinitionNotFoundError) as e:
+            self._skip(topic, type_name, f"its message type is not installed here ({e})")
+            return
+        schema = foxglove.Schema(name=type_name, encoding="ros2msg", data=definition.encode("utf-8"))
+        channel = foxglove.Channel(
+            topic,
+            message_encoding="cdr",
+            schema=schema,
+            context=self._fox_context,
+            metadata={"ros_type": type_name},
+        )
+        self._relays[topic] = _Relay(topic, type_name, channel)
+        self.get_logger().info(f"advertising {topic} ({type_name})")
+
+    def _close(self, relay: _Relay) -> None:
+        if relay.subscription is not None:
+            self.destroy_subscription(relay.subscription)
+            relay.subscription = None
+        relay.channel.close()
+        del self._relays[relay.topic]
+        self.get_logger().info(f"closed {relay.topic}")
+
+    # --- subscriptions ---------------------------------------------------------------------
+    def _qos(self, topic: str) -> QoSProfile:
+        """A profile every current publisher of the topic can serve.
+
+        RELIABLE only when every publisher is reliable; TRANSIENT_LOCAL (so a latched value
+        shows at once) only when every publisher keeps one.
+        """
+        pubs = self.get_publishers_info_by_topic(topic)
+        reliable = bool(pubs) and all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        latched = bool(pubs) and all(
+            p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs
+        )
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=100,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    def _sync_subscriptions(self) -> None:
+        """Subscribe to exactly the topics some client watches (runs on the executor thread)."""
+        if self._stopped:
+            return
+        watched = self._listener.watched()
+        for relay in self._relays.values():
+            want = relay.channel.id() in watched
+            if want and relay.subscription is None:
+                relay.subscription = self.create_subscription(
+                    message_class(relay.type_name),
+                    relay.topic,
+                    self._relay_callback(relay),
+                    self._qos(relay.topic),
+                    raw=True,
+                )
+            elif not want and relay.subscription is not None:
+                self.destroy_subscription(relay.subscription)
+                relay.subscription = None
+        kv = self.diagnostics.kv
+        kv["channels"] = len(self._relays)
+        kv["subscribed_topics"] = sum(r.subscription is not None for r in self._relays.values())
+        kv["clients"] = self._listener.clients()
+        kv["messages_relayed"] = sum(r.messages for r in self._relays.values())
+
+    def _relay_callback(self, relay: _Relay) -> Any:
+        channel, clock = relay.channel, self.get_clock()
+
+        def relay_message(data: bytes) -> None:
+            # The executor hands over one message per wait; take every other one already
+            # waiting here too (a plain executor wakes once per message and loses throughput).
+            n = 0
+            while True:
+                channel.log(data, log_time=clock.now().nanoseconds)
+                n += 1
+                sub = relay.subscription
+                if sub is None or n >= DRAIN_MAX:
+                    break
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                data = taken[0]
+            relay.messages += n
+
+        return relay_message
+
+    # --- shutdown --------------------------------------------------------------------------
+    def safe_stop(self) -> None:
+        """Stop the WebSocket server (clients see the connection close) and drop the channels."""
+        if self._stopped:
+            return
+        self._stopped = True
+        self._server.stop()
+        for relay in list(self._relays.values()):
+            self._close(relay)
+        self.get_logger().info("Foxglove WebSocket server stopped")
+
+    def destroy_node(self) -> None:
+        self.safe_stop()
+        super().destroy_node()
+
+
+def main() -> None:
+    raise SystemExit(run(FoxgloveBridge))
+
+
+if __name__ == "__main__":
+    main()

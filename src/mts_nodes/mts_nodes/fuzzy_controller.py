@@ -1,0 +1,265 @@
+"""fuzzy_controller: sheet/state + rollers/surface_speeds -> feed/speed_command, controller/state.
+
+A thin adapter around :class:`mts_core.control.Controller` (laws fuzzy2, fuzzy4, pi,
+open_loop; feedforward = target sheet speed, trim added, saturation and rate limit, stale
+input holds the feedforward). Timing (docs/graph.md):
+
+* lockstep (``use_sim_time`` true): computes exactly once per sample, when it holds both
+  sheet/state and rollers/surface_speeds with the same stamp, and stamps the command with it;
+* real time: answers each sheet/state with the newest roller speeds; a watchdog timer also
+  publishes the (stale) feedforward whenever no sheet/state arrived for ``stale_timeout``, so
+  the stepper driver's command watchdog stays fed while the node runs.
+
+Service ``controller/set_target_speed`` (SetTargetSpeed) sets the target; the parameter
+``target_speed`` does the same. Bad values are refused with a reason, the old value kept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from mts_core.control import CONTROLLERS, Controller, ControllerConfig, RollerSample, SheetSample
+from rclpy.node import Node
+
+from mts_interfaces.msg import ControllerState, RollerSpeeds, SheetState, SpeedCommand
+from mts_interfaces.srv import SetTargetSpeed
+from mts_nodes.common import (
+    COMMAND_QOS,
+    OK,
+    SAMPLE_QOS,
+    STATE_QOS,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    sec_to_stamp,
+    stamp_to_sec,
+)
+
+PARAMS = [
+    Param("controller", "fuzzy4", "control law", choices=CONTROLLERS),
+    Param("target_speed", 0.060, "m/s, target sheet speed (the feedforward roller speed)", lo=0.0, hi=1.0),
+    Param("rule_base_dir", "", "directory of the rule-base files ('' = mts_bringup's config share dir)"),
+    Param("fuzzy2_file", "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
+    Param("fuzzy4_file", "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
+    Param("semantics", "skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab")),
+    Param("control_period", 0.002, "s, nominal sample period", lo=1e-4, hi=1.0),
+    Param(
+        "stale_timeout", 0.05, "s, sheet/roller data older than this holds the feedforward", lo=1e-3, hi=10.0
+    ),
+    Param("max_speed", 0.200, "m/s, command upper limit", lo=1e-3, hi=1.0),
+    Param("min_speed", 0.0, "m/s, command lower limit", lo=0.0, hi=1.0),
+    Param("max_rate", 2.0, "m/s^2, command rate limit", lo=1e-4, hi=100.0),
+    Param("kp", 0.5, "pi: proportional gain, (m/s)/(m/s)", lo=0.0, hi=100.0),
+    Param("ki", 10.0, "pi: integral gain, 1/s", lo=0.0, hi=1000.0),
+    Param("trim_limit", 0.030, "m/s, bound on |trim|", lo=0.0, hi=1.0),
+]
+
+_CFG_FIELDS = {f.name for f in dataclasses.fields(ControllerConfig)}
+
+
+def _share_config_dir() -> str:
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return str(Path(get_package_share_directory("mts_bringup")) / "config")
+    except Exception:
+        from mts_core.control import default_rule_base_dir
+
+        return str(default_rule_base_dir())
+
+
+class FuzzyController(Node):
+    def __init__(self) -> None:
+        super().__init__("fuzzy_controller")
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self.diag = Diagnostics(self)
+        try:
+            self.ctl = Controller(self._config(self.params.values))
+        except (ValueError, OSError) as e:
+            raise ParameterError(f"fuzzy_controller: {e}") from None
+        self.lockstep = bool(self.get_parameter("use_sim_time").value)
+        self._sheet: SheetSample | None = None
+        self._rollers: RollerSample | None = None
+        self._pending_sheet: dict[int, SheetSample] = {}
+        self._pending_rollers: dict[int, RollerSample] = {}
+        self._last_sheet_t = -math.inf
+        self._last_roller_t = -math.inf
+        self._last_publish_wall = 0.0
+        self.cmd_pub = self.create_publisher(SpeedCommand, "feed/speed_command", COMMAND_QOS)
+        self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
+        self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
+        self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
+        self.create_service(SetTargetSpeed, "controller/set_target_speed", self._on_set_target)
+        if not self.lockstep:
+            self._wall = self.get_clock()
+            self.create_timer(min(0.02, self.params["stale_timeout"] / 2.0), self._watchdog)
+        self._update_diag({})
+
+    # ------------------------------------------------------------------ parameters
+    def _config(self, values: dict[str, Any]) -> ControllerConfig:
+        kw = {k: v for k, v in values.items() if k in _CFG_FIELDS}
+        if not kw.get("rule_base_dir"):
+            kw["rule_base_dir"] = _share_config_dir()
+        return ControllerConfig(**kw)
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        merged = dict(self.params.values)
+        merged.update(changes)
+        cfg = self._config(merged)
+        reason = cfg.check()
+        if reason is not None:
+            return reason
+        try:
+            new = Controller(cfg)  # loads (and so validates) the rule base it needs
+        except (ValueError, OSError) as e:
+            return str(e)
+        # keep the running state (bumpless): copy the integrators across
+        old = self.ctl
+        new.trim, new.integral, new.last_t, new.last_command = (
+            old.trim,
+            old.integral,
+            old.last_t,
+            old.last_command,
+        )
+        if cfg.controller == "open_loop":
+            new.trim = 0.0
+        self.ctl = new
+        return None
+
+    def _on_set_target(
+        self, req: SetTargetSpeed.Request, resp: SetTargetSpeed.Response
+    ) -> SetTargetSpeed.Response:
+        resp.previous = float(self.ctl.config.target_speed)
+        lo, hi = self.ctl.config.min_speed, self.ctl.config.max_speed
+        if not (math.isfinite(req.speed) and lo <= req.speed <= hi):
+            resp.success = False
+            resp.message = f"target speed {req.speed} m/s is outside [{lo}, {hi}] m/s (min_speed, max_speed)"
+            return resp
+        from rclpy.parameter import Parameter
+
+        res = self.set_parameters([Parameter("target_speed", Parameter.Type.DOUBLE, float(req.speed))])[0]
+        resp.success = bool(res.successful)
+        resp.message = "" if res.successful else res.reason
+        return resp
+
+    # ------------------------------------------------------------------ inputs
+    def _on_sheet(self, msg: SheetState) -> None:
+        t = stamp_to_sec(msg.header.stamp)
+        if not all(math.isfinite(v) for v in (msg.velocity, msg.acceleration)):
+            self.diag.count("nonfinite_sheet_state")
+            return
+        if t < self._last_sheet_t:
+            self.diag.count("backwards_sheet_stamp")
+            return
+        self._last_sheet_t = t
+        s = SheetSample(t, float(msg.velocity), float(msg.acceleration), bool(msg.sheet_present))
+        if self.lockstep:
+            key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._pending_sheet[key] = s
+            self._try_lockstep(key)
+        else:
+            self._sheet = s
+            self._compute(t, msg.header.stamp)
+
+    def _on_rollers(self, msg: RollerSpeeds) -> None:
+        t = stamp_to_sec(msg.header.stamp)
+        if not all(math.isfinite(v) for v in (msg.driving, msg.driven)):
+            self.diag.count("nonfinite_roller_speed")
+            return
+        if t < self._last_roller_t:
+            self.diag.count("backwards_roller_stamp")
+            return
+        self._last_roller_t = t
+        r = RollerSample(t, float(msg.driving), float(msg.driven))
+        if self.lockstep:
+            key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._pending_rollers[key] = r
+            self._try_lockstep(key)
+        else:
+            self._rollers = r
+
+    def _try_lockstep(self, key: int) -> None:
+        if key in self._pending_sheet and key in self._pending_rollers:
+            self._sheet = self._pending_sheet.pop(key)
+            self._rollers = self._pending_rollers.pop(key)
+            # anything older than this sample can never pair any more
+            for d in (self._pending_sheet, self._pending_rollers):
+                for k in [k for k in d if k < key]:
+                    del d[k]
+                    self.diag.count("unpaired_sample")
+            self._compute(self._sheet.t, sec_to_stamp(self._sheet.t))
+
+    def _watchdog(self) -> None:
+        now = self._wall.now().nanoseconds * 1e-9
+        if now - self._last_publish_wall < self.params["stale_timeout"]:
+            return
+        self._compute(now, self._wall.now().to_msg())
+
+    # ------------------------------------------------------------------ output
+    def _compute(self, t: float, stamp: Any) -> None:
+        cmd, st = self.ctl.step(t, self._sheet, self._rollers)
+        out = SpeedCommand()
+        out.header.stamp = stamp
+        out.speed = float(cmd)
+        self.cmd_pub.publish(out)
+        s = ControllerState()
+        s.header.stamp = stamp
+        s.controller = st["controller"]
+        s.target_speed = float(st["target_speed"])
+        s.feedforward = float(st["feedforward"])
+        s.trim = float(st["trim"])
+        s.command = float(st["command"])
+        s.error = float(st["error"])
+        s.sheet_acceleration = float(st["sheet_acceleration"])
+        s.input_names = list(st["input_names"])
+        s.inputs = [float(v) for v in st["inputs"]]
+        s.stale_input = bool(st["stale_input"])
+        s.saturated = bool(st["saturated"])
+        s.rate_limited = bool(st["rate_limited"])
+        s.no_rule_fired = bool(st["no_rule_fired"])
+        self.state_pub.publish(s)
+        if not self.lockstep:
+            self._last_publish_wall = self._wall.now().nanoseconds * 1e-9
+        self._update_diag(st)
+
+    def _update_diag(self, st: dict[str, Any]) -> None:
+        c = self.ctl
+        self.diag.kv.update(
+            controller=c.config.controller,
+            target_speed=c.config.target_speed,
+            trim=round(c.trim, 6),
+            stale_steps=c.stale_count,
+            no_rule_fired_steps=c.no_fire_count,
+            invalid_inputs=c.invalid_inputs,
+            mode="lockstep" if self.lockstep else "real-time",
+        )
+        if st.get("stale_input"):
+            self.diag.set(WARN, f"stale input ({st.get('stale_reason', '')}): holding the feedforward")
+        elif st.get("no_rule_fired"):
+            self.diag.set(WARN, "no fuzzy rule fired: trim held")
+        else:
+            self.diag.set(OK, "ok")
+
+    def safe_stop(self) -> None:
+        """On shutdown, leave the feedforward as the last command (never a stale trim)."""
+        out = SpeedCommand()
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.speed = float(self.ctl.config.target_speed)
+        try:
+            self.cmd_pub.publish(out)
+        except Exception:
+            pass
+
+
+def main() -> None:
+    run(FuzzyController)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,222 @@
+"""line_velocity_estimator: line-sensor edges to sheet/state (mts_interfaces/SheetState).
+
+Backends (parameter ``backend``):
+
+* ``sim``: subscribes sim/line_edges (LineEdgeArray, one per plant sample, possibly empty),
+  feeds its edges in order to the core estimator and answers each array with exactly one
+  sheet/state stamped with the array's header stamp: the state at that instant,
+  extrapolated=false if an edge of the array was accepted. This is the fixed-rate output the
+  lockstep controller syncs on (docs/graph.md).
+* ``gpio``: GPIO character-device edge events with kernel timestamps (libgpiod v2 bindings,
+  reader thread); publishes a sheet/state at every accepted edge (stamped with the edge's
+  kernel time) and, at ``rate``, an extrapolated one stamped with the node clock.
+
+The core is mts_core.estimation (Kalman filter on LUT positions, see docs/estimator.md).
+Dropped edges (non-finite or backwards timestamps, bounces, spurious edges) are counted and
+reported as WARN on /diagnostics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from mts_core.estimation.estimator import FILTERS, Estimate, Estimator, EstimatorConfig
+from mts_core.estimation.lut import LineTable, LutError, load_lut
+from mts_core.plant.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
+from rclpy.node import Node
+
+from mts_interfaces.msg import LineEdgeArray, SheetState
+from mts_nodes.common import (
+    ERROR,
+    OK,
+    SAMPLE_QOS,
+    STATE_QOS,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    sec_to_stamp,
+    stamp_to_sec,
+)
+
+BACKENDS = ("sim", "gpio")
+
+# parameter -> EstimatorConfig field (changeable while running)
+FILTER_FIELDS = {
+    "filter": "filter",
+    "jerk_psd": "jerk_psd",
+    "position_noise": "position_noise",
+    "timing_noise": "timing_noise",
+    "alpha": "alpha",
+    "gate_sigma": "gate_sigma",
+    "gate_min": "gate_min",
+    "pulse_fraction": "pulse_fraction",
+    "leave_periods": "leave_periods",
+    "lost_timeout": "lost_timeout",
+    "v_max": "v_max",
+    "sensor_spacing": "sensor_spacing",
+    "spot_size": "spot_size",
+}
+
+PARAMS = [
+    Param("lut_file", "", "look-up table CSV (line_index,position_m[,trailing_m]); empty = nominal uniform pitch",
+          read_only=True),
+    Param("line_thickness", LINE_THICKNESS, "m, line thickness for a table without trailing_m", lo=1e-6, hi=0.01,
+          read_only=True),
+    Param("sensor_spacing", 0.05, "m, distance between the two line sensors across the sheet", lo=1e-3, hi=1.0),
+    Param("spot_size", 0.2e-3, "m, laser spot diameter (sets the minimum pulse width)", lo=1e-6, hi=5e-3),
+    Param("pulse_fraction", 0.5, "minimum pulse width = pulse_fraction * spot_size / |v|", lo=0.0, hi=0.99),
+    Param("backend", "sim", "edge source", choices=BACKENDS, read_only=True),
+    Param("gpio_chip", "/dev/gpiochip0", "gpio: GPIO character device", read_only=True),
+    Param("gpio_lines", [17, 27], "gpio: line offsets of sensor 0 and sensor 1", read_only=True),
+    Param("gpio_dark_high", True, "gpio: sensor output is high over a dark line", read_only=True),
+    Param("rate", 500.0, "Hz, fixed-rate sheet/state output (gpio backend)", lo=1.0, hi=10000.0, read_only=True),
+    Param("filter", "kalman", "velocity filter", choices=FILTERS),
+    Param("jerk_psd", 0.03, "m^2/s^5, Kalman process noise (white-jerk spectral density)", lo=1e-9, hi=1e6),
+    Param("position_noise", 2e-6, "m, standard deviation of a table edge position", lo=1e-9, hi=1e-3),
+    Param("timing_noise", 10e-6, "s, standard deviation of an edge timestamp", lo=0.0, hi=1e-2),
+    Param("alpha", 0.5, "alpha-beta-gamma position gain (filter alpha_beta)", lo=0.01, hi=0.99),
+    Param("gate_sigma", 5.0, "association gate, innovation standard deviations", lo=0.5, hi=100.0),
+    Param("gate_min", 30e-6, "m, narrowest association gate", lo=1e-7, hi=1e-3),
+    Param("leave_periods", 3.0, "line periods without an edge after the last line: sheet gone", lo=1.01, hi=1000.0),
+    Param("lost_timeout", 2.0, "s without any edge: sheet lost", lo=0.01, hi=3600.0),
+    Param("v_max", 0.5, "m/s, fastest plausible sheet speed", lo=1e-3, hi=10.0),
+]  # fmt: skip
+
+
+class LineVelocityEstimator(Node):
+    def __init__(self) -> None:
+        super().__init__("line_velocity_estimator")
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        p = self.params
+        self.diag = Diagnostics(self, hardware_id="line_sensors")
+        table, source = self._load_table(p["lut_file"], p["line_thickness"])
+        try:
+            self.est = Estimator(self._config(table, p.values))
+        except ValueError as e:
+            raise ParameterError(f"{self.get_name()}: {e}") from e
+        self.diag.kv["lut"] = source
+        self._reported: dict[str, int] = {}
+        self._last_header = -float("inf")
+        self.pub = self.create_publisher(SheetState, "sheet/state", STATE_QOS)
+        self.gpio: Any = None
+        if p["backend"] == "sim":
+            self.create_subscription(LineEdgeArray, "sim/line_edges", self._on_edges, SAMPLE_QOS)
+        else:
+            from mts_core.estimation.gpio import GpioEdgeSource
+
+            lines = [int(x) for x in p["gpio_lines"]]
+            try:
+                self.gpio = GpioEdgeSource(p["gpio_chip"], lines, dark_high=p["gpio_dark_high"])
+            except Exception as e:  # no chip, no permission, no gpiod
+                raise ParameterError(
+                    f"{self.get_name()}: cannot open {p['gpio_chip']} lines {lines}: {e}"
+                ) from e
+            self.create_timer(1.0 / p["rate"], self._on_timer)
+        self.get_logger().info(f"estimating from {p['backend']} edges, table: {source}")
+
+    # --- configuration -------------------------------------------------------------------
+    def _load_table(self, path: str, thickness: float) -> tuple[LineTable, str]:
+        if not path:
+            self.get_logger().warning(
+                "lut_file is empty: using the nominal uniform pitch; velocity errors of a few % follow "
+                "the printer's uneven spacing (build a table with `mts calibrate lut`)"
+            )
+            self.diag.set(1, "no look-up table: nominal pitch")
+            return LineTable.uniform(N_LINES, NOMINAL_PITCH, FIRST_LINE, thickness), "nominal uniform pitch"
+        try:
+            return load_lut(path, thickness=thickness), str(Path(path).resolve())
+        except LutError as e:
+            raise ParameterError(f"{self.get_name()}: lut_file: {e}") from e
+
+    @staticmethod
+    def _config(table: LineTable, values: dict[str, Any]) -> EstimatorConfig:
+        return EstimatorConfig(table=table, **{f: values[k] for k, f in FILTER_FIELDS.items()})
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        fields = {FILTER_FIELDS[k]: v for k, v in changes.items() if k in FILTER_FIELDS}
+        if not fields:
+            return None
+        try:
+            self.est.config = replace(self.est.config, **fields)
+        except ValueError as e:
+            return str(e)
+        return None
+
+    # --- edges ---------------------------------------------------------------------------
+    def _count_drops(self) -> None:
+        for k, v in self.est.counts.items():
+            d = v - self._reported.get(k, 0)
+            if d > 0:
+                self.diag.count(k, d)
+        self._reported = dict(self.est.counts)
+        self.diag.kv["edges_accepted"] = self.est.edges_accepted
+        self.diag.kv["edges_rejected"] = self.est.edges_rejected
+        self.diag.kv["sheet_present"] = self.est.present
+
+    def _on_edges(self, msg: LineEdgeArray) -> None:
+        t_k = stamp_to_sec(msg.header.stamp)
+        if t_k < self._last_header - 1.0:
+            # the simulation restarted (or a bag looped): start over
+            self.diag.count("time_reset")
+            self.est = Estimator(self.est.config)
+            self._reported = {}
+        self._last_header = t_k
+        accepted = False
+        for e in msg.edges:
+            if self.est.on_edge(stamp_to_sec(e.stamp), int(e.sensor), bool(e.rising)) is not None:
+                accepted = True
+        est = self.est.predict(t_k)
+        est.extrapolated = not accepted
+        self.pub.publish(self._msg(est, msg.header.stamp))
+        self._count_drops()
+
+    def _on_timer(self) -> None:
+        if self.gpio.error is not None:
+            self.diag.set(ERROR, f"GPIO reader stopped: {self.gpio.error}")
+        elif self.diag.level == ERROR:
+            self.diag.set(OK, "ok")
+        lost = self.gpio.state.lost - self._reported.get("_gpio_lost", 0)
+        if lost > 0:
+            self.diag.count("kernel_buffer_overflow", lost)
+            self._reported["_gpio_lost"] = self.gpio.state.lost
+        for t, sensor, rising in self.gpio.drain():
+            e = self.est.on_edge(t, sensor, rising)
+            if e is not None:
+                self.pub.publish(self._msg(e, sec_to_stamp(e.t)))
+        now = self.get_clock().now()
+        self.pub.publish(self._msg(self.est.predict(now.nanoseconds * 1e-9), now.to_msg()))
+        lost_key = self._reported.get("_gpio_lost", 0)
+        self._count_drops()
+        self._reported["_gpio_lost"] = lost_key
+
+    @staticmethod
+    def _msg(e: Estimate, stamp: Any) -> SheetState:
+        m = SheetState()
+        m.header.stamp = stamp
+        m.position = float(e.position)
+        m.velocity = float(e.velocity)
+        m.acceleration = float(e.acceleration)
+        m.skew = float(e.skew)
+        m.sheet_present = bool(e.sheet_present)
+        m.quality = float(e.quality)
+        m.extrapolated = bool(e.extrapolated)
+        m.line_index = int(e.line_index)
+        m.edges_accepted = int(e.edges_accepted)
+        m.edges_rejected = int(e.edges_rejected)
+        return m
+
+    def safe_stop(self) -> None:
+        if self.gpio is not None:
+            self.gpio.close()
+
+
+def main() -> None:
+    run(LineVelocityEstimator)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,377 @@
+"""load_cell_reader: the two nip load cells to per-cell and total normal force.
+
+A lifecycle node with one backend (parameter ``backend``):
+
+* ``sim``: subscribes sim/load_cells (mts_interfaces/LoadCellRaw, names left/right, 24-bit
+  ADC counts) and answers every sample at once, stamped with the sample's stamp.
+* ``iio_sysfs``: polls two HX711 IIO devices at ``rate`` (in_voltage<C>_raw and the scale).
+
+Counts become force with the calibration file (``calibration_file``; empty = the installed
+mts_bringup/config/load_cells.yaml): F = (counts - offset) * scale
+(mts_core.devices.load_cell). Publishes nip/left/wrench, nip/right/wrench and nip/force
+(geometry_msgs/WrenchStamped, force.z = normal force in N), and nip/overload (std_msgs/Bool,
+latched, on change). Services: load_cell_reader/tare (std_srvs/Trigger: averages the next
+``tare_samples`` readings and sets the offsets) and load_cell_reader/calibrate_span
+(mts_interfaces/CalibrateSpan: the same for one cell under a known force, setting its scale);
+both persist atomically to the calibration file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from geometry_msgs.msg import WrenchStamped
+from mts_core.devices.iio_sysfs import IioAdc
+from mts_core.devices.load_cell import (
+    CELL_NAMES,
+    Averager,
+    CalibrationFileError,
+    CellCalibration,
+    load_calibration,
+    saturated,
+    save_calibration,
+    span,
+    tare,
+    valid_adc,
+)
+from mts_core.devices.sysfs import DeviceError
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.task import Future
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from mts_interfaces.msg import LoadCellRaw
+from mts_interfaces.srv import CalibrateSpan
+from mts_nodes.common import (
+    ERROR,
+    LATCHED_QOS,
+    OK,
+    SAMPLE_QOS,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    stamp_to_sec,
+)
+from mts_nodes.stepper_driver import DriverDiagnostics
+
+BACKENDS = ("sim", "iio_sysfs")
+DEVICE_PARAMS = {
+    "backend",
+    "calibration_file",
+    "iio_root",
+    "left_device",
+    "right_device",
+    "iio_channel",
+    "rate",
+}
+
+PARAMS = [
+    Param("backend", "sim", "device backend", choices=BACKENDS),
+    Param("calibration_file", "", "calibration YAML (offset counts, scale N/count per cell); "
+          "empty = <share>/mts_bringup/config/load_cells.yaml"),
+    Param("overload_force", 10.0, "N, per-cell force above which the reading is an overload", lo=0.01, hi=1e4),
+    Param("tare_samples", 40, "readings averaged by tare and calibrate_span (80 Hz: 40 = 0.5 s)",
+          lo=1, hi=100000),
+    Param("calibration_timeout", 10.0, "s (wall clock), give up a tare/span that gets no samples",
+          lo=0.1, hi=600.0),
+    Param("iio_root", "/sys/bus/iio/devices", "iio_sysfs: IIO bus directory"),
+    Param("left_device", 0, "iio_sysfs: iio:device index of the left cell's HX711", lo=0, hi=1023),
+    Param("right_device", 1, "iio_sysfs: iio:device index of the right cell's HX711", lo=0, hi=1023),
+    Param("iio_channel", 0, "iio_sysfs: voltage channel (HX711: 0 = input A, 1 = input B)", lo=0, hi=15),
+    Param("rate", 80.0, "Hz, iio_sysfs polling rate (HX711: 10 or 80 samples/s)", lo=0.1, hi=1000.0),
+    Param("autostart", False, "configure and activate at start"),
+]  # fmt: skip
+
+
+def default_calibration_file() -> Path:
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("mts_bringup"))
+    except Exception:  # not installed: the source tree
+        share = Path(os.environ.get("MTS_WORKSPACE", Path(__file__).resolve().parents[3])) / "mts_bringup"
+    return share / "config" / "load_cells.yaml"
+
+
+class _Pending:
+    """A tare or span waiting for its samples."""
+
+    def __init__(self, kind: str, cells: list[str], n: int, future: Future) -> None:
+        self.kind = kind
+        self.avg = Averager(n, cells)
+        self.future = future
+
+
+class LoadCellReader(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("load_cell_reader")
+        self._stage = "unconfigured"
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self.diag = DriverDiagnostics(self, hardware_id="load_cells")
+        self.cells = list(CELL_NAMES)
+        self.cal: dict[str, CellCalibration] = {}
+        self.cal_path = self._calibration_path()
+        try:  # a bad calibration file stops the start, naming file and line
+            load_calibration(self.cal_path, self.cells)
+        except CalibrationFileError as e:
+            raise ParameterError(str(e)) from e
+        self.adcs: dict[str, IioAdc] = {}
+        self._pubs = {
+            "left": self.create_publisher(WrenchStamped, "nip/left/wrench", SAMPLE_QOS),
+            "right": self.create_publisher(WrenchStamped, "nip/right/wrench", SAMPLE_QOS),
+            "total": self.create_publisher(WrenchStamped, "nip/force", SAMPLE_QOS),
+        }
+        self._overload_pub = self.create_publisher(Bool, "nip/overload", LATCHED_QOS)
+        self.overload: bool | None = None
+        self._last_t: float | None = None
+        self._pending: _Pending | None = None
+        self._sub: Any = None
+        self._timer: Any = None
+        self._read_errors = 0
+        self.create_service(Trigger, "load_cell_reader/tare", self._on_tare)
+        self.create_service(CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span)
+        self.diag.set(OK, "unconfigured")
+        if self.params["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"load_cell_reader: configure failed: {self.diag.message}")
+            self.trigger_activate()
+
+    def _calibration_path(self) -> Path:
+        p = self.params["calibration_file"]
+        return Path(p) if p else default_calibration_file()
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        fixed = sorted(set(changes) & DEVICE_PARAMS)
+        if fixed and self._stage != "unconfigured":
+            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        return None
+
+    # -- lifecycle ---------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.params.values
+        self.cal_path = self._calibration_path()
+        try:
+            self.cal = load_calibration(self.cal_path, self.cells)
+            if p["backend"] == "iio_sysfs":
+                self.adcs = {
+                    "left": IioAdc(p["iio_root"], p["left_device"], p["iio_channel"]),
+                    "right": IioAdc(p["iio_root"], p["right_device"], p["iio_channel"]),
+                }
+                for a in self.adcs.values():
+                    a.open()
+        except (CalibrationFileError, DeviceError) as e:
+            self.adcs = {}
+            self.get_logger().error(f"configure failed: {e}")
+            self.diag.set(ERROR, f"configure failed: {e}")
+            return TransitionCallbackReturn.FAILURE
+        self._stage = "inactive"
+        self.diag.hardware_id = f"load_cells/{p['backend']}"
+        self.diag.kv["calibration_file"] = str(self.cal_path)
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._last_t = None
+        self._read_errors = 0
+        if self.params["backend"] == "sim":
+            self._sub = self.create_subscription(LoadCellRaw, "sim/load_cells", self._on_sim, SAMPLE_QOS)
+        else:
+            self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
+        self._stage = "active"
+        self.diag.set(OK, "active")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+            self._sub = None
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if self._pending is not None and not self._pending.future.done():
+            self._pending.future.set_result(False)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._stage = "inactive"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        for a in self.adcs.values():
+            a.close()
+        self.adcs = {}
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.on_cleanup(state)
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
+    # -- samples -----------------------------------------------------------------------
+    def _on_sim(self, msg: LoadCellRaw) -> None:
+        if len(msg.name) != len(msg.adc_counts) or any(c not in msg.name for c in self.cells):
+            self.diag.count("bad_names")
+            return
+        raw = {n: (int(c), None) for n, c in zip(msg.name, msg.adc_counts, strict=True)}
+        self._process(raw, stamp_to_sec(msg.header.stamp), msg.header.stamp)
+
+    def _on_poll(self) -> None:
+        try:
+            raw: dict[str, tuple[int, float | None]] = {c: a.read() for c, a in self.adcs.items()}
+        except DeviceError as e:
+            self.diag.count("read_error")
+            self._read_errors += 1
+            if self._read_errors == 1 or self._read_errors % 100 == 0:
+                self.get_logger().error(str(e))
+            self.diag.set(ERROR, f"ADC read failed: {e}")
+            return
+        if self._read_errors:
+            self._read_errors = 0
+            self.diag.set(OK, "active")
+        now = self.get_clock().now()
+        self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
+
+    def _process(self, raw: dict[str, tuple[int, float | None]], t: float, stamp: Any) -> None:
+        if self._last_t is not None and t <= self._last_t:
+            self.diag.count("time_backwards")
+            return
+        for c in self.cells:
+            if not valid_adc(raw[c][0]):
+                self.diag.count(f"{c}.out_of_range")
+                return
+        self._last_t = t
+        forces = {c: self.cal[c].force(raw[c][0], raw[c][1]) for c in self.cells}
+        total = sum(forces.values())
+        for c in self.cells:
+            self._publish(self._pubs[c], stamp, f"{c}_load_cell", forces[c])
+        self._publish(self._pubs["total"], stamp, "nip", total)
+        if self._pending is not None and not self._pending.future.done():
+            for c in self.cells:
+                self._pending.avg.add(c, raw[c][0], raw[c][1])
+            if self._pending.avg.done:
+                self._pending.future.set_result(True)
+        limit = self.params["overload_force"]
+        over = [c for c in self.cells if abs(forces[c]) > limit or saturated(raw[c][0])]
+        self._set_overload(over, forces, limit)
+        self.diag.kv.update(
+            left=f"{forces['left']:.5f}", right=f"{forces['right']:.5f}", total=f"{total:.5f}"
+        )
+
+    def _publish(self, pub: Any, stamp: Any, frame: str, force: float) -> None:
+        msg = WrenchStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame
+        msg.wrench.force.z = float(force)
+        pub.publish(msg)
+
+    def _set_overload(self, over: list[str], forces: dict[str, float], limit: float) -> None:
+        now = bool(over)
+        if now:
+            what = ", ".join(f"{c} {forces[c]:.3f} N" for c in over)
+            self.diag.set(ERROR, f"overload: {what} (limit {limit} N per cell, or ADC saturated)")
+        elif self.overload:
+            self.diag.set(OK, "active")
+        if now != self.overload:
+            self.overload = now
+            self.diag.kv["overload"] = str(now)
+            self._overload_pub.publish(Bool(data=now))
+            if now:
+                self.get_logger().error(self.diag.message)
+
+    # -- calibration services ------------------------------------------------------------
+    async def _collect(self, kind: str, cells: list[str]) -> tuple[_Pending | None, str]:
+        if self._stage != "active":
+            return None, f"load_cell_reader is {self._stage}, not active"
+        if self._pending is not None:
+            return None, f"a {self._pending.kind} is already in progress"
+        fut = Future()
+        pending = _Pending(kind, cells, self.params["tare_samples"], fut)
+        self._pending = pending
+        timeout = self.params["calibration_timeout"]
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+        def expire() -> None:
+            if not fut.done():
+                fut.set_result(False)
+
+        timer = self.create_timer(timeout, expire, clock=steady)
+        try:
+            ok = await fut
+        finally:
+            self.destroy_timer(timer)
+            self._pending = None
+        if not ok:
+            got = min(pending.avg.counts.values())
+            return None, f"{kind} gave up after {timeout} s with {got} of {pending.avg.n} samples"
+        return pending, ""
+
+    def _persist(self, new: dict[str, CellCalibration]) -> str | None:
+        try:
+            written = save_calibration(self.cal_path, new)
+        except OSError as e:
+            return f"could not write {self.cal_path}: {e.strerror or e}"
+        self.cal = new
+        self.get_logger().info(f"calibration written to {written}")
+        return None
+
+    async def _on_tare(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        pending, reason = await self._collect("tare", list(self.cells))
+        if pending is None:
+            resp.success, resp.message = False, reason
+            return resp
+        new = dict(self.cal)
+        for c in self.cells:
+            new[c] = tare(self.cal[c], pending.avg.mean(c), pending.avg.adc_scale[c])
+        err = self._persist(new)
+        resp.success = err is None
+        resp.message = (
+            err or "offsets " + ", ".join(f"{c} {new[c].offset:.1f}" for c in self.cells) + " counts"
+        )
+        return resp
+
+    async def _on_span(
+        self, req: CalibrateSpan.Request, resp: CalibrateSpan.Response
+    ) -> CalibrateSpan.Response:
+        resp.scale = 0.0
+        if req.cell not in self.cells:
+            resp.success, resp.message = False, f"unknown cell {req.cell!r} (cells: {', '.join(self.cells)})"
+            return resp
+        if not req.known_force > 0.0:
+            resp.success, resp.message = False, f"known_force must be > 0 N, got {req.known_force}"
+            return resp
+        pending, reason = await self._collect("span", [req.cell])
+        if pending is None:
+            resp.success, resp.message = False, reason
+            return resp
+        try:
+            cell = span(self.cal[req.cell], pending.avg.mean(req.cell), req.known_force,
+                        pending.avg.adc_scale[req.cell])  # fmt: skip
+        except ValueError as e:
+            resp.success, resp.message = False, str(e)
+            return resp
+        new = dict(self.cal)
+        new[req.cell] = cell
+        err = self._persist(new)
+        resp.success = err is None
+        resp.scale = cell.scale if err is None else 0.0
+        resp.message = err or f"{req.cell} scale {cell.scale:.6e} N/count"
+        return resp
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(LoadCellReader, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""slip_monitor: rollers/surface_speeds and sheet/state to sheet/slip (mts_interfaces/Slip).
+
+Input choice: rollers/surface_speeds (RollerSpeeds, already R1 * omega1 in m/s, from the same
+encoder_reader that publishes rollers/joint_states), so no radius is duplicated here. One Slip
+is published for every sheet/state, stamped with it, using the newest roller speed: slip =
+R1 omega1 - v_sheet (m/s) and 100 slip / (R1 omega1) (%). valid = false when the estimator
+sees no sheet or either input is older than ``max_age`` at that instant.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mts_core.estimation.slip import slip
+from rclpy.node import Node
+
+from mts_interfaces.msg import RollerSpeeds, SheetState, Slip
+from mts_nodes.common import SAMPLE_QOS, STATE_QOS, Diagnostics, Param, Parameters, run, stamp_to_sec
+
+PARAMS = [
+    Param("max_age", 0.05, "s, an input older than this makes the slip invalid", lo=1e-4, hi=60.0),
+]
+
+
+class SlipMonitor(Node):
+    def __init__(self) -> None:
+        super().__init__("slip_monitor")
+        self.params = Parameters(self, PARAMS)
+        self.diag = Diagnostics(self)
+        self._roller: tuple[float, float] | None = None  # (stamp s, m/s)
+        self._last_roller_t = -math.inf
+        self._last_sheet_t = -math.inf
+        self.pub = self.create_publisher(Slip, "sheet/slip", STATE_QOS)
+        self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
+        self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
+
+    def _on_rollers(self, msg: RollerSpeeds) -> None:
+        t = stamp_to_sec(msg.header.stamp)
+        if not math.isfinite(msg.driving):
+            self.diag.count("nonfinite_roller_speed")
+            return
+        if t < self._last_roller_t:
+            self.diag.count("backwards_roller_stamp")
+            return
+        self._last_roller_t = t
+        self._roller = (t, float(msg.driving))
+
+    def _on_sheet(self, msg: SheetState) -> None:
+        t = stamp_to_sec(msg.header.stamp)
+        if not math.isfinite(msg.velocity):
+            self.diag.count("nonfinite_sheet_speed")
+            return
+        if t < self._last_sheet_t:
+            self.diag.count("backwards_sheet_stamp")
+            return
+        self._last_sheet_t = t
+        if self._roller is None:
+            rt, rv, age = t, 0.0, math.inf
+        else:
+            rt, rv = self._roller
+            age = abs(t - rt)
+        s = slip(rv, float(msg.velocity), bool(msg.sheet_present), age, 0.0, self.params["max_age"])
+        out = Slip()
+        out.header.stamp = msg.header.stamp
+        out.roller_speed = s.roller_speed
+        out.sheet_speed = s.sheet_speed
+        out.slip = s.slip
+        out.slip_percent = s.slip_percent
+        out.valid = s.valid
+        self.pub.publish(out)
+        self.diag.kv["valid"] = s.valid
+        self.diag.kv["slip_percent"] = round(s.slip_percent, 3)
+
+
+def main() -> None:
+    run(SlipMonitor)
+
+
+if __name__ == "__main__":
+    main()

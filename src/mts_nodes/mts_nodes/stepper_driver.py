@@ -1,0 +1,399 @@
+"""stepper_driver: feed/speed_command (roller surface speed, m/s) to the stepper's pulse train.
+
+A lifecycle node owning the stepper drive through one backend (parameter ``backend``):
+
+* ``sim``: publishes sim/stepper (mts_interfaces/StepperOutput) for sim_plant. In lockstep
+  (use_sim_time) it answers every command at once, stamped with the command's stamp
+  (docs/graph.md), the ramp advanced over the sample interval.
+* ``pwm_sysfs``: Linux PWM sysfs for the step pulses, a sysfs GPIO line for direction
+  (mts_core.devices.pwm_sysfs).
+
+The behaviour (ramp, speed limit, watchdog, enable, e-stop) is mts_core.devices.stepper.
+Lifecycle: configure opens the device, activate starts output, deactivate disables it at once,
+cleanup releases the device. ``autostart: true`` configures and activates at start.
+Services: stepper_driver/enable (std_srvs/SetBool), stepper_driver/emergency_stop (Trigger).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from mts_core.devices.pwm_sysfs import PwmStepper
+from mts_core.devices.stepper import (
+    ACCEL_LIMIT,
+    COMMAND_TIMEOUT,
+    FULL_STEPS_PER_REV,
+    MAX_SPEED,
+    MICROSTEPS,
+    ROLLER_RADIUS,
+    StepperGeometry,
+    StepperLogic,
+    StepperState,
+    valid_microsteps,
+)
+from mts_core.devices.sysfs import DeviceError
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from std_srvs.srv import SetBool, Trigger
+
+from mts_interfaces.msg import SpeedCommand, StepperOutput
+from mts_nodes.common import (
+    ERROR,
+    OK,
+    SAMPLE_QOS,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    stamp_to_sec,
+)
+
+BACKENDS = ("sim", "pwm_sysfs")
+# Parameters fixed while the device is configured: they pick or describe the hardware.
+DEVICE_PARAMS = {
+    "backend", "roller_radius", "full_steps_per_rev", "microsteps", "pwm_root", "pwm_chip",
+    "pwm_channel", "gpio_root", "direction_gpio", "direction_invert",
+}  # fmt: skip
+
+
+def _microsteps_check(v: Any) -> str | None:
+    return None if valid_microsteps(int(v)) else f"microsteps = {v} must be a power of two in 1..256"
+
+
+PARAMS = [
+    Param("backend", "sim", "device backend", choices=BACKENDS),
+    Param("roller_radius", ROLLER_RADIUS, "m, driving-roller radius R1", lo=1e-4, hi=0.5),
+    Param("full_steps_per_rev", FULL_STEPS_PER_REV, "1, full steps per motor revolution", lo=1, hi=10000),
+    Param("microsteps", MICROSTEPS, "1, microsteps per full step (power of two)", lo=1, hi=256,
+          check=_microsteps_check),
+    Param("accel_limit", ACCEL_LIMIT, "m/s^2, roller-surface acceleration limit of the ramp", lo=0.01, hi=100.0),
+    Param("max_speed", MAX_SPEED, "m/s, largest roller surface speed commanded", lo=0.001, hi=2.0),
+    Param("command_timeout", COMMAND_TIMEOUT, "s, watchdog: no command this long ramps to a stop",
+          lo=0.005, hi=10.0),
+    Param("output_period", 0.002, "s, period of the output/watchdog timer (node clock)", lo=0.0005, hi=0.1),
+    Param("ready_period", 0.1, "s, wall-clock period of the idle output in lockstep before commands flow",
+          lo=0.01, hi=5.0),
+    Param("pwm_root", "/sys/class/pwm", "pwm_sysfs: PWM class directory"),
+    Param("pwm_chip", 0, "pwm_sysfs: pwmchip index", lo=0, hi=1023),
+    Param("pwm_channel", 0, "pwm_sysfs: channel on the chip", lo=0, hi=1023),
+    Param("gpio_root", "/sys/class/gpio", "pwm_sysfs: sysfs GPIO directory (direction line)"),
+    Param("direction_gpio", -1, "pwm_sysfs: GPIO line of the DIR input (-1 = not set: configure fails)",
+          lo=-1, hi=100000),
+    Param("direction_invert", False, "pwm_sysfs: true drives DIR low for the feeding direction"),
+    Param("autostart", False, "configure and activate at start"),
+]  # fmt: skip
+
+
+def _level(v: Any) -> int:
+    return v[0] if isinstance(v, (bytes, bytearray)) else int(v)
+
+
+class DriverDiagnostics(Diagnostics):
+    """common.Diagnostics with its status level normalised to an int before packing.
+
+    Works around common.Diagnostics.status() building ``bytes([level])`` while Jazzy's
+    DiagnosticStatus.OK/WARN/ERROR are already ``bytes`` (TypeError at the first publish).
+    Reported to the lead; drop this class once common.py packs levels itself.
+    """
+
+    def status(self) -> DiagnosticStatus:
+        with self._lock:
+            level, message = _level(self.level), self.message
+            grown = [k for k, v in self.counts.items() if v > self._reported.get(k, 0)]
+            if grown and level == _level(OK):
+                level = _level(WARN)
+                message = "dropped input: " + ", ".join(f"{k} ({self.counts[k]} total)" for k in grown)
+            self._reported = dict(self.counts)
+            values = [KeyValue(key=k, value=str(v)) for k, v in self.kv.items()]
+            values += [KeyValue(key=f"dropped.{k}", value=str(v)) for k, v in self.counts.items()]
+        return DiagnosticStatus(
+            level=bytes([level]),
+            name=f"{self.get_node_name()}",
+            message=message,
+            hardware_id=self.hardware_id,
+            values=values,
+        )
+
+    def get_node_name(self) -> str:
+        node = self._node
+        return f"{node.get_namespace().rstrip('/')}/{node.get_name()}"
+
+
+class _SimBackend:
+    """Publishes the drive output on sim/stepper for sim_plant."""
+
+    def __init__(self, node: StepperDriver) -> None:
+        self._node = node
+        # one publisher for the node's lifetime: destroying it right after the final
+        # "disabled" message could lose that message
+        if node._sim_pub is None:
+            node._sim_pub = node.create_publisher(StepperOutput, "sim/stepper", SAMPLE_QOS)
+        self._pub = node._sim_pub
+
+    def apply(self, state: StepperState, command_stamp: Time, microsteps: int) -> None:
+        msg = StepperOutput()
+        msg.header.stamp = self._node._stamp  # the instant the logic was updated to
+        msg.command_stamp = command_stamp
+        msg.step_rate = float(state.step_rate) if state.enabled else 0.0
+        msg.microsteps = microsteps
+        msg.enabled = bool(state.enabled)
+        self._pub.publish(msg)
+
+    def close(self) -> None:
+        pass
+
+
+class _PwmBackend:
+    """Step pulses on PWM sysfs, direction on a sysfs GPIO line."""
+
+    def __init__(self, node: StepperDriver, p: dict[str, Any]) -> None:
+        if p["direction_gpio"] < 0:
+            raise DeviceError("direction_gpio is not set (the GPIO line wired to the drive's DIR input)")
+        self._dev = PwmStepper(p["pwm_root"], p["pwm_chip"], p["pwm_channel"], p["gpio_root"],
+                               p["direction_gpio"], p["direction_invert"])  # fmt: skip
+        self._dev.open()
+
+    def apply(self, state: StepperState, command_stamp: Time, microsteps: int) -> None:
+        self._dev.apply(state.step_rate, state.enabled)
+
+    def close(self) -> None:
+        self._dev.close()
+
+
+class StepperDriver(LifecycleNode):
+    def __init__(self) -> None:
+        super().__init__("stepper_driver")
+        self._stage = "unconfigured"
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        self._t0_ns = self.get_clock().now().nanoseconds
+        self.diag = DriverDiagnostics(self, hardware_id="stepper")
+        self.backend: _SimBackend | _PwmBackend | None = None
+        self._sim_pub: Any = None
+        self._fault: str | None = None
+        self.logic: StepperLogic | None = None
+        self._last_state = StepperState(0.0, 0.0, False, "unconfigured")
+        self._command_stamp = Time()
+        self._stamp = Time()
+        self._last_cmd_stamp = -1.0
+        self._commanded = False
+        self._sub: Any = None
+        self._timer: Any = None
+        self._ready_timer: Any = None
+        self.create_service(SetBool, "stepper_driver/enable", self._on_enable)
+        self.create_service(Trigger, "stepper_driver/emergency_stop", self._on_estop)
+        self.diag.set(OK, "unconfigured")
+        if self.params["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"stepper_driver: configure failed: {self.diag.message}")
+            self.trigger_activate()
+
+    # -- helpers -----------------------------------------------------------------------
+    @property
+    def lockstep(self) -> bool:
+        return bool(self.get_parameter("use_sim_time").value)
+
+    def _now(self) -> float:
+        """Node-clock time in s since the node started (epoch seconds as a float resolve
+        only 0.24 us, 1e-4 of a 2 ms period); also sets the stamp of the next output."""
+        now = self.get_clock().now()
+        self._stamp = now.to_msg()
+        return (now.nanoseconds - self._t0_ns) * 1e-9
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        fixed = sorted(set(changes) & DEVICE_PARAMS)
+        if fixed and self._stage != "unconfigured":
+            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        if "output_period" in changes and self._timer is not None:
+            return "output_period can only change while inactive"
+        if self.logic is not None:
+            self.logic.accel_limit = changes.get("accel_limit", self.logic.accel_limit)
+            self.logic.max_speed = changes.get("max_speed", self.logic.max_speed)
+            self.logic.command_timeout = changes.get("command_timeout", self.logic.command_timeout)
+        return None
+
+    def _output(self, state: StepperState) -> None:
+        self._last_state = state
+        if self.backend is None:
+            return
+        try:
+            self.backend.apply(state, self._command_stamp, self.params["microsteps"])
+        except DeviceError as e:
+            self.diag.count("device_write_error")
+            if self._fault is None:
+                self.get_logger().error(str(e))
+            self._fault = str(e)
+            self.diag.set(ERROR, f"device error: {e}")
+            return
+        self._report(state)
+
+    def _report(self, state: StepperState) -> None:
+        self.diag.kv.update(state=self._stage, reason=state.reason, speed=f"{state.speed:.6f}",
+                            step_rate=f"{state.step_rate:.3f}", enabled=str(state.enabled),
+                            watchdog_trips=str(self.logic.watchdog_trips if self.logic else 0))  # fmt: skip
+        if self._fault is not None:
+            return  # a device error stays reported until the node is configured again
+        if state.reason == "estop":
+            self.diag.set(ERROR, "emergency stop latched (call stepper_driver/enable true to clear)")
+        elif state.reason == "watchdog":
+            t = self.params["command_timeout"]
+            self.diag.set(WARN, f"watchdog: no feed/speed_command for {t * 1000:.0f} ms, motor stopped")
+        elif state.reason == "disabled":
+            self.diag.set(OK, "disabled by request")
+        else:
+            self.diag.set(OK, f"{self._stage}, {state.reason}")
+
+    # -- lifecycle ---------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.params.values
+        try:
+            geometry = StepperGeometry(p["roller_radius"], p["full_steps_per_rev"], p["microsteps"])
+            self.backend = _SimBackend(self) if p["backend"] == "sim" else _PwmBackend(self, p)
+        except (DeviceError, ValueError) as e:
+            self.get_logger().error(f"configure failed: {e}")
+            self.diag.set(ERROR, f"configure failed: {e}")
+            return TransitionCallbackReturn.FAILURE
+        self.logic = StepperLogic(geometry, p["accel_limit"], p["max_speed"], p["command_timeout"])
+        self._fault = None
+        self._stage = "inactive"
+        self._now()
+        self._output(StepperState(0.0, 0.0, False, "inactive"))
+        self.diag.hardware_id = f"stepper/{p['backend']}"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        assert self.logic is not None
+        self._stage = "active"
+        self.logic.reset(self._now())
+        self._commanded = False
+        self._last_cmd_stamp = -1.0
+        self._command_stamp = Time()
+        self._sub = self.create_subscription(SpeedCommand, "feed/speed_command", self._on_command, SAMPLE_QOS)
+        self._timer = self.create_timer(self.params["output_period"], self._on_tick)
+        if self.lockstep:
+            # sim time does not run before the plant starts, and the plant starts on our output
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._ready_timer = self.create_timer(self.params["ready_period"], self._on_ready, clock=steady)
+        self._output(self.logic.update(self._now()))
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_output(self, reason: str) -> None:
+        for attr in ("_timer", "_ready_timer"):
+            t = getattr(self, attr)
+            if t is not None:
+                self.destroy_timer(t)
+                setattr(self, attr, None)
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+            self._sub = None
+        self._now()
+        self._output(StepperState(0.0, 0.0, False, reason))
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stage = "inactive"
+        self._stop_output("inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        if self.backend is not None:
+            try:
+                self.backend.close()
+            except DeviceError as e:
+                self.get_logger().error(str(e))
+            self.backend = None
+        self.logic = None
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_output("unconfigured")
+        self._release()
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_output("shutdown")
+        self._release()
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_output("error")
+        self._release()
+        self._stage = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def safe_stop(self) -> None:
+        """SIGINT/SIGTERM: disable the output at once (no ramp), then release the device."""
+        if self.logic is not None:
+            self.logic.estop()
+        self._stop_output("shutdown")
+        self._release()
+        self._stage = "unconfigured"
+        self.get_logger().info("output disabled (stop signal)")
+
+    # -- callbacks ---------------------------------------------------------------------
+    def _on_command(self, msg: SpeedCommand) -> None:
+        if self.logic is None or self._stage != "active":
+            return
+        stamp = stamp_to_sec(msg.header.stamp)
+        if stamp < self._last_cmd_stamp:
+            self.diag.count("command_stamp_backwards")
+            return
+        t = self._now()
+        if not self.logic.command(msg.speed, t):
+            self.diag.count("nonfinite_command")
+            return
+        self._last_cmd_stamp = stamp
+        self._command_stamp = msg.header.stamp
+        self._commanded = True
+        self._output(self.logic.update(t))
+
+    def _on_tick(self) -> None:
+        if self.logic is None:
+            return
+        t = self._now()
+        if self.lockstep and not (self.logic.watchdog_tripped or self.logic.watchdog_expired(t)):
+            # lockstep: the ramp advances only with commands, so a run is deterministic;
+            # this timer only watches for silence (on sim time)
+            return
+        self._output(self.logic.update(t))
+
+    def _on_ready(self) -> None:
+        # lockstep, wall clock: repeat the output until commands flow, so the plant can start
+        if self.logic is not None and not self._commanded:
+            self._output(self._last_state)
+
+    def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
+        if self.logic is None or self._stage != "active":
+            resp.success, resp.message = False, f"stepper_driver is {self._stage}, not active"
+            return resp
+        self.logic.set_enabled(bool(req.data))
+        resp.success = True
+        resp.message = (
+            "enabled (e-stop cleared)" if req.data else "ramping to a stop, then disabling the output"
+        )
+        self._output(self.logic.update(self._now()))
+        return resp
+
+    def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        if self.logic is not None:
+            self.logic.estop()
+            self._output(self.logic.update(self._now()))
+        else:
+            self._now()
+            self._output(StepperState(0.0, 0.0, False, "estop"))
+        resp.success = True
+        resp.message = "output disabled; latched until stepper_driver/enable true"
+        self.get_logger().warning("emergency stop")
+        return resp
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(StepperDriver, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

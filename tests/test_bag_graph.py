@@ -1,0 +1,346 @@
+"""bag_recorder and bag_player as real processes over DDS; the bag checked by independent readers
+(rosbags AnyReader, mcap_ros2, and Node.js @mcap/core + @foxglove/rosmsg2-serialization)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.graph import start_node, stop, wait_for
+
+pytestmark = pytest.mark.graph
+JS = Path(__file__).resolve().parent / "js"
+N = 40  # messages per topic
+
+
+def _published_messages() -> list[tuple[str, Any]]:
+    from builtin_interfaces.msg import Time
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header, String
+
+    from mts_interfaces.msg import SheetState
+
+    out: list[tuple[str, Any]] = []
+    for i in range(N):
+        stamp = Time(sec=100 + i, nanosec=2_000_000 * i)
+        out.append(("/rig/chatter", String(data=f"hello {i}")))
+        out.append(
+            (
+                "/rig/rollers/joint_states",
+                JointState(
+                    header=Header(stamp=stamp, frame_id="rollers"),
+                    name=["driving_roller", "driven_roller"],
+                    position=[0.1 * i, 0.2 * i],
+                    velocity=[6.0, 5.9 - 0.01 * i],
+                    effort=[],
+                ),
+            )
+        )
+        out.append(
+            (
+                "/rig/sheet/state",
+                SheetState(
+                    header=Header(stamp=stamp),
+                    position=0.001 * i,
+                    velocity=0.06,
+                    acceleration=-0.5 * i,
+                    skew=1e-4,
+                    sheet_present=i % 2 == 0,
+                    quality=0.75,
+                    extrapolated=True,
+                    line_index=i - 1,
+                    edges_accepted=2 * i,
+                    edges_rejected=i // 3,
+                ),
+            )
+        )
+    return out
+
+
+class _Pub:
+    """A publisher node in the test process."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from mts_nodes.common import SAMPLE_QOS
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+
+        from mts_interfaces.msg import SheetState
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("bag_test_pub", context=self.ctx)
+        self.pubs = {
+            "/rig/chatter": self.node.create_publisher(String, "/rig/chatter", 10),
+            "/rig/rollers/joint_states": self.node.create_publisher(
+                JointState, "/rig/rollers/joint_states", SAMPLE_QOS
+            ),
+            "/rig/sheet/state": self.node.create_publisher(SheetState, "/rig/sheet/state", SAMPLE_QOS),
+        }
+
+    def matched(self) -> bool:
+        return all(p.get_subscription_count() > 0 for p in self.pubs.values())
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _to_plain(msg: Any) -> Any:
+    """An rclpy/rosbags/mcap_ros2 message -> nested dicts/lists of Python scalars."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {k: _to_plain(getattr(msg, k)) for k in msg.get_fields_and_field_types()}
+    slots = getattr(type(msg), "__slots__", None) or getattr(type(msg), "__dataclass_fields__", None)
+    if slots and not isinstance(msg, (str, bytes)):
+        return {k: _to_plain(getattr(msg, k)) for k in slots if not k.startswith("_")}
+    if hasattr(msg, "tolist"):
+        return msg.tolist()
+    if isinstance(msg, (list, tuple)):
+        return [_to_plain(x) for x in msg]
+    if isinstance(msg, float):
+        return round(msg, 6)
+    return msg
+
+
+def _normalize(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {k: _normalize(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_normalize(x) for x in d]
+    if isinstance(d, float):
+        return round(d, 6)
+    if isinstance(d, str) and d.lstrip("-").isdigit() and len(d) > 15:
+        return int(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, Any]]]:
+    out = tmp_path_factory.mktemp("rec") / "bag"
+    rec = start_node(
+        "bag_recorder",
+        {"output": str(out), "regex": "/rig/.*", "flush_interval": 0.2, "discovery_period": 0.1},
+        log=out.parent / "rec.log",
+    )
+    pub = _Pub()
+    try:
+        wait_for(pub.matched, 20.0, what="recorder subscribed to the three topics")
+        sent = _published_messages()
+        for topic, msg in sent:
+            pub.pubs[topic].publish(msg)
+            time.sleep(0.001)
+        time.sleep(0.5)
+    finally:
+        rc = stop(rec, signal.SIGINT)
+        pub.close()
+    assert rc == 0, (out.parent / "rec.log").read_text()
+    return out, sent
+
+
+def _expected(sent: list[tuple[str, Any]]) -> dict[str, list[Any]]:
+    exp: dict[str, list[Any]] = {}
+    for topic, msg in sent:
+        exp.setdefault(topic, []).append(_normalize(_to_plain(msg)))
+    return exp
+
+
+def test_recorded_bag_decoded_by_rosbags_equals_what_was_published(recorded) -> None:  # type: ignore[no-untyped-def]
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    bag, sent = recorded
+    got: dict[str, list[Any]] = {}
+    # rosbags knows no mts_interfaces: it must learn SheetState from the schema stored in the bag
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        for c, _, raw in r.messages():
+            got.setdefault(c.topic, []).append(_normalize(_to_plain(r.deserialize(raw, c.msgtype))))
+    assert got == _expected(sent)
+
+
+def test_recorded_bag_decoded_by_mcap_ros2_equals_what_was_published(recorded) -> None:  # type: ignore[no-untyped-def]
+    from mts_core.bag.reader import decode_messages
+
+    bag, sent = recorded
+    got: dict[str, list[Any]] = {}
+    for topic, _, log_t, pub_t, msg in decode_messages(bag):
+        assert 0 < pub_t <= log_t < pub_t + 5_000_000_000  # receive after source stamp, same clock
+        got.setdefault(topic, []).append(_normalize(_to_plain(msg)))
+    assert got == _expected(sent)
+
+
+def test_recorded_channels_carry_qos_and_type_hash(recorded) -> None:  # type: ignore[no-untyped-def]
+    from mts_core.bag.reader import open_bag
+    from mts_core.bag.schema import type_description_hash
+
+    bag, _ = recorded
+    topics = {t.name: t for t in open_bag(bag).info().topics}
+    t = topics["/rig/sheet/state"]
+    assert t.type == "mts_interfaces/msg/SheetState" and t.message_count == N
+    assert t.offered_qos_profiles[0]["reliability"] == "reliable"
+    assert t.type_description_hash == type_description_hash("mts_interfaces/msg/SheetState")
+
+
+def _npm_ready() -> str | None:
+    if (JS / "node_modules" / "@mcap" / "core").is_dir():
+        return None
+    if shutil.which("npm") is None:
+        return "npm is not installed"
+    r = subprocess.run(
+        ["npm", "install", "--no-audit", "--no-fund", "--loglevel=error"],
+        cwd=JS,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    return None if r.returncode == 0 else f"npm install failed (no registry?): {r.stderr.strip()[-300:]}"
+
+
+def test_nodejs_mcap_core_reads_the_same_counts_and_values(recorded) -> None:  # type: ignore[no-untyped-def]
+    reason = _npm_ready()
+    if reason:
+        pytest.skip(reason)
+    from mts_core.bag.reader import read_messages
+
+    bag, sent = recorded
+    r = subprocess.run(
+        ["node", str(JS / "read_bag.js"), str(bag / "bag_0.mcap")], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["profile"] == "ros2"
+    exp = _expected(sent)
+    ours = {}
+    for topic, _, log_t, _, _ in read_messages(bag):
+        ours.setdefault(topic, []).append(log_t)
+    for topic, msgs in exp.items():
+        t = doc["topics"][topic]
+        assert t["encoding"] == "ros2msg" and t["count"] == len(msgs) == N
+        assert [int(m["log_time"]) for m in t["messages"]] == ours[topic]
+        assert t["metadata"]["topic_type_hash"].startswith("RIHS01_")
+    js_sheet = [_normalize(m["data"]) for m in doc["topics"]["/rig/sheet/state"]["messages"]]
+    assert js_sheet == exp["/rig/sheet/state"]
+    js_joint = [_normalize(m["data"]) for m in doc["topics"]["/rig/rollers/joint_states"]["messages"]]
+    assert js_joint == exp["/rig/rollers/joint_states"]
+
+
+def test_player_republishes_the_bag_with_clock(recorded, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import rclpy
+    from mts_nodes.common import SAMPLE_QOS
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from mts_interfaces.msg import SheetState
+
+    bag, sent = recorded
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("bag_test_sub", context=ctx)
+    got: dict[str, list[Any]] = {"chatter": [], "replay": [], "clock": []}
+    node.create_subscription(String, "/rig/chatter", lambda m: got["chatter"].append(m.data), 100)
+    node.create_subscription(SheetState, "/replay/sheet", lambda m: got["replay"].append(m), SAMPLE_QOS)
+    node.create_subscription(
+        Clock, "/clock", lambda m: got["clock"].append(m.clock.sec * 10**9 + m.clock.nanosec), 10
+    )
+    player = start_node(
+        "bag_player",
+        {
+            "bag": str(bag),
+            "rate": 2.0,
+            "clock": True,
+            "start_paused": True,
+            "topics": ["/rig/chatter", "/rig/sheet/state"],
+            "remap": ["/rig/sheet/state:=/replay/sheet"],
+        },
+        log=tmp_path / "play.log",
+    )
+    try:
+        from std_srvs.srv import Trigger
+
+        cli = node.create_client(Trigger, "/rig/bag_player/resume")
+        assert cli.wait_for_service(timeout_sec=20.0)
+
+        def spin() -> None:
+            _spin(node, ctx)
+
+        wait_for(lambda: len(got["clock"]) > 0, 10.0, spin, "a /clock message while paused")
+        fut = cli.call_async(Trigger.Request())
+        wait_for(fut.done, 10.0, spin, "resume answered")
+        wait_for(
+            lambda: len(got["chatter"]) == N and len(got["replay"]) == N, 20.0, spin, "all messages replayed"
+        )
+        assert player.wait(10.0) == 0, (tmp_path / "play.log").read_text()  # exits at the end of the bag
+    finally:
+        stop(player)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert got["chatter"] == [f"hello {i}" for i in range(N)]
+    assert [round(m.acceleration, 6) for m in got["replay"]] == [round(-0.5 * i, 6) for i in range(N)]
+    assert got["clock"] == sorted(got["clock"])
+
+
+def _spin(node: Any, ctx: Any) -> None:
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = getattr(node, "_test_executor", None)
+    if ex is None:
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        node._test_executor = ex
+    ex.spin_once(timeout_sec=0.02)
+
+
+def test_recorder_killed_with_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
+    from mts_core.bag.reader import decode_messages
+    from std_msgs.msg import String
+
+    flush = 0.25
+    out = tmp_path / "bag"
+    rec = start_node(
+        "bag_recorder",
+        {"output": str(out), "topics": ["/rig/crash"], "flush_interval": flush, "discovery_period": 0.1},
+        log=tmp_path / "rec.log",
+    )
+    pub = _Pub()
+    p = pub.node.create_publisher(String, "/rig/crash", 100)
+    sent: list[tuple[int, str]] = []
+    try:
+        wait_for(lambda: p.get_subscription_count() > 0, 20.0, what="recorder subscribed")
+        time.sleep(0.3)
+        end = time.monotonic() + 2.0
+        i = 0
+        while time.monotonic() < end:
+            p.publish(String(data=f"crash {i}"))
+            sent.append((time.time_ns(), f"crash {i}"))
+            i += 1
+            time.sleep(0.002)
+        kill_ns = time.time_ns()
+        os.kill(rec.pid, signal.SIGKILL)
+        rec.wait(10.0)
+    finally:
+        stop(rec)
+        pub.close()
+    assert not (out / "metadata.yaml").exists()  # killed: no clean close
+    r = subprocess.run(
+        [sys.executable, "-m", "mts_bringup.cli", "bag", "recover", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    got = {m[4].data for m in decode_messages(tmp_path / "bag_recovered")}
+    # every message older than the flush interval (plus 0.15 s for delivery and scheduling)
+    old = [text for t, text in sent if t < kill_ns - int((flush + 0.15) * 1e9)]
+    assert len(old) > 300
+    missing = [text for text in old if text not in got]
+    assert missing == []

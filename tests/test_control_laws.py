@@ -1,0 +1,94 @@
+"""Controller laws (ROS-free): feedforward + trim, limits, stale input, zero steady-state error."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+
+T = 0.002
+
+
+def _run(kind: str, slip: float = 0.03, seconds: float = 3.0, **kw: float) -> tuple[Controller, list[float]]:
+    """Toy plant: sheet speed = (1 - slip) * roller speed, roller = last command (one-step lag)."""
+    c = Controller(ControllerConfig(controller=kind, **kw))
+    cmd = 0.06
+    v_prev = 0.0
+    speeds = []
+    for k in range(int(seconds / T)):
+        t = k * T
+        v = (1.0 - slip) * cmd
+        a = (v - v_prev) / T if k else 0.0
+        v_prev = v
+        cmd, _ = c.step(t, SheetSample(t, v, a, True), RollerSample(t, cmd, v))
+        speeds.append(v)
+    return c, speeds
+
+
+def test_open_loop_commands_the_target_and_leaves_the_slip() -> None:
+    _, v = _run("open_loop")
+    assert v[-1] == pytest.approx(0.06 * 0.97, rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["fuzzy2", "fuzzy4", "pi"])
+def test_closed_loop_laws_remove_a_constant_slip(kind: str) -> None:
+    _, v = _run(kind)
+    mean_last = sum(v[-250:]) / 250
+    assert abs(mean_last - 0.06) / 0.06 < 0.001  # well inside 0.5 %
+
+
+def test_saturation_clips_and_flags() -> None:
+    c = Controller(ControllerConfig(controller="pi", target_speed=0.06, max_speed=0.061, kp=5.0))
+    cmd, st = c.step(0.0, SheetSample(0.0, 0.03), None)
+    assert cmd == pytest.approx(0.061) and st["saturated"]
+
+
+def test_rate_limit_bounds_the_command_change_per_step() -> None:
+    c = Controller(ControllerConfig(controller="open_loop", max_rate=1.0))
+    c.step(0.0, SheetSample(0.0, 0.06), None)
+    c.set_target(0.1)
+    cmd, st = c.step(T, SheetSample(T, 0.06), None)
+    assert cmd == pytest.approx(0.06 + 1.0 * T) and st["rate_limited"]
+
+
+@pytest.mark.parametrize(
+    ("sheet", "reason"),
+    [
+        (None, "no sheet state"),
+        (SheetSample(0.0, 0.05, 0.0, False), "sheet absent"),
+        (SheetSample(-1.0, 0.05), "old"),
+        (SheetSample(0.0, math.nan), "non-finite"),
+    ],
+)
+def test_stale_or_absent_input_holds_the_feedforward(sheet: SheetSample | None, reason: str) -> None:
+    c = Controller(ControllerConfig(controller="fuzzy2", stale_timeout=0.05))
+    cmd, st = c.step(0.0, sheet, None)
+    assert cmd == pytest.approx(0.06) and st["stale_input"] and reason in st["stale_reason"]
+
+
+def test_fuzzy4_is_stale_without_roller_speeds() -> None:
+    c = Controller(ControllerConfig(controller="fuzzy4"))
+    cmd, st = c.step(0.0, SheetSample(0.0, 0.05), None)
+    assert cmd == pytest.approx(0.06) and st["stale_input"]
+
+
+def test_time_going_backwards_is_counted_and_the_last_command_kept() -> None:
+    c = Controller(ControllerConfig(controller="pi"))
+    cmd1, _ = c.step(1.0, SheetSample(1.0, 0.05), None)
+    cmd2, st = c.step(0.5, SheetSample(0.5, 0.05), None)
+    assert cmd2 == cmd1 and c.backwards == 1 and st["stale_input"]
+
+
+def test_bad_configuration_is_refused_with_a_reason() -> None:
+    with pytest.raises(ValueError, match="target_speed 0.5 m/s is outside"):
+        Controller(ControllerConfig(target_speed=0.5, max_speed=0.2))
+    with pytest.raises(ValueError, match="controller 'fuzzy9'"):
+        Controller(ControllerConfig(controller="fuzzy9"))
+
+
+def test_fuzzy_state_names_its_inputs() -> None:
+    c = Controller(ControllerConfig(controller="fuzzy4"))
+    _, st = c.step(0.0, SheetSample(0.0, 0.059, 0.1), RollerSample(0.0, 0.06, 0.0595))
+    assert st["input_names"] == ["e", "a", "ed", "ad"]
+    assert st["inputs"][:3] == pytest.approx([0.001, 0.1, 0.0005])

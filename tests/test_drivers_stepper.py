@@ -1,0 +1,370 @@
+"""stepper_driver as a real process: sim and pwm_sysfs backends, lockstep, watchdog, services."""
+
+from __future__ import annotations
+
+import math
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from builtin_interfaces.msg import Time  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
+from mts_nodes.common import SAMPLE_QOS  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+
+from mts_interfaces.msg import SpeedCommand, StepperOutput  # noqa: E402
+from tests.graph import start_node, stop, wait_for  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+RATE_60 = 0.06 / (2 * math.pi * 0.010) * 3200  # microsteps/s at 60 mm/s, R 10 mm, 200 x 16
+
+
+@pytest.fixture(scope="module")
+def probe():
+    rclpy.init()
+    node = rclpy.create_node("stepper_probe", namespace="/rig")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+class Outputs:
+    def __init__(self, node) -> None:
+        self.msgs: list[tuple[float, StepperOutput]] = []
+        self.node = node
+        self.sub = node.create_subscription(StepperOutput, "sim/stepper", self._cb, SAMPLE_QOS)
+
+    def _cb(self, m: StepperOutput) -> None:
+        self.msgs.append((time.monotonic(), m))
+
+    def spin(self, dt: float = 0.01) -> None:
+        rclpy.spin_once(self.node, timeout_sec=dt)
+
+    def close(self) -> None:
+        self.node.destroy_subscription(self.sub)
+
+
+def call(node, srv_type, name: str, req, timeout: float = 10.0):
+    cli = node.create_client(srv_type, name)
+    try:
+        assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
+        fut = cli.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+        assert fut.done(), f"{name} did not answer"
+        return fut.result()
+    finally:
+        node.destroy_client(cli)
+
+
+def drive(pub, out: Outputs, speed: float, seconds: float) -> None:
+    """Publish speed commands at about 500 Hz for ``seconds`` (wall), spinning the probe."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        command(pub, speed)
+        nxt = time.monotonic() + 0.002
+        while time.monotonic() < nxt:
+            out.spin(max(0.0, nxt - time.monotonic()))
+
+
+def drive_until_running(pub, out: Outputs, speed: float = 0.06, timeout: float = 15.0) -> None:
+    """Command until the driver answers with a moving output (discovery takes a moment)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        drive(pub, out, speed, 0.05)
+        if out.msgs and out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate != 0.0:
+            return
+    raise AssertionError("stepper_driver never answered the speed commands")
+
+
+def command(pub, speed: float, stamp: Time | None = None) -> None:
+    m = SpeedCommand()
+    m.speed = speed
+    if stamp is not None:
+        m.header.stamp = stamp
+    pub.publish(m)
+
+
+def test_sim_backend_ramps_to_the_exact_step_rate_at_the_acceleration_limit(probe):
+    out = Outputs(probe)
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    proc = start_node("stepper_driver", {"autostart": True, "accel_limit": 1.0})
+    try:
+        drive_until_running(pub, out)
+        drive(pub, out, 0.06, 0.4)
+        last = out.msgs[-1][1]
+        assert last.enabled and last.microsteps == 16
+        assert last.step_rate == pytest.approx(RATE_60, rel=1e-9)
+        # the ramp: no two outputs further apart in speed than accel_limit x the time between them
+        stamps = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.step_rate) for _, m in out.msgs]
+        per_rate = 2 * math.pi * 0.010 / 3200
+        for (t0, r0), (t1, r1) in zip(stamps, stamps[1:], strict=False):
+            assert abs(r1 - r0) * per_rate <= 1.0 * (t1 - t0) * 1e-9 + 1e-12
+    finally:
+        stop(proc)
+        out.close()
+        probe.destroy_publisher(pub)
+
+
+def test_lockstep_answers_each_command_with_its_stamp_and_ramps_per_sample(probe):
+    out = Outputs(probe)
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    clock = probe.create_publisher(Clock, "/clock", SAMPLE_QOS)
+    proc = start_node("stepper_driver", {"autostart": True, "use_sim_time": True, "accel_limit": 2.0})
+    try:
+        # before sim time runs the driver repeats a ready output so the plant can start
+        wait_for(
+            lambda: sum(m.enabled for _, m in out.msgs) >= 2, 15, out.spin, "ready outputs without /clock"
+        )
+        ready = [m for _, m in out.msgs if m.enabled]
+        assert all(m.step_rate == 0.0 and m.header.stamp.sec == 0 for m in ready)
+        answered = []
+        for k in range(1, 31):
+            t = Time(sec=10, nanosec=2_000_000 * k)
+            clock.publish(Clock(clock=t))
+            time.sleep(0.002)  # /clock first, as the plant does
+            n = len(out.msgs)
+            command(pub, 0.06, t)
+            wait_for(
+                lambda n=n, t=t: any(m.command_stamp == t for _, m in out.msgs[n:]),
+                5,
+                out.spin,
+                f"answer {k}",
+            )
+            answered.append(next(m for _, m in out.msgs[n:] if m.command_stamp == t))
+        per_rate = 2 * math.pi * 0.010 / 3200
+        speeds = [m.step_rate * per_rate for m in answered]
+        # activated at sim time 0, first sample at 10.002 s: that gap ramps as max_dt = 10 ms
+        # (20 mm/s at 2 m/s^2); then 4 mm/s per 2 ms sample up to 60 mm/s
+        assert speeds[0] == pytest.approx(0.02, abs=1e-12)
+        for k, v in enumerate(speeds):
+            assert v == pytest.approx(min(0.06, 0.02 + 0.004 * k), abs=1e-12)
+        assert speeds[-1] == pytest.approx(0.06, abs=1e-12)
+    finally:
+        stop(proc)
+        out.close()
+        probe.destroy_publisher(pub)
+        probe.destroy_publisher(clock)
+
+
+COMMANDER = textwrap.dedent(
+    """
+    import sys, time, rclpy
+    from mts_interfaces.msg import SpeedCommand
+    from mts_nodes.common import SAMPLE_QOS
+    rclpy.init()
+    n = rclpy.create_node("commander", namespace="/rig")
+    pub = n.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    period = 0.002
+    nxt = time.monotonic()
+    while True:
+        m = SpeedCommand(); m.speed = 0.06; m.header.stamp = n.get_clock().now().to_msg()
+        pub.publish(m)
+        nxt += period
+        time.sleep(max(0.0, nxt - time.monotonic()))
+    """
+)
+
+
+def test_watchdog_stops_and_disables_within_200_ms_of_a_sigkilled_commander(probe, tmp_path):
+    out = Outputs(probe)
+    last_cmd: list[float] = []
+    cmd_sub = probe.create_subscription(
+        SpeedCommand, "feed/speed_command", lambda m: last_cmd.append(time.monotonic()), SAMPLE_QOS
+    )
+    script = tmp_path / "commander.py"
+    script.write_text(COMMANDER)
+    driver = start_node("stepper_driver", {"autostart": True, "command_timeout": 0.1, "accel_limit": 2.0})
+    commander = subprocess.Popen([sys.executable, str(script)], start_new_session=True)
+    try:
+        wait_for(lambda: out.msgs and out.msgs[-1][1].step_rate == pytest.approx(RATE_60), 20, out.spin,
+                 "motor at 60 mm/s")  # fmt: skip
+        t_spin = time.monotonic() + 0.2
+        while time.monotonic() < t_spin:
+            out.spin(0.001)
+        commander.send_signal(signal.SIGKILL)
+        commander.wait(5)
+        t_kill = time.monotonic()
+        wait_for(lambda: out.msgs[-1][0] > t_kill and not out.msgs[-1][1].enabled, 2, lambda: out.spin(0.001),
+                 "watchdog stop")  # fmt: skip
+        t_last = max(last_cmd)
+        stopped = next(t for t, m in out.msgs if t > t_last and not m.enabled and m.step_rate == 0.0)
+        ramp = [m.step_rate for t, m in out.msgs if t > t_last and t <= stopped]
+        assert min(ramp) >= 0.0 and ramp[-1] == 0.0
+        assert any(0.0 < r < RATE_60 for r in ramp), "ramped, not cut"
+        stop_time = stopped - t_last
+        print(f"\nwatchdog: last command -> step_rate 0 and disabled in {stop_time * 1000:.1f} ms "
+              f"(timeout 100 ms, ramp 30 ms at 2 m/s^2)")  # fmt: skip
+        assert stop_time < 0.200
+    finally:
+        if commander.poll() is None:
+            commander.kill()
+        stop(driver)
+        out.close()
+        probe.destroy_subscription(cmd_sub)
+
+
+def test_estop_disables_at_once_and_latches_until_enable(probe):
+    out = Outputs(probe)
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    proc = start_node("stepper_driver", {"autostart": True, "command_timeout": 5.0})
+    try:
+        drive_until_running(pub, out)
+        drive(pub, out, 0.06, 0.1)
+        assert out.msgs[-1][1].step_rate > 0
+        r = call(probe, Trigger, "stepper_driver/emergency_stop", Trigger.Request())
+        assert r.success
+        n = len(out.msgs)
+        drive(pub, out, 0.06, 0.2)  # commands keep coming: the e-stop must hold
+        after = [m for _, m in out.msgs[n:]]
+        first_off = next(i for i, m in enumerate(after) if not m.enabled)
+        # at once: nothing ramps down after the stop, and it stays off (latched)
+        assert all(not m.enabled and m.step_rate == 0.0 for m in after[first_off:])
+        assert len(after) - first_off > 20
+        r = call(probe, SetBool, "stepper_driver/enable", SetBool.Request(data=True))
+        assert r.success
+        drive(pub, out, 0.06, 0.1)
+        assert out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate > 0
+    finally:
+        stop(proc)
+        out.close()
+        probe.destroy_publisher(pub)
+
+
+def _param(name: str, value) -> Parameter:
+    v = ParameterValue()
+    if isinstance(value, str):
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+    elif isinstance(value, float):
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
+    else:
+        v.type, v.integer_value = ParameterType.PARAMETER_INTEGER, value
+    return Parameter(name=name, value=v)
+
+
+@pytest.mark.parametrize("name,bad,why", [
+    ("roller_radius", 0.0, "out of range Min: 0.0001"),
+    ("microsteps", -16, "out of range"),
+    ("microsteps", 12, "power of two"),
+    ("backend", "stepper9000", "not one of"),
+])  # fmt: skip
+def test_bad_parameter_is_refused_with_a_reason_and_the_old_value_kept(
+    probe, sd_unconfigured, name, bad, why
+):
+    r = call(
+        probe,
+        SetParameters,
+        "stepper_driver/set_parameters",
+        SetParameters.Request(parameters=[_param(name, bad)]),
+    )
+    assert not r.results[0].successful
+    assert r.results[0].reason and re.search(why, r.results[0].reason), r.results[0].reason
+    g = call(probe, GetParameters, "stepper_driver/get_parameters", GetParameters.Request(names=[name]))
+    v = g.values[0]
+    kept = {"roller_radius": 0.010, "microsteps": 16, "backend": "sim"}[name]
+    assert (
+        v.double_value
+        if name == "roller_radius"
+        else v.integer_value
+        if name == "microsteps"
+        else v.string_value
+    ) == kept
+
+
+@pytest.fixture(scope="module")
+def sd_unconfigured(probe):
+    proc = start_node("stepper_driver", {})
+    yield proc
+    stop(proc)
+
+
+def test_lifecycle_transitions_drive_the_output_and_sigterm_disables_it(probe):
+    out = Outputs(probe)
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    proc = start_node("stepper_driver", {"command_timeout": 5.0})
+    try:
+        for tid in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            req = ChangeState.Request()
+            req.transition.id = tid
+            assert call(probe, ChangeState, "stepper_driver/change_state", req, timeout=15).success
+        drive_until_running(pub, out)
+        assert out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate > 0
+        req = ChangeState.Request()
+        req.transition.id = Transition.TRANSITION_DEACTIVATE
+        assert call(probe, ChangeState, "stepper_driver/change_state", req).success
+        wait_for(lambda: not out.msgs[-1][1].enabled, 2, out.spin, "disabled on deactivate")
+        req.transition.id = Transition.TRANSITION_ACTIVATE
+        assert call(probe, ChangeState, "stepper_driver/change_state", req).success
+        drive(pub, out, 0.06, 0.20)
+        assert out.msgs[-1][1].step_rate > 0
+        n = len(out.msgs)
+        proc.send_signal(signal.SIGTERM)
+        wait_for(lambda: proc.poll() is not None, 10, out.spin, "exit on SIGTERM")
+        for _ in range(20):
+            out.spin(0.01)
+        final = out.msgs[-1][1]
+        assert len(out.msgs) > n and not final.enabled and final.step_rate == 0.0
+        assert proc.returncode == 0
+    finally:
+        stop(proc)
+        out.close()
+        probe.destroy_publisher(pub)
+
+
+def _fake_pwm(root: Path) -> tuple[Path, Path]:
+    ch = root / "pwm" / "pwmchip0" / "pwm0"
+    ch.mkdir(parents=True)
+    for f, v in (("period", "0"), ("duty_cycle", "0"), ("enable", "0")):
+        (ch / f).write_text(v + "\n")
+    (root / "pwm" / "pwmchip0" / "export").write_text("")
+    g = root / "gpio" / "gpio12"
+    g.mkdir(parents=True)
+    (g / "direction").write_text("in\n")
+    (g / "value").write_text("0\n")
+    (root / "gpio" / "export").write_text("")
+    return ch, g
+
+
+def test_pwm_sysfs_node_writes_the_exact_period_and_disables_on_sigterm(probe, tmp_path):
+    ch, gpio = _fake_pwm(tmp_path)
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
+    proc = start_node("stepper_driver", {
+        "autostart": True, "backend": "pwm_sysfs", "pwm_root": str(tmp_path / "pwm"),
+        "gpio_root": str(tmp_path / "gpio"), "direction_gpio": 12, "command_timeout": 5.0})  # fmt: skip
+    try:
+
+        def running() -> bool:
+            command(pub, -0.06)
+            time.sleep(0.002)
+            return (ch / "period").read_text().strip() == "327249"
+
+        wait_for(running, 20, what="PWM period for -60 mm/s")
+        assert (ch / "enable").read_text().strip() == "1"
+        assert (ch / "duty_cycle").read_text().strip() == "163624"
+        assert (gpio / "direction").read_text().strip() == "out"
+        assert (gpio / "value").read_text().strip() == "0"  # reverse
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+        assert (ch / "enable").read_text().strip() == "0"
+    finally:
+        stop(proc)
+        probe.destroy_publisher(pub)
+
+
+def test_pwm_sysfs_without_a_chip_exits_naming_the_path(tmp_path):
+    proc = start_node("stepper_driver", {"autostart": True, "backend": "pwm_sysfs", "pwm_root": str(tmp_path),
+                                         "direction_gpio": 3}, log=tmp_path / "log.txt")  # fmt: skip
+    assert proc.wait(20) == 2
+    assert f"no PWM chip at {tmp_path}/pwmchip0" in (tmp_path / "log.txt").read_text()

@@ -1,0 +1,349 @@
+"""foxglove_bridge relays rig topics live; an independent client (Foxglove's npm packages)
+subscribes, decodes the CDR with the advertised ros2msg schema and gets the published values.
+
+The bridge runs as a real process; the test publishes real DDS messages; the client is
+tests/js_ws/client.js on Node.js (@foxglove/ws-protocol + @foxglove/rosmsg2-serialization),
+whose dependencies are installed into tests/js_ws/node_modules on the first run.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.graph import start_node, stop, wait_for
+
+pytestmark = pytest.mark.graph
+
+JS = Path(__file__).resolve().parent / "js_ws"
+JS_DEPS = ("@foxglove/ws-protocol", "@foxglove/rosmsg", "@foxglove/rosmsg2-serialization", "ws")
+SHEET = "/rig/sheet/state"
+JOINTS = "/rig/rollers/joint_states"
+OUTSIDE = "/elsewhere/sheet/state"  # not under the bridge's namespace: never relayed
+COUNT = 5  # messages the client must decode per topic
+PUBLISH_PERIOD = 0.02  # s
+
+
+def _npm_ready() -> bool:
+    return all((JS / "node_modules" / dep / "package.json").is_file() for dep in JS_DEPS)
+
+
+@pytest.fixture(scope="module")
+def node_client() -> Path:
+    """tests/js_ws with its npm dependencies installed (npm ci on the first run)."""
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node/npm not on PATH: the independent Foxglove client cannot run")
+    if not _npm_ready():
+        r = subprocess.run(
+            ["npm", "ci", "--no-audit", "--no-fund"], cwd=JS, capture_output=True, text=True, timeout=300
+        )
+        if r.returncode != 0:
+            out = r.stdout + r.stderr
+            if any(s in out for s in ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ETIMEDOUT", "ENETUNREACH")):
+                pytest.skip(f"npm registry unreachable, cannot install {', '.join(JS_DEPS)}: {out[-300:]}")
+            pytest.fail(f"npm ci in {JS} failed:\n{out[-2000:]}")
+    assert _npm_ready()
+    return JS / "client.js"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def port_open(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@dataclass
+class Rig:
+    """The test's own ROS node publishing project messages under /rig."""
+
+    node: Any
+    sheet_pub: Any
+    joint_pub: Any
+    outside_pub: Any
+    k: int = 0
+    sheets: dict[int, Any] = field(default_factory=dict)
+    joints: dict[int, Any] = field(default_factory=dict)
+
+    def publish(self) -> None:
+        from sensor_msgs.msg import JointState
+
+        from mts_interfaces.msg import SheetState
+
+        k = self.k
+        self.k += 1
+        s = SheetState()
+        s.header.stamp.sec = 1000 + k
+        s.header.stamp.nanosec = 1000 * k + 7
+        s.header.frame_id = "sheet"
+        s.position = 1.0 / 3.0 + 1e-3 * k
+        s.velocity = 0.06 + 1e-4 * k
+        s.acceleration = -0.5 * k
+        s.skew = 1.234e-3
+        s.sheet_present = k % 2 == 0
+        s.quality = 0.1 + 0.01 * k
+        s.extrapolated = k % 3 == 0
+        s.line_index = k - 1
+        s.edges_accepted = 4_000_000_000 + k  # near the top of uint32
+        s.edges_rejected = k
+        j = JointState()
+        j.header.stamp = s.header.stamp
+        j.name = ["driving_roller", "driven_roller"]
+        j.position = [0.1 * k, -0.1 * k]
+        j.velocity = [6.0, 5.9 - 1e-3 * k]
+        self.sheets[k], self.joints[k] = s, j
+        self.sheet_pub.publish(s)
+        self.joint_pub.publish(j)
+        self.outside_pub.publish(s)
+
+    def bridge_subscriptions(self, topic: str) -> int:
+        return sum(i.node_name == "foxglove_bridge" for i in self.node.get_subscriptions_info_by_topic(topic))
+
+
+@pytest.fixture(scope="module")
+def rig() -> Iterator[Rig]:
+    import rclpy
+    from mts_nodes.common import SAMPLE_QOS
+    from sensor_msgs.msg import JointState
+
+    from mts_interfaces.msg import SheetState
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("foxglove_test_rig", namespace="/rig", context=ctx)
+    yield Rig(
+        node,
+        node.create_publisher(SheetState, "sheet/state", SAMPLE_QOS),
+        node.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS),
+        node.create_publisher(SheetState, OUTSIDE, SAMPLE_QOS),
+    )
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def start_bridge(tmp: Path, **params: Any) -> tuple[subprocess.Popen[bytes], int, Path]:
+    port = free_port()
+    log = tmp / f"foxglove_bridge_{port}.log"
+    proc = start_node("foxglove_bridge", {"port": port, "discovery_period": 0.2, **params}, log=log)
+    wait_for(lambda: port_open(port) or proc.poll() is not None, 20.0, what=f"the bridge to listen on {port}")
+    assert proc.poll() is None, log.read_text()
+    return proc, port, log
+
+
+@pytest.fixture(scope="module")
+def bridge(rig: Rig, tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[int, Path]]:
+    proc, port, log = start_bridge(tmp_path_factory.mktemp("bridge"))
+    yield port, log
+    stop(proc)
+
+
+@dataclass
+class ClientRun:
+    advertised: dict[str, dict[str, Any]]
+    messages: dict[str, list[dict[str, Any]]]
+    max_bridge_subscriptions: int
+    wall_ns: tuple[int, int]
+
+
+def run_client(client: Path, rig: Rig, port: int, topics: list[str]) -> ClientRun:
+    """Run the Node.js client while publishing every PUBLISH_PERIOD until it exits."""
+    t0 = time.time_ns()
+    proc = subprocess.Popen(
+        [
+            "node",
+            str(client),
+            "--url",
+            f"ws://127.0.0.1:{port}",
+            "--topics",
+            ",".join(topics),
+            "--count",
+            str(COUNT),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    most = 0
+    end = time.monotonic() + 25.0
+    while proc.poll() is None and time.monotonic() < end:
+        rig.publish()
+        most = max(most, rig.bridge_subscriptions(SHEET))
+        time.sleep(PUBLISH_PERIOD)
+    if proc.poll() is None:
+        proc.kill()
+    out, err = proc.communicate()
+    assert proc.returncode == 0, f"client failed ({proc.returncode}): {err}\n{out[-2000:]}"
+    advertised: dict[str, dict[str, Any]] = {}
+    messages: dict[str, list[dict[str, Any]]] = {t: [] for t in topics}
+    for line in out.splitlines():
+        event = json.loads(line)
+        if event["event"] == "advertise":
+            advertised[event["channel"]["topic"]] = event["channel"]
+        elif event["event"] == "message":
+            messages[event["topic"]].append(event)
+    return ClientRun(advertised, messages, most, (t0, time.time_ns()))
+
+
+@pytest.fixture(scope="module")
+def first_run(node_client: Path, rig: Rig, bridge: tuple[int, Path]) -> ClientRun:
+    return run_client(node_client, rig, bridge[0], [SHEET, JOINTS])
+
+
+def test_rig_topics_are_advertised_as_cdr_with_the_full_ros2msg_schema(first_run: ClientRun) -> None:
+    from mts_core.bag.schema import ros2msg_definition
+
+    for topic, type_name in (
+        (SHEET, "mts_interfaces/msg/SheetState"),
+        (JOINTS, "sensor_msgs/msg/JointState"),
+    ):
+        ch = first_run.advertised[topic]
+        assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == ("cdr", "ros2msg", type_name)
+        assert ch["schema"] == ros2msg_definition(type_name)
+        assert "MSG: std_msgs/Header" in ch["schema"]  # dependencies included, rosbag2 style
+    assert "/diagnostics" in first_run.advertised  # absolute, always relayed
+    assert OUTSIDE not in first_run.advertised  # outside the namespace
+
+
+def test_client_decodes_sheet_state_equal_to_what_was_published(first_run: ClientRun, rig: Rig) -> None:
+    got = first_run.messages[SHEET]
+    assert len(got) == COUNT
+    for event in got:
+        m = event["message"]
+        k = m["header"]["stamp"]["sec"] - 1000
+        sent = rig.sheets[k]
+        assert m["header"] == {"stamp": {"sec": 1000 + k, "nanosec": 1000 * k + 7}, "frame_id": "sheet"}
+        # float64 exact (JSON round-trips doubles); float32 as the float32 the publisher sent
+        for name in ("position", "velocity", "acceleration", "skew"):
+            assert m[name] == getattr(sent, name), name
+        assert m["quality"] == float(np.float32(sent.quality))
+        for name in ("sheet_present", "extrapolated", "line_index", "edges_accepted", "edges_rejected"):
+            assert m[name] == getattr(sent, name), name
+    ks = [e["message"]["header"]["stamp"]["sec"] for e in got]
+    assert ks == sorted(ks) and len(set(ks)) == COUNT  # in order, none twice
+
+
+def test_client_decodes_joint_state_equal_to_what_was_published(first_run: ClientRun, rig: Rig) -> None:
+    got = first_run.messages[JOINTS]
+    assert len(got) == COUNT
+    for event in got:
+        m = event["message"]
+        sent = rig.joints[m["header"]["stamp"]["sec"] - 1000]
+        assert m["name"] == ["driving_roller", "driven_roller"]
+        assert m["position"] == list(sent.position)
+        assert m["velocity"] == list(sent.velocity)
+        assert m["effort"] == []
+
+
+def test_messages_carry_their_receive_time(first_run: ClientRun) -> None:
+    t0, t1 = first_run.wall_ns
+    for topic in (SHEET, JOINTS):
+        times = [int(e["logTime"]) for e in first_run.messages[topic]]
+        assert all(t0 <= t <= t1 for t in times), "log time is the bridge's receive time (wall clock, ns)"
+        assert times == sorted(times)
+
+
+def test_subscribes_to_ros_only_while_a_client_watches(
+    node_client: Path, first_run: ClientRun, rig: Rig, bridge: tuple[int, Path]
+) -> None:
+    assert first_run.max_bridge_subscriptions == 1
+    # the client has disconnected: the bridge drops its subscription (an idle bridge costs nothing)
+    wait_for(lambda: rig.bridge_subscriptions(SHEET) == 0, 5.0, what="the bridge to unsubscribe")
+    assert rig.bridge_subscriptions(JOINTS) == 0
+    # and a new client is served as the first was
+    again = run_client(node_client, rig, bridge[0], [SHEET])
+    assert len(again.messages[SHEET]) == COUNT
+    assert again.max_bridge_subscriptions == 1
+
+
+def test_bad_topics_regex_is_refused_at_runtime_and_the_old_value_kept(
+    rig: Rig, bridge: tuple[int, Path]
+) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = rig.node
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    setter = node.create_client(SetParameters, "/rig/foxglove_bridge/set_parameters")
+    getter = node.create_client(GetParameters, "/rig/foxglove_bridge/get_parameters")
+    try:
+        assert setter.wait_for_service(timeout_sec=10.0) and getter.wait_for_service(timeout_sec=10.0)
+        bad = Parameter(
+            name="topics", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="([")
+        )
+        future = setter.call_async(SetParameters.Request(parameters=[bad]))
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        result = future.result().results[0]
+        assert not result.successful
+        assert "topics" in result.reason and "regular expression" in result.reason
+        future = getter.call_async(GetParameters.Request(names=["topics"]))
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.result().values[0].string_value == ".*"
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_client(setter)
+        node.destroy_client(getter)
+
+
+def test_bad_topics_regex_stops_start_up_naming_it(tmp_path: Path) -> None:
+    log = tmp_path / "bad.log"
+    proc = start_node("foxglove_bridge", {"port": 0, "topics": "(["}, log=log)
+    assert proc.wait(20.0) == 2
+    text = log.read_text()
+    assert "topics" in text and "not a valid regular expression" in text
+
+
+def test_sigint_stops_the_server_cleanly(rig: Rig, tmp_path: Path) -> None:
+    proc, port, log = start_bridge(tmp_path)
+    assert stop(proc, signal.SIGINT) == 0, log.read_text()
+    assert not port_open(port)
+    assert "Foxglove WebSocket server stopped" in log.read_text()
+
+
+def test_reports_its_url_and_channels_on_diagnostics(rig: Rig, bridge: tuple[int, Path]) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    port, log = bridge
+    seen: list[dict[str, str]] = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        seen.extend(
+            {kv.key: kv.value for kv in s.values} for s in msg.status if s.name == "/rig/foxglove_bridge"
+        )
+
+    node = rig.node
+    sub = node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        wait_for(
+            lambda: bool(seen),
+            5.0,
+            spin=lambda: executor.spin_once(timeout_sec=0.05),
+            what=f"bridge diagnostics ({log})",
+        )
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_subscription(sub)
+    assert seen[-1]["url"] == f"ws://127.0.0.1:{port}"
+    assert int(seen[-1]["channels"]) >= 3  # /diagnostics, sheet/state, rollers/joint_states
