@@ -12,6 +12,7 @@ arguments:
   normal_force: {default: "0.7", description: "sim only: total nip normal force, N"}
   target_speed: {default: "0.06", description: "target sheet speed, m/s"}
   record: {default: "false", description: "start bag_recorder on all topics"}
+  live_view: {default: "false", description: "start foxglove_bridge (Foxglove WebSocket live view on port 8765)"}
   bag: {default: "", description: "replay: the bag directory to play; record: output directory (empty = bags/<timestamp>)"}
   sample_period: {default: "0.002", description: "sim only: plant sample and control period, s"}
   sheet_model: {default: rigid, description: "sim only: rigid | flexible"}
@@ -23,6 +24,11 @@ profiles:
   sim: [sim_plant, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
   rig: [stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
   replay: [bag_player]
+
+# Nodes added when a boolean launch argument is true.
+optional:
+  live_view: foxglove_bridge
+  record: bag_recorder
 
 # Per-backend choice of each driver's `backend` parameter.
 backends:
@@ -90,6 +96,12 @@ nodes:
     parameters:
       output: $(bag)
       all: true
+  foxglove_bridge:
+    package: mts_nodes
+    executable: foxglove_bridge
+    respawn: true
+    parameters:
+      port: 8765
   bag_player:
     package: mts_nodes
     executable: bag_player

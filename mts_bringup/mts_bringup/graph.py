@@ -225,8 +225,9 @@ def load_graph(
     lockstep = parse_scalar(args.get("lockstep", "false")) is True
     use_sim_time = lockstep or parse_scalar(args.get("use_sim_time", "false")) is True
     names = list(profiles[profile])
-    if parse_scalar(args.get("record", "false")) is True and "bag_recorder" not in names:
-        names.append("bag_recorder")
+    for arg_name, node_name in (doc.get("optional") or {}).items():
+        if parse_scalar(args.get(arg_name, "false")) is True and node_name not in names:
+            names.append(node_name)
     namespace = str(doc.get("namespace", "rig"))
     nodes: list[NodeSpec] = []
     for name in names:

@@ -81,7 +81,11 @@ function main() {
   // @foxglove/ws-protocol names. Offer both; the server picks one.
   const ws = new WebSocket(args.url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
   const client = new FoxgloveClient({ ws });
+  let done = false;
   client.on("open", () => emit({ event: "open", protocol: ws.protocol }));
+  client.on("close", (event) => {
+    if (!done) fail(`the server closed the connection (code ${event && event.code}) before enough messages came`);
+  });
   client.on("error", (err) => fail(`connection error: ${err && err.message ? err.message : err}`));
   client.on("advertise", (channels) => {
     for (const ch of channels) {
@@ -117,6 +121,7 @@ function main() {
     received.set(sub.topic, n + 1);
     if ([...received.values()].every((k) => k >= args.count)) {
       clearTimeout(timer);
+      done = true;
       emit({ event: "done" });
       client.close();
     }

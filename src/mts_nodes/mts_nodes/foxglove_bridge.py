@@ -146,6 +146,7 @@ class _Listener:
 class FoxgloveBridge(Node):
     def __init__(self) -> None:
         super().__init__("foxglove_bridge")
+        self._stopped = False
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self._topic_re = re.compile(self.params["topics"])
         self._relays: dict[str, _Relay] = {}
@@ -170,7 +171,6 @@ class FoxgloveBridge(Node):
         self.diagnostics.kv["url"] = self.url
         self.get_logger().info(f"Foxglove WebSocket server on {self.url}")
         self._discovery_timer = self.create_timer(self.params["discovery_period"], self.discover)
-        self._stopped = False
         self.discover()
 
     # --- parameters ------------------------------------------------------------------------

@@ -18,6 +18,8 @@ reported as WARN on /diagnostics.
 
 from __future__ import annotations
 
+import sys
+
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -214,9 +216,9 @@ class LineVelocityEstimator(Node):
             self.gpio.close()
 
 
-def main() -> None:
-    run(LineVelocityEstimator)
+def main(args: list[str] | None = None) -> int:
+    return run(LineVelocityEstimator, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -19,6 +19,7 @@ both persist atomically to the calibration file.
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -37,9 +38,9 @@ from mts_core.devices.load_cell import (
     valid_adc,
 )
 from mts_core.devices.sysfs import DeviceError
-from rclpy.clock import Clock, ClockType
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.task import Future
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
@@ -98,12 +99,13 @@ def default_calibration_file() -> Path:
 
 
 class _Pending:
-    """A tare or span waiting for its samples."""
+    """A tare or span waiting for its samples (set from the sample callback's thread)."""
 
-    def __init__(self, kind: str, cells: list[str], n: int, future: Future) -> None:
+    def __init__(self, kind: str, cells: list[str], n: int) -> None:
         self.kind = kind
         self.avg = Averager(n, cells)
-        self.future = future
+        self.done = threading.Event()
+        self.cancelled = False
 
 
 class LoadCellReader(LifecycleNode):
@@ -132,8 +134,14 @@ class LoadCellReader(LifecycleNode):
         self._sub: Any = None
         self._timer: Any = None
         self._read_errors = 0
-        self.create_service(Trigger, "load_cell_reader/tare", self._on_tare)
-        self.create_service(CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span)
+        # the calibration services wait for samples: their own group, so that (with the
+        # multi-threaded executor of main()) samples keep arriving while they wait
+        self._lock = threading.Lock()
+        group = MutuallyExclusiveCallbackGroup()
+        self.create_service(Trigger, "load_cell_reader/tare", self._on_tare, callback_group=group)
+        self.create_service(
+            CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span, callback_group=group
+        )
         self.diag.set(OK, "unconfigured")
         if self.params["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -192,8 +200,10 @@ class LoadCellReader(LifecycleNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-        if self._pending is not None and not self._pending.future.done():
-            self._pending.future.set_result(False)
+        with self._lock:
+            if self._pending is not None:
+                self._pending.cancelled = True
+                self._pending.done.set()
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop()
@@ -256,11 +266,13 @@ class LoadCellReader(LifecycleNode):
         for c in self.cells:
             self._publish(self._pubs[c], stamp, f"{c}_load_cell", forces[c])
         self._publish(self._pubs["total"], stamp, "nip", total)
-        if self._pending is not None and not self._pending.future.done():
-            for c in self.cells:
-                self._pending.avg.add(c, raw[c][0], raw[c][1])
-            if self._pending.avg.done:
-                self._pending.future.set_result(True)
+        with self._lock:
+            pending = self._pending
+            if pending is not None and not pending.done.is_set():
+                for c in self.cells:
+                    pending.avg.add(c, raw[c][0], raw[c][1])
+                if pending.avg.done:
+                    pending.done.set()
         limit = self.params["overload_force"]
         over = [c for c in self.cells if abs(forces[c]) > limit or saturated(raw[c][0])]
         self._set_overload(over, forces, limit)
@@ -290,30 +302,23 @@ class LoadCellReader(LifecycleNode):
                 self.get_logger().error(self.diag.message)
 
     # -- calibration services ------------------------------------------------------------
-    async def _collect(self, kind: str, cells: list[str]) -> tuple[_Pending | None, str]:
-        if self._stage != "active":
-            return None, f"load_cell_reader is {self._stage}, not active"
-        if self._pending is not None:
-            return None, f"a {self._pending.kind} is already in progress"
-        fut = Future()
-        pending = _Pending(kind, cells, self.params["tare_samples"], fut)
-        self._pending = pending
+    def _collect(self, kind: str, cells: list[str]) -> tuple[_Pending | None, str]:
+        """Average the next tare_samples readings of ``cells``; blocks this service thread."""
+        with self._lock:
+            if self._stage != "active":
+                return None, f"load_cell_reader is {self._stage}, not active"
+            if self._pending is not None:
+                return None, f"a {self._pending.kind} is already in progress"
+            pending = _Pending(kind, cells, self.params["tare_samples"])
+            self._pending = pending
         timeout = self.params["calibration_timeout"]
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-
-        def expire() -> None:
-            if not fut.done():
-                fut.set_result(False)
-
-        timer = self.create_timer(timeout, expire, clock=steady)
-        try:
-            ok = await fut
-        finally:
-            self.destroy_timer(timer)
+        ok = pending.done.wait(timeout) and not pending.cancelled
+        with self._lock:
             self._pending = None
         if not ok:
             got = min(pending.avg.counts.values())
-            return None, f"{kind} gave up after {timeout} s with {got} of {pending.avg.n} samples"
+            why = "the node was deactivated" if pending.cancelled else f"gave up after {timeout} s"
+            return None, f"{kind}: {why} with {got} of {pending.avg.n} samples"
         return pending, ""
 
     def _persist(self, new: dict[str, CellCalibration]) -> str | None:
@@ -325,8 +330,8 @@ class LoadCellReader(LifecycleNode):
         self.get_logger().info(f"calibration written to {written}")
         return None
 
-    async def _on_tare(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        pending, reason = await self._collect("tare", list(self.cells))
+    def _on_tare(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        pending, reason = self._collect("tare", list(self.cells))
         if pending is None:
             resp.success, resp.message = False, reason
             return resp
@@ -340,9 +345,7 @@ class LoadCellReader(LifecycleNode):
         )
         return resp
 
-    async def _on_span(
-        self, req: CalibrateSpan.Request, resp: CalibrateSpan.Response
-    ) -> CalibrateSpan.Response:
+    def _on_span(self, req: CalibrateSpan.Request, resp: CalibrateSpan.Response) -> CalibrateSpan.Response:
         resp.scale = 0.0
         if req.cell not in self.cells:
             resp.success, resp.message = False, f"unknown cell {req.cell!r} (cells: {', '.join(self.cells)})"
@@ -350,7 +353,7 @@ class LoadCellReader(LifecycleNode):
         if not req.known_force > 0.0:
             resp.success, resp.message = False, f"known_force must be > 0 N, got {req.known_force}"
             return resp
-        pending, reason = await self._collect("span", [req.cell])
+        pending, reason = self._collect("span", [req.cell])
         if pending is None:
             resp.success, resp.message = False, reason
             return resp
@@ -370,7 +373,8 @@ class LoadCellReader(LifecycleNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(LoadCellReader, args)
+    # two threads: a tare/span service waits for samples the other thread receives
+    return run(LoadCellReader, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

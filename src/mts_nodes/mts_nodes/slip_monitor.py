@@ -9,6 +9,8 @@ sees no sheet or either input is older than ``max_age`` at that instant.
 
 from __future__ import annotations
 
+import sys
+
 import math
 
 from mts_core.estimation.slip import slip
@@ -72,9 +74,9 @@ class SlipMonitor(Node):
         self.diag.kv["slip_percent"] = round(s.slip_percent, 3)
 
 
-def main() -> None:
-    run(SlipMonitor)
+def main(args: list[str] | None = None) -> int:
+    return run(SlipMonitor, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -61,3 +61,28 @@ def steady_creep_slip_ratio(load: float, mu_n: float, c_creep: float) -> float:
         return math.inf
     xi_c = 2.0 * mu_n / c_creep
     return xi_c * (1.0 - math.sqrt(1.0 - load / mu_n))
+
+
+def law_with_regime(
+    dv: float, v_roll: float, mu_n: float, coulomb_law: bool, c_creep: float, v_min: float, v_eps: float
+) -> tuple[float, float, int]:
+    """(F, dF/d(dv), regime) of the creep or Coulomb law; regime 0 = within the creep (or
+    stick) band, +1 / -1 = gross sliding forwards / backwards. The integrator re-linearises
+    when a step ends in another regime than it started from (a Newton step)."""
+    if coulomb_law:
+        if dv > v_eps:
+            return mu_n, 0.0, 1
+        if dv < -v_eps:
+            return -mu_n, 0.0, -1
+        k = mu_n / v_eps
+        return k * dv, k, 0
+    if mu_n <= 0.0:
+        return 0.0, 0.0, 0
+    vr = v_roll if v_roll > v_min else v_min
+    xi_c = 2.0 * mu_n / c_creep
+    xa = abs(dv) / vr
+    if xa >= xi_c:
+        return (mu_n, 0.0, 1) if dv > 0.0 else (-mu_n, 0.0, -1)
+    r = 1.0 - xa / xi_c
+    f = mu_n * (1.0 - r * r)
+    return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr), 0

@@ -44,8 +44,8 @@ from mts_core.plant.flexible import SegmentChain, feed_floor
 
 TWO_PI = 2.0 * math.pi
 MAX_ELECTRICAL_ADVANCE = 1.0  # rad (electrical) of field or rotor travel per substep
-_creep = contact.creep
-_coulomb = contact.coulomb
+MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
+law = contact.law_with_regime
 
 
 class _Constants:
@@ -176,6 +176,7 @@ class Plant:
         self._k_wrap = 0
         self.lost_steps = 0
         self._F1 = self._F2 = self._F3 = 0.0
+        self._F12 = 0.0  # N, roller-on-roller nip force (no sheet), warm start
         self._T_em = 0.0
         self._load_angle = 0.0
         self._next_conv = 1.0 / cfg.load_cells.rate
@@ -191,6 +192,9 @@ class Plant:
         self._mu2n = co.mu_driven * n
         self._murrn = co.mu_roller_roller * n
         self._c_creep = contact.creep_coefficient(n, co.creep_coefficient, co.normal_force_ref, co.creep_exponent)
+        # roller on roller: the same creep limit xi_c (C scales with mu)
+        ratio = co.mu_roller_roller / co.mu_driving if co.mu_driving > 0.0 else 1.0
+        self._c_creep_rr = self._c_creep * ratio
 
     def set_normal_force(self, normal_force: float) -> None:
         """Change N (N, >= 0), e.g. the position adjuster moved."""
@@ -260,6 +264,7 @@ class Plant:
         mu3, length = k.mu3, k.length
         coulomb = self._coulomb
         mu1n, mu2n, murrn, c_creep, v_min = self._mu1n, self._mu2n, self._murrn, self._c_creep, k.v_min
+        c_creep_rr = self._c_creep_rr
         chain = self.chain
         mu_n3_rigid = mu3 * m * G
         t0 = self.t
@@ -269,7 +274,8 @@ class Plant:
         micro, acc = self._micro, self._acc
         fast = abs(step_rate) * h > 1.0
         th1, om1, th2, om2, s, v = self.theta1, self.omega1, self.theta2, self.omega2, self.s, self.v
-        F1 = F2 = F3 = T_em = 0.0
+        F1, F2 = self._F1, self._F2  # warm start of the nip forces
+        F3 = T_em = 0.0
         for _ in range(n_sub):
             # --- field and motor torque (linearised in omega1')
             if enabled:
@@ -310,43 +316,9 @@ class Plant:
             a3 = J2 / h + dTb2
             r3 = J2 / h * om2 - Tb2 + dTb2 * om2
             if present and 0.0 <= s < length:
-                vr1 = R1 * om1
-                vr2 = R2 * om2
-                dv1 = vr1 - v
-                dv2 = v - vr2
-                if coulomb:
-                    F10, D1 = _coulomb(dv1, mu1n, v_eps)
-                    F20, D2 = _coulomb(dv2, mu2n, v_eps)
-                else:
-                    # creep law (contact.creep), inlined for speed
-                    vr = 0.5 * (abs(vr1) + abs(v))
-                    if vr < v_min:
-                        vr = v_min
-                    xi_c = 2.0 * mu1n / c_creep if c_creep > 0.0 else 0.0
-                    xa = abs(dv1) / vr
-                    if xa >= xi_c:
-                        F10 = mu1n if dv1 > 0.0 else -mu1n
-                        D1 = 0.0
-                    else:
-                        r = 1.0 - xa / xi_c
-                        F10 = mu1n * (1.0 - r * r)
-                        if dv1 < 0.0:
-                            F10 = -F10
-                        D1 = 2.0 * mu1n * r / (xi_c * vr)
-                    vr = 0.5 * (abs(vr2) + abs(v))
-                    if vr < v_min:
-                        vr = v_min
-                    xi_c = 2.0 * mu2n / c_creep if c_creep > 0.0 else 0.0
-                    xa = abs(dv2) / vr
-                    if xa >= xi_c:
-                        F20 = mu2n if dv2 > 0.0 else -mu2n
-                        D2 = 0.0
-                    else:
-                        r = 1.0 - xa / xi_c
-                        F20 = mu2n * (1.0 - r * r)
-                        if dv2 < 0.0:
-                            F20 = -F20
-                        D2 = 2.0 * mu2n * r / (xi_c * vr)
+                # rolling speeds of the two contacts, frozen over the step
+                vroll1 = 0.5 * (abs(R1 * om1) + abs(v))
+                vroll2 = 0.5 * (abs(R2 * om2) + abs(v))
                 mu_n3 = mu_n3_rigid if chain is None else mu3 * self._guide_normal()
                 if v > v_eps:
                     F30, D3 = mu_n3, 0.0
@@ -355,38 +327,75 @@ class Plant:
                 else:
                     D3 = mu_n3 / v_eps
                     F30 = D3 * v
-                a1 += R1 * R1 * D1
-                r1 += -R1 * F10 + R1 * D1 * dv1
-                b1 = c2 = -R1 * D1
-                a2 = m / h + D1 + D2 + D3
-                b2 = c3 = -R2 * D2
-                r2 = m / h * v + F10 - D1 * dv1 - F20 + D2 * dv2 - F30 + D3 * v
-                a3 += R2 * R2 * D2
-                r3 += R2 * F20 - R2 * D2 * dv2
-                v_n = (r2 - c2 * r1 / a1 - b2 * r3 / a3) / (a2 - c2 * b1 / a1 - b2 * c3 / a3)
-                om1_n = (r1 - b1 * v_n) / a1
-                om2_n = (r3 - c3 * v_n) / a3
-                F1 = F10 + D1 * (R1 * om1_n - v_n - dv1)
-                F2 = F20 + D2 * (v_n - R2 * om2_n - dv2)
+                # With the nip forces F1, F2 as inputs the step is linear:
+                #   a1 om1' = r1 - R1 F1,  a2 v' = r2 + F1 - F2,  a3 om2' = r3 + R2 F2,
+                # so the new slips are n = c - W F (W: the nip's compliance). Solve
+                # F = law(c - W F) by Newton in F (bounded by mu N), warm-started.
+                a2 = m / h + D3
+                r2 = m / h * v - F30 + D3 * v
+                u1 = R1 * R1 / a1
+                u2 = 1.0 / a2
+                u3 = R2 * R2 / a3
+                W11, W12, W22 = u1 + u2, -u2, u2 + u3
+                cc1 = R1 * r1 / a1 - r2 * u2
+                cc2 = r2 * u2 - R2 * r3 / a3
+                n1 = cc1 - W11 * F1 - W12 * F2
+                n2 = cc2 - W12 * F1 - W22 * F2
+                G1, E1, _ = law(n1, vroll1, mu1n, coulomb, c_creep, v_min, v_eps)
+                G2, E2, _ = law(n2, vroll2, mu2n, coulomb, c_creep, v_min, v_eps)
+                q1, q2 = F1 - G1, F2 - G2
+                res = abs(q1) + abs(q2)
+                tol = 1e-12 + 1e-8 * (mu1n + mu2n)
+                for _newton in range(MAX_NEWTON):
+                    if res <= tol:
+                        break
+                    # Jacobian I + diag(E) W
+                    j11 = 1.0 + E1 * W11
+                    j12 = E1 * W12
+                    j21 = E2 * W12
+                    j22 = 1.0 + E2 * W22
+                    det = j11 * j22 - j12 * j21
+                    d1 = -(j22 * q1 - j12 * q2) / det
+                    d2 = -(j11 * q2 - j21 * q1) / det
+                    lam = 1.0
+                    for _ls in range(8):  # backtracking: the residual must fall
+                        f1 = min(max(F1 + lam * d1, -mu1n), mu1n)
+                        f2 = min(max(F2 + lam * d2, -mu2n), mu2n)
+                        m1 = cc1 - W11 * f1 - W12 * f2
+                        m2 = cc2 - W12 * f1 - W22 * f2
+                        g1, e1, _ = law(m1, vroll1, mu1n, coulomb, c_creep, v_min, v_eps)
+                        g2, e2, _ = law(m2, vroll2, mu2n, coulomb, c_creep, v_min, v_eps)
+                        nres = abs(f1 - g1) + abs(f2 - g2)
+                        if nres < res:
+                            break
+                        lam *= 0.5
+                    F1, F2, E1, E2, q1, q2, res = f1, f2, e1, e2, f1 - g1, f2 - g2, nres
+                v_n = (r2 + F1 - F2) / a2
+                om1_n = (r1 - R1 * F1) / a1
+                om2_n = (r3 + R2 * F2) / a3
                 F3 = F30 + D3 * (v_n - v)
             else:
-                # rollers touch each other: F12 = law(R1 omega1 - R2 omega2) drives the lower one
-                vr1 = R1 * om1
-                vr2 = R2 * om2
-                dv = vr1 - vr2
-                if coulomb:
-                    F0, D = _coulomb(dv, murrn, v_eps)
-                else:
-                    F0, D = _creep(dv, 0.5 * (abs(vr1) + abs(vr2)), murrn, c_creep, v_min)
-                a1 += R1 * R1 * D
-                r1 += -R1 * F0 + R1 * D * dv
-                a3 += R2 * R2 * D
-                r3 += R2 * F0 - R2 * D * dv
-                # a1 om1' - k12 om2' = r1 ;  -k12 om1' + a3 om2' = r3
-                k12 = R1 * R2 * D
-                det = a1 * a3 - k12 * k12
-                om1_n = (r1 * a3 + k12 * r3) / det
-                om2_n = (a1 * r3 + k12 * r1) / det
+                # rollers touch each other: F12 = law(R1 omega1 - R2 omega2) drives the lower one;
+                # slip n = c - w F12, solved for F12 by safeguarded Newton (g(F) increasing)
+                vroll = 0.5 * (abs(R1 * om1) + abs(R2 * om2))
+                w = R1 * R1 / a1 + R2 * R2 / a3
+                c0 = R1 * r1 / a1 - R2 * r3 / a3
+                lo, hi = -murrn, murrn
+                F0 = min(max(self._F12, lo), hi)
+                for _newton in range(MAX_NEWTON + 20):
+                    G0, E0, _ = law(c0 - w * F0, vroll, murrn, coulomb, c_creep_rr, v_min, v_eps)
+                    q0 = F0 - G0
+                    if abs(q0) <= 1e-12 + 1e-8 * murrn:
+                        break
+                    if q0 > 0.0:
+                        hi = F0
+                    else:
+                        lo = F0
+                    Fn = F0 - q0 / (1.0 + E0 * w)
+                    F0 = Fn if lo < Fn < hi else 0.5 * (lo + hi)
+                self._F12 = F0
+                om1_n = (r1 - R1 * F0) / a1
+                om2_n = (r3 + R2 * F0) / a3
                 F1 = F2 = 0.0
                 if present and s < 0.0:
                     v_n = R1 * om1_n  # the upstream feeder pushes at the roller surface speed

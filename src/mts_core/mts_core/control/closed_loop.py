@@ -1,0 +1,74 @@
+"""One-process closed loop through the core only: plant, encoders, estimator, one law.
+
+Used by benchmarks/bench_fuzzy.py and the closed-loop tests. A sheet is fed with the rollers
+at rest and the law runs from t = 0: every period T the plant is stepped at the commanded
+microstep rate, the encoder counts become surface speeds (EncoderChannel), the line edges go
+through the estimator, and :class:`~mts_core.control.Controller` steps on the estimate (the
+same object the fuzzy_controller node runs). Samples are kept from the feed until the last
+printed line has passed the line sensors (from then on the estimator reports the sheet absent
+and every law holds the feedforward, by design).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+
+
+@dataclass
+class ClosedLoopRun:
+    controller: str
+    t: list[float] = field(default_factory=list)  # s
+    sheet_speed: list[float] = field(default_factory=list)  # m/s, true
+    estimated_speed: list[float] = field(default_factory=list)  # m/s
+    command: list[float] = field(default_factory=list)  # m/s
+    tail_on_feedforward: float = 0.0  # s in the nip after the last line passed the sensors
+
+
+def run_closed_loop(
+    controller: str,
+    normal_force: float = 0.7,
+    target: float = 0.060,
+    seconds: float = 5.5,
+    seed: int = 0,
+    period: float = 0.002,
+) -> ClosedLoopRun:
+    from mts_core.devices.encoder import EncoderChannel
+    from mts_core.devices.stepper import StepperGeometry
+    from mts_core.estimation.estimator import Estimator, EstimatorConfig
+    from mts_core.estimation.lut import LineTable
+    from mts_core.plant import Plant, load_plant_config
+
+    T = period
+    geom = StepperGeometry()
+    plant = Plant(load_plant_config(None, {"contact.normal_force": normal_force}), seed=seed)
+    enc = [EncoderChannel(), EncoderChannel()]
+    est = Estimator(EstimatorConfig(table=LineTable.from_pattern(plant.lines)))
+    ctl = Controller(ControllerConfig(controller=controller, target_speed=target, control_period=T))
+    ctl.last_command = 0.0
+    cmd = 0.0
+    plant.feed_sheet()
+    run = ClosedLoopRun(controller)
+    seen = False
+    for _ in range(int(round(seconds / T))):
+        s = plant.step(geom.step_rate(cmd), True, T)
+        e = [ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True)]
+        for te, sensor, rising in s.line_edges:
+            est.on_edge(te, sensor, rising)
+        st = est.predict(s.t)
+        sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present)
+        e0, e1 = e
+        rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
+        cmd, _ = ctl.step(s.t, sheet, rollers)
+        seen = seen or st.sheet_present
+        if seen and not st.sheet_present:
+            if not s.truth.sheet_in_nip:
+                break
+            run.tail_on_feedforward += T
+            continue
+        run.t.append(s.t)
+        run.sheet_speed.append(s.truth.sheet_velocity)
+        run.estimated_speed.append(st.velocity)
+        run.command.append(cmd)
+    return run

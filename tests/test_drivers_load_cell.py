@@ -1,0 +1,216 @@
+"""load_cell_reader as a real process: forces, tare/span persisted, overload, bad files, IIO."""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import WrenchStamped  # noqa: E402
+from mts_core.devices.load_cell import load_calibration  # noqa: E402
+from mts_nodes.common import LATCHED_QOS, SAMPLE_QOS  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from mts_interfaces.msg import LoadCellRaw  # noqa: E402
+from mts_interfaces.srv import CalibrateSpan  # noqa: E402
+from tests.graph import WS, start_node, stop, wait_for  # noqa: E402
+
+pytestmark = pytest.mark.graph
+SHIPPED = WS / "mts_bringup" / "config" / "load_cells.yaml"
+K = 7400.0  # counts/N of the shipped calibration (= the sim plant's ADC model)
+OFF = {"left": 12000, "right": -8000}
+
+
+@pytest.fixture(scope="module")
+def probe():
+    rclpy.init()
+    node = rclpy.create_node("load_cell_probe", namespace="/rig")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+class Listen:
+    def __init__(self, node) -> None:
+        self.node = node
+        self.left: list[WrenchStamped] = []
+        self.total: list[WrenchStamped] = []
+        self.overload: list[bool] = []
+        self.diag: list[DiagnosticArray] = []
+        self.subs = [
+            node.create_subscription(WrenchStamped, "nip/left/wrench", self.left.append, SAMPLE_QOS),
+            node.create_subscription(WrenchStamped, "nip/force", self.total.append, SAMPLE_QOS),
+            node.create_subscription(
+                Bool, "nip/overload", lambda m: self.overload.append(m.data), LATCHED_QOS
+            ),
+            node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 10),
+        ]
+
+    def spin(self, dt: float = 0.005) -> None:
+        rclpy.spin_once(self.node, timeout_sec=dt)
+
+    def close(self) -> None:
+        for s in self.subs:
+            self.node.destroy_subscription(s)
+
+
+class Feeder:
+    """Publishes sim/load_cells at 80 Hz from a thread: per-cell force in N -> counts."""
+
+    def __init__(self, node, left: float, right: float) -> None:
+        self.pub = node.create_publisher(LoadCellRaw, "sim/load_cells", SAMPLE_QOS)
+        self.forces = {"left": left, "right": right}
+        self.t = 50.0
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._run, daemon=True)
+        self._th.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.t += 1 / 80
+            m = LoadCellRaw(name=["left", "right"])
+            m.adc_counts = [int(round(OFF[c] + K * self.forces[c])) for c in ("left", "right")]
+            m.header.stamp = Time(sec=int(self.t), nanosec=int((self.t % 1) * 1e9))
+            self.pub.publish(m)
+            time.sleep(1 / 80)
+
+    def close(self, node) -> None:
+        self._stop.set()
+        self._th.join()
+        node.destroy_publisher(self.pub)
+
+
+def call(node, srv_type, name: str, req, timeout: float = 15.0):
+    cli = node.create_client(srv_type, name)
+    try:
+        assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
+        fut = cli.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+        assert fut.done(), f"{name} did not answer"
+        return fut.result()
+    finally:
+        node.destroy_client(cli)
+
+
+@pytest.fixture
+def cal_file(tmp_path: Path) -> Path:
+    p = tmp_path / "load_cells.yaml"
+    shutil.copy(SHIPPED, p)
+    return p
+
+
+def test_sim_counts_read_as_newtons_with_the_shipped_calibration(probe, cal_file):
+    ls = Listen(probe)
+    feed = Feeder(probe, 0.35, 0.35)
+    proc = start_node("load_cell_reader", {"autostart": True, "calibration_file": str(cal_file)})
+    try:
+        wait_for(lambda: len(ls.total) > 5, 20, ls.spin, "nip/force")
+        # 0.35 N per cell -> 0.70 N total; counts rounded to 1/7400 N
+        assert ls.total[-1].wrench.force.z == pytest.approx(0.70, abs=1.5 / K)
+        assert ls.left[-1].wrench.force.z == pytest.approx(0.35, abs=1 / K)
+        assert ls.total[-1].header.frame_id == "nip"
+        wait_for(lambda: ls.overload == [False], 5, ls.spin, "overload flag false")
+    finally:
+        stop(proc)
+        feed.close(probe)
+        ls.close()
+
+
+def test_tare_and_span_persist_to_the_calibration_file(probe, cal_file):
+    ls = Listen(probe)
+    feed = Feeder(probe, 0.0, 0.0)
+    feed.forces = {"left": 0.1, "right": -0.05}  # the cells drifted: they read this at no load
+    proc = start_node("load_cell_reader", {"autostart": True, "calibration_file": str(cal_file),
+                                           "tare_samples": 16})  # fmt: skip
+    try:
+        wait_for(lambda: len(ls.total) > 3, 20, ls.spin, "nip/force")
+        r = call(probe, Trigger, "load_cell_reader/tare", Trigger.Request())
+        assert r.success, r.message
+        cal = load_calibration(cal_file)
+        assert cal["left"].offset == pytest.approx(OFF["left"] + 0.1 * K, abs=0.5)
+        assert cal["right"].offset == pytest.approx(OFF["right"] - 0.05 * K, abs=0.5)
+        n = len(ls.total)
+        wait_for(lambda: len(ls.total) > n + 3, 5, ls.spin, "samples after tare")
+        assert ls.total[-1].wrench.force.z == pytest.approx(0.0, abs=2 / K)
+        # span: 0.5 N on the left cell reads 0.4 N with the present scale -> scale x 1.25
+        feed.forces["left"] = 0.1 + 0.4
+        time.sleep(0.1)
+        r = call(
+            probe,
+            CalibrateSpan,
+            "load_cell_reader/calibrate_span",
+            CalibrateSpan.Request(cell="left", known_force=0.5),
+        )
+        assert r.success, r.message
+        assert r.scale == pytest.approx(1.25 / K, rel=1e-3)
+        assert load_calibration(cal_file)["left"].scale == pytest.approx(r.scale, rel=1e-12)
+        n = len(ls.left)
+        wait_for(lambda: len(ls.left) > n + 3, 5, ls.spin, "samples after span")
+        assert ls.left[-1].wrench.force.z == pytest.approx(0.5, rel=2e-3)
+        r = call(
+            probe,
+            CalibrateSpan,
+            "load_cell_reader/calibrate_span",
+            CalibrateSpan.Request(cell="middle", known_force=0.5),
+        )
+        assert not r.success and "unknown cell 'middle'" in r.message
+    finally:
+        stop(proc)
+        feed.close(probe)
+        ls.close()
+
+
+def test_overload_raises_the_flag_and_a_diagnostics_error(probe, cal_file):
+    ls = Listen(probe)
+    feed = Feeder(probe, 0.3, 0.3)
+    proc = start_node("load_cell_reader", {"autostart": True, "calibration_file": str(cal_file),
+                                           "overload_force": 1.0})  # fmt: skip
+    try:
+        wait_for(lambda: ls.overload[-1:] == [False], 20, ls.spin, "no overload")
+        feed.forces["right"] = 1.5
+        wait_for(lambda: ls.overload[-1:] == [True], 5, ls.spin, "overload")
+        wait_for(lambda: any(s.level == b"\x02" and "overload: right" in s.message for d in ls.diag for s in d.status),
+                 5, ls.spin, "diagnostics ERROR naming the cell")  # fmt: skip
+        feed.forces["right"] = 0.3
+        wait_for(lambda: ls.overload[-1:] == [False], 5, ls.spin, "overload cleared")
+    finally:
+        stop(proc)
+        feed.close(probe)
+        ls.close()
+
+
+def test_malformed_calibration_file_stops_the_start_naming_file_and_line(tmp_path):
+    bad = tmp_path / "lc.yaml"
+    bad.write_text(
+        "cells:\n  left:\n    offset: 12000\n    scale: lots\n  right:\n    offset: 0\n    scale: 1\n"
+    )
+    log = tmp_path / "log.txt"
+    proc = start_node("load_cell_reader", {"calibration_file": str(bad)}, log=log)
+    assert proc.wait(20) == 2
+    assert f"{bad}:4: left.scale (N/count) must be a number, got 'lots'" in log.read_text()
+
+
+def test_iio_sysfs_node_reads_raw_and_scale_as_newtons(probe, tmp_path, cal_file):
+    for dev, raw in ((0, 12000 + 3700), (1, -8000 + 7400)):
+        d = tmp_path / f"iio:device{dev}"
+        d.mkdir()
+        (d / "in_voltage0_raw").write_text(f"{raw}\n")
+        (d / "in_voltage_scale").write_text("0.000152590\n")
+    ls = Listen(probe)
+    proc = start_node("load_cell_reader", {"autostart": True, "backend": "iio_sysfs", "iio_root": str(tmp_path),
+                                           "calibration_file": str(cal_file), "rate": 50.0})  # fmt: skip
+    try:
+        wait_for(lambda: len(ls.total) > 3, 20, ls.spin, "nip/force from IIO")
+        assert ls.left[-1].wrench.force.z == pytest.approx(0.5, rel=1e-9)
+        assert ls.total[-1].wrench.force.z == pytest.approx(1.5, rel=1e-9)
+    finally:
+        stop(proc)
+        ls.close()

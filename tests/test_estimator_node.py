@@ -1,0 +1,95 @@
+"""line_velocity_estimator and slip_monitor as real processes over DDS (sim backend)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mts_core.estimation import LineTable, save_lut
+from mts_core.estimation import synthetic as syn
+from mts_core.plant.lines import generate
+from tests.graph import node_executable, processes, ros_args, start_node, wait_for
+
+pytestmark = pytest.mark.graph
+TRUE = LineTable.from_pattern(generate(0))
+
+
+def stamp(t: float):  # noqa: ANN201
+    from builtin_interfaces.msg import Time
+
+    sec = int(t)
+    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def test_bad_lut_file_stops_the_node_naming_file_and_line(tmp_path) -> None:
+    bad = tmp_path / "lut.csv"
+    bad.write_text("line_index,position_m\n0,0.009\n1,oops\n")
+    cmd = [sys.executable, str(node_executable("mts_nodes", "line_velocity_estimator")),
+           *ros_args({"lut_file": str(bad)})]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "lut.csv:3: position_m 'oops' is not a number" in r.stderr
+
+
+def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
+    import rclpy
+    from rclpy.node import Node
+
+    from mts_interfaces.msg import LineEdge, LineEdgeArray, RollerSpeeds, SheetState, Slip
+    from mts_nodes.common import SAMPLE_QOS
+
+    lut = tmp_path / "lut.csv"
+    save_lut(TRUE, lut)
+    stream = syn.edges(TRUE, syn.constant_speed(0.06, 1.0), jitter=10e-6, seed=1)
+    period = 2e-3
+    k_of = np.floor(stream.t / period).astype(int)
+    n = int(k_of.max()) + 1
+    rclpy.init()
+    node = Node("test_estimator_driver", namespace="/rig")
+    states: dict[float, SheetState] = {}
+    slips: list[Slip] = []
+    node.create_subscription(SheetState, "sheet/state", lambda m: states.__setitem__(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m), SAMPLE_QOS)
+    node.create_subscription(Slip, "sheet/slip", slips.append, SAMPLE_QOS)
+    pub = node.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
+    rpub = node.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
+    spin = lambda: rclpy.spin_once(node, timeout_sec=0.01)  # noqa: E731
+    try:
+        with processes(start_node("line_velocity_estimator", {"lut_file": str(lut)}), start_node("slip_monitor")):
+            wait_for(lambda: pub.get_subscription_count() > 0 and node.count_publishers("/rig/sheet/slip") > 0
+                     and rpub.get_subscription_count() > 0, 20, spin, "the nodes")  # fmt: skip
+            time.sleep(0.5)
+            for k in range(n):
+                t_k = (k + 1) * period
+                r = RollerSpeeds(driving=0.0618, driven=0.06)
+                r.header.stamp = stamp(t_k)
+                rpub.publish(r)
+                msg = LineEdgeArray()
+                msg.header.stamp = stamp(t_k)
+                for i in np.flatnonzero(k_of == k):
+                    msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
+                                              rising=bool(stream.rising[i])))  # fmt: skip
+                pub.publish(msg)
+                spin()
+            try:
+                wait_for(lambda: len(states) >= n, 20, spin, f"{n} sheet states")
+            except AssertionError:
+                raise AssertionError(f"got {len(states)} of {n} sheet states, {len(slips)} slips") from None
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    assert len(states) == n  # exactly one per array, stamped with it
+    assert sorted(states) == pytest.approx([(k + 1) * period for k in range(n)], abs=1e-9)
+    with_edge = {round((k + 1) * period, 6) for k in set(k_of.tolist())}
+    for t, m in states.items():
+        assert m.extrapolated == (round(t, 6) not in with_edge)
+    late = [m for t, m in states.items() if t > 0.5]
+    assert all(m.sheet_present for m in late)
+    v = np.array([m.velocity for m in late])
+    assert np.sqrt(np.mean((v - 0.06) ** 2)) / 0.06 < 0.002
+    valid = [s for s in slips if s.valid]
+    assert valid and not slips[0].valid  # no sheet at first
+    assert np.median([s.slip_percent for s in valid]) == pytest.approx(100 * 0.0018 / 0.0618, abs=0.1)
