@@ -62,4 +62,4 @@ def test_open_loop_slip_is_reproducible_by_seed() -> None:
 def test_coulomb_law_gives_no_steady_slip() -> None:
     """The paper's sgn() law: the load is far below mu N, so the sheet sticks to the roller."""
     slip = steady_slip("rigid", 0.7, 0.060, law="coulomb")
-    assert abs(slip) < 1e-4 * 0.060 + 2e-5  # within the sgn() regularisation band
+    assert abs(slip) < 2e-4  # m/s: within the sgn() regularisation band, 15x below the creep slip

@@ -44,7 +44,7 @@ contact:
   normal_force_ref: 0.7          # N
   creep_exponent: 0.5            # C ~ N^0.5 (Hertz line contact width ~ sqrt(N))
   creep_speed_min: 1.0e-3        # m/s, rolling-speed floor of the slip ratio
-  coulomb_velocity: 1.0e-5       # m/s, sgn() regularisation for the implicit integrator
+  coulomb_velocity: 1.0e-3       # m/s, sgn() regularisation (steady slip < 1 mm/s x load / mu N)
 
 sheet:
   model: rigid                   # rigid | flexible

@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mts_core.bag.reader import BagError
+
 from mts_bringup.experiments.common import write_json
 
 
@@ -68,7 +70,7 @@ def main(argv: list[str]) -> int:
     out = ns.out or (ns.bag.parent if ns.bag.is_dir() else ns.bag.parent)
     try:
         summary = analyze(ns.bag, out, target=ns.target)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, BagError) as e:
         print(f"mts analyze: {e}", file=sys.stderr)
         return 2
     if ns.json:

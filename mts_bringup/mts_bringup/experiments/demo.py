@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mts_core.bag.reader import BagError
+
 from mts_bringup.experiments.analyze import analyze, print_summary
 from mts_bringup.experiments.common import Progress, run_dir, run_recorded
 
@@ -55,7 +57,7 @@ def main(argv: list[str]) -> int:
         summary = analyze(
             result.bag, out, title=f"mts demo: {ns.controller}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s"
         )
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, FileNotFoundError, BagError) as e:
         print(f"mts demo: cannot analyse the run: {e} (logs in {out}/logs)", file=sys.stderr)
         return 1
     print(f"simulated {result.sim_time_s:.2f} s in {result.wall_time_s:.1f} s wall")

@@ -26,30 +26,12 @@ TOPICS = {
 }
 
 
-def mcap_files(bag: Path) -> list[Path]:
-    """The .mcap files of a bag directory (in split order), or the file itself."""
-    bag = Path(bag)
-    if bag.is_file():
-        return [bag]
-    files = sorted(bag.glob("*.mcap"))
-    if not files:
-        raise FileNotFoundError(f"{bag}: no .mcap file (not a rosbag2 MCAP bag)")
-    return files
-
-
 def iter_decoded(bag: Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, Any, int]]:
-    """(topic, decoded message, log_time ns) for every message, in log-time order per file."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
+    """(topic, decoded message, log_time ns) for every message, in log-time order."""
+    from mts_core.bag.reader import decode_messages
 
-    wanted = set(topics) if topics is not None else None
-    for path in mcap_files(bag):
-        with open(path, "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
-            for _schema, channel, message, decoded in reader.iter_decoded_messages(
-                topics=list(wanted) if wanted else None
-            ):
-                yield channel.topic, decoded, message.log_time
+    for topic, _msgtype, log_t, _pub_t, msg in decode_messages(bag, topics):
+        yield topic, msg, log_t
 
 
 def _stamp(msg: Any) -> float:

@@ -70,7 +70,7 @@ class ContactConfig:
     normal_force_ref: float = 0.7  # N, force at which creep_coefficient holds
     creep_exponent: float = 0.5  # 1, creep coefficient ~ N^exponent (Hertz line contact: 1/2)
     creep_speed_min: float = 1.0e-3  # m/s, rolling speed floor of the slip ratio (standstill)
-    coulomb_velocity: float = 1.0e-5  # m/s, regularisation of sgn() for the implicit integrator
+    coulomb_velocity: float = 1.0e-3  # m/s, regularisation of sgn() for the implicit integrator
 
 
 @dataclass(frozen=True)
