@@ -6,7 +6,6 @@ import math
 from pathlib import Path
 
 import pytest
-
 from mts_core.devices.counter_sysfs import CounterEncoder
 from mts_core.devices.encoder import EncoderChannel
 from mts_core.devices.sysfs import DeviceError

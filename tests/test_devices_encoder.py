@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.devices.encoder import EncoderChannel, wrap_delta
 
 CPR = 10_000
@@ -78,9 +77,16 @@ def test_reverse_rotation_and_direction_sign():
     assert s.surface_speed == pytest.approx(19 / 0.002 / CPR * 2 * math.pi * R)
 
 
-@pytest.mark.parametrize("raw,t,why", [(-5, 0.004, "negative_count"), (2**32, 0.004, "count_out_of_range"),
-                                       (10, 0.002, "time_backwards"), (10, 0.001, "time_backwards"),
-                                       (10, math.nan, "bad_time")])
+@pytest.mark.parametrize(
+    "raw,t,why",
+    [
+        (-5, 0.004, "negative_count"),
+        (2**32, 0.004, "count_out_of_range"),
+        (10, 0.002, "time_backwards"),
+        (10, 0.001, "time_backwards"),
+        (10, math.nan, "bad_time"),
+    ],
+)
 def test_invalid_samples_are_dropped_with_a_reason(raw, t, why):
     ch = EncoderChannel(CPR, R)
     ch.update(0, 0.0)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from mts_core.devices.iio_sysfs import IioAdc
 from mts_core.devices.load_cell import CellCalibration, tare
 from mts_core.devices.sysfs import DeviceError

@@ -6,7 +6,6 @@ import os
 from pathlib import Path
 
 import pytest
-
 from mts_core.devices.load_cell import (
     Averager,
     CalibrationFileError,
@@ -47,8 +46,16 @@ def test_load_reads_offsets_and_scales(tmp_path):
 @pytest.mark.parametrize(
     "text,line,what",
     [
-        ("cells:\n  left:\n    offset: 1\n    scale: 1e-6\n  right:\n    offset: abc\n    scale: 1\n", 6, "right.offset"),
-        ("cells:\n  left:\n    offset: 1\n    scale: 0\n  right:\n    offset: 1\n    scale: 1\n", 4, "non-zero"),
+        (
+            "cells:\n  left:\n    offset: 1\n    scale: 1e-6\n  right:\n    offset: abc\n    scale: 1\n",
+            6,
+            "right.offset",
+        ),
+        (
+            "cells:\n  left:\n    offset: 1\n    scale: 0\n  right:\n    offset: 1\n    scale: 1\n",
+            4,
+            "non-zero",
+        ),
         ("cells:\n  left:\n    offset: 1\n    scael: 1\n", 4, "unknown key 'scael'"),
         ("cells:\n  left:\n    offset: 1\n    scale: 1\n", 2, "no calibration for cell.*right"),
         ("cells:\n  left: [1, 2\n", 3, "not valid YAML"),

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from mts_core.devices.pwm_sysfs import MIN_STEP_RATE, PwmStepper, period_ns
 from mts_core.devices.stepper import StepperGeometry
 from mts_core.devices.sysfs import DeviceError
@@ -15,7 +14,9 @@ from mts_core.devices.sysfs import DeviceError
 RIG = StepperGeometry(0.010, 200, 16)
 
 
-def fake_tree(root: Path, chip: int = 0, channel: int = 0, line: int = 5, exported: bool = True) -> tuple[Path, Path]:
+def fake_tree(
+    root: Path, chip: int = 0, channel: int = 0, line: int = 5, exported: bool = True
+) -> tuple[Path, Path]:
     pwm_root, gpio_root = root / "pwm", root / "gpio"
     chip_dir = pwm_root / f"pwmchip{chip}"
     chip_dir.mkdir(parents=True)
@@ -118,7 +119,9 @@ def test_duty_never_exceeds_period_when_the_period_shrinks(tmp_path, monkeypatch
 
     def checked(path: Path, value):
         real(path, value)
-        assert int(read(ch / "duty_cycle")) <= int(read(ch / "period")), f"after writing {value} to {path.name}"
+        assert int(read(ch / "duty_cycle")) <= int(read(ch / "period")), (
+            f"after writing {value} to {path.name}"
+        )
 
     monkeypatch.setattr(mod, "write_text", checked)
     s.apply(10000.0)  # period 100 us: duty must be lowered first

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from mts_core.devices.stepper import StepperGeometry, StepperLogic, ramp
 
 RIG = StepperGeometry(roller_radius=0.010, full_steps_per_rev=200, microsteps=16)
@@ -27,8 +26,16 @@ def test_step_rate_of_60_mm_per_s_is_v_over_2_pi_r_times_3200():
     assert RIG.speed(RIG.step_rate(-0.03)) == pytest.approx(-0.03, rel=1e-12)
 
 
-@pytest.mark.parametrize("kwargs", [{"roller_radius": 0.0}, {"roller_radius": -0.01},
-                                    {"full_steps_per_rev": 0}, {"microsteps": -16}, {"microsteps": 12}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"roller_radius": 0.0},
+        {"roller_radius": -0.01},
+        {"full_steps_per_rev": 0},
+        {"microsteps": -16},
+        {"microsteps": 12},
+    ],
+)
 def test_bad_geometry_is_refused_naming_the_parameter(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         StepperGeometry(**kwargs)
@@ -127,14 +134,24 @@ def test_disable_ramps_to_stop_then_turns_the_output_off():
     logic = StepperLogic(RIG, accel_limit=2.0)
     logic.reset(0.0)
     logic.command(0.06, 0.0)
-    logic.update(0.05)
+    for k in range(1, 26):  # 50 ms: at speed
+        logic.update(0.002 * k)
     logic.set_enabled(False)
-    s = logic.update(0.06)
+    s = logic.update(0.06)  # 10 ms later: 20 mm/s less
     assert s.enabled and s.speed == pytest.approx(0.04)
+    s = logic.update(0.07)
+    assert s.enabled and s.speed == pytest.approx(0.02)
     s = logic.update(0.08)
     assert (s.enabled, s.step_rate, s.reason) == (False, 0.0, "disabled")
     logic.command(0.06, 0.09)
     assert not logic.update(0.1).enabled
+
+
+def test_a_long_gap_ramps_at_most_max_dt():
+    logic = StepperLogic(RIG, accel_limit=2.0, max_dt=0.01)
+    logic.reset(0.0)
+    logic.command(0.06, 5.0)
+    assert logic.update(5.0).speed == pytest.approx(0.02)
 
 
 def test_time_going_backwards_never_ramps():

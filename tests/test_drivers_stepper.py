@@ -189,8 +189,8 @@ def test_watchdog_stops_and_disables_within_200_ms_of_a_sigkilled_commander(prob
     driver = start_node("stepper_driver", {"autostart": True, "command_timeout": 0.1, "accel_limit": 2.0})
     commander = subprocess.Popen([sys.executable, str(script)], start_new_session=True)
     try:
-        wait_for(lambda: out.msgs and out.msgs[-1][1].step_rate == pytest.approx(RATE_60), 20, out.spin,
-                 "motor at 60 mm/s")  # fmt: skip
+        wait_for(lambda: out.msgs and out.msgs[-1][1].step_rate == pytest.approx(RATE_60) and len(last_cmd) > 50,
+                 20, out.spin, "motor at 60 mm/s and the commands seen here")  # fmt: skip
         t_spin = time.monotonic() + 0.2
         while time.monotonic() < t_spin:
             out.spin(0.001)
@@ -348,11 +348,11 @@ def test_pwm_sysfs_node_writes_the_exact_period_and_disables_on_sigterm(probe, t
         def running() -> bool:
             command(pub, -0.06)
             time.sleep(0.002)
-            return (ch / "period").read_text().strip() == "327249"
+            # (the node rewrites these files as it runs: read until all three agree)
+            files = [(ch / f).read_text().strip() for f in ("period", "duty_cycle", "enable")]
+            return files == ["327249", "163624", "1"]
 
-        wait_for(running, 20, what="PWM period for -60 mm/s")
-        assert (ch / "enable").read_text().strip() == "1"
-        assert (ch / "duty_cycle").read_text().strip() == "163624"
+        wait_for(running, 20, what="PWM period 327249 ns, duty 163624 ns, enabled, for -60 mm/s")
         assert (gpio / "direction").read_text().strip() == "out"
         assert (gpio / "value").read_text().strip() == "0"  # reverse
         proc.send_signal(signal.SIGTERM)

@@ -12,7 +12,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable, load_lut
 from mts_core.estimation import synthetic as syn
 from mts_core.estimation.calibration import write_edges_csv
@@ -68,17 +67,23 @@ def test_table_from_mts_calibrate_velocity_rms_at_most_0p2_percent(
     assert rms <= 0.2
 
 
-def test_uncorrected_table_error_is_shown_and_is_percent_level(constant_run: tuple[syn.Motion, syn.EdgeStream]) -> None:
+def test_uncorrected_table_error_is_shown_and_is_percent_level(
+    constant_run: tuple[syn.Motion, syn.EdgeStream],
+) -> None:
     motion, stream = constant_run
     nominal = LineTable.from_pattern(PATTERN.nominal())
     rms = velocity_rms_pct(nominal, stream, motion, position_noise=15e-6, gate_min=60e-6)
     rms_true = velocity_rms_pct(TRUE, stream, motion)
-    print(f"velocity RMS error without correction (uniform pitch): {rms:.3f} %  (true table {rms_true:.3f} %)")
+    print(
+        f"velocity RMS error without correction (uniform pitch): {rms:.3f} %  (true table {rms_true:.3f} %)"
+    )
     assert rms > 1.0
     assert rms > 10 * rms_true
 
 
-def test_position_is_the_table_position_under_sensor_0(constant_run: tuple[syn.Motion, syn.EdgeStream]) -> None:
+def test_position_is_the_table_position_under_sensor_0(
+    constant_run: tuple[syn.Motion, syn.EdgeStream],
+) -> None:
     motion, stream = constant_run
     tr = syn.run_estimator(Estimator(EstimatorConfig(table=TRUE)), stream, period=2e-3)
     m = tr.present & (tr.t > 0.5)
@@ -94,7 +99,9 @@ def test_ramp_is_tracked_within_0p5_percent_away_from_its_corners() -> None:
     rel = np.abs(tr.velocity - v_true) / v_true
     corners = (np.abs(tr.t - 0.5) < 0.1) | (np.abs(tr.t - 1.0) < 0.1)
     m = tr.at_edge & (tr.t > 0.45) & (tr.t < 1.9)  # the sheet arrives at 0.33 s
-    print(f"ramp: max error {100 * rel[m & ~corners].max():.3f} % away from corners, {100 * rel[m].max():.3f} % at them")
+    print(
+        f"ramp: max error {100 * rel[m & ~corners].max():.3f} % away from corners, {100 * rel[m].max():.3f} % at them"
+    )
     assert rel[m & ~corners].max() < 0.005
     # at a corner the change shows only after an edge or two (10 ms apart at 30 mm/s)
     assert rel[m].max() < 0.05
@@ -156,7 +163,9 @@ def test_sheet_leaving_clears_presence_and_quality() -> None:
     assert abs(tr.velocity[-1] - V) / V < 0.005
 
 
-def test_filter_is_selectable_and_alpha_beta_also_tracks(constant_run: tuple[syn.Motion, syn.EdgeStream]) -> None:
+def test_filter_is_selectable_and_alpha_beta_also_tracks(
+    constant_run: tuple[syn.Motion, syn.EdgeStream],
+) -> None:
     motion, stream = constant_run
     assert velocity_rms_pct(TRUE, stream, motion, filter="alpha_beta", alpha=0.5) < 0.2  # type: ignore[arg-type]
 

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable
 from mts_core.estimation import synthetic as syn
 from mts_core.plant.lines import generate

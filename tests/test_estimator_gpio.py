@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from enum import Enum
 
 import pytest
-
 from mts_core.estimation.gpio import ConversionState, events_to_edges
 
 

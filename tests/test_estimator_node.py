@@ -8,10 +8,10 @@ import time
 
 import numpy as np
 import pytest
-
 from mts_core.estimation import LineTable, save_lut
 from mts_core.estimation import synthetic as syn
 from mts_core.plant.lines import generate
+
 from tests.graph import node_executable, processes, ros_args, start_node, wait_for
 
 pytestmark = pytest.mark.graph
@@ -37,10 +37,15 @@ def test_bad_lut_file_stops_the_node_naming_file_and_line(tmp_path) -> None:
 
 def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     import rclpy
+    from mts_nodes.common import SAMPLE_QOS
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from mts_interfaces.msg import LineEdge, LineEdgeArray, RollerSpeeds, SheetState, Slip
-    from mts_nodes.common import SAMPLE_QOS
+
+    deep = QoSProfile(
+        depth=5000, reliability=ReliabilityPolicy.RELIABLE
+    )  # the test reads slower than it sends
 
     lut = tmp_path / "lut.csv"
     save_lut(TRUE, lut)
@@ -52,16 +57,23 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     node = Node("test_estimator_driver", namespace="/rig")
     states: dict[float, SheetState] = {}
     slips: list[Slip] = []
-    node.create_subscription(SheetState, "sheet/state", lambda m: states.__setitem__(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m), SAMPLE_QOS)
-    node.create_subscription(Slip, "sheet/slip", slips.append, SAMPLE_QOS)
+    sub_state = node.create_subscription(
+        SheetState, "sheet/state",
+        lambda m: states.__setitem__(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, m), deep,
+    )  # fmt: skip
+    sub_slip = node.create_subscription(Slip, "sheet/slip", slips.append, deep)
     pub = node.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
     rpub = node.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
     spin = lambda: rclpy.spin_once(node, timeout_sec=0.01)  # noqa: E731
     try:
-        with processes(start_node("line_velocity_estimator", {"lut_file": str(lut)}), start_node("slip_monitor")):
-            wait_for(lambda: pub.get_subscription_count() > 0 and node.count_publishers("/rig/sheet/slip") > 0
-                     and rpub.get_subscription_count() > 0, 20, spin, "the nodes")  # fmt: skip
-            time.sleep(0.5)
+        with processes(
+            start_node("line_velocity_estimator", {"lut_file": str(lut)}, log=tmp_path / "est.log"),
+            start_node("slip_monitor"),
+        ):
+            wait_for(lambda: pub.get_subscription_count() > 0 and rpub.get_subscription_count() > 0
+                     and sub_state.get_publisher_count() > 0 and sub_slip.get_publisher_count() > 0,
+                     20, spin, "the nodes")  # fmt: skip
+            time.sleep(0.3)
             for k in range(n):
                 t_k = (k + 1) * period
                 r = RollerSpeeds(driving=0.0618, driven=0.06)
@@ -73,9 +85,14 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
                     msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
                                               rising=bool(stream.rising[i])))  # fmt: skip
                 pub.publish(msg)
-                spin()
+                # as in lockstep: the next sample only after the answer to this one
+                wait_for(
+                    lambda t=t_k: any(abs(x - t) < 1e-9 for x in list(states)[-3:]), 10, spin, f"state {t_k}"
+                )
             try:
-                wait_for(lambda: len(states) >= n, 20, spin, f"{n} sheet states")
+                wait_for(
+                    lambda: len(states) >= n and len(slips) >= n, 20, spin, f"{n} sheet states and slips"
+                )
             except AssertionError:
                 raise AssertionError(f"got {len(states)} of {n} sheet states, {len(slips)} slips") from None
     finally:
@@ -91,5 +108,5 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     v = np.array([m.velocity for m in late])
     assert np.sqrt(np.mean((v - 0.06) ** 2)) / 0.06 < 0.002
     valid = [s for s in slips if s.valid]
-    assert valid and not slips[0].valid  # no sheet at first
+    assert len(slips) == n and valid and not slips[0].valid  # no sheet at first
     assert np.median([s.slip_percent for s in valid]) == pytest.approx(100 * 0.0018 / 0.0618, abs=0.1)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable
 from mts_core.plant.config import load_plant_config
 from mts_core.plant.plant import Plant

@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from mts_core.estimation import synthetic as syn
 from mts_core.estimation.calibration import CalibrationError, simulate_run, table_from_edges, validate
 from mts_core.estimation.lut import LineTable, load_lut, write_profile_csv
@@ -82,7 +81,10 @@ def test_cli_from_a_bag_of_sim_line_edges(tmp_path) -> None:
         msg.header.stamp.sec, msg.header.stamp.nanosec = int(t_k), int(round((t_k % 1) * 1e9)) % 1_000_000_000
         for i in np.flatnonzero(k_of == k):
             e = LineEdge(sensor=int(stream.sensor[i]), rising=bool(stream.rising[i]))
-            e.stamp.sec, e.stamp.nanosec = int(stream.t[i]), int(round((stream.t[i] % 1) * 1e9)) % 1_000_000_000
+            e.stamp.sec, e.stamp.nanosec = (
+                int(stream.t[i]),
+                int(round((stream.t[i] % 1) * 1e9)) % 1_000_000_000,
+            )
             msg.edges.append(e)
         w.write("/rig/sim/line_edges", int(t_k * 1e9), int(t_k * 1e9), serialize_message(msg))
     w.close()
@@ -100,7 +102,7 @@ def test_from_sim_runs_the_plant_and_reports_against_its_lines(tmp_path) -> None
     print(r.stdout)
     edges, truth = simulate_run(0.06, 0)
     v = validate(load_lut(out), truth)
-    # the plant's sheet speed is not constant (stepper ripple, a few % at 60 mm/s), and the run
-    # reads it as spacing: the table is still far better than the uniform pitch (3 %)
-    assert v.rms_spacing < 0.02
-    assert v.rms_position < 20e-6
+    # the plant's sheet speed carries its stepper's ripple, which a run reads as spacing;
+    # the table must still be far better than the uniform pitch (3 % of the pitch)
+    assert v.rms_spacing < 0.005
+    assert v.rms_position < 5e-6

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from mts_core.estimation.lut import LineTable, LutError, load_lut, load_profile_csv, save_lut, write_profile_csv
+from mts_core.estimation.lut import (
+    LineTable,
+    LutError,
+    load_lut,
+    load_profile_csv,
+    save_lut,
+    write_profile_csv,
+)
 from mts_core.plant.lines import generate
 
 TRUE = LineTable.from_pattern(generate(3))
@@ -61,12 +67,16 @@ def test_profile_export_converts_to_the_true_positions_to_0p1_um(tmp_path) -> No
 
 @pytest.mark.parametrize(
     ("drop", "what"),
-    [("LeadingEdge;", "no LeadingEdge datum"), ("Unit;", "before the 'Unit;mm'"), ("L002.E2;", "only edge E1")],
+    [
+        ("LeadingEdge;", "no LeadingEdge datum"),
+        ("Unit;", "before the 'Unit;mm'"),
+        ("L002.E2;", "only edge E1"),
+    ],
 )
 def test_malformed_profile_export_is_refused(tmp_path, drop: str, what: str) -> None:
     p = tmp_path / "werth.csv"
     write_profile_csv(TRUE, p)
-    p.write_text("".join(l for l in p.read_text().splitlines(keepends=True) if not l.startswith(drop)))
+    p.write_text("".join(row for row in p.read_text().splitlines(keepends=True) if not row.startswith(drop)))
     with pytest.raises(LutError, match=what):
         load_profile_csv(p)
 

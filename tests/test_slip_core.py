@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from mts_core.estimation.slip import slip
 
 
@@ -24,5 +23,7 @@ def test_still_roller_gives_zero_percent() -> None:
     ("present", "roller_age", "speed"),
     [(False, 0.0, 0.06), (True, 0.2, 0.06), (True, 0.0, math.nan)],
 )
-def test_invalid_when_sheet_absent_stale_or_not_finite(present: bool, roller_age: float, speed: float) -> None:
+def test_invalid_when_sheet_absent_stale_or_not_finite(
+    present: bool, roller_age: float, speed: float
+) -> None:
     assert not slip(speed, 0.059, present, roller_age, 0.0, 0.05).valid

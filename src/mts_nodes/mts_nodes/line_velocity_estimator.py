@@ -19,7 +19,6 @@ reported as WARN on /diagnostics.
 from __future__ import annotations
 
 import sys
-
 from dataclasses import replace
 from pathlib import Path
 from typing import Any

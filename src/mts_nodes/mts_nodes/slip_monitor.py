@@ -9,9 +9,8 @@ sees no sheet or either input is older than ``max_age`` at that instant.
 
 from __future__ import annotations
 
-import sys
-
 import math
+import sys
 
 from mts_core.estimation.slip import slip
 from rclpy.node import Node

@@ -35,6 +35,7 @@ from mts_core.devices.stepper import (
 )
 from mts_core.devices.sysfs import DeviceError
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import SetBool, Trigger
 
@@ -330,6 +331,9 @@ class StepperDriver(LifecycleNode):
         if self.logic is not None:
             self.logic.estop()
         self._stop_output("shutdown")
+        if self._sim_pub is not None:
+            # the process exits next: make sure the plant got the "disabled" output
+            self._sim_pub.wait_for_all_acked(Duration(seconds=0.5))
         self._release()
         self._stage = "unconfigured"
         self.get_logger().info("output disabled (stop signal)")

@@ -198,6 +198,8 @@ class StepperLogic:
         stopping = self.watchdog_tripped or not self.enable_requested
         target = 0.0 if stopping else self.target
         self.speed = ramp(self.speed, target, self.accel_limit, dt)
+        if abs(self.speed - target) < 1e-12:
+            self.speed = target  # no float residue: a stop must reach exactly 0
         if stopping and self.speed == 0.0:
             self._stopped = True
         if self._stopped:

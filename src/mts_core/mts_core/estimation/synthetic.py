@@ -263,13 +263,17 @@ class Trace:
     at_edge: NDArray[np.bool_]
 
 
-def run_estimator(est: Any, stream: EdgeStream, period: float | None = None, t_end: float | None = None) -> Trace:
+def run_estimator(
+    est: Any, stream: EdgeStream, period: float | None = None, t_end: float | None = None
+) -> Trace:
     """Feed a stream to an Estimator; record its output at every accepted edge and, with
     ``period`` (s), also at a fixed rate in between (``predict``) until ``t_end``."""
     rows: list[tuple[float, float, float, float, float, bool, int, bool]] = []
 
     def rec(e: Any, edge: bool) -> None:
-        rows.append((e.t, e.position, e.velocity, e.acceleration, e.skew, e.sheet_present, e.line_index, edge))
+        rows.append(
+            (e.t, e.position, e.velocity, e.acceleration, e.skew, e.sheet_present, e.line_index, edge)
+        )
 
     n = len(stream)
     t_next = float(stream.t[0]) if period and n else math.inf
@@ -287,7 +291,16 @@ def run_estimator(est: Any, stream: EdgeStream, period: float | None = None, t_e
         t_next += period
     if not rows:
         z = np.zeros(0)
-        return Trace(z, z, z, z, z, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_))
+        return Trace(
+            z,
+            z,
+            z,
+            z,
+            z,
+            np.zeros(0, dtype=np.bool_),
+            np.zeros(0, dtype=np.int64),
+            np.zeros(0, dtype=np.bool_),
+        )
     c = list(zip(*rows, strict=True))
     return Trace(
         np.array(c[0]), np.array(c[1]), np.array(c[2]), np.array(c[3]), np.array(c[4]),

@@ -21,6 +21,7 @@ Each law returns ``(F, dF/d(dv))``: the tangential force in N that a surface mov
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 
 def coulomb(dv: float, mu_n: float, v_eps: float) -> tuple[float, float]:
@@ -86,3 +87,40 @@ def law_with_regime(
     r = 1.0 - xa / xi_c
     f = mu_n * (1.0 - r * r)
     return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr), 0
+
+
+Law = Callable[[float, float], tuple[float, float, int]]
+
+
+def make_law(mu_n: float, coulomb_law: bool, c_creep: float, v_min: float, v_eps: float) -> Law:
+    """``law(dv, v_roll) -> (F, dF/d(dv), regime)`` for one contact with its constants bound
+    (the integrator's inner loop calls it several times per substep)."""
+    if coulomb_law or mu_n <= 0.0:
+
+        def coulomb_law_(dv: float, v_roll: float) -> tuple[float, float, int]:
+            return law_with_regime(dv, v_roll, mu_n, True, c_creep, v_min, v_eps)
+
+        if mu_n > 0.0:
+            k = mu_n / v_eps
+
+            def coulomb_fast(dv: float, v_roll: float) -> tuple[float, float, int]:
+                if dv > v_eps:
+                    return mu_n, 0.0, 1
+                if dv < -v_eps:
+                    return -mu_n, 0.0, -1
+                return k * dv, k, 0
+
+            return coulomb_fast
+        return coulomb_law_
+    xi_c = 2.0 * mu_n / c_creep
+
+    def creep_fast(dv: float, v_roll: float) -> tuple[float, float, int]:
+        vr = v_roll if v_roll > v_min else v_min
+        xa = (dv if dv >= 0.0 else -dv) / vr
+        if xa >= xi_c:
+            return (mu_n, 0.0, 1) if dv > 0.0 else (-mu_n, 0.0, -1)
+        r = 1.0 - xa / xi_c
+        f = mu_n * (1.0 - r * r)
+        return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr), 0
+
+    return creep_fast

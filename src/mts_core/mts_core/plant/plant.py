@@ -39,13 +39,12 @@ from dataclasses import dataclass, field
 
 from mts_core.plant import contact, lines
 from mts_core.plant.config import G, PlantConfig
-from mts_core.plant.devices import LineSensorModel, encoder_count, hx711_counts
+from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor
 
 TWO_PI = 2.0 * math.pi
 MAX_ELECTRICAL_ADVANCE = 1.0  # rad (electrical) of field or rotor travel per substep
 MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
-law = contact.law_with_regime
 
 
 class _Constants:
@@ -143,6 +142,7 @@ class Plant:
         self.step_angle = TWO_PI / (mo.full_steps_per_rev * mo.microsteps)
         self.n_r = mo.full_steps_per_rev / 4.0
         self.counts_per_rev = 4 * cfg.encoders.pulses_per_rev
+        self._counts_per_rad = self.counts_per_rev / TWO_PI
         self.normal_force = co.normal_force
         self._set_contact()
         # flexible sheet
@@ -177,11 +177,14 @@ class Plant:
         self.lost_steps = 0
         self._F1 = self._F2 = self._F3 = 0.0
         self._F12 = 0.0  # N, roller-on-roller nip force (no sheet), warm start
+        # (slip1, slip2, F1, F2, dF1, dF2) of the nip at the end of the last substep
+        self._nip_prev: tuple[float, float, float, float, float, float] | None = None
         self._T_em = 0.0
         self._load_angle = 0.0
         self._next_conv = 1.0 / cfg.load_cells.rate
         self._k = _Constants(cfg)
         self._x_sensor = ls.x_sensor
+        self._edge_cursor = [0, 0]  # per sensor: number of edges at or behind the spot
         self._jitter = ls.jitter
 
     def _set_contact(self) -> None:
@@ -195,6 +198,11 @@ class Plant:
         # roller on roller: the same creep limit xi_c (C scales with mu)
         ratio = co.mu_roller_roller / co.mu_driving if co.mu_driving > 0.0 else 1.0
         self._c_creep_rr = self._c_creep * ratio
+        self._laws = (
+            contact.make_law(self._mu1n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity),
+            contact.make_law(self._mu2n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity),
+            contact.make_law(self._murrn, self._coulomb, self._c_creep_rr, co.creep_speed_min, co.coulomb_velocity),
+        )
 
     def set_normal_force(self, normal_force: float) -> None:
         """Change N (N, >= 0), e.g. the position adjuster moved."""
@@ -213,6 +221,8 @@ class Plant:
         self.a = 0.0
         if self.chain is not None:
             self.chain.reset()
+        u = self.s - self._x_sensor
+        self._edge_cursor = [bisect_right(sens.positions, u) for sens in self._sensors]
         return self.sheet_id
 
     @property
@@ -262,9 +272,8 @@ class Plant:
         tc1, cv1, tc2, cv2 = k.tc1, k.cv1, k.tc2, k.cv2
         w_eps1, w_eps2, v_eps = k.w_eps1, k.w_eps2, k.v_eps
         mu3, length = k.mu3, k.length
-        coulomb = self._coulomb
-        mu1n, mu2n, murrn, c_creep, v_min = self._mu1n, self._mu2n, self._murrn, self._c_creep, k.v_min
-        c_creep_rr = self._c_creep_rr
+        mu1n, mu2n, murrn = self._mu1n, self._mu2n, self._murrn
+        law1, law2, law_rr = self._laws
         chain = self.chain
         mu_n3_rigid = mu3 * m * G
         t0 = self.t
@@ -339,10 +348,23 @@ class Plant:
                 W11, W12, W22 = u1 + u2, -u2, u2 + u3
                 cc1 = R1 * r1 / a1 - r2 * u2
                 cc2 = r2 * u2 - R2 * r3 / a3
+                pv = self._nip_prev
+                if pv is not None:
+                    # predictor: the laws linearised at the previous step's slips
+                    p1, p2, P1, P2, Q1, Q2 = pv
+                    j11 = 1.0 + Q1 * W11
+                    j12 = Q1 * W12
+                    j21 = Q2 * W12
+                    j22 = 1.0 + Q2 * W22
+                    b1 = P1 + Q1 * (cc1 - p1)
+                    b2 = P2 + Q2 * (cc2 - p2)
+                    det = j11 * j22 - j12 * j21
+                    F1 = min(max((j22 * b1 - j12 * b2) / det, -mu1n), mu1n)
+                    F2 = min(max((j11 * b2 - j21 * b1) / det, -mu2n), mu2n)
                 n1 = cc1 - W11 * F1 - W12 * F2
                 n2 = cc2 - W12 * F1 - W22 * F2
-                G1, E1, _ = law(n1, vroll1, mu1n, coulomb, c_creep, v_min, v_eps)
-                G2, E2, _ = law(n2, vroll2, mu2n, coulomb, c_creep, v_min, v_eps)
+                G1, E1, _ = law1(n1, vroll1)
+                G2, E2, _ = law2(n2, vroll2)
                 q1, q2 = F1 - G1, F2 - G2
                 res = abs(q1) + abs(q2)
                 tol = 1e-12 + 1e-8 * (mu1n + mu2n)
@@ -363,13 +385,15 @@ class Plant:
                         f2 = min(max(F2 + lam * d2, -mu2n), mu2n)
                         m1 = cc1 - W11 * f1 - W12 * f2
                         m2 = cc2 - W12 * f1 - W22 * f2
-                        g1, e1, _ = law(m1, vroll1, mu1n, coulomb, c_creep, v_min, v_eps)
-                        g2, e2, _ = law(m2, vroll2, mu2n, coulomb, c_creep, v_min, v_eps)
+                        g1, e1, _ = law1(m1, vroll1)
+                        g2, e2, _ = law2(m2, vroll2)
                         nres = abs(f1 - g1) + abs(f2 - g2)
                         if nres < res:
                             break
                         lam *= 0.5
                     F1, F2, E1, E2, q1, q2, res = f1, f2, e1, e2, f1 - g1, f2 - g2, nres
+                    G1, G2, n1, n2 = g1, g2, m1, m2
+                self._nip_prev = (n1, n2, G1, G2, E1, E2)
                 v_n = (r2 + F1 - F2) / a2
                 om1_n = (r1 - R1 * F1) / a1
                 om2_n = (r3 + R2 * F2) / a3
@@ -383,7 +407,7 @@ class Plant:
                 lo, hi = -murrn, murrn
                 F0 = min(max(self._F12, lo), hi)
                 for _newton in range(MAX_NEWTON + 20):
-                    G0, E0, _ = law(c0 - w * F0, vroll, murrn, coulomb, c_creep_rr, v_min, v_eps)
+                    G0, E0, _ = law_rr(c0 - w * F0, vroll)
                     q0 = F0 - G0
                     if abs(q0) <= 1e-12 + 1e-8 * murrn:
                         break
@@ -394,6 +418,7 @@ class Plant:
                     Fn = F0 - q0 / (1.0 + E0 * w)
                     F0 = Fn if lo < Fn < hi else 0.5 * (lo + hi)
                 self._F12 = F0
+                self._nip_prev = None
                 om1_n = (r1 - R1 * F0) / a1
                 om2_n = (r3 + R2 * F0) / a3
                 F1 = F2 = 0.0
@@ -448,16 +473,19 @@ class Plant:
         self._F1, self._F2, self._F3, self._T_em = F1, F2, F3, T_em
         t1 = t0 + dt
         self.t = t1
+        cpr = self._counts_per_rad
+        if self._next_conv > t1 + 1e-12:
+            cells, t_conv = None, None
+        else:
+            cells = self._load_cells(t1)
+            t_conv = self._last_conv_t
         return PlantSample(
-            t=t1,
-            encoder_counts=(
-                encoder_count(th1, self.counts_per_rev),
-                encoder_count(th2, self.counts_per_rev),
-            ),
-            load_cells=self._load_cells(t1),
-            load_cell_t=self._last_conv_t,
-            line_edges=self._edges(t0, h, s_hist) if present else [],
-            truth=self._truth(th1, om1, om2, s, v, present, length),
+            t1,
+            (math.floor(th1 * cpr) & U32, math.floor(th2 * cpr) & U32),  # devices.encoder_count
+            cells,
+            t_conv,
+            self._edges(t0, h, s_hist) if present else [],
+            self._truth(th1, om1, om2, s, v, present, length),
         )
 
     _last_conv_t: float | None = None
@@ -481,13 +509,18 @@ class Plant:
 
     def _edges(self, t0: float, h: float, s_hist: list[float]) -> list[tuple[float, int, bool]]:
         x0 = self._x_sensor
-        s_a, s_b = s_hist[0], s_hist[-1]
-        lo, hi = (s_a - x0, s_b - x0) if s_b >= s_a else (s_b - x0, s_a - x0)
+        u_a, u_b = s_hist[0] - x0, s_hist[-1] - x0
         out: list[tuple[float, int, bool]] = []
+        cur = self._edge_cursor
         for idx, sens in enumerate(self._sensors):
             pos = sens.positions
-            if bisect_right(pos, lo) == bisect_right(pos, hi):
-                continue  # no edge of this sensor in the swept interval
+            c = cur[idx]  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
+            if u_b >= u_a:
+                if c >= len(pos) or pos[c] > u_b:
+                    continue  # the next edge ahead is not reached
+            elif c == 0 or pos[c - 1] <= u_b:
+                continue  # moving back, the edge behind is not reached
+            cur[idx] = bisect_right(pos, u_b)
             for k in range(len(s_hist) - 1):
                 for frac, rising in sens.crossings(s_hist[k] - x0, s_hist[k + 1] - x0):
                     out.append((t0 + h * (k + frac), idx, rising))

@@ -1,0 +1,291 @@
+"""sim_plant: the simulated rig at the device level (mts_core.plant.Plant behind topics).
+
+Subscribes sim/stepper (mts_interfaces/StepperOutput: the drive's step rate and enable).
+Publishes, per sample period: sim/encoders (EncoderCounts, x4 uint32 counters "driving",
+"driven"), sim/line_edges (LineEdgeArray, every sample, even empty), sim/truth (PlantTruth), and
+sim/load_cells (LoadCellRaw "left", "right", HX711 counts, at the ADC's 80 Hz). Service
+sim/feed_sheet (std_srvs/Trigger) feeds a new sheet. Topic semantics: docs/graph.md.
+
+Modes:
+* lockstep (``lockstep: true``): the plant publishes /clock = t_k and then its samples, all
+  stamped t_k, and advances to t_{k+1} as soon as a StepperOutput with command_stamp >= t_k
+  arrives (the work is done in the subscription callback: no polling). It starts when the
+  first StepperOutput arrives. If none answers within ``lockstep_timeout`` wall seconds it
+  advances with the last output, counts a stall and reports it on /diagnostics (WARN).
+* real time (``lockstep: false``, ``realtime: true``): a wall timer at ``sample_period``
+  advances the plant by the elapsed wall time (one sample's worth, clamped) with the latest
+  StepperOutput; after 0.5 s without one the drive counts as disabled. Stamps: wall clock.
+* free running (``lockstep: false``, ``realtime: false``): as fast as possible on /clock with
+  the latest StepperOutput (open-loop sweeps).
+
+Parameters from the node override plant.yaml (``config_file``); see PARAMS for units.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from mts_core.plant import Plant, PlantSample, load_plant_config
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from mts_interfaces.msg import EncoderCounts, LineEdge, LineEdgeArray, LoadCellRaw, PlantTruth, StepperOutput
+from mts_nodes.common import (
+    OK,
+    SAMPLE_QOS,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    stamp_to_sec,
+)
+
+STALE_OUTPUT = 0.5  # s (wall), real-time mode: no StepperOutput this long = drive disabled
+
+
+def default_config_file() -> str:
+    """share/mts_bringup/config/plant.yaml of the installed workspace ('' when not found)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return str(Path(get_package_share_directory("mts_bringup")) / "config" / "plant.yaml")
+    except Exception:
+        return ""
+
+
+PARAMS = [
+    Param("normal_force", 0.7, "N, total nip normal force (three roller pairs)", lo=0.0, hi=100.0),
+    Param("mu_roller", 0.44, "1, friction coefficient rollers on paper, driving and driven (mu1 = mu2)",
+          lo=0.0, hi=2.0, read_only=True),
+    Param("mu_guide", 0.20, "1, friction coefficient paper on the guide (mu3)", lo=0.0, hi=2.0, read_only=True),
+    Param("grammage", 80.0, "g/m^2, sheet grammage W", lo=1.0, hi=2000.0, read_only=True),
+    Param("sheet_model", "rigid", "sheet model", choices=("rigid", "flexible"), read_only=True),
+    Param("contact_law", "creep", "nip contact law: creep (micro-slip) or the paper's Coulomb sgn()",
+          choices=("creep", "coulomb"), read_only=True),
+    Param("sheet_skew", 0.0, "rad, sheet yaw seen by the two line sensors", lo=-0.5, hi=0.5, read_only=True),
+    Param("seed", 0, "1, random seed: line pattern and device noise", lo=0, hi=2**31 - 1, read_only=True),
+    Param("sample_period", 0.002, "s, device sample period (= control period)", lo=1e-4, hi=0.1, read_only=True),
+    Param("lockstep", False, "true: advance one period per answered sample, publish /clock", read_only=True),
+    Param("lockstep_timeout", 2.0, "s (wall), lockstep: advance anyway after this long, counting a stall",
+          lo=0.01, hi=600.0),
+    Param("realtime", True, "without lockstep: true = integrate in real time, false = as fast as possible",
+          read_only=True),
+    Param("config_file", "", "path of plant.yaml ('' = share/mts_bringup/config/plant.yaml)", read_only=True),
+    Param("autofeed", False, "feed a sheet at start", read_only=True),
+]  # fmt: skip
+
+
+def _stamp(t: float) -> Time:
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return Time(sec=int(sec), nanosec=nsec)
+
+
+class SimPlant(Node):
+    """The plant node; see the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__("sim_plant")
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        p = self.params
+        path = p["config_file"] or default_config_file()
+        overrides = {
+            "contact.normal_force": p["normal_force"],
+            "contact.mu_driving": p["mu_roller"],
+            "contact.mu_driven": p["mu_roller"],
+            "guide.mu": p["mu_guide"],
+            "sheet.grammage": p["grammage"] / 1000.0,
+            "sheet.model": p["sheet_model"],
+            "contact.law": p["contact_law"],
+            "line_sensors.sheet_skew": p["sheet_skew"],
+        }
+        try:
+            cfg = load_plant_config(path or None, overrides)
+        except ValueError as e:
+            raise ParameterError(f"sim_plant: {e}") from e
+        self.plant = Plant(cfg, seed=p["seed"])
+        self.dt = float(p["sample_period"])
+        self.lockstep = bool(p["lockstep"])
+        self.config_path = path
+        self.diag = Diagnostics(self, hardware_id="sim_plant")
+        self.pub_enc = self.create_publisher(EncoderCounts, "sim/encoders", SAMPLE_QOS)
+        self.pub_lc = self.create_publisher(LoadCellRaw, "sim/load_cells", SAMPLE_QOS)
+        self.pub_edges = self.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
+        self.pub_truth = self.create_publisher(PlantTruth, "sim/truth", SAMPLE_QOS)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", SAMPLE_QOS) if self._on_clock() else None
+        self.create_subscription(StepperOutput, "sim/stepper", self._on_stepper, SAMPLE_QOS)
+        self.create_service(Trigger, "sim/feed_sheet", self._on_feed)
+        self.step_rate = 0.0
+        self.enabled = False
+        self.last_stamp = -math.inf  # command_stamp of the newest StepperOutput
+        self.last_output_wall = -math.inf
+        self.started = False
+        self.stalls = 0
+        self.samples = 0
+        self.waiting_since = time.monotonic()
+        self._wall0 = time.monotonic()
+        self._ros0 = self.get_clock().now().nanoseconds * 1e-9
+        self._last_tick = None  # type: float | None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.lockstep:
+            self.create_timer(min(0.05, p["lockstep_timeout"] / 4.0), self._watchdog, clock=steady)
+        elif p["realtime"]:
+            self.create_timer(self.dt, self._tick_realtime, clock=steady)
+        else:
+            self.create_timer(0.0, self._tick_free, clock=steady)
+        if p["autofeed"]:
+            self.plant.feed_sheet()
+        self.diag.kv.update(self._kv())
+        self.get_logger().info(
+            f"plant: {cfg.sheet.model} sheet, {cfg.contact.law} nip, N = {cfg.contact.normal_force} N, "
+            f"period {self.dt * 1e3:g} ms, {'lockstep' if self.lockstep else 'real time' if p['realtime'] else 'free'}"
+            f", config {path or '(defaults)'}"
+        )
+
+    def _on_clock(self) -> bool:
+        return self.lockstep or not self.params["realtime"]
+
+    # --- parameters / services -----------------------------------------------------------
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        if "normal_force" in changes:
+            try:
+                self.plant.set_normal_force(float(changes["normal_force"]))
+            except ValueError as e:
+                return str(e)
+        return None
+
+    def _on_feed(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        sid = self.plant.feed_sheet()
+        resp.success = True
+        resp.message = f"sheet {sid} fed at t = {self.plant.t:.3f} s"
+        return resp
+
+    # --- inputs --------------------------------------------------------------------------
+    def _on_stepper(self, msg: StepperOutput) -> None:
+        rate = float(msg.step_rate)
+        stamp = stamp_to_sec(msg.command_stamp)
+        if not (math.isfinite(rate) and math.isfinite(stamp)):
+            self.diag.count("stepper_not_finite")
+            return
+        if stamp < self.last_stamp:
+            self.diag.count("stepper_stamp_backwards")
+            return
+        # the drive counts microsteps of its own setting; the plant's field is in plant microsteps
+        micro = int(msg.microsteps) or self.plant.config.motor.microsteps
+        self.step_rate = rate * self.plant.config.motor.microsteps / micro
+        self.enabled = bool(msg.enabled)
+        self.last_stamp = stamp
+        self.last_output_wall = time.monotonic()
+        if not self.lockstep:
+            return
+        if not self.started:
+            self.started = True
+            self._advance()
+        elif stamp >= self.plant.t - 1e-9:
+            self._advance()
+
+    # --- stepping ------------------------------------------------------------------------
+    def _watchdog(self) -> None:
+        if not self.started:
+            return
+        if time.monotonic() - self.waiting_since > self.params["lockstep_timeout"]:
+            self.stalls += 1
+            self.diag.set(WARN, f"lockstep stall: no sim/stepper answering t = {self.plant.t:.3f} s "
+                                f"within {self.params['lockstep_timeout']} s ({self.stalls} stalls)")  # fmt: skip
+            self._advance()
+
+    def _tick_realtime(self) -> None:
+        now = time.monotonic()
+        dt = self.dt if self._last_tick is None else min(max(now - self._last_tick, 0.5 * self.dt), 5 * self.dt)
+        self._last_tick = now
+        enabled = self.enabled and now - self.last_output_wall < STALE_OUTPUT
+        sample = self.plant.step(self.step_rate if enabled else 0.0, enabled, dt)
+        self._publish(sample, self._ros0 + (now - self._wall0))
+
+    def _tick_free(self) -> None:
+        self._advance()
+
+    def _advance(self) -> None:
+        sample = self.plant.step(self.step_rate, self.enabled, self.dt)
+        self.waiting_since = time.monotonic()
+        self._publish(sample, sample.t)
+
+    def _publish(self, sample: PlantSample, t: float) -> None:
+        """Publish /clock (lockstep, free) and the sample, stamped ``t`` (s)."""
+        stamp = _stamp(t)
+        off = t - sample.t
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        enc = EncoderCounts()
+        enc.header.stamp = stamp
+        enc.name = ["driving", "driven"]
+        enc.count = list(sample.encoder_counts)
+        self.pub_enc.publish(enc)
+        if sample.load_cells is not None and sample.load_cell_t is not None:
+            lc = LoadCellRaw()
+            lc.header.stamp = _stamp(sample.load_cell_t + off)
+            lc.name = ["left", "right"]
+            lc.adc_counts = list(sample.load_cells)
+            self.pub_lc.publish(lc)
+        edges = LineEdgeArray()
+        edges.header.stamp = stamp
+        edges.edges = [LineEdge(stamp=_stamp(te + off), sensor=i, rising=r) for te, i, r in sample.line_edges]
+        self.pub_edges.publish(edges)
+        tr = sample.truth
+        m = PlantTruth()
+        m.header.stamp = stamp
+        m.sheet_id = tr.sheet_id
+        m.sheet_in_nip = tr.sheet_in_nip
+        m.sheet_position = tr.sheet_position
+        m.sheet_velocity = tr.sheet_velocity
+        m.sheet_acceleration = tr.sheet_acceleration
+        m.driving_roller_speed = tr.driving_roller_speed
+        m.driven_roller_speed = tr.driven_roller_speed
+        m.slip = tr.slip
+        m.slip_percent = tr.slip_percent
+        m.normal_force = tr.normal_force
+        m.friction_driving = tr.friction_driving
+        m.friction_driven = tr.friction_driven
+        m.friction_guide = tr.friction_guide
+        m.motor_torque = tr.motor_torque
+        m.load_angle = tr.load_angle
+        m.lost_steps = tr.lost_steps
+        self.pub_truth.publish(m)
+        self.samples += 1
+        if self.samples % 100 == 0:
+            self.diag.kv.update(self._kv())
+
+    def _kv(self) -> dict[str, Any]:
+        return {
+            "sim_time": f"{self.plant.t:.4f}",
+            "samples": self.samples,
+            "mode": "lockstep" if self.lockstep else ("realtime" if self.params["realtime"] else "free"),
+            "lockstep_stalls": self.stalls,
+            "sheet_id": self.plant.sheet_id,
+            "lost_steps": self.plant.lost_steps,
+            "real_time_factor": f"{self.plant.t / max(time.monotonic() - self._wall0, 1e-9):.2f}",
+            "config_file": self.config_path,
+        }
+
+    def safe_stop(self) -> None:
+        self.diag.set(OK, "stopped")
+        self.diag.kv.update(self._kv())
+        self.diag.publish()
+
+
+def main() -> None:
+    run(SimPlant)
+
+
+if __name__ == "__main__":
+    main()
