@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.plant import Plant, PlantConfig
 from mts_core.plant.config import G
 from mts_core.plant.flexible import SegmentChain
@@ -36,7 +35,9 @@ def test_driving_roller_spins_up_under_constant_torque() -> None:
         plant.step(0.0, False, 0.002, load_torque=torque)
     t = plant.t
     alpha = torque / plant.J1
-    assert plant.J1 == pytest.approx(5.7e-6 + 3 * 0.010 * 0.010**2 / 2 + 2.5e-7, rel=1e-12)  # I_G1 = M1 R1^2 / 2
+    assert plant.J1 == pytest.approx(
+        5.7e-6 + 3 * 0.010 * 0.010**2 / 2 + 2.5e-7, rel=1e-12
+    )  # I_G1 = M1 R1^2 / 2
     assert plant.omega1 == pytest.approx(alpha * t, rel=1e-9)
     assert plant.theta1 == pytest.approx(alpha * t * t / 2, rel=0.01)
     assert plant.omega2 == 0.0

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from mts_core.plant import Plant, PlantConfig, load_plant_config
 
 WS = Path(__file__).resolve().parents[1]
@@ -43,7 +42,9 @@ def test_density_and_ei_readings() -> None:
         ("sheet.model", "floppy", ["sheet.model", "rigid", "flexible"]),
     ],
 )
-def test_non_physical_override_is_refused_naming_parameter_and_limit(key: str, value: object, words: list[str]) -> None:
+def test_non_physical_override_is_refused_naming_parameter_and_limit(
+    key: str, value: object, words: list[str]
+) -> None:
     with pytest.raises(ValueError) as exc:
         load_plant_config(YAML, {key: value})
     for w in words:
@@ -55,7 +56,9 @@ def test_bad_value_in_file_names_file_and_line(tmp_path: Path) -> None:
     bad = tmp_path / "plant.yaml"
     bad.write_text(text)
     line = next(i for i, s in enumerate(text.splitlines(), 1) if s.startswith("  roller_mass:"))
-    with pytest.raises(ValueError, match=rf"plant.yaml:{line}: rollers.roller_mass = -0.01 is below its limit 0"):
+    with pytest.raises(
+        ValueError, match=rf"plant.yaml:{line}: rollers.roller_mass = -0.01 is below its limit 0"
+    ):
         load_plant_config(bad)
 
 

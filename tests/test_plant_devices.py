@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.plant import Plant, PlantConfig
 from mts_core.plant.devices import encoder_count
 

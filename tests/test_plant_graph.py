@@ -50,9 +50,15 @@ def run_lockstep(tmp_path: Path, tag: str, seed: int) -> dict[str, list]:
         answer(m.header.stamp)
 
     node.create_subscription(PlantTruth, "sim/truth", on_truth, SAMPLE_QOS)
-    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(stamp_to_sec(m.clock)), SAMPLE_QOS)
-    node.create_subscription(EncoderCounts, "sim/encoders", lambda m: got["encoders"].append(tuple(m.count)), SAMPLE_QOS)
-    node.create_subscription(LineEdgeArray, "sim/line_edges", lambda m: got["edges"].append(len(m.edges)), SAMPLE_QOS)
+    node.create_subscription(
+        Clock, "/clock", lambda m: got["clock"].append(stamp_to_sec(m.clock)), SAMPLE_QOS
+    )
+    node.create_subscription(
+        EncoderCounts, "sim/encoders", lambda m: got["encoders"].append(tuple(m.count)), SAMPLE_QOS
+    )
+    node.create_subscription(
+        LineEdgeArray, "sim/line_edges", lambda m: got["edges"].append(len(m.edges)), SAMPLE_QOS
+    )
     try:
         with processes(plant):
             # the plant waits for the first StepperOutput: offer one until it starts

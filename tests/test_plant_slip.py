@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.plant import Plant, PlantConfig
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N

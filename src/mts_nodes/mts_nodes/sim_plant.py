@@ -206,7 +206,11 @@ class SimPlant(Node):
 
     def _tick_realtime(self) -> None:
         now = time.monotonic()
-        dt = self.dt if self._last_tick is None else min(max(now - self._last_tick, 0.5 * self.dt), 5 * self.dt)
+        dt = (
+            self.dt
+            if self._last_tick is None
+            else min(max(now - self._last_tick, 0.5 * self.dt), 5 * self.dt)
+        )
         self._last_tick = now
         enabled = self.enabled and now - self.last_output_wall < STALE_OUTPUT
         sample = self.plant.step(self.step_rate if enabled else 0.0, enabled, dt)

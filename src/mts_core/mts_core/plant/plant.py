@@ -194,14 +194,22 @@ class Plant:
         self._mu1n = co.mu_driving * n
         self._mu2n = co.mu_driven * n
         self._murrn = co.mu_roller_roller * n
-        self._c_creep = contact.creep_coefficient(n, co.creep_coefficient, co.normal_force_ref, co.creep_exponent)
+        self._c_creep = contact.creep_coefficient(
+            n, co.creep_coefficient, co.normal_force_ref, co.creep_exponent
+        )
         # roller on roller: the same creep limit xi_c (C scales with mu)
         ratio = co.mu_roller_roller / co.mu_driving if co.mu_driving > 0.0 else 1.0
         self._c_creep_rr = self._c_creep * ratio
         self._laws = (
-            contact.make_law(self._mu1n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity),
-            contact.make_law(self._mu2n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity),
-            contact.make_law(self._murrn, self._coulomb, self._c_creep_rr, co.creep_speed_min, co.coulomb_velocity),
+            contact.make_law(
+                self._mu1n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity
+            ),
+            contact.make_law(
+                self._mu2n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity
+            ),
+            contact.make_law(
+                self._murrn, self._coulomb, self._c_creep_rr, co.creep_speed_min, co.coulomb_velocity
+            ),
         )
 
     def set_normal_force(self, normal_force: float) -> None:
@@ -264,7 +272,9 @@ class Plant:
         # substeps: at most max_substep, and at most MAX_ELECTRICAL_ADVANCE rad of field or rotor
         # travel (electrical) per substep, so a slipping rotor cannot alias onto the field
         w_max = max(abs(w_c), abs(self.omega1))
-        n_sub = max(1, math.ceil(dt / k.max_substep - 1e-9), math.ceil(n_r * w_max * dt / MAX_ELECTRICAL_ADVANCE))
+        n_sub = max(
+            1, math.ceil(dt / k.max_substep - 1e-9), math.ceil(n_r * w_max * dt / MAX_ELECTRICAL_ADVANCE)
+        )
         h = dt / n_sub
         f_full = abs(step_rate) / k.microsteps
         T_po = k.holding_torque / math.sqrt(1.0 + (f_full / k.pullout_corner) ** 2)
@@ -537,7 +547,13 @@ class Plant:
     def truth(self) -> PlantTruth:
         """The true state now."""
         return self._truth(
-            self.theta1, self.omega1, self.omega2, self.s, self.v, self.sheet_present, self.config.sheet.length
+            self.theta1,
+            self.omega1,
+            self.omega2,
+            self.s,
+            self.v,
+            self.sheet_present,
+            self.config.sheet.length,
         )
 
     def _truth(
@@ -565,4 +581,3 @@ class Plant:
             self._load_angle,
             self.lost_steps,
         )
-
