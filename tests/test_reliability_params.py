@@ -53,18 +53,6 @@ def probe():
     rclpy.shutdown()
 
 
-def call(node, srv_type, name: str, req, timeout: float = 10.0):
-    cli = node.create_client(srv_type, name)
-    try:
-        assert cli.wait_for_service(timeout_sec=timeout), f"no service {name}"
-        fut = cli.call_async(req)
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
-        assert fut.done(), f"{name} did not answer within {timeout} s"
-        return fut.result()
-    finally:
-        node.destroy_client(cli)
-
-
 def pvalue(v: Any) -> ParameterValue:
     pv = ParameterValue()
     if isinstance(v, bool):
@@ -75,6 +63,14 @@ def pvalue(v: Any) -> ParameterValue:
         pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, v
     elif isinstance(v, str):
         pv.type, pv.string_value = ParameterType.PARAMETER_STRING, v
+    elif isinstance(v, list) and all(isinstance(x, str) for x in v):
+        pv.type, pv.string_array_value = ParameterType.PARAMETER_STRING_ARRAY, v
+    elif isinstance(v, list) and all(isinstance(x, bool) for x in v):
+        pv.type, pv.bool_array_value = ParameterType.PARAMETER_BOOL_ARRAY, v
+    elif isinstance(v, list) and all(isinstance(x, int) for x in v):
+        pv.type, pv.integer_array_value = ParameterType.PARAMETER_INTEGER_ARRAY, v
+    elif isinstance(v, list):
+        pv.type, pv.double_array_value = ParameterType.PARAMETER_DOUBLE_ARRAY, [float(x) for x in v]
     else:
         raise TypeError(v)
     return pv
@@ -94,26 +90,46 @@ def value_of(pv: ParameterValue) -> Any:
 
 
 class Remote:
-    """The parameter services of one running node."""
+    """The parameter services of one running node (one client each, kept: discovering a new
+    client per call would cost more than the calls)."""
 
     def __init__(self, probe, fqn: str) -> None:
         self.probe, self.fqn = probe, fqn
+        self._clients: dict[str, Any] = {}
+
+    def _call(self, srv_type, service: str, req, timeout: float = 10.0):
+        cli = self._clients.get(service)
+        if cli is None:
+            cli = self._clients[service] = self.probe.create_client(srv_type, f"{self.fqn}/{service}")
+            assert cli.wait_for_service(timeout_sec=20.0), f"no service {self.fqn}/{service}"
+        # a request sent before the server has matched our response reader can go unanswered
+        # (DDS discovery is per endpoint): ask again after a short wait
+        for _ in range(int(timeout / 2.0)):
+            fut = cli.call_async(req)
+            rclpy.spin_until_future_complete(self.probe, fut, timeout_sec=2.0)
+            if fut.done():
+                return fut.result()
+            cli.remove_pending_request(fut)
+        raise AssertionError(f"{self.fqn}/{service} did not answer within {timeout} s")
+
+    def close(self) -> None:
+        for cli in self._clients.values():
+            self.probe.destroy_client(cli)
 
     def names(self) -> list[str]:
-        r = call(self.probe, ListParameters, f"{self.fqn}/list_parameters", ListParameters.Request(), 20.0)
+        r = self._call(ListParameters, "list_parameters", ListParameters.Request())
         return [n for n in r.result.names if n.split(".")[0] not in SKIP]
 
     def describe(self, names: list[str]):
-        return call(self.probe, DescribeParameters, f"{self.fqn}/describe_parameters",
-                    DescribeParameters.Request(names=names)).descriptors  # fmt: skip
+        return self._call(DescribeParameters, "describe_parameters", DescribeParameters.Request(names=names)).descriptors
 
     def get(self, names: list[str]) -> list[Any]:
-        r = call(self.probe, GetParameters, f"{self.fqn}/get_parameters", GetParameters.Request(names=names))
+        r = self._call(GetParameters, "get_parameters", GetParameters.Request(names=names))
         return [value_of(v) for v in r.values]
 
     def set(self, name: str, value: Any):
         req = SetParameters.Request(parameters=[Parameter(name=name, value=pvalue(value))])
-        return call(self.probe, SetParameters, f"{self.fqn}/set_parameters", req).results[0]
+        return self._call(SetParameters, "set_parameters", req).results[0]
 
 
 def bad_values(desc, current: Any) -> list[tuple[str, Any]]:
@@ -151,6 +167,13 @@ def bad_values(desc, current: Any) -> list[tuple[str, Any]]:
 
 def try_every_parameter(probe, proc, fqn: str) -> dict[str, int]:
     remote = Remote(probe, fqn)
+    try:
+        return _try_every_parameter(remote, proc, fqn)
+    finally:
+        remote.close()
+
+
+def _try_every_parameter(remote: Remote, proc, fqn: str) -> dict[str, int]:
     names = remote.names()
     assert names, f"{fqn} declares no parameters"
     descs = remote.describe(names)

@@ -4,6 +4,7 @@
 namespace: rig
 
 # Launch arguments: name -> default, description. Values are strings, as on a command line.
+# $(config_dir) in a parameter is the directory of this file.
 arguments:
   backend: {default: sim, description: "device backends: sim (the simulated plant) or hw (Linux sysfs/GPIO on the rig)"}
   use_sim_time: {default: "false", description: "all nodes on /clock (true in lockstep)"}
@@ -75,7 +76,10 @@ nodes:
     package: mts_nodes
     executable: line_velocity_estimator
     respawn: true
-    parameters: {}
+    parameters:
+      # measured line positions of the sheet (for the simulated plant: its seed-0 pattern,
+      # built by `mts calibrate lut --from-sim --seed 0`)
+      lut_file: $(config_dir)/line_lut.csv
   slip_monitor:
     package: mts_nodes
     executable: slip_monitor

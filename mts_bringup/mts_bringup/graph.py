@@ -236,7 +236,8 @@ def load_graph(
             raise GraphError(
                 f"{_line_of(path, 'profiles')}: profile {profile} names node {name!r}, not defined under nodes"
             )
-        params = _substitute(dict(body.get("parameters") or {}), args, path, name)
+        subst = dict(args, config_dir=str(path.parent))
+        params = _substitute(dict(body.get("parameters") or {}), subst, path, name)
         if name in backends[backend]:
             params["backend"] = backends[backend][name]
         params["use_sim_time"] = use_sim_time

@@ -31,8 +31,17 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds
-from mts_nodes.common import ERROR, OK, SAMPLE_QOS, Param, ParameterError, Parameters, run, stamp_to_sec
-from mts_nodes.stepper_driver import DriverDiagnostics
+from mts_nodes.common import (
+    ERROR,
+    OK,
+    SAMPLE_QOS,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    run,
+    stamp_to_sec,
+)
 
 BACKENDS = ("sim", "counter_sysfs")
 SHAFTS = ("driving", "driven")  # EncoderCounts names
@@ -75,7 +84,7 @@ class EncoderReader(LifecycleNode):
         super().__init__("encoder_reader")
         self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        self.diag = DriverDiagnostics(self, hardware_id="encoders")
+        self.diag = Diagnostics(self, hardware_id="encoders")
         self.channels: dict[str, EncoderChannel] = {}
         self.counters: dict[str, CounterEncoder] = {}
         self._joint_pub = self.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)

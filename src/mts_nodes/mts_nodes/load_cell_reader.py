@@ -51,13 +51,13 @@ from mts_nodes.common import (
     LATCHED_QOS,
     OK,
     SAMPLE_QOS,
+    Diagnostics,
     Param,
     ParameterError,
     Parameters,
     run,
     stamp_to_sec,
 )
-from mts_nodes.stepper_driver import DriverDiagnostics
 
 BACKENDS = ("sim", "iio_sysfs")
 DEVICE_PARAMS = {
@@ -113,7 +113,7 @@ class LoadCellReader(LifecycleNode):
         super().__init__("load_cell_reader")
         self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        self.diag = DriverDiagnostics(self, hardware_id="load_cells")
+        self.diag = Diagnostics(self, hardware_id="load_cells")
         self.cells = list(CELL_NAMES)
         self.cal: dict[str, CellCalibration] = {}
         self.cal_path = self._calibration_path()

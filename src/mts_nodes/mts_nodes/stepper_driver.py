@@ -19,7 +19,6 @@ from __future__ import annotations
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from mts_core.devices.pwm_sysfs import PwmStepper
 from mts_core.devices.stepper import (
     ACCEL_LIMIT,
@@ -89,41 +88,6 @@ PARAMS = [
 ]  # fmt: skip
 
 
-def _level(v: Any) -> int:
-    return v[0] if isinstance(v, (bytes, bytearray)) else int(v)
-
-
-class DriverDiagnostics(Diagnostics):
-    """common.Diagnostics with its status level normalised to an int before packing.
-
-    Works around common.Diagnostics.status() building ``bytes([level])`` while Jazzy's
-    DiagnosticStatus.OK/WARN/ERROR are already ``bytes`` (TypeError at the first publish).
-    Reported to the lead; drop this class once common.py packs levels itself.
-    """
-
-    def status(self) -> DiagnosticStatus:
-        with self._lock:
-            level, message = _level(self.level), self.message
-            grown = [k for k, v in self.counts.items() if v > self._reported.get(k, 0)]
-            if grown and level == _level(OK):
-                level = _level(WARN)
-                message = "dropped input: " + ", ".join(f"{k} ({self.counts[k]} total)" for k in grown)
-            self._reported = dict(self.counts)
-            values = [KeyValue(key=k, value=str(v)) for k, v in self.kv.items()]
-            values += [KeyValue(key=f"dropped.{k}", value=str(v)) for k, v in self.counts.items()]
-        return DiagnosticStatus(
-            level=bytes([level]),
-            name=f"{self.get_node_name()}",
-            message=message,
-            hardware_id=self.hardware_id,
-            values=values,
-        )
-
-    def get_node_name(self) -> str:
-        node = self._node
-        return f"{node.get_namespace().rstrip('/')}/{node.get_name()}"
-
-
 class _SimBackend:
     """Publishes the drive output on sim/stepper for sim_plant."""
 
@@ -171,7 +135,7 @@ class StepperDriver(LifecycleNode):
         self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self._t0_ns = self.get_clock().now().nanoseconds
-        self.diag = DriverDiagnostics(self, hardware_id="stepper")
+        self.diag = Diagnostics(self, hardware_id="stepper")
         self.backend: _SimBackend | _PwmBackend | None = None
         self._sim_pub: Any = None
         self._fault: str | None = None

@@ -94,13 +94,14 @@ class GpioEdgeSource:
         if len(lines) != 2:
             raise ValueError(f"gpio_lines must name exactly two line offsets, got {list(lines)}")
         import gpiod  # the libgpiod v2 bindings, only needed on the rig
-        from gpiod.line import Clock, Direction, Edge
+        from gpiod.line import Clock, Direction
+        from gpiod.line import Edge as GpioEdge
 
         self.lines = [int(x) for x in lines]
         self.dark_high = dark_high
         self.state = ConversionState(last_seqno={})
         settings = gpiod.LineSettings(
-            direction=Direction.INPUT, edge_detection=Edge.BOTH, event_clock=Clock.REALTIME
+            direction=Direction.INPUT, edge_detection=GpioEdge.BOTH, event_clock=Clock.REALTIME
         )
         self._request = gpiod.request_lines(chip, consumer=consumer, config={tuple(self.lines): settings})
         self._queue: queue.SimpleQueue[Edge] = queue.SimpleQueue()

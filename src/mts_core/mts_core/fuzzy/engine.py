@@ -41,6 +41,8 @@ from __future__ import annotations
 
 import bisect
 import math
+import os
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,7 +65,7 @@ class EngineError(ValueError):
     """The control system cannot be compiled (names the variable/rule and the reason)."""
 
 
-@dataclass
+@dataclass(slots=True)
 class Evaluation:
     """Result of one evaluation: crisp outputs (in output order) and per-output no-fire flags."""
 
@@ -191,10 +193,25 @@ class FuzzyEngine:
         self._cut_slices: list[tuple[int, int]] = []
         self.source = ""
         self._single_centroid = False
+        #: "numba" (compiled kernel, :mod:`._kernels`) or "python" (generated Python + numpy)
+        self.backend = "python"
+        #: why the backend is "python" ("" when numba is used)
+        self.backend_reason = ""
+        #: seconds this compilation spent getting the numba kernel ready (compile or cache
+        #: load, and the first call); 0 when the process had it already
+        self.kernel_seconds = 0.0
+        self._fast: Callable[[Sequence[float]], Evaluation] | None = None
+        self._B: FloatArray = np.zeros(0)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, values: Sequence[float]) -> Evaluation:
         """Evaluate one input vector (in :attr:`input_names` order). Values must be finite."""
+        fast = self._fast
+        if fast is not None:
+            return fast(values)
+        return self._evaluate_python(values)
+
+    def _evaluate_python(self, values: Sequence[float]) -> Evaluation:
         if len(values) != len(self.input_names):
             raise ValueError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(values)}")
         if not math.isfinite(math.fsum(values)):
@@ -213,6 +230,32 @@ class FuzzyEngine:
                 v, nf = self._centroid_fast(o, c)
             else:
                 v, nf = self._defuzz_exact(o, c)
+            outs.append(v)
+            flags.append(nf)
+        return Evaluation(outs, flags)
+
+    def _bad_length(self, values: Sequence[float]) -> None:
+        raise ValueError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(values)}")
+
+    def _finish_numba(self, values: Sequence[float]) -> Evaluation:
+        """The kernel returned NaN: a non-finite input, no rule fired, or several outputs."""
+        from . import _kernels as K
+
+        B = self._B
+        if B[K.H_STATUS] == 1.0:
+            i = int(B[K.H_BAD])
+            raise ValueError(f"input {self.input_names[i]} = {values[i]} is not finite")
+        outv = int(B[K.H_OUTV])
+        flag = int(B[K.H_FLAG])
+        cuts = int(B[K.H_CUTS])
+        outs: list[float] = []
+        flags: list[bool] = []
+        for k, (o, (a, b)) in enumerate(zip(self._outputs, self._cut_slices, strict=True)):
+            f = float(B[flag + k])
+            if f == 2.0:
+                v, nf = self._defuzz_exact(o, B[cuts + a : cuts + b].tolist())
+            else:
+                v, nf = float(B[outv + k]), f == 1.0
             outs.append(v)
             flags.append(nf)
         return Evaluation(outs, flags)
@@ -425,17 +468,33 @@ def _bisector_skfuzzy(x: FloatArray, y: FloatArray) -> float:
 
 
 # ---------------------------------------------------------------------- compilation
+BACKENDS = ("auto", "numba", "python")
+
+
+class _NoKernel(Exception):
+    """The rule base uses something the numba kernel does not implement (a custom function)."""
+
+
 def compile_control_system(
     ctrl: Any,
     input_order: Sequence[str] | None = None,
     defaults: dict[str, float] | None = None,
+    backend: str | None = None,
 ) -> FuzzyEngine:
     """Compile a ``skfuzzy.control.ControlSystem`` into a :class:`FuzzyEngine`.
 
     ``input_order`` fixes the order of :meth:`FuzzyEngine.evaluate`'s arguments (default:
     antecedent labels sorted). ``defaults`` overrides the no-fire value of an output (default:
-    the midpoint of its universe).
+    the midpoint of its universe). ``backend``: ``auto`` (numba when it imports and the rule
+    base uses only built-in and/or/accumulation functions, else python), ``numba`` (fail
+    with :class:`EngineError` if it cannot be used) or ``python``; default: the environment
+    variable ``MTS_FUZZY_BACKEND``, else ``auto``. :attr:`FuzzyEngine.backend` tells which
+    one runs and :attr:`FuzzyEngine.backend_reason` why python was chosen.
     """
+    if backend is None:
+        backend = os.environ.get("MTS_FUZZY_BACKEND", "") or "auto"
+    if backend not in BACKENDS:
+        raise EngineError(f"backend {backend!r} must be one of {', '.join(BACKENDS)}")
     from skfuzzy.control import Antecedent, Consequent
     from skfuzzy.control.term import Term, TermAggregate
 
@@ -453,6 +512,8 @@ def compile_control_system(
     consts: dict[str, Any] = {"_bisect_right": bisect.bisect_right}
     src: list[str] = [f"def _cuts({', '.join(f'v{i}' for i in range(len(names)))}):"]
     mu_name: dict[int, str] = {}  # id(term) -> local variable
+    mu_index: dict[int, int] = {}  # id(term) -> index in the kernel's membership values
+    kin: list[tuple[FloatArray, list[FloatArray]]] = []  # kernel: universe, sampled MFs
     for i, name in enumerate(names):
         var = antecedents[name]
         x = np.asarray(var.universe, dtype=np.float64).ravel()
@@ -468,6 +529,7 @@ def compile_control_system(
         terms = list(var.terms.values())
         last: list[str] = []
         mid: list[str] = []
+        kin.append((x, []))
         for k, term in enumerate(terms):
             m = np.asarray(term.mf, dtype=np.float64).ravel()
             if m.size != n:
@@ -477,6 +539,8 @@ def compile_control_system(
             consts[f"S{i}_{k}"] = s
             mv = f"m{i}_{k}"
             mu_name[id(term)] = mv
+            mu_index[id(term)] = len(mu_index)
+            kin[-1][1].append(m)
             last.append(f"{mv} = {float(m[-1])!r}")
             mid.append(f"{mv} = S{i}_{k}[j] * d + M{i}_{k}[j]")
         src.append(f"    if j >= {n - 1}:")
@@ -521,17 +585,46 @@ def compile_control_system(
             return fn(_func_kind(or_f, _OR), or_f, a, b)
         raise EngineError(f"rule {rlabel}: unsupported antecedent {node!r}")
 
+    from . import _kernels as K
+
+    op_of = {"min": K.AND_MIN, "prod": K.AND_PROD, "max": K.OR_MAX, "probor": K.OR_PROBOR}
+
+    def post(node: Any, and_f: Callable[..., Any], or_f: Callable[..., Any], rlabel: str) -> list[float]:
+        """The antecedent as postfix kernel ops (flattened code, a, b, c)."""
+        if isinstance(node, Term):
+            return [K.PUSH, mu_index[id(node)], 0.0, 0.0]
+        if node.kind == "not":
+            return [*post(node.term1, and_f, or_f, rlabel), K.NOT, 0.0, 0.0, 0.0]
+        f = and_f if node.kind == "and" else or_f
+        kind = _func_kind(f, _AND if node.kind == "and" else _OR)
+        if kind is None:
+            raise _NoKernel(f"rule {rlabel} uses a custom {node.kind} function {f!r}")
+        a = post(node.term1, and_f, or_f, rlabel)
+        b = post(node.term2, and_f, or_f, rlabel)
+        return [*a, *b, float(op_of[kind]), 0.0, 0.0, 0.0]
+
+    prog: list[float] = []  # flat ops; CONS ops hold id(term) until the cut layout is known
+    cons_at: list[tuple[int, int]] = []  # (position in prog, id(term))
+    no_kernel = ""
+
     # cuts: one local per rule-named consequent term
     cut_var: dict[int, str] = {}
 
     for r_i, rule in enumerate(rules):
         label = str(rule.label)
         src.append(f"    r{r_i} = {expr(rule.antecedent, rule.and_func, rule.or_func, label)}")
+        if not no_kernel:
+            try:
+                prog += post(rule.antecedent, rule.and_func, rule.or_func, label)
+                prog += [K.RULE, 0.0, 0.0, 0.0]
+            except _NoKernel as why:
+                no_kernel = str(why)
         for wt in rule.consequent:
             term = wt.term
             if not isinstance(term.parent, Consequent):
                 raise EngineError(f"rule {label}: consequent {term.full_label} is not a Consequent term")
             act = f"r{r_i} * {float(wt.weight)!r}"
+            acc = K.ACC_SET
             if id(term) not in cut_var:
                 cv = f"c{len(cut_var)}"
                 cut_var[id(term)] = cv
@@ -542,8 +635,18 @@ def compile_control_system(
                 kind = _func_kind(accu, _OR)
                 src.append(f"    a_ = {act}")
                 src.append(f"    {cv} = {fn(kind, accu, 'a_', cv)}")
+                if kind == "max":
+                    acc = K.ACC_MAX
+                elif kind == "probor":
+                    acc = K.ACC_PROBOR
+                elif not no_kernel:
+                    no_kernel = f"consequent {term.parent.label} uses a custom accumulation {accu!r}"
+            cons_at.append((len(prog), id(term)))
+            prog += [K.CONS, 0.0, float(wt.weight), float(acc)]
     ret: list[str] = []
     start = 0
+    kout: list[tuple[int, FloatArray, FloatArray, FloatArray, float]] = []
+    cut_index: dict[int, int] = {}
     for cons in consequents:
         x = np.asarray(cons.universe, dtype=np.float64).ravel()
         if not _is_increasing(x):
@@ -577,6 +680,10 @@ def compile_control_system(
                     if np.any(P > 0):
                         o.pairs.append((t, u_, _h_table(P, o.W)))
         eng._outputs.append(o)
+        method_code = K.METHOD_CENTROID if method == "centroid" else K.METHOD_PYTHON
+        kout.append((method_code, x, M, o.W, o.default))
+        for k_, t in enumerate(used):
+            cut_index[id(t)] = start + k_
         ret += [cut_var[id(t)] for t in used]
         eng._cut_slices.append((start, start + len(used)))
         start += len(used)
@@ -589,4 +696,67 @@ def compile_control_system(
     eng._cuts = ns["_cuts"]
     eng._single_centroid = len(eng._outputs) == 1 and eng._outputs[0].method == "centroid"
     eng.source = code
+    if backend == "python":
+        eng.backend_reason = "backend 'python' requested"
+        return eng
+    if K.numba is None:
+        no_kernel = f"numba is not available ({K.NUMBA_ERROR})"
+    if not no_kernel:
+        for pos, tid in cons_at:
+            prog[pos + 1] = float(cut_index[tid])
+        try:
+            _attach_kernel(eng, K.pack(kin, _as_ops(prog), len(mu_index), _stack_depth(prog), kout))
+        except Exception as err:  # numba failed to compile/load: keep the Python path
+            no_kernel = f"numba kernel failed: {type(err).__name__}: {err}"
+            eng._fast = None
+    if no_kernel:
+        if backend == "numba":
+            raise EngineError(f"backend 'numba' unavailable: {no_kernel}")
+        eng.backend_reason = no_kernel
+        return eng
+    eng.backend = "numba"
     return eng
+
+
+def _as_ops(flat: list[float]) -> list[tuple[int, float, float, float]]:
+    return [(int(flat[i]), flat[i + 1], flat[i + 2], flat[i + 3]) for i in range(0, len(flat), 4)]
+
+
+def _stack_depth(flat: list[float]) -> int:
+    from . import _kernels as K
+
+    depth = 0
+    worst = 0
+    for i in range(0, len(flat), 4):
+        code = int(flat[i])
+        if code == K.PUSH:
+            depth += 1
+        elif code in (K.AND_MIN, K.AND_PROD, K.OR_MAX, K.OR_PROBOR, K.RULE):
+            depth -= 1
+        worst = max(worst, depth)
+    return worst
+
+
+def _attach_kernel(eng: FuzzyEngine, B: FloatArray) -> None:
+    """Generate the Python wrapper around the kernel for this arity, then call it once."""
+    from . import _kernels as K
+
+    n = len(eng.input_names)
+    t0 = time.perf_counter()
+    args = ", ".join(f"values[{i}]" for i in range(n))
+    ns: dict[str, Any] = {"_B": B, "_E": Evaluation, "_bad": eng._bad_length, "_slow": eng._finish_numba}
+    lines = ["def _fast(values):", f"    if len(values) != {n}:", "        _bad(values)"]
+    if n <= K.MAX_ARITY:
+        ns["_k"] = K.kernel(n)
+        lines.append(f"    y = _k(_B, {args})")
+    else:
+        ns["_k"] = K.kernel_buffer()
+        off = int(B[K.H_IN])
+        lines += [f"    _B[{off + i}] = values[{i}]" for i in range(n)]
+        lines.append("    y = _k(_B)")
+    lines += ["    if y == y:", "        return _E([y], [False])", "    return _slow(values)"]
+    exec(compile("\n".join(lines), "<mts_core.fuzzy numba wrapper>", "exec"), ns)  # noqa: S102
+    eng._B = B
+    eng._fast = ns["_fast"]
+    eng._fast([0.5 * (lo + hi) for lo, hi in eng.input_ranges])  # compile/cache load happen here
+    eng.kernel_seconds = time.perf_counter() - t0
