@@ -133,3 +133,193 @@ def test_non_finite_input_is_refused_naming_the_input() -> None:
     eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
     with pytest.raises(ValueError, match="input a = nan"):
         eng.evaluate([0.1, float("nan")])
+
+
+# ---------------------------------------------------------------------- backends (numba / python)
+# The numba kernel is the default when numba imports; the generated-Python path is the
+# fallback. Both must reproduce compute() to TOL.
+import functools  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import skfuzzy as fuzz  # noqa: E402
+from mts_core.fuzzy import EngineError  # noqa: E402
+from mts_core.fuzzy import _kernels  # noqa: E402
+
+needs_numba = pytest.mark.skipif(
+    _kernels.numba is None, reason=f"numba does not import: {_kernels.NUMBA_ERROR}"
+)
+
+
+@functools.lru_cache(maxsize=None)
+def _reference(name: str):  # type: ignore[no-untyped-def]
+    model = load_rule_base(CONFIG / f"{name}.yaml")
+    cs = model.control_system()
+    X = _random_inputs(model, 10_000, seed=5)
+    return model, cs, X, _skfuzzy_array(cs, model.input_names, X)
+
+
+@pytest.mark.parametrize("name", ["fuzzy2", "fuzzy4"])
+def test_python_fallback_matches_compute_on_10000_random_inputs(name: str) -> None:
+    model, cs, X, ref = _reference(name)
+    eng = compile_control_system(cs, model.input_names, backend="python")
+    assert eng.backend == "python"
+    got, nofire = eng.evaluate_many(X)
+    assert not nofire.any()
+    assert np.max(np.abs(got[:, 0] - ref)) <= TOL
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["fuzzy2", "fuzzy4"])
+def test_numba_backend_is_the_default_and_matches_compute_on_10000_random_inputs(name: str) -> None:
+    model, cs, X, ref = _reference(name)
+    eng = compile_control_system(cs, model.input_names)
+    assert (eng.backend, eng.backend_reason) == ("numba", "")
+    got, nofire = eng.evaluate_many(X)
+    assert not nofire.any()
+    assert np.max(np.abs(got[:, 0] - ref)) <= TOL
+
+
+_NO_NUMBA_PROBE = """
+import json, sys
+sys.modules["numba"] = None  # import numba now raises ImportError
+import numpy as np
+from mts_core.fuzzy import load_rule_base
+model = load_rule_base(sys.argv[1])
+ev = model.engine()
+X = json.loads(sys.argv[2])
+print(json.dumps({"backend": ev.engine.backend, "reason": ev.engine.backend_reason,
+                  "y": [ev.engine.evaluate(x).outputs[0] for x in X]}))
+"""
+
+
+def test_without_numba_the_engine_falls_back_to_python_and_says_why() -> None:
+    model, cs, X, ref = _reference("fuzzy2")
+    env = {k: v for k, v in os.environ.items() if k != "MTS_FUZZY_BACKEND"}
+    out = subprocess.run(
+        [sys.executable, "-W", "ignore", "-c", _NO_NUMBA_PROBE, str(CONFIG / "fuzzy2.yaml"), json.dumps(X[:200].tolist())],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        check=True,
+    ).stdout
+    r = json.loads(out.strip().splitlines()[-1])
+    assert r["backend"] == "python"
+    assert "numba is not available (ImportError" in r["reason"]
+    assert np.max(np.abs(np.array(r["y"]) - ref[:200])) <= TOL
+
+
+def test_environment_variable_selects_the_python_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MTS_FUZZY_BACKEND", "python")
+    eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
+    assert (eng.backend, eng.backend_reason) == ("python", "backend 'python' requested")
+
+
+def test_unknown_backend_is_refused_naming_the_choices() -> None:
+    cs = load_rule_base(CONFIG / "fuzzy2.yaml").control_system()
+    with pytest.raises(EngineError, match="backend 'fast' must be one of auto, numba, python"):
+        compile_control_system(cs, ["e", "a"], backend="fast")
+
+
+def _two_input_system(and_func=np.fmin):  # type: ignore[no-untyped-def]
+    u = np.linspace(-1, 1, 101)
+    x = ctrl.Antecedent(u, "x")
+    y = ctrl.Antecedent(u, "y")
+    z = ctrl.Consequent(np.linspace(-1, 1, 121), "z")
+    x.automf(3, names=["n", "z", "p"])
+    y.automf(3, names=["n", "z", "p"])
+    z.automf(3, names=["n", "z", "p"])
+    rules = [
+        ctrl.Rule(x["n"] & y["n"], z["n"], and_func=and_func),
+        ctrl.Rule(x["z"] | y["z"], z["z"]),
+        ctrl.Rule(x["p"] & ~y["n"], z["p"], and_func=and_func),
+    ]
+    return ctrl.ControlSystem(rules)
+
+
+def test_custom_and_function_runs_on_python_and_numba_backend_refuses_it() -> None:
+    def my_and(a, b):  # type: ignore[no-untyped-def]
+        return np.fmin(a, b)
+
+    cs = _two_input_system(my_and)
+    eng = compile_control_system(cs, ["x", "y"])
+    assert eng.backend == "python"
+    assert "rule rule 1 uses a custom and function" in eng.backend_reason.replace("[", "").replace("]", "") or (
+        "uses a custom and function" in eng.backend_reason
+    )
+    X = np.random.default_rng(6).uniform(-1.3, 1.3, size=(300, 2))
+    ref = _skfuzzy_array(cs, ["x", "y"], X)
+    got, _ = eng.evaluate_many(X)
+    assert np.max(np.abs(got[:, 0] - ref)) <= TOL
+    with pytest.raises(EngineError, match="backend 'numba' unavailable: .*custom and function"):
+        compile_control_system(cs, ["x", "y"], backend="numba")
+
+
+@needs_numba
+def test_seven_inputs_use_the_buffer_kernel_and_match_compute() -> None:
+    u = np.linspace(-1, 1, 81)
+    ins = [ctrl.Antecedent(u, f"x{i}") for i in range(7)]
+    for a in ins:
+        a["lo"] = fuzz.trapmf(u, [-1, -1, -0.4, 0.3])
+        a["hi"] = fuzz.trapmf(u, [-0.3, 0.4, 1, 1])
+    z = ctrl.Consequent(np.linspace(-2, 2, 141), "z")
+    z["n"] = fuzz.trimf(z.universe, [-2, -1, 0.2])
+    z["z"] = fuzz.gaussmf(z.universe, 0.0, 0.4)
+    z["p"] = fuzz.trimf(z.universe, [-0.2, 1, 2])
+    rules = [ctrl.Rule(ins[i]["lo"] & ins[(i + 1) % 7]["hi"], z[("n", "z", "p")[i % 3]]) for i in range(7)]
+    rules.append(ctrl.Rule(ins[0]["hi"] | ins[6]["lo"], z["z"] % 0.6))
+    cs = ctrl.ControlSystem(rules)
+    names = [f"x{i}" for i in range(7)]
+    eng = compile_control_system(cs, names)
+    assert eng.backend == "numba"
+    X = np.random.default_rng(7).uniform(-1.3, 1.3, size=(400, 7))
+    ref = _skfuzzy_array(cs, names, X)
+    got, _ = eng.evaluate_many(X)
+    assert np.max(np.abs(got[:, 0] - ref)) <= TOL
+
+
+@needs_numba
+def test_two_outputs_centroid_and_mom_match_compute_on_the_numba_backend() -> None:
+    u = np.linspace(-1, 1, 101)
+    x = ctrl.Antecedent(u, "x")
+    x.automf(3, names=["n", "z", "p"])
+    z1 = ctrl.Consequent(np.linspace(-1, 1, 111), "z1")
+    z2 = ctrl.Consequent(np.linspace(0, 5, 91), "z2", defuzzify_method="mom")
+    z1.automf(3, names=["n", "z", "p"])
+    z2.automf(3, names=["lo", "mid", "hi"])
+    cs = ctrl.ControlSystem(
+        [
+            ctrl.Rule(x["n"], (z1["n"], z2["hi"])),
+            ctrl.Rule(x["z"], (z1["z"] % 0.8, z2["mid"])),
+            ctrl.Rule(x["p"], (z1["p"], z2["lo"] % 0.5)),
+        ]
+    )
+    eng = compile_control_system(cs, ["x"])
+    assert eng.backend == "numba"
+    for xv in np.random.default_rng(8).uniform(-1.3, 1.3, size=120):
+        sim = ctrl.ControlSystemSimulation(cs)
+        sim.input["x"] = float(xv)
+        sim.compute()
+        r = eng.evaluate([float(xv)])
+        assert r.no_fire == [False, False]
+        assert r.outputs[0] == pytest.approx(sim.output["z1"], abs=TOL)
+        assert r.outputs[1] == pytest.approx(sim.output["z2"], abs=TOL)
+
+
+def test_integer_and_numpy_scalar_inputs_give_the_float_result() -> None:
+    eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
+    want = eng.evaluate([0.0, 0.0]).outputs[0]
+    assert eng.evaluate([0, 0]).outputs[0] == want
+    assert eng.evaluate(np.zeros(2, dtype=np.float32)).outputs[0] == want
+    assert eng.evaluate((np.float64(0.0), np.int64(0))).outputs[0] == want
+
+
+def test_non_finite_input_of_a_four_input_engine_is_refused_naming_it() -> None:
+    eng = load_rule_base(CONFIG / "fuzzy4.yaml").engine().engine
+    with pytest.raises(ValueError, match="input ed = inf is not finite"):
+        eng.evaluate([0.1, 0.0, float("inf"), 0.0])
+    with pytest.raises(ValueError, match=r"expected 4 inputs \['e', 'a', 'ed', 'ad'\], got 3"):
+        eng.evaluate([0.1, 0.0, 0.0])

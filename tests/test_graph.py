@@ -24,6 +24,9 @@ def test_launch_files_and_runner_read_the_same_graph(profile: str) -> None:
         launch_params = dict(a["parameters"][0])
         if spec.lifecycle:
             assert launch_params.pop("autostart") is True
+        if "start_on_request" in launch_params:
+            assert launch_params.pop("start_on_request") is False
+            assert spec.parameters.pop("start_on_request") in (True, False)
         assert launch_params == spec.parameters
         assert dict(a["remappings"]) == spec.remaps
         assert a["respawn"] == spec.respawn

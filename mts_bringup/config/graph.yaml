@@ -47,6 +47,7 @@ nodes:
       seed: $(seed)
       sample_period: $(sample_period)
       lockstep: $(lockstep)
+      start_on_request: $(lockstep)   # the runner releases it once the recorder listens
       autofeed: true
   stepper_driver:
     package: mts_nodes

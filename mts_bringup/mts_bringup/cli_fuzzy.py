@@ -1,7 +1,7 @@
 """``mts fuzzy``: evaluate, benchmark and plot fuzzy rule bases (project YAML or MATLAB .fis).
 
   mts fuzzy eval RULEBASE --csv IN.csv [--semantics skfuzzy|matlab] [--points N]
-  mts fuzzy bench RULEBASE [--calls N] [--points N]
+  mts fuzzy bench RULEBASE [--calls N] [--reference-calls N] [--check N] [--backend B] [--points N]
   mts fuzzy surface RULEBASE --out surface.png [--x NAME --y NAME] [--grid N]
 
 RULEBASE is a path, or a bare name looked up in mts_bringup's config (``fuzzy4`` ->
@@ -20,7 +20,9 @@ import io
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 FIS_SKFUZZY_POINTS = 1001
 
@@ -100,34 +102,78 @@ def cmd_eval(a: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_bench(a: argparse.Namespace) -> int:
+@dataclass
+class BenchResult:
+    """Figures of one :func:`bench_system` run (seconds per call)."""
+
+    skfuzzy_s: float
+    engine_s: float
+    max_diff: float
+    checked: int
+    no_fire: int
+    reference_calls: int
+    calls: int
+    backend: str
+    backend_reason: str
+    compile_s: float
+    kernel_s: float
+    python_s: float | None = None  # the python backend on the same inputs (time_python=True)
+
+    @property
+    def ratio(self) -> float:
+        return self.skfuzzy_s / self.engine_s
+
+
+def bench_system(
+    cs: Any,
+    names: list[str],
+    lo: list[float],
+    hi: list[float],
+    *,
+    calls: int = 20000,
+    reference_calls: int = 500,
+    check: int = 10000,
+    seed: int = 0,
+    backend: str = "auto",
+    time_python: bool = False,
+) -> BenchResult:
+    """Time the compiled engine and skfuzzy ``compute()`` on the same random inputs.
+
+    Inputs are uniform over each range widened by 10 % on both sides (out-of-range included).
+    ``compute()`` is timed one input vector per call (``reference_calls`` calls, after one
+    untimed call); the engine is timed best of 5 passes over ``calls`` vectors; the max
+    |difference| is taken over the timed ``compute()`` calls plus ``check`` more inputs
+    evaluated by ``compute()`` in array mode (the same arithmetic per element).
+    ``time_python`` also times the python backend (when the engine is not already python).
+    """
     import numpy as np
     import skfuzzy.control as ctrl
     from mts_core.fuzzy import compile_control_system
 
-    path = _resolve(a.rulebase)
-    model = _load(path)
-    cs = model.control_system(_points(path, "skfuzzy", a.points))
-    eng = compile_control_system(cs, model.input_names)
-    sim = ctrl.ControlSystemSimulation(cs)
-    rng = np.random.default_rng(a.seed)
-    lo = np.array([v.lo for v in model.inputs])
-    hi = np.array([v.hi for v in model.inputs])
-    span = hi - lo
-    X = rng.uniform(lo - 0.1 * span, hi + 0.1 * span, size=(a.calls, len(lo)))  # 10 % out of range
-    rows = X.tolist()
-    names = model.input_names
     t0 = time.perf_counter()
-    ref = []
-    n_ref = min(a.calls, a.reference_calls)
-    for x in rows[:n_ref]:
+    eng = compile_control_system(cs, names, backend=backend)
+    t_compile = time.perf_counter() - t0
+    sim = ctrl.ControlSystemSimulation(cs)
+    rng = np.random.default_rng(seed)
+    lo_a, hi_a = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    span = hi_a - lo_a
+    n_ref = max(1, min(calls, reference_calls))
+    X = rng.uniform(lo_a - 0.1 * span, hi_a + 0.1 * span, size=(max(calls, n_ref), len(lo)))
+    rows = X.tolist()
+    out_names = [c.label for c in cs.consequents]
+
+    def ref_one(x: list[float]) -> list[float]:
         for n, v in zip(names, x, strict=True):
             sim.input[n] = v
         try:
             sim.compute()
-            ref.append([sim.output.get(o, math.nan) for o in model.output_names])
-        except Exception:
-            ref.append([math.nan] * len(model.output_names))
+            return [float(sim.output.get(o, math.nan)) for o in out_names]
+        except Exception:  # no rule fired: compute() raises for centroid/bisector
+            return [math.nan] * len(out_names)
+
+    ref_one(rows[0])
+    t0 = time.perf_counter()
+    ref = [ref_one(x) for x in rows[:n_ref]]
     t_sk = (time.perf_counter() - t0) / n_ref
     for x in rows[:200]:  # warm-up
         eng.evaluate(x)
@@ -137,23 +183,98 @@ def cmd_bench(a: argparse.Namespace) -> int:
         for x in rows:
             eng.evaluate(x)
         best = min(best, (time.perf_counter() - t0) / len(rows))
+    t_py = None
+    if time_python and eng.backend != "python":
+        py = compile_control_system(cs, names, backend="python")
+        for x in rows[:200]:
+            py.evaluate(x)
+        t_py = math.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for x in rows:
+                py.evaluate(x)
+            t_py = min(t_py, (time.perf_counter() - t0) / len(rows))
+    pairs = list(zip(rows[:n_ref], ref, strict=True))
+    if check > 0 and len(out_names) == 1:
+        Xc = rng.uniform(lo_a - 0.1 * span, hi_a + 0.1 * span, size=(check, len(lo)))
+        sa = ctrl.ControlSystemSimulation(cs)
+        for i, n in enumerate(names):
+            sa.input[n] = Xc[:, i].copy()
+        try:
+            sa.compute()
+            yc = np.asarray(sa.output[out_names[0]], dtype=float).ravel()
+            pairs += [(x, [y]) for x, y in zip(Xc.tolist(), yc.tolist(), strict=True)]
+        except Exception:  # some row fired no rule: array mode cannot say which; check those one by one
+            pairs += [(x, ref_one(x)) for x in Xc.tolist()]
     diff = 0.0
     nofire = 0
-    for x, r in zip(rows[:n_ref], ref, strict=True):
+    for x, r in pairs:
         e = eng.evaluate(x)
         for v, rv, nf in zip(e.outputs, r, e.no_fire, strict=True):
             if nf and math.isnan(rv):
                 nofire += 1
                 continue
             diff = max(diff, abs(v - rv))
-    print(f"rule base        : {path} ({len(model.inputs)} inputs, {len(model.rules)} rules)")
-    print(f"skfuzzy compute(): {t_sk * 1e6:10.1f} us/call  ({n_ref} calls)")
-    print(f"mts engine       : {best * 1e6:10.2f} us/call  (best of 5 x {len(rows)} calls)")
-    print(f"ratio            : {t_sk / best:10.0f} x")
-    print(
-        f"max |difference| : {diff:10.3g}  over {n_ref} inputs ({nofire} no-fire cases flagged, "
-        "where compute() gives no output)"
+    return BenchResult(
+        skfuzzy_s=t_sk,
+        engine_s=best,
+        max_diff=diff,
+        checked=len(pairs),
+        no_fire=nofire,
+        reference_calls=n_ref,
+        calls=len(rows),
+        backend=eng.backend,
+        backend_reason=eng.backend_reason,
+        compile_s=t_compile,
+        kernel_s=eng.kernel_seconds,
+        python_s=t_py,
     )
+
+
+def backend_label(r: BenchResult) -> str:
+    from mts_core.fuzzy import _kernels
+
+    if r.backend == "numba":
+        return f"numba {_kernels.NUMBA_VERSION}"
+    return f"python ({r.backend_reason})"
+
+
+def print_bench(title: str, r: BenchResult) -> None:
+    print(f"system           : {title}")
+    print(f"backend          : {backend_label(r)}")
+    print(f"skfuzzy compute(): {r.skfuzzy_s * 1e6:10.1f} us/call  ({r.reference_calls} calls)")
+    print(f"mts engine       : {r.engine_s * 1e6:10.2f} us/call  (best of 5 x {r.calls} calls)")
+    print(f"ratio            : {r.ratio:10.0f} x")
+    print(
+        f"max |difference| : {r.max_diff:10.3g}  over {r.checked} inputs, up to 10 % beyond each range "
+        f"({r.no_fire} no-fire cases flagged, where compute() gives no output)"
+    )
+
+
+def cmd_bench(a: argparse.Namespace) -> int:
+    for opt, v, least in (
+        ("--calls", a.calls, 1),
+        ("--reference-calls", a.reference_calls, 1),
+        ("--check", a.check, 0),
+    ):
+        if v < least:
+            print(f"error: {opt} must be >= {least}, got {v}", file=sys.stderr)
+            return 2
+    path = _resolve(a.rulebase)
+    model = _load(path)
+    cs = model.control_system(_points(path, "skfuzzy", a.points))
+    r = bench_system(
+        cs,
+        model.input_names,
+        [v.lo for v in model.inputs],
+        [v.hi for v in model.inputs],
+        calls=a.calls,
+        reference_calls=a.reference_calls,
+        check=a.check,
+        seed=a.seed,
+        backend=a.backend,
+    )
+    print_bench(f"{path} ({len(model.inputs)} inputs, {len(model.rules)} rules)", r)
     return 0
 
 
@@ -242,6 +363,18 @@ def main(argv: list[str]) -> int:
     common(b, semantics=False)
     b.add_argument("--calls", type=int, default=20000, help="engine calls timed (default 20000)")
     b.add_argument("--reference-calls", type=int, default=500, help="skfuzzy compute() calls (default 500)")
+    b.add_argument(
+        "--check",
+        type=int,
+        default=10000,
+        help="extra random inputs compared with compute() (array mode) for the max difference (default 10000)",
+    )
+    b.add_argument(
+        "--backend",
+        choices=("auto", "numba", "python"),
+        default="auto",
+        help="engine backend: auto = numba if it imports, else python (default auto)",
+    )
     b.add_argument("--seed", type=int, default=0, help="random input seed (default 0)")
     s = sub.add_parser("surface", help="plot the control surface (the paper's Fig. 12)")
     common(s)
@@ -252,10 +385,10 @@ def main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     if a.points is not None and a.points < 2:
         p.error(f"--points must be >= 2, got {a.points}")
-    from mts_core.fuzzy import ModelError
+    from mts_core.fuzzy import EngineError, ModelError
 
     try:
         return {"eval": cmd_eval, "bench": cmd_bench, "surface": cmd_surface}[a.verb](a)
-    except (ModelError, FileNotFoundError, OSError) as err:
+    except (ModelError, EngineError, FileNotFoundError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

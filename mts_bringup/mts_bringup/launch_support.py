@@ -21,6 +21,9 @@ def node_actions(graph: Graph) -> list[dict[str, Any]]:
         if spec.lifecycle:
             # ros2 launch has no runner to drive transitions: the node brings itself up.
             params["autostart"] = True
+        if "start_on_request" in params:
+            # nor a runner to release the lockstep plant: it starts on the first driver output
+            params["start_on_request"] = False
         out.append(
             {
                 "package": spec.package,

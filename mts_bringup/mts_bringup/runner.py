@@ -206,6 +206,53 @@ class Runner:
         for proc in self.procs:
             if proc.spec.lifecycle:
                 self.bring_up(proc)
+        self.release_plant()
+
+    def release_plant(self, timeout: float = 15.0) -> None:
+        """Lockstep: once every topic of the graph has the recorder subscribed (when one
+        runs), let the plant take its first step, so the bag holds the run from t = 0."""
+        held = [p for p in self.procs if p.spec.parameters.get("start_on_request") is True]
+        if not held:
+            return
+        from std_srvs.srv import Trigger
+
+        ns = f"/{self.graph.namespace}"
+        recorders = [p.spec.name for p in self.procs if p.spec.recorder]
+        end = time.monotonic() + timeout
+        ready_since: float | None = None
+        while recorders and time.monotonic() < end:
+            self.spin_once(0.05)
+            missing = []
+            for topic, _types in self.node.get_topic_names_and_types():
+                if not (topic.startswith(ns + "/") or topic == "/clock"):
+                    continue
+                pubs = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
+                if not [n for n in pubs if n not in recorders and n != "mts_launch"]:
+                    continue
+                subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+                if not subs.intersection(recorders):
+                    missing.append(topic)
+            if missing:
+                ready_since = None
+            elif ready_since is None:
+                ready_since = time.monotonic()
+            elif time.monotonic() - ready_since > 0.3:
+                break
+        else:
+            if recorders:
+                self.say(f"recorder not subscribed to every topic within {timeout} s: starting anyway")
+        client = self.node.create_client(Trigger, f"{ns}/sim/start")
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                self.say("sim/start service not available: the plant stays held")
+                return
+            future = client.call_async(Trigger.Request())
+            while not future.done():
+                self.spin_once(0.02)
+            result = future.result()
+            self.say(f"plant released: {result.message if result else 'no answer'}")
+        finally:
+            self.node.destroy_client(client)
 
     def poll(self) -> None:
         """Respawn dead nodes whose policy says so; note the others."""

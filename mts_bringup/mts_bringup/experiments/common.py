@@ -103,6 +103,9 @@ class _Watch:
             self.last_msg_wall = time.monotonic()
             if msg.sheet_in_nip:
                 self.seen_sheet = True
+                self.sheet_gone_at = None
+            elif self.seen_sheet and self.sheet_gone_at is None:
+                self.sheet_gone_at = self.sim_time
 
     def _on_state(self, msg: Any) -> None:
         with self.lock:
@@ -143,7 +146,7 @@ def run_recorded(
     try:
         runner.start()
         watch = _Watch(runner, rig)
-        end_position = SHEET_LENGTH + 0.02  # trailing edge 20 mm past the nip: clear of the sensors
+        end_position = SHEET_LENGTH  # the trailing edge leaves the nip
         done_at: list[float] = []
 
         def finished() -> bool:
@@ -155,7 +158,7 @@ def run_recorded(
                 frac = max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
                 progress.update(frac, f"t = {st:5.2f} s")
             if not done_at:
-                if (not rig and pos >= end_position) or (rig and gone is not None) or st >= max_sim_time:
+                if gone is not None or st >= max_sim_time:
                     completed = st < max_sim_time
                     done_at.append(st)
                 return time.monotonic() - t_wall > wall_timeout

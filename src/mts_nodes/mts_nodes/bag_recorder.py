@@ -34,6 +34,7 @@ from mts_core.bag.mcap_io import COMPRESSIONS
 from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
 from mts_core.bag.schema import type_description_hash
 from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
@@ -394,7 +395,8 @@ class BagRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(BagRecorder, args)
+    # take_message() inside callbacks needs the wait-set executor (EventsExecutor crashes on it)
+    return run(BagRecorder, args, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == "__main__":

@@ -284,10 +284,28 @@ class _Stop:
         self.signum = signum
 
 
+def default_executor() -> Any:
+    """The executor a node process spins: rclpy's EventsExecutor when available (it costs a
+    fraction of the CPU per callback of the wait-set executors, which matters in a lockstep
+    graph where every sample crosses five processes), else SingleThreadedExecutor.
+    ``MTS_EXECUTOR=single`` forces the latter. The EventsExecutor is only ever driven with
+    ``spin_once`` (its ``spin()`` is unreliable in this rclpy: ENVIRONMENT.md)."""
+    import os
+
+    if os.environ.get("MTS_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except Exception:  # not built into this rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
 def run(
     node_factory: Callable[[], Node],
     args: list[str] | None = None,
-    executor_factory: Callable[[], Any] = SingleThreadedExecutor,
+    executor_factory: Callable[[], Any] = default_executor,
 ) -> int:
     """Run one node in its own process until SIGINT/SIGTERM or shutdown.
 

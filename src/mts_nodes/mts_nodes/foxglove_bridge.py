@@ -33,6 +33,7 @@ from typing import Any
 
 import foxglove
 from mts_core.bag.schema import DefinitionNotFoundError, ros2msg_definition
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
@@ -326,7 +327,8 @@ class FoxgloveBridge(Node):
 
 
 def main() -> None:
-    raise SystemExit(run(FoxgloveBridge))
+    # take_message() inside callbacks needs the wait-set executor (EventsExecutor crashes on it)
+    raise SystemExit(run(FoxgloveBridge, executor_factory=SingleThreadedExecutor))
 
 
 if __name__ == "__main__":

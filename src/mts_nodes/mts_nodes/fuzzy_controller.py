@@ -257,8 +257,8 @@ class FuzzyController(Node):
             pass
 
 
-def main() -> None:
-    run(FuzzyController)
+def main() -> int:
+    return run(FuzzyController)
 
 
 if __name__ == "__main__":

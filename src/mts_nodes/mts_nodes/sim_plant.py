@@ -74,6 +74,8 @@ PARAMS = [
     Param("seed", 0, "1, random seed: line pattern and device noise", lo=0, hi=2**31 - 1, read_only=True),
     Param("sample_period", 0.002, "s, device sample period (= control period)", lo=1e-4, hi=0.1, read_only=True),
     Param("lockstep", False, "true: advance one period per answered sample, publish /clock", read_only=True),
+    Param("start_on_request", False, "lockstep: hold the first step until sim/start is called "
+          "(the runner calls it once the recorder has subscribed to every topic)", read_only=True),
     Param("lockstep_timeout", 2.0, "s (wall), lockstep: advance anyway after this long, counting a stall",
           lo=0.01, hi=600.0),
     Param("realtime", True, "without lockstep: true = integrate in real time, false = as fast as possible",
@@ -125,6 +127,9 @@ class SimPlant(Node):
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", SAMPLE_QOS) if self._on_clock() else None
         self.create_subscription(StepperOutput, "sim/stepper", self._on_stepper, SAMPLE_QOS)
         self.create_service(Trigger, "sim/feed_sheet", self._on_feed)
+        self.create_service(Trigger, "sim/start", self._on_start)
+        self.released = not bool(p["start_on_request"])
+        self.seen_output = False
         self.step_rate = 0.0
         self.enabled = False
         self.last_stamp = -math.inf  # command_stamp of the newest StepperOutput
@@ -170,6 +175,16 @@ class SimPlant(Node):
         resp.message = f"sheet {sid} fed at t = {self.plant.t:.3f} s"
         return resp
 
+    def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        already = self.released
+        self.released = True
+        if self.lockstep and not self.started and self.seen_output:
+            self.started = True
+            self._advance()
+        resp.success = True
+        resp.message = "already running" if already else f"released at t = {self.plant.t:.3f} s"
+        return resp
+
     # --- inputs --------------------------------------------------------------------------
     def _on_stepper(self, msg: StepperOutput) -> None:
         rate = float(msg.step_rate)
@@ -186,11 +201,13 @@ class SimPlant(Node):
         self.enabled = bool(msg.enabled)
         self.last_stamp = stamp
         self.last_output_wall = time.monotonic()
+        self.seen_output = True
         if not self.lockstep:
             return
         if not self.started:
-            self.started = True
-            self._advance()
+            if self.released:
+                self.started = True
+                self._advance()
         elif stamp >= self.plant.t - 1e-9:
             self._advance()
 

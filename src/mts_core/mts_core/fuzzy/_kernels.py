@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -67,7 +67,9 @@ H_NCUTS = 17
 HEADER = 18
 
 IN_DESC = 6  # n, offset X, number of terms, first mu index, offset M (terms x n), offset S
-OUT_DESC = 10  # method, n, offset X, T, first cut index, default, offset M, offset S, offset W, offset supports
+OUT_DESC = (
+    10  # method, n, offset X, T, first cut index, default, offset M, offset S, offset W, offset supports
+)
 OP = 4  # code, a, b, c
 
 # program op codes
@@ -477,7 +479,7 @@ if numba is not None:
     _core = numba.njit(cache=True)(_core_py)
 
 
-@lru_cache(maxsize=None)
+@cache
 def kernel(n_inputs: int) -> Callable[..., float]:
     """The compiled kernel ``k(B, x0, .., x{n-1}) -> float`` (compiles, or loads the cache)."""
     if numba is None:
@@ -487,7 +489,7 @@ def kernel(n_inputs: int) -> Callable[..., float]:
     return numba.njit(sig, cache=True)(f)  # type: ignore[no-any-return]
 
 
-@lru_cache(maxsize=None)
+@cache
 def kernel_buffer() -> Callable[[FloatArray], float]:
     """The compiled kernel ``k(B) -> float`` reading the inputs from the buffer."""
     if numba is None:

@@ -100,7 +100,11 @@ def parse_fis(text: str, source: str = "<fis>") -> FuzzyModel:
         rng = _vector(kv["Range"][0], f"{source}:{kv['Range'][1]}")
         if len(rng) != 2 or not rng[0] < rng[1]:
             raise FisError(f"{source}:{kv['Range'][1]}: Range must be [lo hi] with lo < hi, got {rng}")
-        nmf = int(float(kv.get("NumMFs", ("0", line0))[0]))
+        nmf_text, nmf_line = kv.get("NumMFs", ("0", line0))
+        try:
+            nmf = int(float(nmf_text))
+        except ValueError:
+            raise FisError(f"{source}:{nmf_line}: NumMFs must be a number, got {nmf_text!r}") from None
         terms = []
         for k in range(1, nmf + 1):
             key = f"MF{k}"
@@ -174,6 +178,12 @@ def parse_fis(text: str, source: str = "<fis>") -> FuzzyModel:
         if not qs:
             raise FisError(f"{source}:{n}: rule has no consequent")
         rules.append(Rule(node, qs, w, f"rule{len(rules) + 1}"))
+    for key, allowed in (("AndMethod", ("min", "prod")), ("OrMethod", ("max", "probor"))):
+        method = sget(key, allowed[0])
+        if method not in allowed:
+            raise FisError(
+                f"{source}:{skv.get(key, ('', sysd[1]))[1]}: {key} {method!r} must be {' or '.join(allowed)}"
+            )
     model = FuzzyModel(
         name=sget("Name", Path(source).stem),
         inputs=ins,

@@ -18,6 +18,7 @@ What differs from scikit-fuzzy's ``compute()``:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -61,6 +62,9 @@ class MatlabEngine:
         m = self.model
         if len(values) != len(self.input_names):
             raise ValueError(f"expected {len(self.input_names)} inputs {self.input_names}, got {len(values)}")
+        for name, v in zip(self.input_names, values, strict=True):
+            if not math.isfinite(v):  # NaN compares false everywhere: it would read as a membership
+                raise ValueError(f"input {name} = {v} is not finite")
         mu = [
             [eval_matlab(kind, p, float(v)) for kind, p in terms]
             for terms, v in zip(self._in, values, strict=True)

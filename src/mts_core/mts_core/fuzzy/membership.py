@@ -137,16 +137,19 @@ def eval_matlab(kind: str, params: Sequence[float], x: float) -> float:
         return min(y1, y2)
     if kind == "gaussmf":
         sigma, c = p
-        return math.exp(-((x - c) ** 2) / (2.0 * sigma**2))
+        return math.exp(-((x - c) * (x - c)) / (2.0 * sigma**2))  # x*x: inf, not OverflowError
     if kind == "gauss2mf":
         s1, c1, s2, c2 = p
-        f1 = math.exp(-((x - c1) ** 2) / (2.0 * s1**2)) if x < c1 else 1.0
-        f2 = math.exp(-((x - c2) ** 2) / (2.0 * s2**2)) if x > c2 else 1.0
+        f1 = math.exp(-((x - c1) * (x - c1)) / (2.0 * s1**2)) if x < c1 else 1.0
+        f2 = math.exp(-((x - c2) * (x - c2)) / (2.0 * s2**2)) if x > c2 else 1.0
         return f1 * f2
     if kind == "gbellmf":
         a, b, c = p
         t = abs((x - c) / a)
-        return 1.0 / (1.0 + t ** (2.0 * b))
+        try:
+            return 1.0 / (1.0 + t ** (2.0 * b))
+        except OverflowError:  # far out in the tail (b > 0) or at the centre (b < 0)
+            return 0.0 if t > 1.0 else 1.0
     if kind == "sigmf":
         a, c = p
         return _sig(a, c, x)

@@ -204,6 +204,9 @@ class FuzzyModel:
         raise ModelError(f"semantics {semantics!r} must be skfuzzy or matlab")
 
 
+_BIG = 1e300  # a scaled input beyond the float range is held here (same memberships as inf)
+
+
 class ScaledEvaluator:
     """Applies the model's scaling gains around an engine (physical units in and out)."""
 
@@ -222,7 +225,14 @@ class ScaledEvaluator:
         if self._unity:
             r = self._fn(values)
             return r.outputs, r.no_fire
-        r = self._fn([g * v for g, v in zip(self._gin, values, strict=True)])
+        scaled = []
+        for name, g, v in zip(self.input_names, self._gin, values, strict=True):
+            if not math.isfinite(v):
+                raise ValueError(f"input {name} = {v} is not finite")
+            s = g * v
+            # a huge finite input times its gain must not become inf: every MF is flat that far out
+            scaled.append(s if math.isfinite(s) else math.copysign(_BIG, s))
+        r = self._fn(scaled)
         return [g * v for g, v in zip(self._gout, r.outputs, strict=True)], r.no_fire
 
     def evaluate_many(self, X: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:

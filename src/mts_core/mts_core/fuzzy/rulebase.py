@@ -213,7 +213,12 @@ def _variable(d: Any, src: str, is_out: bool) -> Variable:
                 "centroid, bisector, mom, som, lom"
             )
         if "no_fire" in d:
-            v.no_fire = float(d["no_fire"])
+            try:
+                v.no_fire = float(d["no_fire"])
+            except (TypeError, ValueError):
+                raise RuleBaseError(
+                    f"{src}:{_line(d, 'no_fire')}: {name}.no_fire must be a number, got {d['no_fire']!r}"
+                ) from None
     return v
 
 
@@ -249,6 +254,11 @@ def load_rule_base(path: str | Path) -> FuzzyModel:
         source=src,
         description=str(doc.get("description", "")),
     )
+    for key, allowed in (("and", ("min", "prod")), ("or", ("max", "probor"))):
+        if str(doc.get(key, allowed[0])) not in allowed:
+            raise RuleBaseError(
+                f"{src}:{_line(doc, key)}: '{key}' is {doc[key]!r}, must be {' or '.join(allowed)}"
+            )
     names = [v.name for v in ins + outs]
     if len(set(names)) != len(names):
         raise RuleBaseError(f"{src}:{_line(doc, 'inputs')}: variable names must be unique, got {names}")
@@ -258,7 +268,10 @@ def load_rule_base(path: str | Path) -> FuzzyModel:
         ante = _parse_expr(str(_need(r, "if", where, str)), model, where)
         then = r.get("then") if isinstance(r, dict) else None
         items = then if isinstance(then, list) else [then]
-        weight = float(r.get("weight", 1.0))
+        try:
+            weight = float(r.get("weight", 1.0))
+        except (TypeError, ValueError):
+            raise RuleBaseError(f"{where}: weight must be a number, got {r.get('weight')!r}") from None
         qs = []
         for it in items:
             if not isinstance(it, str):
