@@ -145,15 +145,14 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 import skfuzzy as fuzz  # noqa: E402
-from mts_core.fuzzy import EngineError  # noqa: E402
-from mts_core.fuzzy import _kernels  # noqa: E402
+from mts_core.fuzzy import EngineError, _kernels  # noqa: E402
 
 needs_numba = pytest.mark.skipif(
     _kernels.numba is None, reason=f"numba does not import: {_kernels.NUMBA_ERROR}"
 )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _reference(name: str):  # type: ignore[no-untyped-def]
     model = load_rule_base(CONFIG / f"{name}.yaml")
     cs = model.control_system()
@@ -199,7 +198,15 @@ def test_without_numba_the_engine_falls_back_to_python_and_says_why() -> None:
     model, cs, X, ref = _reference("fuzzy2")
     env = {k: v for k, v in os.environ.items() if k != "MTS_FUZZY_BACKEND"}
     out = subprocess.run(
-        [sys.executable, "-W", "ignore", "-c", _NO_NUMBA_PROBE, str(CONFIG / "fuzzy2.yaml"), json.dumps(X[:200].tolist())],
+        [
+            sys.executable,
+            "-W",
+            "ignore",
+            "-c",
+            _NO_NUMBA_PROBE,
+            str(CONFIG / "fuzzy2.yaml"),
+            json.dumps(X[:200].tolist()),
+        ],
         capture_output=True,
         text=True,
         timeout=120,
@@ -208,7 +215,7 @@ def test_without_numba_the_engine_falls_back_to_python_and_says_why() -> None:
     ).stdout
     r = json.loads(out.strip().splitlines()[-1])
     assert r["backend"] == "python"
-    assert "numba is not available (ImportError" in r["reason"]
+    assert r["reason"].startswith("numba is not available (ModuleNotFoundError: import of numba halted")
     assert np.max(np.abs(np.array(r["y"]) - ref[:200])) <= TOL
 
 
@@ -236,6 +243,8 @@ def _two_input_system(and_func=np.fmin):  # type: ignore[no-untyped-def]
         ctrl.Rule(x["n"] & y["n"], z["n"], and_func=and_func),
         ctrl.Rule(x["z"] | y["z"], z["z"]),
         ctrl.Rule(x["p"] & ~y["n"], z["p"], and_func=and_func),
+        ctrl.Rule(x["n"] & y["p"], z["z"], and_func=and_func),
+        ctrl.Rule(x["p"] & y["n"], z["z"], and_func=and_func),  # every input fires a rule
     ]
     return ctrl.ControlSystem(rules)
 
@@ -247,8 +256,9 @@ def test_custom_and_function_runs_on_python_and_numba_backend_refuses_it() -> No
     cs = _two_input_system(my_and)
     eng = compile_control_system(cs, ["x", "y"])
     assert eng.backend == "python"
-    assert "rule rule 1 uses a custom and function" in eng.backend_reason.replace("[", "").replace("]", "") or (
-        "uses a custom and function" in eng.backend_reason
+    assert eng.backend_reason.startswith("rule 1 (")
+    assert eng.backend_reason.endswith(
+        "uses a custom and function test_custom_and_function_runs_on_python_and_numba_backend_refuses_it.<locals>.my_and"
     )
     X = np.random.default_rng(6).uniform(-1.3, 1.3, size=(300, 2))
     ref = _skfuzzy_array(cs, ["x", "y"], X)

@@ -142,10 +142,13 @@ def system(draw: st.DrawFn, semantics: str) -> FuzzyModel:
     inputs = [draw(variable(f"x{i}", False)) for i in range(draw(st.integers(1, 3)))]
     out = draw(variable("y", True))
     rules = []
-    for r in range(draw(st.integers(1, 6))):
+    for r in range(draw(st.integers(len(inputs), 6))):
+        ante = draw(antecedent(inputs))
+        if r < len(inputs):  # every input is named by some rule (scikit-fuzzy needs that)
+            ante = ("and", ("term", r, draw(st.integers(0, len(inputs[r].terms) - 1))), ante)
         rules.append(
             Rule(
-                draw(antecedent(inputs)),
+                ante,
                 [Consequence(0, draw(st.integers(0, len(out.terms) - 1)))],
                 weight=draw(st.sampled_from([1.0, 0.5, 0.1])),
                 label=f"r{r}",

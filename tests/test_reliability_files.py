@@ -148,7 +148,9 @@ CASES: list[Case] = [
      *fis_with("AndMethod=", "AndMethod='average'"), "average"),
     # --- project YAML rule bases -----------------------------------------------------------
     ("rules-syntax", load_rule_base, ModelError, "fuzzy2.yaml",
-     *rules_with("gain: 200.0 ", "gain: 200.0 ]"), "not valid YAML"),
+     *rules_with("description: sheet velocity error", "description: sheet: velocity error"), "not valid YAML"),
+    ("rules-gain-type", load_rule_base, ModelError, "fuzzy2.yaml",
+     *rules_with("gain: 1.0 ", "gain: strong "), "'gain' has the wrong type"),
     ("rules-mf-arity", load_rule_base, ModelError, "fuzzy2.yaml",
      *rules_with("Z: [trimf, [-0.3, 0.0, 0.3]]", "Z: [trimf, [-0.3, 0.3]]"), "trimf takes 3 parameters"),
     ("rules-unknown-term", load_rule_base, ModelError, "fuzzy2.yaml",

@@ -34,6 +34,7 @@ from mts_core.bag.mcap_io import COMPRESSIONS
 from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
 from mts_core.bag.schema import type_description_hash
 from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -147,6 +148,11 @@ PARAMS = [
 ]
 
 
+# Discovery runs on the wall clock: under use_sim_time the sim clock stands still until
+# the lockstep plant is released, which waits for this recorder to subscribe.
+_STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+
+
 class BagRecorder(Node):
     def __init__(self) -> None:
         super().__init__("bag_recorder")
@@ -177,14 +183,14 @@ class BagRecorder(Node):
             self._running = False
             raise ParameterError(f"bag_recorder: {reason}")
         self._discover()
-        self._timer = self.create_timer(float(self.params["discovery_period"]), self._discover)
-        self.create_timer(1.0, self._update_diag)
+        self._timer = self.create_timer(float(self.params["discovery_period"]), self._discover, clock=_STEADY)
+        self.create_timer(1.0, self._update_diag, clock=_STEADY)
 
     # -- parameters ------------------------------------------------------------------------
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if "discovery_period" in changes:
             self._timer.cancel()
-            self._timer = self.create_timer(float(changes["discovery_period"]), self._discover)
+            self._timer = self.create_timer(float(changes["discovery_period"]), self._discover, clock=_STEADY)
         return None
 
     def _selected(self, name: str) -> bool:

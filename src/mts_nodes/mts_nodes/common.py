@@ -25,6 +25,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -213,7 +214,8 @@ class Diagnostics:
         self._reported: dict[str, int] = {}
         self.hardware_id = hardware_id
         self._lock = threading.Lock()
-        self._timer = node.create_timer(period, self.publish)
+        # wall clock: diagnostics keep coming when a lockstep clock stalls
+        self._timer = node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def set(self, level: int | bytes, message: str) -> None:
         with self._lock:

@@ -13,12 +13,16 @@ from mts_core.analysis.metrics import StepMetrics, steady_slice, step_metrics
 from mts_core.analysis.series import Run, iter_decoded
 
 
+MIN_QUALITY = 0.5  # sheet/state quality below this is acquisition or a fault, not a measurement
+
+
 def measured_window(run: Run) -> NDArray[np.bool_]:
-    """Mask of sheet/state samples taken while the sheet was being read (present, quality > 0)."""
+    """Mask of sheet/state samples taken while the sheet was being read (present, quality at
+    least MIN_QUALITY: the estimator's first edges of a sheet give a rough speed only)."""
     s = run["sheet"]
     if len(s) == 0:
         return np.zeros(0, dtype=bool)
-    mask = (s["sheet_present"] > 0.5) & (s["quality"] > 0.0) & np.isfinite(s["velocity"])
+    mask = (s["sheet_present"] > 0.5) & (s["quality"] >= MIN_QUALITY) & np.isfinite(s["velocity"])
     idx = np.nonzero(mask)[0]
     if idx.size == 0:
         return mask

@@ -519,6 +519,11 @@ class Estimator:
             fresh = True
         q = (1.0 if fresh else 0.5) * (1.0 if len(states) == 2 else 0.7)
         q *= 1.0 - max(tr.reject_ema for tr, _ in states)
+        # acquisition: full quality once the filter's velocity standard deviation is below 1 %
+        # of the speed (floor 0.5 mm/s); the first edges of a sheet give a rough speed only
+        std_v = max(math.sqrt(max(float(tr.P[1, 1]), 0.0)) for tr, _ in states)
+        if std_v > 0.0:
+            q *= min(1.0, max(0.01 * abs(v), 5e-4) / std_v)
         return Estimate(t, x, v, a, self._skew, True, float(min(max(q, 0.0), 1.0)), extrapolated,
                         line_index, self.edges_accepted, self.edges_rejected)  # fmt: skip
 

@@ -35,9 +35,11 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
+numba: Any
 try:
-    import numba
+    import numba as _numba
 
+    numba = _numba
     NUMBA_VERSION: str = str(numba.__version__)
     NUMBA_ERROR = ""
 except Exception as _err:  # ImportError, or a broken llvmlite/numpy pairing
@@ -486,7 +488,7 @@ def kernel(n_inputs: int) -> Callable[..., float]:
         raise RuntimeError(f"numba is not available ({NUMBA_ERROR})")
     f = _ARITY[n_inputs]
     sig = numba.float64(numba.float64[::1], *([numba.float64] * n_inputs))
-    return numba.njit(sig, cache=True)(f)  # type: ignore[no-any-return]
+    return numba.njit(sig, cache=True)(f)
 
 
 @cache
@@ -494,4 +496,4 @@ def kernel_buffer() -> Callable[[FloatArray], float]:
     """The compiled kernel ``k(B) -> float`` reading the inputs from the buffer."""
     if numba is None:
         raise RuntimeError(f"numba is not available ({NUMBA_ERROR})")
-    return numba.njit(numba.float64(numba.float64[::1]), cache=True)(_kb)  # type: ignore[no-any-return]
+    return numba.njit(numba.float64(numba.float64[::1]), cache=True)(_kb)

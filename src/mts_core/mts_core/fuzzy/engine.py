@@ -598,7 +598,9 @@ def compile_control_system(
         f = and_f if node.kind == "and" else or_f
         kind = _func_kind(f, _AND if node.kind == "and" else _OR)
         if kind is None:
-            raise _NoKernel(f"rule {rlabel} uses a custom {node.kind} function {f!r}")
+            raise _NoKernel(
+                f"rule {rlabel} uses a custom {node.kind} function {getattr(f, '__qualname__', repr(f))}"
+            )
         a = post(node.term1, and_f, or_f, rlabel)
         b = post(node.term2, and_f, or_f, rlabel)
         return [*a, *b, float(op_of[kind]), 0.0, 0.0, 0.0]
@@ -615,7 +617,7 @@ def compile_control_system(
         src.append(f"    r{r_i} = {expr(rule.antecedent, rule.and_func, rule.or_func, label)}")
         if not no_kernel:
             try:
-                prog += post(rule.antecedent, rule.and_func, rule.or_func, label)
+                prog += post(rule.antecedent, rule.and_func, rule.or_func, f"{r_i + 1} ({label})")
                 prog += [K.RULE, 0.0, 0.0, 0.0]
             except _NoKernel as why:
                 no_kernel = str(why)
@@ -640,7 +642,10 @@ def compile_control_system(
                 elif kind == "probor":
                     acc = K.ACC_PROBOR
                 elif not no_kernel:
-                    no_kernel = f"consequent {term.parent.label} uses a custom accumulation {accu!r}"
+                    no_kernel = (
+                        f"consequent {term.parent.label} uses a custom accumulation "
+                        f"{getattr(accu, '__qualname__', repr(accu))}"
+                    )
             cons_at.append((len(prog), id(term)))
             prog += [K.CONS, 0.0, float(wt.weight), float(acc)]
     ret: list[str] = []

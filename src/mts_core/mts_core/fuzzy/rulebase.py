@@ -176,7 +176,7 @@ def _variable(d: Any, src: str, is_out: bool) -> Variable:
         raise RuleBaseError(
             f"{wu}: {name}.universe needs lo < hi and an integer points >= 2, got {list(uni)}"
         )
-    gain = float(_need(d, "gain", where, (int, float)))
+    gain = float(_need(d, "gain", f"{src}:{_line(d, 'gain')}", (int, float)))
     if not gain > 0:
         raise RuleBaseError(f"{src}:{_line(d, 'gain')}: {name}.gain must be > 0, got {gain}")
     terms_d = _need(d, "terms", where, dict)
