@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from mts_bringup.experiments.common import run_recorded
 from mts_core.analysis.series import load_run
 
@@ -20,14 +19,17 @@ pytestmark = pytest.mark.graph
 
 def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Path) -> None:
     import rclpy
+    from mts_nodes.common import SAMPLE_QOS
     from rclpy.node import Node
 
     from mts_interfaces.msg import ControllerState, SheetState
-    from mts_nodes.common import SAMPLE_QOS
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "mts_bringup.cli", "launch", "sim", "controller:=fuzzy4"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=os.environ.copy(), start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=os.environ.copy(),
+        start_new_session=True,
     )
     rclpy.init()
     try:
@@ -69,8 +71,12 @@ def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:
     for k in range(2):
         out = tmp_path / f"run{k}"
         out.mkdir()
-        res = run_recorded(out, {"controller": "fuzzy4", "normal_force": "0.7", "seed": "3"}, max_sim_time=2.0,
-                           settle_after=0.0)
+        res = run_recorded(
+            out,
+            {"controller": "fuzzy4", "normal_force": "0.7", "seed": "3"},
+            max_sim_time=2.0,
+            settle_after=0.0,
+        )
         run = load_run(res.bag)
         s = run["sheet"]
         assert len(s) > 500, f"run {k}: only {len(s)} sheet/state messages"
@@ -79,3 +85,40 @@ def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:
     common, i0, i1 = np.intersect1d(values[0][:, 0], values[1][:, 0], return_indices=True)
     assert common.size > 500
     np.testing.assert_array_equal(values[0][i0], values[1][i1])
+
+
+def test_graph_in_lockstep_agrees_with_the_core_only_scenario(tmp_path: Path) -> None:
+    """The same scenario (fuzzy4, 0.7 N, 60 mm/s, seed 0, the shipped look-up table) run in
+    one process through the core alone and through the full graph in lockstep. Stated
+    tolerance: the true sheet speed agrees at every common sample within 1e-6 m/s (the graph
+    carries times as integer nanoseconds, the core as floats; nothing else differs)."""
+    from mts_bringup.graph import config_dir
+    from mts_core.control.closed_loop import run_closed_loop
+    from mts_core.estimation.lut import load_lut
+
+    seconds = 2.0
+    res = run_recorded(
+        tmp_path,
+        {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0"},
+        max_sim_time=seconds,
+        settle_after=0.0,
+    )
+    graph = load_run(res.bag)["truth"]
+    core = run_closed_loop(
+        "fuzzy4",
+        normal_force=0.7,
+        target=0.06,
+        seconds=seconds,
+        seed=0,
+        table=load_lut(config_dir() / "line_lut.csv"),
+        graph_equivalent=True,
+        config_file=str(config_dir() / "plant.yaml"),
+    )
+    t_core = np.round(np.array(core.estimated_t) * 1e9).astype(np.int64)
+    t_graph = np.round(graph.t * 1e9).astype(np.int64)
+    common, ic, ig = np.intersect1d(t_core, t_graph, return_indices=True)
+    assert common.size > 0.9 * seconds / 0.002, f"only {common.size} common samples"
+    diff = np.abs(np.array(core.truth_all)[ic] - graph["sheet_velocity"][ig])
+    assert float(diff.max()) <= 1e-6, (
+        f"max |core - graph| = {diff.max():.3e} m/s at t = {common[diff.argmax()] * 1e-9} s"
+    )

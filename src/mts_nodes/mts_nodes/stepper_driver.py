@@ -311,6 +311,10 @@ class StepperDriver(LifecycleNode):
             self.diag.count("command_stamp_backwards")
             return
         t = self._now()
+        if self.lockstep:
+            # the ramp runs on the sample instants themselves, not on when /clock happened to
+            # be processed here: a lockstep run must not depend on callback order
+            t = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - self._t0_ns) * 1e-9
         if not self.logic.command(msg.speed, t):
             self.diag.count("nonfinite_command")
             return

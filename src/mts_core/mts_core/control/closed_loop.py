@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+from mts_core.estimation.lut import LineTable
 
 
 @dataclass
@@ -24,6 +25,9 @@ class ClosedLoopRun:
     estimated_speed: list[float] = field(default_factory=list)  # m/s
     command: list[float] = field(default_factory=list)  # m/s
     tail_on_feedforward: float = 0.0  # s in the nip after the last line passed the sensors
+    estimated_t: list[float] = field(default_factory=list)  # s, every sample (with ``keep_all``)
+    estimated_all: list[float] = field(default_factory=list)  # m/s, sheet/state velocity, every sample
+    truth_all: list[float] = field(default_factory=list)  # m/s, true sheet speed, every sample
 
 
 def run_closed_loop(
@@ -33,18 +37,35 @@ def run_closed_loop(
     seconds: float = 5.5,
     seed: int = 0,
     period: float = 0.002,
+    table: LineTable | None = None,
+    graph_equivalent: bool = False,
+    config_file: str | None = None,
 ) -> ClosedLoopRun:
+    """Run one sheet through the core-only loop.
+
+    ``config_file``: plant.yaml to load (default: the plant's built-in defaults).
+    ``table``: the estimator's look-up table (default: the plant's true line positions).
+    ``graph_equivalent``: run every stage exactly as the lockstep graph's nodes do, so the
+    two can be compared sample by sample: the stepper driver's StepperLogic (ramp, limits)
+    between controller and plant, the driver's idle output (enabled, rate 0) for the first
+    period, and every sample kept until ``seconds`` (in ``estimated_t/_all``, ``truth_all``).
+    """
     from mts_core.devices.encoder import EncoderChannel
-    from mts_core.devices.stepper import StepperGeometry
+    from mts_core.devices.stepper import StepperGeometry, StepperLogic
     from mts_core.estimation.estimator import Estimator, EstimatorConfig
-    from mts_core.estimation.lut import LineTable
     from mts_core.plant import Plant, load_plant_config
 
     T = period
     geom = StepperGeometry()
-    plant = Plant(load_plant_config(None, {"contact.normal_force": normal_force}), seed=seed)
+    plant = Plant(load_plant_config(config_file, {"contact.normal_force": normal_force}), seed=seed)
     enc = [EncoderChannel(), EncoderChannel()]
-    est = Estimator(EstimatorConfig(table=LineTable.from_pattern(plant.lines)))
+    est = Estimator(
+        EstimatorConfig(table=table if table is not None else LineTable.from_pattern(plant.lines))
+    )
+    logic = StepperLogic(geom) if graph_equivalent else None
+    if logic is not None:
+        logic.reset(0.0)
+    rate = 0.0
     ctl = Controller(ControllerConfig(controller=controller, target_speed=target, control_period=T))
     ctl.last_command = 0.0
     cmd = 0.0
@@ -52,7 +73,7 @@ def run_closed_loop(
     run = ClosedLoopRun(controller)
     seen = False
     for _ in range(int(round(seconds / T))):
-        s = plant.step(geom.step_rate(cmd), True, T)
+        s = plant.step(rate if logic is not None else geom.step_rate(cmd), True, T)
         e = [ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True)]
         for te, sensor, rising in s.line_edges:
             est.on_edge(te, sensor, rising)
@@ -61,6 +82,13 @@ def run_closed_loop(
         e0, e1 = e
         rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
         cmd, _ = ctl.step(s.t, sheet, rollers)
+        if logic is not None:
+            logic.command(cmd, s.t)
+            rate = logic.update(s.t).step_rate
+            run.estimated_t.append(s.t)
+            run.estimated_all.append(st.velocity)
+            run.truth_all.append(s.truth.sheet_velocity)
+            continue
         seen = seen or st.sheet_present
         if seen and not st.sheet_present:
             if not s.truth.sheet_in_nip:
