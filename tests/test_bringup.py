@@ -63,7 +63,7 @@ def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Pa
     stops = [line for line in text.splitlines() if line.startswith("[mts launch] stopped ")]
     assert stops and "stepper_driver" in stops[0], stops
     # every node's lines are prefixed with its name
-    assert "[sim_plant] " in text and "[fuzzy_controller] " in text
+    assert "[sim_plant] " in text and "[stepper_driver] " in text
 
 
 def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:

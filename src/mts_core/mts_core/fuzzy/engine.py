@@ -24,7 +24,14 @@ What ``compute()`` does, and what is reproduced (scikit-fuzzy 0.5.0, ``skfuzzy/c
    does -- and :attr:`Evaluation.no_fire` is set. (For mom/som/lom scikit-fuzzy returns a
    value of its own in that case; it is reproduced, and the flag is set too.)
 
-How it is made fast (one input vector per call, the 500 Hz loop case):
+How it is made fast (one input vector per call, the 500 Hz loop case). Two backends,
+``FuzzyEngine.backend``:
+
+* ``numba`` (default when numba imports): one compiled kernel does everything, see
+  :mod:`._kernels`; about 1.3 us a call for fuzzy2 (docs/fuzzy.md, "Measured").
+* ``python`` (the fallback, and for custom and/or/accumulation functions), below.
+
+The python backend:
 
 * The fuzzification and the rule base are generated as one straight-line Python function
   (no numpy scalars: numpy's per-call overhead dominates at this size).
