@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 import signal
@@ -118,6 +119,47 @@ def rig(tmp_path_factory):
             r.close()
 
 
+# First in the module: the `rig` fixture's graph (same domain, same /rig names) must not be
+# running yet when this test starts its own.
+def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(tmp_path: Path) -> None:
+    from mts_core.bag.reader import decode_messages, open_bag
+
+    bag = tmp_path / "bag"
+    cmd = [str(WS / "mts"), "launch", "sim", "record:=true", f"bag:={bag}", "lockstep:=false"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    lines: list[str] = []
+    try:
+        assert proc.stdout is not None
+        end = time.monotonic() + 40.0
+        # up, the loop running: wait for the graph, then a few seconds of closed loop
+        for raw in iter(proc.stdout.readline, b""):
+            lines.append(raw.decode("utf-8", "replace").rstrip())
+            if "graph up" in lines[-1] or time.monotonic() > end:
+                break
+        assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
+        time.sleep(4.0)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60)
+        lines += out.decode("utf-8", "replace").splitlines()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    text = "\n".join(lines)
+    assert proc.returncode == 0, text[-4000:]
+    stops = [(i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))]
+    assert stops and stops[0][1] == "stepper_driver", f"first stop was not the motor: {stops}"
+    motor_off = next(i for i, line in enumerate(lines) if "deactivated (motor stopped)" in line)
+    assert motor_off < stops[0][0]
+    assert stops[-1][1] == "bag_recorder", f"the recorder did not stop last: {stops}"
+
+    info = open_bag(bag).info()
+    assert info.message_count > 1000, info
+    outputs = [m for topic, _, _, m in _decoded(decode_messages(bag, ["/rig/sim/stepper"]))]
+    assert outputs and outputs[-1].enabled is False and outputs[-1].step_rate == 0.0
+    assert any(m.enabled and m.step_rate > 0 for m in outputs)
+
+
 def test_sigkill_controller_watchdog_stops_the_motor_within_200_ms_and_respawn_recovers(rig) -> None:
     ctl = rig.proc("fuzzy_controller")
     pid = ctl.pid
@@ -135,9 +177,16 @@ def test_sigkill_controller_watchdog_stops_the_motor_within_200_ms_and_respawn_r
     print(f"controller SIGKILL -> stepper disabled: {latency * 1000:.0f} ms "
           f"(seen by the probe after {(t_off - t_kill) * 1000:.0f} ms)")  # fmt: skip
     assert latency <= WATCHDOG_BUDGET, f"stepper disabled {latency * 1000:.0f} ms after the kill"
-    # it ramped down (never faster than commanded upwards): rates after the kill never rise
-    rates = [m.step_rate for t, m in rig.stepper if t_kill < t <= t_off]
+    # a ramp, not a cut: from its last running rate the output falls monotonically to 0 over
+    # at least (speed / accel_limit), accel_limit 2 m/s^2 (the drive's default)
+    after = [m for t, m in rig.stepper if t_kill < t <= t_off]
+    top = max(range(len(after)), key=lambda i: after[i].step_rate)
+    down = after[top:]
+    rates = [m.step_rate for m in down]
     assert all(b <= a + 1e-9 for a, b in zip(rates, rates[1:], strict=False)), rates
+    speed = rates[0] * 2 * math.pi * 0.010 / 3200  # m/s at the roller surface
+    ramp = stamp_s(down[-1].header.stamp) - stamp_s(down[0].header.stamp)
+    assert ramp >= 0.8 * speed / 2.0, f"stopped from {speed:.4f} m/s in {ramp * 1000:.1f} ms"
 
     def said_watchdog() -> bool:
         return any(t > t_kill and s.name == "/rig/stepper_driver" and "watchdog" in s.message
@@ -176,45 +225,6 @@ def test_sigkill_estimator_holds_the_feedforward_flags_stale_and_respawn_recover
     assert not any(t > t_kill and not m.enabled for t, m in rig.stepper)
     rig.run_until(lambda: est.restarts >= 1 and est.alive() and est.pid != pid, 10.0, "the estimator respawn")
     rig.until_tracking(t_hold, 30.0, "the loop back on target after the estimator respawn")
-
-
-def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(tmp_path: Path) -> None:
-    from mts_core.bag.reader import decode_messages, open_bag
-
-    bag = tmp_path / "bag"
-    cmd = [str(WS / "mts"), "launch", "sim", "record:=true", f"bag:={bag}", "lockstep:=false"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    lines: list[str] = []
-    try:
-        assert proc.stdout is not None
-        end = time.monotonic() + 40.0
-        # up, the loop running: wait for the graph, then a few seconds of closed loop
-        for raw in iter(proc.stdout.readline, b""):
-            lines.append(raw.decode("utf-8", "replace").rstrip())
-            if "graph up" in lines[-1] or time.monotonic() > end:
-                break
-        assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
-        time.sleep(4.0)
-        proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=60)
-        lines += out.decode("utf-8", "replace").splitlines()
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    text = "\n".join(lines)
-    assert proc.returncode == 0, text[-4000:]
-    stops = [(i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))]
-    assert stops and stops[0][1] == "stepper_driver", f"first stop was not the motor: {stops}"
-    motor_off = next(i for i, line in enumerate(lines) if "deactivated (motor stopped)" in line)
-    assert motor_off < stops[0][0]
-    assert stops[-1][1] == "bag_recorder", f"the recorder did not stop last: {stops}"
-
-    info = open_bag(bag).info()
-    assert info.message_count > 1000, info
-    outputs = [m for topic, _, _, m in _decoded(decode_messages(bag, ["/rig/sim/stepper"]))]
-    assert outputs and outputs[-1].enabled is False and outputs[-1].step_rate == 0.0
-    assert any(m.enabled and m.step_rate > 0 for m in outputs)
 
 
 def stamp_s(stamp) -> float:

@@ -35,5 +35,12 @@ def main(argv: list[str]) -> int:
             return 1
         if _run("mypy (core)", [py, "-m", "mypy", "src/mts_core/mts_core"], ws) != 0:
             return 1
+    # compile (or load from numba's cache) the fuzzy kernels once, so that no node started by
+    # a test pays the first-compile cost against its start-up timeout
+    warm = (
+        "from mts_core.control import Controller, ControllerConfig\n"
+        "for c in ('fuzzy2', 'fuzzy4'): Controller(ControllerConfig(controller=c))"
+    )
+    _run("fuzzy kernels", [py, "-c", warm], ws)
     rc = _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     return rc

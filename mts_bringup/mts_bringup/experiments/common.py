@@ -129,8 +129,11 @@ def run_recorded(
     wall_timeout: float = 180.0,
     progress: Progress | None = None,
     quiet: bool = True,
+    sim_seconds: float | None = None,
 ) -> RunResult:
-    """Start the graph recorded to ``out/bag``, feed one sheet, stop when it has gone."""
+    """Start the graph recorded to ``out/bag``, feed one sheet, stop when it has gone
+    (or, with ``sim_seconds``, once that much time has been simulated: enough for a steady
+    slip reading without waiting for the whole sheet)."""
     args = dict(arguments)
     args["record"] = "true"
     args["bag"] = str(out / "bag")
@@ -155,10 +158,16 @@ def run_recorded(
             with watch.lock:
                 st, pos, seen, gone = watch.sim_time, watch.position, watch.seen_sheet, watch.sheet_gone_at
             if progress is not None:
-                frac = max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
+                if sim_seconds is not None:
+                    frac = st / sim_seconds
+                else:
+                    frac = max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
                 progress.update(frac, f"t = {st:5.2f} s")
             if not done_at:
-                if gone is not None or st >= max_sim_time:
+                if sim_seconds is not None and st >= sim_seconds:
+                    completed = seen
+                    done_at.append(st)
+                elif gone is not None or st >= max_sim_time:
                     completed = st < max_sim_time
                     done_at.append(st)
                 return time.monotonic() - t_wall > wall_timeout

@@ -86,13 +86,13 @@ class MatlabEngine:
                     agg[q.output] = a + out - a * out
         outs: list[float] = []
         flags: list[bool] = []
-        for v, x, a in zip(m.outputs, self._x, agg, strict=True):
+        for var, x, a in zip(m.outputs, self._x, agg, strict=True):
             total = float(a.sum())
             if total == 0.0:
-                outs.append(0.5 * (v.lo + v.hi) if v.no_fire is None else v.no_fire)
+                outs.append(0.5 * (var.lo + var.hi) if var.no_fire is None else var.no_fire)
                 flags.append(True)
                 continue
-            meth = v.defuzzify
+            meth = var.defuzzify
             if meth == "centroid":
                 y = float((x * a).sum() / total)
             elif meth == "bisector":
