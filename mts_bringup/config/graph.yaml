@@ -101,6 +101,7 @@ nodes:
     parameters:
       output: $(bag)
       all: true
+      discovery_period: 0.1   # s: a lockstep run starts once every topic is subscribed
   foxglove_bridge:
     package: mts_nodes
     executable: foxglove_bridge

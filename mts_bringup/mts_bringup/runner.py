@@ -294,12 +294,15 @@ class Runner:
         motors = [p for p in self.procs if p.spec.motor]
         recorders = [p for p in self.procs if p.spec.recorder]
         others = [p for p in reversed(self.procs) if p not in motors and p not in recorders]
+        stopped_first: list[Proc] = []
         for proc in motors:
             if proc.alive() and proc.spec.lifecycle and self.node is not None:
                 if self.change_state(proc, TRANSITION_DEACTIVATE, 2.0):
                     self.say(f"{proc.spec.name}: deactivated (motor stopped)")
-            self._stop(proc, timeout)
-        for group in (others, recorders):
+                    stopped_first.append(proc)  # its output is off: it may exit with the rest
+                    continue
+            self._stop(proc, timeout)  # no lifecycle answer: stop the process before anything else
+        for group in (stopped_first + others, recorders):
             for proc in group:
                 proc.stopping = True
                 proc.signal(signal.SIGINT)

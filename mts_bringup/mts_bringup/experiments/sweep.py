@@ -117,8 +117,10 @@ def main(argv: list[str]) -> int:
     p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
     p.add_argument("--seed", type=int, default=0, help="plant random seed (sim only)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-sweep)")
-    p.add_argument("--sim-seconds", type=float, default=1.5,
-                   help="simulated time per run, s (sim only; the slip is steady well before; default 1.5)")
+    p.add_argument("--sim-seconds", type=float, default=1.2,
+                   help="simulated time per run, s (sim only; the slip is steady well before; default 1.2)")
+    p.add_argument("--period", type=float, default=0.005,
+                   help="sim only: plant sample period, s (open loop needs no 500 Hz; default 0.005)")
     p.add_argument("--rig", action="store_true", help="on the hardware: the operator sets each force")
     p.add_argument("--force-tolerance", type=float, default=0.05, help="rig: accepted force error, N")
     ns = p.parse_args(argv)
@@ -139,7 +141,7 @@ def main(argv: list[str]) -> int:
         run_out.mkdir(parents=True, exist_ok=True)
         args = {"controller": "open_loop", "target_speed": str(speed)}
         if not ns.rig:
-            args.update(normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed))
+            args.update(normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed), sample_period=str(ns.period))
         res = run_recorded(run_out, args, rig=ns.rig, sim_seconds=None if ns.rig else ns.sim_seconds)
         s = summarize(load_run(res.bag), res.bag, target=speed)
         ts, tp = steady_truth(res.bag)
