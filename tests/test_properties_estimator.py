@@ -21,7 +21,6 @@ import os
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from mts_core.estimation import Estimate, Estimator, EstimatorConfig, LineTable
 from mts_core.estimation import synthetic as syn
 from mts_core.plant.lines import N_LINES, generate
@@ -37,7 +36,9 @@ SETTINGS = settings(
 )
 
 # A short real stream per speed (the first 40 mm of the sheet: about 100 edges per sensor).
-BASE = {v: syn.edges(TABLE, syn.constant_speed(v, 0.04 / v), jitter=10e-6, seed=3) for v in (0.03, 0.06, 0.15)}
+BASE = {
+    v: syn.edges(TABLE, syn.constant_speed(v, 0.04 / v), jitter=10e-6, seed=3) for v in (0.03, 0.06, 0.15)
+}
 
 BAD_TIMES = st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -1.0])
 

@@ -19,7 +19,6 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
 from mts_core.fuzzy import load_rule_base, read_fis
 from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
@@ -59,10 +58,18 @@ def output_limits(model: FuzzyModel) -> list[tuple[float, float]]:
     return lims
 
 
-def assert_in_universe(model: FuzzyModel, outs: list[float], flags: list[bool]) -> None:
+def assert_in_universe(
+    model: FuzzyModel, outs: list[float], flags: list[bool], semantics: str = "matlab"
+) -> None:
+    """Finite and inside the output universe. For scikit-fuzzy semantics the hull also holds
+    0: compute() divides the centroid moment by max(area, eps), so an aggregate of area below
+    2.2e-16 (a rule firing at ~1e-17) moves the output towards 0; the engine reproduces that
+    (test_skfuzzy_semantics_shrink_a_sub_eps_activation_towards_zero_as_compute_does)."""
     assert len(outs) == len(model.outputs) and len(flags) == len(model.outputs)
     for y, (lo, hi), v in zip(outs, output_limits(model), model.outputs, strict=True):
         assert math.isfinite(y), f"{v.name} = {y} is not finite"
+        if semantics == "skfuzzy":
+            lo, hi = min(lo, 0.0), max(hi, 0.0)
         tol = 1e-9 * max(1.0, abs(lo), abs(hi))
         assert lo - tol <= y <= hi + tol, f"{v.name} = {y} outside [{lo}, {hi}]"
 
@@ -76,7 +83,7 @@ def test_shipped_rule_bases_answer_inside_the_output_universe_for_any_finite_inp
     @SETTINGS
     def prop(x: list[float]) -> None:
         outs, flags = ev.evaluate(x)
-        assert_in_universe(model, outs, flags)
+        assert_in_universe(model, outs, flags, key[1])
 
     prop()
 
@@ -171,13 +178,33 @@ def test_random_systems_answer_inside_the_output_universe(semantics: str) -> Non
         ev = model.engine(semantics)
         for _ in range(5):
             x = data.draw(
-                st.lists(st.one_of(ANY_FINITE, st.floats(-200.0, 200.0)), min_size=len(model.inputs),
-                         max_size=len(model.inputs))  # fmt: skip
+                st.lists(
+                    st.one_of(ANY_FINITE, st.floats(-200.0, 200.0)),
+                    min_size=len(model.inputs),
+                    max_size=len(model.inputs),
+                )  # fmt: skip
             )
             outs, flags = ev.evaluate(x)
-            assert_in_universe(model, outs, flags)
+            assert_in_universe(model, outs, flags, semantics)
 
     prop()
+
+
+def test_skfuzzy_semantics_shrink_a_sub_eps_activation_towards_zero_as_compute_does() -> None:
+    """Found by the random-system property: a rule firing at 2.6e-18 (a gaussian tail) over an
+    output universe [1, 2]. MATLAB semantics give the centroid 1.5; scikit-fuzzy's compute()
+    gives 0.0174 (moment / max(area, eps)), and the compiled engine reproduces compute()."""
+    import skfuzzy.control as ctrl
+
+    x = Variable("x", 0.0, 9.0, [Term("far", "gaussmf", [9.0, 1.0])], points=11)
+    y = Variable("y", 1.0, 2.0, [Term("t", "gaussmf", [1.0, 1.0])], points=11)
+    m = FuzzyModel("tiny", [x], [y], [Rule(("term", 0, 0), [Consequence(0, 0)])], source="<t>")
+    sim = ctrl.ControlSystemSimulation(m.control_system())
+    sim.input["x"] = 0.0
+    sim.compute()
+    assert m.engine("skfuzzy").evaluate([0.0])[0][0] == pytest.approx(sim.output["y"], abs=1e-12)
+    assert sim.output["y"] < 1.0  # outside the universe: scikit-fuzzy's own behaviour
+    assert m.engine("matlab").evaluate([0.0])[0][0] == pytest.approx(1.5, abs=1e-9)
 
 
 # --- the control law ---------------------------------------------------------------------
@@ -194,7 +221,11 @@ def samples(draw: st.DrawFn) -> list[tuple[float, SheetSample | None, RollerSamp
         dt = draw(st.sampled_from([0.002, 0.002, 0.002, 0.0, -0.01, 0.5, math.nan, 1e9]))
         t = t + dt
         ts = t - draw(st.sampled_from([0.0, 0.0, 0.01, 0.2, math.nan]))
-        sheet = None if draw(st.integers(0, 9)) == 0 else SheetSample(ts, draw(ANY), draw(ANY), draw(st.booleans()))
+        sheet = (
+            None
+            if draw(st.integers(0, 9)) == 0
+            else SheetSample(ts, draw(ANY), draw(ANY), draw(st.booleans()))
+        )
         rollers = None if draw(st.integers(0, 9)) == 0 else RollerSample(ts, draw(ANY), draw(ANY))
         out.append((t, sheet, rollers))
     return out

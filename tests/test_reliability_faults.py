@@ -29,11 +29,11 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from mts_bringup.graph import load_graph  # noqa: E402
+from mts_bringup.runner import Runner  # noqa: E402
 from mts_nodes.common import SAMPLE_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from mts_bringup.graph import load_graph  # noqa: E402
-from mts_bringup.runner import Runner  # noqa: E402
 from mts_interfaces.msg import ControllerState, StepperOutput  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -98,7 +98,8 @@ class Rig:
             if len(stale) > 100 and time.monotonic() - fed > 6.0:  # no sheet (or no estimate)
                 self.feed_sheet()
                 fed = time.monotonic()
-            self.runner.run(lambda s=time.monotonic(): time.monotonic() > s + 0.05, period=0.005)
+            slice_end = time.monotonic() + 0.05
+            self.runner.run(lambda: time.monotonic() > slice_end, period=0.005)  # noqa: B023
 
     def close(self) -> None:
         self.runner.shutdown()
@@ -147,7 +148,9 @@ def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(t
             proc.wait()
     text = "\n".join(lines)
     assert proc.returncode == 0, text[-4000:]
-    stops = [(i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))]
+    stops = [
+        (i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))
+    ]
     assert stops and stops[0][1] == "stepper_driver", f"first stop was not the motor: {stops}"
     motor_off = next(i for i, line in enumerate(lines) if "deactivated (motor stopped)" in line)
     assert motor_off < stops[0][0]
@@ -195,7 +198,9 @@ def test_sigkill_controller_watchdog_stops_the_motor_within_200_ms_and_respawn_r
     rig.run_until(said_watchdog, 3.0, "stepper_driver diagnostics to report the watchdog")
 
     # the runner respawns the controller (respawn: true in graph.yaml) and the loop recovers
-    rig.run_until(lambda: ctl.restarts >= 1 and ctl.alive() and ctl.pid != pid, 10.0, "the controller respawn")
+    rig.run_until(
+        lambda: ctl.restarts >= 1 and ctl.alive() and ctl.pid != pid, 10.0, "the controller respawn"
+    )
     rig.run_until(lambda: any(t > t_off and m.enabled and m.step_rate > 0 for t, m in rig.stepper), 15.0,
                   "the stepper to run again on the respawned controller's commands")  # fmt: skip
     rig.until_tracking(t_off, 30.0, "the loop back on target after the controller respawn")
@@ -209,10 +214,14 @@ def test_sigkill_estimator_holds_the_feedforward_flags_stale_and_respawn_recover
     os.kill(pid, signal.SIGKILL)
 
     def holding() -> bool:
-        return any(t > t_kill and m.stale_input and abs(m.command - m.feedforward) < 1e-12 for t, m in rig.ctl)
+        return any(
+            t > t_kill and m.stale_input and abs(m.command - m.feedforward) < 1e-12 for t, m in rig.ctl
+        )
 
     rig.run_until(holding, 2.0, "controller/state stale with the command at the feedforward")
-    t_hold = next(t for t, m in rig.ctl if t > t_kill and m.stale_input and abs(m.command - m.feedforward) < 1e-12)
+    t_hold = next(
+        t for t, m in rig.ctl if t > t_kill and m.stale_input and abs(m.command - m.feedforward) < 1e-12
+    )
     first_stale = next(m for t, m in rig.ctl if t > t_kill and m.stale_input)
     hold = next(m for t, m in rig.ctl if t == t_hold)
     stale_after = stamp_s(first_stale.header.stamp) - wall_kill

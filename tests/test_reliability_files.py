@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from mts_bringup.graph import GraphError, load_graph, read_params_file
 from mts_core.devices.load_cell import CalibrationFileError, load_calibration
 from mts_core.estimation.lut import LutError, load_lut, load_profile_csv

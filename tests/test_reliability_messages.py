@@ -250,7 +250,9 @@ class Watch:
         self.probe, self.case = probe, case
         self.out: list[Any] = []
         self.diag: list[Any] = []
-        self.pubs = {t: probe.create_publisher(ty, f"{case.ns}/{t}", SAMPLE_QOS) for t, ty in case.inputs.items()}
+        self.pubs = {
+            t: probe.create_publisher(ty, f"{case.ns}/{t}", SAMPLE_QOS) for t, ty in case.inputs.items()
+        }
         topic, ty, _ = case.output
         if ty is None:
             from geometry_msgs.msg import WrenchStamped
@@ -316,7 +318,7 @@ def test_bad_messages_are_dropped_counted_and_reported_as_warn(probe, running, n
             w.good()
             w.spin(0.005)
         w.spin(0.2)
-        for label, (factory, key) in case.bad.items():
+        for label, (factory, _key) in case.bad.items():
             n_out = len(w.out)
             for _ in range(3):
                 w.t += DT
@@ -330,7 +332,7 @@ def test_bad_messages_are_dropped_counted_and_reported_as_warn(probe, running, n
                 assert len(answers) == 3 and all(case.bad_answer(m) for m in answers), (label, answers)
             # a good message is still answered
             n_out = len(w.out)
-            wait_for(lambda: len(w.out) > n_out, 5.0, spin=lambda: (w.good(), w.spin(0.02)),
+            wait_for(lambda n=n_out: len(w.out) > n, 5.0, spin=lambda: (w.good(), w.spin(0.02)),
                      what=f"{name} to answer good input after {label}")  # fmt: skip
         assert not finite_outputs(case, w.out), finite_outputs(case, w.out)
 

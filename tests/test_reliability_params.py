@@ -121,7 +121,9 @@ class Remote:
         return [n for n in r.result.names if n.split(".")[0] not in SKIP]
 
     def describe(self, names: list[str]):
-        return self._call(DescribeParameters, "describe_parameters", DescribeParameters.Request(names=names)).descriptors
+        return self._call(
+            DescribeParameters, "describe_parameters", DescribeParameters.Request(names=names)
+        ).descriptors
 
     def get(self, names: list[str]) -> list[Any]:
         r = self._call(GetParameters, "get_parameters", GetParameters.Request(names=names))
@@ -197,7 +199,9 @@ def _try_every_parameter(remote: Remote, proc, fqn: str) -> dict[str, int]:
         if not desc.read_only:
             res = remote.set(name, before[name])  # the current value itself is accepted
             if not res.successful:
-                problems.append(f"{name}: re-setting its current value {before[name]!r} refused: {res.reason}")
+                problems.append(
+                    f"{name}: re-setting its current value {before[name]!r} refused: {res.reason}"
+                )
     assert proc.poll() is None, f"{fqn} died while its parameters were tried"
     assert remote.get(names) == [before[n] for n in names]
     assert not problems, "\n".join(problems)

@@ -14,7 +14,7 @@ import math
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -130,10 +130,12 @@ def run_recorded(
     progress: Progress | None = None,
     quiet: bool = True,
     sim_seconds: float | None = None,
+    before_run: Callable[[Runner], None] | None = None,
 ) -> RunResult:
     """Start the graph recorded to ``out/bag``, feed one sheet, stop when it has gone
     (or, with ``sim_seconds``, once that much time has been simulated: enough for a steady
-    slip reading without waiting for the whole sheet)."""
+    slip reading without waiting for the whole sheet). ``before_run(runner)`` runs once the
+    graph is up (on the rig: the operator sets and confirms the normal force)."""
     args = dict(arguments)
     args["record"] = "true"
     args["bag"] = str(out / "bag")
@@ -148,6 +150,8 @@ def run_recorded(
     watch: _Watch | None = None
     try:
         runner.start()
+        if before_run is not None:
+            before_run(runner)
         watch = _Watch(runner, rig)
         end_position = SHEET_LENGTH  # the trailing edge leaves the nip
         done_at: list[float] = []
@@ -161,7 +165,9 @@ def run_recorded(
                 if sim_seconds is not None:
                     frac = st / sim_seconds
                 else:
-                    frac = max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
+                    frac = (
+                        max(0.0, pos) / end_position if not rig else (1.0 if gone else 0.5 if seen else 0.0)
+                    )
                 progress.update(frac, f"t = {st:5.2f} s")
             if not done_at:
                 if sim_seconds is not None and st >= sim_seconds:

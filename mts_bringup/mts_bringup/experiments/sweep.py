@@ -62,19 +62,6 @@ def steady_truth(bag: Path) -> tuple[float, float]:
     return (steady_mean(tr.t, tr["slip"], t0, t1), steady_mean(tr.t, tr["slip_percent"], t0, t1))
 
 
-def confirm_force(force: float, tolerance: float) -> None:
-    """On the rig: ask the operator to set the force, then read it from the load cells."""
-    from mts_bringup.experiments.rigio import read_nip_force
-
-    while True:
-        input(f"Set the normal force to {force:.2f} N with the position adjuster, then press Enter: ")
-        measured = read_nip_force()
-        if abs(measured - force) <= tolerance:
-            print(f"  load cells read {measured:.3f} N: ok")
-            return
-        print(f"  load cells read {measured:.3f} N, not within {tolerance} N of {force} N; adjust again")
-
-
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib
 
@@ -117,10 +104,18 @@ def main(argv: list[str]) -> int:
     p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
     p.add_argument("--seed", type=int, default=0, help="plant random seed (sim only)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-sweep)")
-    p.add_argument("--sim-seconds", type=float, default=1.2,
-                   help="simulated time per run, s (sim only; the slip is steady well before; default 1.2)")
-    p.add_argument("--period", type=float, default=0.005,
-                   help="sim only: plant sample period, s (open loop needs no 500 Hz; default 0.005)")
+    p.add_argument(
+        "--sim-seconds",
+        type=float,
+        default=1.2,
+        help="simulated time per run, s (sim only; the slip is steady well before; default 1.2)",
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        default=0.005,
+        help="sim only: plant sample period, s (open loop needs no 500 Hz; default 0.005)",
+    )
     p.add_argument("--rig", action="store_true", help="on the hardware: the operator sets each force")
     p.add_argument("--force-tolerance", type=float, default=0.05, help="rig: accepted force error, N")
     ns = p.parse_args(argv)
@@ -134,15 +129,24 @@ def main(argv: list[str]) -> int:
     bar = Progress(f"sweep ({len(conditions)} runs)")
     rows: list[dict[str, Any]] = []
     for i, (force, speed) in enumerate(conditions):
+        before = None
         if ns.rig:
-            confirm_force(force, ns.force_tolerance)
+            from mts_bringup.experiments.rigio import confirm_force
+
+            def before(runner: Any, f: float = force) -> None:
+                confirm_force(runner, f, ns.force_tolerance)
+
         bar.update(i / len(conditions), f"{force} N, {speed * 1e3:.0f} mm/s")
         run_out = out / "runs" / f"f{force:g}_v{speed * 1e3:g}"
         run_out.mkdir(parents=True, exist_ok=True)
         args = {"controller": "open_loop", "target_speed": str(speed)}
         if not ns.rig:
-            args.update(normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed), sample_period=str(ns.period))
-        res = run_recorded(run_out, args, rig=ns.rig, sim_seconds=None if ns.rig else ns.sim_seconds)
+            args.update(
+                normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed), sample_period=str(ns.period)
+            )
+        res = run_recorded(
+            run_out, args, rig=ns.rig, sim_seconds=None if ns.rig else ns.sim_seconds, before_run=before
+        )
         s = summarize(load_run(res.bag), res.bag, target=speed)
         ts, tp = steady_truth(res.bag)
         rows.append(

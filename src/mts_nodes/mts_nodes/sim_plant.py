@@ -304,8 +304,8 @@ class SimPlant(Node):
         self.diag.publish()
 
 
-def main() -> None:
-    run(SimPlant)
+def main() -> int:
+    return run(SimPlant)
 
 
 if __name__ == "__main__":

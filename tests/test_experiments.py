@@ -1,0 +1,97 @@
+"""The experiments a lab runs, end to end on the simulated rig (real processes, DDS, bags)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.graph
+
+WS = Path(__file__).resolve().parents[1]
+
+
+def mts(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "mts_bringup.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=os.environ.copy(), cwd=WS)
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    r = mts("demo", "--out", str(out))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "steady-state error" in r.stdout and str(out) in r.stdout
+    return out
+
+
+def test_demo_writes_bag_report_and_summary(demo_dir: Path) -> None:
+    summary = json.loads((demo_dir / "summary.json").read_text())
+    for key in ("controller", "normal_force_n", "target_speed_mps", "sheet_speed_mean_mps",
+                "steady_state_error_pct", "slip_pct", "bag"):
+        assert key in summary, key
+    assert summary["controller"] == "fuzzy4"
+    assert summary["normal_force_n"] == pytest.approx(0.7, abs=0.02)  # read back from the load cells
+    assert summary["target_speed_mps"] == pytest.approx(0.06)
+    assert abs(summary["steady_state_error_pct"]) <= 0.5
+    assert 0.5 < summary["slip_pct"] < 10.0, "the roller runs faster than the sheet by the slip"
+    assert (demo_dir / "bag" / "metadata.yaml").is_file()
+    png = (demo_dir / "report.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 30_000
+
+
+def test_analyze_recomputes_the_demo_summary_from_its_bag(demo_dir: Path, tmp_path: Path) -> None:
+    r = mts("analyze", str(demo_dir / "bag"), "--out", str(tmp_path), "--json")
+    assert r.returncode == 0, r.stderr
+    again = json.loads((tmp_path / "summary.json").read_text())
+    first = json.loads((demo_dir / "summary.json").read_text())
+    assert again == first
+    assert (tmp_path / "report.png").is_file()
+
+
+def test_analyze_refuses_a_missing_or_foreign_bag(tmp_path: Path) -> None:
+    r = mts("analyze", str(tmp_path / "nope"))
+    assert r.returncode == 2 and "no such bag" in r.stderr
+    sample = Path("/work/shared/data/rosbag2-samples/talker")
+    if not sample.is_dir():
+        sample = WS.parent / "shared/data/rosbag2-samples/talker"
+    if sample.is_dir():
+        r = mts("analyze", str(sample), "--out", str(tmp_path))
+        assert r.returncode == 2 and "no sheet/state" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_sweep_shows_the_papers_trends(tmp_path: Path) -> None:
+    r = mts("sweep", "--forces", "0.3,1.0", "--speeds", "0.03,0.12", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    assert len(rows) == 4
+    for col in ("normal_force_n", "roller_speed_mps", "slip_mps", "slip_pct"):
+        assert col in rows[0]
+    slip = {(float(r["normal_force_n"]), float(r["roller_speed_mps"])): float(r["slip_mps"]) for r in rows}
+    for v in (0.03, 0.12):
+        assert slip[(0.3, v)] > slip[(1.0, v)], f"slip must fall with normal force at {v} m/s"
+    for f in (0.3, 1.0):
+        assert slip[(f, 0.12)] > slip[(f, 0.03)], f"slip must grow with speed at {f} N"
+    assert (tmp_path / "slip.png").stat().st_size > 20_000
+
+
+def test_rig_force_confirmation_reads_the_load_cells(tmp_path: Path) -> None:
+    """The --rig sweep asks the operator for each force and checks it on the load cells;
+    here the simulated load cells stand in for the rig's."""
+    from mts_bringup.experiments.common import run_recorded
+    from mts_bringup.experiments.rigio import confirm_force
+
+    seen: list[float] = []
+    prompts: list[str] = []
+
+    def before(runner: object) -> None:
+        seen.append(confirm_force(runner, 0.3, 0.05, ask=prompts.append))
+
+    run_recorded(tmp_path, {"controller": "open_loop", "normal_force": "0.3"}, sim_seconds=0.3, before_run=before)
+    assert prompts and "0.30 N" in prompts[0]
+    assert seen and seen[0] == pytest.approx(0.3, abs=0.05)
