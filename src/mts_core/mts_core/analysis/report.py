@@ -137,6 +137,8 @@ def plot_report(run: Run, path: Path, title: str, target: float | None = None) -
         )
     if r is not None:
         ax.axhline(1e3 * r, color="k", ls="--", lw=0.8, label=f"target {1e3 * r:.0f} mm/s")
+    if r is not None:
+        ax.set_ylim(1e3 * r * 0.93, 1e3 * r * 1.05)
     ax.set_ylabel("sheet speed (mm/s)")
     ax.legend(loc="lower right", fontsize=8)
     ax = axes[1]
@@ -150,6 +152,8 @@ def plot_report(run: Run, path: Path, title: str, target: float | None = None) -
     if run.has("slip"):
         sl = run["slip"]
         valid = sl["valid"] > 0.5
+        if mask.any():  # only while the sheet speed is a measurement (not during acquisition)
+            valid &= (sl.t >= s.t[mask][0]) & (sl.t <= s.t[mask][-1])
         ax.plot(sl.t[valid] - t_ref, 1e3 * sl["slip"][valid], lw=1.0, label="slip (measured)")
     if run.has("truth"):
         tr = run["truth"]

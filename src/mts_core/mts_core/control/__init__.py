@@ -195,7 +195,11 @@ class Controller:
             if dt > 0:
                 raw = (rollers.driven - v0) / dt
                 alpha = dt / (self.config.accel_filter + dt)
-                self.driven_accel += alpha * (raw - self.driven_accel)
+                accel = self.driven_accel + alpha * (raw - self.driven_accel)
+                if math.isfinite(accel):  # a finite but absurd speed jump must not poison the filter
+                    self.driven_accel = accel
+                else:
+                    self.invalid_inputs += 1
         self._driven_prev = (rollers.t, rollers.driven)
 
     def step(
