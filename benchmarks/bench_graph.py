@@ -19,19 +19,23 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from mts_bringup.graph import load_graph
 from mts_bringup.runner import Runner
 
 
 def latency(seconds: float, record: bool) -> np.ndarray:
-    from mts_interfaces.msg import StepperOutput
-
     from mts_nodes.common import SAMPLE_QOS
 
+    from mts_interfaces.msg import StepperOutput
+
     with tempfile.TemporaryDirectory() as tmp:
-        args = {"lockstep": "false", "sample_period": "0.002", "record": "true" if record else "false",
-                "bag": str(Path(tmp) / "bag"), "controller": "fuzzy4"}
+        args = {
+            "lockstep": "false",
+            "sample_period": "0.002",
+            "record": "true" if record else "false",
+            "bag": str(Path(tmp) / "bag"),
+            "controller": "fuzzy4",
+        }
         graph = load_graph("sim", args)
         lat: list[float] = []
         lock = threading.Lock()
@@ -63,9 +67,8 @@ def latency(seconds: float, record: bool) -> np.ndarray:
 
 
 def lockstep_rtf(seconds: float, period: float) -> float:
-    from rosgraph_msgs.msg import Clock
-
     from mts_nodes.common import SAMPLE_QOS
+    from rosgraph_msgs.msg import Clock
 
     with tempfile.TemporaryDirectory() as tmp:
         args = {"lockstep": "true", "sample_period": str(period), "controller": "fuzzy4"}
@@ -99,9 +102,11 @@ def main() -> None:
     lat = latency(ns.seconds, record=True)
     if lat.size:
         p50, p99 = np.percentile(lat, [50, 99]) * 1e3
-        print(f"real time 500 Hz, recorder on: sample->stepper latency over {lat.size} samples: "
-              f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {lat.max() * 1e3:.2f} ms "
-              f"(goal p99 <= 3 ms: {p99 / 3.0:.2f} of the budget)")
+        print(
+            f"real time 500 Hz, recorder on: sample->stepper latency over {lat.size} samples: "
+            f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {lat.max() * 1e3:.2f} ms "
+            f"(goal p99 <= 3 ms: {p99 / 3.0:.2f} of the budget)"
+        )
     else:
         print("real time: no answered samples seen")
     rtf = lockstep_rtf(ns.seconds, 0.005)

@@ -17,8 +17,14 @@ WS = Path(__file__).resolve().parents[1]
 
 
 def mts(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "mts_bringup.cli", *args], capture_output=True, text=True,
-                          timeout=timeout, env=os.environ.copy(), cwd=WS)
+    return subprocess.run(
+        [sys.executable, "-m", "mts_bringup.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=os.environ.copy(),
+        cwd=WS,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +38,15 @@ def demo_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_demo_writes_bag_report_and_summary(demo_dir: Path) -> None:
     summary = json.loads((demo_dir / "summary.json").read_text())
-    for key in ("controller", "normal_force_n", "target_speed_mps", "sheet_speed_mean_mps",
-                "steady_state_error_pct", "slip_pct", "bag"):
+    for key in (
+        "controller",
+        "normal_force_n",
+        "target_speed_mps",
+        "sheet_speed_mean_mps",
+        "steady_state_error_pct",
+        "slip_pct",
+        "bag",
+    ):
         assert key in summary, key
     assert summary["controller"] == "fuzzy4"
     assert summary["normal_force_n"] == pytest.approx(0.7, abs=0.02)  # read back from the load cells
@@ -92,6 +105,8 @@ def test_rig_force_confirmation_reads_the_load_cells(tmp_path: Path) -> None:
     def before(runner: object) -> None:
         seen.append(confirm_force(runner, 0.3, 0.05, ask=prompts.append))
 
-    run_recorded(tmp_path, {"controller": "open_loop", "normal_force": "0.3"}, sim_seconds=0.3, before_run=before)
+    run_recorded(
+        tmp_path, {"controller": "open_loop", "normal_force": "0.3"}, sim_seconds=0.3, before_run=before
+    )
     assert prompts and "0.30 N" in prompts[0]
     assert seen and seen[0] == pytest.approx(0.3, abs=0.05)

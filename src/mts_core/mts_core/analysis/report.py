@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 from mts_core.analysis.metrics import StepMetrics, steady_slice, step_metrics
 from mts_core.analysis.series import Run, iter_decoded
 
-
 MIN_QUALITY = 0.5  # sheet/state quality below this is acquisition or a fault, not a measurement
 
 
