@@ -142,6 +142,13 @@ def test_tare_and_span_persist_to_the_calibration_file(probe, cal_file):
         assert ls.total[-1].wrench.force.z == pytest.approx(0.0, abs=2 / K)
         # span: 0.5 N on the left cell reads 0.4 N with the present scale -> scale x 1.25
         feed.forces["left"] = 0.1 + 0.4
+        # as an operator does: wait until the reading has settled on the new load, then calibrate
+        wait_for(
+            lambda: abs(ls.left[-1].wrench.force.z - 0.4) < 0.01,
+            10,
+            ls.spin,
+            "left cell reading the new load",
+        )
         time.sleep(0.1)
         r = call(
             probe,
