@@ -208,9 +208,12 @@ class Runner:
                 self.bring_up(proc)
         self.release_plant()
 
-    def release_plant(self, timeout: float = 15.0) -> None:
-        """Lockstep: once every topic of the graph has the recorder subscribed (when one
-        runs), let the plant take its first step, so the bag holds the run from t = 0."""
+    def release_plant(self, timeout: float = 15.0, settle: float = 0.5) -> None:
+        """Lockstep: let the plant take its first step only once the graph is wired: every
+        topic has the recorder subscribed (when one runs) and the set of subscriptions has
+        not changed for ``settle`` s (DDS matching follows discovery within milliseconds on
+        one host; a command published before its subscriber is matched would be lost and
+        stall the first step). So a run is deterministic and its bag holds it from t = 0."""
         held = [p for p in self.procs if p.spec.parameters.get("start_on_request") is True]
         if not held:
             return
@@ -219,28 +222,34 @@ class Runner:
         ns = f"/{self.graph.namespace}"
         recorders = [p.spec.name for p in self.procs if p.spec.recorder]
         end = time.monotonic() + timeout
-        ready_since: float | None = None
-        while recorders and time.monotonic() < end:
+        stable_since = time.monotonic()
+        last: set[tuple[str, str]] = set()
+        while True:
             self.spin_once(0.05)
             missing = []
+            endpoints: set[tuple[str, str]] = set()
             for topic, _types in self.node.get_topic_names_and_types():
                 if not (topic.startswith(ns + "/") or topic == "/clock"):
                     continue
-                pubs = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
-                if not [n for n in pubs if n not in recorders and n != "mts_launch"]:
-                    continue
                 subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
-                if not subs.intersection(recorders):
+                endpoints |= {(topic, n) for n in subs}
+                if not recorders:
+                    continue
+                pubs = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
+                if [n for n in pubs if n not in recorders and n != "mts_launch"] and not subs.intersection(
+                    recorders
+                ):
                     missing.append(topic)
-            if missing:
-                ready_since = None
-            elif ready_since is None:
-                ready_since = time.monotonic()
-            elif time.monotonic() - ready_since > 0.3:
+            if endpoints != last or missing:
+                last = endpoints
+                stable_since = time.monotonic()
+            elif time.monotonic() - stable_since >= settle:
                 break
-        else:
-            if recorders:
-                self.say(f"recorder not subscribed to every topic within {timeout} s: starting anyway")
+            if time.monotonic() > end:
+                self.say(
+                    f"graph not settled within {timeout} s (recorder missing {missing}): starting anyway"
+                )
+                break
         client = self.node.create_client(Trigger, f"{ns}/sim/start")
         try:
             if not client.wait_for_service(timeout_sec=timeout):
