@@ -38,6 +38,7 @@ def latency(seconds: float, record: bool) -> np.ndarray:
         }
         graph = load_graph("sim", args)
         lat: list[float] = []
+        seen: set[int] = set()
         lock = threading.Lock()
         log = open(Path(tmp) / "log.txt", "w")  # noqa: SIM115
         runner = Runner(graph, out=log)
@@ -48,8 +49,10 @@ def latency(seconds: float, record: bool) -> np.ndarray:
             def on_out(msg: StepperOutput) -> None:
                 now = clock.now().nanoseconds
                 cs = msg.command_stamp.sec * 1_000_000_000 + msg.command_stamp.nanosec
-                if cs > 0:
-                    with lock:
+                with lock:
+                    # the driver repeats its output on its own timer: count the first answer only
+                    if cs > 0 and cs not in seen:
+                        seen.add(cs)
                         lat.append((now - cs) * 1e-9)
 
             runner.node.create_subscription(StepperOutput, "/rig/sim/stepper", on_out, SAMPLE_QOS)
@@ -61,9 +64,7 @@ def latency(seconds: float, record: bool) -> np.ndarray:
         finally:
             runner.shutdown()
             log.close()
-    # each command is answered once; the driver's idle/timer outputs repeat an old stamp
-    arr = np.array(lat)
-    return arr[arr < 1.0]
+    return np.array(lat)
 
 
 def lockstep_rtf(seconds: float, period: float) -> float:

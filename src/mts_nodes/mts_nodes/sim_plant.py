@@ -74,6 +74,8 @@ PARAMS = [
     Param("seed", 0, "1, random seed: line pattern and device noise", lo=0, hi=2**31 - 1, read_only=True),
     Param("sample_period", 0.002, "s, device sample period (= control period)", lo=1e-4, hi=0.1, read_only=True),
     Param("lockstep", False, "true: advance one period per answered sample, publish /clock", read_only=True),
+    Param("clock_period", 0.0, "s of sim time between /clock messages (0 = every sample); the nodes' "
+          "logic runs on the samples' stamps, /clock only drives their timers and log times", lo=0.0, hi=1.0),
     Param("start_on_request", False, "lockstep: hold the first step until sim/start is called "
           "(the runner calls it once the recorder has subscribed to every topic)", read_only=True),
     Param("lockstep_timeout", 2.0, "s (wall), lockstep: advance anyway after this long, counting a stall",
@@ -129,6 +131,7 @@ class SimPlant(Node):
         self.create_service(Trigger, "sim/feed_sheet", self._on_feed)
         self.create_service(Trigger, "sim/start", self._on_start)
         self.released = not bool(p["start_on_request"])
+        self._last_clock = -math.inf
         self.seen_output = False
         self.step_rate = 0.0
         self.enabled = False
@@ -245,7 +248,8 @@ class SimPlant(Node):
         """Publish /clock (lockstep, free) and the sample, stamped ``t`` (s)."""
         stamp = _stamp(t)
         off = t - sample.t
-        if self.pub_clock is not None:
+        if self.pub_clock is not None and t - self._last_clock >= self.params["clock_period"] - 1e-12:
+            self._last_clock = t
             self.pub_clock.publish(ClockMsg(clock=stamp))
         enc = EncoderCounts()
         enc.header.stamp = stamp
