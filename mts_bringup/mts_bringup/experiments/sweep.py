@@ -107,8 +107,8 @@ def main(argv: list[str]) -> int:
     p.add_argument(
         "--sim-seconds",
         type=float,
-        default=1.2,
-        help="simulated time per run, s (sim only; the slip is steady well before; default 1.2)",
+        default=1.0,
+        help="simulated time per run, s (sim only; the slip is steady well before; default 1.0)",
     )
     p.add_argument(
         "--period",
@@ -145,7 +145,12 @@ def main(argv: list[str]) -> int:
                 normal_force=str(force), sheet_model=ns.model, seed=str(ns.seed), sample_period=str(ns.period)
             )
         res = run_recorded(
-            run_out, args, rig=ns.rig, sim_seconds=None if ns.rig else ns.sim_seconds, before_run=before
+            run_out,
+            args,
+            rig=ns.rig,
+            sim_seconds=None if ns.rig else ns.sim_seconds,
+            before_run=before,
+            settle_after=0.0,
         )
         s = summarize(load_run(res.bag), res.bag, target=speed)
         ts, tp = steady_truth(res.bag)

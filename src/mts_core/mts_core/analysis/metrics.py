@@ -12,7 +12,9 @@ so that runs from the simulation and from the rig are compared alike):
   run starts within ``band`` of the target; NaN when it never gets there;
 - overshoot (%): ``100 * max(v - r) / r`` after the rise point when ``v0 < r`` (mirror for
   ``v0 > r``), 0 when there is none;
-- settling time (s): from the first measurement until ``v`` stays within ``band`` of ``r``;
+- settling time (s): from the first measurement until ``v`` stays within ``band`` of ``r``
+  for the rest of the run, the run's last ``tail_fraction`` excluded (where the last printed
+  lines pass the sensors the estimate falls off with the sheet: not a control transient);
 - IAE (m): integral of ``|r - v|`` over the measured interval (trapezoidal).
 """
 
@@ -50,7 +52,12 @@ def steady_slice(t: NDArray[np.float64], steady_fraction: float) -> slice:
 
 
 def step_metrics(
-    t_in: ArrayLike, v_in: ArrayLike, target: float, steady_fraction: float = 0.4, band: float = 0.02
+    t_in: ArrayLike,
+    v_in: ArrayLike,
+    target: float,
+    steady_fraction: float = 0.4,
+    band: float = 0.02,
+    tail_fraction: float = 0.05,
 ) -> StepMetrics:
     """Metrics of the measured sheet speed ``v(t)`` against the constant ``target``."""
     t: NDArray[np.float64] = np.asarray(t_in, dtype=float)
@@ -85,10 +92,12 @@ def step_metrics(
         overshoot = max(0.0, 100.0 * float(np.max(beyond)) / target)
     else:
         overshoot = 0.0
-    outside = np.nonzero(np.abs(v - target) > band * target)[0]
+    t_end = t[0] + (1.0 - tail_fraction) * (t[-1] - t[0])
+    n_body = max(1, int(np.searchsorted(t, t_end, side="right")))
+    outside = np.nonzero(np.abs(v[:n_body] - target) > band * target)[0]
     if outside.size == 0:
         settling = 0.0
-    elif outside[-1] == t.size - 1:
+    elif outside[-1] == n_body - 1:
         settling = math.nan
     else:
         settling = float(t[outside[-1] + 1] - t[0])
