@@ -12,12 +12,13 @@ from numpy.typing import NDArray
 from mts_core.analysis.metrics import StepMetrics, steady_slice, step_metrics
 from mts_core.analysis.series import Run, iter_decoded
 
-MIN_QUALITY = 0.5  # sheet/state quality below this is acquisition or a fault, not a measurement
+MIN_QUALITY = 0.6  # below: acquisition, or extrapolated past overdue edges (0.5); not a measurement
 
 
 def measured_window(run: Run) -> NDArray[np.bool_]:
     """Mask of sheet/state samples taken while the sheet was being read (present, quality at
-    least MIN_QUALITY: the estimator's first edges of a sheet give a rough speed only)."""
+    least MIN_QUALITY: the first edges of a sheet give a rough speed only, and an estimate
+    extrapolated past overdue edges, as after the last line, is a prediction)."""
     s = run["sheet"]
     if len(s) == 0:
         return np.zeros(0, dtype=bool)
