@@ -16,6 +16,8 @@ Services: stepper_driver/enable (std_srvs/SetBool), stepper_driver/emergency_sto
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -88,6 +90,11 @@ PARAMS = [
 ]  # fmt: skip
 
 
+# s (wall): an unchanged output is repeated on the tick at least this often (the plant takes a
+# drive silent for 0.5 s as disabled; a hardware backend re-asserts its state)
+TICK_HEARTBEAT = 0.05
+
+
 class _SimBackend:
     """Publishes the drive output on sim/stepper for sim_plant."""
 
@@ -148,6 +155,7 @@ class StepperDriver(LifecycleNode):
         self._sub: Any = None
         self._timer: Any = None
         self._ready_timer: Any = None
+        self._last_tick_output = -math.inf
         self.create_service(SetBool, "stepper_driver/enable", self._on_enable)
         self.create_service(Trigger, "stepper_driver/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
@@ -331,7 +339,20 @@ class StepperDriver(LifecycleNode):
             # lockstep: the ramp advances only with commands, so a run is deterministic;
             # this timer only watches for silence (on sim time)
             return
-        self._output(self.logic.update(t))
+        state = self.logic.update(t)
+        last = self._last_state
+        if (
+            last is not None
+            and state.enabled == last.enabled
+            and state.step_rate == last.step_rate
+            and time.monotonic() - self._last_tick_output < TICK_HEARTBEAT
+        ):
+            # nothing changed since the last output (commands drive the output while they
+            # flow): repeat it only as a heartbeat, not at every tick
+            self._last_state = state
+            return
+        self._last_tick_output = time.monotonic()
+        self._output(state)
 
     def _on_ready(self) -> None:
         # lockstep, wall clock: repeat the output until commands flow, so the plant can start
