@@ -208,7 +208,7 @@ class Runner:
                 self.bring_up(proc)
         self.release_plant()
 
-    def release_plant(self, timeout: float = 15.0, settle: float = 0.5) -> None:
+    def release_plant(self, timeout: float = 15.0, settle: float = 0.3) -> None:
         """Lockstep: let the plant take its first step only once the graph is wired: every
         topic has the recorder subscribed (when one runs) and the set of subscriptions has
         not changed for ``settle`` s (DDS matching follows discovery within milliseconds on

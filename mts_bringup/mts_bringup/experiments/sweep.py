@@ -47,11 +47,10 @@ def parse_list(text: str, what: str, lo: float, hi: float) -> list[float]:
     return vals
 
 
-def steady_truth(bag: Path) -> tuple[float, float]:
+def steady_truth(run: Any) -> tuple[float, float]:
+    """The plant's true steady slip (m/s, %) over the run's measured window."""
     from mts_core.analysis.report import measured_window, steady_mean
-    from mts_core.analysis.series import load_run
 
-    run = load_run(bag)
     if not run.has("truth") or not run.has("sheet"):
         return math.nan, math.nan
     m = measured_window(run)
@@ -152,8 +151,9 @@ def main(argv: list[str]) -> int:
             before_run=before,
             settle_after=0.0,
         )
-        s = summarize(load_run(res.bag), res.bag, target=speed)
-        ts, tp = steady_truth(res.bag)
+        run = load_run(res.bag)
+        s = summarize(run, res.bag, target=speed)
+        ts, tp = steady_truth(run)
         rows.append(
             {
                 "normal_force_n": force,
