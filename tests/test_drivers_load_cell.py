@@ -137,6 +137,8 @@ def test_tare_and_span_persist_to_the_calibration_file(probe, cal_file):
         cal = load_calibration(cal_file)
         assert cal["left"].offset == pytest.approx(OFF["left"] + 0.1 * K, abs=0.5)
         assert cal["right"].offset == pytest.approx(OFF["right"] - 0.05 * K, abs=0.5)
+        # readings already on the wire carry the old offsets: the new ones must take over
+        wait_for(lambda: abs(ls.total[-1].wrench.force.z) <= 2 / K, 5, ls.spin, "tared reading of 0 N")
         n = len(ls.total)
         wait_for(lambda: len(ls.total) > n + 3, 5, ls.spin, "samples after tare")
         assert ls.total[-1].wrench.force.z == pytest.approx(0.0, abs=2 / K)
@@ -159,6 +161,9 @@ def test_tare_and_span_persist_to_the_calibration_file(probe, cal_file):
         assert r.success, r.message
         assert r.scale == pytest.approx(1.25 / K, rel=1e-3)
         assert load_calibration(cal_file)["left"].scale == pytest.approx(r.scale, rel=1e-12)
+        wait_for(
+            lambda: abs(ls.left[-1].wrench.force.z - 0.5) <= 1e-3, 5, ls.spin, "spanned reading of 0.5 N"
+        )
         n = len(ls.left)
         wait_for(lambda: len(ls.left) > n + 3, 5, ls.spin, "samples after span")
         assert ls.left[-1].wrench.force.z == pytest.approx(0.5, rel=2e-3)
