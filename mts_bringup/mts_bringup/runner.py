@@ -159,6 +159,16 @@ class Runner:
             )
             self._rclpy_owned = True
         self.node = rclpy.create_node("mts_launch", namespace=f"/{self.graph.namespace}")
+        # every node publishes a first status once it spins (mts_nodes.common.Diagnostics):
+        # the runner's evidence that a node is fully constructed
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.nodes_up: set[str] = set()
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            self.nodes_up.add(status.name.rsplit("/", 1)[-1])
 
     def spin_once(self, timeout: float = 0.05) -> None:
         import rclpy
@@ -210,7 +220,9 @@ class Runner:
 
     def release_plant(self, timeout: float = 15.0, settle: float = 0.3) -> None:
         """Lockstep: let the plant take its first step only once the graph is wired: every
-        topic has the recorder subscribed (when one runs) and the set of subscriptions has
+        node has published its first status (it is constructed and spinning; a controller
+        compiling its rule base is not), every topic has the recorder subscribed (when one
+        runs), and the set of subscriptions has
         not changed for ``settle`` s (DDS matching follows discovery within milliseconds on
         one host; a command published before its subscriber is matched would be lost and
         stall the first step). So a run is deterministic and its bag holds it from t = 0."""
@@ -240,7 +252,8 @@ class Runner:
                     recorders
                 ):
                     missing.append(topic)
-            if endpoints != last or missing:
+            not_up = [p.spec.name for p in self.procs if p.spec.name not in self.nodes_up]
+            if endpoints != last or missing or not_up:
                 last = endpoints
                 stable_since = time.monotonic()
             elif time.monotonic() - stable_since >= settle:

@@ -216,6 +216,11 @@ class Diagnostics:
         self._lock = threading.Lock()
         # wall clock: diagnostics keep coming when a lockstep clock stalls
         self._timer = node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # one status as soon as the node spins: its constructor (subscriptions included) is done,
+        # which is what `mts launch` waits for before it starts a lockstep plant
+        self._first = node.create_timer(
+            0.02, self._publish_first, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     def set(self, level: int | bytes, message: str) -> None:
         with self._lock:
@@ -243,6 +248,11 @@ class Diagnostics:
             hardware_id=self.hardware_id,
             values=values,
         )
+
+    def _publish_first(self) -> None:
+        self._first.cancel()
+        self._node.destroy_timer(self._first)
+        self.publish()
 
     def publish(self) -> None:
         msg = DiagnosticArray()
