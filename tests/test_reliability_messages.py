@@ -196,7 +196,8 @@ CASES = {
         ("sheet/slip", Slip, ("roller_speed", "sheet_speed", "slip", "slip_percent")), True,
     ),
     "fuzzy_controller": Case(
-        "fuzzy_controller", {"controller": "fuzzy4", "stale_timeout": 5.0},
+        # no unsolicited outputs during the test's windows: long stale timeout and keep-alive
+        "fuzzy_controller", {"controller": "fuzzy4", "stale_timeout": 5.0, "keepalive_period": 5.0},
         {"sheet/state": SheetState, "rollers/surface_speeds": RollerSpeeds},
         lambda t: [("rollers/surface_speeds", rollers(t)), ("sheet/state", sheet(t))],
         {

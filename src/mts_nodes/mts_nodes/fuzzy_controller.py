@@ -52,6 +52,15 @@ PARAMS = [
     Param(
         "stale_timeout", 0.05, "s, sheet/roller data older than this holds the feedforward", lo=1e-3, hi=10.0
     ),
+    Param(
+        "keepalive_period",
+        0.02,
+        "s (real time): with no input for this long a command is still sent "
+        "(the feedforward once the input is stale), keeping the stepper's command watchdog fed",
+        lo=0.001,
+        hi=10.0,
+        read_only=True,
+    ),
     Param("max_speed", 0.200, "m/s, command upper limit", lo=1e-3, hi=1.0),
     Param("min_speed", 0.0, "m/s, command lower limit", lo=0.0, hi=1.0),
     Param("max_rate", 2.0, "m/s^2, command rate limit", lo=1e-4, hi=100.0),
@@ -98,7 +107,11 @@ class FuzzyController(Node):
         self.create_service(SetTargetSpeed, "controller/set_target_speed", self._on_set_target)
         if not self.lockstep:
             self._wall = self.get_clock()
-            self.create_timer(min(0.02, self.params["stale_timeout"] / 2.0), self._watchdog)
+            # keep-alive: with no sheet/state for one period the controller still answers (the
+            # law holds the feedforward once the input is stale_timeout old), so the stepper's
+            # 100 ms command watchdog stays fed with margin even on a loaded machine
+            self._keepalive = float(self.params["keepalive_period"])
+            self.create_timer(min(self._keepalive, self.params["stale_timeout"] / 2.0), self._watchdog)
         self._update_diag({})
 
     # ------------------------------------------------------------------ parameters
@@ -197,7 +210,7 @@ class FuzzyController(Node):
 
     def _watchdog(self) -> None:
         now = self._wall.now().nanoseconds * 1e-9
-        if now - self._last_publish_wall < self.params["stale_timeout"]:
+        if now - self._last_publish_wall < self._keepalive:
             return
         self._compute(now, self._wall.now().to_msg())
 
