@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--period", type=float, default=0.002, help="sample period, s (default 0.002)")
     ap.add_argument("--speed", type=float, default=0.06, help="roller surface speed, m/s (default 0.06)")
     ap.add_argument("--force", type=float, default=0.7, help="normal force, N (default 0.7)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per model, the fastest is reported (3)")
+    ap.add_argument("--repeat", type=int, default=5, help="runs per model, the fastest is reported (5)")
     args = ap.parse_args(argv)
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
