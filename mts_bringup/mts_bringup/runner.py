@@ -49,6 +49,7 @@ class Proc:
         self.popen: subprocess.Popen[bytes] | None = None
         self.restarts = 0
         self.stopping = False
+        self.active = False  # lifecycle: configured and activated by the runner
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
@@ -201,10 +202,12 @@ class Runner:
 
     def bring_up(self, proc: Proc) -> None:
         """Configure and activate a lifecycle node."""
+        proc.active = False
         for transition, label in ((TRANSITION_CONFIGURE, "configure"), (TRANSITION_ACTIVATE, "activate")):
             if not self.change_state(proc, transition, self.lifecycle_timeout):
                 self.say(f"{proc.spec.name}: lifecycle {label} failed")
                 return
+        proc.active = True
         self.say(f"{proc.spec.name}: configured and active")
 
     # --- life cycle of the graph -------------------------------------------------------
@@ -318,7 +321,9 @@ class Runner:
         others = [p for p in reversed(self.procs) if p not in motors and p not in recorders]
         stopped_first: list[Proc] = []
         for proc in motors:
-            if proc.alive() and proc.spec.lifecycle and self.node is not None:
+            # deactivate only what was brought up: a driver whose configure failed has no
+            # active output, and a deactivate request in that state makes rclpy raise in it
+            if proc.alive() and proc.spec.lifecycle and proc.active and self.node is not None:
                 if self.change_state(proc, TRANSITION_DEACTIVATE, 2.0):
                     self.say(f"{proc.spec.name}: deactivated (motor stopped)")
                     stopped_first.append(proc)  # its output is off: it may exit with the rest
