@@ -37,10 +37,10 @@ from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, run
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, adapted_qos, run
 
 # DiagnosticStatus levels as ints: common.Diagnostics packs them with bytes([level]), and the
 # Jazzy constants DiagnosticStatus.OK/WARN/ERROR are already bytes.
@@ -78,18 +78,6 @@ def qos_to_dict(q: QoSProfile) -> dict[str, Any]:
         avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
     )
     return d
-
-
-def adapted_qos(offered: list[QoSProfile], depth: int = 10000) -> QoSProfile:
-    """Subscription QoS compatible with every offer (rosbag2's adapt_request_to_offers)."""
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
 
 
 def _check_regex(value: Any) -> str | None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -51,6 +52,20 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+def adapted_qos(offered: list[QoSProfile], depth: int = 10000) -> QoSProfile:
+    """Subscription QoS compatible with every offer (rosbag2's adapt_request_to_offers):
+    RELIABLE only if every publisher is, TRANSIENT_LOCAL only if every publisher keeps one."""
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
 
 # Levels as ints (DiagnosticStatus.OK etc. are 1-byte ``bytes`` in Jazzy's Python API).
 OK = 0
@@ -274,9 +289,8 @@ def stamp_to_sec(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
-def sec_to_stamp(t: float, msg_type: Any = None) -> Any:
-    from builtin_interfaces.msg import Time
-
+def sec_to_stamp(t: float) -> Time:
+    """Seconds (float) to builtin_interfaces/Time, nanoseconds rounded."""
     sec = math.floor(t)
     nsec = int(round((t - sec) * 1e9))
     if nsec >= 1_000_000_000:

@@ -35,10 +35,10 @@ import foxglove
 from mts_core.bag.schema import DefinitionNotFoundError, ros2msg_definition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, run
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, adapted_qos, run
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 DRAIN_MAX = 1000  # messages taken per callback at most, so other topics get their turn
@@ -252,17 +252,7 @@ class FoxgloveBridge(Node):
         RELIABLE only when every publisher is reliable; TRANSIENT_LOCAL (so a latched value
         shows at once) only when every publisher keeps one.
         """
-        pubs = self.get_publishers_info_by_topic(topic)
-        reliable = bool(pubs) and all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
-        latched = bool(pubs) and all(
-            p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs
-        )
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=100,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        return adapted_qos([p.qos_profile for p in self.get_publishers_info_by_topic(topic)], depth=100)
 
     def _sync_subscriptions(self) -> None:
         """Subscribe to exactly the topics some client watches (runs on the executor thread)."""

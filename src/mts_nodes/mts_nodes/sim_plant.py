@@ -28,7 +28,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from builtin_interfaces.msg import Time
 from mts_core.plant import Plant, PlantSample, load_plant_config
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -45,6 +44,7 @@ from mts_nodes.common import (
     ParameterError,
     Parameters,
     run,
+    sec_to_stamp,
     stamp_to_sec,
 )
 
@@ -85,14 +85,6 @@ PARAMS = [
     Param("config_file", "", "path of plant.yaml ('' = share/mts_bringup/config/plant.yaml)", read_only=True),
     Param("autofeed", False, "feed a sheet at start", read_only=True),
 ]  # fmt: skip
-
-
-def _stamp(t: float) -> Time:
-    sec = math.floor(t)
-    nsec = int(round((t - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Time(sec=int(sec), nanosec=nsec)
 
 
 class SimPlant(Node):
@@ -246,7 +238,7 @@ class SimPlant(Node):
 
     def _publish(self, sample: PlantSample, t: float) -> None:
         """Publish /clock (lockstep, free) and the sample, stamped ``t`` (s)."""
-        stamp = _stamp(t)
+        stamp = sec_to_stamp(t)
         off = t - sample.t
         if self.pub_clock is not None and t - self._last_clock >= self.params["clock_period"] - 1e-12:
             self._last_clock = t
@@ -258,13 +250,15 @@ class SimPlant(Node):
         self.pub_enc.publish(enc)
         if sample.load_cells is not None and sample.load_cell_t is not None:
             lc = LoadCellRaw()
-            lc.header.stamp = _stamp(sample.load_cell_t + off)
+            lc.header.stamp = sec_to_stamp(sample.load_cell_t + off)
             lc.name = ["left", "right"]
             lc.adc_counts = list(sample.load_cells)
             self.pub_lc.publish(lc)
         edges = LineEdgeArray()
         edges.header.stamp = stamp
-        edges.edges = [LineEdge(stamp=_stamp(te + off), sensor=i, rising=r) for te, i, r in sample.line_edges]
+        edges.edges = [
+            LineEdge(stamp=sec_to_stamp(te + off), sensor=i, rising=r) for te, i, r in sample.line_edges
+        ]
         self.pub_edges.publish(edges)
         tr = sample.truth
         m = PlantTruth()
