@@ -71,7 +71,9 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
             start_node("slip_monitor"),
         ):
             wait_for(lambda: pub.get_subscription_count() > 0 and rpub.get_subscription_count() > 0
-                     and sub_state.get_publisher_count() > 0 and sub_slip.get_publisher_count() > 0,
+                     and sub_state.get_publisher_count() > 0 and sub_slip.get_publisher_count() > 0
+                     # slip_monitor listens to the estimator too (its sheet/state are otherwise lost)
+                     and node.count_subscribers(sub_state.topic_name) >= 2,
                      20, spin, "the nodes")  # fmt: skip
             time.sleep(0.3)
             for k in range(n):
