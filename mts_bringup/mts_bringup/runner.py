@@ -135,6 +135,7 @@ class Runner:
         self.procs = [Proc(spec, Path(self._tmp.name), self.out, log_dir) for spec in graph.nodes]
         self.lifecycle_timeout = lifecycle_timeout
         self.node: Any = None
+        self._executor: Any = None
         self._rclpy_owned = False
         self.shutting_down = False
         self.exit_codes: dict[str, int | None] = {}
@@ -160,6 +161,13 @@ class Runner:
             )
             self._rclpy_owned = True
         self.node = rclpy.create_node("mts_launch", namespace=f"/{self.graph.namespace}")
+        # one executor for the runner's whole life: rclpy.spin_once(node) would build a
+        # global wait-set executor around the node on every call, which costs a lockstep
+        # graph watched by an experiment a third of a millisecond per sample
+        from mts_nodes.common import default_executor
+
+        self._executor = default_executor()
+        self._executor.add_node(self.node)
         # every node publishes a first status once it spins (mts_nodes.common.Diagnostics):
         # the runner's evidence that a node is fully constructed
         from diagnostic_msgs.msg import DiagnosticArray
@@ -175,7 +183,7 @@ class Runner:
         import rclpy
 
         if self.node is not None and rclpy.ok():
-            rclpy.spin_once(self.node, timeout_sec=timeout)
+            self._executor.spin_once(timeout_sec=timeout)
         else:
             time.sleep(timeout)
 
@@ -336,8 +344,10 @@ class Runner:
             for proc in group:
                 self._stop(proc, timeout)
         if self.node is not None:
+            self._executor.remove_node(self.node)
             self.node.destroy_node()
             self.node = None
+            self._executor = None
         if self._rclpy_owned:
             import rclpy
 

@@ -299,6 +299,46 @@ def sec_to_stamp(t: float) -> Time:
     return Time(sec=int(sec), nanosec=nsec)
 
 
+# --- Services that wait -------------------------------------------------------------------
+class WaitingServices:
+    """Services whose callbacks block until the node's own callbacks deliver something (a
+    tare waits for its samples). They live on a small companion node, ``<node>_services``
+    in the node's namespace, spun by its own executor on a daemon thread, so the node itself
+    keeps the single-threaded EventsExecutor of :func:`run` (a multi-threaded executor would
+    cost every sample several times the CPU) and goes on receiving while a service waits.
+    Service names are resolved in the node's namespace, as the node's own would be."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = rclpy.create_node(
+            f"{node.get_name()}_services",
+            namespace=node.get_namespace(),
+            context=node.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+        )
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(self._node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="waiting-services", daemon=True)
+        self._thread.start()
+
+    def create_service(self, srv_type: Any, name: str, callback: Callable[[Any, Any], Any]) -> Any:
+        return self._node.create_service(srv_type, name, callback)
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self._node.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.1)
+            except (ExternalShutdownException, rclpy.executors.ShutdownException):
+                return
+
+    def destroy(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._executor.remove_node(self._node)
+        self._node.destroy_node()
+
+
 # --- main() --------------------------------------------------------------------------------
 class _Stop:
     def __init__(self) -> None:

@@ -38,8 +38,6 @@ from mts_core.devices.load_cell import (
     valid_adc,
 )
 from mts_core.devices.sysfs import DeviceError
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -55,6 +53,7 @@ from mts_nodes.common import (
     Param,
     ParameterError,
     Parameters,
+    WaitingServices,
     run,
     stamp_to_sec,
 )
@@ -134,14 +133,12 @@ class LoadCellReader(LifecycleNode):
         self._sub: Any = None
         self._timer: Any = None
         self._read_errors = 0
-        # the calibration services wait for samples: their own group, so that (with the
-        # multi-threaded executor of main()) samples keep arriving while they wait
+        # the calibration services wait for samples: they run on their own thread
+        # (WaitingServices), so samples keep arriving on this node's executor while they wait
         self._lock = threading.Lock()
-        group = MutuallyExclusiveCallbackGroup()
-        self.create_service(Trigger, "load_cell_reader/tare", self._on_tare, callback_group=group)
-        self.create_service(
-            CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span, callback_group=group
-        )
+        self._waiting = WaitingServices(self)
+        self._waiting.create_service(Trigger, "load_cell_reader/tare", self._on_tare)
+        self._waiting.create_service(CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span)
         self.diag.set(OK, "unconfigured")
         if self.params["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -227,6 +224,11 @@ class LoadCellReader(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         return self.on_cleanup(state)
+
+    def destroy_node(self) -> None:
+        self._stop()  # a waiting tare/span returns "cancelled" before its thread is stopped
+        self._waiting.destroy()
+        super().destroy_node()
 
     # -- samples -----------------------------------------------------------------------
     def _on_sim(self, msg: LoadCellRaw) -> None:
@@ -373,8 +375,7 @@ class LoadCellReader(LifecycleNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    # two threads: a tare/span service waits for samples the other thread receives
-    return run(LoadCellReader, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=2))
+    return run(LoadCellReader, args)
 
 
 if __name__ == "__main__":
