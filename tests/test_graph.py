@@ -13,26 +13,80 @@ from mts_bringup.launch_support import node_actions
 WS = Path(__file__).resolve().parents[1]
 
 
+def _check_launch_params(launch_params: dict, spec) -> None:
+    launch_params = dict(launch_params)
+    expected = dict(spec.parameters)
+    if spec.lifecycle:
+        assert launch_params.pop("autostart") is True
+    if "start_on_request" in launch_params:
+        assert launch_params.pop("start_on_request") is False
+        assert expected.pop("start_on_request") in (True, False)
+    assert launch_params == expected
+
+
+@pytest.mark.parametrize("compose", ["false", "true"])
 @pytest.mark.parametrize("profile", ["sim", "rig", "replay"])
-def test_launch_files_and_runner_read_the_same_graph(profile: str) -> None:
-    graph = load_graph(profile)
+def test_launch_files_and_runner_read_the_same_graph(profile: str, compose: str) -> None:
+    graph = load_graph(profile, {"compose": compose})
     actions = node_actions(graph)
-    assert [a["name"] for a in actions] == [n.name for n in graph.nodes]
-    for a, spec in zip(actions, graph.nodes, strict=True):
-        assert a["namespace"] == spec.namespace == "rig"
-        assert (a["package"], a["executable"]) == (spec.package, spec.executable)
-        launch_params = dict(a["parameters"][0])
-        if spec.lifecycle:
-            assert launch_params.pop("autostart") is True
-        if "start_on_request" in launch_params:
-            assert launch_params.pop("start_on_request") is False
-            assert spec.parameters.pop("start_on_request") in (True, False)
-        assert launch_params == spec.parameters
+    assert len(actions) == len(graph.processes)
+    for a, proc in zip(actions, graph.processes, strict=True):
+        assert a["namespace"] == proc.namespace == "rig"
+        assert (a["package"], a["executable"]) == (proc.package, proc.executable)
+        assert a["respawn"] == proc.respawn
+        if proc.container:
+            assert a["name"] is None, "a name on a container would rename every node in it"
+            assert a["arguments"] == [n.executable for n in proc.nodes]
+            assert list(a["container_parameters"]) == [n.fqn for n in proc.nodes]
+            for spec in proc.nodes:
+                _check_launch_params(a["container_parameters"][spec.fqn], spec)
+            continue
+        (spec,) = proc.nodes
+        assert a["name"] == spec.name
+        _check_launch_params(a["parameters"][0], spec)
         assert dict(a["remappings"]) == spec.remaps
-        assert a["respawn"] == spec.respawn
+    # composing or not, the same nodes with the same parameters
+    assert [n.name for p in graph.processes for n in p.nodes] == [n.name for n in graph.nodes]
     # each launch file is a thin wrapper that asks for its own profile
     text = (WS / "mts_bringup/launch" / f"{profile}.launch.py").read_text()
     assert f'generate("{profile}")' in text
+
+
+def test_lockstep_composes_the_rig_and_leaves_the_recorder_alone() -> None:
+    graph = load_graph("sim", {"lockstep": "true", "record": "true"})
+    assert [p.name for p in graph.processes] == ["rig_container", "bag_recorder"]
+    container = graph.processes[0]
+    assert container.container and container.executable == "container"
+    assert container.executable_args()[0] == "sim_plant"
+    assert container.motor and container.holds_plant
+    assert not container.respawn, "the plant does not respawn, so neither does its container"
+    args = container.ros_args()
+    assert "__node:=" not in " ".join(args), "a container must not rename its nodes"
+    assert "stepper_driver:command_timeout:=0.1" in args
+    # real time: a process per node, unless asked
+    assert all(not p.container for p in load_graph("sim").processes)
+    assert load_graph("sim", {"compose": "true"}).processes[0].container
+    assert all(not p.container for p in load_graph("sim", {"lockstep": "true", "compose": "false"}).processes)
+    # the rig profile composes its drivers, and its container may respawn
+    rig = load_graph("rig", {"compose": "true"}).processes
+    assert len(rig) == 1 and rig[0].respawn and rig[0].motor
+
+
+def test_bad_compose_value_is_refused_by_name() -> None:
+    with pytest.raises(GraphError, match="compose='maybe'"):
+        load_graph("sim", {"compose": "maybe"})
+
+
+def test_container_refuses_unknown_or_renamed_nodes() -> None:
+    from mts_nodes.container import ContainerError, node_factories
+
+    with pytest.raises(ContainerError, match="'bag_recorder' is not a composable node"):
+        node_factories(["sim_plant", "bag_recorder"], [])
+    with pytest.raises(ContainerError, match="named twice"):
+        node_factories(["sim_plant", "sim_plant"], [])
+    with pytest.raises(ContainerError, match="__node remap"):
+        node_factories(["sim_plant"], ["--ros-args", "-r", "__node:=x"])
+    assert len(node_factories(["sim_plant", "fuzzy_controller"], ["--ros-args"])) == 2
 
 
 def test_rig_profile_uses_hardware_backends_and_no_plant() -> None:

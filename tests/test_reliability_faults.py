@@ -66,7 +66,7 @@ class Rig:
             self.diag.append((time.monotonic(), s))
 
     def proc(self, name: str):
-        return next(p for p in self.runner.procs if p.spec.name == name)
+        return self.runner.proc_of(name)
 
     def run_until(self, pred, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout

@@ -9,6 +9,7 @@ arguments:
   backend: {default: sim, description: "device backends: sim (the simulated plant) or hw (Linux sysfs/GPIO on the rig)"}
   use_sim_time: {default: "false", description: "all nodes on /clock (true in lockstep)"}
   lockstep: {default: "false", description: "sim only: the plant advances one period per answered sample, on /clock"}
+  compose: {default: auto, description: "true: the nodes of each container below share one process (ROS 2 composition); false: a process per node; auto: true in lockstep"}
   controller: {default: fuzzy4, description: "fuzzy2 | fuzzy4 | pi | open_loop"}
   normal_force: {default: "0.7", description: "sim only: total nip normal force, N"}
   target_speed: {default: "0.06", description: "target sheet speed, m/s"}
@@ -30,6 +31,14 @@ profiles:
 optional:
   live_view: foxglove_bridge
   record: bag_recorder
+
+# Composition (launch argument compose): each container runs the nodes listed, those of the
+# profile, in one process on one executor; Fast DDS delivers between them in-process, with no
+# transport and no thread hand-off. A lockstep sample crosses plant, estimator, controller and
+# driver in turn, so this is what makes lockstep fast. The recorder and the live view are
+# never composed (they take messages in their own way, and the recorder must outlive the rest).
+containers:
+  rig_container: [sim_plant, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
 
 # Per-backend choice of each driver's `backend` parameter.
 backends:

@@ -56,12 +56,88 @@ class NodeSpec:
         return args
 
 
+CONTAINER_EXECUTABLE = "container"
+
+
+@dataclass
+class ProcessSpec:
+    """One process of the graph: a single node, or a container hosting several (ROS 2
+    composition: one executor, and Fast DDS delivers between its nodes in-process, with no
+    transport and no thread hand-off)."""
+
+    name: str
+    package: str
+    executable: str
+    namespace: str
+    nodes: list[NodeSpec]
+    container: bool = False
+
+    @property
+    def lifecycle_nodes(self) -> list[NodeSpec]:
+        return [n for n in self.nodes if n.lifecycle]
+
+    @property
+    def motor_nodes(self) -> list[NodeSpec]:
+        return [n for n in self.nodes if n.motor]
+
+    @property
+    def respawn(self) -> bool:
+        # restarting a container restarts all its nodes: only when each of them allows it
+        return all(n.respawn for n in self.nodes)
+
+    @property
+    def respawn_delay(self) -> float:
+        return max(n.respawn_delay for n in self.nodes)
+
+    @property
+    def motor(self) -> bool:
+        return bool(self.motor_nodes)
+
+    @property
+    def recorder(self) -> bool:
+        return any(n.recorder for n in self.nodes)
+
+    @property
+    def holds_plant(self) -> bool:
+        """A node waits for the runner's sim/start (lockstep ``start_on_request``)."""
+        return any(n.parameters.get("start_on_request") is True for n in self.nodes)
+
+    def params_yaml(self) -> str:
+        """The process's parameters as one ROS 2 parameter file, a section per node."""
+        return yaml.safe_dump(
+            {n.fqn: {"ros__parameters": n.parameters} for n in self.nodes}, sort_keys=True
+        )
+
+    def executable_args(self) -> list[str]:
+        """Arguments before ``--ros-args``: a container's nodes, by executable name."""
+        return [n.executable for n in self.nodes] if self.container else []
+
+    def ros_args(self, params_file: str | None = None) -> list[str]:
+        """The ``--ros-args`` of the process. A container's remaps are node-specific
+        (``node:from:=to``), and its nodes keep their own names (no ``__node`` rule, which
+        would rename every node of the process)."""
+        if not self.container:
+            return self.nodes[0].ros_args(params_file)
+        args = ["--ros-args", "-r", f"__ns:=/{self.namespace}"]
+        for n in self.nodes:
+            for src, dst in n.remaps.items():
+                args += ["-r", f"{n.name}:{src}:={dst}"]
+        if params_file:
+            args += ["--params-file", params_file]
+        else:
+            for n in self.nodes:
+                for k, v in n.parameters.items():
+                    args += ["-p", f"{n.name}:{k}:={format_value(v)}"]
+        return args
+
+
 @dataclass
 class Graph:
     profile: str
     namespace: str
     arguments: dict[str, str]
     nodes: list[NodeSpec]
+    processes: list[ProcessSpec] = field(default_factory=list)
 
     def node(self, name: str) -> NodeSpec:
         for n in self.nodes:
@@ -258,7 +334,61 @@ def load_graph(
                 recorder=bool(body.get("recorder", False)),
             )
         )
-    return Graph(profile=profile, namespace=namespace, arguments=args, nodes=nodes)
+    processes = _compose(doc, path, nodes, namespace, _compose_choice(args, lockstep))
+    return Graph(profile=profile, namespace=namespace, arguments=args, nodes=nodes, processes=processes)
+
+
+def _compose_choice(args: Mapping[str, str], lockstep: bool) -> bool:
+    value = str(args.get("compose", "auto")).strip().lower()
+    if value == "auto":
+        return lockstep
+    parsed = parse_scalar(value)
+    if parsed is True or parsed is False:
+        return parsed
+    raise GraphError(f"launch argument compose={value!r}: one of auto, true, false")
+
+
+def _compose(
+    doc: dict[str, Any], path: Path, nodes: list[NodeSpec], namespace: str, compose: bool
+) -> list[ProcessSpec]:
+    """Processes, in start order: a node's own, or (composing) its container's, placed where
+    the container's first node of this profile stands."""
+    containers = doc.get("containers") or {}
+    if not isinstance(containers, dict):
+        raise GraphError(f"{_line_of(path, 'containers')}: containers maps a name to a list of nodes")
+    member: dict[str, str] = {}
+    for cname, names in containers.items():
+        if not isinstance(names, list):
+            raise GraphError(f"{_line_of(path, str(cname))}: container {cname} needs a list of node names")
+        for n in names:
+            if n not in doc["nodes"]:
+                raise GraphError(f"{_line_of(path, str(cname))}: container {cname} names node {n!r}, not defined under nodes")
+            if n in member:
+                raise GraphError(f"{_line_of(path, str(cname))}: node {n!r} is in two containers ({member[n]}, {cname})")
+            member[str(n)] = str(cname)
+    out: list[ProcessSpec] = []
+    placed: dict[str, ProcessSpec] = {}
+    for n in nodes:
+        cname = member.get(n.name) if compose else None
+        if cname is None:
+            out.append(ProcessSpec(n.name, n.package, n.executable, namespace, [n]))
+            continue
+        if n.executable != n.name:
+            raise GraphError(
+                f"{_line_of(path, n.name)}: node {n.name} runs executable {n.executable}: a container "
+                "hosts nodes under their executables' own names"
+            )
+        if cname not in placed:
+            placed[cname] = ProcessSpec(cname, n.package, CONTAINER_EXECUTABLE, namespace, [], container=True)
+            out.append(placed[cname])
+        placed[cname].nodes.append(n)
+    # a container left with one node is that node's own process
+    return [
+        ProcessSpec(p.nodes[0].name, p.nodes[0].package, p.nodes[0].executable, namespace, p.nodes)
+        if p.container and len(p.nodes) == 1
+        else p
+        for p in out
+    ]
 
 
 def workspace_root() -> Path | None:

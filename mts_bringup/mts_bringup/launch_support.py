@@ -10,27 +10,58 @@ from __future__ import annotations
 
 from typing import Any
 
-from mts_bringup.graph import Graph, argument_defaults, load_graph
+import tempfile
+
+import yaml
+
+from mts_bringup.graph import Graph, NodeSpec, argument_defaults, load_graph
+
+
+def _launch_params(spec: NodeSpec) -> dict[str, Any]:
+    params = dict(spec.parameters)
+    if spec.lifecycle:
+        # ros2 launch has no runner to drive transitions: the node brings itself up.
+        params["autostart"] = True
+    if "start_on_request" in params:
+        # nor a runner to release the lockstep plant: it starts on the first driver output
+        params["start_on_request"] = False
+    return params
 
 
 def node_actions(graph: Graph) -> list[dict[str, Any]]:
-    """Keyword arguments of one launch_ros Node (or LifecycleNode) per process."""
+    """Keyword arguments of one launch_ros Node (or LifecycleNode) per process.
+
+    A container (composed nodes) is a plain Node without a name (a name would rename every
+    node in it), its nodes as arguments, node-specific remaps, and ``container_parameters``
+    (node -> parameters), which ``generate`` writes to the parameter file it passes."""
     out = []
-    for spec in graph.nodes:
-        params = dict(spec.parameters)
-        if spec.lifecycle:
-            # ros2 launch has no runner to drive transitions: the node brings itself up.
-            params["autostart"] = True
-        if "start_on_request" in params:
-            # nor a runner to release the lockstep plant: it starts on the first driver output
-            params["start_on_request"] = False
+    for proc in graph.processes:
+        if proc.container:
+            out.append(
+                {
+                    "package": proc.package,
+                    "executable": proc.executable,
+                    "name": None,
+                    "namespace": proc.namespace,
+                    "arguments": proc.executable_args(),
+                    "parameters": [],
+                    "container_parameters": {n.fqn: _launch_params(n) for n in proc.nodes},
+                    "remappings": [(f"{n.name}:{a}", b) for n in proc.nodes for a, b in n.remaps.items()],
+                    "respawn": proc.respawn,
+                    "respawn_delay": proc.respawn_delay,
+                    "output": "screen",
+                    "lifecycle": False,
+                }
+            )
+            continue
+        spec = proc.nodes[0]
         out.append(
             {
                 "package": spec.package,
                 "executable": spec.executable,
                 "name": spec.name,
                 "namespace": spec.namespace,
-                "parameters": [params],
+                "parameters": [_launch_params(spec)],
                 "remappings": list(spec.remaps.items()),
                 "respawn": spec.respawn,
                 "respawn_delay": spec.respawn_delay,
@@ -57,6 +88,13 @@ def generate(profile: str) -> Any:
         actions = []
         for kw in node_actions(load_graph(profile, args)):
             lifecycle = kw.pop("lifecycle")
+            composed = kw.pop("container_parameters", None)
+            if composed is not None:
+                doc = {fqn: {"ros__parameters": p} for fqn, p in composed.items()}
+                with tempfile.NamedTemporaryFile("w", prefix="mts-container-", suffix=".yaml", delete=False) as f:
+                    yaml.safe_dump(doc, f, sort_keys=True)
+                kw["parameters"] = [f.name]
+                kw.pop("name")
             actions.append(LifecycleNode(**kw) if lifecycle else Node(**kw))
         return actions
 

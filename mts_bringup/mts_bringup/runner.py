@@ -1,9 +1,10 @@
 """``mts launch sim|rig|replay``: the pip-only stand-in for ``ros2 launch``.
 
 Each node of the graph (config/graph.yaml, the same definition the launch files read) runs in
-its own process with the same parameters and remaps; its output lines are prefixed with its
-name; lifecycle drivers are configured and activated; a node that dies is restarted when its
-respawn policy says so. Ctrl-C or SIGTERM stops the motor first (the stepper driver is
+its own process with the same parameters and remaps, or, composed (launch argument compose;
+the default in lockstep), with the other nodes of its container in one process; output lines
+are prefixed with the process's name; lifecycle drivers are configured and activated; a
+process that dies is restarted when its respawn policy says so. Ctrl-C or SIGTERM stops the motor first (the stepper driver is
 deactivated, then stopped), then the other nodes in reverse start order, and the recorder
 last so the bag is closed cleanly and holds the shutdown.
 """
@@ -27,6 +28,7 @@ from mts_bringup.graph import (
     Graph,
     GraphError,
     NodeSpec,
+    ProcessSpec,
     argument_defaults,
     load_graph,
     parse_param_override,
@@ -39,9 +41,10 @@ TRANSITION_DEACTIVATE = 4
 
 
 class Proc:
-    """One node process and the thread that relays its output."""
+    """One process of the graph (a node, or a container of nodes) and the thread that relays
+    its output."""
 
-    def __init__(self, spec: NodeSpec, params_dir: Path, out: IO[str], log_dir: Path | None) -> None:
+    def __init__(self, spec: ProcessSpec, params_dir: Path, out: IO[str], log_dir: Path | None) -> None:
         self.spec = spec
         self.params_file = params_dir / f"{spec.name}.yaml"
         self.out = out
@@ -49,17 +52,19 @@ class Proc:
         self.popen: subprocess.Popen[bytes] | None = None
         self.restarts = 0
         self.stopping = False
-        self.active = False  # lifecycle: configured and activated by the runner
+        self.active: set[str] = set()  # lifecycle nodes configured and activated by the runner
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
-    def start(self, graph: Graph) -> None:
-        self.params_file.write_text(graph.params_yaml(self.spec), encoding="utf-8")
+    def start(self) -> None:
+        self.params_file.write_text(self.spec.params_yaml(), encoding="utf-8")
         exe = executable(self.spec.package, self.spec.executable)
-        cmd = [sys.executable, str(exe), *self.spec.ros_args(str(self.params_file))]
+        cmd = [sys.executable, str(exe), *self.spec.executable_args(), *self.spec.ros_args(str(self.params_file))]
         env = dict(os.environ)
         env["PYTHONUNBUFFERED"] = "1"
-        env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", "[{severity}] {message}")
+        # lines are prefixed with the process name; a container's also name their node
+        fmt = "[{severity}] [{name}] {message}" if self.spec.container else "[{severity}] {message}"
+        env.setdefault("RCUTILS_CONSOLE_OUTPUT_FORMAT", fmt)
         self.popen = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True
         )
@@ -132,7 +137,7 @@ class Runner:
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
         self._tmp = tempfile.TemporaryDirectory(prefix="mts-launch-")
-        self.procs = [Proc(spec, Path(self._tmp.name), self.out, log_dir) for spec in graph.nodes]
+        self.procs = [Proc(spec, Path(self._tmp.name), self.out, log_dir) for spec in graph.processes]
         self.lifecycle_timeout = lifecycle_timeout
         self.node: Any = None
         self._executor: Any = None
@@ -187,10 +192,17 @@ class Runner:
         else:
             time.sleep(timeout)
 
-    def change_state(self, proc: Proc, transition: int, timeout: float) -> bool:
+    def proc_of(self, node_name: str) -> Proc:
+        """The process that runs a node (its own, or its container)."""
+        for proc in self.procs:
+            if any(n.name == node_name for n in proc.spec.nodes):
+                return proc
+        raise KeyError(f"no node {node_name!r} in this graph")
+
+    def change_state(self, proc: Proc, node: NodeSpec, transition: int, timeout: float) -> bool:
         from lifecycle_msgs.srv import ChangeState
 
-        client = self.node.create_client(ChangeState, f"{proc.spec.fqn}/change_state")
+        client = self.node.create_client(ChangeState, f"{node.fqn}/change_state")
         try:
             end = time.monotonic() + timeout
             while not client.wait_for_service(timeout_sec=0.1):
@@ -209,23 +221,26 @@ class Runner:
             self.node.destroy_client(client)
 
     def bring_up(self, proc: Proc) -> None:
-        """Configure and activate a lifecycle node."""
-        proc.active = False
-        for transition, label in ((TRANSITION_CONFIGURE, "configure"), (TRANSITION_ACTIVATE, "activate")):
-            if not self.change_state(proc, transition, self.lifecycle_timeout):
-                self.say(f"{proc.spec.name}: lifecycle {label} failed")
-                return
-        proc.active = True
-        self.say(f"{proc.spec.name}: configured and active")
+        """Configure and activate the process's lifecycle nodes."""
+        proc.active = set()
+        for node in proc.spec.lifecycle_nodes:
+            for transition, label in ((TRANSITION_CONFIGURE, "configure"), (TRANSITION_ACTIVATE, "activate")):
+                if not self.change_state(proc, node, transition, self.lifecycle_timeout):
+                    self.say(f"{node.name}: lifecycle {label} failed")
+                    break
+            else:
+                proc.active.add(node.name)
+                self.say(f"{node.name}: configured and active")
 
     # --- life cycle of the graph -------------------------------------------------------
     def start(self) -> None:
         self._init_rclpy()
         for proc in self.procs:
-            proc.start(self.graph)
-            self.say(f"started {proc.spec.name} (pid {proc.pid})")
+            proc.start()
+            hosted = f", hosting {', '.join(n.name for n in proc.spec.nodes)}" if proc.spec.container else ""
+            self.say(f"started {proc.spec.name} (pid {proc.pid}{hosted})")
         for proc in self.procs:
-            if proc.spec.lifecycle:
+            if proc.spec.lifecycle_nodes:
                 self.bring_up(proc)
         self.release_plant()
 
@@ -237,13 +252,13 @@ class Runner:
         not changed for ``settle`` s (DDS matching follows discovery within milliseconds on
         one host; a command published before its subscriber is matched would be lost and
         stall the first step). So a run is deterministic and its bag holds it from t = 0."""
-        held = [p for p in self.procs if p.spec.parameters.get("start_on_request") is True]
+        held = [p for p in self.procs if p.spec.holds_plant]
         if not held:
             return
         from std_srvs.srv import Trigger
 
         ns = f"/{self.graph.namespace}"
-        recorders = [p.spec.name for p in self.procs if p.spec.recorder]
+        recorders = [n.name for p in self.procs for n in p.spec.nodes if n.recorder]
         end = time.monotonic() + timeout
         stable_since = time.monotonic()
         last: set[tuple[str, str]] = set()
@@ -263,7 +278,7 @@ class Runner:
                     recorders
                 ):
                     missing.append(topic)
-            not_up = [p.spec.name for p in self.procs if p.spec.name not in self.nodes_up]
+            not_up = [n.name for p in self.procs for n in p.spec.nodes if n.name not in self.nodes_up]
             if endpoints != last or missing or not_up:
                 last = endpoints
                 stable_since = time.monotonic()
@@ -306,9 +321,9 @@ class Runner:
         if self.shutting_down:
             return
         proc.restarts += 1
-        proc.start(self.graph)
+        proc.start()
         self.say(f"restarted {proc.spec.name} (pid {proc.pid}, restart {proc.restarts})")
-        if proc.spec.lifecycle:
+        if proc.spec.lifecycle_nodes:
             self._pending_bringup.append(proc)
 
     def run(self, until: Callable[[], bool], period: float = 0.05) -> None:
@@ -331,11 +346,15 @@ class Runner:
         for proc in motors:
             # deactivate only what was brought up: a driver whose configure failed has no
             # active output, and a deactivate request in that state makes rclpy raise in it
-            if proc.alive() and proc.spec.lifecycle and proc.active and self.node is not None:
-                if self.change_state(proc, TRANSITION_DEACTIVATE, 2.0):
-                    self.say(f"{proc.spec.name}: deactivated (motor stopped)")
-                    stopped_first.append(proc)  # its output is off: it may exit with the rest
-                    continue
+            off = 0
+            for node in proc.spec.motor_nodes:
+                if proc.alive() and node.lifecycle and node.name in proc.active and self.node is not None:
+                    if self.change_state(proc, node, TRANSITION_DEACTIVATE, 2.0):
+                        self.say(f"{node.name}: deactivated (motor stopped)")
+                        off += 1
+            if off == len(proc.spec.motor_nodes):
+                stopped_first.append(proc)  # its output is off: it may exit with the rest
+                continue
             self._stop(proc, timeout)  # no lifecycle answer: stop the process before anything else
         for group in (stopped_first + others, recorders):
             for proc in group:
@@ -434,14 +453,18 @@ def main(argv: list[str]) -> int:
     ns = parser.parse_args(argv)
     try:
         graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
-        for spec in graph.nodes:
-            executable(spec.package, spec.executable)
+        for proc in graph.processes:
+            executable(proc.package, proc.executable)
     except (GraphError, NotFound) as e:
         print(f"mts launch: {e}", file=sys.stderr)
         return 2
     if ns.dry_run:
-        for spec in graph.nodes:
-            print(f"{spec.fqn}: {spec.package}/{spec.executable} {' '.join(spec.ros_args())}")
+        for proc in graph.processes:
+            where = f"/{proc.namespace}/{proc.name} (container)" if proc.container else proc.nodes[0].fqn
+            print(
+                f"{where}: {proc.package}/{proc.executable} "
+                f"{' '.join([*proc.executable_args(), *proc.ros_args()])}"
+            )
         return 0
 
     stop = threading.Event()
@@ -456,7 +479,8 @@ def main(argv: list[str]) -> int:
     try:
         runner.start()
         runner.say(
-            f"{graph.profile} graph up: {len(graph.nodes)} nodes under /{graph.namespace}; Ctrl-C stops"
+            f"{graph.profile} graph up: {len(graph.nodes)} nodes in {len(graph.processes)} processes "
+            f"under /{graph.namespace}; Ctrl-C stops"
         )
         runner.run(lambda: stop.is_set() or (deadline is not None and time.monotonic() > deadline))
     finally:

@@ -14,6 +14,7 @@ NODES = {
     "bag_recorder": "mts_nodes.bag_recorder:main",
     "bag_player": "mts_nodes.bag_player:main",
     "foxglove_bridge": "mts_nodes.foxglove_bridge:main",
+    "container": "mts_nodes.container:main",
 }
 
 setup(

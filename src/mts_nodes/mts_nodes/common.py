@@ -373,44 +373,56 @@ def run(
     args: list[str] | None = None,
     executor_factory: Callable[[], Any] = default_executor,
 ) -> int:
-    """Run one node in its own process until SIGINT/SIGTERM or shutdown.
+    """Run one node in its own process until SIGINT/SIGTERM or shutdown (see run_nodes)."""
+    return run_nodes([node_factory], args, executor_factory)
 
-    On a stop signal the node's ``safe_stop()`` (if it has one) runs while the context is
-    still alive (a driver disables its output and publishes that), then the node is
-    destroyed and the context shut down. A ParameterError at start-up exits with status 2
-    and the reason on stderr.
+
+def run_nodes(
+    node_factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Any] = default_executor,
+) -> int:
+    """Run nodes in this process, on one executor, until SIGINT/SIGTERM or shutdown.
+
+    On a stop signal each node's ``safe_stop()`` (if it has one) runs while the context is
+    still alive (a driver disables its output and publishes that), then the nodes are
+    destroyed in reverse order and the context shut down. A ParameterError at start-up
+    exits with status 2 and the reason on stderr.
     """
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    node: Node | None = None
-    rc = 0
+    nodes: list[Node] = []
     try:
         try:
-            node = node_factory()
+            for factory in node_factories:
+                nodes.append(factory())
         except ParameterError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
         executor = executor_factory()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
-        safe_stop = getattr(node, "safe_stop", None)
-        if callable(safe_stop) and rclpy.ok():
-            safe_stop()
+        stopped = False
+        for node in nodes:
+            safe_stop = getattr(node, "safe_stop", None)
+            if callable(safe_stop) and rclpy.ok():
+                safe_stop()
+                stopped = True
+        if stopped:
             # give the last messages a moment on the wire
-            end = node.get_clock().now().nanoseconds
             for _ in range(5):
                 executor.spin_once(timeout_sec=0.01)
-            del end
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             try:
                 node.destroy_node()
             except Exception:
                 pass
         rclpy.try_shutdown()
-    return rc
+    return 0
