@@ -1,9 +1,12 @@
-"""Benchmark of the whole simulated graph (issue 8), every node its own process.
+"""Benchmark of the whole simulated graph (issue 8), in both process layouts: every node its
+own process (compose:=false) and the rig's nodes composed in one container (compose:=true;
+the default in lockstep). The recorder is never composed.
 
 1. Real time, 500 Hz control, recorder running: the latency from a plant device sample
    (its header stamp, taken when the plant publishes it) to the stepper output that answers
    it (``command_stamp`` carries the sample's stamp through estimator, controller and
-   driver), measured where the plant sees it: p50, p99, max. Goal: p99 <= 3 ms.
+   driver), measured by the plant itself when the answer arrives (its loop_latency
+   diagnostics, over the measured window): p50, p99, max. Goal: p99 <= 3 ms.
 2. Lockstep at 200 Hz control: simulated seconds per wall second (real-time factor) of the
    full graph. Goal: >= 5x.
 
@@ -13,8 +16,8 @@
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -23,10 +26,34 @@ from mts_bringup.graph import load_graph
 from mts_bringup.runner import Runner
 
 
-def latency(seconds: float, record: bool) -> np.ndarray:
-    from mts_nodes.common import SAMPLE_QOS
+def _tree(pid: int) -> list[int]:
+    out = [pid]
+    try:
+        for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
+            out += _tree(int(c))
+    except OSError:
+        pass
+    return out
 
-    from mts_interfaces.msg import StepperOutput
+
+def graph_cpu(runner: Runner) -> float:
+    """CPU seconds used so far by every process of the graph (and their children)."""
+    total = 0
+    for proc in runner.procs:
+        for pid in _tree(proc.pid or 0):
+            try:
+                f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += int(f[11]) + int(f[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def latency(seconds: float, record: bool, compose: bool) -> dict[str, float]:
+    """Real time at 500 Hz: the plant's own loop latency over ``seconds`` (its diagnostics:
+    for each sample, the wall time from the sample's stamp to the first StepperOutput that
+    answers it), and the cores the graph used meanwhile."""
+    from diagnostic_msgs.msg import DiagnosticArray
 
     with tempfile.TemporaryDirectory() as tmp:
         args = {
@@ -35,44 +62,60 @@ def latency(seconds: float, record: bool) -> np.ndarray:
             "record": "true" if record else "false",
             "bag": str(Path(tmp) / "bag"),
             "controller": "fuzzy4",
+            "compose": "true" if compose else "false",
         }
-        graph = load_graph("sim", args)
-        lat: list[float] = []
-        seen: set[int] = set()
-        lock = threading.Lock()
+        graph = load_graph("sim", args, overrides={"sim_plant": {"latency_window": seconds}})
+        status: dict[str, str] = {}
+        stamps: list[float] = []
         log = open(Path(tmp) / "log.txt", "w")  # noqa: SIM115
         runner = Runner(graph, out=log)
         try:
             runner.start()
-            clock = runner.node.get_clock()
 
-            def on_out(msg: StepperOutput) -> None:
-                now = clock.now().nanoseconds
-                cs = msg.command_stamp.sec * 1_000_000_000 + msg.command_stamp.nanosec
-                with lock:
-                    # the driver repeats its output on its own timer: count the first answer only
-                    if cs > 0 and cs not in seen:
-                        seen.add(cs)
-                        lat.append((now - cs) * 1e-9)
+            def on_diag(msg: DiagnosticArray) -> None:
+                for st in msg.status:
+                    if st.name.endswith("/sim_plant"):
+                        status.clear()
+                        status.update({kv.key: kv.value for kv in st.values})
+                        stamps.append(time.monotonic())
 
-            runner.node.create_subscription(StepperOutput, "/rig/sim/stepper", on_out, SAMPLE_QOS)
-            time.sleep(2.0)  # let discovery settle and the sheet get under the sensors
-            with lock:
-                lat.clear()
-            end = time.monotonic() + seconds
+            runner.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+            # let discovery settle and the sheet get under the sensors
+            settle = time.monotonic() + 2.0
+            runner.run(lambda: time.monotonic() > settle)
+            c0, w0 = graph_cpu(runner), time.monotonic()
+            end = w0 + seconds
             runner.run(lambda: time.monotonic() > end)
+            cores = (graph_cpu(runner) - c0) / (time.monotonic() - w0)
+            # the plant's next status covers the window just measured
+            n = len(stamps)
+            wait = time.monotonic() + 3.0
+            runner.run(lambda: len(stamps) > n or time.monotonic() > wait)
         finally:
             runner.shutdown()
             log.close()
-    return np.array(lat)
+    if "loop_latency_p99_ms" not in status:
+        return {}
+    return {
+        "p50": float(status["loop_latency_p50_ms"]),
+        "p99": float(status["loop_latency_p99_ms"]),
+        "max": float(status["loop_latency_max_ms"]),
+        "samples": float(status["loop_latency_samples"]),
+        "cores": cores,
+    }
 
 
-def lockstep_rtf(seconds: float, period: float) -> float:
+def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
     from mts_nodes.common import SAMPLE_QOS
     from rosgraph_msgs.msg import Clock
 
     with tempfile.TemporaryDirectory() as tmp:
-        args = {"lockstep": "true", "sample_period": str(period), "controller": "fuzzy4"}
+        args = {
+            "lockstep": "true",
+            "sample_period": str(period),
+            "controller": "fuzzy4",
+            "compose": "true" if compose else "false",
+        }
         graph = load_graph("sim", args)
         log = open(Path(tmp) / "log.txt", "w")  # noqa: SIM115
         runner = Runner(graph, out=log)
@@ -99,19 +142,29 @@ def lockstep_rtf(seconds: float, period: float) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=10.0, help="measurement time of each part, s")
+    p.add_argument(
+        "--layout", choices=["both", "composed", "processes"], default="both", help="process layouts to measure"
+    )
     ns = p.parse_args()
-    lat = latency(ns.seconds, record=True)
-    if lat.size:
-        p50, p99 = np.percentile(lat, [50, 99]) * 1e3
+    layouts = {"both": [True, False], "composed": [True], "processes": [False]}[ns.layout]
+    for compose in layouts:
+        name = "composed (one container)" if compose else "a process per node"
+        lat = latency(ns.seconds, record=True, compose=compose)
+        if lat:
+            print(
+                f"{name}: real time 500 Hz, recorder on: loop latency at the plant over "
+                f"{lat['samples']:.0f} samples: p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, "
+                f"max {lat['max']:.2f} ms (goal p99 <= 3 ms: {lat['p99'] / 3.0:.2f} of the budget); "
+                f"graph CPU {lat['cores']:.2f} cores",
+                flush=True,
+            )
+        else:
+            print(f"{name}: real time: the plant reported no loop latency", flush=True)
+        rtf = lockstep_rtf(ns.seconds, 0.005, compose=compose)
         print(
-            f"real time 500 Hz, recorder on: sample->stepper latency over {lat.size} samples: "
-            f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {lat.max() * 1e3:.2f} ms "
-            f"(goal p99 <= 3 ms: {p99 / 3.0:.2f} of the budget)"
+            f"{name}: lockstep 200 Hz: real-time factor {rtf:.2f}x (goal >= 5x: {rtf / 5.0:.2f} of the goal)",
+            flush=True,
         )
-    else:
-        print("real time: no answered samples seen")
-    rtf = lockstep_rtf(ns.seconds, 0.005)
-    print(f"lockstep 200 Hz: real-time factor {rtf:.2f}x (goal >= 5x: {rtf / 5.0:.2f} of the goal)")
 
 
 if __name__ == "__main__":

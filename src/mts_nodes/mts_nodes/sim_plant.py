@@ -18,6 +18,13 @@ Modes:
 * free running (``lockstep: false``, ``realtime: false``): as fast as possible on /clock with
   the latest StepperOutput (open-loop sweeps).
 
+Loop latency: for the first StepperOutput answering each sample (its command_stamp is the
+sample's stamp), the plant notes how long after the sample it arrived: in real time, the wall
+time since the sample's stamp; in lockstep, the wall time since the sample was published. Its
+p50, p99 and max over the last ``latency_window`` s of samples are on /diagnostics
+(``loop_latency_*_ms``): the time from a device sample to the actuation it causes, measured
+where the hardware would feel it.
+
 Parameters from the node override plant.yaml (``config_file``); see PARAMS for units.
 """
 
@@ -28,6 +35,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mts_core.analysis.latency import LatencyWindow
 from mts_core.plant import Plant, PlantSample, load_plant_config
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -84,6 +92,8 @@ PARAMS = [
           read_only=True),
     Param("config_file", "", "path of plant.yaml ('' = share/mts_bringup/config/plant.yaml)", read_only=True),
     Param("autofeed", False, "feed a sheet at start", read_only=True),
+    Param("latency_window", 10.0, "s of samples over which the loop latency on /diagnostics is taken",
+          lo=0.01, hi=3600.0, read_only=True),
 ]  # fmt: skip
 
 
@@ -133,6 +143,8 @@ class SimPlant(Node):
         self.stalls = 0
         self.samples = 0
         self.waiting_since = time.monotonic()
+        self.latency = LatencyWindow(min(1_000_000, max(1, round(p["latency_window"] / self.dt))))
+        self._latency_stamp = -math.inf  # newest sample stamp whose answer was timed
         self._wall0 = time.monotonic()
         self._ros0 = self.get_clock().now().nanoseconds * 1e-9
         self._last_tick = None  # type: float | None
@@ -195,8 +207,17 @@ class SimPlant(Node):
         self.step_rate = rate * self.plant.config.motor.microsteps / micro
         self.enabled = bool(msg.enabled)
         self.last_stamp = stamp
-        self.last_output_wall = time.monotonic()
+        now = time.monotonic()
+        self.last_output_wall = now
         self.seen_output = True
+        if stamp > self._latency_stamp and stamp > 0.0:
+            # the first output answering a sample: the loop's latency, where the rig feels it
+            if not self.lockstep:
+                self._latency_stamp = stamp
+                self.latency.add(self._ros0 + (now - self._wall0) - stamp)
+            elif self.started and abs(stamp - self.plant.t) < 1e-9:
+                self._latency_stamp = stamp
+                self.latency.add(now - self.waiting_since)
         if not self.lockstep:
             return
         if not self.started:
@@ -293,6 +314,8 @@ class SimPlant(Node):
             "sheet_id": self.plant.sheet_id,
             "lost_steps": self.plant.lost_steps,
             "real_time_factor": f"{self.plant.t / max(time.monotonic() - self._wall0, 1e-9):.2f}",
+            **{f"loop_latency_{k}_ms": f"{v * 1e3:.3f}" for k, v in self.latency.stats().items()},
+            "loop_latency_samples": self.latency.count,
             "config_file": self.config_path,
         }
 
