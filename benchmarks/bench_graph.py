@@ -148,7 +148,7 @@ def main() -> None:
     ns = p.parse_args()
     layouts = {"both": [True, False], "composed": [True], "processes": [False]}[ns.layout]
     for compose in layouts:
-        name = "composed (one container)" if compose else "a process per node"
+        name = "composed (containers)" if compose else "a process per node"
         lat = latency(ns.seconds, record=True, compose=compose)
         if lat:
             print(

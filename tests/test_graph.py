@@ -46,7 +46,7 @@ def test_launch_files_and_runner_read_the_same_graph(profile: str, compose: str)
         _check_launch_params(a["parameters"][0], spec)
         assert dict(a["remappings"]) == spec.remaps
     # composing or not, the same nodes with the same parameters
-    assert [n.name for p in graph.processes for n in p.nodes] == [n.name for n in graph.nodes]
+    assert sorted(n.name for p in graph.processes for n in p.nodes) == sorted(n.name for n in graph.nodes)
     # each launch file is a thin wrapper that asks for its own profile
     text = (WS / "mts_bringup/launch" / f"{profile}.launch.py").read_text()
     assert f'generate("{profile}")' in text
@@ -54,7 +54,8 @@ def test_launch_files_and_runner_read_the_same_graph(profile: str, compose: str)
 
 def test_lockstep_composes_the_rig_and_leaves_the_recorder_alone() -> None:
     graph = load_graph("sim", {"lockstep": "true", "record": "true"})
-    assert [p.name for p in graph.processes] == ["rig_container", "bag_recorder"]
+    assert [p.name for p in graph.processes] == ["rig_container", "monitor_container", "bag_recorder"]
+    assert graph.processes[1].executable_args() == ["slip_monitor", "load_cell_reader"]
     container = graph.processes[0]
     assert container.container and container.executable == "container"
     assert container.executable_args()[0] == "sim_plant"
@@ -67,9 +68,10 @@ def test_lockstep_composes_the_rig_and_leaves_the_recorder_alone() -> None:
     assert all(not p.container for p in load_graph("sim").processes)
     assert load_graph("sim", {"compose": "true"}).processes[0].container
     assert all(not p.container for p in load_graph("sim", {"lockstep": "true", "compose": "false"}).processes)
-    # the rig profile composes its drivers, and its container may respawn
+    # the rig profile composes its drivers, and its containers may respawn
     rig = load_graph("rig", {"compose": "true"}).processes
-    assert len(rig) == 1 and rig[0].respawn and rig[0].motor
+    assert [p.name for p in rig] == ["rig_container", "monitor_container"]
+    assert all(p.respawn for p in rig) and rig[0].motor and not rig[1].motor
 
 
 def test_bad_compose_value_is_refused_by_name() -> None:

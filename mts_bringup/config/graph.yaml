@@ -37,8 +37,12 @@ optional:
 # transport and no thread hand-off. A lockstep sample crosses plant, estimator, controller and
 # driver in turn, so this is what makes lockstep fast. The recorder and the live view are
 # never composed (they take messages in their own way, and the recorder must outlive the rest).
+# A container's nodes run one callback at a time, in the order their messages arrive: the
+# control loop (plant -> estimator and encoders -> controller -> driver) has a container of its
+# own, and the monitors, which no command waits for, run beside it in a second one.
 containers:
-  rig_container: [sim_plant, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
+  rig_container: [sim_plant, stepper_driver, fuzzy_controller, line_velocity_estimator, encoder_reader]
+  monitor_container: [slip_monitor, load_cell_reader]
 
 # Per-backend choice of each driver's `backend` parameter.
 backends:

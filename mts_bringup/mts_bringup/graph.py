@@ -366,6 +366,7 @@ def _compose(
             if n in member:
                 raise GraphError(f"{_line_of(path, str(cname))}: node {n!r} is in two containers ({member[n]}, {cname})")
             member[str(n)] = str(cname)
+    order = {str(n): i for names in containers.values() for i, n in enumerate(names)}
     out: list[ProcessSpec] = []
     placed: dict[str, ProcessSpec] = {}
     for n in nodes:
@@ -382,6 +383,9 @@ def _compose(
             placed[cname] = ProcessSpec(cname, n.package, CONTAINER_EXECUTABLE, namespace, [], container=True)
             out.append(placed[cname])
         placed[cname].nodes.append(n)
+    # a container creates its nodes in the order of its list
+    for p in placed.values():
+        p.nodes.sort(key=lambda n: order[n.name])
     # a container left with one node is that node's own process
     return [
         ProcessSpec(p.nodes[0].name, p.nodes[0].package, p.nodes[0].executable, namespace, p.nodes)

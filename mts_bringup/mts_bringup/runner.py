@@ -269,7 +269,12 @@ class Runner:
             for topic, _types in self.node.get_topic_names_and_types():
                 if not (topic.startswith(ns + "/") or topic == "/clock"):
                     continue
-                subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+                # a recorder subscribes from its companion node <name>_readers
+                subs = {
+                    i.node_name.removesuffix("_readers") if i.node_name.removesuffix("_readers") in recorders
+                    else i.node_name
+                    for i in self.node.get_subscriptions_info_by_topic(topic)
+                }
                 endpoints |= {(topic, n) for n in subs}
                 if not recorders:
                     continue

@@ -8,6 +8,7 @@ context is shut down, so a driver can still disable its output and say so).
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -404,6 +405,11 @@ def run_nodes(
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)
+        # what start-up allocated (modules, numba, the plant) lives as long as the process:
+        # keep it out of the collector, whose full passes would otherwise walk all of it
+        # between two samples
+        gc.collect()
+        gc.freeze()
         while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.05)
         stopped = False

@@ -209,17 +209,18 @@ class EncoderReader(LifecycleNode):
                 self.diag.count(f"{s}.{ch.last_rejection}")
                 return
             out[s] = sample
+        # the controller waits for the speeds: they go first
+        rs = RollerSpeeds()
+        rs.header.stamp = stamp
+        rs.driving = out["driving"].surface_speed
+        rs.driven = out["driven"].surface_speed
+        self._speed_pub.publish(rs)
         js = JointState()
         js.header.stamp = stamp
         js.name = list(JOINTS)
         js.position = [out[s].position for s in SHAFTS]
         js.velocity = [out[s].velocity for s in SHAFTS]
         self._joint_pub.publish(js)
-        rs = RollerSpeeds()
-        rs.header.stamp = stamp
-        rs.driving = out["driving"].surface_speed
-        rs.driven = out["driven"].surface_speed
-        self._speed_pub.publish(rs)
         self.diag.kv.update(driving_speed=f"{rs.driving:.6f}", driven_speed=f"{rs.driven:.6f}",
                             velocity_window=f"{out['driving'].window:.4f}")  # fmt: skip
 

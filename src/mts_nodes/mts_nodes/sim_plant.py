@@ -264,6 +264,13 @@ class SimPlant(Node):
         if self.pub_clock is not None and t - self._last_clock >= self.params["clock_period"] - 1e-12:
             self._last_clock = t
             self.pub_clock.publish(ClockMsg(clock=stamp))
+        # what the control loop waits for goes first (edges -> estimator is its longer branch)
+        edges = LineEdgeArray()
+        edges.header.stamp = stamp
+        edges.edges = [
+            LineEdge(stamp=sec_to_stamp(te + off), sensor=i, rising=r) for te, i, r in sample.line_edges
+        ]
+        self.pub_edges.publish(edges)
         enc = EncoderCounts()
         enc.header.stamp = stamp
         enc.name = ["driving", "driven"]
@@ -275,12 +282,6 @@ class SimPlant(Node):
             lc.name = ["left", "right"]
             lc.adc_counts = list(sample.load_cells)
             self.pub_lc.publish(lc)
-        edges = LineEdgeArray()
-        edges.header.stamp = stamp
-        edges.edges = [
-            LineEdge(stamp=sec_to_stamp(te + off), sensor=i, rising=r) for te, i, r in sample.line_edges
-        ]
-        self.pub_edges.publish(edges)
         tr = sample.truth
         m = PlantTruth()
         m.header.stamp = stamp
