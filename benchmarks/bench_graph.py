@@ -21,7 +21,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 from mts_bringup.graph import load_graph
 from mts_bringup.runner import Runner
 
@@ -143,7 +142,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=10.0, help="measurement time of each part, s")
     p.add_argument(
-        "--layout", choices=["both", "composed", "processes"], default="both", help="process layouts to measure"
+        "--layout",
+        choices=["both", "composed", "processes"],
+        default="both",
+        help="process layouts to measure",
     )
     ns = p.parse_args()
     layouts = {"both": [True, False], "composed": [True], "processes": [False]}[ns.layout]

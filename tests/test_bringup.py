@@ -66,14 +66,16 @@ def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Pa
     assert "[sim_plant] " in text and "[stepper_driver] " in text
 
 
-def test_two_lockstep_runs_record_identical_sheet_state(tmp_path: Path) -> None:
+def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path: Path) -> None:
+    """Determinism, and the process layout changes nothing: one run composed into containers,
+    one with a process per node, identical recorded values."""
     values = []
-    for k in range(2):
+    for k, compose in enumerate(("true", "false")):
         out = tmp_path / f"run{k}"
         out.mkdir()
         res = run_recorded(
             out,
-            {"controller": "fuzzy4", "normal_force": "0.7", "seed": "3"},
+            {"controller": "fuzzy4", "normal_force": "0.7", "seed": "3", "compose": compose},
             max_sim_time=2.0,
             settle_after=0.0,
         )

@@ -104,9 +104,7 @@ class ProcessSpec:
 
     def params_yaml(self) -> str:
         """The process's parameters as one ROS 2 parameter file, a section per node."""
-        return yaml.safe_dump(
-            {n.fqn: {"ros__parameters": n.parameters} for n in self.nodes}, sort_keys=True
-        )
+        return yaml.safe_dump({n.fqn: {"ros__parameters": n.parameters} for n in self.nodes}, sort_keys=True)
 
     def executable_args(self) -> list[str]:
         """Arguments before ``--ros-args``: a container's nodes, by executable name."""
@@ -362,9 +360,13 @@ def _compose(
             raise GraphError(f"{_line_of(path, str(cname))}: container {cname} needs a list of node names")
         for n in names:
             if n not in doc["nodes"]:
-                raise GraphError(f"{_line_of(path, str(cname))}: container {cname} names node {n!r}, not defined under nodes")
+                raise GraphError(
+                    f"{_line_of(path, str(cname))}: container {cname} names node {n!r}, not defined under nodes"
+                )
             if n in member:
-                raise GraphError(f"{_line_of(path, str(cname))}: node {n!r} is in two containers ({member[n]}, {cname})")
+                raise GraphError(
+                    f"{_line_of(path, str(cname))}: node {n!r} is in two containers ({member[n]}, {cname})"
+                )
             member[str(n)] = str(cname)
     order = {str(n): i for names in containers.values() for i, n in enumerate(names)}
     out: list[ProcessSpec] = []

@@ -8,9 +8,8 @@ launch_ros can check it against what ``mts launch`` starts. ``generate(profile)`
 
 from __future__ import annotations
 
-from typing import Any
-
 import tempfile
+from typing import Any
 
 import yaml
 
@@ -91,7 +90,9 @@ def generate(profile: str) -> Any:
             composed = kw.pop("container_parameters", None)
             if composed is not None:
                 doc = {fqn: {"ros__parameters": p} for fqn, p in composed.items()}
-                with tempfile.NamedTemporaryFile("w", prefix="mts-container-", suffix=".yaml", delete=False) as f:
+                with tempfile.NamedTemporaryFile(
+                    "w", prefix="mts-container-", suffix=".yaml", delete=False
+                ) as f:
                     yaml.safe_dump(doc, f, sort_keys=True)
                 kw["parameters"] = [f.name]
                 kw.pop("name")

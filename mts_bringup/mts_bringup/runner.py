@@ -59,7 +59,12 @@ class Proc:
     def start(self) -> None:
         self.params_file.write_text(self.spec.params_yaml(), encoding="utf-8")
         exe = executable(self.spec.package, self.spec.executable)
-        cmd = [sys.executable, str(exe), *self.spec.executable_args(), *self.spec.ros_args(str(self.params_file))]
+        cmd = [
+            sys.executable,
+            str(exe),
+            *self.spec.executable_args(),
+            *self.spec.ros_args(str(self.params_file)),
+        ]
         env = dict(os.environ)
         env["PYTHONUNBUFFERED"] = "1"
         # lines are prefixed with the process name; a container's also name their node
@@ -271,7 +276,8 @@ class Runner:
                     continue
                 # a recorder subscribes from its companion node <name>_readers
                 subs = {
-                    i.node_name.removesuffix("_readers") if i.node_name.removesuffix("_readers") in recorders
+                    i.node_name.removesuffix("_readers")
+                    if i.node_name.removesuffix("_readers") in recorders
                     else i.node_name
                     for i in self.node.get_subscriptions_info_by_topic(topic)
                 }

@@ -34,11 +34,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import rclpy
 from mts_core.bag.mcap_io import COMPRESSIONS
 from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
 from mts_core.bag.schema import type_description_hash
 from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -117,8 +117,13 @@ PARAMS = [
         check=_check_regex,
     ),
     Param("all", True, "record every topic when topics and regex are empty"),
-    Param("poll_period", 0.005, "s between two passes of the reader thread over the topics' readers",
-          lo=0.0005, hi=0.5),
+    Param(
+        "poll_period",
+        0.005,
+        "s between two passes of the reader thread over the topics' readers",
+        lo=0.0005,
+        hi=0.5,
+    ),
     Param("compression", "none", "MCAP chunk compression", choices=COMPRESSIONS),
     Param(
         "max_bag_size",

@@ -51,7 +51,9 @@ def node_factories(names: list[str], ros_args: list[str]) -> list[Callable[[], N
     out: list[Callable[[], Node]] = []
     for name in names:
         if name not in COMPOSABLE:
-            raise ContainerError(f"container: {name!r} is not a composable node (one of {', '.join(COMPOSABLE)})")
+            raise ContainerError(
+                f"container: {name!r} is not a composable node (one of {', '.join(COMPOSABLE)})"
+            )
         if name in seen:
             raise ContainerError(f"container: {name!r} named twice")
         seen.add(name)
@@ -59,7 +61,9 @@ def node_factories(names: list[str], ros_args: list[str]) -> list[Callable[[], N
         out.append(getattr(importlib.import_module(module), cls))
     for i, a in enumerate(ros_args[:-1]):
         if a in ("-r", "--remap") and ros_args[i + 1].startswith("__node:="):
-            raise ContainerError("container: a __node remap would rename every node in it; use one process per node")
+            raise ContainerError(
+                "container: a __node remap would rename every node in it; use one process per node"
+            )
     return out
 
 
