@@ -17,7 +17,8 @@ from mts_core.analysis.series import load_run
 pytestmark = pytest.mark.graph
 
 
-def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Path) -> None:
+@pytest.mark.parametrize("compose", ["false", "true"])
+def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Path, compose: str) -> None:
     import rclpy
     from mts_nodes.common import SAMPLE_QOS
     from rclpy.node import Node
@@ -25,7 +26,15 @@ def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Pa
     from mts_interfaces.msg import ControllerState, SheetState
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mts_bringup.cli", "launch", "sim", "controller:=fuzzy4"],
+        [
+            sys.executable,
+            "-m",
+            "mts_bringup.cli",
+            "launch",
+            "sim",
+            "controller:=fuzzy4",
+            f"compose:={compose}",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         env=os.environ.copy(),
@@ -59,11 +68,21 @@ def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Pa
     text = out.decode("utf-8", "replace")
     assert proc.returncode == 0, text[-3000:]
     assert "all nodes stopped cleanly" in text
-    # the motor goes first
-    stops = [line for line in text.splitlines() if line.startswith("[mts launch] stopped ")]
-    assert stops and "stepper_driver" in stops[0], stops
-    # every node's lines are prefixed with its name
-    assert "[sim_plant] " in text and "[stepper_driver] " in text
+    lines = text.splitlines()
+    if compose == "false":
+        # the motor goes first
+        stops = [line for line in lines if line.startswith("[mts launch] stopped ")]
+        assert stops and "stepper_driver" in stops[0], stops
+        # every node's lines are prefixed with its name
+        assert "[sim_plant] " in text and "[stepper_driver] " in text
+    else:
+        # the driver in the container is deactivated before any process is signalled
+        first = next(i for i, line in enumerate(lines) if line.startswith("[mts launch] stopped "))
+        off = next(i for i, line in enumerate(lines) if "stepper_driver: deactivated (motor stopped)" in line)
+        assert off < first, lines[-12:]
+        # a container's lines name the process and the node
+        assert "[rig_container] [INFO] [rig.sim_plant] " in text
+        assert "hosting slip_monitor, load_cell_reader" in text
 
 
 def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path: Path) -> None:
@@ -124,3 +143,52 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(tmp_path: Path) ->
     assert float(diff.max()) <= 1e-6, (
         f"max |core - graph| = {diff.max():.3e} m/s at t = {common[diff.argmax()] * 1e-9} s"
     )
+
+
+def test_a_killed_container_is_respawned_whole_and_its_drivers_brought_up_again(tmp_path: Path) -> None:
+    """Composed: SIGKILL the monitor container (slip_monitor, load_cell_reader, both
+    respawn: true); the runner restarts the process, configures and activates its lifecycle
+    node again, and both nodes publish again."""
+    from geometry_msgs.msg import WrenchStamped
+    from mts_bringup.graph import load_graph
+    from mts_bringup.runner import Runner
+    from mts_nodes.common import SAMPLE_QOS
+
+    from mts_interfaces.msg import Slip
+
+    graph = load_graph("sim", {"compose": "true"})
+    with open(tmp_path / "log.txt", "w") as log:
+        runner = Runner(graph, out=log)
+        try:
+            runner.start()
+            seen: dict[str, float] = {}
+            runner.node.create_subscription(
+                Slip, "sheet/slip", lambda m: seen.__setitem__("slip", time.monotonic()), SAMPLE_QOS
+            )
+            runner.node.create_subscription(
+                WrenchStamped, "nip/force", lambda m: seen.__setitem__("force", time.monotonic()), SAMPLE_QOS
+            )
+
+            def fresh(since: float) -> bool:
+                return all(seen.get(k, 0.0) > since for k in ("slip", "force"))
+
+            t0 = time.monotonic()
+            runner.run(lambda: fresh(t0) or time.monotonic() > t0 + 20, period=0.01)
+            assert fresh(t0), f"monitors not publishing before the kill: {seen}"
+            monitors = runner.proc_of("load_cell_reader")
+            assert monitors is runner.proc_of("slip_monitor") and monitors.spec.container
+            pid = monitors.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGKILL)
+            t_kill = time.monotonic()
+            runner.run(
+                lambda: (monitors.restarts >= 1 and fresh(t_kill + 0.5)) or time.monotonic() > t_kill + 30,
+                period=0.01,
+            )
+            assert monitors.restarts >= 1 and monitors.pid != pid, "the container was not respawned"
+            assert "load_cell_reader" in monitors.active, "its lifecycle node was not brought up again"
+            assert fresh(t_kill + 0.5), f"monitors silent after the respawn: {seen}"
+        finally:
+            runner.shutdown()
+    text = (tmp_path / "log.txt").read_text()
+    assert "restarted monitor_container" in text

@@ -38,6 +38,8 @@ from mts_bringup.graph import (
 TRANSITION_CONFIGURE = 1
 TRANSITION_ACTIVATE = 3
 TRANSITION_DEACTIVATE = 4
+# lifecycle_msgs/State ids each transition ends in
+GOAL_STATE = {TRANSITION_CONFIGURE: 2, TRANSITION_ACTIVATE: 3, TRANSITION_DEACTIVATE: 2}
 
 
 class Proc:
@@ -204,26 +206,48 @@ class Runner:
                 return proc
         raise KeyError(f"no node {node_name!r} in this graph")
 
-    def change_state(self, proc: Proc, node: NodeSpec, transition: int, timeout: float) -> bool:
-        from lifecycle_msgs.srv import ChangeState
-
-        client = self.node.create_client(ChangeState, f"{node.fqn}/change_state")
+    def _call(self, srv_type: Any, name: str, request: Any, timeout: float, proc: Proc) -> Any:
+        """One service call with a fresh client; None when nothing answered in time."""
+        client = self.node.create_client(srv_type, name)
         try:
             end = time.monotonic() + timeout
-            while not client.wait_for_service(timeout_sec=0.1):
+            while not client.wait_for_service(timeout_sec=0.05):
                 if time.monotonic() > end or not proc.alive():
-                    return False
-            req = ChangeState.Request()
-            req.transition.id = transition
-            future = client.call_async(req)
+                    return None
+            future = client.call_async(request)
             while not future.done():
-                if time.monotonic() > end:
-                    return False
+                if time.monotonic() > end or not proc.alive():
+                    return None
                 self.spin_once(0.02)
-            result = future.result()
-            return bool(result is not None and result.success)
+            return future.result()
         finally:
             self.node.destroy_client(client)
+
+    def change_state(self, proc: Proc, node: NodeSpec, transition: int, timeout: float) -> bool:
+        """Ask a lifecycle node for a transition, retrying a call nobody answered: after a
+        respawn the dead process's service stays discovered until its lease expires, and a
+        request sent before the new server is matched is lost. A retried transition that
+        reports failure counts as done when the node is already in the goal state."""
+        from lifecycle_msgs.srv import ChangeState, GetState
+
+        end = time.monotonic() + timeout
+        req = ChangeState.Request()
+        req.transition.id = transition
+        attempt = 0
+        while time.monotonic() < end and proc.alive():
+            attempt += 1
+            result = self._call(
+                ChangeState, f"{node.fqn}/change_state", req, min(2.0, end - time.monotonic()), proc
+            )
+            if result is None:
+                continue
+            if result.success:
+                return True
+            if attempt == 1:
+                return False
+            state = self._call(GetState, f"{node.fqn}/get_state", GetState.Request(), 2.0, proc)
+            return state is not None and state.current_state.id == GOAL_STATE[transition]
+        return False
 
     def bring_up(self, proc: Proc) -> None:
         """Configure and activate the process's lifecycle nodes."""
@@ -372,7 +396,7 @@ class Runner:
                 proc.stopping = True
                 proc.signal(signal.SIGINT)
             for proc in group:
-                self._stop(proc, timeout)
+                self._stop(proc, timeout, signalled=True)
         if self.node is not None:
             self._executor.remove_node(self.node)
             self.node.destroy_node()
@@ -385,11 +409,14 @@ class Runner:
         self._tmp.cleanup()
         return self.exit_codes
 
-    def _stop(self, proc: Proc, timeout: float) -> None:
+    def _stop(self, proc: Proc, timeout: float, signalled: bool = False) -> None:
         proc.stopping = True
         if proc.popen is None:
             return
-        proc.signal(signal.SIGINT)
+        if not signalled:
+            # once: a second SIGINT could land while the interpreter is finalizing, when
+            # Python has put the default handler back, and kill a process stopping cleanly
+            proc.signal(signal.SIGINT)
         rc = proc.wait(timeout)
         self.exit_codes[proc.spec.name] = rc
         self.say(f"stopped {proc.spec.name} (exit {rc})")
