@@ -113,7 +113,10 @@ class Rig:
         self.outside_pub.publish(s)
 
     def bridge_subscriptions(self, topic: str) -> int:
-        return sum(i.node_name == "foxglove_bridge" for i in self.node.get_subscriptions_info_by_topic(topic))
+        # the bridge subscribes from its polled companion node (mts_nodes.common.PolledReaders)
+        return sum(
+            i.node_name == "foxglove_bridge_readers" for i in self.node.get_subscriptions_info_by_topic(topic)
+        )
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,11 @@ recorded. Subscription QoS follows what the publishers offer (rosbag2's rule): R
 if every publisher is reliable, TRANSIENT_LOCAL only if every publisher is; KEEP_LAST 10000 (half a second at 20 kHz, so a
 scheduling hiccup of the recorder does not overwrite unread samples).
 
-The recording subscriptions live on a companion node, ``bag_recorder_readers``, that no
-executor spins: a reader thread polls them every ``poll_period`` and takes every waiting
-message (``take_message`` until None), so the recorder wakes a few hundred times a second
-whatever the message rate, instead of once per message; the readers' histories (KEEP_LAST
-10000) hold what arrives in between. The messages go onto a queue that a writer thread drains
+The recording subscriptions are polled (``common.PolledReaders``): they live on a companion
+node, ``bag_recorder_readers``, that no executor spins, and a thread takes every waiting
+message (``take_message`` until None) every ``poll_period``, so the recorder wakes a few
+hundred times a second whatever the message rate, instead of once per message; the readers'
+histories (KEEP_LAST 10000) hold what arrives in between. The messages go onto a queue that a writer thread drains
 into mts_core.bag.BagWriter. The executor (services, discovery, diagnostics) never does file
 I/O. log_time is the receive time (rmw's received_timestamp, or the node's clock when
 use_sim_time is set), publish_time the source timestamp.
@@ -29,23 +29,20 @@ import collections
 import importlib
 import re
 import threading
-import time
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from mts_core.bag.mcap_io import COMPRESSIONS
 from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
 from mts_core.bag.schema import type_description_hash
 from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, adapted_qos, run
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, PolledReaders, adapted_qos, run
 
 # DiagnosticStatus levels as ints: common.Diagnostics packs them with bytes([level]), and the
 # Jazzy constants DiagnosticStatus.OK/WARN/ERROR are already bytes.
@@ -175,18 +172,7 @@ class BagRecorder(Node):
         self._thread = threading.Thread(target=self._write_loop, name="bag_writer", daemon=True)
         self._running = True
         self._thread.start()
-        # the recording subscriptions: on a node no executor spins, polled by _read_loop
-        self._readers = rclpy.create_node(
-            f"{self.get_name()}_readers",
-            namespace=self.get_namespace(),
-            context=self.context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-            parameter_overrides=[Parameter("use_sim_time", value=self._use_sim_time)],
-        )
-        self._reading: list[tuple[str, Any, Any]] = []  # (topic, subscription, message type)
-        self._reader = threading.Thread(target=self._read_loop, name="bag_reader", daemon=True)
-        self._reader.start()
+        self._readers = PolledReaders(self, lambda: float(self.params["poll_period"]), after_pass=self._taken)
         self.create_service(Trigger, "bag_recorder/start", self._srv_start)
         self.create_service(Trigger, "bag_recorder/stop", self._srv_stop)
         self.create_service(SetBool, "bag_recorder/pause", self._srv_pause)
@@ -244,40 +230,20 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {name} [{type_name}]")
 
     def _subscribe(self, name: str, msg_type: Any, qos: QoSProfile) -> Any:
-        # never called: no executor spins the readers node, _read_loop takes the messages
-        sub = self._readers.create_subscription(msg_type, name, lambda *_: None, qos, raw=True)
-        with self._lock:
-            self._reading = [*self._reading, (name, sub, msg_type)]
-        return sub
-
-    # -- reader thread -----------------------------------------------------------------------------
-    def _read_loop(self) -> None:
         queue = self._queue
-        sim = self._use_sim_time
         clock = self.get_clock()
-        while self._running and self.context.ok():
-            t0 = time.monotonic()
-            n = 0
-            keep = self._recording and not self._paused
-            for name, sub, msg_type in self._reading:
-                handle = sub.handle
-                while True:  # drain everything this reader holds
-                    try:
-                        taken = handle.take_message(msg_type, True)
-                    except Exception:  # destroyed at shutdown
-                        return
-                    if taken is None:
-                        break
-                    if not keep:
-                        continue
-                    data, info = taken
-                    log = clock.now().nanoseconds if sim else info["received_timestamp"]
-                    queue.append((name, log, info["source_timestamp"], data))
-                    n += 1
-            if n:
-                self._received += n
-                self._wake.set()
-            time.sleep(max(0.0, float(self.params["poll_period"]) - (time.monotonic() - t0)))
+        sim = self._use_sim_time
+
+        def sink(data: bytes, info: dict[str, int]) -> None:  # on the readers' thread
+            if self._recording and not self._paused:
+                log = clock.now().nanoseconds if sim else info["received_timestamp"]
+                queue.append((name, log, info["source_timestamp"], data))
+
+        return self._readers.add(msg_type, name, qos, sink)
+
+    def _taken(self, n: int) -> None:
+        self._received += n
+        self._wake.set()
 
     # -- writer thread ----------------------------------------------------------------------------
     def _write_loop(self) -> None:
@@ -408,17 +374,16 @@ class BagRecorder(Node):
     def safe_stop(self) -> None:
         """Close the bag cleanly (summary + metadata.yaml) before the context shuts down:
         what the readers still hold is taken first."""
-        time.sleep(2 * float(self.params["poll_period"]))
+        self._readers.drain()
         self._stop()
         self._running = False
-        self._reader.join(timeout=5.0)
         self._wake.set()
         self._thread.join(timeout=30.0)
 
     def destroy_node(self) -> None:
         if self._running:
             self.safe_stop()
-        self._readers.destroy_node()
+        self._readers.close()
         super().destroy_node()
 
 

@@ -13,6 +13,7 @@ import math
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -338,6 +339,87 @@ class WaitingServices:
         self._thread.join(timeout=2.0)
         self._executor.remove_node(self._node)
         self._node.destroy_node()
+
+
+# --- Readers that are polled ---------------------------------------------------------------
+class PolledReaders:
+    """Raw subscriptions that no executor spins, drained by a thread every ``period()`` s:
+    each pass takes every message each reader holds (``take_message`` until None) and hands
+    it to the reader's sink as ``sink(data, info)`` (serialized CDR bytes; info has
+    ``source_timestamp`` and ``received_timestamp``, ns). A consumer of many topics (the
+    recorder, the live view) then wakes a few hundred times a second whatever the message
+    rate, instead of once per message; the readers' QoS depth holds what arrives in
+    between. The subscriptions belong to a companion node ``<node>_<suffix>`` in the node's
+    namespace, on the node's clock type (``use_sim_time`` as the node)."""
+
+    def __init__(
+        self,
+        node: Node,
+        period: Callable[[], float],
+        suffix: str = "readers",
+        after_pass: Callable[[int], None] | None = None,
+    ) -> None:
+        use_sim_time = bool(node.get_parameter("use_sim_time").value)
+        self.node = rclpy.create_node(
+            f"{node.get_name()}_{suffix}",
+            namespace=node.get_namespace(),
+            context=node.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+            parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)],
+        )
+        self._period = period
+        self._after_pass = after_pass
+        self._lock = threading.Lock()
+        self._readers: list[tuple[Any, Any, Callable[[bytes, dict[str, int]], None]]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=f"{suffix}-poll", daemon=True)
+        self._thread.start()
+
+    def add(self, msg_type: Any, topic: str, qos: Any, sink: Callable[[bytes, dict[str, int]], None]) -> Any:
+        # the callback is never called: no executor spins this node
+        sub = self.node.create_subscription(msg_type, topic, lambda *_: None, qos, raw=True)
+        with self._lock:
+            self._readers = [*self._readers, (sub, msg_type, sink)]
+        return sub
+
+    def remove(self, sub: Any) -> None:
+        with self._lock:  # not while a pass takes from it
+            self._readers = [r for r in self._readers if r[0] is not sub]
+            self.node.destroy_subscription(sub)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set() and self.node.context.ok():
+            t0 = time.monotonic()
+            n = 0
+            with self._lock:
+                for sub, msg_type, sink in self._readers:
+                    handle = sub.handle
+                    while True:
+                        try:
+                            taken = handle.take_message(msg_type, True)
+                        except Exception:  # the context is going down
+                            return
+                        if taken is None:
+                            break
+                        sink(taken[0], taken[1])
+                        n += 1
+            if n and self._after_pass is not None:
+                self._after_pass(n)
+            self._stop.wait(max(0.0, self._period() - (time.monotonic() - t0)))
+
+    def drain(self) -> None:
+        """Wait for one more full pass (what the readers hold now reaches the sinks)."""
+        time.sleep(2.0 * self._period())
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        with self._lock:
+            for sub, _t, _s in self._readers:
+                self.node.destroy_subscription(sub)
+            self._readers = []
+        self.node.destroy_node()
 
 
 # --- main() --------------------------------------------------------------------------------

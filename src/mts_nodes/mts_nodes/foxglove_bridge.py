@@ -14,7 +14,8 @@ so any Foxglove client decodes the messages itself. Nothing is deserialized here
 Cheap when nobody is watching: a topic's ROS subscription (raw, serialized CDR bytes) exists
 only while at least one WebSocket client is subscribed to its channel; when the last client
 unsubscribes or disconnects the subscription is destroyed, so an idle bridge costs the rig's
-publishers nothing. Each message is logged with its receive time on the node clock (ns; the
+publishers nothing. The subscriptions are polled (``common.PolledReaders``, every
+``poll_period``), so a watched 500 Hz graph does not wake the bridge once per message. Each message is logged with its receive time on the node clock (ns; the
 simulated clock when ``use_sim_time`` is true, so a lockstep run shows simulated time).
 
 Parameters: ``port`` (default 8765; 0 = any free port, logged), ``host`` (default 127.0.0.1,
@@ -38,10 +39,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, adapted_qos, run
+from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, PolledReaders, adapted_qos, run
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
-DRAIN_MAX = 1000  # messages taken per callback at most, so other topics get their turn
 
 
 def _regex_reason(value: str) -> str | None:
@@ -89,6 +89,7 @@ PARAMS = [
         lo=0.05,
         hi=60.0,
     ),
+    Param("poll_period", 0.01, "s between two passes over the watched topics' readers", lo=0.0005, hi=0.5),
 ]
 
 
@@ -154,6 +155,7 @@ class FoxgloveBridge(Node):
         self._unsupported: set[tuple[str, str]] = set()
         self._fox_context = foxglove.Context()
         self.diagnostics = Diagnostics(self)
+        self._readers = PolledReaders(self, lambda: float(self.params["poll_period"]))
         self._wake = self.create_guard_condition(self._sync_subscriptions)
         self._listener = _Listener(self._wake)
         host, port = self.params["host"], self.params["port"]
@@ -239,7 +241,7 @@ class FoxgloveBridge(Node):
 
     def _close(self, relay: _Relay) -> None:
         if relay.subscription is not None:
-            self.destroy_subscription(relay.subscription)
+            self._readers.remove(relay.subscription)
             relay.subscription = None
         relay.channel.close()
         del self._relays[relay.topic]
@@ -262,15 +264,14 @@ class FoxgloveBridge(Node):
         for relay in self._relays.values():
             want = relay.channel.id() in watched
             if want and relay.subscription is None:
-                relay.subscription = self.create_subscription(
+                relay.subscription = self._readers.add(
                     message_class(relay.type_name),
                     relay.topic,
-                    self._relay_callback(relay),
                     self._qos(relay.topic),
-                    raw=True,
+                    self._relay_sink(relay),
                 )
             elif not want and relay.subscription is not None:
-                self.destroy_subscription(relay.subscription)
+                self._readers.remove(relay.subscription)
                 relay.subscription = None
         kv = self.diagnostics.kv
         kv["channels"] = len(self._relays)
@@ -278,25 +279,12 @@ class FoxgloveBridge(Node):
         kv["clients"] = self._listener.clients()
         kv["messages_relayed"] = sum(r.messages for r in self._relays.values())
 
-    def _relay_callback(self, relay: _Relay) -> Any:
+    def _relay_sink(self, relay: _Relay) -> Any:
         channel, clock = relay.channel, self.get_clock()
 
-        def relay_message(data: bytes) -> None:
-            # The executor hands over one message per wait; take every other one already
-            # waiting here too (a plain executor wakes once per message and loses throughput).
-            n = 0
-            while True:
-                channel.log(data, log_time=clock.now().nanoseconds)
-                n += 1
-                sub = relay.subscription
-                if sub is None or n >= DRAIN_MAX:
-                    break
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                if taken is None:
-                    break
-                data = taken[0]
-            relay.messages += n
+        def relay_message(data: bytes, _info: dict[str, int]) -> None:  # on the readers' thread
+            channel.log(data, log_time=clock.now().nanoseconds)
+            relay.messages += 1
 
         return relay_message
 
@@ -309,6 +297,7 @@ class FoxgloveBridge(Node):
         self._server.stop()
         for relay in list(self._relays.values()):
             self._close(relay)
+        self._readers.close()
         self.get_logger().info("Foxglove WebSocket server stopped")
 
     def destroy_node(self) -> None:
@@ -317,7 +306,8 @@ class FoxgloveBridge(Node):
 
 
 def main() -> None:
-    # take_message() inside callbacks needs the wait-set executor (EventsExecutor crashes on it)
+    # the client-watch guard condition needs the wait-set executor (the EventsExecutor has
+    # no guard conditions); the messages themselves are polled, not executed
     raise SystemExit(run(FoxgloveBridge, executor_factory=SingleThreadedExecutor))
 
 
