@@ -368,3 +368,32 @@ def test_pwm_sysfs_without_a_chip_exits_naming_the_path(tmp_path):
                                          "direction_gpio": 3}, log=tmp_path / "log.txt")  # fmt: skip
     assert proc.wait(20) == 2
     assert f"no PWM chip at {tmp_path}/pwmchip0" in (tmp_path / "log.txt").read_text()
+
+
+def test_a_duplicate_lifecycle_request_is_refused_and_the_driver_keeps_running(probe):
+    """rclpy's lifecycle service raises on a transition its state machine does not have; a
+    second configure (a retried request) must not end the process."""
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    def call(srv_type, name, req):
+        cli = probe.create_client(srv_type, name)
+        try:
+            assert cli.wait_for_service(timeout_sec=15.0), f"no service {name}"
+            fut = cli.call_async(req)
+            rclpy.spin_until_future_complete(probe, fut, timeout_sec=3.0)
+            return fut.result() if fut.done() else None
+        finally:
+            probe.destroy_client(cli)
+
+    proc = start_node("stepper_driver", {})
+    try:
+        req = ChangeState.Request()
+        req.transition.id = 1  # configure
+        first = call(ChangeState, "/rig/stepper_driver/change_state", req)
+        assert first is not None and first.success
+        call(ChangeState, "/rig/stepper_driver/change_state", req)  # refused: no answer, or failure
+        assert proc.poll() is None, "a duplicate configure ended the driver"
+        state = call(GetState, "/rig/stepper_driver/get_state", GetState.Request())
+        assert state is not None and state.current_state.label == "inactive"
+    finally:
+        stop(proc)

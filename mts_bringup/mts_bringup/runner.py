@@ -224,29 +224,29 @@ class Runner:
             self.node.destroy_client(client)
 
     def change_state(self, proc: Proc, node: NodeSpec, transition: int, timeout: float) -> bool:
-        """Ask a lifecycle node for a transition, retrying a call nobody answered: after a
-        respawn the dead process's service stays discovered until its lease expires, and a
-        request sent before the new server is matched is lost. A retried transition that
-        reports failure counts as done when the node is already in the goal state."""
+        """Ask a lifecycle node for a transition. A request nobody answers is not simply sent
+        again (a node that is still starting holds it and would then get it twice): the
+        runner asks for the node's state instead. The goal state means done; the old state,
+        from a node that answers, means the request was lost (after a respawn the dead
+        process's service stays discovered until its lease expires, and a request sent
+        before the new server is matched goes nowhere), and only then is it sent again."""
         from lifecycle_msgs.srv import ChangeState, GetState
 
         end = time.monotonic() + timeout
         req = ChangeState.Request()
         req.transition.id = transition
-        attempt = 0
+        change, get = f"{node.fqn}/change_state", f"{node.fqn}/get_state"
         while time.monotonic() < end and proc.alive():
-            attempt += 1
-            result = self._call(
-                ChangeState, f"{node.fqn}/change_state", req, min(2.0, end - time.monotonic()), proc
-            )
-            if result is None:
-                continue
-            if result.success:
-                return True
-            if attempt == 1:
-                return False
-            state = self._call(GetState, f"{node.fqn}/get_state", GetState.Request(), 2.0, proc)
-            return state is not None and state.current_state.id == GOAL_STATE[transition]
+            result = self._call(ChangeState, change, req, min(2.0, end - time.monotonic()), proc)
+            if result is not None:
+                return bool(result.success)
+            while time.monotonic() < end and proc.alive():
+                state = self._call(GetState, get, GetState.Request(), min(2.0, end - time.monotonic()), proc)
+                if state is None:
+                    continue  # not spinning yet: our request waits in it
+                if state.current_state.id == GOAL_STATE[transition]:
+                    return True
+                break  # it answers, and never saw our request: send it again
         return False
 
     def bring_up(self, proc: Proc) -> None:

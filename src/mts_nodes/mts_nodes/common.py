@@ -28,6 +28,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -493,7 +494,14 @@ def run_nodes(
         gc.collect()
         gc.freeze()
         while rclpy.ok() and not stop.requested:
-            executor.spin_once(timeout_sec=0.05)
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except RCLError as e:
+                # rclpy's lifecycle service raises on a transition the state machine does
+                # not have (a duplicate request): refuse it, do not let it end the process
+                if "lifecycle" not in str(e):
+                    raise
+                print(f"error: lifecycle request refused: {e}", file=sys.stderr)
         stopped = False
         for node in nodes:
             safe_stop = getattr(node, "safe_stop", None)
