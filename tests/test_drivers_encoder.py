@@ -70,9 +70,11 @@ def stream(probe, ls: Listen, pub, samples: list[tuple[float, int, int]]) -> Non
         m.header.stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
         m.name = ["driving", "driven"]
         m.count = [a, b]
-        n = len(ls.speeds)
+        n, nj = len(ls.speeds), len(ls.joints)
         pub.publish(m)
-        wait_for(lambda n=n: len(ls.speeds) > n, 5, ls.spin, f"answer to the sample at {t}")
+        # both answers: the speeds go first, the joint states right after
+        wait_for(lambda n=n, nj=nj: len(ls.speeds) > n and len(ls.joints) > nj, 5, ls.spin,
+                 f"answer to the sample at {t}")  # fmt: skip
 
 
 def test_sim_answers_every_sample_with_its_stamp_and_60_mm_per_s_within_0_25_percent(probe, sim_reader):

@@ -380,20 +380,22 @@ def test_a_duplicate_lifecycle_request_is_refused_and_the_driver_keeps_running(p
         try:
             assert cli.wait_for_service(timeout_sec=15.0), f"no service {name}"
             fut = cli.call_async(req)
-            rclpy.spin_until_future_complete(probe, fut, timeout_sec=3.0)
+            rclpy.spin_until_future_complete(probe, fut, timeout_sec=10.0)
             return fut.result() if fut.done() else None
         finally:
             probe.destroy_client(cli)
 
-    proc = start_node("stepper_driver", {})
+    # a name of its own: the services of the drivers stopped by earlier tests stay
+    # discovered a while, and a request to one of those would go nowhere
+    proc = start_node("stepper_driver", {}, name="stepper_dup")
     try:
         req = ChangeState.Request()
         req.transition.id = 1  # configure
-        first = call(ChangeState, "/rig/stepper_driver/change_state", req)
+        first = call(ChangeState, "/rig/stepper_dup/change_state", req)
         assert first is not None and first.success
-        call(ChangeState, "/rig/stepper_driver/change_state", req)  # refused: no answer, or failure
+        call(ChangeState, "/rig/stepper_dup/change_state", req)  # refused: no answer, or failure
         assert proc.poll() is None, "a duplicate configure ended the driver"
-        state = call(GetState, "/rig/stepper_driver/get_state", GetState.Request())
+        state = call(GetState, "/rig/stepper_dup/get_state", GetState.Request())
         assert state is not None and state.current_state.label == "inactive"
     finally:
         stop(proc)

@@ -65,6 +65,7 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     pub = node.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
     rpub = node.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
     spin = lambda: rclpy.spin_once(node, timeout_sec=0.01)  # noqa: E731
+    stamp_s = lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec  # noqa: E731
     try:
         with processes(
             start_node("line_velocity_estimator", {"lut_file": str(lut)}, log=tmp_path / "est.log"),
@@ -75,7 +76,24 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
                      # slip_monitor listens to the estimator too (its sheet/state are otherwise lost)
                      and node.count_subscribers(sub_state.topic_name) >= 2,
                      20, spin, "the nodes")  # fmt: skip
-            time.sleep(0.3)
+            # warm-up samples before the run (no edges yet) until a slip answers one: the
+            # estimator's writer has then matched slip_monitor's reader too (a subscriber
+            # count seen from here does not prove it, least of all on a loaded machine)
+            t_w = 0.0
+            while not any(abs(stamp_s(m) - t_w) < 1e-9 for m in slips):
+                assert t_w < 0.9 * period, "slip_monitor never answered a warm-up sample"
+                t_w += 0.05 * period
+                r = RollerSpeeds(driving=0.0618, driven=0.06)
+                r.header.stamp = stamp(t_w)
+                rpub.publish(r)
+                w = LineEdgeArray()
+                w.header.stamp = stamp(t_w)
+                pub.publish(w)
+                end = time.monotonic() + 1.0
+                while time.monotonic() < end and not any(abs(stamp_s(m) - t_w) < 1e-9 for m in slips):
+                    spin()
+            states.clear()
+            slips.clear()
             for k in range(n):
                 t_k = (k + 1) * period
                 r = RollerSpeeds(driving=0.0618, driven=0.06)

@@ -275,6 +275,16 @@ class Watch:
         while time.monotonic() < end:
             rclpy.spin_once(self.probe, timeout_sec=0.005)
 
+    def settle(self, quiet: float = 0.3, limit: float = 10.0) -> None:
+        """Spin until no output has arrived for ``quiet`` s: every answer to what was sent
+        is in, however loaded the machine."""
+        end = time.monotonic() + limit
+        n, since = len(self.out), time.monotonic()
+        while time.monotonic() < end and time.monotonic() - since < quiet:
+            rclpy.spin_once(self.probe, timeout_sec=0.005)
+            if len(self.out) != n:
+                n, since = len(self.out), time.monotonic()
+
     def send(self, msgs: list[tuple[str, Any]]) -> None:
         for topic, m in msgs:
             self.pubs[topic].publish(m)
@@ -318,7 +328,7 @@ def test_bad_messages_are_dropped_counted_and_reported_as_warn(probe, running, n
         for _ in range(10):
             w.good()
             w.spin(0.005)
-        w.spin(0.2)
+        w.settle()
         for label, (factory, _key) in case.bad.items():
             n_out = len(w.out)
             for _ in range(3):

@@ -45,8 +45,15 @@ def controller_name(bag: Path, namespace: str) -> str:
     return "unknown"
 
 
-def normal_force(bag: Path, namespace: str) -> float:
-    vals = [float(msg.wrench.force.z) for _t, msg, _ in iter_decoded(bag, [f"{namespace}/nip/force"])]
+def normal_force(bag: Path, namespace: str, t0: float = -math.inf, t1: float = math.inf) -> float:
+    """Median measured nip force (N) over samples stamped in [t0, t1]: a window the run
+    fixes, not how many samples the recorder caught while the graph stopped (the median of
+    an even count averages two adjacent ADC levels)."""
+    vals = []
+    for _topic, msg, _log in iter_decoded(bag, [f"{namespace}/nip/force"]):
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if t0 <= t <= t1:
+            vals.append(float(msg.wrench.force.z))
     if vals:
         return float(np.median(vals))
     return math.nan
@@ -94,7 +101,7 @@ def summarize(
         truth_speed = steady_mean(run["truth"].t, run["truth"]["sheet_velocity"], t0, t1, steady_fraction)
     out: dict[str, Any] = {
         "controller": controller_name(bag, run.namespace),
-        "normal_force_n": normal_force(bag, run.namespace),
+        "normal_force_n": normal_force(bag, run.namespace, *((t0, t1) if mask.any() else ())),
         "target_speed_mps": r,
         "sheet_speed_mean_mps": met.sheet_speed_mean_mps,
         "steady_state_error_pct": met.steady_state_error_pct,
