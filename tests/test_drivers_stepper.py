@@ -181,9 +181,13 @@ COMMANDER = textwrap.dedent(
 def test_watchdog_stops_and_disables_within_200_ms_of_a_sigkilled_commander(probe, tmp_path):
     out = Outputs(probe)
     last_cmd: list[float] = []
-    cmd_sub = probe.create_subscription(
-        SpeedCommand, "feed/speed_command", lambda m: last_cmd.append(time.monotonic()), SAMPLE_QOS
-    )
+    cmd_stamps: list[float] = []
+
+    def on_cmd(m: SpeedCommand) -> None:
+        last_cmd.append(time.monotonic())
+        cmd_stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+
+    cmd_sub = probe.create_subscription(SpeedCommand, "feed/speed_command", on_cmd, SAMPLE_QOS)
     script = tmp_path / "commander.py"
     script.write_text(COMMANDER)
     driver = start_node("stepper_driver", {"autostart": True, "command_timeout": 0.1, "accel_limit": 2.0})
@@ -204,8 +208,16 @@ def test_watchdog_stops_and_disables_within_200_ms_of_a_sigkilled_commander(prob
         ramp = [m.step_rate for t, m in out.msgs if t > t_last and t <= stopped]
         assert min(ramp) >= 0.0 and ramp[-1] == 0.0
         assert any(0.0 < r < RATE_60 for r in ramp), "ramped, not cut"
-        stop_time = stopped - t_last
+        seen_here = stopped - t_last
+        # the budget is the driver's: timed on the stamps, the commander's last command to the
+        # driver's disabled output (both on this machine's clock), so a stall of this test
+        # process while it watches does not count
+        last_stamp = max(cmd_stamps)
+        off = next(m for _t, m in out.msgs if not m.enabled and m.step_rate == 0.0
+                   and m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > last_stamp)  # fmt: skip
+        stop_time = off.header.stamp.sec + 1e-9 * off.header.stamp.nanosec - last_stamp
         print(f"\nwatchdog: last command -> step_rate 0 and disabled in {stop_time * 1000:.1f} ms "
+              f"on the stamps, {seen_here * 1000:.1f} ms as seen here "
               f"(timeout 100 ms, ramp 30 ms at 2 m/s^2)")  # fmt: skip
         assert stop_time < 0.200
     finally:
