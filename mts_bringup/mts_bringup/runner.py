@@ -288,6 +288,10 @@ class Runner:
 
         ns = f"/{self.graph.namespace}"
         recorders = [n.name for p in self.procs for n in p.spec.nodes if n.recorder]
+        # a recorder subscribes from its polled-readers companion node: count those as its own
+        from mts_nodes.common import READERS, companion_name
+
+        readers = {companion_name(r, READERS): r for r in recorders}
         end = time.monotonic() + timeout
         stable_since = time.monotonic()
         last: set[tuple[str, str]] = set()
@@ -298,11 +302,8 @@ class Runner:
             for topic, _types in self.node.get_topic_names_and_types():
                 if not (topic.startswith(ns + "/") or topic == "/clock"):
                     continue
-                # a recorder subscribes from its companion node <name>_readers
                 subs = {
-                    i.node_name.removesuffix("_readers")
-                    if i.node_name.removesuffix("_readers") in recorders
-                    else i.node_name
+                    readers.get(i.node_name, i.node_name)
                     for i in self.node.get_subscriptions_info_by_topic(topic)
                 }
                 endpoints |= {(topic, n) for n in subs}

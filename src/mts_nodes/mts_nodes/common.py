@@ -302,6 +302,28 @@ def sec_to_stamp(t: float) -> Time:
     return Time(sec=int(sec), nanosec=nsec)
 
 
+# --- Companion nodes ------------------------------------------------------------------------
+READERS = "readers"  # suffix of a node's polled-readers companion (PolledReaders)
+
+
+def companion_name(node_name: str, suffix: str) -> str:
+    return f"{node_name}_{suffix}"
+
+
+def companion_node(node: Node, suffix: str) -> Node:
+    """A helper node of ``node``: ``<node>_<suffix>`` in its namespace and context, without
+    the process's global arguments (a ``__node`` remap meant for ``node`` must not rename it
+    too), without parameter services, and on the wall clock: its own clock is never read
+    (times come from ``node``), so it keeps no /clock subscription to feed in lockstep."""
+    return rclpy.create_node(
+        companion_name(node.get_name(), suffix),
+        namespace=node.get_namespace(),
+        context=node.context,
+        use_global_arguments=False,
+        start_parameter_services=False,
+    )
+
+
 # --- Services that wait -------------------------------------------------------------------
 class WaitingServices:
     """Services whose callbacks block until the node's own callbacks deliver something (a
@@ -312,13 +334,7 @@ class WaitingServices:
     Service names are resolved in the node's namespace, as the node's own would be."""
 
     def __init__(self, node: Node) -> None:
-        self._node = rclpy.create_node(
-            f"{node.get_name()}_services",
-            namespace=node.get_namespace(),
-            context=node.context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-        )
+        self._node = companion_node(node, "services")
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(self._node)
         self._stop = threading.Event()
@@ -351,24 +367,16 @@ class PolledReaders:
     recorder, the live view) then wakes a few hundred times a second whatever the message
     rate, instead of once per message; the readers' QoS depth holds what arrives in
     between. The subscriptions belong to a companion node ``<node>_<suffix>`` in the node's
-    namespace, on the node's clock type (``use_sim_time`` as the node)."""
+    namespace (:func:`companion_node`)."""
 
     def __init__(
         self,
         node: Node,
         period: Callable[[], float],
-        suffix: str = "readers",
+        suffix: str = READERS,
         after_pass: Callable[[int], None] | None = None,
     ) -> None:
-        use_sim_time = bool(node.get_parameter("use_sim_time").value)
-        self.node = rclpy.create_node(
-            f"{node.get_name()}_{suffix}",
-            namespace=node.get_namespace(),
-            context=node.context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-            parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)],
-        )
+        self.node = companion_node(node, suffix)
         self._period = period
         self._after_pass = after_pass
         self._lock = threading.Lock()
