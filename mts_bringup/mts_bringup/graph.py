@@ -59,6 +59,11 @@ class NodeSpec:
 CONTAINER_EXECUTABLE = "container"
 
 
+def params_file_text(sections: Mapping[str, Mapping[str, Any]]) -> str:
+    """A ROS 2 parameter file: node (fully qualified) -> its parameters."""
+    return yaml.safe_dump({fqn: {"ros__parameters": dict(p)} for fqn, p in sections.items()}, sort_keys=True)
+
+
 @dataclass
 class ProcessSpec:
     """One process of the graph: a single node, or a container hosting several (ROS 2
@@ -104,7 +109,7 @@ class ProcessSpec:
 
     def params_yaml(self) -> str:
         """The process's parameters as one ROS 2 parameter file, a section per node."""
-        return yaml.safe_dump({n.fqn: {"ros__parameters": n.parameters} for n in self.nodes}, sort_keys=True)
+        return params_file_text({n.fqn: n.parameters for n in self.nodes})
 
     def executable_args(self) -> list[str]:
         """Arguments before ``--ros-args``: a container's nodes, by executable name."""
@@ -144,10 +149,6 @@ class Graph:
         raise KeyError(
             f"no node {name!r} in the {self.profile} graph ({', '.join(n.name for n in self.nodes)})"
         )
-
-    def params_yaml(self, node: NodeSpec) -> str:
-        """The node's parameters as a ROS 2 parameter file."""
-        return yaml.safe_dump({node.fqn: {"ros__parameters": node.parameters}}, sort_keys=True)
 
 
 def format_value(v: Any) -> str:

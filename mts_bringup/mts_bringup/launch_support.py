@@ -11,9 +11,7 @@ from __future__ import annotations
 import tempfile
 from typing import Any
 
-import yaml
-
-from mts_bringup.graph import Graph, NodeSpec, argument_defaults, load_graph
+from mts_bringup.graph import Graph, NodeSpec, argument_defaults, load_graph, params_file_text
 
 
 def _launch_params(spec: NodeSpec) -> dict[str, Any]:
@@ -89,11 +87,10 @@ def generate(profile: str) -> Any:
             lifecycle = kw.pop("lifecycle")
             composed = kw.pop("container_parameters", None)
             if composed is not None:
-                doc = {fqn: {"ros__parameters": p} for fqn, p in composed.items()}
                 with tempfile.NamedTemporaryFile(
                     "w", prefix="mts-container-", suffix=".yaml", delete=False
                 ) as f:
-                    yaml.safe_dump(doc, f, sort_keys=True)
+                    f.write(params_file_text(composed))
                 kw["parameters"] = [f.name]
                 kw.pop("name")
             actions.append(LifecycleNode(**kw) if lifecycle else Node(**kw))
