@@ -12,9 +12,9 @@ The recording subscriptions are polled (``common.PolledReaders``): they live on 
 node, ``bag_recorder_readers``, that no executor spins, and a thread takes every waiting
 message (``take_message`` until None) every ``poll_period``, so the recorder wakes a few
 hundred times a second whatever the message rate, instead of once per message; the readers'
-histories (KEEP_LAST 10000) hold what arrives in between. The messages go onto a queue that a writer thread drains
-into mts_core.bag.BagWriter. The executor (services, discovery, diagnostics) never does file
-I/O. log_time is the receive time (rmw's received_timestamp, or the node's clock when
+histories (KEEP_LAST 10000) hold what arrives in between. The messages go onto a queue that
+a writer thread drains into mts_core.bag.BagWriter. The executor (services, discovery,
+diagnostics) never does file I/O. log_time is the receive time (rmw's received_timestamp, or the node's clock when
 use_sim_time is set), publish_time the source timestamp.
 
 Services: bag_recorder/start, bag_recorder/stop (std_srvs/Trigger; stop closes the bag,

@@ -12,8 +12,9 @@ controller -> driver -> plant in turn, that is most of the time a sample costs.
 Parameters come from a parameter file with a section per node (``/rig/sim_plant:`` ...) or
 node-specific ``-p node:name:=value``; remaps are node-specific (``node:from:=to``). A global
 ``__node`` remap would rename every node of the process and is refused. The recorder, the
-Foxglove bridge and the bag player are not composable: they take messages in their own way
-(a wait-set executor) and the recorder must outlive the nodes it records.
+Foxglove bridge and the bag player are not composable: the recorder must outlive the nodes it
+records, the bridge's guard condition needs a wait-set executor, and the player paces its
+own thread.
 """
 
 from __future__ import annotations

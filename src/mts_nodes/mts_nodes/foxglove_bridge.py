@@ -15,8 +15,9 @@ Cheap when nobody is watching: a topic's ROS subscription (raw, serialized CDR b
 only while at least one WebSocket client is subscribed to its channel; when the last client
 unsubscribes or disconnects the subscription is destroyed, so an idle bridge costs the rig's
 publishers nothing. The subscriptions are polled (``common.PolledReaders``, every
-``poll_period``), so a watched 500 Hz graph does not wake the bridge once per message. Each message is logged with its receive time on the node clock (ns; the
-simulated clock when ``use_sim_time`` is true, so a lockstep run shows simulated time).
+``poll_period``), so a watched 500 Hz graph does not wake the bridge once per message. Each
+message is logged with its receive time on the node clock (ns; the simulated clock when
+``use_sim_time`` is true, so a lockstep run shows simulated time).
 
 Parameters: ``port`` (default 8765; 0 = any free port, logged), ``host`` (default 127.0.0.1,
 loopback only; the rig's operator sets 0.0.0.0 to serve the lab LAN, knowing the protocol has

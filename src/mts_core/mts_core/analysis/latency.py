@@ -13,23 +13,15 @@ class LatencyWindow:
             raise ValueError(f"latency window size must be >= 1 sample, got {size}")
         self._buf = np.empty(int(size), dtype=np.float64)
         self._n = 0  # samples ever added
-        self.worst = 0.0  # s, since start
 
     def add(self, latency: float) -> None:
         self._buf[self._n % self._buf.size] = latency
         self._n += 1
-        if latency > self.worst:
-            self.worst = latency
 
     @property
     def count(self) -> int:
         """Samples in the window."""
         return min(self._n, self._buf.size)
-
-    @property
-    def total(self) -> int:
-        """Samples since start."""
-        return self._n
 
     def stats(self) -> dict[str, float]:
         """p50, p99 and max (s) over the window; empty when nothing was added."""
