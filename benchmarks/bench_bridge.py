@@ -14,7 +14,6 @@ Needs node and the client's packages (``npm ci`` in tests/js_ws, which the tests
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import socket
 import subprocess
@@ -24,6 +23,7 @@ import time
 from pathlib import Path
 
 WS = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(WS))
 CLIENT = WS / "tests" / "js_ws" / "client.js"
 TOPICS = [f"/rig/bench/sheet_{i}" for i in range(6)]
 
@@ -32,21 +32,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-def cpu_seconds(pid: int) -> float:
-    """CPU of a process and its children (the venv's bootstrapper re-executes once)."""
-    total = 0
-    stack = [pid]
-    while stack:
-        p = stack.pop()
-        try:
-            f = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += int(f[11]) + int(f[12])
-            stack += [int(c) for c in Path(f"/proc/{p}/task/{p}/children").read_text().split()]
-        except OSError:
-            pass
-    return total / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> int:
@@ -63,6 +48,7 @@ def main() -> int:
     from mts_nodes.common import SAMPLE_QOS
 
     from mts_interfaces.msg import SheetState
+    from tests.graph import cpu_seconds
 
     rclpy.init()
     node = rclpy.create_node("bench_bridge_publisher")

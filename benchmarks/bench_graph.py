@@ -16,7 +16,7 @@ the default in lockstep). The recorder is never composed.
 from __future__ import annotations
 
 import argparse
-import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -24,28 +24,14 @@ from pathlib import Path
 from mts_bringup.graph import load_graph
 from mts_bringup.runner import Runner
 
-
-def _tree(pid: int) -> list[int]:
-    out = [pid]
-    try:
-        for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
-            out += _tree(int(c))
-    except OSError:
-        pass
-    return out
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.graph
 
 
 def graph_cpu(runner: Runner) -> float:
-    """CPU seconds used so far by every process of the graph (and their children)."""
-    total = 0
-    for proc in runner.procs:
-        for pid in _tree(proc.pid or 0):
-            try:
-                f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            total += int(f[11]) + int(f[12])
-    return total / os.sysconf("SC_CLK_TCK")
+    """CPU seconds used so far by every process of the graph."""
+    from tests.graph import cpu_seconds
+
+    return sum(cpu_seconds(proc.pid) for proc in runner.procs if proc.pid)
 
 
 def latency(seconds: float, record: bool, compose: bool) -> dict[str, float]:

@@ -66,16 +66,10 @@ PUBLISHER = textwrap.dedent(
 )
 
 
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    ticks = os.sysconf("SC_CLK_TCK")
-    return (int(fields[11]) + int(fields[12])) / ticks
-
-
 def run_rate(rate: float, duration: float, tmp: Path) -> tuple[int, int, float, float]:
     from mts_core.bag.reader import open_bag
 
-    from tests.graph import start_node, stop
+    from tests.graph import cpu_seconds, start_node, stop
 
     out = tmp / f"bag_{int(rate)}"
     rec = start_node(

@@ -90,3 +90,19 @@ def wait_for(
         if pred():
             return
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, s) a process and its descendants have used so far (/proc);
+    0 for a process that is gone."""
+    total, stack = 0, [pid]
+    while stack:
+        p = stack.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            children = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])
+        stack += [int(c) for c in children]
+    return total / os.sysconf("SC_CLK_TCK")
