@@ -31,6 +31,7 @@ from rcl_interfaces.msg import (
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -300,6 +301,83 @@ def sec_to_stamp(t: float) -> Time:
         sec += 1
         nsec -= 1_000_000_000
     return Time(sec=int(sec), nanosec=nsec)
+
+
+# --- Sensor drivers -------------------------------------------------------------------------
+class SensorDriver(LifecycleNode):
+    """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader).
+
+    The ``sim`` backend answers the plant's samples (a subscription made on activate); a
+    hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
+    cleaning up also closes the devices. Parameters in ``device_params`` change only while
+    unconfigured. A subclass sets ``params`` and ``diag``, and provides ``_on_sim``,
+    ``_on_poll`` and ``_close_devices``; its ``on_activate`` resets what it needs and ends
+    with ``_start_input``; it may extend ``_stop``."""
+
+    device_params: frozenset[str] = frozenset()
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self._stage = "unconfigured"
+        self._sub: Any = None
+        self._timer: Any = None
+        self._read_errors = 0
+        self.params: Parameters
+        self.diag: Diagnostics
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        fixed = sorted(set(changes) & self.device_params)
+        if fixed and self._stage != "unconfigured":
+            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        return None
+
+    def _on_sim(self, msg: Any) -> None:
+        raise NotImplementedError
+
+    def _on_poll(self) -> None:
+        raise NotImplementedError
+
+    def _close_devices(self) -> None:
+        raise NotImplementedError
+
+    def _start_input(self, msg_type: Any, topic: str) -> TransitionCallbackReturn:
+        self._read_errors = 0
+        if self.params["backend"] == "sim":
+            self._sub = self.create_subscription(msg_type, topic, self._on_sim, SAMPLE_QOS)
+        else:
+            self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
+        self._stage = "active"
+        self.diag.set(OK, "active")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+            self._sub = None
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._stage = "inactive"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._close_devices()
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.on_cleanup(state)
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
 
 
 # --- Companion nodes ------------------------------------------------------------------------

@@ -27,7 +27,7 @@ from mts_core.devices.encoder import (
     EncoderSample,
 )
 from mts_core.devices.sysfs import DeviceError
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds
@@ -39,6 +39,7 @@ from mts_nodes.common import (
     Param,
     ParameterError,
     Parameters,
+    SensorDriver,
     run,
     stamp_to_sec,
 )
@@ -79,30 +80,22 @@ PARAMS = [
 ]  # fmt: skip
 
 
-class EncoderReader(LifecycleNode):
+class EncoderReader(SensorDriver):
+    device_params = frozenset(DEVICE_PARAMS)
+
     def __init__(self) -> None:
         super().__init__("encoder_reader")
-        self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self.diag = Diagnostics(self, hardware_id="encoders")
         self.channels: dict[str, EncoderChannel] = {}
         self.counters: dict[str, CounterEncoder] = {}
         self._joint_pub = self.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
         self._speed_pub = self.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
-        self._sub: Any = None
-        self._timer: Any = None
-        self._read_errors = 0
         self.diag.set(OK, "unconfigured")
         if self.params["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ParameterError(f"encoder_reader: configure failed: {self.diag.message}")
             self.trigger_activate()
-
-    def _on_change(self, changes: dict[str, Any]) -> str | None:
-        fixed = sorted(set(changes) & DEVICE_PARAMS)
-        if fixed and self._stage != "unconfigured":
-            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
-        return None
 
     # -- lifecycle ---------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -135,46 +128,13 @@ class EncoderReader(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         for ch in self.channels.values():
             ch.reset()
-        self._read_errors = 0
-        if self.params["backend"] == "sim":
-            self._sub = self.create_subscription(EncoderCounts, "sim/encoders", self._on_sim, SAMPLE_QOS)
-        else:
-            self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
-        self._stage = "active"
-        self.diag.set(OK, "active")
-        return TransitionCallbackReturn.SUCCESS
+        return self._start_input(EncoderCounts, "sim/encoders")
 
-    def _stop(self) -> None:
-        if self._sub is not None:
-            self.destroy_subscription(self._sub)
-            self._sub = None
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        self._stage = "inactive"
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
+    def _close_devices(self) -> None:
         for c in self.counters.values():
             c.close()
         self.counters = {}
         self.channels = {}
-        self._stage = "unconfigured"
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.on_cleanup(state)
-        self._stage = "finalized"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self.on_cleanup(state)
 
     # -- samples -----------------------------------------------------------------------
     def _on_sim(self, msg: EncoderCounts) -> None:

@@ -38,7 +38,7 @@ from mts_core.devices.load_cell import (
     valid_adc,
 )
 from mts_core.devices.sysfs import DeviceError
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
@@ -53,6 +53,7 @@ from mts_nodes.common import (
     Param,
     ParameterError,
     Parameters,
+    SensorDriver,
     WaitingServices,
     run,
     stamp_to_sec,
@@ -107,10 +108,11 @@ class _Pending:
         self.cancelled = False
 
 
-class LoadCellReader(LifecycleNode):
+class LoadCellReader(SensorDriver):
+    device_params = frozenset(DEVICE_PARAMS)
+
     def __init__(self) -> None:
         super().__init__("load_cell_reader")
-        self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self.diag = Diagnostics(self, hardware_id="load_cells")
         self.cells = list(CELL_NAMES)
@@ -130,9 +132,6 @@ class LoadCellReader(LifecycleNode):
         self.overload: bool | None = None
         self._last_t: float | None = None
         self._pending: _Pending | None = None
-        self._sub: Any = None
-        self._timer: Any = None
-        self._read_errors = 0
         # the calibration services wait for samples: they run on their own thread
         # (WaitingServices), so samples keep arriving on this node's executor while they wait
         self._lock = threading.Lock()
@@ -148,12 +147,6 @@ class LoadCellReader(LifecycleNode):
     def _calibration_path(self) -> Path:
         p = self.params["calibration_file"]
         return Path(p) if p else default_calibration_file()
-
-    def _on_change(self, changes: dict[str, Any]) -> str | None:
-        fixed = sorted(set(changes) & DEVICE_PARAMS)
-        if fixed and self._stage != "unconfigured":
-            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
-        return None
 
     # -- lifecycle ---------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -181,49 +174,19 @@ class LoadCellReader(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._last_t = None
-        self._read_errors = 0
-        if self.params["backend"] == "sim":
-            self._sub = self.create_subscription(LoadCellRaw, "sim/load_cells", self._on_sim, SAMPLE_QOS)
-        else:
-            self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
-        self._stage = "active"
-        self.diag.set(OK, "active")
-        return TransitionCallbackReturn.SUCCESS
+        return self._start_input(LoadCellRaw, "sim/load_cells")
 
     def _stop(self) -> None:
-        if self._sub is not None:
-            self.destroy_subscription(self._sub)
-            self._sub = None
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
+        super()._stop()
         with self._lock:
             if self._pending is not None:
                 self._pending.cancelled = True
                 self._pending.done.set()
 
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        self._stage = "inactive"
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
+    def _close_devices(self) -> None:
         for a in self.adcs.values():
             a.close()
         self.adcs = {}
-        self._stage = "unconfigured"
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.on_cleanup(state)
-        self._stage = "finalized"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self.on_cleanup(state)
 
     def destroy_node(self) -> None:
         self._stop()  # a waiting tare/span returns "cancelled" before its thread is stopped
