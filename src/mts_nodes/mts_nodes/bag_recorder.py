@@ -42,7 +42,16 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, PolledReaders, adapted_qos, run
+from mts_nodes.common import (
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    PolledReaders,
+    adapted_qos,
+    regex_check,
+    run,
+)
 
 # DiagnosticStatus levels as ints: common.Diagnostics packs them with bytes([level]), and the
 # Jazzy constants DiagnosticStatus.OK/WARN/ERROR are already bytes.
@@ -82,14 +91,6 @@ def qos_to_dict(q: QoSProfile) -> dict[str, Any]:
     return d
 
 
-def _check_regex(value: Any) -> str | None:
-    try:
-        re.compile(value)
-    except re.error as e:
-        return f"not a valid regular expression: {e}"
-    return None
-
-
 def _check_size(value: Any) -> str | None:
     if value != 0 and value < MIN_SPLIT_SIZE:
         return f"max_bag_size = {value} B: must be 0 (no split) or at least {MIN_SPLIT_SIZE} B"
@@ -105,13 +106,13 @@ PARAMS = [
         "regex",
         "",
         "record topics whose absolute name fully matches this regular expression",
-        check=_check_regex,
+        check=regex_check("regex"),
     ),
     Param(
         "exclude",
         "",
         "never record topics whose absolute name fully matches this regular expression",
-        check=_check_regex,
+        check=regex_check("exclude"),
     ),
     Param("all", True, "record every topic when topics and regex are empty"),
     Param(

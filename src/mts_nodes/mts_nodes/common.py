@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import math
+import re
 import signal
 import sys
 import threading
@@ -139,6 +140,19 @@ class Param:
         if self.check is not None:
             return self.check(value)
         return None
+
+
+def regex_check(name: str) -> Callable[[Any], str | None]:
+    """A ``Param`` check: the value must compile as a regular expression."""
+
+    def check(value: Any) -> str | None:
+        try:
+            re.compile(value)
+        except re.error as e:
+            return f"{name} = {value!r} is not a valid regular expression: {e}"
+        return None
+
+    return check
 
 
 class ParameterError(ValueError):

@@ -40,17 +40,18 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, PolledReaders, adapted_qos, run
+from mts_nodes.common import (
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    PolledReaders,
+    adapted_qos,
+    regex_check,
+    run,
+)
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
-
-
-def _regex_reason(value: str) -> str | None:
-    try:
-        re.compile(value)
-    except re.error as e:
-        return f"topics = {value!r} is not a valid regular expression: {e}"
-    return None
 
 
 def _host_reason(value: str) -> str | None:
@@ -81,7 +82,7 @@ PARAMS = [
         ".*",
         "regular expression searched in each absolute topic name under the node's namespace "
         "(and /diagnostics); matching topics are relayed",
-        check=_regex_reason,
+        check=regex_check("topics"),
     ),
     Param(
         "discovery_period",
