@@ -106,3 +106,18 @@ def cpu_seconds(pid: int) -> float:
         total += int(fields[11]) + int(fields[12])
         stack += [int(c) for c in children]
     return total / os.sysconf("SC_CLK_TCK")
+
+
+@contextmanager
+def probe_node(name: str, namespace: str = "/rig") -> Iterator[Any]:
+    """rclpy initialised and one node for a test module to watch and drive the graph with;
+    node destroyed and rclpy shut down afterwards."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node(name, namespace=namespace)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()

@@ -16,7 +16,7 @@ from mts_nodes.common import SAMPLE_QOS  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds  # noqa: E402
-from tests.graph import start_node, stop, wait_for  # noqa: E402
+from tests.graph import probe_node, start_node, stop, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
 CPR, R = 10_000, 0.010
@@ -24,11 +24,8 @@ CPR, R = 10_000, 0.010
 
 @pytest.fixture(scope="module")
 def probe():
-    rclpy.init()
-    node = rclpy.create_node("encoder_probe", namespace="/rig")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+    with probe_node("encoder_probe") as node:
+        yield node
 
 
 class Listen:

@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import LoadCellRaw  # noqa: E402
 from mts_interfaces.srv import CalibrateSpan  # noqa: E402
-from tests.graph import WS, start_node, stop, wait_for  # noqa: E402
+from tests.graph import WS, probe_node, start_node, stop, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
 SHIPPED = WS / "mts_bringup" / "config" / "load_cells.yaml"
@@ -31,11 +31,8 @@ OFF = {"left": 12000, "right": -8000}
 
 @pytest.fixture(scope="module")
 def probe():
-    rclpy.init()
-    node = rclpy.create_node("load_cell_probe", namespace="/rig")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+    with probe_node("load_cell_probe") as node:
+        yield node
 
 
 class Listen:

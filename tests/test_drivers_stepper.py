@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from mts_interfaces.msg import SpeedCommand, StepperOutput  # noqa: E402
-from tests.graph import start_node, stop, wait_for  # noqa: E402
+from tests.graph import probe_node, start_node, stop, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -34,11 +34,8 @@ RATE_60 = 0.06 / (2 * math.pi * 0.010) * 3200  # microsteps/s at 60 mm/s, R 10 m
 
 @pytest.fixture(scope="module")
 def probe():
-    rclpy.init()
-    node = rclpy.create_node("stepper_probe", namespace="/rig")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+    with probe_node("stepper_probe") as node:
+        yield node
 
 
 class Outputs:

@@ -39,7 +39,7 @@ from mts_interfaces.msg import (  # noqa: E402
     SpeedCommand,
     StepperOutput,
 )
-from tests.graph import start_node, stop, wait_for  # noqa: E402
+from tests.graph import probe_node, start_node, stop, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -227,11 +227,8 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def probe():
-    rclpy.init()
-    node = rclpy.create_node("bad_message_probe")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+    with probe_node("bad_message_probe", namespace="") as node:
+        yield node
 
 
 @pytest.fixture(scope="module")

@@ -36,7 +36,7 @@ from rcl_interfaces.srv import (  # noqa: E402
     SetParameters,
 )
 
-from tests.graph import start_node, stop  # noqa: E402
+from tests.graph import probe_node, start_node, stop  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -46,11 +46,8 @@ SKIP = {"use_sim_time", "start_type_description_service", "qos_overrides"}
 
 @pytest.fixture(scope="module")
 def probe():
-    rclpy.init()
-    node = rclpy.create_node("param_probe", namespace="/rig")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+    with probe_node("param_probe") as node:
+        yield node
 
 
 def pvalue(v: Any) -> ParameterValue:
