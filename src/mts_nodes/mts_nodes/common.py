@@ -303,6 +303,28 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+class InputGate:
+    """One input topic's guard: a sample whose values are not all finite, or whose stamp
+    (s) is earlier than the last one accepted, is dropped and counted on the node's
+    diagnostics (``nonfinite`` or ``backwards``); ``last_t`` is the newest accepted stamp."""
+
+    def __init__(self, diag: Diagnostics, nonfinite: str, backwards: str) -> None:
+        self.diag = diag
+        self.nonfinite = nonfinite
+        self.backwards = backwards
+        self.last_t = -math.inf
+
+    def accept(self, t: float, *values: float) -> bool:
+        if not finite(*values):
+            self.diag.count(self.nonfinite)
+            return False
+        if t < self.last_t:
+            self.diag.count(self.backwards)
+            return False
+        self.last_t = t
+        return True
+
+
 def stamp_to_sec(stamp: Any) -> float:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 

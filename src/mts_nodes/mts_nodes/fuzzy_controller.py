@@ -33,6 +33,7 @@ from mts_nodes.common import (
     STATE_QOS,
     WARN,
     Diagnostics,
+    InputGate,
     Param,
     ParameterError,
     Parameters,
@@ -97,8 +98,8 @@ class FuzzyController(Node):
         self._rollers: RollerSample | None = None
         self._pending_sheet: dict[int, SheetSample] = {}
         self._pending_rollers: dict[int, RollerSample] = {}
-        self._last_sheet_t = -math.inf
-        self._last_roller_t = -math.inf
+        self._sheet_gate = InputGate(self.diag, "nonfinite_sheet_state", "backwards_sheet_stamp")
+        self._roller_gate = InputGate(self.diag, "nonfinite_roller_speed", "backwards_roller_stamp")
         self._last_publish_wall = 0.0
         self.cmd_pub = self.create_publisher(SpeedCommand, "feed/speed_command", COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
@@ -164,13 +165,8 @@ class FuzzyController(Node):
     # ------------------------------------------------------------------ inputs
     def _on_sheet(self, msg: SheetState) -> None:
         t = stamp_to_sec(msg.header.stamp)
-        if not all(math.isfinite(v) for v in (msg.velocity, msg.acceleration)):
-            self.diag.count("nonfinite_sheet_state")
+        if not self._sheet_gate.accept(t, msg.velocity, msg.acceleration):
             return
-        if t < self._last_sheet_t:
-            self.diag.count("backwards_sheet_stamp")
-            return
-        self._last_sheet_t = t
         s = SheetSample(t, float(msg.velocity), float(msg.acceleration), bool(msg.sheet_present))
         if self.lockstep:
             key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -182,13 +178,8 @@ class FuzzyController(Node):
 
     def _on_rollers(self, msg: RollerSpeeds) -> None:
         t = stamp_to_sec(msg.header.stamp)
-        if not all(math.isfinite(v) for v in (msg.driving, msg.driven)):
-            self.diag.count("nonfinite_roller_speed")
+        if not self._roller_gate.accept(t, msg.driving, msg.driven):
             return
-        if t < self._last_roller_t:
-            self.diag.count("backwards_roller_stamp")
-            return
-        self._last_roller_t = t
         r = RollerSample(t, float(msg.driving), float(msg.driven))
         if self.lockstep:
             key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

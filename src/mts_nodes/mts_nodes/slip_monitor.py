@@ -16,7 +16,16 @@ from mts_core.estimation.slip import slip
 from rclpy.node import Node
 
 from mts_interfaces.msg import RollerSpeeds, SheetState, Slip
-from mts_nodes.common import SAMPLE_QOS, STATE_QOS, Diagnostics, Param, Parameters, run, stamp_to_sec
+from mts_nodes.common import (
+    SAMPLE_QOS,
+    STATE_QOS,
+    Diagnostics,
+    InputGate,
+    Param,
+    Parameters,
+    run,
+    stamp_to_sec,
+)
 
 PARAMS = [
     Param("max_age", 0.05, "s, an input older than this makes the slip invalid", lo=1e-4, hi=60.0),
@@ -29,32 +38,22 @@ class SlipMonitor(Node):
         self.params = Parameters(self, PARAMS)
         self.diag = Diagnostics(self)
         self._roller: tuple[float, float] | None = None  # (stamp s, m/s)
-        self._last_roller_t = -math.inf
-        self._last_sheet_t = -math.inf
+        self._roller_gate = InputGate(self.diag, "nonfinite_roller_speed", "backwards_roller_stamp")
+        self._sheet_gate = InputGate(self.diag, "nonfinite_sheet_speed", "backwards_sheet_stamp")
         self.pub = self.create_publisher(Slip, "sheet/slip", STATE_QOS)
         self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
         self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
 
     def _on_rollers(self, msg: RollerSpeeds) -> None:
         t = stamp_to_sec(msg.header.stamp)
-        if not math.isfinite(msg.driving):
-            self.diag.count("nonfinite_roller_speed")
+        if not self._roller_gate.accept(t, msg.driving):
             return
-        if t < self._last_roller_t:
-            self.diag.count("backwards_roller_stamp")
-            return
-        self._last_roller_t = t
         self._roller = (t, float(msg.driving))
 
     def _on_sheet(self, msg: SheetState) -> None:
         t = stamp_to_sec(msg.header.stamp)
-        if not math.isfinite(msg.velocity):
-            self.diag.count("nonfinite_sheet_speed")
+        if not self._sheet_gate.accept(t, msg.velocity):
             return
-        if t < self._last_sheet_t:
-            self.diag.count("backwards_sheet_stamp")
-            return
-        self._last_sheet_t = t
         if self._roller is None:
             rt, rv, age = t, 0.0, math.inf
         else:
