@@ -29,9 +29,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from mts_nodes.bag_recorder import import_message
-from mts_nodes.common import Diagnostics, Param, ParameterError, Parameters, run
-
-OK, WARN, ERROR = 0, 1, 2
+from mts_nodes.common import ERROR, OK, WARN, Diagnostics, Param, ParameterError, Parameters, run
 
 
 def deserialize(msgtype: str, raw: bytes) -> Any:

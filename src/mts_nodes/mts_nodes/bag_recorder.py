@@ -43,6 +43,9 @@ from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
 from mts_nodes.common import (
+    ERROR,
+    OK,
+    WARN,
     Diagnostics,
     Param,
     ParameterError,
@@ -52,10 +55,6 @@ from mts_nodes.common import (
     regex_check,
     run,
 )
-
-# DiagnosticStatus levels as ints: common.Diagnostics packs them with bytes([level]), and the
-# Jazzy constants DiagnosticStatus.OK/WARN/ERROR are already bytes.
-OK, WARN, ERROR = 0, 1, 2
 
 
 def import_message(type_name: str) -> Any:
