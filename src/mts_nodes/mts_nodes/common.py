@@ -235,10 +235,19 @@ class Diagnostics:
     ``count(name)`` counts dropped/invalid inputs; any count that grew since the last
     publication raises the level to WARN with a message naming it. ``set(level, message)``
     sets the node's own condition (e.g. watchdog tripped); ``kv`` holds extra values.
+    ``refresh``, when given, returns values computed only when a status is published
+    (statistics a hot path should not recompute per sample); they update ``kv``.
     """
 
-    def __init__(self, node: Node, period: float = 1.0, hardware_id: str = "") -> None:
+    def __init__(
+        self,
+        node: Node,
+        period: float = 1.0,
+        hardware_id: str = "",
+        refresh: Callable[[], dict[str, Any]] | None = None,
+    ) -> None:
         self._node = node
+        self._refresh = refresh
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.level = OK
         self.message = "ok"
@@ -265,6 +274,10 @@ class Diagnostics:
             self.counts[name] = self.counts.get(name, 0) + n
 
     def status(self) -> DiagnosticStatus:
+        if self._refresh is not None:
+            fresh = self._refresh()
+            with self._lock:
+                self.kv.update(fresh)
         with self._lock:
             level, message = _level(self.level), self.message
             grown = [k for k, v in self.counts.items() if v > self._reported.get(k, 0)]

@@ -123,7 +123,7 @@ class SimPlant(Node):
         self.dt = float(p["sample_period"])
         self.lockstep = bool(p["lockstep"])
         self.config_path = path
-        self.diag = Diagnostics(self, hardware_id="sim_plant")
+        self.diag = Diagnostics(self, hardware_id="sim_plant", refresh=self._kv)
         self.pub_enc = self.create_publisher(EncoderCounts, "sim/encoders", SAMPLE_QOS)
         self.pub_lc = self.create_publisher(LoadCellRaw, "sim/load_cells", SAMPLE_QOS)
         self.pub_edges = self.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
@@ -157,7 +157,6 @@ class SimPlant(Node):
             self.create_timer(0.0, self._tick_free, clock=steady)
         if p["autofeed"]:
             self.plant.feed_sheet()
-        self.diag.kv.update(self._kv())
         self.get_logger().info(
             f"plant: {cfg.sheet.model} sheet, {cfg.contact.law} nip, N = {cfg.contact.normal_force} N, "
             f"period {self.dt * 1e3:g} ms, {'lockstep' if self.lockstep else 'real time' if p['realtime'] else 'free'}"
@@ -303,8 +302,6 @@ class SimPlant(Node):
         m.lost_steps = tr.lost_steps
         self.pub_truth.publish(m)
         self.samples += 1
-        if self.samples % 100 == 0:
-            self.diag.kv.update(self._kv())
 
     def _kv(self) -> dict[str, Any]:
         return {
@@ -322,7 +319,6 @@ class SimPlant(Node):
 
     def safe_stop(self) -> None:
         self.diag.set(OK, "stopped")
-        self.diag.kv.update(self._kv())
         self.diag.publish()
 
 
