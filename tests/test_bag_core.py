@@ -226,6 +226,28 @@ def test_recover_of_a_file_cut_mid_chunk_keeps_the_chunks_before(tmp_path: Path,
     assert not report.files[0].complete
 
 
+def test_recover_stops_at_a_chunk_whose_bytes_changed_on_disk(tmp_path: Path, typestore) -> None:  # type: ignore[no-untyped-def]
+    """Chunks carry their CRC: an uncompressed chunk with one flipped byte is refused by the
+    scan, which keeps every chunk before it (without the CRC the damaged message would be
+    recovered silently)."""
+    _write_bag(tmp_path / "bag", typestore, n=300, chunk_size=2048)
+    path = tmp_path / "bag" / "bag_0.mcap"
+    with open(path, "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if type(r).__name__ == "Chunk"]
+    assert len(chunks) >= 4 and all(c.uncompressed_crc != 0 for c in chunks)  # type: ignore[attr-defined]
+    data = bytearray(path.read_bytes())
+    # flip one byte of a message's text inside the third chunk
+    third = bytes(chunks[2].data)  # type: ignore[attr-defined]
+    at = data.index(third) + third.index(b"msg ") + 4
+    data[at] ^= 0x01
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    report = recover(damaged, tmp_path / "out")
+    got = [m[4].data for m in decode_messages(tmp_path / "out")]
+    assert "CRC" in report.files[0].problem or "crc" in report.files[0].problem.lower()
+    assert 0 < len(got) < 300 and got == [f"msg {i}" for i in range(len(got))]
+
+
 def _mts(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "mts_bringup.cli", *args],

@@ -192,7 +192,8 @@ def test_recorded_channels_carry_qos_and_type_hash(recorded) -> None:  # type: i
 
 
 def _npm_ready() -> str | None:
-    if (JS / "node_modules" / "@mcap" / "core").is_dir():
+    wanted = json.loads((JS / "package.json").read_text())["dependencies"]
+    if all((JS / "node_modules" / name).is_dir() for name in wanted):
         return None
     if shutil.which("npm") is None:
         return "npm is not installed"
@@ -206,13 +207,26 @@ def _npm_ready() -> str | None:
     return None if r.returncode == 0 else f"npm install failed (no registry?): {r.stderr.strip()[-300:]}"
 
 
-def test_nodejs_mcap_core_reads_the_same_counts_and_values(recorded) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
+def test_nodejs_mcap_core_reads_the_same_counts_and_values(recorded, compression: str, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The recorder's bag, and the same bag with zstd and lz4 chunks, read by Foxglove's own
+    reader and decoders (what the Foxglove app uses on a dropped bag)."""
     reason = _npm_ready()
     if reason:
         pytest.skip(reason)
     from mts_core.bag.reader import read_messages
+    from mts_core.bag.rewrite import OutputBag, rewrite
 
     bag, sent = recorded
+    if compression != "none":
+        out = tmp_path / "bag"
+        rewrite([bag], [OutputBag(uri=str(out), all_topics=True, compression_mode="file", compression_format=compression)])
+        bag = out
+    from mcap.stream_reader import StreamReader
+
+    with open(bag / "bag_0.mcap", "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if type(r).__name__ == "Chunk"]
+    assert chunks and {c.compression or "none" for c in chunks} == {compression}  # type: ignore[attr-defined]
     r = subprocess.run(
         ["node", str(JS / "read_bag.js"), str(bag / "bag_0.mcap")], capture_output=True, text=True, timeout=60
     )

@@ -1,12 +1,14 @@
 // Reads one .mcap file with @mcap/core (indexed reader: summary + chunk indexes), decodes
 // every message with @foxglove/rosmsg2-serialization from the ros2msg schema stored in the
-// file, and prints JSON: {profile, topics: {topic: {schema, encoding, count, metadata,
+// file (zstd and lz4 chunks through Foxglove's WebAssembly decompressors), and prints JSON: {profile, topics: {topic: {schema, encoding, count, metadata,
 // messages: [...]}}} with bigints as strings. Usage: node read_bag.js FILE.mcap
 "use strict";
 const fs = require("fs");
 const { McapIndexedReader } = require("@mcap/core");
 const { parse } = require("@foxglove/rosmsg");
 const { MessageReader } = require("@foxglove/rosmsg2-serialization");
+const zstd = require("@foxglove/wasm-zstd");
+const lz4 = require("@foxglove/wasm-lz4");
 
 class FileReadable {
   constructor(path) { this.fd = fs.openSync(path, "r"); this.sz = BigInt(fs.fstatSync(this.fd).size); }
@@ -31,9 +33,13 @@ function plain(v) {
 }
 
 async function main() {
+  await Promise.all([zstd.isLoaded, lz4.isLoaded]);
   const reader = await McapIndexedReader.Initialize({
     readable: new FileReadable(process.argv[2]),
-    decompressHandlers: {},
+    decompressHandlers: {
+      zstd: (data, size) => zstd.decompress(data, Number(size)),
+      lz4: (data, size) => lz4(data, Number(size)),
+    },
   });
   const out = { profile: reader.header.profile, topics: {} };
   const decoders = new Map();

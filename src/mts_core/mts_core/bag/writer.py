@@ -1,4 +1,5 @@
-"""A rosbag2 bag directory writer: metadata.yaml (version 9) plus one or more .mcap files.
+"""A rosbag2 bag directory writer: metadata.yaml (version 9) plus one or more .mcap files,
+each written through the ``mcap`` library (mcap_io.McapWriter).
 
 What it writes is what ``ros2 bag record -s mcap`` (rosbag2_storage_mcap, Jazzy) writes:
 ``<dir>/<name>_<n>.mcap`` files (``name`` = the directory's name, ``n`` from 0 per split),
@@ -23,7 +24,7 @@ from mts_core.bag.mcap_io import COMPRESSIONS, McapWriter
 from mts_core.bag.metadata import BagMetadata, FileInfo, TopicInfo, qos_profiles_yaml
 from mts_core.bag.schema import message_definition, type_description_hash
 
-LIBRARY = "mts_core.bag (rosbag2_storage_mcap layout)"
+LIBRARY = "mts_core.bag (rosbag2_storage_mcap layout) through the mcap library"
 MIN_SPLIT_SIZE = 1024  # bytes, as rosbag2_storage_mcap's get_minimum_split_file_size
 
 
@@ -32,8 +33,6 @@ class _Topic:
     info: TopicInfo
     encoding: str
     definition: str
-    channel_id: int = 0
-    schema_id: int = 0
 
 
 @dataclass
@@ -44,6 +43,8 @@ class _File:
     end_ns: int = 0
     count: int = 0
     opened_at: float = field(default_factory=time.monotonic)
+    schemas: dict[str, int] = field(default_factory=dict)  # type name -> schema id in this file
+    channels: dict[str, int] = field(default_factory=dict)  # topic -> channel id in this file
 
 
 class BagWriter:
@@ -93,7 +94,6 @@ class BagWriter:
             else os.environ.get("ROS_DISTRO", "jazzy") or "jazzy",
         )
         self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
         self._files: list[FileInfo] = []
         self._file: _File | None = None
         self._closed = False
@@ -105,7 +105,6 @@ class BagWriter:
         path = self.directory / f"{self.name}_{index}.mcap"
         w = McapWriter(str(path), self.compression, self.chunk_size, self.flush_interval, LIBRARY)
         self._file = _File(path=path, writer=w)
-        self._schemas = {}
         w.add_metadata("rosbag2", {"serialized_metadata": self._snapshot(initial=True).serialized()})
         for topic in self._topics.values():
             self._register(topic)
@@ -150,14 +149,12 @@ class BagWriter:
         f = self._file
         assert f is not None
         t = topic.info
-        sid = self._schemas.get(t.type)
+        sid = f.schemas.get(t.type)
         if sid is None:
-            sid = len(self._schemas) + 1
-            self._schemas[t.type] = sid
-            f.writer.add_schema(sid, t.type, topic.encoding, topic.definition.encode("utf-8"))
-        topic.schema_id = sid
-        f.writer.add_channel(
-            topic.channel_id,
+            sid = f.schemas[t.type] = f.writer.add_schema(
+                t.type, topic.encoding, topic.definition.encode("utf-8")
+            )
+        f.channels[t.name] = f.writer.add_channel(
             sid,
             t.name,
             t.serialization_format,
@@ -176,13 +173,13 @@ class BagWriter:
         serialization_format: str = "cdr",
         definition: tuple[str, str] | None = None,
     ) -> int:
-        """Register a topic (idempotent); returns its channel id.
+        """Register a topic (idempotent); returns its channel id in the current file.
 
         The schema text and hash come from the installed interface files unless given.
         """
-        existing = self._topics.get(name)
-        if existing is not None:
-            return existing.channel_id
+        assert self._file is not None
+        if name in self._topics:
+            return self._file.channels[name]
         encoding, text = definition if definition is not None else message_definition(type_name)
         info = TopicInfo(
             name=name,
@@ -191,10 +188,10 @@ class BagWriter:
             offered_qos_profiles=list(offered_qos_profiles or []),
             type_description_hash=type_hash if type_hash is not None else type_description_hash(type_name),
         )
-        topic = _Topic(info=info, encoding=encoding, definition=text, channel_id=len(self._topics) + 1)
+        topic = _Topic(info=info, encoding=encoding, definition=text)
         self._topics[name] = topic
         self._register(topic)
-        return topic.channel_id
+        return self._file.channels[name]
 
     def write(
         self, topic: str, log_time_ns: int, publish_time_ns: int, data: bytes, sequence: int = 0
@@ -212,7 +209,7 @@ class BagWriter:
             self.split()
             f = self._file
             assert f is not None
-        f.writer.add_message(t.channel_id, log_time_ns, publish_time_ns, data, sequence)
+        f.writer.add_message(f.channels[topic], log_time_ns, publish_time_ns, data, sequence)
         if f.start_ns < 0 or log_time_ns < f.start_ns:
             f.start_ns = log_time_ns
         if log_time_ns > f.end_ns:
