@@ -208,7 +208,9 @@ def _npm_ready() -> str | None:
 
 
 @pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
-def test_nodejs_mcap_core_reads_the_same_counts_and_values(recorded, compression: str, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_nodejs_mcap_core_reads_the_same_counts_and_values(
+    recorded, compression: str, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
     """The recorder's bag, and the same bag with zstd and lz4 chunks, read by Foxglove's own
     reader and decoders (what the Foxglove app uses on a dropped bag)."""
     reason = _npm_ready()
@@ -220,7 +222,14 @@ def test_nodejs_mcap_core_reads_the_same_counts_and_values(recorded, compression
     bag, sent = recorded
     if compression != "none":
         out = tmp_path / "bag"
-        rewrite([bag], [OutputBag(uri=str(out), all_topics=True, compression_mode="file", compression_format=compression)])
+        rewrite(
+            [bag],
+            [
+                OutputBag(
+                    uri=str(out), all_topics=True, compression_mode="file", compression_format=compression
+                )
+            ],
+        )
         bag = out
     from mcap.stream_reader import StreamReader
 

@@ -253,3 +253,35 @@ def test_iio_sysfs_node_reads_raw_and_scale_as_newtons(probe, tmp_path, cal_file
     finally:
         stop(proc)
         ls.close()
+
+
+def test_a_second_reader_under_another_name_has_services_of_its_own(probe):
+    """Node services are private names (~/tare): a second load-cell reader and a second
+    stepper driver started beside the first under other names get services of their own
+    instead of colliding, also where the services live on a companion node."""
+    procs = [
+        start_node("load_cell_reader", {"autostart": False}),
+        start_node("load_cell_reader", {"autostart": False}, name="load_cell_reader_b"),
+        start_node("stepper_driver", {"autostart": False}, name="stepper_driver_b"),
+    ]
+    want = {
+        "/rig/load_cell_reader/tare",
+        "/rig/load_cell_reader/calibrate_span",
+        "/rig/load_cell_reader_b/tare",
+        "/rig/load_cell_reader_b/calibrate_span",
+        "/rig/stepper_driver_b/enable",
+        "/rig/stepper_driver_b/emergency_stop",
+    }
+    try:
+        names: set[str] = set()
+
+        def listed() -> bool:
+            names.clear()
+            names.update(n for n, _ in probe.get_service_names_and_types())
+            return want <= names
+
+        wait_for(listed, 20, what="the services of both readers and the second driver")
+        assert not any(n.startswith("/rig/load_cell_reader_services/") and n.endswith("tare") for n in names)
+    finally:
+        for p in procs:
+            stop(p)

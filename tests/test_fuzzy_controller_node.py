@@ -71,7 +71,7 @@ def test_real_time_watchdog_stale_feedforward_then_trim_and_target_service(probe
         )
         assert got["state"][-1].input_names == ["e", "a"]
         assert got["state"][-1].error == pytest.approx(0.002, abs=1e-9)
-        cli = node.create_client(SetTargetSpeed, "controller/set_target_speed")
+        cli = node.create_client(SetTargetSpeed, "fuzzy_controller/set_target_speed")
         assert cli.wait_for_service(timeout_sec=10.0)
         fut = cli.call_async(SetTargetSpeed.Request(speed=0.08))
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)

@@ -6,7 +6,7 @@ and ``rate``; ``start_offset`` (s) skips the beginning; ``loop`` starts over at 
 /clock (rosgraph_msgs/Clock) at ``clock_rate`` Hz with the playback time, for nodes running
 with use_sim_time. Publisher QoS comes from the recorded ``offered_qos_profiles``
 (reliability and durability of the first offer; KEEP_LAST with at least depth 100).
-Services: bag_player/pause, bag_player/resume, bag_player/step (std_srvs/Trigger; step
+Services, private (~/pause: /<ns>/<node name>/pause): bag_player/pause, bag_player/resume, bag_player/step (std_srvs/Trigger; step
 publishes the next message while paused). Without ``loop`` the node exits at the end.
 
 Also here, for code that reads bags with rclpy types: ``deserialize(msgtype, raw)`` and
@@ -136,9 +136,9 @@ class BagPlayer(Node):
         self._published = 0
         self._loops = 0
         self._done = False
-        self.create_service(Trigger, "bag_player/pause", self._srv_pause)
-        self.create_service(Trigger, "bag_player/resume", self._srv_resume)
-        self.create_service(Trigger, "bag_player/step", self._srv_step)
+        self.create_service(Trigger, "~/pause", self._srv_pause)
+        self.create_service(Trigger, "~/resume", self._srv_resume)
+        self.create_service(Trigger, "~/step", self._srv_step)
         if self._clock_pub is not None:
             self.create_timer(1.0 / float(self.params["clock_rate"]), self._publish_clock)
         self.create_timer(1.0, self._update_diag)

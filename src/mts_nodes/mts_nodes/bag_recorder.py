@@ -17,7 +17,7 @@ a writer thread drains into mts_core.bag.BagWriter. The executor (services, disc
 diagnostics) never does file I/O. log_time is the receive time (rmw's received_timestamp, or the node's clock when
 use_sim_time is set), publish_time the source timestamp.
 
-Services: bag_recorder/start, bag_recorder/stop (std_srvs/Trigger; stop closes the bag,
+Services, private (~/start: /<ns>/<node name>/start): bag_recorder/start, bag_recorder/stop (std_srvs/Trigger; stop closes the bag,
 start opens a new one, ``<output>_<n>`` after the first), bag_recorder/pause
 (std_srvs/SetBool; true pauses: messages are dropped until resumed). On SIGINT/SIGTERM the
 bag is closed cleanly (summary + metadata.yaml).
@@ -185,9 +185,9 @@ class BagRecorder(Node):
         self._running = True
         self._thread.start()
         self._readers = PolledReaders(self, lambda: float(self.params["poll_period"]), after_pass=self._taken)
-        self.create_service(Trigger, "bag_recorder/start", self._srv_start)
-        self.create_service(Trigger, "bag_recorder/stop", self._srv_stop)
-        self.create_service(SetBool, "bag_recorder/pause", self._srv_pause)
+        self.create_service(Trigger, "~/start", self._srv_start)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
+        self.create_service(SetBool, "~/pause", self._srv_pause)
         reason = self._start()
         if reason:
             self._running = False

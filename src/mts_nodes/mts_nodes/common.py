@@ -581,9 +581,11 @@ class WaitingServices:
     in the node's namespace, spun by its own executor on a daemon thread, so the node itself
     keeps the single-threaded EventsExecutor of :func:`run` (a multi-threaded executor would
     cost every sample several times the CPU) and goes on receiving while a service waits.
-    Service names are resolved in the node's namespace, as the node's own would be."""
+    Service names are resolved as the node's own would be: in its namespace, and a private
+    name (``~/tare``) under the node's own name, not the companion's."""
 
     def __init__(self, node: Node) -> None:
+        self._owner = node.get_fully_qualified_name()
         self._node = companion_node(node, "services")
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(self._node)
@@ -592,6 +594,8 @@ class WaitingServices:
         self._thread.start()
 
     def create_service(self, srv_type: Any, name: str, callback: Callable[[Any, Any], Any]) -> Any:
+        if name.startswith("~/"):
+            name = self._owner + name[1:]
         return self._node.create_service(srv_type, name, callback)
 
     def _spin(self) -> None:

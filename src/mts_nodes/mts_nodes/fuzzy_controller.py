@@ -12,7 +12,8 @@ backwards, not finite). Timing (docs/graph.md):
   publishes the (stale) feedforward whenever no sheet/state arrived for ``stale_timeout``, so
   the stepper driver's command watchdog stays fed while the node runs.
 
-Service ``controller/set_target_speed`` (SetTargetSpeed) sets the target; the parameter
+Service ``~/set_target_speed`` (SetTargetSpeed; private: /<ns>/fuzzy_controller/set_target_speed)
+sets the target; the parameter
 ``target_speed`` does the same. Bad values are refused with a reason, the old value kept.
 """
 
@@ -135,7 +136,7 @@ class FuzzyController(Node):
         self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
         self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
         self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
-        self.create_service(SetTargetSpeed, "controller/set_target_speed", self._on_set_target)
+        self.create_service(SetTargetSpeed, "~/set_target_speed", self._on_set_target)
         if not self.lockstep:
             self._wall = self.get_clock()
             # keep-alive: with no sheet/state for one period the controller still answers (the

@@ -11,7 +11,7 @@ calibration, $XDG_CONFIG_HOME/mts/load_cells.yaml (~/.config/mts/...), when it e
 installed mts_bringup/config/load_cells.yaml): F = (counts - offset) * scale
 (mts_core.devices.load_cell). Publishes nip/left/wrench, nip/right/wrench and nip/force
 (geometry_msgs/WrenchStamped, force.z = normal force in N), and nip/overload (std_msgs/Bool,
-latched, on change). Services: load_cell_reader/tare (std_srvs/Trigger: averages the next
+latched, on change). Services (private, ~/): load_cell_reader/tare (std_srvs/Trigger: averages the next
 ``tare_samples`` readings and sets the offsets) and load_cell_reader/calibrate_span
 (mts_interfaces/CalibrateSpan: the same for one cell under a known force, setting its scale;
 the force must be within the cell's ``rated_force``); both persist atomically to
@@ -148,8 +148,8 @@ class LoadCellReader(SensorDriver):
         # (WaitingServices), so samples keep arriving on this node's executor while they wait
         self._lock = threading.Lock()
         self._waiting = WaitingServices(self)
-        self._waiting.create_service(Trigger, "load_cell_reader/tare", self._on_tare)
-        self._waiting.create_service(CalibrateSpan, "load_cell_reader/calibrate_span", self._on_span)
+        self._waiting.create_service(Trigger, "~/tare", self._on_tare)
+        self._waiting.create_service(CalibrateSpan, "~/calibrate_span", self._on_span)
         self.diag.set(OK, "unconfigured")
         if self.params["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:

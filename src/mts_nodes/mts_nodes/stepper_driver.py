@@ -11,7 +11,9 @@ A lifecycle node owning the stepper drive through one backend (parameter ``backe
 The behaviour (ramp, speed limit, watchdog, enable, e-stop) is mts_core.devices.stepper.
 Lifecycle: configure opens the device, activate starts output, deactivate disables it at once,
 cleanup releases the device. ``autostart: true`` configures and activates at start.
-Services: stepper_driver/enable (std_srvs/SetBool), stepper_driver/emergency_stop (Trigger).
+Services, private (``~/enable`` is /<ns>/<node name>/enable, so a second driver under another
+name has its own): stepper_driver/enable (std_srvs/SetBool),
+stepper_driver/emergency_stop (Trigger).
 
 Safety invariants (docs/drivers.md):
 
@@ -185,8 +187,8 @@ class StepperDriver(LifecycleNode):
         self._backstop_timer: Any = None
         self.backstop_trips = 0
         self._last_tick_output = -math.inf
-        self.create_service(SetBool, "stepper_driver/enable", self._on_enable)
-        self.create_service(Trigger, "stepper_driver/emergency_stop", self._on_estop)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
         if self.params["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
