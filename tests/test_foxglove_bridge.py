@@ -403,3 +403,161 @@ def test_parameters_panel_reads_and_sets_node_parameters_and_shows_a_refusal(
         stop(proc)
         stop(fc)
     assert "Traceback" not in log.read_text()
+
+
+def run_act(port: int, *args: str, timeout: float = 60.0) -> list[dict[str, Any]]:
+    """tests/js_ws/act.js against the bridge: its JSON events."""
+    r = subprocess.run(
+        ["node", str(JS / "act.js"), "--url", f"ws://127.0.0.1:{port}", *args],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    assert r.returncode == 0, f"act.js failed ({r.returncode}): {r.stderr}\n{r.stdout[-2000:]}"
+    return [json.loads(line) for line in r.stdout.splitlines()]
+
+
+class Spin:
+    """Spins the test's node on a thread while a client acts; collects messages per topic."""
+
+    def __init__(self, node: Any) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.node = node
+        self.got: dict[str, list[Any]] = {}
+        self._subs: list[Any] = []
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(node)
+        self._run = True
+        import threading
+
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+
+    def listen(self, msg_type: Any, topic: str, qos: Any) -> None:
+        self.got[topic] = []
+        self._subs.append(self.node.create_subscription(msg_type, topic, self.got[topic].append, qos))
+
+    def _spin(self) -> None:
+        while self._run:
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def __enter__(self) -> Spin:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._run = False
+        self._thread.join(5.0)
+        self._executor.remove_node(self.node)
+        self._executor.shutdown()
+        for s in self._subs:
+            self.node.destroy_subscription(s)
+
+
+def test_service_call_and_publish_panels_act_on_the_rig(node_client: Path, rig: Rig, tmp_path: Path) -> None:
+    """What the Foxglove app's Service Call and Publish panels do, through the bridge: latch
+    the stepper driver's e-stop, clear it, then drive the motor with speed commands from the
+    client; when the client stops publishing the driver's watchdog stops the motor. A channel
+    outside the namespace is refused with a reason, and a call the node does not answer in
+    time fails with one."""
+    from mts_core.bag.schema import ros2msg_definition
+    from mts_nodes.common import SAMPLE_QOS
+
+    from mts_interfaces.msg import SpeedCommand, StepperOutput
+
+    driver = start_node("stepper_driver", {"autostart": True}, log=tmp_path / "driver.log")
+    cells = start_node(
+        "load_cell_reader", {"autostart": True}, log=tmp_path / "cells.log"
+    )  # no plant: no samples
+    proc, port, log = start_bridge(tmp_path, service_timeout=1.0)
+    schema = tmp_path / "SpeedCommand.msg"
+    schema.write_text(ros2msg_definition("mts_interfaces/msg/SpeedCommand"))
+    command = {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "speed": 0.05}  # 0 stamp: now
+    try:
+        with Spin(rig.node) as spin:
+            spin.listen(SpeedCommand, "/rig/feed/speed_command", SAMPLE_QOS)
+            spin.listen(StepperOutput, "/rig/sim/stepper", SAMPLE_QOS)
+            events = run_act(
+                port,
+                "--advertise", "/elsewhere/cmd=mts_interfaces/msg/SpeedCommand",
+                "--call", "/rig/stepper_driver/emergency_stop={}",
+                "--call", '/rig/stepper_driver/enable={"data": true}',
+                "--call", "/rig/load_cell_reader/tare={}",
+                "--publish", f"/rig/feed/speed_command={json.dumps(command)}",
+                "--type", "mts_interfaces/msg/SpeedCommand", "--schema-file", str(schema), "--count", "25",
+            )  # fmt: skip
+            outputs = spin.got["/rig/sim/stepper"]
+            wait_for(
+                lambda: len(spin.got["/rig/feed/speed_command"]) >= 25,
+                10.0,
+                what=f"the client's 25 commands (got {len(spin.got['/rig/feed/speed_command'])}; {events})",
+            )
+            wait_for(
+                lambda: bool(outputs) and not outputs[-1].enabled, 5.0, what="the watchdog to stop the motor"
+            )
+    finally:
+        stop(proc)
+        stop(driver)
+        stop(cells)
+    info = events[0]
+    assert {"services", "clientPublish", "parameters"} <= set(info["capabilities"]) and info[
+        "supportedEncodings"
+    ] == ["cdr"]
+    assert "time" not in info["capabilities"]  # wall clock: the app's own
+    by_service = {e["service"]: e for e in events if e["event"] in ("response", "failure")}
+    estop = by_service["/rig/stepper_driver/emergency_stop"]
+    assert (
+        estop["event"] == "response" and estop["type"] == "std_srvs/srv/Trigger" and estop["data"]["success"]
+    )
+    enable = by_service["/rig/stepper_driver/enable"]
+    assert enable["event"] == "response" and enable["data"]["success"], enable
+    tare = by_service["/rig/load_cell_reader/tare"]
+    assert tare["event"] == "failure" and "no answer within 1 s" in tare["message"], tare
+    (refused,) = [e for e in events if e["event"] == "status"]
+    assert (
+        refused["level"] == 2
+        and "/elsewhere/cmd" in refused["message"]
+        and "only topics under /rig/" in refused["message"]
+    )
+    sent = spin.got["/rig/feed/speed_command"]
+    assert [m.speed for m in sent] == [0.05] * 25 and all(m.header.stamp.sec == 0 for m in sent)
+    running = [o for o in outputs if o.enabled and o.step_rate > 0]
+    assert running, "the motor ran on the client's commands"
+    assert max(o.step_rate for o in running) <= 0.05 / (2 * np.pi * 0.010) * 200 * 16 * 1.001
+    assert not outputs[-1].enabled  # the commander went silent: the driver stopped the motor
+    assert "Traceback" not in log.read_text()
+
+
+def test_time_capability_follows_the_simulated_clock(node_client: Path, rig: Rig, tmp_path: Path) -> None:
+    """With use_sim_time the bridge advertises the Time capability and broadcasts /clock's time,
+    so the app's timeline follows a lockstep run."""
+    import threading
+
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    clock_pub = rig.node.create_publisher(Clock, "/clock", 10)
+    proc, port, log = start_bridge(tmp_path, use_sim_time=True, time_period=0.01)
+    stop_clock = threading.Event()
+
+    def tick() -> None:
+        t = 5_000_000_000
+        while not stop_clock.is_set():
+            t += 10_000_000
+            clock_pub.publish(Clock(clock=Time(sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)))
+            time.sleep(0.01)
+
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    try:
+        events = run_act(port, "--time", "5")
+    finally:
+        stop_clock.set()
+        ticker.join(2.0)
+        stop(proc)
+        rig.node.destroy_publisher(clock_pub)
+    assert "time" in events[0]["capabilities"]
+    stamps = [int(e["timestamp"]) for e in events if e["event"] == "time"]
+    assert len(stamps) == 5 and stamps == sorted(stamps)
+    assert all(
+        5_000_000_000 < s < 5_000_000_000 + 600 * 10_000_000 for s in stamps
+    )  # simulated, not wall, time
+    assert "Traceback" not in log.read_text()

@@ -75,9 +75,33 @@ def referenced_paths() -> list[str]:
             paths.append(config["topicPath"])
         elif kind in ("DiagnosticSummary", "DiagnosticStatusPanel"):
             paths.append(config["topicToRender"])
+        elif kind == "Publish":
+            paths.append(config["topicName"])
+        elif kind in ("CallService", "Parameters"):
+            pass  # services, checked below; the Parameters panel names nothing
         else:
             pytest.fail(f"{LAYOUT.name}: panel {panel_id} is of a kind this test does not check")
     return paths
+
+
+def graph_services() -> dict[str, str]:
+    """Absolute service name -> its type as docs/graph.md's services column names it."""
+    ns = "/" + yaml.safe_load(GRAPH_YAML.read_text(encoding="utf-8"))["namespace"].strip("/")
+    services: dict[str, str] = {}
+    for line in GRAPH_DOC.read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if not line.startswith("|") or len(cells) < 4:
+            continue
+        for m in re.finditer(r"([a-z_]+(?:/[a-z_{},]+)+)\s*\(([^)]*)\)", cells[3]):
+            names, type_name = m.group(1), m.group(2)
+            head, _, tail = names.partition("{")
+            for name in tail.rstrip("}").split(",") if tail else [""]:
+                services[f"{ns}/{head}{name}"] = type_name
+    return services
+
+
+def service_panels() -> dict[str, dict[str, Any]]:
+    return {k: v for k, v in layout()["configById"].items() if k.startswith("CallService!")}
 
 
 def split_path(path: str) -> tuple[str, list[str]]:
@@ -139,3 +163,74 @@ def test_every_plotted_field_exists_in_its_message() -> None:
         known = msg_fields(type_name)
         for f in fields:
             assert f in known, f"{path}: {type_name} has no field {f!r} (fields: {', '.join(known)})"
+
+
+def test_layout_has_the_panels_that_act_on_the_rig() -> None:
+    """Parameters, e-stop, enable, target speed, tare and a speed-command Publish panel, each
+    on a service or topic of the graph with a request the service's type takes."""
+    from mts_core.bag.schema import interface_file
+
+    configs = layout()["configById"]
+    assert "Parameters!mts_parameters" in configs
+    services = graph_services()
+    assert "/rig/stepper_driver/emergency_stop" in services  # the parser read graph.md
+    named = {c["serviceName"]: c for c in service_panels().values()}
+    assert set(named) == {
+        "/rig/stepper_driver/emergency_stop",
+        "/rig/stepper_driver/enable",
+        "/rig/fuzzy_controller/set_target_speed",
+        "/rig/load_cell_reader/tare",
+    }
+    for name, config in named.items():
+        assert name in services, f"{LAYOUT.name} calls {name}, which docs/graph.md does not list"
+        short = services[name]
+        pkg = "mts_interfaces" if "/" not in short else short.split("/")[0]
+        srv = interface_file(f"{pkg}/srv/{short.split('/')[-1]}", ".srv").read_text(encoding="utf-8")
+        request_fields = {
+            parts[1]
+            for line in srv.split("---")[0].splitlines()
+            if len(parts := line.split("#")[0].split()) >= 2
+        }
+        assert set(json.loads(config["requestPayload"])) <= request_fields, (name, request_fields)
+    (publish,) = [c for k, c in configs.items() if k.startswith("Publish!")]
+    assert publish["topicName"] == "/rig/feed/speed_command"
+    assert publish["datatype"] == TOPIC_TYPES[publish["topicName"]]
+    assert set(json.loads(publish["value"])) <= set(msg_fields(publish["datatype"]))
+
+
+def test_layout_follows_the_namespace() -> None:
+    """`mts layout --namespace /lab/rig2` moves every topic and service name of the layout;
+    the shipped file is what it gives for graph.yaml's namespace."""
+    from mts_bringup.cli_layout import graph_namespace, layout_for
+
+    assert layout_for(graph_namespace()) == layout()
+    moved = json.dumps(layout_for("/lab/rig2"))
+    assert '"/rig/' not in moved
+    assert (
+        '"/lab/rig2/sheet/state.velocity"' in moved and '"/lab/rig2/stepper_driver/emergency_stop"' in moved
+    )
+    assert '"/diagnostics"' in moved  # absolute names stay
+    with pytest.raises(ValueError, match="not a ROS namespace"):
+        layout_for("/rig 2")
+
+
+def test_mts_layout_writes_a_file_and_refuses_to_overwrite_it(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "rig2.json"
+
+    def mts(*args: str) -> subprocess.CompletedProcess[str]:
+        cmd = [sys.executable, "-m", "mts_bringup.cli", "layout", *args]
+        return subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy(), timeout=60)
+
+    assert mts("--namespace", "/rig2", "-o", str(out)).returncode == 0
+    assert json.loads(out.read_text())["configById"]["CallService!mts_estop"]["serviceName"] == (
+        "/rig2/stepper_driver/emergency_stop"
+    )
+    again = mts("--namespace", "/rig3", "-o", str(out))
+    assert again.returncode == 2 and "exists" in again.stderr and "--overwrite" in again.stderr
+    assert "/rig2/" in out.read_text()  # kept
+    assert mts("--namespace", "/rig3", "-o", str(out), "--overwrite").returncode == 0
+    assert "/rig3/" in out.read_text()

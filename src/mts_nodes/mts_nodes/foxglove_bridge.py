@@ -19,9 +19,18 @@ publishers nothing. The subscriptions are polled (``common.PolledReaders``, ever
 message is logged with its receive time on the node clock (ns; the simulated clock when
 ``use_sim_time`` is true, so a lockstep run shows simulated time).
 
-Parameters capability: the Foxglove app's Parameters panel reads and sets the parameters of the
-nodes under the bridge's namespace, named ``<node>.<parameter>``; a value a node refuses keeps
-its old value and its reason shows as an error status (``mts_nodes.foxglove_params``).
+Capabilities that act on the rig (their ROS side on one companion node with its own thread,
+``mts_nodes.foxglove_ros``):
+
+- Parameters: the Foxglove app's Parameters panel reads and sets the parameters of the nodes
+  under the bridge's namespace, named ``<node>.<parameter>``; a value a node refuses keeps its
+  old value and its reason shows as an error status (``mts_nodes.foxglove_params``).
+- Services: the Service Call panel calls the services under the namespace (enable, e-stop,
+  tare, set target speed, lifecycle transitions), request and response in CDR with ros2msg
+  schemas (``mts_nodes.foxglove_services``).
+- ClientPublish: the Publish panel publishes messages (CDR) on topics under the namespace.
+- Time (only with ``use_sim_time``): the server broadcasts the node's clock every
+  ``time_period`` s of that clock, so the app's timeline follows simulated time in lockstep.
 
 Parameters: ``port`` (default 8765; 0 = any free port, logged), ``host`` (default 127.0.0.1,
 loopback only; the rig's operator sets 0.0.0.0 to serve the lab LAN, knowing the protocol has
@@ -31,7 +40,6 @@ no authentication), ``topics`` (regex searched in the absolute topic name), and
 
 from __future__ import annotations
 
-import importlib
 import re
 import threading
 from dataclasses import dataclass
@@ -57,6 +65,9 @@ from mts_nodes.common import (
     run,
 )
 from mts_nodes.foxglove_params import GraphParameters, to_python
+from mts_nodes.foxglove_ros import RosSide
+from mts_nodes.foxglove_services import ClientPublishers, GraphServices
+from mts_nodes.foxglove_services import interface_class as message_class
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
@@ -99,13 +110,22 @@ PARAMS = [
         hi=60.0,
     ),
     Param("poll_period", 0.01, "s between two passes over the watched topics' readers", lo=0.0005, hi=0.5),
+    Param(
+        "time_period",
+        0.05,
+        "s of the node's clock between two time broadcasts (Time capability, use_sim_time only)",
+        lo=0.001,
+        hi=10.0,
+        read_only=True,
+    ),
+    Param(
+        "service_timeout",
+        5.0,
+        "s a service call from the app waits for the ROS service's answer",
+        lo=0.1,
+        hi=120.0,
+    ),
 ]
-
-
-def message_class(type_name: str) -> Any:
-    """The generated Python class of 'pkg/msg/Type' (ImportError/AttributeError if absent)."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 @dataclass
@@ -144,6 +164,29 @@ class _Listener:
                 if not watchers:
                     del self._watchers[int(channel.id)]
         self._wake.trigger()
+
+    # --- ClientPublish capability (mts_nodes.foxglove_services) ----------------------------
+    publishers: ClientPublishers | None = None
+
+    def on_client_advertise(self, client: Any, channel: Any) -> None:
+        if self.publishers is None:
+            return
+        try:
+            reason = self.publishers.advertise(int(client.id), channel)
+        except TimeoutError as e:
+            reason = f"cannot publish on {channel.topic}: {e}"
+        if reason is not None:
+            self._status(reason, "Error")
+
+    def on_client_unadvertise(self, client: Any, client_channel_id: int) -> None:
+        if self.publishers is not None:
+            self.publishers.unadvertise(int(client.id), int(client_channel_id))
+
+    def on_message_data(self, client: Any, client_channel_id: int, data: bytes) -> None:
+        if self.publishers is not None and not self.publishers.publish(
+            int(client.id), int(client_channel_id), data
+        ):
+            self._status(f"message on client channel {client_channel_id}, which is not advertised", "Warning")
 
     # --- Parameters capability (mts_nodes.foxglove_params) ----------------------------------
     params: GraphParameters | None = None
@@ -202,6 +245,10 @@ class FoxgloveBridge(Node):
         self._wake = self.create_guard_condition(self._sync_subscriptions)
         self._listener = _Listener(self._wake)
         host, port = self.params["host"], self.params["port"]
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        capabilities = [Capability.Parameters, Capability.Services, Capability.ClientPublish]
+        if sim_time:
+            capabilities.append(Capability.Time)
         try:
             self._server: Any = foxglove.start_server(
                 name=f"mts {self.get_namespace()}",
@@ -209,12 +256,21 @@ class FoxgloveBridge(Node):
                 port=port,
                 context=self._fox_context,
                 server_listener=self._listener,
-                capabilities=[Capability.Parameters],
+                capabilities=capabilities,
+                supported_encodings=["cdr"],
             )
         except RuntimeError as e:
             raise ParameterError(f"cannot serve WebSocket on host {host} port {port}: {e}") from e
-        self._listener.params = GraphParameters(self)
+        self._ros = RosSide(self)
+        self._listener.params = GraphParameters(self._ros)
+        self._graph_services = GraphServices(
+            self._ros, self._server, timeout=float(self.params["service_timeout"])
+        )
+        self._listener.publishers = ClientPublishers(self._ros)
         self._listener.server = self._server
+        self._time_timer = (
+            self.create_timer(self.params["time_period"], self._broadcast_time) if sim_time else None
+        )
         self.port = int(self._server.port)
         self.url = f"ws://{host}:{self.port}"
         self.diagnostics.kv["url"] = self.url
@@ -226,6 +282,8 @@ class FoxgloveBridge(Node):
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if "topics" in changes:
             self._topic_re = re.compile(changes["topics"])  # checked by Param already
+        if "service_timeout" in changes and hasattr(self, "_services"):
+            self._graph_services.timeout = float(changes["service_timeout"])
         if "discovery_period" in changes:
             self.destroy_timer(self._discovery_timer)
             self._discovery_timer = self.create_timer(changes["discovery_period"], self.discover)
@@ -258,7 +316,13 @@ class FoxgloveBridge(Node):
         for topic, type_name in graph.items():
             if topic not in self._relays and (topic, type_name) not in self._unsupported:
                 self._open(topic, type_name)
+        for problem in self._graph_services.update(self.get_service_names_and_types()):
+            self.diagnostics.count("unsupported_service")
+            self.get_logger().warning(problem)
         self._sync_subscriptions()
+
+    def _broadcast_time(self) -> None:
+        self._server.broadcast_time(self.get_clock().now().nanoseconds)
 
     def _skip(self, topic: str, type_name: str, reason: str) -> None:
         if (topic, type_name) in self._unsupported:
@@ -324,6 +388,12 @@ class FoxgloveBridge(Node):
         kv["subscribed_topics"] = sum(r.subscription is not None for r in self._relays.values())
         kv["clients"] = self._listener.clients()
         kv["messages_relayed"] = sum(r.messages for r in self._relays.values())
+        kv["services"] = len(self._graph_services.names())
+        kv["service_calls"], kv["service_calls_failed"] = self._graph_services.counts()
+        publishers = self._listener.publishers
+        if publishers is not None:
+            kv["client_topics"] = ",".join(publishers.topics())
+            kv["client_messages"] = publishers.messages()
 
     def _relay_sink(self, relay: _Relay) -> Any:
         channel, clock = relay.channel, self.get_clock()
@@ -341,9 +411,11 @@ class FoxgloveBridge(Node):
             return
         self._stopped = True
         self._server.stop()
-        if self._listener.params is not None:
-            self._listener.params.close()
-            self._listener.params = None
+        self._listener.params = None
+        if self._listener.publishers is not None:
+            self._listener.publishers.close()
+            self._listener.publishers = None
+        self._ros.close()
         for relay in list(self._relays.values()):
             self._close(relay)
         self._readers.close()

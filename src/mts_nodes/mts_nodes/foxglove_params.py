@@ -3,27 +3,24 @@ under the bridge's namespace, read and set through each node's parameter service
 
 A parameter appears to Foxglove as ``<node>.<name>`` (``/rig/fuzzy_controller.target_speed``),
 as Foxglove's own ROS 2 bridge names them. The server calls back on its own threads; the ROS
-side runs on a companion node with its own executor thread: a callback has the service calls
-started there, then waits at most ``timeout`` s for the answers, leaving out a node that does
-not answer in time. A value a node refuses is not applied: the reply
+side runs on the bridge's companion node (``foxglove_ros.RosSide``): a callback has the
+service calls started there, then waits at most ``timeout`` s for the answers, leaving out a
+node that does not answer in time. A value a node refuses is not applied: the reply
 carries the node's current value, and a status message of level error carries the node's
 reason, which the Foxglove app shows.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import ParameterType
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from mts_nodes.common import companion_node
+from mts_nodes.foxglove_ros import RosSide
 
 
 def split_name(full: str) -> tuple[str, str]:
@@ -58,64 +55,27 @@ def coerce(value: Any, ros_type: int) -> Any:
 
 
 class GraphParameters:
-    """Reads and sets parameters of the nodes under ``node``'s namespace (not ``node`` itself)."""
+    """Reads and sets parameters of the nodes under the bridge's namespace (not the bridge's)."""
 
-    def __init__(self, node: Node, timeout: float = 3.0) -> None:
-        self.timeout = timeout
-        self._namespace = node.get_namespace().rstrip("/")
-        self._own = {node.get_fully_qualified_name()}
-        self._node = companion_node(node, "params")
-        self._own.add(self._node.get_fully_qualified_name())
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(self._node)
+    def __init__(self, ros: RosSide) -> None:
+        self._ros = ros
+        self.timeout = ros.timeout
+        self._node = ros.node
         self._clients: dict[str, AsyncParameterClient] = {}
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="foxglove_params", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self._node.context.ok():
-            self._executor.spin_once(timeout_sec=0.1)
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(timeout=2.0)
-        self._executor.remove_node(self._node)
-        self._node.destroy_node()
 
     def _issue(self, calls: Callable[[], dict[str, Any]]) -> dict[str, Any]:
-        """Run ``calls`` (which starts service calls and returns their futures) on the executor
-        thread, where rclpy entities are touched; the futures, or TimeoutError."""
-        done = threading.Event()
-        box: dict[str, Any] = {}
+        """Start the service calls on the ROS side's thread; their futures."""
+        return dict(self._ros.run(calls))
 
-        async def work() -> None:
-            try:
-                box["futures"] = calls()
-            finally:
-                done.set()
-
-        self._executor.create_task(work)
-        self._executor.wake()
-        if not done.wait(self.timeout):
-            raise TimeoutError(f"the bridge's parameter client did not run within {self.timeout:g} s")
-        return dict(box.get("futures", {}))
-
-    @staticmethod
-    def _wait(futures: dict[str, Any], deadline: float) -> dict[str, Any]:
-        """The results of the futures done by ``deadline`` (monotonic s); a node that does not
-        answer in time is left out rather than holding up the others."""
-        while time.monotonic() < deadline and not all(f.done() for f in futures.values()):
-            time.sleep(0.005)
-        return {k: f.result() for k, f in futures.items() if f.done() and f.result() is not None}
+    _wait = staticmethod(RosSide.wait)
 
     def _nodes(self) -> list[str]:
         out = []
         for name, ns in self._node.get_node_names_and_namespaces():
             full = ns.rstrip("/") + "/" + name
-            if name.startswith("_") or full in self._own:
+            if name.startswith("_") or self._ros.is_own(full):
                 continue
-            if ns.rstrip("/") == self._namespace or ns.startswith(self._namespace + "/"):
+            if self._ros.inside(full):
                 out.append(full)
         return sorted(set(out))
 

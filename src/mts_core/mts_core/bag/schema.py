@@ -94,23 +94,28 @@ def _msg_dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-def _full_text(root: str, ext: str, header: str) -> str:
+def _with_dependencies(text: str, package: str, ext: str, header: str, root: str) -> str:
+    """``text`` followed by every type it depends on, as rosbag2 writes them (see above)."""
     seen: set[str] = set()
 
-    def append(name: str, depth: int) -> str:
+    def append(text: str, pkg: str, depth: int) -> str:
         if depth <= 0:
             raise RecursionError(f"reached the maximum depth resolving the definition of {root}")
-        text = interface_file(name, ext).read_text(encoding="utf-8")
-        pkg = split_type(name)[0]
         deps = _msg_dependencies(text, pkg) if ext == ".msg" else sorted(set(_IDL_INCLUDE_RE.findall(text)))
         out = text
         for dep in deps:
             if dep not in seen:
                 seen.add(dep)
-                out += f"\n{SEPARATOR}\n{header}: {dep}\n" + append(dep, depth - 1)
+                dep_text = interface_file(dep, ext).read_text(encoding="utf-8")
+                out += f"\n{SEPARATOR}\n{header}: {dep}\n" + append(dep_text, split_type(dep)[0], depth - 1)
         return out
 
-    return append(root, 50)
+    return append(text, package, 50)
+
+
+def _full_text(root: str, ext: str, header: str) -> str:
+    text = interface_file(root, ext).read_text(encoding="utf-8")
+    return _with_dependencies(text, split_type(root)[0], ext, header, root)
 
 
 @functools.lru_cache(maxsize=256)
@@ -123,6 +128,30 @@ def ros2msg_definition(type_name: str) -> str:
     """The complete ``ros2msg`` definition of a message type (raises DefinitionNotFoundError)."""
     split_type(type_name)
     return _ros2msg_cached(type_name, tuple(ament_prefixes()))
+
+
+@functools.lru_cache(maxsize=64)
+def _srv_cached(type_name: str, prefixes: tuple[Path, ...]) -> tuple[str, str]:
+    del prefixes
+    pkg, _, name = split_type(type_name)
+    text = interface_file(f"{pkg}/srv/{name}", ".srv").read_text(encoding="utf-8")
+    lines = text.split("\n")
+    cut = next((i for i, line in enumerate(lines) if line.strip() == "---"), None)
+    if cut is None:
+        raise DefinitionNotFoundError(f"{type_name}: its .srv file has no '---' between request and response")
+    request, response = "\n".join(lines[:cut]).rstrip("\n"), "\n".join(lines[cut + 1 :]).strip("\n")
+    return (
+        _with_dependencies(request + "\n" if request else "", pkg, ".msg", "MSG", type_name),
+        _with_dependencies(response + "\n" if response else "", pkg, ".msg", "MSG", type_name),
+    )
+
+
+def ros2srv_definitions(type_name: str) -> tuple[str, str]:
+    """The complete ``ros2msg`` definitions of a service's request and response
+    (``pkg/srv/Type_Request``, ``pkg/srv/Type_Response``), each with its dependencies as
+    :func:`ros2msg_definition` writes them; raises DefinitionNotFoundError."""
+    split_type(type_name)
+    return _srv_cached(type_name, tuple(ament_prefixes()))
 
 
 def message_definition(type_name: str) -> tuple[str, str]:
