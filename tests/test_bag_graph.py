@@ -368,3 +368,96 @@ def test_recorder_killed_with_sigkill_loses_at_most_the_flush_interval(tmp_path:
     assert len(old) > 300
     missing = [text for text in old if text not in got]
     assert missing == []
+
+
+def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
+    """`mts bag play` in a terminal, as ros2 bag play: SPACE pauses (nothing is published
+    while paused), s plays one message, UP/DOWN change the rate by x1.1, SPACE resumes."""
+    import os
+    import pty
+    import threading
+
+    import rclpy
+    from mts_core.bag.writer import BagWriter
+    from rosbags.typesys import Stores, get_typestore
+    from std_msgs.msg import String
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / "kbd"
+    with BagWriter(bag) as w:
+        w.add_topic("/kbd/chatter", "std_msgs/msg/String")
+        for i in range(400):  # 20 s at 20 Hz
+            t = 1_000_000_000 + i * 50_000_000
+            w.write(
+                "/kbd/chatter",
+                t,
+                t,
+                store.serialize_cdr(store.types["std_msgs/msg/String"](data=f"m{i}"), "std_msgs/msg/String"),
+            )
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("kbd_probe", context=ctx)
+    got: list[str] = []
+    node.create_subscription(String, "/kbd/chatter", lambda m: got.append(m.data), 100)
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mts_bringup.cli", "bag", "play", str(bag)],
+        stdin=slave, stdout=slave, stderr=slave, env=os.environ.copy(), start_new_session=True,
+    )  # fmt: skip
+    os.close(slave)
+    out = bytearray()
+
+    def read_terminal() -> None:
+        while True:
+            try:
+                chunk = os.read(master, 1024)
+            except OSError:
+                return
+            if not chunk:
+                return
+            out.extend(chunk)
+
+    reader = threading.Thread(target=read_terminal, daemon=True)
+    reader.start()
+    spin = lambda: executor.spin_once(timeout_sec=0.02)  # noqa: E731
+
+    def said(text: str) -> bool:
+        return text in out.decode("utf-8", "replace")
+
+    def settle(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            spin()
+
+    try:
+        wait_for(lambda: said("Press SPACE") and len(got) >= 5, 30.0, spin, "playback and the controls' help")
+        os.write(master, b" ")
+        wait_for(lambda: said("Paused at"), 5.0, spin, f"pause on SPACE ({bytes(out)!r})")
+        settle(0.3)  # what was on the wire arrives
+        paused_at = len(got)
+        settle(1.0)
+        assert len(got) == paused_at, "nothing is published while paused"
+        os.write(master, b"s")
+        wait_for(lambda: len(got) == paused_at + 1, 5.0, spin, "one message on s")
+        assert got[-1] == f"m{int(got[-2][1:]) + 1}" and said("stepped one message")
+        os.write(master, b"\x1b[A")
+        wait_for(lambda: said("rate 1.100"), 5.0, spin, "UP: rate x1.1")
+        os.write(master, b"\x1b[B")
+        wait_for(lambda: said("rate 1.000"), 5.0, spin, "DOWN: rate back to 1.0")
+        settle(0.5)
+        assert len(got) == paused_at + 1  # a rate change does not resume
+        os.write(master, b" ")
+        wait_for(lambda: said("Playing") and len(got) > paused_at + 5, 5.0, spin, "resume on SPACE")
+        assert got == [f"m{int(got[0][1:]) + k}" for k in range(len(got))], "in order, none skipped"
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(15.0)
+        os.close(master)
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert rc == 0, bytes(out).decode("utf-8", "replace")[-2000:]

@@ -2,6 +2,7 @@
 
   mts bag record [-o DIR] [-a | TOPIC ... | -e REGEX] [-x REGEX] [--compression zstd] ...
   mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
+                   [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, s step, UP/DOWN rate)
   mts bag info BAG [--json]
   mts bag filter BAG ... -o DIR [--topics T ...] [-e REGEX] [-x REGEX] [--start S] [--end S] [--compression zstd]
   mts bag convert -i BAG [-i BAG ...] -o OUTPUT_OPTIONS.yaml     (as ros2 bag convert)
@@ -138,7 +139,12 @@ def _play(argv: list[str]) -> int:
         metavar="HZ",
         help="publish /clock at HZ (default 100 Hz when given without a value)",
     )
-    p.add_argument("--start-paused", action="store_true", help="wait for bag_player/resume")
+    p.add_argument("--start-paused", action="store_true", help="wait for bag_player/resume (or SPACE)")
+    p.add_argument(
+        "--disable-keyboard-controls",
+        action="store_true",
+        help="do not read SPACE (pause/resume), s (step), UP/DOWN (rate) from the terminal",
+    )
     p.add_argument("--ns", default="", help="node namespace (its services live there)")
     a = p.parse_args(argv)
     from mts_core.bag.reader import BagError, open_bag
@@ -158,6 +164,7 @@ def _play(argv: list[str]) -> int:
         "start_offset": a.start_offset,
         "clock": a.clock > 0,
         "start_paused": a.start_paused,
+        "keyboard_controls": not a.disable_keyboard_controls and sys.stdin.isatty(),
     }
     if a.clock > 0:
         params["clock_rate"] = a.clock

@@ -6,8 +6,13 @@ and ``rate``; ``start_offset`` (s) skips the beginning; ``loop`` starts over at 
 /clock (rosgraph_msgs/Clock) at ``clock_rate`` Hz with the playback time, for nodes running
 with use_sim_time. Publisher QoS comes from the recorded ``offered_qos_profiles``
 (reliability and durability of the first offer; KEEP_LAST with at least depth 100).
-Services, private (~/pause: /<ns>/<node name>/pause): bag_player/pause, bag_player/resume, bag_player/step (std_srvs/Trigger; step
-publishes the next message while paused). Without ``loop`` the node exits at the end.
+Services, private (``~/pause`` is /<ns>/<node name>/pause): bag_player/pause, resume and step
+(std_srvs/Trigger; step publishes the next message while paused). Without ``loop`` the node
+exits at the end. ``rate`` may change while playing; playback goes on from where it is.
+
+Keyboard controls (``keyboard_controls``, on in ``mts bag play`` when stdin is a terminal), as
+``ros2 bag play`` has them: SPACE pauses and resumes, ``s`` plays the next message while
+paused, UP and DOWN multiply and divide the rate by 1.1.
 
 Also here, for code that reads bags with rclpy types: ``deserialize(msgtype, raw)`` and
 ``read_ros_messages(bag, topics)`` (mts_core.bag.reader with rclpy deserialization).
@@ -15,6 +20,9 @@ Also here, for code that reads bags with rclpy types: ``deserialize(msgtype, raw
 
 from __future__ import annotations
 
+import os
+import select
+import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -23,6 +31,7 @@ from typing import Any
 from mts_core.bag.reader import BagError, open_bag, read_messages
 from mts_core.bag.schema import normalize_type
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -92,13 +101,30 @@ PARAMS = [
     Param("clock", False, "publish /clock with the playback time"),
     Param("clock_rate", 100.0, "/clock publication rate, Hz", lo=1.0, hi=10000.0, read_only=True),
     Param("start_paused", False, "wait for bag_player/resume (or step) before the first message"),
+    Param(
+        "keyboard_controls",
+        False,
+        "read SPACE (pause/resume), s (step), UP/DOWN (rate x1.1, /1.1) from stdin when it is a terminal",
+        read_only=True,
+    ),
 ]
+RATE_STEP = 1.1  # UP multiplies the rate by this, DOWN divides it (as ros2 bag play)
+KEYS = {
+    b" ": "toggle",
+    b"s": "step",
+    b"\x1b[A": "faster",
+    b"\x1b[B": "slower",
+    b"\x1bOA": "faster",
+    b"\x1bOB": "slower",
+}
 
 
 class BagPlayer(Node):
     def __init__(self) -> None:
         super().__init__("bag_player")
-        self.params = Parameters(self, PARAMS)
+        self._cv = threading.Condition()
+        self._paused = False
+        self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self.diag = Diagnostics(self)
         self.diag.set(OK, "starting")
         path = self.params["bag"]
@@ -128,7 +154,6 @@ class BagPlayer(Node):
         self._start_ns = info.starting_time_ns + int(float(self.params["start_offset"]) * 1e9)
         self._end_ns = info.end_time_ns
         self._clock_pub = self.create_publisher(Clock, "/clock", 10) if self.params["clock"] else None
-        self._cv = threading.Condition()
         self._paused = bool(self.params["start_paused"])
         self._steps = 0
         self._bag_now = self._start_ns  # playback time while paused / at the base
@@ -145,6 +170,18 @@ class BagPlayer(Node):
         self._stop = False
         self._thread = threading.Thread(target=self._play, name="bag_play", daemon=True)
         self._thread.start()
+        self._keys: threading.Thread | None = None
+        if self.params["keyboard_controls"] and sys.stdin.isatty():
+            self._keys = threading.Thread(target=self._keyboard, name="bag_play_keys", daemon=True)
+            self._keys.start()
+
+    def _on_change(self, changes: dict[str, Any]) -> str | None:
+        if "rate" in changes:
+            with self._cv:  # go on from where playback is, at the new rate
+                if not self._paused:
+                    self._rebase(self._now_locked())
+                self._cv.notify_all()
+        return None
 
     # -- time -------------------------------------------------------------------------------
     def playback_time(self) -> int:
@@ -216,34 +253,97 @@ class BagPlayer(Node):
                 self._cv.wait(min(0.1, (log_t - now) / 1e9 / rate))
             return False
 
-    # -- services ---------------------------------------------------------------------------------
-    def _srv_pause(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    # -- pause, resume, step (services and keys) --------------------------------------------------
+    def pause(self) -> str:
         with self._cv:
             if not self._paused:
                 self._bag_now = self._now_locked()
                 self._paused = True
             self._cv.notify_all()
-        res.success, res.message = True, f"paused at {self._bag_now / 1e9:.9f} s"
-        return res
+            return f"paused at {self._bag_now / 1e9:.9f} s"
 
-    def _srv_resume(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def resume(self) -> str:
         with self._cv:
             if self._paused:
                 self._paused = False
                 self._rebase(self._bag_now)
             self._cv.notify_all()
-        res.success, res.message = True, "playing"
+        return "playing"
+
+    def step(self) -> str | None:
+        """One message while paused; None (refused) when playing."""
+        with self._cv:
+            if not self._paused:
+                return None
+            self._steps += 1
+            self._cv.notify_all()
+        return "stepped one message"
+
+    def _srv_pause(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, self.pause()
+        return res
+
+    def _srv_resume(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, self.resume()
         return res
 
     def _srv_step(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        with self._cv:
-            if not self._paused:
-                res.success, res.message = False, "step needs the player paused (bag_player/pause)"
-                return res
-            self._steps += 1
-            self._cv.notify_all()
-        res.success, res.message = True, "stepped one message"
+        said = self.step()
+        res.success = said is not None
+        res.message = said or "step needs the player paused (bag_player/pause)"
         return res
+
+    # -- keyboard ---------------------------------------------------------------------------------
+    def _keyboard(self) -> None:
+        """Keys from the terminal on stdin (cbreak mode, restored when playback ends)."""
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        saved = termios.tcgetattr(fd)
+        say = sys.stderr
+        print(
+            "Press SPACE to pause/resume, s to play the next message while paused, "
+            f"UP/DOWN to change the rate (x{RATE_STEP:g})",
+            file=say,
+            flush=True,
+        )
+        try:
+            tty.setcbreak(fd)
+            while not self._stop and not self._done:
+                ready, _, _ = select.select([fd], [], [], 0.1)
+                if not ready:
+                    continue
+                data = os.read(fd, 16)
+                if not data:
+                    return
+                for key in _split_keys(data):
+                    said = self.key(KEYS.get(key, ""))
+                    if said:
+                        print(said, file=say, flush=True)
+        except (OSError, termios.error):
+            return
+        finally:
+            termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+
+    def key(self, action: str) -> str:
+        """Apply one key's action; what to tell the operator ('' for an unknown key)."""
+        if action == "toggle":
+            with self._cv:
+                paused = self._paused
+            return self.resume().capitalize() if paused else self.pause().capitalize()
+        if action == "step":
+            return self.step() or "s steps only while paused (press SPACE first)"
+        if action in ("faster", "slower"):
+            rate = float(self.params["rate"])
+            new = rate * RATE_STEP if action == "faster" else rate / RATE_STEP
+            result = self.set_parameters([Parameter("rate", value=new)])[0]
+            return (
+                f"rate {float(self.params['rate']):.3f}"
+                if result.successful
+                else f"rate kept: {result.reason}"
+            )
+        return ""
 
     def _update_diag(self) -> None:
         self.diag.kv.update(
@@ -268,6 +368,19 @@ class BagPlayer(Node):
         if not self._stop:
             self.safe_stop()
         super().destroy_node()
+
+
+def _split_keys(data: bytes) -> list[bytes]:
+    """Bytes read from a terminal -> keys (an arrow is one 3-byte escape sequence)."""
+    keys, i = [], 0
+    while i < len(data):
+        if data[i : i + 1] == b"\x1b" and i + 2 < len(data) and data[i + 1 : i + 2] in (b"[", b"O"):
+            keys.append(data[i : i + 3])
+            i += 3
+        else:
+            keys.append(data[i : i + 1])
+            i += 1
+    return keys
 
 
 def main(args: list[str] | None = None) -> int:
