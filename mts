@@ -65,9 +65,9 @@ build_inputs_hash() {
   # of installed data files. Python sources are symlinked (--symlink-install) and need none.
   (
     cd "$WS"
-    find mts_interfaces mts_bringup/config mts_bringup/launch src/*/resource mts_bringup/resource \
+    find mts_interfaces vendor mts_bringup/config mts_bringup/launch src/*/resource mts_bringup/resource \
       -type f ! -name '*.pyc' | sort
-    cat mts_interfaces/CMakeLists.txt mts_interfaces/msg/* mts_interfaces/srv/* \
+    cat mts_interfaces/CMakeLists.txt mts_interfaces/msg/* mts_interfaces/srv/* vendor/*/CMakeLists.txt vendor/*/msg/* \
       */package.xml src/*/package.xml */setup.py src/*/setup.py */setup.cfg src/*/setup.cfg \
       colcon.meta
   ) | sha256sum | cut -d' ' -f1
@@ -83,8 +83,14 @@ colcon_build() {
     cd "$WS"
     export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
     export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
+    # interface packages the venv lacks (no wheel): vendor/README.md
+    local vendored=()
+    for pkg in vendor/*/; do
+      pkg="${pkg%/}"
+      env -u PYTHONPATH "$VENV/bin/python" -c "import ${pkg#vendor/}" 2>/dev/null || vendored+=("$pkg")
+    done
     "$VENV/bin/colcon" --log-base "$WS/log" build --symlink-install \
-      --base-paths mts_interfaces src mts_bringup \
+      --base-paths mts_interfaces src mts_bringup ${vendored[@]+"${vendored[@]}"} \
       --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
       --event-handlers console_cohesion- summary+ status- 2>&1 \
       | grep -v "local_setup" | grep -v "^$" >&2

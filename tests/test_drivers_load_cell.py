@@ -285,3 +285,36 @@ def test_a_second_reader_under_another_name_has_services_of_its_own(probe):
     finally:
         for p in procs:
             stop(p)
+
+
+def test_the_wrench_frames_are_static_transforms_from_the_nip(probe):
+    """The frames the wrenches are stamped in exist for tf2 and Foxglove: /tf_static (latched,
+    so a late listener gets it) holds nip -> left_load_cell and nip -> right_load_cell, as a
+    TFMessage whose type hash is ROS 2 Jazzy's (the vendored tf2_msgs interoperates)."""
+    from mts_core.bag.schema import type_description_hash
+    from tf2_msgs.msg import TFMessage
+
+    proc = start_node("load_cell_reader", {"cell_offset": 0.04})
+    got: list[TFMessage] = []
+    try:
+        wait_for(lambda: probe.count_publishers("/tf_static") > 0, 20, what="the /tf_static publisher")
+        time.sleep(0.5)  # subscribe late: the latched message must still come
+        sub = probe.create_subscription(TFMessage, "/tf_static", got.append, LATCHED_QOS)
+        executor = rclpy.executors.SingleThreadedExecutor(context=probe.context)
+        executor.add_node(probe)
+        try:
+            wait_for(lambda: bool(got), 10, lambda: executor.spin_once(timeout_sec=0.05), "/tf_static")
+        finally:
+            executor.remove_node(probe)
+            probe.destroy_subscription(sub)
+        (info,) = probe.get_publishers_info_by_topic("/tf_static")
+    finally:
+        stop(proc)
+    frames = {t.child_frame_id: t for t in got[0].transforms}
+    assert set(frames) == {"left_load_cell", "right_load_cell"}
+    assert all(t.header.frame_id == "nip" and t.transform.rotation.w == 1.0 for t in frames.values())
+    assert frames["left_load_cell"].transform.translation.y == pytest.approx(0.04)
+    assert frames["right_load_cell"].transform.translation.y == pytest.approx(-0.04)
+    jazzy = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"  # tf2_msgs 0.36
+    assert type_description_hash("tf2_msgs/msg/TFMessage") == jazzy
+    assert str(info.topic_type_hash) == jazzy

@@ -2,7 +2,7 @@
 
 The node runs foxglove-sdk's WebSocket server (Foxglove WebSocket protocol,
 ``foxglove.websocket.v1``) in its own process. Every ``discovery_period`` it lists the ROS
-graph's topics; each topic under the node's namespace (plus ``/diagnostics``) whose name
+graph's topics; each topic under the node's namespace (plus ``/diagnostics``, ``/tf``, ``/tf_static``) whose name
 matches the ``topics`` regex becomes one Foxglove channel, advertised with
 
 - message encoding ``cdr`` (the bytes exactly as they came off DDS), and
@@ -10,6 +10,9 @@ matches the ``topics`` regex becomes one Foxglove channel, advertised with
   dependent definition as rosbag2 writes it (``mts_core.bag.schema.ros2msg_definition``),
 
 so any Foxglove client decodes the messages itself. Nothing is deserialized here.
+
+/tf and /tf_static (the load cells' frames) are relayed as /diagnostics is, from outside the
+namespace, so the app's 3D panel resolves the frames the wrenches are stamped in.
 
 Cheap when nobody is watching: a topic's ROS subscription (raw, serialized CDR bytes) exists
 only while at least one WebSocket client is subscribed to its channel; when the last client
@@ -70,6 +73,7 @@ from mts_nodes.foxglove_services import ClientPublishers, GraphServices
 from mts_nodes.foxglove_services import interface_class as message_class
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
+ABSOLUTE_TOPICS = (DIAGNOSTICS_TOPIC, "/tf", "/tf_static")  # relayed from outside the namespace too
 
 
 def _host_reason(value: str) -> str | None:
@@ -99,7 +103,7 @@ PARAMS = [
         "topics",
         ".*",
         "regular expression searched in each absolute topic name under the node's namespace "
-        "(and /diagnostics); matching topics are relayed",
+        "(and /diagnostics, /tf, /tf_static); matching topics are relayed",
         check=regex_check("topics"),
     ),
     Param(
@@ -293,7 +297,7 @@ class FoxgloveBridge(Node):
     def wanted(self, topic: str) -> bool:
         """True for a topic this bridge relays: under the namespace (or /diagnostics), matching."""
         ns = self.get_namespace().rstrip("/")
-        inside = topic == DIAGNOSTICS_TOPIC or topic.startswith(ns + "/")
+        inside = topic in ABSOLUTE_TOPICS or topic.startswith(ns + "/")
         return inside and self._topic_re.search(topic) is not None
 
     def discover(self) -> None:

@@ -17,6 +17,11 @@ latched, on change). Services (private, ~/): load_cell_reader/tare (std_srvs/Tri
 the force must be within the cell's ``rated_force``); both persist atomically to
 ``calibration_file`` or, when that is empty, to the user's calibration: never into the
 installed share directory, which is the source tree in a symlink install.
+
+Frames: the wrenches are stamped in ``left_load_cell``, ``right_load_cell`` and ``nip``; the
+node publishes the first two as static transforms from ``nip`` on /tf_static
+(tf2_msgs/TFMessage, latched, as tf2's static broadcaster does), each ``cell_offset`` m along
+the driven shaft's axis (y) from the nip's centre, so Foxglove's 3D panel and tf2 resolve them.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TransformStamped, WrenchStamped
 from mts_core.devices.iio_sysfs import IioAdc
 from mts_core.devices.load_cell import (
     CELL_NAMES,
@@ -44,6 +49,7 @@ from mts_core.devices.sysfs import DeviceError
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from mts_interfaces.msg import LoadCellRaw
 from mts_interfaces.srv import CalibrateSpan
@@ -63,6 +69,7 @@ from mts_nodes.common import (
 )
 
 BACKENDS = ("sim", "iio_sysfs")
+NIP_FRAME = "nip"
 DEVICE_PARAMS = {
     "backend",
     "calibration_file",
@@ -91,6 +98,9 @@ PARAMS = [
     Param("iio_channel", 0, "iio_sysfs: voltage channel (HX711: 0 = input A, 1 = input B)", lo=0, hi=15),
     Param("rate", 80.0, "Hz, iio_sysfs polling rate (HX711: 10 or 80 samples/s)", lo=0.1, hi=1000.0),
     Param("autostart", False, "configure and activate at start"),
+    Param("cell_offset", 0.05, "m, each cell's distance from the nip's centre along the driven shaft "
+          "(the static transforms nip -> left/right_load_cell); measure it on the rig", lo=0.0, hi=2.0,
+          read_only=True),
 ]  # fmt: skip
 
 
@@ -141,6 +151,8 @@ class LoadCellReader(SensorDriver):
             "total": self.create_publisher(WrenchStamped, "nip/force", SAMPLE_QOS),
         }
         self._overload_pub = self.create_publisher(Bool, "nip/overload", LATCHED_QOS)
+        self._tf_static = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
+        self._tf_static.publish(self.static_transforms())
         self.overload: bool | None = None
         self._last_t: float | None = None
         self._pending: _Pending | None = None
@@ -155,6 +167,20 @@ class LoadCellReader(SensorDriver):
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ParameterError(f"load_cell_reader: configure failed: {self.diag.message}")
             self.trigger_activate()
+
+    def static_transforms(self) -> TFMessage:
+        """nip -> left_load_cell (+y) and nip -> right_load_cell (-y), ``cell_offset`` m each."""
+        d = float(self.params["cell_offset"])
+        out = TFMessage()
+        for cell, y in (("left", d), ("right", -d)):
+            t = TransformStamped()
+            t.header.stamp = self.get_clock().now().to_msg()
+            t.header.frame_id = NIP_FRAME
+            t.child_frame_id = f"{cell}_load_cell"
+            t.transform.translation.y = y
+            t.transform.rotation.w = 1.0
+            out.transforms.append(t)
+        return out
 
     def _calibration_path(self) -> Path:
         """The file read: calibration_file, else the user's calibration, else the shipped one."""
@@ -252,7 +278,7 @@ class LoadCellReader(SensorDriver):
         total = sum(forces.values())
         for c in self.cells:
             self._publish(self._pubs[c], stamp, f"{c}_load_cell", forces[c])
-        self._publish(self._pubs["total"], stamp, "nip", total)
+        self._publish(self._pubs["total"], stamp, NIP_FRAME, total)
         with self._lock:
             pending = self._pending
             if pending is not None and not pending.done.is_set():
