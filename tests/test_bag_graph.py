@@ -442,8 +442,10 @@ def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
         settle(1.0)
         assert len(got) == paused_at, "nothing is published while paused"
         os.write(master, b"s")
-        wait_for(lambda: len(got) == paused_at + 1, 5.0, spin, "one message on s")
-        assert got[-1] == f"m{int(got[-2][1:]) + 1}" and said("stepped one message")
+        wait_for(
+            lambda: len(got) == paused_at + 1 and said("stepped one message"), 5.0, spin, "one message on s"
+        )
+        assert got[-1] == f"m{int(got[-2][1:]) + 1}"
         os.write(master, b"\x1b[A")
         wait_for(lambda: said("rate 1.100"), 5.0, spin, "UP: rate x1.1")
         os.write(master, b"\x1b[B")

@@ -137,6 +137,34 @@ def rig(tmp_path_factory):
             r.close()
 
 
+def _wait_for_the_motor_to_run(timeout: float, log: str) -> None:
+    """Watch /rig/sim/stepper (the test shares the launched graph's domain) until the driver
+    outputs steps; AssertionError with ``log`` when it does not within ``timeout`` s."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("motor_watch", context=ctx)
+    running: list[StepperOutput] = []
+    node.create_subscription(
+        StepperOutput,
+        "/rig/sim/stepper",
+        lambda m: running.append(m) if m.enabled and m.step_rate > 0 else None,
+        SAMPLE_QOS,
+    )
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        end = time.monotonic() + timeout
+        while not running and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert running, f"the motor did not run within {timeout} s of graph up:\n{log}"
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 # First in the module: the `rig` fixture's graph (same domain, same /rig names) must not be
 # running yet when this test starts its own.
 def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(tmp_path: Path) -> None:
@@ -155,7 +183,10 @@ def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(t
             if "graph up" in lines[-1] or time.monotonic() > end:
                 break
         assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
-        time.sleep(4.0)
+        # "graph up" means the lifecycle drivers are active; the controller may still be
+        # starting (imports, rule base): wait for the motor to run, then a while of closed loop
+        _wait_for_the_motor_to_run(60.0, "\n".join(lines[-40:]))
+        time.sleep(2.0)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
         lines += out.decode("utf-8", "replace").splitlines()
@@ -177,7 +208,7 @@ def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(t
     assert info.message_count > 1000, info
     outputs = [m for topic, _, _, m in _decoded(decode_messages(bag, ["/rig/sim/stepper"]))]
     assert outputs and outputs[-1].enabled is False and outputs[-1].step_rate == 0.0
-    assert any(m.enabled and m.step_rate > 0 for m in outputs)
+    assert any(m.enabled and m.step_rate > 0 for m in outputs), (len(outputs), text[-4000:])
 
 
 def test_sigkill_controller_watchdog_stops_the_motor_within_200_ms_and_respawn_recovers(rig) -> None:
