@@ -8,7 +8,7 @@ publishing window, 1.0 = one full core) and the core writer's own cost for compa
 
     python benchmarks/bench_recorder.py [--rates 5000 10000 20000 30000] [--duration 5]
 
-Goal (issue 7): at least 20,000 messages/s recorded without loss on one core.
+Goal: at least 20,000 messages/s recorded without loss on one core.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Soak: N minutes of real-time closed loop (sim profile, 500 Hz) with the recorder running.
 
-Not a CI test: a script that prints figures (issue 10).
+Not a CI test: a script that prints figures.
 
 * memory: RSS of every node process (/proc/<pid>/status VmRSS) after a warm-up and at the
   end, the growth and its slope (least squares over samples every 10 s), MB and MB/min;

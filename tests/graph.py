@@ -13,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 WS = Path(__file__).resolve().parents[1]
+# the sample bags of rosbag2's own tests, beside the repository (../shared/data)
+SAMPLE_BAGS = WS.parent / "shared" / "data" / "rosbag2-samples"
 INSTALL = WS / "install"
 
 

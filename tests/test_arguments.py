@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.graph import node_executable, ros_args
+from tests.graph import SAMPLE_BAGS, node_executable, ros_args
 
 WS = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def test_a_node_started_with_a_bad_parameter_exits_2_naming_it(exe, param, value
 
 
 def test_bag_export_of_a_topic_not_in_the_bag_exits_2_naming_it(tmp_path) -> None:
-    bag = Path("/work/shared/data/rosbag2-samples/cdr_test")  # as tests/test_bag_core.py
+    bag = SAMPLE_BAGS / "cdr_test"
     r = subprocess.run([sys.executable, "-m", "mts_bringup.cli", "bag", "export", str(bag), "--csv",
                         str(tmp_path / "csv"), "--topics", "/nope"],
                        capture_output=True, text=True, timeout=60, env=os.environ.copy(), cwd=WS)  # fmt: skip

@@ -23,7 +23,9 @@ from mts_core.bag.recover import recover
 from mts_core.bag.schema import SEPARATOR, interface_file, ros2msg_definition, type_description_hash
 from mts_core.bag.writer import BagWriter
 
-SAMPLES = Path("/work/shared/data/rosbag2-samples")
+from tests.graph import SAMPLE_BAGS
+
+SAMPLES = SAMPLE_BAGS
 WS = Path(__file__).resolve().parents[1]
 
 # (sample, total, {topic: count}) as counted by two independent readers (samples README)

@@ -15,7 +15,9 @@ from mts_core.bag.reader import read_messages
 from mts_core.bag.rewrite import OutputBag, output_bags_from_yaml
 from mts_core.bag.writer import BagWriter
 
-SAMPLES = Path("/work/shared/data/rosbag2-samples")
+from tests.graph import SAMPLE_BAGS
+
+SAMPLES = SAMPLE_BAGS
 T0 = 1_000_000_000
 QOS = [{"reliability": "reliable", "durability": "volatile"}]
 

@@ -7,7 +7,7 @@ import importlib.util
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
-if importlib.util.find_spec("mts_nodes.sim_plant") is None:  # written in parallel (issue 3)
+if importlib.util.find_spec("mts_nodes.sim_plant") is None:  # the node is optional in a core-only checkout
     pytest.skip("mts_nodes.sim_plant does not exist yet", allow_module_level=True)
 
 from mts_nodes.common import SAMPLE_QOS, stamp_to_sec  # noqa: E402

@@ -1,4 +1,4 @@
-"""Look-up table files: the project format and the profile-machine export (issue 5)."""
+"""Look-up table files: the project format and the profile-machine export."""
 
 from __future__ import annotations
 

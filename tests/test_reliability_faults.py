@@ -40,7 +40,9 @@ from mts_interfaces.msg import ControllerState, StepperOutput  # noqa: E402
 pytestmark = [pytest.mark.graph, pytest.mark.realtime]
 
 TARGET = 0.06  # m/s
-WATCHDOG_BUDGET = 0.200  # s, from the kill to a disabled stepper output (issue 10)
+WATCHDOG_BUDGET = (
+    0.200  # s, from the kill to a disabled stepper output (the stop budget docs/reliability.md sets)
+)
 WS = Path(__file__).resolve().parents[1]
 
 

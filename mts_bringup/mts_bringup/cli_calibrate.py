@@ -1,4 +1,4 @@
-"""``mts calibrate lut``: build the line-sensor look-up table (issue 5).
+"""``mts calibrate lut``: build the line-sensor look-up table.
 
 Sources (one of):
   --from-bag BAG        sim/line_edges (LineEdgeArray) of a recorded constant-speed run

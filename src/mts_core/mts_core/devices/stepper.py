@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-# Rig defaults (issue 4 / common brief).
+# Rig defaults: the test-bed's stepper (200 full steps, 16 microsteps) on a 10 mm roller.
 ROLLER_RADIUS = 0.010  # m, R1
 FULL_STEPS_PER_REV = 200  # 1.8 deg motor
 MICROSTEPS = 16

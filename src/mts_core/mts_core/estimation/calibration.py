@@ -3,7 +3,7 @@
 At a constant sheet speed v, the time between the rising edges of lines i and i+1 is
 T_i = dx_i / v, so the spacings follow from the periods alone once one length is known:
 
-    dx_i = L * T_i / sum_j T_j                                     (issue 5)
+    dx_i = L * T_i / sum_j T_j
 
 with L the distance from the first line's leading edge to the last line's (m, measured once,
 e.g. on the profile machine or with a steel rule). A line's trailing edge is its leading edge

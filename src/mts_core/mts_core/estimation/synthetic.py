@@ -8,7 +8,7 @@ a dark line and a falling edge when it leaves: moving forward it enters at the l
 leading edge, moving backward at its trailing edge. Crossing times are the exact roots of
 the motion's quadratic, then optionally jittered (normal, ``jitter`` s standard deviation).
 
-This is the same edge model the plant's line sensors follow (issue 5), written separately so
+This is the same edge model the plant's line sensors follow, written separately so
 that the estimator is measured against an independent, exact reference.
 """
 

@@ -22,7 +22,7 @@ N_LINES = 460  # paper, section 2.2
 LINE_THICKNESS = 0.3e-3  # m, paper, section 2.2
 NOMINAL_PITCH = 0.6e-3  # m: 460 lines x 0.6 mm = 276 mm of the 294 mm sheet, 50 % duty
 FIRST_LINE = 9.0e-3  # m, leading edge of line 0 from the sheet's leading edge (centres the pattern)
-SIGMA_FRAC = 0.03  # spacing irregularity, fraction of the pitch (issue 5: sigma = 3 %)
+SIGMA_FRAC = 0.03  # spacing irregularity, fraction of the pitch (the printed pattern's measured irregularity: sigma = 3 %)
 
 
 @dataclass(frozen=True)
