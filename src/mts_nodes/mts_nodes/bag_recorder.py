@@ -34,7 +34,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from mts_core.bag.mcap_io import COMPRESSIONS
+from mts_core.bag.mcap_writer import COMPRESSIONS
 from mts_core.bag.metadata import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, default_qos
 from mts_core.bag.schema import type_description_hash
 from mts_core.bag.writer import MIN_SPLIT_SIZE, BagWriter

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mts_core.bag.mcap_io import MAGIC
+from mts_core.bag.mcap_scan import MAGIC
 from mts_core.bag.metadata import BagMetadata, TopicInfo, parse_qos_profiles
 from mts_core.bag.schema import normalize_type
 

@@ -1,6 +1,6 @@
 """``mts bag recover``: a truncated or crashed bag -> a complete, indexed bag with metadata.yaml.
 
-Each .mcap file is scanned record by record (mcap_io.scan): every complete chunk is kept
+Each .mcap file is scanned record by record (mcap_scan.scan): every complete chunk is kept
 with the schemas, channels and ``rosbag2`` metadata records seen; the scan stops at the
 first record cut off by the end of the file (what a SIGKILL leaves: the open chunk, at most
 one flush interval of messages) or at the first corrupt chunk. The messages are rewritten
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mts_core.bag.mcap_io import McapFormatError, scan
+from mts_core.bag.mcap_scan import McapFormatError, scan
 from mts_core.bag.metadata import BagMetadata, parse_qos_profiles
 from mts_core.bag.reader import BagError
 from mts_core.bag.writer import BagWriter

@@ -1,5 +1,5 @@
 """A rosbag2 bag directory writer: metadata.yaml (version 9) plus one or more .mcap files,
-each written through the ``mcap`` library (mcap_io.McapWriter).
+each written through the ``mcap`` library (mcap_writer.McapWriter).
 
 What it writes is what ``ros2 bag record -s mcap`` (rosbag2_storage_mcap, Jazzy) writes:
 ``<dir>/<name>_<n>.mcap`` files (``name`` = the directory's name, ``n`` from 0 per split),
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mts_core.bag.mcap_io import COMPRESSIONS, McapWriter
+from mts_core.bag.mcap_writer import COMPRESSIONS, McapWriter
 from mts_core.bag.metadata import BagMetadata, FileInfo, TopicInfo, qos_profiles_yaml
 from mts_core.bag.schema import message_definition, type_description_hash
 
