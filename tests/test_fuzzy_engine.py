@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import skfuzzy.control as ctrl
-from mts_core.fuzzy import compile_control_system, load_rule_base, read_fis
+from mts_core.fuzzy import compile_control_system, evaluator, load_rule_base, read_fis
 
 # scikit-fuzzy itself calls np.maximum(a, b, out) positionally (deprecated in numpy 2)
 pytestmark = pytest.mark.filterwarnings("ignore:Passing more than 2 positional:DeprecationWarning")
@@ -130,7 +130,7 @@ def test_no_rule_firing_gives_midpoint_and_flag_where_compute_gives_no_output() 
 
 
 def test_non_finite_input_is_refused_naming_the_input() -> None:
-    eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
+    eng = evaluator(load_rule_base(CONFIG / "fuzzy2.yaml")).engine
     with pytest.raises(ValueError, match="input a = nan"):
         eng.evaluate([0.1, float("nan")])
 
@@ -185,9 +185,9 @@ _NO_NUMBA_PROBE = """
 import json, sys
 sys.modules["numba"] = None  # import numba now raises ImportError
 import numpy as np
-from mts_core.fuzzy import load_rule_base
+from mts_core.fuzzy import evaluator, load_rule_base
 model = load_rule_base(sys.argv[1])
-ev = model.engine()
+ev = evaluator(model)
 X = json.loads(sys.argv[2])
 print(json.dumps({"backend": ev.engine.backend, "reason": ev.engine.backend_reason,
                   "y": [ev.engine.evaluate(x).outputs[0] for x in X]}))
@@ -221,7 +221,7 @@ def test_without_numba_the_engine_falls_back_to_python_and_says_why() -> None:
 
 def test_environment_variable_selects_the_python_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MTS_FUZZY_BACKEND", "python")
-    eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
+    eng = evaluator(load_rule_base(CONFIG / "fuzzy2.yaml")).engine
     assert (eng.backend, eng.backend_reason) == ("python", "backend 'python' requested")
 
 
@@ -320,7 +320,7 @@ def test_two_outputs_centroid_and_mom_match_compute_on_the_numba_backend() -> No
 
 
 def test_integer_and_numpy_scalar_inputs_give_the_float_result() -> None:
-    eng = load_rule_base(CONFIG / "fuzzy2.yaml").engine().engine
+    eng = evaluator(load_rule_base(CONFIG / "fuzzy2.yaml")).engine
     want = eng.evaluate([0.0, 0.0]).outputs[0]
     assert eng.evaluate([0, 0]).outputs[0] == want
     assert eng.evaluate(np.zeros(2, dtype=np.float32)).outputs[0] == want
@@ -328,7 +328,7 @@ def test_integer_and_numpy_scalar_inputs_give_the_float_result() -> None:
 
 
 def test_non_finite_input_of_a_four_input_engine_is_refused_naming_it() -> None:
-    eng = load_rule_base(CONFIG / "fuzzy4.yaml").engine().engine
+    eng = evaluator(load_rule_base(CONFIG / "fuzzy4.yaml")).engine
     with pytest.raises(ValueError, match="input ed = inf is not finite"):
         eng.evaluate([0.1, 0.0, float("inf"), 0.0])
     with pytest.raises(ValueError, match=r"expected 4 inputs \['e', 'a', 'ed', 'ad'\], got 3"):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mts_core.fuzzy import RuleBaseError, load_rule_base, read_fis
+from mts_core.fuzzy import RuleBaseError, evaluator, load_rule_base, read_fis
 from mts_core.fuzzy.fis import FisError, parse_fis
 from mts_core.fuzzy.membership import matlab_to_skfuzzy, sample_matlab, sample_skfuzzy
 
@@ -28,7 +28,7 @@ TIPPER = (DATA / "tipper.fis").read_text()
     ("x", "published"), [([2, 1], 7.0169), ([4, 5], 14.4585), ([7, 8], 20.3414), ([1, 2], 5.5586)]
 )
 def test_matlab_semantics_reproduce_published_evalfis_outputs(x: list[float], published: float) -> None:
-    ev = read_fis(DATA / "tipper.fis").engine("matlab")
+    ev = evaluator(read_fis(DATA / "tipper.fis"), "matlab")
     y, nf = ev.evaluate(x)
     assert nf == [False]
     assert y[0] == pytest.approx(published, abs=5e-5)
@@ -40,7 +40,7 @@ def test_matlab_no_rule_fired_gives_range_midpoint_and_flag() -> None:
         .replace("MF2='good':'gaussmf',[1.5 5]", "MF2='good':'trimf',[4 5 6]")
         .replace("MF3='excellent':'gaussmf',[1.5 10]", "MF3='excellent':'trimf',[8 9 10]")
     )
-    ev = parse_fis(text, "gappy.fis").engine("matlab")
+    ev = evaluator(parse_fis(text, "gappy.fis"), "matlab")
     y, nf = ev.evaluate([3.0, 5.0])  # service 3 and food 5 fire nothing
     assert nf == [True] and y == [15.0]
 
@@ -102,14 +102,14 @@ def test_paper_rule_bases_have_7_and_12_rules_and_explicit_gains() -> None:
     assert (len(f4.inputs), len(f4.rules)) == (4, 12)
     assert f2.inputs[0].gain == 200.0 and f2.outputs[0].gain == 0.05
     # gains: a 1 mm/s error is 0.2 normalised; the trim rate comes out in m/s^2
-    y, _ = f2.engine().evaluate([0.001, 0.0])
+    y, _ = evaluator(f2).evaluate([0.001, 0.0])
     assert 0.0 < y[0] < 0.05
 
 
 def test_rule_bases_give_zero_trim_rate_at_zero_error() -> None:
     for name in ("fuzzy2", "fuzzy4"):
         m = load_rule_base(WS / "mts_bringup" / "config" / f"{name}.yaml")
-        y, _ = m.engine().evaluate([0.0] * len(m.inputs))
+        y, _ = evaluator(m).evaluate([0.0] * len(m.inputs))
         assert abs(y[0]) <= 1e-12
 
 

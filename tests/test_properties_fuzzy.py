@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
-from mts_core.fuzzy import load_rule_base, read_fis
+from mts_core.fuzzy import evaluator, load_rule_base, read_fis
 from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
 
 CONFIG = Path(__file__).resolve().parents[1] / "mts_bringup" / "config"
@@ -47,7 +47,7 @@ SHIPPED = {}
 for _name in ("fuzzy2.yaml", "fuzzy4.yaml", "tipper.fis"):
     for _sem in ("skfuzzy", "matlab"):
         _m = _load(_name)
-        SHIPPED[(_name, _sem)] = (_m, _m.engine(_sem, points=101 if _name == "tipper.fis" else None))
+        SHIPPED[(_name, _sem)] = (_m, evaluator(_m, _sem, points=101 if _name == "tipper.fis" else None))
 
 
 def output_limits(model: FuzzyModel) -> list[tuple[float, float]]:
@@ -175,7 +175,7 @@ def test_random_systems_answer_inside_the_output_universe(semantics: str) -> Non
     @given(system(semantics), st.data())
     @SETTINGS
     def prop(model: FuzzyModel, data: st.DataObject) -> None:
-        ev = model.engine(semantics)
+        ev = evaluator(model, semantics)
         for _ in range(5):
             x = data.draw(
                 st.lists(
@@ -202,9 +202,9 @@ def test_skfuzzy_semantics_shrink_a_sub_eps_activation_towards_zero_as_compute_d
     sim = ctrl.ControlSystemSimulation(m.control_system())
     sim.input["x"] = 0.0
     sim.compute()
-    assert m.engine("skfuzzy").evaluate([0.0])[0][0] == pytest.approx(sim.output["y"], abs=1e-12)
+    assert evaluator(m, "skfuzzy").evaluate([0.0])[0][0] == pytest.approx(sim.output["y"], abs=1e-12)
     assert sim.output["y"] < 1.0  # outside the universe: scikit-fuzzy's own behaviour
-    assert m.engine("matlab").evaluate([0.0])[0][0] == pytest.approx(1.5, abs=1e-9)
+    assert evaluator(m, "matlab").evaluate([0.0])[0][0] == pytest.approx(1.5, abs=1e-9)
 
 
 # --- the control law ---------------------------------------------------------------------

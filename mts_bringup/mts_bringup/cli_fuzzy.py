@@ -64,7 +64,9 @@ def _points(path: Path, semantics: str, points: int | None) -> int | None:
 def cmd_eval(a: argparse.Namespace) -> int:
     path = _resolve(a.rulebase)
     model = _load(path)
-    ev = model.engine(a.semantics, _points(path, a.semantics, a.points))
+    from mts_core.fuzzy import evaluator
+
+    ev = evaluator(model, a.semantics, _points(path, a.semantics, a.points))
     src = sys.stdin if a.csv == "-" else open(a.csv, newline="")
     with src:
         reader = csv.reader(src)
@@ -287,7 +289,9 @@ def cmd_surface(a: argparse.Namespace) -> int:
 
     path = _resolve(a.rulebase)
     model = _load(path)
-    ev = model.engine(a.semantics, _points(path, a.semantics, a.points))
+    from mts_core.fuzzy import evaluator
+
+    ev = evaluator(model, a.semantics, _points(path, a.semantics, a.points))
     names = model.input_names
     xn = a.x or names[0]
     yn = a.y or (names[1] if len(names) > 1 else names[0])

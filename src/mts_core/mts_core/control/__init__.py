@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from mts_core.fuzzy import ScaledEvaluator, load_rule_base
+from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
 
 CONTROLLERS = ("fuzzy2", "fuzzy4", "pi", "open_loop", "slipmap")
 
@@ -254,7 +254,7 @@ class Controller:
                     f"{d / fname}: {kind} needs {want} inputs and 1 output, "
                     f"got {model.input_names} -> {model.output_names}"
                 )
-            self._fuzzy[kind] = _Fuzzy(model.engine(self.config.semantics), model.input_names)
+            self._fuzzy[kind] = _Fuzzy(evaluator(model, self.config.semantics), model.input_names)
         return self._fuzzy[kind]
 
     def set_controller(self, kind: str) -> None:

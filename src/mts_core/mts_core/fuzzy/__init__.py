@@ -2,8 +2,9 @@
 project YAML rule bases and MATLAB .fis import. See docs/fuzzy.md."""
 
 from .engine import EngineError, Evaluation, FuzzyEngine, compile_control_system, probor
+from .evaluators import ScaledEvaluator, evaluator
 from .fis import FisError, read_fis
-from .model import FuzzyModel, ModelError, ScaledEvaluator
+from .model import FuzzyModel, ModelError
 from .rulebase import RuleBaseError, load_rule_base
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "RuleBaseError",
     "ScaledEvaluator",
     "compile_control_system",
+    "evaluator",
     "load_rule_base",
     "probor",
     "read_fis",

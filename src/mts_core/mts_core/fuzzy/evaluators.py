@@ -1,0 +1,87 @@
+"""Evaluators of a :class:`~mts_core.fuzzy.model.FuzzyModel` in physical units.
+
+:func:`evaluator` builds the engine the semantics name -- ``skfuzzy`` (the compiled
+scikit-fuzzy-exact engine, :mod:`.engine`) or ``matlab`` (an ``evalfis`` evaluator,
+:mod:`.matlab`) -- and wraps it with the model's scaling gains (:class:`ScaledEvaluator`).
+The model itself knows no engine, so model, engines and this module import one way.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .model import FloatArray, FuzzyModel, ModelError
+
+
+def evaluator(model: FuzzyModel, semantics: str = "skfuzzy", points: int | None = None) -> ScaledEvaluator:
+    """An evaluator of ``model`` in physical units: ``semantics`` is ``skfuzzy`` or ``matlab``.
+
+    For ``matlab``, ``points`` is evalfis' NumSamplePoints (default 101).
+    """
+    model.validate()
+    if semantics == "skfuzzy":
+        from .engine import compile_control_system
+
+        defaults = {}
+        for v in model.outputs:
+            if v.no_fire is not None:
+                defaults[v.name] = v.no_fire
+        eng = compile_control_system(model.control_system(points), model.input_names, defaults)
+        return ScaledEvaluator(model, eng.evaluate, eng)
+    if semantics == "matlab":
+        from .matlab import MatlabEngine
+
+        m = MatlabEngine(model, points if points is not None else 101)
+        return ScaledEvaluator(model, m.evaluate, m)
+    raise ModelError(f"semantics {semantics!r} must be skfuzzy or matlab")
+
+
+_BIG = 1e300  # a scaled input beyond the float range is held here (same memberships as inf)
+
+
+class ScaledEvaluator:
+    """Applies the model's scaling gains around an engine (physical units in and out)."""
+
+    def __init__(self, model: FuzzyModel, fn: Any, engine: Any) -> None:
+        self.model = model
+        self.engine = engine
+        self._fn = fn
+        self.input_names = model.input_names
+        self.output_names = model.output_names
+        self._gin = [v.gain for v in model.inputs]
+        self._gout = [v.gain for v in model.outputs]
+        self._unity = all(g == 1.0 for g in self._gin + self._gout)
+
+    def evaluate(self, values: Sequence[float]) -> tuple[list[float], list[bool]]:
+        """Physical inputs -> (physical outputs, no-fire flags)."""
+        if self._unity:
+            r = self._fn(values)
+            return r.outputs, r.no_fire
+        scaled = []
+        for name, g, v in zip(self.input_names, self._gin, values, strict=True):
+            if not math.isfinite(v):
+                raise ValueError(f"input {name} = {v} is not finite")
+            s = g * v
+            # a huge finite input times its gain must not become inf: every MF is flat that far out
+            scaled.append(s if math.isfinite(s) else math.copysign(_BIG, s))
+        r = self._fn(scaled)
+        return [g * v for g, v in zip(self._gout, r.outputs, strict=True)], r.no_fire
+
+    def evaluate_many(self, X: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        A = np.asarray(X, dtype=np.float64)
+        if A.ndim != 2 or A.shape[1] != len(self.input_names):
+            raise ValueError(
+                f"expected an (n, {len(self.input_names)}) array of {self.input_names}, got {A.shape}"
+            )
+        Y = np.empty((A.shape[0], len(self.output_names)))
+        F = np.zeros(Y.shape, dtype=bool)
+        for i, row in enumerate(A.tolist()):
+            y, f = self.evaluate(row)
+            Y[i] = y
+            F[i] = f
+        return Y, F
