@@ -54,7 +54,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "interface": ("mts_bringup.cli_interface", "list, show: the installed message and service types"),
     "layout": ("mts_bringup.cli_layout", "the Foxglove layout of the rig for the graph's namespace"),
     "bench": ("mts_bringup.cli_bench", "run a benchmark of benchmarks/ with the workspace environment"),
-    "test": ("mts_bringup.cli_test", "run ruff, mypy on the core, and pytest"),
+    "test": ("mts_bringup.cli_test", "run ruff, mypy on every Python package, and pytest"),
 }
 
 

@@ -55,7 +55,7 @@ def layout_for(namespace: str, layout: dict[str, Any] | None = None) -> dict[str
             return ns + v[len(LAYOUT_NAMESPACE) :]
         return v
 
-    return move(layout)  # type: ignore[no-any-return]
+    return dict(move(layout))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,4 @@
-"""``mts test``: ruff (lint and format check), mypy on the ROS-free core, then pytest.
+"""``mts test``: ruff (lint and format check), mypy on every Python package, then pytest.
 
 The whole suite runs in two passes: every test not marked ``realtime`` on ``--workers``
 pytest-xdist workers (default: one per core, at most 2; each worker's graphs on a DDS domain
@@ -45,7 +45,8 @@ def main(argv: list[str]) -> int:
             return 1
         if _run("ruff format", [py, "-m", "ruff", "format", "--check", *paths], ws) != 0:
             return 1
-        if _run("mypy (core)", [py, "-m", "mypy", "src/mts_core/mts_core"], ws) != 0:
+        packages = ["src/mts_core/mts_core", "src/mts_nodes/mts_nodes", "mts_bringup/mts_bringup"]
+        if _run("mypy", [py, "-m", "mypy", *packages], ws) != 0:
             return 1
     # compile (or load from numba's cache) the fuzzy kernels once, so that no node started by
     # a test pays the first-compile cost against its start-up timeout

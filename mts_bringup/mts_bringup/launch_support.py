@@ -31,7 +31,7 @@ def node_actions(graph: Graph) -> list[dict[str, Any]]:
     A container (composed nodes) is a plain Node without a name (a name would rename every
     node in it), its nodes as arguments, node-specific remaps, and ``container_parameters``
     (node -> parameters), which ``generate`` writes to the parameter file it passes."""
-    out = []
+    out: list[dict[str, Any]] = []
     for proc in graph.processes:
         if proc.container:
             out.append(

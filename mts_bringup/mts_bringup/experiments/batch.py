@@ -87,9 +87,9 @@ def plant_file_for(exp: Experiment, config_file: str | None, out: Path) -> Path:
             node = node.setdefault(part, {})
         node[leaf] = value
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "plant.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-    return path
+    written = out / "plant.yaml"
+    written.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return written
 
 
 def graph_metrics(exp: Experiment, config_file: str | None, out: Path) -> dict[str, Any]:

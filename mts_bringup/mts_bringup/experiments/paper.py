@@ -268,22 +268,22 @@ def _paper(ns: argparse.Namespace) -> int:
     cols = ["true_steady_mean_pct", "true_steady_rms_pct", "true_steady_pp_pct", "true_steady_position_error_m",
             "true_sheet_rms_pct"]  # fmt: skip
     with open(out / "controllers.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(["sensing", "controller", *cols])
-        for r in results["controllers"]:
-            w.writerow([r["sensing"], r["controller"], *[f"{r[c]:.6g}" for c in cols]])
+        sheet = csv.writer(f)
+        sheet.writerow(["sensing", "controller", *cols])
+        for row in results["controllers"]:
+            sheet.writerow([row["sensing"], row["controller"], *[f"{row[c]:.6g}" for c in cols]])
     for name, rows in results.items():
         with open(out / f"runs_{name}.csv", "w", newline="", encoding="utf-8") as f:
             keys = sorted({k for r in rows for k in r})
-            w = csv.DictWriter(f, fieldnames=keys)
-            w.writeheader()
-            w.writerows(rows)
+            runs = csv.DictWriter(f, fieldnames=keys)
+            runs.writeheader()
+            runs.writerows(rows)
     write_json(out / "summary.json", {"claims": claims, "wall_time_s": time.monotonic() - t_wall})
     _html(out, claims, results["controllers"])
     held = sum(c["holds"] == "yes" for c in claims)
     tested = sum(c["holds"] != "n/a" for c in claims)
-    for c in claims:
-        print(f"Fig. {c['figure']:>2} [{c['holds']:>3}] {c['claim']}: {c['measured']}")
+    for entry in claims:
+        print(f"Fig. {entry['figure']:>2} [{entry['holds']:>3}] {entry['claim']}: {entry['measured']}")
     print(
         f"{held} of {tested} claims hold; report: {out}/report.html, {out}/claims.csv, {out}/controllers.csv"
     )

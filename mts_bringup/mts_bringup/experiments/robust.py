@@ -310,9 +310,9 @@ def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
     print(f"figures: {out / 'cdf.png'}, {out / 'box.png'}")
     if ns.verify and ns.engine == "core":
         report = verify_on_graph(exps, rows, ns.verify, out, plant_config())
-        worst = max((abs(r["true_slip_mps_diff"]) for r in report), default=0.0)
+        largest = max((abs(float(point["true_slip_mps_diff"])) for point in report), default=0.0)
         print(
-            f"verify: {len(report)} graph runs, max |true slip core - graph| {worst:.1e} m/s ({out / 'verify.csv'})"
+            f"verify: {len(report)} graph runs, max |true slip core - graph| {largest:.1e} m/s ({out / 'verify.csv'})"
         )
     incomplete = sum(not r.get("completed") for r in rows)
     if incomplete:

@@ -26,7 +26,7 @@ import argparse
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -289,7 +289,7 @@ def _history(trials: list[Any], objective: str, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.2), constrained_layout=True)
     ax.plot(range(len(vals)), vals, "o", ms=4, alpha=0.6, label="trial")
     ax.plot(range(len(vals)), best, "-", lw=2, drawstyle="steps-post", label="best so far")
-    ax.xaxis.get_major_locator().set_params(integer=True)
+    cast(Any, ax.xaxis.get_major_locator()).set_params(integer=True)  # a MaxNLocator; the stub types the base
     ax.plot([0], [vals[0]], "s", ms=8, color="C3", label=f"hand design: {vals[0]:.4g}")
     ax.set_yscale("log")
     ax.set_xlabel("trial")

@@ -75,7 +75,7 @@ def write_failure(e: BaseException) -> str:
     if isinstance(e, OSError) and not e.strerror:
         return str(e)
     if isinstance(e, OSError):
-        reason = e.strerror + (" (disk full)" if e.errno == errno.ENOSPC else "")
+        reason = str(e.strerror) + (" (disk full)" if e.errno == errno.ENOSPC else "")
         return f"{reason}: {e.filename}" if e.filename else reason
     return f"{type(e).__name__}: {e}"
 

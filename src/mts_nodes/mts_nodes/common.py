@@ -481,7 +481,7 @@ class SensorDriver(LifecycleNode):
         self._stage = "unconfigured"
         self._sub: Any = None
         self._timer: Any = None
-        self._read_errors = 0
+        self._read_errors: int = 0
         self.params: Parameters
         self.diag: Diagnostics
 

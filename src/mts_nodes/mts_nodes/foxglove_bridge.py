@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import foxglove
-from foxglove.websocket import Capability, StatusLevel
+from foxglove.websocket import Capability, ServerListener, StatusLevel
 from foxglove.websocket import Parameter as FoxParameter
 from mts_core.bag.schema import DefinitionNotFoundError, ros2msg_definition
 from rclpy.executors import SingleThreadedExecutor
@@ -143,7 +143,7 @@ class _Relay:
     messages: int = 0
 
 
-class _Listener:
+class _Listener(ServerListener):
     """Foxglove server callbacks (called on the server's own threads).
 
     They only record who watches which channel and wake the executor, which then creates or

@@ -81,7 +81,8 @@ class RosSide:
             raise TimeoutError(f"the bridge's ROS side did not run within {self.timeout:g} s")
         if "error" in box:
             raise box["error"]
-        return box["result"]  # type: ignore[no-any-return]
+        result: T = box["result"]
+        return result
 
     @staticmethod
     def wait(futures: dict[str, Any], deadline: float) -> dict[str, Any]:

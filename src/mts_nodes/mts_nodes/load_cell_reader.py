@@ -244,7 +244,9 @@ class LoadCellReader(SensorDriver):
         if len(msg.name) != len(msg.adc_counts) or any(c not in msg.name for c in self.cells):
             self.diag.count("bad_names")
             return
-        raw = {n: (int(c), None) for n, c in zip(msg.name, msg.adc_counts, strict=True)}
+        raw: dict[str, tuple[int, float | None]] = {
+            n: (int(c), None) for n, c in zip(msg.name, msg.adc_counts, strict=True)
+        }
         t = stamp_to_sec(msg.header.stamp)
         if self._on_clock(t):
             self._process(raw, t, msg.header.stamp)

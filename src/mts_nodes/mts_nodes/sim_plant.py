@@ -205,13 +205,13 @@ class SimPlant(Node):
         self.step_rate = 0.0
         self.enabled = False
         self.last_stamp = -math.inf  # command_stamp of the newest StepperOutput
+        self.started = False  # lockstep: the plant advances once the loop has answered
         # not finite, off the plant's own time by more than STAMP_HORIZON (a far-future
         # command_stamp would make every later output "backwards"), going backwards
         self._gate = InputGate(self.diag, "stepper_not_finite", "stepper_stamp_backwards",
                                far="stepper_stamp_off_clock", resync="stepper_stamp_resync",
                                clock=lambda: self._now() if self.started or not self.lockstep else 0.0)  # fmt: skip
         self.last_output_wall = -math.inf
-        self.started = False
         self.stalls = 0
         self.samples = 0
         self.last_sample_stamp = 0.0  # s, the stamp of the newest sample published
