@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
@@ -41,7 +42,7 @@ def test_closed_loop_laws_remove_a_constant_slip(kind: str) -> None:
 def test_saturation_clips_and_flags() -> None:
     c = Controller(ControllerConfig(controller="pi", target_speed=0.06, max_speed=0.061, kp=5.0))
     cmd, st = c.step(0.0, SheetSample(0.0, 0.03), None)
-    assert cmd == pytest.approx(0.061) and st["saturated"]
+    assert cmd == pytest.approx(0.061) and st.saturated
 
 
 def test_rate_limit_bounds_the_command_change_per_step() -> None:
@@ -49,7 +50,7 @@ def test_rate_limit_bounds_the_command_change_per_step() -> None:
     c.step(0.0, SheetSample(0.0, 0.06), None)
     c.set_target(0.1)
     cmd, st = c.step(T, SheetSample(T, 0.06), None)
-    assert cmd == pytest.approx(0.06 + 1.0 * T) and st["rate_limited"]
+    assert cmd == pytest.approx(0.06 + 1.0 * T) and st.rate_limited
 
 
 @pytest.mark.parametrize(
@@ -64,20 +65,20 @@ def test_rate_limit_bounds_the_command_change_per_step() -> None:
 def test_stale_or_absent_input_holds_the_feedforward(sheet: SheetSample | None, reason: str) -> None:
     c = Controller(ControllerConfig(controller="fuzzy2", stale_timeout=0.05))
     cmd, st = c.step(0.0, sheet, None)
-    assert cmd == pytest.approx(0.06) and st["stale_input"] and reason in st["stale_reason"]
+    assert cmd == pytest.approx(0.06) and st.stale_input and reason in st.stale_reason
 
 
 def test_fuzzy4_is_stale_without_roller_speeds() -> None:
     c = Controller(ControllerConfig(controller="fuzzy4"))
     cmd, st = c.step(0.0, SheetSample(0.0, 0.05), None)
-    assert cmd == pytest.approx(0.06) and st["stale_input"]
+    assert cmd == pytest.approx(0.06) and st.stale_input
 
 
 def test_time_going_backwards_is_counted_and_the_last_command_kept() -> None:
     c = Controller(ControllerConfig(controller="pi"))
     cmd1, _ = c.step(1.0, SheetSample(1.0, 0.05), None)
     cmd2, st = c.step(0.5, SheetSample(0.5, 0.05), None)
-    assert cmd2 == cmd1 and c.backwards == 1 and st["stale_input"]
+    assert cmd2 == cmd1 and c.backwards == 1 and st.stale_input
 
 
 def test_bad_configuration_is_refused_with_a_reason() -> None:
@@ -90,8 +91,8 @@ def test_bad_configuration_is_refused_with_a_reason() -> None:
 def test_fuzzy_state_names_its_inputs() -> None:
     c = Controller(ControllerConfig(controller="fuzzy4"))
     _, st = c.step(0.0, SheetSample(0.0, 0.059, 0.1), RollerSample(0.0, 0.06, 0.0595))
-    assert st["input_names"] == ["e", "a", "ed", "ad"]
-    assert st["inputs"][:3] == pytest.approx([0.001, 0.1, 0.0005])
+    assert st.input_names == ["e", "a", "ed", "ad"]
+    assert st.inputs[:3] == pytest.approx([0.001, 0.1, 0.0005])
 
 
 def test_slip_map_inverts_the_measured_runs_by_interpolation(tmp_path) -> None:
@@ -117,9 +118,7 @@ def test_slipmap_law_starts_from_the_maps_roller_speed_and_integrates_the_rest(t
     path = tmp_path / "map.csv"
     path.write_text("normal_force_n,roller_speed_mps,sheet_speed_mps\n0.7,0.05,0.0485\n0.7,0.10,0.097\n")
     c, v = _run("slipmap", slip=0.04, slip_map_file=str(path), normal_force=0.7)
-    assert c.step(10.0, SheetSample(10.0, 0.06), None)[1]["feedforward"] == pytest.approx(
-        0.06 / 0.97, rel=1e-9
-    )
+    assert c.step(10.0, SheetSample(10.0, 0.06), None)[1].feedforward == pytest.approx(0.06 / 0.97, rel=1e-9)
     assert v[-1] == pytest.approx(
         0.06, rel=2e-3
     )  # the map said 3 %, the plant slips 4 %: the integral closes it
@@ -131,7 +130,7 @@ def test_lost_measurement_holds_the_command_bumplessly_then_forgets_after_hold_t
     assert learned > 0.0015
     t0 = 3.0
     cmd, st = c.step(t0, SheetSample(t0, 0.0, 0.0, False), None)
-    assert st["stale_input"] and cmd == pytest.approx(0.06 + learned, abs=1e-9)
+    assert st.stale_input and cmd == pytest.approx(0.06 + learned, abs=1e-9)
     cmd, _ = c.step(t0 + 0.9, SheetSample(t0 + 0.9, 0.0, 0.0, False), None)
     assert cmd == pytest.approx(0.06 + learned, abs=1e-9)  # still held
     assert c.trim == learned
@@ -143,7 +142,7 @@ def test_a_low_quality_estimate_is_not_driven_on() -> None:
     c = Controller(ControllerConfig(controller="pi"))
     c.step(0.0, SheetSample(0.0, 0.06), None)
     cmd, st = c.step(T, SheetSample(T, 0.03, 0.0, True, quality=0.5), None)
-    assert st["stale_input"] and "quality" in st["stale_reason"]
+    assert st.stale_input and "quality" in st.stale_reason
     assert cmd == pytest.approx(0.06, abs=2.0 * T)
 
 
@@ -174,7 +173,43 @@ def test_a_low_quality_sheet_state_is_stale_input_and_the_trim_is_held() -> None
     assert trim > 0.0
     for k in range(200, 400):  # the estimate collapses at quality ~0
         cmd, st = c.step(k * T, SheetSample(k * T, 0.001, 0.0, True, 0.01), None)
-        assert st["stale_input"] and "quality" in st["stale_reason"]
+        assert st.stale_input and "quality" in st.stale_reason
     assert cmd == pytest.approx(0.06 + trim) and c.trim == trim  # held bumplessly
     cmd, st = c.step(400 * T, SheetSample(400 * T, 0.06, 0.0, True, 0.9), None)
-    assert not st["stale_input"]
+    assert not st.stale_input
+
+
+def test_control_step_mirrors_the_controller_state_message() -> None:
+    """Every field of mts_interfaces/ControllerState but its header is a field of ControlStep,
+    so the node copies a step into the message by name."""
+    import dataclasses
+
+    from mts_core.control import ControlStep
+
+    msg = Path(__file__).resolve().parents[1] / "mts_interfaces" / "msg" / "ControllerState.msg"
+    names = [ln.split()[1] for ln in msg.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    assert set(names) - {"header"} <= {f.name for f in dataclasses.fields(ControlStep)}
+
+
+def test_reconfigure_is_bumpless_and_a_refused_configuration_changes_nothing() -> None:
+    """A new law or gain keeps the learned trim and the command history (no jump); open loop
+    drops the trim; a bad value or a rule base that does not load is refused, naming the
+    problem, and the running law goes on as before."""
+    import dataclasses
+
+    c = Controller(ControllerConfig(controller="fuzzy2"))
+    t = 0.0
+    for _ in range(200):
+        t += T
+        cmd, _ = c.step(t, SheetSample(t, 0.058), None)
+    learned = c.trim
+    assert learned > 0
+    c.reconfigure(dataclasses.replace(c.config, controller="fuzzy4", max_rate=3.0))
+    assert c.law.name == "fuzzy4" and c.trim == learned and c.last_command == cmd
+    with pytest.raises(ValueError, match="max_rate"):
+        c.reconfigure(dataclasses.replace(c.config, max_rate=-1.0))
+    with pytest.raises(ValueError, match="nope.yaml"):
+        c.reconfigure(dataclasses.replace(c.config, controller="fuzzy2", fuzzy2_file="nope.yaml"))
+    assert c.law.name == "fuzzy4" and c.config.max_rate == 3.0 and c.trim == learned
+    c.reconfigure(dataclasses.replace(c.config, controller="open_loop"))
+    assert c.trim == 0.0

@@ -246,9 +246,9 @@ def test_controller_step_never_raises_and_commands_stay_within_limits(kind: str)
             cmd, state = ctl.step(t, sheet, rollers)
             assert math.isfinite(cmd), f"command {cmd}"
             assert cfg.min_speed <= cmd <= cfg.max_speed
-            assert state["command"] == cmd
+            assert state.command == cmd
             for k in ("trim", "error", "sheet_acceleration", "feedforward"):
-                assert math.isfinite(state[k]), f"{k} = {state[k]}"
+                assert math.isfinite(getattr(state, k)), f"{k} = {getattr(state, k)}"
             if last is not None and math.isfinite(t) and last_t is not None and t >= last_t:
                 dt = cfg.control_period if t == last_t else min(t - last_t, 10 * cfg.control_period)
                 assert abs(cmd - last) <= cfg.max_rate * dt + 1e-12

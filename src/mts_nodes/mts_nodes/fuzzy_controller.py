@@ -24,7 +24,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from mts_core.control import CONTROLLERS, Controller, ControllerConfig, RollerSample, SheetSample
+from mts_core.control import CONTROLLERS, Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
 from rclpy.node import Node
 
@@ -96,6 +96,9 @@ PARAMS = [
 ]  # fmt: skip
 
 _CFG_FIELDS = {f.name for f in dataclasses.fields(ControllerConfig)}
+# ControlStep mirrors ControllerState: every field of the message but its header (inputs are
+# converted to float on the way)
+STATE_FIELDS = tuple(n for n in ControllerState.get_fields_and_field_types() if n not in ("header", "inputs"))
 
 
 def _share_config_dir() -> str:
@@ -144,7 +147,7 @@ class FuzzyController(Node):
             # 100 ms command watchdog stays fed with margin even on a loaded machine
             self._keepalive = float(self.params["keepalive_period"])
             self.create_timer(min(self._keepalive, self.params["stale_timeout"] / 2.0), self._watchdog)
-        self._update_diag({})
+        self._update_diag(None)
 
     # ------------------------------------------------------------------ parameters
     def _config(self, values: dict[str, Any]) -> ControllerConfig:
@@ -161,20 +164,9 @@ class FuzzyController(Node):
         if reason is not None:
             return reason
         try:
-            new = Controller(cfg)  # loads (and so validates) the rule base it needs
+            self.ctl.reconfigure(cfg)  # loads (and so validates) the rule base it needs; bumpless
         except (ValueError, OSError) as e:
             return str(e)
-        # keep the running state (bumpless): copy the integrators across
-        old = self.ctl
-        new.trim, new.integral, new.last_t, new.last_command = (
-            old.trim,
-            old.integral,
-            old.last_t,
-            old.last_command,
-        )
-        if cfg.controller == "open_loop":
-            new.trim = 0.0
-        self.ctl = new
         return None
 
     def _on_set_target(
@@ -251,25 +243,15 @@ class FuzzyController(Node):
         self.cmd_pub.publish(out)
         s = ControllerState()
         s.header.stamp = stamp
-        s.controller = st["controller"]
-        s.target_speed = float(st["target_speed"])
-        s.feedforward = float(st["feedforward"])
-        s.trim = float(st["trim"])
-        s.command = float(st["command"])
-        s.error = float(st["error"])
-        s.sheet_acceleration = float(st["sheet_acceleration"])
-        s.input_names = list(st["input_names"])
-        s.inputs = [float(v) for v in st["inputs"]]
-        s.stale_input = bool(st["stale_input"])
-        s.saturated = bool(st["saturated"])
-        s.rate_limited = bool(st["rate_limited"])
-        s.no_rule_fired = bool(st["no_rule_fired"])
+        for name in STATE_FIELDS:  # ControlStep mirrors ControllerState
+            setattr(s, name, getattr(st, name))
+        s.inputs = [float(v) for v in st.inputs]
         self.state_pub.publish(s)
         if not self.lockstep:
             self._last_publish_wall = self._wall.now().nanoseconds * 1e-9
         self._update_diag(st)
 
-    def _update_diag(self, st: dict[str, Any]) -> None:
+    def _update_diag(self, st: ControlStep | None) -> None:
         c = self.ctl
         self.diag.kv.update(
             controller=c.config.controller,
@@ -280,9 +262,9 @@ class FuzzyController(Node):
             invalid_inputs=c.invalid_inputs,
             mode="lockstep" if self.lockstep else "real-time",
         )
-        if st.get("stale_input"):
-            self.diag.set(WARN, f"stale input ({st.get('stale_reason', '')}): holding the feedforward")
-        elif st.get("no_rule_fired"):
+        if st is not None and st.stale_input:
+            self.diag.set(WARN, f"stale input ({st.stale_reason}): holding the feedforward")
+        elif st is not None and st.no_rule_fired:
             self.diag.set(WARN, "no fuzzy rule fired: trim held")
         else:
             self.diag.set(OK, "ok")

@@ -2,7 +2,10 @@
 
 One :class:`Controller` runs every law the same way, once per sample::
 
-    command, state = controller.step(t, sheet, rollers)
+    command, step = controller.step(t, sheet, rollers)      # step: a ControlStep
+
+and takes a new configuration bumplessly with ``controller.reconfigure(config)``. The laws
+are classes of :mod:`mts_core.control.laws`, one each.
 
 ``sheet`` is anything with ``t`` (s, the sample instant), ``velocity`` (m/s),
 ``acceleration`` (m/s^2) and ``sheet_present``; ``rollers`` anything with ``t``,
@@ -38,11 +41,9 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Protocol
-
-from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
+from typing import Protocol
 
 CONTROLLERS = ("fuzzy2", "fuzzy4", "pi", "open_loop", "slipmap")
 
@@ -212,62 +213,60 @@ class ControllerConfig:
 
 
 @dataclass
-class _Fuzzy:
-    evaluator: ScaledEvaluator
-    inputs: list[str]
+class ControlStep:
+    """One step's result: the fields of mts_interfaces/ControllerState (SI), plus why the
+    input was stale."""
+
+    controller: str
+    target_speed: float  # m/s
+    feedforward: float  # m/s
+    trim: float  # m/s, command before saturation minus the feedforward
+    command: float = 0.0  # m/s, after saturation and rate limit
+    error: float = 0.0  # m/s, target - sheet velocity
+    sheet_acceleration: float = 0.0  # m/s^2
+    input_names: list[str] = field(default_factory=list)
+    inputs: list[float] = field(default_factory=list)
+    stale_input: bool = False
+    saturated: bool = False
+    rate_limited: bool = False
+    no_rule_fired: bool = False
+    stale_reason: str = ""
 
 
-@dataclass
 class Controller:
     """One control law, stepped once per sample (see the module docstring)."""
 
-    config: ControllerConfig = field(default_factory=ControllerConfig)
-
-    def __post_init__(self) -> None:
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.config = config if config is not None else ControllerConfig()
         reason = self.config.check()
         if reason is not None:
             raise ValueError(reason)
-        self._fuzzy: dict[str, _Fuzzy] = {}
+        self.law: Law = make_law(self.config, self._rule_base_dir(self.config))
         self.reset()
-        if self.config.controller in ("fuzzy2", "fuzzy4"):
-            self._load(self.config.controller)
-        self.slip_map: SlipMap | None = None
-        if self.config.controller == "slipmap":
-            self._load_map()
 
-    def _load_map(self) -> SlipMap:
-        if self.slip_map is None:
-            c = self.config
-            d = Path(c.rule_base_dir) if c.rule_base_dir else default_rule_base_dir()
-            self.slip_map = SlipMap.load(c.slip_map_file or d / "slip_map.csv")
-        return self.slip_map
+    @staticmethod
+    def _rule_base_dir(cfg: ControllerConfig) -> Path:
+        return Path(cfg.rule_base_dir) if cfg.rule_base_dir else default_rule_base_dir()
 
     # ------------------------------------------------------------------ configuration
-    def _load(self, kind: str) -> _Fuzzy:
-        if kind not in self._fuzzy:
-            d = Path(self.config.rule_base_dir) if self.config.rule_base_dir else default_rule_base_dir()
-            fname = self.config.fuzzy2_file if kind == "fuzzy2" else self.config.fuzzy4_file
-            model = load_rule_base(d / fname)
-            want = 2 if kind == "fuzzy2" else 4
-            if len(model.inputs) != want or len(model.outputs) != 1:
-                raise ValueError(
-                    f"{d / fname}: {kind} needs {want} inputs and 1 output, "
-                    f"got {model.input_names} -> {model.output_names}"
-                )
-            self._fuzzy[kind] = _Fuzzy(evaluator(model, self.config.semantics), model.input_names)
-        return self._fuzzy[kind]
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Take a new configuration (law, gains, limits, files) bumplessly: what the laws
+        learned (trim, integral) and the time and command history are kept; the open loop
+        drops the trim. A configuration that is refused (ValueError naming the problem: a bad
+        value, a rule base or slip map that does not load) changes nothing."""
+        reason = config.check()
+        if reason is not None:
+            raise ValueError(reason)
+        law = make_law(config, self._rule_base_dir(config))  # its files read afresh
+        self.config, self.law = config, law
+        if law.name == "open_loop":
+            self.state.trim = 0.0
 
     def set_controller(self, kind: str) -> None:
-        """Switch law (bumplessly: the trim is kept). Raises ValueError naming the problem."""
+        """Switch law (bumplessly). Raises ValueError naming the problem."""
         if kind not in CONTROLLERS:
             raise ValueError(f"controller {kind!r} is not one of {', '.join(CONTROLLERS)}")
-        if kind in ("fuzzy2", "fuzzy4"):
-            self._load(kind)
-        if kind == "slipmap":
-            self._load_map()
-        self.config.controller = kind
-        if kind == "open_loop":
-            self.trim = 0.0
+        self.reconfigure(replace(self.config, controller=kind))
 
     def set_target(self, speed: float) -> None:
         if not (math.isfinite(speed) and self.config.min_speed <= speed <= self.config.max_speed):
@@ -276,9 +275,17 @@ class Controller:
             )
         self.config.target_speed = float(speed)
 
+    @property
+    def trim(self) -> float:
+        """m/s, the trim the law has learned."""
+        return self.state.trim
+
+    @property
+    def slip_map(self) -> SlipMap | None:
+        return self.law.slip_map if isinstance(self.law, SlipMapLaw) else None
+
     def reset(self) -> None:
-        self.trim = 0.0
-        self.integral = 0.0
+        self.state = LawState()
         self.last_t: float | None = None
         self.last_command: float | None = None
         self._driven_prev: tuple[float, float] | None = None
@@ -304,66 +311,55 @@ class Controller:
                     self.invalid_inputs += 1
         self._driven_prev = (rollers.t, rollers.driven)
 
+    def _stale(self, t: float, sheet: SheetLike | None, rollers: RollersLike | None) -> str:
+        """Why the input cannot be used this step ('' when it can)."""
+        cfg = self.config
+        if sheet is None:
+            return "no sheet state"
+        if not finite(sheet.t, sheet.velocity, sheet.acceleration):
+            self.invalid_inputs += 1
+            return "non-finite sheet state"
+        if not sheet.sheet_present:
+            return "sheet absent"
+        quality = getattr(sheet, "quality", 1.0)
+        if quality < cfg.min_quality:
+            return f"measurement quality {quality:.2f} below {cfg.min_quality}"
+        if t - sheet.t > cfg.stale_timeout:
+            return f"sheet state {t - sheet.t:.3f} s old (> {cfg.stale_timeout} s)"
+        if self.law.needs_rollers and (rollers is None or t - rollers.t > cfg.stale_timeout):
+            return "roller speeds missing or stale"
+        return ""
+
     def step(
         self, t: float, sheet: SheetLike | None, rollers: RollersLike | None
-    ) -> tuple[float, dict[str, Any]]:
+    ) -> tuple[float, ControlStep]:
         cfg = self.config
-        kind = cfg.controller
+        law = self.law
         target = cfg.target_speed
-        ff = target
-        if kind == "slipmap":
-            ff = self._load_map().roller_speed(cfg.normal_force, target)
-        state: dict[str, Any] = {
-            "controller": kind,
-            "target_speed": target,
-            "feedforward": ff,
-            "trim": self.trim,
-            "error": 0.0,
-            "sheet_acceleration": 0.0,
-            "input_names": [],
-            "inputs": [],
-            "stale_input": False,
-            "saturated": False,
-            "rate_limited": False,
-            "no_rule_fired": False,
-            "stale_reason": "",
-        }
+        ff = law.feedforward(cfg, target)
+        out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
             self.invalid_inputs += 1
-            cmd = self.last_command if self.last_command is not None else target
-            state.update(command=cmd, stale_input=True, stale_reason="non-finite time")
-            return cmd, state
+            out.command = self.last_command if self.last_command is not None else target
+            out.stale_input, out.stale_reason = True, "non-finite time"
+            return out.command, out
         if self.last_t is not None and t < self.last_t:
             self.backwards += 1
-            cmd = self.last_command if self.last_command is not None else target
-            state.update(command=cmd, stale_input=True, stale_reason="time went backwards")
-            return cmd, state
+            out.command = self.last_command if self.last_command is not None else target
+            out.stale_input, out.stale_reason = True, "time went backwards"
+            return out.command, out
         dt = cfg.control_period if self.last_t is None or t == self.last_t else t - self.last_t
         dt = min(dt, 10.0 * cfg.control_period)  # a long gap must not integrate a huge step
         self.last_t = t
 
-        stale = ""
         if rollers is not None:
             if finite(rollers.t, rollers.driving, rollers.driven):
                 self._driven_acceleration(rollers)
             else:
                 self.invalid_inputs += 1
                 rollers = None
-        if sheet is None:
-            stale = "no sheet state"
-        elif not finite(sheet.t, sheet.velocity, sheet.acceleration):
-            self.invalid_inputs += 1
-            stale = "non-finite sheet state"
-        elif not sheet.sheet_present:
-            stale = "sheet absent"
-        elif getattr(sheet, "quality", 1.0) < cfg.min_quality:
-            stale = f"measurement quality {getattr(sheet, 'quality', 1.0):.2f} below {cfg.min_quality}"
-        elif t - sheet.t > cfg.stale_timeout:
-            stale = f"sheet state {t - sheet.t:.3f} s old (> {cfg.stale_timeout} s)"
-        elif kind == "fuzzy4" and (rollers is None or t - rollers.t > cfg.stale_timeout):
-            stale = "roller speeds missing or stale"
-
-        trim = self.trim
+        stale = self._stale(t, sheet, rollers)
+        st = self.state
         if stale:
             # bumpless: hold what the law has learned (the sheet's tail is still in the nip
             # after the last printed line has passed the sensors); forget it only once the
@@ -373,84 +369,53 @@ class Controller:
                 if self._absent_since is None:
                     self._absent_since = t
                 if t - self._absent_since >= cfg.hold_time:
-                    self.trim = 0.0
-                    self.integral = 0.0
-            if kind == "open_loop":
-                self.trim = 0.0
-            cmd_raw = ff + self.trim
-            state["stale_input"] = True
-            state["stale_reason"] = stale
+                    st.trim = 0.0
+                    st.integral = 0.0
+            if not law.holds_trim:
+                st.trim = 0.0
+            cmd_raw = ff + st.trim
+            out.stale_input, out.stale_reason = True, stale
         else:
             assert sheet is not None
             self._absent_since = None
             e = target - sheet.velocity
-            state["error"] = e
-            state["sheet_acceleration"] = sheet.acceleration
-            grow = 0.0  # sign of the requested trim change, for anti-windup
-            if kind == "open_loop":
-                trim = 0.0
-                state["input_names"] = ["error", "sheet_acceleration"]
-                state["inputs"] = [e, sheet.acceleration]
-            elif kind == "pi":
-                self.integral_candidate = self.integral + cfg.ki * e * dt
-                trim = cfg.kp * e + self.integral_candidate
-                grow = e
-                state["input_names"] = ["error"]
-                state["inputs"] = [e]
-            elif kind == "slipmap":
-                trim = self.trim + cfg.ki_map * e * dt
-                grow = e
-                state["input_names"] = ["error"]
-                state["inputs"] = [e]
-            else:
-                fz = self._load(kind)
-                if kind == "fuzzy2":
-                    x = [e, sheet.acceleration]
-                else:
-                    assert rollers is not None
-                    x = [e, sheet.acceleration, target - rollers.driven, self.driven_accel]
-                out, nf = fz.evaluator.evaluate(x)
-                rate = out[0]
-                if nf[0]:
-                    self.no_fire_count += 1
-                    state["no_rule_fired"] = True
-                trim = self.trim + dt * rate
-                grow = rate
-                state["input_names"] = fz.inputs
-                state["inputs"] = x
-            trim = max(-cfg.trim_limit, min(cfg.trim_limit, trim))
+            out.error, out.sheet_acceleration = e, sheet.acceleration
+            driven_error = target - rollers.driven if rollers is not None else 0.0
+            p = law.propose(cfg, st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
+            if p.no_rule_fired:
+                self.no_fire_count += 1
+                out.no_rule_fired = True
+            out.input_names, out.inputs = p.input_names, p.inputs
+            trim = max(-cfg.trim_limit, min(cfg.trim_limit, p.trim))
             cmd_raw = ff + trim
             # anti-windup: do not accept growth that the saturation will clip anyway
-            clipped_hi = cmd_raw > cfg.max_speed and grow > 0
-            clipped_lo = cmd_raw < cfg.min_speed and grow < 0
-            if not (clipped_hi or clipped_lo):
-                self.trim = trim if kind in ("fuzzy2", "fuzzy4", "slipmap") else 0.0
-                if kind == "pi":
-                    self.integral = max(-cfg.trim_limit, min(cfg.trim_limit, self.integral_candidate))
-            if kind == "pi":
-                self.trim = trim
+            clipped = (cmd_raw > cfg.max_speed and p.grow > 0) or (cmd_raw < cfg.min_speed and p.grow < 0)
+            law.accept(cfg, st, p, trim, clipped)
         cmd = min(cfg.max_speed, max(cfg.min_speed, cmd_raw))
-        state["saturated"] = cmd != cmd_raw
+        out.saturated = cmd != cmd_raw
         if self.last_command is not None:
             step_max = cfg.max_rate * dt
             if cmd > self.last_command + step_max:
                 cmd = self.last_command + step_max
-                state["rate_limited"] = True
+                out.rate_limited = True
             elif cmd < self.last_command - step_max:
                 cmd = self.last_command - step_max
-                state["rate_limited"] = True
+                out.rate_limited = True
         self.last_command = cmd
-        state["trim"] = cmd_raw - ff
-        state["command"] = cmd
-        return cmd, state
+        out.trim = cmd_raw - ff
+        out.command = cmd
+        return cmd, out
 
 
 def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+from mts_core.control.laws import Law, LawInputs, LawState, SlipMapLaw, make_law  # noqa: E402
+
 __all__ = [
     "CONTROLLERS",
+    "ControlStep",
     "Controller",
     "ControllerConfig",
     "RollerSample",

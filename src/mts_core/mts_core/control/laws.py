@@ -1,0 +1,159 @@
+"""The control laws behind :class:`mts_core.control.Controller`, one class each.
+
+A law turns the sheet error into a trim proposal (:meth:`Law.propose`); the controller clips
+it, saturates the command and decides whether the proposal may grow (anti-windup), then
+hands it back (:meth:`Law.accept`) so the law keeps what it learned. The laws:
+
+* :class:`OpenLoop`: no trim (the sheet runs slow by the slip);
+* :class:`PI`: trim = kp*e + ki*integral(e);
+* :class:`Fuzzy`: the rule base gives a trim rate (m/s^2), integrated (fuzzy PI in velocity
+  form); fuzzy2 reads (e, sheet acceleration), fuzzy4 adds the driven roller's error and
+  acceleration;
+* :class:`SlipMapLaw`: feedforward from a slip map, trim = ki_map * integral(e).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
+
+if TYPE_CHECKING:
+    from mts_core.control import ControllerConfig, SlipMap
+
+
+@dataclass
+class Proposal:
+    """What a law asks for this step."""
+
+    trim: float  # m/s, before the trim limit
+    grow: float  # sign of the requested change (anti-windup); 0 = none
+    input_names: list[str] = field(default_factory=list)
+    inputs: list[float] = field(default_factory=list)
+    no_rule_fired: bool = False
+    integral: float = 0.0  # PI: the integrator's candidate value
+
+
+@dataclass
+class LawState:
+    """The learned state a law reads and writes (the controller owns it, across law changes)."""
+
+    trim: float = 0.0  # m/s
+    integral: float = 0.0  # m/s, PI's integrator
+
+
+@dataclass
+class LawInputs:
+    """What a law may read at one step (SI)."""
+
+    e: float  # m/s, target - sheet velocity
+    accel: float  # m/s^2, sheet acceleration
+    driven_error: float  # m/s, target - driven-roller surface speed (0 without rollers)
+    driven_accel: float  # m/s^2, the driven roller's filtered acceleration
+    dt: float  # s, since the last step
+
+
+class Law:
+    """One control law (see the module docstring)."""
+
+    def __init__(self, name: str, holds_trim: bool = True, needs_rollers: bool = False) -> None:
+        self.name = name
+        self.holds_trim = holds_trim  # False: the trim is dropped while the input is stale
+        self.needs_rollers = needs_rollers  # True: stale without fresh roller speeds
+
+    def feedforward(self, cfg: ControllerConfig, target: float) -> float:
+        """m/s, the roller speed before the trim."""
+        return target
+
+    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+        raise NotImplementedError
+
+    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
+        """Keep what the step learned: ``trim`` is the proposal within the trim limit;
+        ``clipped`` says the saturation clips the command in the direction it would grow."""
+        if not clipped:
+            state.trim = trim
+
+
+class OpenLoop(Law):
+    def __init__(self) -> None:
+        super().__init__("open_loop", holds_trim=False)
+
+    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+        return Proposal(0.0, 0.0, ["error", "sheet_acceleration"], [x.e, x.accel])
+
+    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
+        if not clipped:
+            state.trim = 0.0
+
+
+class PI(Law):
+    def __init__(self) -> None:
+        super().__init__("pi")
+
+    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+        integral = state.integral + cfg.ki * x.e * x.dt
+        return Proposal(cfg.kp * x.e + integral, x.e, ["error"], [x.e], integral=integral)
+
+    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
+        if not clipped:
+            state.integral = max(-cfg.trim_limit, min(cfg.trim_limit, p.integral))
+        state.trim = trim  # the proportional part follows the error, clipped or not
+
+
+class Fuzzy(Law):
+    """fuzzy2 (e, sheet acceleration) or fuzzy4 (+ driven-roller error and acceleration)."""
+
+    def __init__(self, kind: str, rule_base: Path, semantics: str) -> None:
+        super().__init__(kind, needs_rollers=kind == "fuzzy4")
+        model = load_rule_base(rule_base)
+        want = 2 if kind == "fuzzy2" else 4
+        if len(model.inputs) != want or len(model.outputs) != 1:
+            raise ValueError(
+                f"{rule_base}: {kind} needs {want} inputs and 1 output, "
+                f"got {model.input_names} -> {model.output_names}"
+            )
+        self.kind = kind
+        self.evaluator: ScaledEvaluator = evaluator(model, semantics)
+        self.input_names = model.input_names
+
+    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+        v = [x.e, x.accel] if self.kind == "fuzzy2" else [x.e, x.accel, x.driven_error, x.driven_accel]
+        out, nf = self.evaluator.evaluate(v)
+        rate = out[0]
+        return Proposal(state.trim + x.dt * rate, rate, list(self.input_names), v, no_rule_fired=bool(nf[0]))
+
+
+class SlipMapLaw(Law):
+    def __init__(self, slip_map: SlipMap) -> None:
+        super().__init__("slipmap")
+        self.slip_map = slip_map
+
+    def feedforward(self, cfg: ControllerConfig, target: float) -> float:
+        return self.slip_map.roller_speed(cfg.normal_force, target)
+
+    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+        return Proposal(state.trim + cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
+
+
+def make_law(cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+    """The law ``cfg.controller`` names, its rule base or slip map loaded (ValueError naming
+    the file and the problem)."""
+    from mts_core.control import SlipMap
+
+    kind = cfg.controller
+    if kind == "open_loop":
+        return OpenLoop()
+    if kind == "pi":
+        return PI()
+    if kind in ("fuzzy2", "fuzzy4"):
+        return Fuzzy(
+            kind, rule_base_dir / (cfg.fuzzy2_file if kind == "fuzzy2" else cfg.fuzzy4_file), cfg.semantics
+        )
+    if kind == "slipmap":
+        return SlipMapLaw(
+            SlipMap.load(Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv")
+        )
+    raise ValueError(f"controller {kind!r} is unknown")
