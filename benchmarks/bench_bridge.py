@@ -45,7 +45,7 @@ def main() -> int:
 
     import rclpy
     from mts_bringup.ament import executable
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
 
     from mts_interfaces.msg import SheetState
     from tests.graph import cpu_seconds

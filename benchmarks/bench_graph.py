@@ -112,7 +112,7 @@ def latency(seconds: float, record: bool, layout: dict[str, str]) -> dict[str, f
 
 
 def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from rosgraph_msgs.msg import Clock
 
     with tempfile.TemporaryDirectory() as tmp:

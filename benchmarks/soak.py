@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy  # noqa: F401  (the runner initialises it)
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from std_srvs.srv import Trigger
 
     from mts_interfaces.msg import ControllerState, SpeedCommand

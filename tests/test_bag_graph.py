@@ -71,7 +71,7 @@ class _Pub:
 
     def __init__(self) -> None:
         import rclpy
-        from mts_nodes.common import SAMPLE_QOS
+        from mts_nodes.framework import SAMPLE_QOS
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
@@ -259,7 +259,7 @@ def test_nodejs_mcap_core_reads_the_same_counts_and_values(
 
 def test_player_republishes_the_bag_with_clock(recorded, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     import rclpy
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.graph
 @pytest.mark.parametrize("compose", ["false", "true"])
 def test_mts_launch_sim_closes_the_loop_and_stops_cleanly_on_sigint(tmp_path: Path, compose: str) -> None:
     import rclpy
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from rclpy.node import Node
 
     from mts_interfaces.msg import ControllerState, SheetState
@@ -158,7 +158,7 @@ def test_a_killed_container_is_respawned_whole_and_its_drivers_brought_up_again(
     from geometry_msgs.msg import WrenchStamped
     from mts_bringup.graph import load_graph
     from mts_bringup.runner import Runner
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
 
     from mts_interfaces.msg import Slip
 

@@ -15,7 +15,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from mts_core.devices.load_cell import load_calibration  # noqa: E402
-from mts_nodes.common import LATCHED_QOS, SAMPLE_QOS  # noqa: E402
+from mts_nodes.framework import LATCHED_QOS, SAMPLE_QOS  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 

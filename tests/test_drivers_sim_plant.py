@@ -10,7 +10,7 @@ rclpy = pytest.importorskip("rclpy")
 if importlib.util.find_spec("mts_nodes.sim_plant") is None:  # the node is optional in a core-only checkout
     pytest.skip("mts_nodes.sim_plant does not exist yet", allow_module_level=True)
 
-from mts_nodes.common import SAMPLE_QOS, stamp_to_sec  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec  # noqa: E402
 
 from mts_interfaces.msg import RollerSpeeds, SpeedCommand  # noqa: E402
 from tests.graph import processes, start_node, wait_for  # noqa: E402

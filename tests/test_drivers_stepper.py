@@ -18,7 +18,7 @@ rclpy = pytest.importorskip("rclpy")
 from builtin_interfaces.msg import Time  # noqa: E402
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
-from mts_nodes.common import SAMPLE_QOS  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -160,7 +160,7 @@ COMMANDER = textwrap.dedent(
     """
     import sys, time, rclpy
     from mts_interfaces.msg import SpeedCommand
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     rclpy.init()
     n = rclpy.create_node("commander", namespace="/rig")
     pub = n.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)

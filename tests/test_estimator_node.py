@@ -37,7 +37,7 @@ def test_bad_lut_file_stops_the_node_naming_file_and_line(tmp_path) -> None:
 
 def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     import rclpy
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -150,7 +150,7 @@ def test_one_far_future_edge_does_not_blind_a_sensor_across_sheets(tmp_path) -> 
     whole in the 0.5 s it runs: a sheet whose edges stop part-way may be stopped under the
     sensors, and the next one would be read as a join, test_estimator_join.py.)"""
     import rclpy
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 

@@ -113,7 +113,7 @@ class Rig:
         self.outside_pub.publish(s)
 
     def bridge_subscriptions(self, topic: str) -> int:
-        # the bridge subscribes from its polled companion node (mts_nodes.common.PolledReaders)
+        # the bridge subscribes from its polled companion node (mts_nodes.framework.PolledReaders)
         return sum(
             i.node_name == "foxglove_bridge_readers" for i in self.node.get_subscriptions_info_by_topic(topic)
         )
@@ -122,7 +122,7 @@ class Rig:
 @pytest.fixture(scope="module")
 def rig() -> Iterator[Rig]:
     import rclpy
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
     from sensor_msgs.msg import JointState
 
     from mts_interfaces.msg import SheetState
@@ -459,7 +459,7 @@ def test_service_call_and_publish_panels_act_on_the_rig(node_client: Path, rig: 
     outside the namespace is refused with a reason, and a call the node does not answer in
     time fails with one."""
     from mts_core.bag.schema import ros2msg_definition
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
 
     from mts_interfaces.msg import SpeedCommand, StepperOutput
 

@@ -9,7 +9,7 @@ pytestmark = pytest.mark.graph
 rclpy = pytest.importorskip("rclpy")
 
 from builtin_interfaces.msg import Time  # noqa: E402
-from mts_nodes.common import SAMPLE_QOS  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 
 from mts_interfaces.msg import ControllerState, RollerSpeeds, SheetState, SpeedCommand  # noqa: E402
 from mts_interfaces.srv import SetTargetSpeed  # noqa: E402

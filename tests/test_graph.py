@@ -188,7 +188,7 @@ def test_sched_fifo_is_taken_where_permitted_and_refused_with_a_warning_elsewher
     import sys
 
     code = (
-        "import os; from mts_nodes.common import apply_realtime_scheduling as a; "
+        "import os; from mts_nodes.framework import apply_realtime_scheduling as a; "
         "print(a({'MTS_SCHED_FIFO': '30'}), os.sched_getscheduler(0) == os.SCHED_FIFO)"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

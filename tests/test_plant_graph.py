@@ -10,7 +10,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from mts_nodes.common import SAMPLE_QOS, stamp_to_sec  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from mts_interfaces.msg import EncoderCounts, LineEdgeArray, PlantTruth, StepperOutput  # noqa: E402

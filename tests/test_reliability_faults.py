@@ -31,7 +31,7 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from mts_bringup.graph import load_graph  # noqa: E402
 from mts_bringup.runner import Runner  # noqa: E402
-from mts_nodes.common import SAMPLE_QOS  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import ControllerState, StepperOutput  # noqa: E402

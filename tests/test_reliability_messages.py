@@ -24,7 +24,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from mts_nodes.common import SAMPLE_QOS  # noqa: E402
+from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 
 from mts_interfaces.msg import (  # noqa: E402
     ControllerState,

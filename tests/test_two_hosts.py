@@ -56,7 +56,7 @@ REASON = _why_no_namespaces()
 PROBE = r"""
 import json, sys, time
 import rclpy
-from mts_nodes.common import SAMPLE_QOS
+from mts_nodes.framework import SAMPLE_QOS
 from mts_interfaces.msg import ControllerState, SheetState, StepperOutput
 rclpy.init()
 n = rclpy.create_node("two_host_probe", namespace="/rig")

@@ -254,11 +254,11 @@ class Runner:
         # one executor for the runner's whole life: rclpy.spin_once(node) would build a
         # global wait-set executor around the node on every call, which costs a lockstep
         # graph watched by an experiment a third of a millisecond per sample
-        from mts_nodes.common import default_executor
+        from mts_nodes.framework import default_executor
 
         self._executor = default_executor()
         self._executor.add_node(self.node)
-        # every node publishes a first status once it spins (mts_nodes.common.Diagnostics):
+        # every node publishes a first status once it spins (mts_nodes.framework.Diagnostics):
         # the runner's evidence that a node is fully constructed
         from diagnostic_msgs.msg import DiagnosticArray
 
@@ -382,7 +382,7 @@ class Runner:
         ns = f"/{self.graph.namespace}"
         recorders = [n.name for p in self.procs for n in p.spec.nodes if n.recorder]
         # a recorder subscribes from its polled-readers companion node: count those as its own
-        from mts_nodes.common import READERS, companion_name
+        from mts_nodes.framework import READERS, companion_name
 
         readers = {companion_name(r, READERS): r for r in recorders}
         end = time.monotonic() + timeout

@@ -236,7 +236,7 @@ class _Watch:
         self.sheet_gone_at: float | None = None
         self.last_msg_wall = time.monotonic()
         ns = f"/{runner.graph.namespace}"
-        from mts_nodes.common import SAMPLE_QOS
+        from mts_nodes.framework import SAMPLE_QOS
 
         if rig:
             from mts_interfaces.msg import SheetState

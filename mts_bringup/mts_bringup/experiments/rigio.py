@@ -12,7 +12,7 @@ def read_nip_force(runner: Any, seconds: float = 1.0, timeout: float = 10.0) -> 
     """Median total nip normal force (N) from load_cell_reader's nip/force over ``seconds``,
     read with the runner's own node while the graph runs."""
     from geometry_msgs.msg import WrenchStamped
-    from mts_nodes.common import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS
 
     vals: list[float] = []
     ns = f"/{runner.graph.namespace}"

@@ -38,7 +38,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from mts_nodes.bag_recorder import import_message
-from mts_nodes.common import ERROR, OK, WARN, Diagnostics, Param, ParameterError, Parameters, run
+from mts_nodes.framework import ERROR, OK, WARN, Diagnostics, Param, ParameterError, Parameters, run
 
 
 def deserialize(msgtype: str, raw: bytes) -> Any:

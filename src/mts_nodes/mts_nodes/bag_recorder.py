@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_srvs.srv import SetBool, Trigger
 
-from mts_nodes.common import (
+from mts_nodes.framework import (
     ERROR,
     OK,
     WARN,

@@ -4,7 +4,7 @@
         --ros-args -r __ns:=/rig --params-file rig.yaml -r fuzzy_controller:sheet/state:=est/state
 
 Each argument before ``--ros-args`` names a node by its executable; the node keeps that name.
-All nodes spin on one executor (the EventsExecutor of :func:`mts_nodes.common.run_nodes`), and
+All nodes spin on one executor (the EventsExecutor of :func:`mts_nodes.framework.run_nodes`), and
 Fast DDS delivers messages between them in-process: no transport, no receive thread, no
 hand-off between processes. In a lockstep graph, where every sample goes plant -> estimator ->
 controller -> driver -> plant in turn, that is most of the time a sample costs.
@@ -26,7 +26,7 @@ from collections.abc import Callable
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from mts_nodes.common import run_nodes
+from mts_nodes.framework import run_nodes
 
 # executable -> the node class it runs
 COMPOSABLE = {

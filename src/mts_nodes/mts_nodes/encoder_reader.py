@@ -31,7 +31,7 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds
-from mts_nodes.common import (
+from mts_nodes.framework import (
     ERROR,
     OK,
     SAMPLE_QOS,

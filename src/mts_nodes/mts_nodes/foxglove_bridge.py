@@ -57,7 +57,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from mts_nodes.common import (
+from mts_nodes.foxglove_params import GraphParameters, to_python
+from mts_nodes.foxglove_ros import RosSide
+from mts_nodes.foxglove_services import ClientPublishers, GraphServices
+from mts_nodes.foxglove_services import interface_class as message_class
+from mts_nodes.framework import (
     Diagnostics,
     Param,
     ParameterError,
@@ -67,10 +71,6 @@ from mts_nodes.common import (
     regex_check,
     run,
 )
-from mts_nodes.foxglove_params import GraphParameters, to_python
-from mts_nodes.foxglove_ros import RosSide
-from mts_nodes.foxglove_services import ClientPublishers, GraphServices
-from mts_nodes.foxglove_services import interface_class as message_class
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 ABSOLUTE_TOPICS = (DIAGNOSTICS_TOPIC, "/tf", "/tf_static")  # relayed from outside the namespace too

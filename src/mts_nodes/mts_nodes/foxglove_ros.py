@@ -18,7 +18,7 @@ from typing import Any, TypeVar
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from mts_nodes.common import companion_node
+from mts_nodes.framework import companion_node
 
 T = TypeVar("T")
 

@@ -30,7 +30,7 @@ from rclpy.node import Node
 
 from mts_interfaces.msg import ControllerState, RollerSpeeds, SheetState, SpeedCommand
 from mts_interfaces.srv import SetTargetSpeed
-from mts_nodes.common import (
+from mts_nodes.framework import (
     COMMAND_QOS,
     OK,
     SAMPLE_QOS,
@@ -96,9 +96,20 @@ PARAMS = [
 ]  # fmt: skip
 
 _CFG_FIELDS = {f.name for f in dataclasses.fields(ControllerConfig)}
-# ControlStep mirrors ControllerState: every field of the message but its header (inputs are
-# converted to float on the way)
-STATE_FIELDS = tuple(n for n in ControllerState.get_fields_and_field_types() if n not in ("header", "inputs"))
+# ControlStep mirrors ControllerState: every field of the message but its header, each taken
+# in the message's type (a law's numbers may be numpy scalars, which the message refuses)
+_CONVERT: dict[str, Any] = {
+    "string": str,
+    "double": float,
+    "boolean": bool,
+    "sequence<string>": lambda v: [str(x) for x in v],
+    "sequence<double>": lambda v: [float(x) for x in v],
+}
+STATE_FIELDS = {
+    name: _CONVERT[kind]
+    for name, kind in ControllerState.get_fields_and_field_types().items()
+    if name != "header"
+}
 
 
 def _share_config_dir() -> str:
@@ -243,9 +254,8 @@ class FuzzyController(Node):
         self.cmd_pub.publish(out)
         s = ControllerState()
         s.header.stamp = stamp
-        for name in STATE_FIELDS:  # ControlStep mirrors ControllerState
-            setattr(s, name, getattr(st, name))
-        s.inputs = [float(v) for v in st.inputs]
+        for name, convert in STATE_FIELDS.items():  # ControlStep mirrors ControllerState
+            setattr(s, name, convert(getattr(st, name)))
         self.state_pub.publish(s)
         if not self.lockstep:
             self._last_publish_wall = self._wall.now().nanoseconds * 1e-9

@@ -40,7 +40,7 @@ from mts_core.plant.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PI
 from rclpy.node import Node
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
-from mts_nodes.common import (
+from mts_nodes.framework import (
     ERROR,
     OK,
     SAMPLE_QOS,

@@ -53,7 +53,7 @@ from tf2_msgs.msg import TFMessage
 
 from mts_interfaces.msg import LoadCellRaw
 from mts_interfaces.srv import CalibrateSpan
-from mts_nodes.common import (
+from mts_nodes.framework import (
     ERROR,
     LATCHED_QOS,
     OK,

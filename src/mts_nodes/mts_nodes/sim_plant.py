@@ -60,7 +60,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
 from mts_interfaces.msg import EncoderCounts, LineEdge, LineEdgeArray, LoadCellRaw, PlantTruth, StepperOutput
-from mts_nodes.common import (
+from mts_nodes.framework import (
     OK,
     SAMPLE_QOS,
     WARN,

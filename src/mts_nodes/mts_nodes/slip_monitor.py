@@ -16,7 +16,7 @@ from mts_core.estimation.slip import slip
 from rclpy.node import Node
 
 from mts_interfaces.msg import RollerSpeeds, SheetState, Slip
-from mts_nodes.common import (
+from mts_nodes.framework import (
     SAMPLE_QOS,
     STATE_QOS,
     Diagnostics,

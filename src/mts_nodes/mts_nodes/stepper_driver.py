@@ -58,7 +58,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_srvs.srv import SetBool, Trigger
 
 from mts_interfaces.msg import SpeedCommand, StepperOutput
-from mts_nodes.common import (
+from mts_nodes.framework import (
     ERROR,
     OK,
     SAMPLE_QOS,

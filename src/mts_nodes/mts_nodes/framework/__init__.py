@@ -1,0 +1,105 @@
+"""What every mts node shares, a module per job:
+
+* :mod:`.qos`: the topics' QoS profiles;
+* :mod:`.params`: validated parameters (declared with a range or check, a bad value refused with
+  its reason, the old value kept);
+* :mod:`.diagnostics`: one status per node on /diagnostics;
+* :mod:`.inputs`: the gate stamped inputs pass, and the stamp <-> seconds conversion;
+* :mod:`.lifecycle`: the sensor-driver lifecycle base;
+* :mod:`.companions`: helper nodes for services that wait and polled subscriptions;
+* :mod:`.process`: main(), the executor, the safe stop on SIGINT/SIGTERM, real-time scheduling.
+
+Nodes import what they use from here (``from mts_nodes.framework import Param, run``).
+"""
+
+from __future__ import annotations
+
+from mts_nodes.framework.companions import (
+    READERS,
+    PolledReaders,
+    WaitingServices,
+    companion_name,
+    companion_node,
+)
+from mts_nodes.framework.diagnostics import (
+    ERROR,
+    OK,
+    STALE,
+    WARN,
+    Diagnostics,
+)
+from mts_nodes.framework.inputs import (
+    RESYNC_AFTER,
+    STAMP_HORIZON,
+    InputGate,
+    finite,
+    sec_to_stamp,
+    stamp_to_sec,
+)
+from mts_nodes.framework.lifecycle import (
+    SensorDriver,
+    answer_invalid_transitions,
+)
+from mts_nodes.framework.params import (
+    START_ONLY,
+    Param,
+    ParameterError,
+    Parameters,
+    param_type_name,
+    regex_check,
+)
+from mts_nodes.framework.process import (
+    SCHED_ENV,
+    apply_realtime_scheduling,
+    default_executor,
+    exit_process,
+    run,
+    run_nodes,
+    wait_until_delivered,
+)
+from mts_nodes.framework.qos import (
+    COMMAND_QOS,
+    LATCHED_QOS,
+    SAMPLE_QOS,
+    STATE_QOS,
+    adapted_qos,
+)
+
+__all__ = [
+    "COMMAND_QOS",
+    "Diagnostics",
+    "ERROR",
+    "InputGate",
+    "LATCHED_QOS",
+    "OK",
+    "Param",
+    "ParameterError",
+    "Parameters",
+    "PolledReaders",
+    "READERS",
+    "RESYNC_AFTER",
+    "SAMPLE_QOS",
+    "SCHED_ENV",
+    "STALE",
+    "STAMP_HORIZON",
+    "START_ONLY",
+    "STATE_QOS",
+    "SensorDriver",
+    "WARN",
+    "WaitingServices",
+    "adapted_qos",
+    "answer_invalid_transitions",
+    "apply_realtime_scheduling",
+    "companion_name",
+    "companion_node",
+    "default_executor",
+    "exit_process",
+    "finite",
+    "param_type_name",
+    "regex_check",
+    "run",
+    "run_nodes",
+    "sec_to_stamp",
+    "stamp_to_sec",
+    "wait_until_delivered",
+]

@@ -1,0 +1,109 @@
+"""Stamped inputs: the drop-and-count gate every stamped input passes (non-finite values,
+stamps going backwards or off the clock), and the one stamp <-> seconds conversion."""
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from rclpy.clock import Clock
+
+from mts_nodes.framework.diagnostics import Diagnostics
+
+
+# --- Values --------------------------------------------------------------------------------
+def finite(*values: float) -> bool:
+    """True when every value is a finite float (NaN and inf are sensor faults here)."""
+    return all(math.isfinite(v) for v in values)
+
+
+# s: a stamp further than this from the node's clock, ahead or behind, is not a measurement of
+# now (a wrong clock, a corrupt or hostile message). Wide enough for a lockstep graph whose
+# /clock runs up to clock_period (<= 1 s) behind the sample stamps.
+STAMP_HORIZON = 2.0
+# s (wall): a stream whose every sample has been "backwards" this long is taken up again.
+RESYNC_AFTER = 0.5
+
+
+class InputGate:
+    """One input topic's guard. A sample is dropped and counted on the node's diagnostics when
+
+    * its values are not all finite (``nonfinite``);
+    * with ``clock`` (the node's rclpy Clock, or a function giving now in s): its stamp t (s)
+      is more than ``horizon`` from the clock's now, far future or far past (``far``; default
+      name: ``backwards`` with "backwards" replaced by "far"). Skipped while the clock reads 0
+      (sim time before the first /clock). Such a stamp never becomes ``last_t``;
+    * its stamp is earlier than the last one accepted (``backwards``). A stream that stays
+      backwards, every sample dropped so for ``resync_after`` wall seconds, is taken up
+      again at its current stamp (counted ``resync``, default "backwards" -> "resync"): a
+      stamp accepted a little ahead cannot hold the input off for longer than that.
+
+    ``last_t`` is the newest accepted stamp."""
+
+    def __init__(
+        self,
+        diag: Diagnostics,
+        nonfinite: str,
+        backwards: str,
+        far: str = "",
+        resync: str = "",
+        clock: Clock | Callable[[], float] | None = None,
+        horizon: float = STAMP_HORIZON,
+        resync_after: float = RESYNC_AFTER,
+    ) -> None:
+        self.diag = diag
+        self.nonfinite = nonfinite
+        self.backwards = backwards
+        self.far = far or backwards.replace("backwards", "far")
+        self.resync = resync or backwards.replace("backwards", "resync")
+        self.clock = clock
+        self.horizon = horizon
+        self.resync_after = resync_after
+        self.last_t = -math.inf
+        self._backwards_since: float | None = None  # monotonic s of the first drop in a row
+
+    def off_clock(self, t: float) -> bool:
+        """True when stamp t (s) is more than ``horizon`` from the clock's now."""
+        if self.clock is None:
+            return False
+        now = self.clock.now().nanoseconds * 1e-9 if isinstance(self.clock, Clock) else self.clock()
+        return now != 0 and abs(t - now) > self.horizon
+
+    def accept(self, t: float, *values: float) -> bool:
+        if not finite(t, *values):
+            self.diag.count(self.nonfinite)
+            return False
+        if self.off_clock(t):
+            self.diag.count(self.far)
+            return False
+        if t < self.last_t:
+            now = time.monotonic()
+            if self._backwards_since is None:
+                self._backwards_since = now
+            if now - self._backwards_since < self.resync_after:
+                self.diag.count(self.backwards)
+                return False
+            self.diag.count(self.resync)
+        self._backwards_since = None
+        self.last_t = t
+        return True
+
+    def reset(self) -> None:
+        """Forget the last stamp (a restart: the next finite, on-clock sample is accepted)."""
+        self.last_t = -math.inf
+        self._backwards_since = None
+
+
+def stamp_to_sec(stamp: Any) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def sec_to_stamp(t: float) -> Time:
+    """Seconds (float) to builtin_interfaces/Time, nanoseconds rounded."""
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec += 1
+        nsec -= 1_000_000_000
+    return Time(sec=int(sec), nanosec=nsec)

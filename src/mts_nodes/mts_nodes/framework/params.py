@@ -1,0 +1,191 @@
+"""Validated node parameters: a declaration per parameter (:class:`Param`) and the
+refusal of a bad value with its reason, the old value kept (:class:`Parameters`)."""
+
+import math
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+# --- Parameters ----------------------------------------------------------------------------
+@dataclass
+class Param:
+    """One declared parameter: default, description with unit, range, and optional checks.
+
+    ``lo``/``hi`` become the descriptor's range (inclusive; ROS refuses values outside it on
+    its own). ``choices`` restricts a string; ``check`` returns a reason string when a value
+    is refused, or None. ``read_only`` is for hardware constants fixed at start-up.
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: Sequence[str] | None = None
+    check: Callable[[Any], str | None] | None = None
+    read_only: bool = False
+    dynamic_typing: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def descriptor(self) -> ParameterDescriptor:
+        desc = self.description
+        if self.choices:
+            desc += f" (one of: {', '.join(self.choices)})"
+        d = ParameterDescriptor(
+            description=desc, read_only=self.read_only, dynamic_typing=self.dynamic_typing
+        )
+        if self.lo is not None or self.hi is not None:
+            lo = -math.inf if self.lo is None else self.lo
+            hi = math.inf if self.hi is None else self.hi
+            if isinstance(self.default, bool):
+                pass
+            elif isinstance(self.default, int):
+                d.integer_range = [
+                    IntegerRange(from_value=int(max(lo, -(2**62))), to_value=int(min(hi, 2**62)), step=0)
+                ]
+            elif isinstance(self.default, float):
+                d.floating_point_range = [
+                    FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+                ]
+        return d
+
+    def validate(self, value: Any) -> str | None:
+        """Reason the value is refused, or None. Also enforced for the initial value."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{self.name} must be finite, got {value}"
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.lo is not None and value < self.lo:
+                return f"{self.name} = {value} is below its minimum {self.lo}"
+            if self.hi is not None and value > self.hi:
+                return f"{self.name} = {value} is above its maximum {self.hi}"
+        if self.choices is not None and value not in self.choices:
+            return f"{self.name} = {value!r} is not one of {', '.join(self.choices)}"
+        if self.check is not None:
+            return self.check(value)
+        return None
+
+
+def regex_check(name: str) -> Callable[[Any], str | None]:
+    """A ``Param`` check: the value must compile as a regular expression."""
+
+    def check(value: Any) -> str | None:
+        try:
+            re.compile(value)
+        except re.error as e:
+            return f"{name} = {value!r} is not a valid regular expression: {e}"
+        return None
+
+    return check
+
+
+def _declare_reason(p: Param, e: Exception) -> str:
+    if isinstance(e, InvalidParameterTypeException):
+        return f"{p.name} must be of type {type(p.default).__name__} ({e})"
+    return f"{p.name}: {e}"
+
+
+class ParameterError(ValueError):
+    """A node's start-up parameter is invalid; the process exits naming it and its limit."""
+
+
+# Node-level parameters no node may change at runtime, with the reason given on refusal.
+START_ONLY = {
+    "use_sim_time": "use_sim_time can only be set at start (-p use_sim_time:=...): the node's "
+    "timers, watchdogs and stamp checks run on the clock it picked then",
+}
+
+
+class Parameters:
+    """Declares a node's parameters and guards every later change.
+
+    A change is applied only if every parameter in the request passes its checks (and the
+    node's own ``on_change`` hook accepts it); otherwise the whole request is refused with a
+    reason and the old values are kept. Values are available as attributes of ``.values``.
+    The node-level parameters in ``start_only`` (default START_ONLY: use_sim_time) are
+    refused at runtime with their reason.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        params: Sequence[Param],
+        on_change: Callable[[dict[str, Any]], str | None] | None = None,
+        start_only: dict[str, str] | None = None,
+    ) -> None:
+        self._node = node
+        self._specs = {p.name: p for p in params}
+        self._on_change = on_change
+        self._start_only = START_ONLY if start_only is None else start_only
+        self.values: dict[str, Any] = {}
+        for p in params:
+            try:
+                node.declare_parameter(p.name, p.default, p.descriptor())
+            except (InvalidParameterValueException, InvalidParameterTypeException) as e:
+                # the start-up value (-p, a params file) is out of the declared range or of
+                # the wrong type: refused like any other bad start-up parameter
+                given = getattr(node, "_parameter_overrides", {}).get(p.name)
+                value = given.value if given is not None else None
+                reason = p.validate(value) if isinstance(e, InvalidParameterValueException) else None
+                raise ParameterError(f"{node.get_name()}: {reason or _declare_reason(p, e)}") from None
+            value = node.get_parameter(p.name).value
+            reason = p.validate(value)
+            if reason is not None:
+                raise ParameterError(f"{node.get_name()}: {reason}")
+            self.values[p.name] = value
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for param in params:
+            spec = self._specs.get(param.name)
+            if spec is None:
+                if param.name in self._start_only:
+                    return SetParametersResult(successful=False, reason=self._start_only[param.name])
+                continue  # other node-level parameters
+            value = param.value
+            if param.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False, reason=f"{param.name} cannot be undeclared")
+            expected = type(spec.default)
+            if not spec.dynamic_typing and not isinstance(value, expected):
+                if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                else:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f"{param.name} must be of type {expected.__name__}, got {type(value).__name__}",
+                    )
+            reason = spec.validate(value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[param.name] = value
+        if changes and self._on_change is not None:
+            reason = self._on_change(changes)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        self.values.update(changes)
+        return SetParametersResult(successful=True)
+
+
+def param_type_name(t: int) -> str:
+    return {
+        ParameterType.PARAMETER_BOOL: "bool",
+        ParameterType.PARAMETER_INTEGER: "int",
+        ParameterType.PARAMETER_DOUBLE: "float",
+        ParameterType.PARAMETER_STRING: "str",
+    }.get(t, str(t))

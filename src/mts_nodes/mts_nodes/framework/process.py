@@ -1,0 +1,200 @@
+"""A node process: main() (:func:`run`, :func:`run_nodes`), its executor, the safe stop on
+SIGINT/SIGTERM before the context ends, exit codes, and real-time scheduling."""
+
+import gc
+import signal
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from mts_nodes.framework.params import ParameterError
+
+
+# --- main() --------------------------------------------------------------------------------
+class _Exit:
+    """An exit a node asked for (``exit_process``), which ``run_nodes`` carries out."""
+
+    code: int | None = None
+
+
+def exit_process(code: int, reason: str) -> None:
+    """End this node process with exit status ``code``, from any thread: ``reason`` goes to
+    stderr at once (the launcher shows it), then the spin loop stops and the nodes' safe
+    stops run as on SIGINT. For a failure the node cannot carry on after (its recorder
+    cannot write), where staying up would only look healthy."""
+    print(f"error: {reason}", file=sys.stderr, flush=True)
+    _Exit.code = code
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.requested = False
+        self.signum = 0
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        self.requested = True
+        self.signum = signum
+
+
+def default_executor() -> Any:
+    """The executor a node process spins: rclpy's EventsExecutor when available (it costs a
+    fraction of the CPU per callback of the wait-set executors, which matters in a lockstep
+    graph where every sample crosses five processes), else SingleThreadedExecutor.
+    ``MTS_EXECUTOR=single`` forces the latter. The EventsExecutor is only ever driven with
+    ``spin_once`` (its ``spin()`` is unreliable in this rclpy: ENVIRONMENT.md)."""
+    import os
+
+    if os.environ.get("MTS_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except Exception:  # not built into this rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
+def run(
+    node_factory: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Any] = default_executor,
+) -> int:
+    """Run one node in its own process until SIGINT/SIGTERM or shutdown (see run_nodes)."""
+    return run_nodes([node_factory], args, executor_factory)
+
+
+SCHED_ENV = "MTS_SCHED_FIFO"  # real-time priority (1-99) the launcher asks a process to run at
+
+
+def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
+    """Put this process under SCHED_FIFO at the priority ``MTS_SCHED_FIFO`` names, before
+    any thread exists (DDS's threads, created by rclpy.init, inherit it). A loop process
+    then wakes within microseconds of its message however busy the machine's ordinary
+    processes keep the cores. Where the OS refuses (no root or CAP_SYS_NICE, an RLIMIT_RTPRIO
+    of 0, a container without the capability) the process runs under the normal scheduler
+    and says so once on stderr: the graph works, only its latency under load is worse.
+    The kernel's real-time throttling (sched_rt_runtime_us, 95 % by default) still leaves
+    ordinary processes their share. Returns what was done, for the log."""
+    import os
+
+    value = (environ if environ is not None else os.environ).get(SCHED_ENV, "").strip()
+    if not value:
+        return ""
+    try:
+        priority = int(value)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (ValueError, OSError, AttributeError) as e:
+        reason = getattr(e, "strerror", None) or str(e)
+        print(
+            f"warning: SCHED_FIFO priority {value} refused ({reason}): running under the normal "
+            "scheduler (grant CAP_SYS_NICE or an rtprio limit to get real-time scheduling)",
+            file=sys.stderr,
+            flush=True,
+        )
+        return "normal scheduler"
+    # and no page fault in the loop: memory mapped now and later stays resident
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        locked = libc.mlockall(1 | 2) == 0  # MCL_CURRENT | MCL_FUTURE
+    except (OSError, AttributeError):
+        locked = False
+    return f"SCHED_FIFO {priority}" + (", memory locked" if locked else "")
+
+
+def wait_until_delivered(nodes: Sequence[Node], budget: float = 5.0) -> bool:
+    """Wait (at most ``budget`` s in all) until every reliable reader has acknowledged
+    everything these nodes published. A process that exits sooner takes with it the samples
+    a lagging reader has not fetched yet (DDS resends a lost sample from the writer's
+    history, which ends with the writer): on a loaded machine the recorder, stopped last,
+    would miss the run's last second. True when everything was delivered in time."""
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + budget
+    done = True
+    for node in nodes:
+        for pub in list(node.publishers):
+            if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+                continue
+            left = end - time.monotonic()
+            try:
+                ok = left > 0 and pub.wait_for_all_acked(Duration(seconds=left))
+            except Exception:  # a publisher already destroyed
+                continue
+            done = done and bool(ok)
+    return done
+
+
+def run_nodes(
+    node_factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Any] = default_executor,
+) -> int:
+    """Run nodes in this process, on one executor, until SIGINT/SIGTERM or shutdown.
+
+    On a stop signal each node's ``safe_stop()`` (if it has one) runs while the context is
+    still alive (a driver disables its output and publishes that), then the nodes are
+    destroyed in reverse order and the context shut down. A ParameterError at start-up
+    exits with status 2 and the reason on stderr. ``MTS_SCHED_FIFO`` in the environment
+    asks for real-time scheduling (``apply_realtime_scheduling``).
+    """
+    apply_realtime_scheduling()
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _Stop()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    nodes: list[Node] = []
+    try:
+        try:
+            for factory in node_factories:
+                nodes.append(factory())
+        except ParameterError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        executor = executor_factory()
+        for node in nodes:
+            executor.add_node(node)
+        # what start-up allocated (modules, numba, the plant) lives as long as the process:
+        # keep it out of the collector, whose full passes would otherwise walk all of it
+        # between two samples
+        gc.collect()
+        gc.freeze()
+        while rclpy.ok() and not stop.requested and _Exit.code is None:
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except RCLError as e:
+                # rclpy's lifecycle service raises on a transition the state machine does
+                # not have (a duplicate request): refuse it, do not let it end the process
+                if "lifecycle" not in str(e):
+                    raise
+                print(f"error: lifecycle request refused: {e}", file=sys.stderr)
+        stopped = False
+        for node in nodes:
+            safe_stop = getattr(node, "safe_stop", None)
+            if callable(safe_stop) and rclpy.ok():
+                safe_stop()
+                stopped = True
+        if stopped:
+            # give the last messages a moment on the wire
+            for _ in range(5):
+                executor.spin_once(timeout_sec=0.01)
+        wait_until_delivered(nodes)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in reversed(nodes):
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()
+    return _Exit.code or 0
