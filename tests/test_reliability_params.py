@@ -114,7 +114,10 @@ class Remote:
             self.probe.destroy_client(cli)
 
     def names(self) -> list[str]:
-        r = self._call(ListParameters, "list_parameters", ListParameters.Request())
+        # the first call: the node's parameter services are discovered as soon as the node
+        # exists, but it answers only once its constructor is done (the controller builds its
+        # rule base), which takes seconds on a loaded machine
+        r = self._call(ListParameters, "list_parameters", ListParameters.Request(), timeout=60.0)
         return [n for n in r.result.names if n.split(".")[0] not in SKIP]
 
     def describe(self, names: list[str]):
