@@ -13,8 +13,9 @@ from pathlib import Path
 from typing import Any
 
 WS = Path(__file__).resolve().parents[1]
-# the sample bags of rosbag2's own tests, beside the repository (../shared/data)
-SAMPLE_BAGS = WS.parent / "shared" / "data" / "rosbag2-samples"
+# bags written by rosbag2 itself (its own test resources, Apache-2.0; README.md there), kept
+# with the tests so that a clone anywhere finds them
+SAMPLE_BAGS = WS / "tests" / "data" / "rosbag2-samples"
 INSTALL = WS / "install"
 
 

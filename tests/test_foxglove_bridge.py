@@ -367,6 +367,10 @@ def _values(events: list[dict[str, Any]], request: str) -> dict[str, Any]:
     return {p["name"]: p["value"] for p in reply["parameters"]}
 
 
+# alone, after the parallel pass: the bridge lists a node's parameters through parameter
+# clients it makes as nodes appear, each within a 3 s deadline; beside the heaviest tests of
+# the parallel pass (two demos and a launch at once) that took over 90 s to come through
+@pytest.mark.realtime
 def test_parameters_panel_reads_and_sets_node_parameters_and_shows_a_refusal(
     node_client: Path, tmp_path: Path
 ) -> None:
