@@ -114,10 +114,16 @@ class Rig:
         states = sorted({(m.stale_input, round(m.error, 4), round(m.command, 4)) for m in recent})
         out = [m for t, m in self.stepper if t > now - 1.0]
         status = {st.name: (st.level[0], st.message) for _, st in self.diag[-300:]}
+        # the controller's and the estimator's own counters (dropped inputs by reason, samples)
+        counters = {
+            st.name: {kv.key: kv.value for kv in st.values}
+            for _, st in self.diag[-300:]
+            if st.name in ("/rig/fuzzy_controller", "/rig/line_velocity_estimator")
+        }
         return (
             f"{len(recent)} controller states in the last 1 s, (stale, error, command) {states[:12]}; "
             f"stepper (enabled, rate) {sorted({(m.enabled, round(m.step_rate)) for m in out})[:6]}; "
-            f"diagnostics {status}"
+            f"diagnostics {status}; counters {counters}"
         )
 
     def close(self) -> None:
