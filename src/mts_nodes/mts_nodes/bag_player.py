@@ -170,10 +170,8 @@ class BagPlayer(Node):
         self._stop = False
         self._thread = threading.Thread(target=self._play, name="bag_play", daemon=True)
         self._thread.start()
-        self._keys: threading.Thread | None = None
         if self.params["keyboard_controls"] and sys.stdin.isatty():
-            self._keys = threading.Thread(target=self._keyboard, name="bag_play_keys", daemon=True)
-            self._keys.start()
+            threading.Thread(target=self._keyboard, name="bag_play_keys", daemon=True).start()
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if "rate" in changes:

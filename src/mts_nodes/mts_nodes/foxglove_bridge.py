@@ -286,7 +286,7 @@ class FoxgloveBridge(Node):
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if "topics" in changes:
             self._topic_re = re.compile(changes["topics"])  # checked by Param already
-        if "service_timeout" in changes and hasattr(self, "_services"):
+        if "service_timeout" in changes and hasattr(self, "_graph_services"):
             self._graph_services.timeout = float(changes["service_timeout"])
         if "discovery_period" in changes:
             self.destroy_timer(self._discovery_timer)

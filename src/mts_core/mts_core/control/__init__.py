@@ -280,10 +280,6 @@ class Controller:
         """m/s, the trim the law has learned."""
         return self.state.trim
 
-    @property
-    def slip_map(self) -> SlipMap | None:
-        return self.law.slip_map if isinstance(self.law, SlipMapLaw) else None
-
     def reset(self) -> None:
         self.state = LawState()
         self.last_t: float | None = None
@@ -411,7 +407,7 @@ def finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-from mts_core.control.laws import Law, LawInputs, LawState, SlipMapLaw, make_law  # noqa: E402
+from mts_core.control.laws import Law, LawInputs, LawState, make_law  # noqa: E402
 
 __all__ = [
     "CONTROLLERS",
