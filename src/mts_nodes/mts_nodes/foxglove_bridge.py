@@ -419,7 +419,7 @@ class FoxgloveBridge(Node):
         if self._listener.publishers is not None:
             self._listener.publishers.close()
             self._listener.publishers = None
-        self._ros.close()
+        self._ros.destroy()
         for relay in list(self._relays.values()):
             self._close(relay)
         self._readers.close()

@@ -15,39 +15,23 @@ import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from mts_nodes.framework import companion_node
+from mts_nodes.framework import SpunCompanion
 
 T = TypeVar("T")
 
 
-class RosSide:
+class RosSide(SpunCompanion):
     """A companion node of ``node`` spun on its own thread; ``timeout`` (s) bounds every wait."""
 
     def __init__(self, node: Node, timeout: float = 3.0) -> None:
+        super().__init__(node, "ros", "foxglove_ros")
         self.timeout = timeout
         self.namespace = node.get_namespace().rstrip("/")
-        self.node = companion_node(node, "ros")
         # the bridge and its helper nodes: never offered to the app as the graph's own
         self.own = {node.get_fully_qualified_name(), self.node.get_fully_qualified_name()}
         self.own_prefix = node.get_fully_qualified_name() + "_"
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, name="foxglove_ros", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.node.context.ok():
-            self._executor.spin_once(timeout_sec=0.1)
-
-    def close(self) -> None:
-        self._running = False
-        self._thread.join(timeout=2.0)
-        self._executor.remove_node(self.node)
-        self.node.destroy_node()
 
     def is_own(self, name: str) -> bool:
         """True for the bridge's node, its helper nodes and anything under their names."""
@@ -75,8 +59,8 @@ class RosSide:
             finally:
                 done.set()
 
-        self._executor.create_task(task)
-        self._executor.wake()
+        self.executor.create_task(task)
+        self.executor.wake()
         if not done.wait(self.timeout):
             raise TimeoutError(f"the bridge's ROS side did not run within {self.timeout:g} s")
         if "error" in box:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from mts_nodes.framework.companions import (
     READERS,
     PolledReaders,
+    SpunCompanion,
     WaitingServices,
     companion_name,
     companion_node,
@@ -85,6 +86,7 @@ __all__ = [
     "START_ONLY",
     "STATE_QOS",
     "SensorDriver",
+    "SpunCompanion",
     "WARN",
     "WaitingServices",
     "adapted_qos",

@@ -32,8 +32,36 @@ def companion_node(node: Node, suffix: str) -> Node:
     )
 
 
+# --- A companion spun on a thread of its own ------------------------------------------------
+class SpunCompanion:
+    """A companion node (``<node>_<suffix>``) spun by its own executor on a daemon thread, so
+    what it serves or waits for never holds up the node's own executor; :meth:`destroy` stops
+    the thread and destroys the companion."""
+
+    def __init__(self, node: Node, suffix: str, thread_name: str) -> None:
+        self.node = companion_node(node, suffix)
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=thread_name, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.node.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except (ExternalShutdownException, rclpy.executors.ShutdownException):
+                return
+
+    def destroy(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
 # --- Services that wait -------------------------------------------------------------------
-class WaitingServices:
+class WaitingServices(SpunCompanion):
     """Services whose callbacks block until the node's own callbacks deliver something (a
     tare waits for its samples). They live on a small companion node, ``<node>_services``
     in the node's namespace, spun by its own executor on a daemon thread, so the node itself
@@ -44,30 +72,12 @@ class WaitingServices:
 
     def __init__(self, node: Node) -> None:
         self._owner = node.get_fully_qualified_name()
-        self._node = companion_node(node, "services")
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(self._node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="waiting-services", daemon=True)
-        self._thread.start()
+        super().__init__(node, "services", "waiting-services")
 
     def create_service(self, srv_type: Any, name: str, callback: Callable[[Any, Any], Any]) -> Any:
         if name.startswith("~/"):
             name = self._owner + name[1:]
-        return self._node.create_service(srv_type, name, callback)
-
-    def _spin(self) -> None:
-        while not self._stop.is_set() and self._node.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=0.1)
-            except (ExternalShutdownException, rclpy.executors.ShutdownException):
-                return
-
-    def destroy(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
-        self._executor.remove_node(self._node)
-        self._node.destroy_node()
+        return self.node.create_service(srv_type, name, callback)
 
 
 # --- Readers that are polled ---------------------------------------------------------------
