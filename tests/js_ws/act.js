@@ -10,7 +10,7 @@
 //               schema the server advertised, calls it and decodes the response; in order
 //   --encoding  the request encoding to send (default: the one the server advertised)
 //   --publish   advertises a client channel on TOPIC (cdr, TYPE) and publishes the message N
-//               times, 20 ms apart, 1 s after advertising it, after the calls; the
+//               times, 20 ms apart, 3 s after advertising it, after the calls; the
 //               definition comes from FILE
 //   --advertise advertises a client channel that the server is expected to refuse (status)
 //   --time      waits for N time messages
@@ -107,9 +107,9 @@ function main() {
     const id = client.advertise({ topic: args.publish.topic, encoding: "cdr", schemaName: args.type,
       schema: text, schemaEncoding: "ros2msg" });
     // the app advertises when the panel opens, well before the first click: give the bridge's
-    // new ROS publisher a second to be matched by the topic's subscribers before publishing
+    // new ROS publisher three seconds to be matched by the topic's subscribers before publishing
     let n = 0;
-    setTimeout(() => startTicks(), 1000);
+    setTimeout(() => startTicks(), 3000);
     const startTicks = () => { const tick = setInterval(() => {
       client.sendMessage(id, writer.writeMessage(args.publish.message));
       n += 1;
