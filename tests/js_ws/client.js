@@ -11,6 +11,7 @@
 //   {"event":"open","protocol":<the negotiated subprotocol>}
 //   {"event":"advertise","channel":{id,topic,encoding,schemaName,schemaEncoding,schema}}
 //   {"event":"subscribed","topic":...}
+//   {"event":"resubscribed","topic":...,"reason":"..."}   (see onUnknownChannel below)
 //   {"event":"message","topic":...,"logTime":"<ns>","message":{...decoded...}}
 //   {"event":"done"}
 // and exits 0 once --count messages of every requested topic were decoded; exits 1 (reason
@@ -69,6 +70,7 @@ function main() {
   const wanted = new Set(args.topics);
   const received = new Map(args.topics.map((t) => [t, 0]));
   const bySubscription = new Map(); // subscription id -> {topic, reader}
+  const byChannel = new Map(); // channel id -> {topic, reader}, for channels we subscribed to
   const subscribedTopics = new Set();
 
   const timer = setTimeout(() => {
@@ -102,9 +104,29 @@ function main() {
       }
       const subscriptionId = client.subscribe(ch.id);
       bySubscription.set(subscriptionId, { topic: ch.topic, reader });
+      byChannel.set(ch.id, { topic: ch.topic, reader, subscriptionId });
       subscribedTopics.add(ch.topic);
       emit({ event: "subscribed", topic: ch.topic });
     }
+  });
+  client.on("unadvertise", (ids) => {
+    for (const id of ids) byChannel.delete(id);
+  });
+  // foxglove-sdk (through 0.30.3) sends a channel's advertisement before it records the
+  // channel as advertised to that client; a subscribe that comes back inside that window is
+  // refused with the status "Unknown channel ID: N" and nothing is ever sent on it. The
+  // channel is real (we hold its advertisement), so subscribe again, as a careful client does.
+  client.on("status", (s) => {
+    const m = /Unknown channel ID: (\d+)/.exec(s.message || "");
+    const entry = m && byChannel.get(Number(m[1]));
+    if (!entry) return;
+    bySubscription.delete(entry.subscriptionId);
+    setTimeout(() => {
+      if (byChannel.get(Number(m[1])) !== entry) return; // unadvertised meanwhile
+      entry.subscriptionId = client.subscribe(Number(m[1]));
+      bySubscription.set(entry.subscriptionId, { topic: entry.topic, reader: entry.reader });
+      emit({ event: "resubscribed", topic: entry.topic, reason: s.message });
+    }, 50);
   });
   client.on("message", ({ subscriptionId, timestamp, data }) => {
     const sub = bySubscription.get(subscriptionId);
