@@ -65,7 +65,7 @@ build_inputs_hash() {
   # of installed data files. Python sources are symlinked (--symlink-install) and need none.
   (
     cd "$WS"
-    find mts_interfaces vendor mts_bringup/config mts_bringup/launch src/*/resource mts_bringup/resource \
+    find mts_interfaces vendor mts_bringup/config mts_bringup/launch src/*/resource mts_bringup/resource src/*/*/data \
       -type f ! -name '*.pyc' | sort
     cat mts_interfaces/CMakeLists.txt mts_interfaces/msg/* mts_interfaces/srv/* vendor/*/CMakeLists.txt vendor/*/msg/* \
       */package.xml src/*/package.xml */setup.py src/*/setup.py */setup.cfg src/*/setup.cfg \
@@ -84,6 +84,9 @@ colcon_build() {
     export VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH"
     export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV"
     # interface packages the venv lacks (no wheel): vendor/README.md
+    # the Python packages' build trees hold symlinks to their data files: one that moved or was
+    # removed leaves a dangling link that fails the copy; they rebuild in seconds
+    rm -rf build/mts_core build/mts_nodes build/mts_bringup
     local vendored=()
     for pkg in vendor/*/; do
       pkg="${pkg%/}"

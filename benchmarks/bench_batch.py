@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from mts_core.data import data_dir
+
 WS = Path(__file__).resolve().parents[1]
 
 SPEED_CHILD = r"""
@@ -52,7 +54,7 @@ print(json.dumps(out))
 
 
 def speed(baseline: str) -> list[tuple[str, str, str]]:
-    cfg = str(WS / "mts_bringup" / "config" / "plant.yaml")
+    cfg = str(data_dir() / "plant.yaml")
     with tempfile.TemporaryDirectory() as d:
         arc = subprocess.run(["git", "-C", str(WS), "archive", baseline, "src/mts_core", "mts_bringup/config"],
                              capture_output=True, check=True).stdout  # fmt: skip
@@ -115,7 +117,7 @@ def _mc_set(n: int, root: int = 0) -> list:
 def mc(runs: int) -> list[tuple[str, str, str]]:
     from mts_bringup.experiments.batch import run_batch
 
-    cfg = str(WS / "mts_bringup" / "config" / "plant.yaml")
+    cfg = str(data_dir() / "plant.yaml")
     exps = _mc_set(runs)
     t = time.monotonic()
     rows = run_batch(exps, cfg, label=f"mc {runs}")
@@ -131,7 +133,7 @@ def scaling(runs: int) -> list[tuple[str, str, str]]:
     from mts_bringup.experiments.batch import _one, numba_cache_dir
 
     numba_cache_dir()
-    cfg = str(WS / "mts_bringup" / "config" / "plant.yaml")
+    cfg = str(data_dir() / "plant.yaml")
     exps = _mc_set(runs, root=1)
     rate = {}
     for n in (1, 2):

@@ -12,11 +12,16 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from mts_core.data import data_dir, package_data
+
 WS = Path(__file__).resolve().parents[1]
 # bags written by rosbag2 itself (its own test resources, Apache-2.0; README.md there), kept
 # with the tests so that a clone anywhere finds them
 SAMPLE_BAGS = WS / "tests" / "data" / "rosbag2-samples"
 INSTALL = WS / "install"
+# the data files the packages ship, found the one way their code finds them
+CORE_DATA = data_dir()
+NODES_DATA = package_data("mts_nodes")
 
 
 def node_executable(pkg: str, exe: str) -> Path:

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.graph import CORE_DATA
+
 WS = Path(__file__).resolve().parents[1]
 
 
@@ -43,12 +45,11 @@ def test_a_local_dask_cluster_gives_the_local_pools_results(tmp_path: Path) -> N
     """A real LocalCluster of 2 worker processes and the local pool run one Monte Carlo set:
     every metric of every run is identical, in the same order."""
     from mts_bringup.experiments.batch import run_batch
-    from mts_bringup.graph import config_dir
     from mts_core.experiment import Experiment
     from mts_core.montecarlo import monte_carlo_set
 
     exps = monte_carlo_set(4, 7, Experiment(controller="pi", seconds=1.5))
-    cfg = str(config_dir() / "plant.yaml")
+    cfg = str(CORE_DATA / "plant.yaml")
     local = run_batch(exps, cfg, workers=1)
     dask = run_batch(exps, cfg, cluster="local:2", store=tmp_path / "results")
     assert len(local) == len(dask) == 4

@@ -14,6 +14,8 @@ import pytest
 from mts_bringup.experiments.common import run_recorded
 from mts_core.analysis.series import load_run
 
+from tests.graph import CORE_DATA
+
 pytestmark = pytest.mark.graph
 
 
@@ -137,7 +139,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
         seed=0,
         table=load_lut(config_dir() / "line_lut.csv"),
         graph_equivalent=True,
-        config_file=str(config_dir() / "plant.yaml"),
+        config_file=str(CORE_DATA / "plant.yaml"),
         profile=profile,
         estimator=method,
     )

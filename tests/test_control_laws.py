@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
 
+from tests.graph import CORE_DATA
+
 T = 0.002
 
 
@@ -149,14 +151,13 @@ def test_a_low_quality_estimate_is_not_driven_on() -> None:
 def test_fuzzy4_steady_state_is_set_by_the_sheet_error_alone() -> None:
     """The driven roller lags the sheet by its drag's creep (a few %): at zero sheet error and
     acceleration, a driven-roller error up to 5 mm/s (8 % of 60 mm/s) asks for no trim."""
-    from mts_core.control import default_rule_base_dir
     from mts_core.fuzzy import evaluator, load_rule_base
 
-    ev = evaluator(load_rule_base(default_rule_base_dir() / "fuzzy4.yaml"), "skfuzzy")
+    ev = evaluator(load_rule_base(CORE_DATA / "fuzzy4.yaml"), "skfuzzy")
     for ed in (0.0015, 0.003, 0.0045):
         assert abs(ev.evaluate([0.0, 0.0, ed, 0.0])[0][0]) < 1e-12
     # and its small-signal gain on e is a third of fuzzy2's (the line sensors' lag)
-    f2 = evaluator(load_rule_base(default_rule_base_dir() / "fuzzy2.yaml"), "skfuzzy")
+    f2 = evaluator(load_rule_base(CORE_DATA / "fuzzy2.yaml"), "skfuzzy")
     d = 5e-4
     g4 = (ev.evaluate([d, 0, 0, 0])[0][0] - ev.evaluate([-d, 0, 0, 0])[0][0]) / (2 * d)
     g2 = (f2.evaluate([d, 0])[0][0] - f2.evaluate([-d, 0])[0][0]) / (2 * d)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import pytest
 from mts_core.devices.load_cell import (
@@ -15,6 +14,8 @@ from mts_core.devices.load_cell import (
     span,
     tare,
 )
+
+from tests.graph import CORE_DATA, NODES_DATA
 
 GOOD = """\
 # comment
@@ -125,7 +126,7 @@ def test_averager_takes_the_next_n_of_each_cell():
 
 
 def test_shipped_calibration_file_loads():
-    p = Path(__file__).resolve().parents[1] / "mts_bringup" / "config" / "load_cells.yaml"
+    p = NODES_DATA / "load_cells.yaml"
     cal = load_calibration(p)
     assert set(cal) == {"left", "right"}
 
@@ -133,10 +134,9 @@ def test_shipped_calibration_file_loads():
 def test_shipped_calibration_matches_the_sim_plant_adc_model():
     from mts_core.plant.config import load_plant_config
 
-    ws = Path(__file__).resolve().parents[1]
-    plant_yaml = ws / "mts_bringup" / "config" / "plant.yaml"
+    plant_yaml = CORE_DATA / "plant.yaml"
     lc = load_plant_config(plant_yaml if plant_yaml.exists() else None).load_cells
-    cal = load_calibration(ws / "mts_bringup" / "config" / "load_cells.yaml")
+    cal = load_calibration(NODES_DATA / "load_cells.yaml")
     assert cal["left"].offset == lc.offset_left
     assert cal["right"].offset == lc.offset_right
     for c in cal.values():

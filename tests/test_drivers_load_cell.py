@@ -21,10 +21,10 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import LoadCellRaw  # noqa: E402
 from mts_interfaces.srv import CalibrateSpan  # noqa: E402
-from tests.graph import WS, probe_node, start_node, stop, wait_for  # noqa: E402
+from tests.graph import NODES_DATA, probe_node, start_node, stop, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
-SHIPPED = WS / "mts_bringup" / "config" / "load_cells.yaml"
+SHIPPED = NODES_DATA / "load_cells.yaml"
 K = 7400.0  # counts/N of the shipped calibration (= the sim plant's ADC model)
 OFF = {"left": 12000, "right": -8000}
 

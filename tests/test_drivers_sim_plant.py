@@ -13,7 +13,7 @@ if importlib.util.find_spec("mts_nodes.sim_plant") is None:  # the node is optio
 from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec  # noqa: E402
 
 from mts_interfaces.msg import RollerSpeeds, SpeedCommand  # noqa: E402
-from tests.graph import processes, start_node, wait_for  # noqa: E402
+from tests.graph import CORE_DATA, processes, start_node, wait_for  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -115,9 +115,7 @@ def test_plant_yaml_values_hold_unless_a_parameter_is_set_explicitly(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.srv import GetParameters
 
-    from tests.graph import WS
-
-    src = (WS / "mts_bringup" / "config" / "plant.yaml").read_text()
+    src = (CORE_DATA / "plant.yaml").read_text()
     text = re.sub(r"grammage: 0\.080", "grammage: 0.120", src)
     text = re.sub(r"mu_driving: 0\.44", "mu_driving: 0.50", text)
     assert text != src

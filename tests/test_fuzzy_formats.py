@@ -12,6 +12,8 @@ from mts_core.fuzzy import RuleBaseError, evaluator, load_rule_base, read_fis
 from mts_core.fuzzy.fis import FisError, parse_fis
 from mts_core.fuzzy.membership import matlab_to_skfuzzy, sample_matlab, sample_skfuzzy
 
+from tests.graph import CORE_DATA
+
 # scikit-fuzzy itself calls np.maximum(a, b, out) positionally (deprecated in numpy 2)
 pytestmark = pytest.mark.filterwarnings("ignore:Passing more than 2 positional:DeprecationWarning")
 
@@ -83,7 +85,7 @@ def test_fis_errors_name_file_and_line() -> None:
 
 
 def test_yaml_errors_name_file_and_line(tmp_path: Path) -> None:
-    src = (WS / "mts_bringup" / "config" / "fuzzy2.yaml").read_text()
+    src = (CORE_DATA / "fuzzy2.yaml").read_text()
     p = tmp_path / "r.yaml"
     p.write_text(src.replace('then: "trim_rate[PB]"', 'then: "trim_rate[HUGE]"'))
     line = next(i for i, s in enumerate(p.read_text().splitlines(), 1) if "HUGE" in s)
@@ -96,8 +98,8 @@ def test_yaml_errors_name_file_and_line(tmp_path: Path) -> None:
 
 
 def test_paper_rule_bases_have_7_and_12_rules_and_explicit_gains() -> None:
-    f2 = load_rule_base(WS / "mts_bringup" / "config" / "fuzzy2.yaml")
-    f4 = load_rule_base(WS / "mts_bringup" / "config" / "fuzzy4.yaml")
+    f2 = load_rule_base(CORE_DATA / "fuzzy2.yaml")
+    f4 = load_rule_base(CORE_DATA / "fuzzy4.yaml")
     assert (len(f2.inputs), len(f2.rules)) == (2, 7)
     assert (len(f4.inputs), len(f4.rules)) == (4, 12)
     assert f2.inputs[0].gain == 200.0 and f2.outputs[0].gain == 0.05
@@ -108,7 +110,7 @@ def test_paper_rule_bases_have_7_and_12_rules_and_explicit_gains() -> None:
 
 def test_rule_bases_give_zero_trim_rate_at_zero_error() -> None:
     for name in ("fuzzy2", "fuzzy4"):
-        m = load_rule_base(WS / "mts_bringup" / "config" / f"{name}.yaml")
+        m = load_rule_base(CORE_DATA / f"{name}.yaml")
         y, _ = evaluator(m).evaluate([0.0] * len(m.inputs))
         assert abs(y[0]) <= 1e-12
 

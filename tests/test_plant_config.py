@@ -8,8 +8,10 @@ from pathlib import Path
 import pytest
 from mts_core.plant import Plant, PlantConfig, load_plant_config
 
+from tests.graph import CORE_DATA
+
 WS = Path(__file__).resolve().parents[1]
-YAML = WS / "mts_bringup" / "config" / "plant.yaml"
+YAML = CORE_DATA / "plant.yaml"
 
 
 def test_plant_yaml_loads_and_converts_mm_to_metres() -> None:

@@ -4,8 +4,8 @@
   mts fuzzy bench RULEBASE [--calls N] [--reference-calls N] [--check N] [--backend B] [--points N]
   mts fuzzy surface RULEBASE --out surface.png [--x NAME --y NAME] [--grid N]
 
-RULEBASE is a path, or a bare name looked up in mts_bringup's config (``fuzzy4`` ->
-config/fuzzy4.yaml). A project YAML is evaluated in physical units (its scaling gains
+RULEBASE is a path, or a bare name looked up among the rule bases mts_core ships (``fuzzy4``
+-> mts_core/data/fuzzy4.yaml). A project YAML is evaluated in physical units (its scaling gains
 applied); a .fis in its own units. For a .fis under skfuzzy semantics every universe is
 numpy.linspace(lo, hi, N) over the variable's Range, N = --points (default 1001); under
 matlab semantics --points is evalfis' NumSamplePoints (default 101). Project YAML files keep
@@ -31,20 +31,13 @@ def _resolve(name: str) -> Path:
     p = Path(name)
     if p.exists():
         return p
-    here = Path(__file__).resolve().parents[1] / "config"
+    from mts_core.data import data_dir
+
+    here = data_dir()
     for cand in (here / name, here / f"{name}.yaml", here / f"{name}.fis"):
         if cand.exists():
             return cand
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("mts_bringup")) / "config"
-        for cand in (share / name, share / f"{name}.yaml", share / f"{name}.fis"):
-            if cand.exists():
-                return cand
-    except Exception:
-        pass
-    raise FileNotFoundError(f"rule base {name!r} not found (a path, or a name in mts_bringup/config)")
+    raise FileNotFoundError(f"rule base {name!r} not found (a path, or a name in {here})")
 
 
 def _load(path: Path):  # type: ignore[no-untyped-def]

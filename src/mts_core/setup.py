@@ -6,12 +6,14 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # data/: the files the package reads by default (mts_core.data.package_data finds them)
+    package_data={package_name: ["data/*.yaml", "data/*.csv"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["setuptools"],
-    zip_safe=True,
+    zip_safe=False,
     maintainer="mts developers",
     maintainer_email="mts@example.org",
     description="ROS-free core of mts",

@@ -72,11 +72,10 @@ def plant_file_for(exp: Experiment, config_file: str | None, out: Path) -> Path:
     """The plant config of ``exp`` as a file the graph's plant reads: ``config_file`` (the
     shipped plant.yaml by default) with the experiment's dotted overrides set in it."""
     import yaml
+    from mts_core.data import data_file
     from mts_core.plant import load_plant_config
 
-    from mts_bringup.graph import config_dir
-
-    base = Path(config_file) if config_file else config_dir() / "plant.yaml"
+    base = Path(config_file) if config_file else data_file("plant.yaml")
     overrides = {str(k): (v.item() if hasattr(v, "item") else v) for k, v in exp.plant}
     load_plant_config(str(base), overrides)  # refuses what the core's loader refuses
     data = yaml.safe_load(base.read_text(encoding="utf-8")) or {}

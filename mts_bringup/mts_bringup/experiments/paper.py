@@ -143,12 +143,13 @@ def _paper(ns: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from mts_core.data import data_file
 
     from mts_bringup.experiments.batch import run_batch
     from mts_bringup.graph import config_dir
 
     out = run_dir("paper", ns.out, ns.overwrite)
-    cfg = str(config_dir() / "plant.yaml")
+    cfg = str(data_file("plant.yaml"))
     table = str(config_dir() / "line_lut.csv")
     t_wall = time.monotonic()
     groups = _experiments(1.0, 3.0, table)
@@ -251,7 +252,7 @@ def _paper(ns: argparse.Namespace) -> int:
     from mts_bringup.cli_fuzzy import cmd_surface
 
     for rb, x, y in (("fuzzy2", "e", "a"), ("fuzzy4", "e", "ed")):
-        a = argparse.Namespace(rulebase=str(config_dir() / f"{rb}.yaml"), semantics="skfuzzy", points=None,
+        a = argparse.Namespace(rulebase=str(data_file(f"{rb}.yaml")), semantics="skfuzzy", points=None,
                                x=x, y=y, grid=41, out=str(out / f"fig12_{rb}.png"))  # fmt: skip
         cmd_surface(a)
     claim(

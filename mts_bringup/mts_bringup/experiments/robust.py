@@ -129,9 +129,9 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
 
 
 def plant_config() -> str:
-    from mts_bringup.graph import config_dir
+    from mts_core.data import data_file
 
-    return str(config_dir() / "plant.yaml")
+    return str(data_file("plant.yaml"))
 
 
 def percentile(vals: list[float], q: float) -> float:

@@ -72,6 +72,7 @@ def core_rows(
     sweep's (no bag; the load cells are not read: measured_normal_force_n empty). ``store``:
     the batch's result directory (a result there is reused); ``ns.cluster`` / ``ns.workers``
     the executor (mts_bringup.experiments.batch)."""
+    from mts_core.data import data_file
     from mts_core.experiment import Experiment
 
     from mts_bringup.experiments.batch import run_batch
@@ -96,7 +97,7 @@ def core_rows(
         conditions,
         run_batch(
             exps,
-            str(config_dir() / "plant.yaml"),
+            str(data_file("plant.yaml")),
             workers=getattr(ns, "workers", None),
             progress=progress,
             store=store,

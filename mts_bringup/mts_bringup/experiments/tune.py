@@ -95,9 +95,9 @@ def hand_point(controller: str) -> dict[str, float]:
 def rule_base(controller: str, point: dict[str, float]) -> dict[str, Any]:
     """The hand rule base with the point's gains and error breakpoints."""
     import yaml
-    from mts_core.control import default_rule_base_dir
+    from mts_core.data import data_file
 
-    doc = yaml.safe_load((default_rule_base_dir() / f"{controller}.yaml").read_text(encoding="utf-8"))
+    doc = yaml.safe_load(data_file(f"{controller}.yaml").read_text(encoding="utf-8"))
     for inp in doc["inputs"]:
         inp["gain"] = float(inp["gain"]) * point[f"gain_{inp['name']}"]
         if inp["name"] == "e":

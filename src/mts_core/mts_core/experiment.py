@@ -61,11 +61,11 @@ class Experiment:
         rule bases, look-up table): a result stored under it is valid while none changed."""
         h = hashlib.sha256(json.dumps(self.inputs(), sort_keys=True).encode())
         files = [config_file, self.table or None]
-        from mts_core.control import default_rule_base_dir
+        from mts_core.data import data_dir
 
         if self.controller in ("fuzzy2", "fuzzy4"):
             params = dict(self.controller_params)
-            d = params.get("rule_base_dir") or default_rule_base_dir()
+            d = params.get("rule_base_dir") or data_dir()
             files.append(str(Path(d) / params.get(f"{self.controller}_file", f"{self.controller}.yaml")))
         for f in files:
             if f:

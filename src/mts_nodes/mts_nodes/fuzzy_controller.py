@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 from typing import Any
 
 from mts_core.control import CONTROLLERS, Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
@@ -49,7 +48,7 @@ from mts_nodes.framework import (
 PARAMS = [
     Param("controller", "fuzzy4", "control law", choices=CONTROLLERS),
     Param("target_speed", 0.060, "m/s, target sheet speed (the feedforward roller speed)", lo=0.0, hi=1.0),
-    Param("rule_base_dir", "", "directory of the rule-base files ('' = mts_bringup's config share dir)"),
+    Param("rule_base_dir", "", "directory of the rule-base files ('' = mts_core's data directory)"),
     Param("fuzzy2_file", "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
     Param("fuzzy4_file", "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
     Param("semantics", "skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab")),
@@ -90,7 +89,7 @@ PARAMS = [
     Param("min_quality", 0.6, "sheet/state quality below which the estimate is no measurement (acquiring, "
           "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0),
     Param("slip_map_file", "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as "
-          "mts sweep writes it); '' = config/slip_map.csv"),
+          "mts sweep writes it); '' = slip_map.csv in rule_base_dir"),
     Param("normal_force", 0.7, "N, slipmap: the normal force the position adjuster is set to", lo=0.0, hi=100.0),
     Param("ki_map", 2.0, "1/s, slipmap: integral gain on the sheet-speed error", lo=0.0, hi=1000.0),
 ]  # fmt: skip
@@ -110,17 +109,6 @@ STATE_FIELDS = {
     for name, kind in ControllerState.get_fields_and_field_types().items()
     if name != "header"
 }
-
-
-def _share_config_dir() -> str:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return str(Path(get_package_share_directory("mts_bringup")) / "config")
-    except Exception:
-        from mts_core.control import default_rule_base_dir
-
-        return str(default_rule_base_dir())
 
 
 class FuzzyController(Node):
@@ -163,8 +151,6 @@ class FuzzyController(Node):
     # ------------------------------------------------------------------ parameters
     def _config(self, values: dict[str, Any]) -> ControllerConfig:
         kw = {k: v for k, v in values.items() if k in _CFG_FIELDS}
-        if not kw.get("rule_base_dir"):
-            kw["rule_base_dir"] = _share_config_dir()
         return ControllerConfig(**kw)
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:

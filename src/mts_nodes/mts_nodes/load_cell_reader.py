@@ -8,7 +8,7 @@ A lifecycle node with one backend (parameter ``backend``):
 
 Counts become force with the calibration file (``calibration_file``; empty = the user's
 calibration, $XDG_CONFIG_HOME/mts/load_cells.yaml (~/.config/mts/...), when it exists, else the
-installed mts_bringup/config/load_cells.yaml): F = (counts - offset) * scale
+datasheet calibration mts_nodes ships, mts_nodes/data/load_cells.yaml): F = (counts - offset) * scale
 (mts_core.devices.load_cell). Publishes nip/left/wrench, nip/right/wrench and nip/force
 (geometry_msgs/WrenchStamped, force.z = normal force in N), and nip/overload (std_msgs/Bool,
 latched, on change). Services (private, ~/): load_cell_reader/tare (std_srvs/Trigger: averages the next
@@ -16,7 +16,7 @@ latched, on change). Services (private, ~/): load_cell_reader/tare (std_srvs/Tri
 (mts_interfaces/CalibrateSpan: the same for one cell under a known force, setting its scale;
 the force must be within the cell's ``rated_force``); both persist atomically to
 ``calibration_file`` or, when that is empty, to the user's calibration: never into the
-installed share directory, which is the source tree in a symlink install.
+installed package data, which is the source tree in a symlink install.
 
 Frames: the wrenches are stamped in ``left_load_cell``, ``right_load_cell`` and ``nip``; the
 node publishes the first two as static transforms from ``nip`` on /tf_static
@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from geometry_msgs.msg import TransformStamped, WrenchStamped
+from mts_core.data import package_data
 from mts_core.devices.iio_sysfs import IioAdc
 from mts_core.devices.load_cell import (
     CELL_NAMES,
@@ -83,7 +84,7 @@ DEVICE_PARAMS = {
 PARAMS = [
     Param("backend", "sim", "device backend", choices=BACKENDS),
     Param("calibration_file", "", "calibration YAML (offset counts, scale N/count per cell); empty = "
-          "$XDG_CONFIG_HOME/mts/load_cells.yaml if it exists, else <share>/mts_bringup/config/load_cells.yaml "
+          "$XDG_CONFIG_HOME/mts/load_cells.yaml if it exists, else the one mts_nodes ships (mts_nodes/data/load_cells.yaml) "
           "(tare and span then write the former)"),
     Param("rated_force", 490.0, "N, rated capacity of each cell (50 kg): calibrate_span refuses a known "
           "force above it", lo=0.01, hi=1e5),
@@ -105,13 +106,8 @@ PARAMS = [
 
 
 def default_calibration_file() -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("mts_bringup"))
-    except Exception:  # not installed: the source tree
-        share = Path(os.environ.get("MTS_WORKSPACE", Path(__file__).resolve().parents[3])) / "mts_bringup"
-    return share / "config" / "load_cells.yaml"
+    """The datasheet calibration mts_nodes ships (mts_nodes/data/load_cells.yaml)."""
+    return package_data("mts_nodes", "load_cells.yaml")
 
 
 def user_calibration_file() -> Path:

@@ -47,10 +47,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 from mts_core.analysis.latency import LatencyWindow
+from mts_core.data import data_file
 from mts_core.devices.stepper import valid_microsteps
 from mts_core.plant import Plant, PlantSample, load_plant_config
 from mts_core.scenarios import SCENARIOS, PlantEvents, scenario
@@ -78,13 +78,8 @@ STALE_OUTPUT = 0.5  # s (wall), real-time mode: no StepperOutput this long = dri
 
 
 def default_config_file() -> str:
-    """share/mts_bringup/config/plant.yaml of the installed workspace ('' when not found)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return str(Path(get_package_share_directory("mts_bringup")) / "config" / "plant.yaml")
-    except Exception:
-        return ""
+    """The plant.yaml mts_core ships (mts_core.data)."""
+    return str(data_file("plant.yaml"))
 
 
 PARAMS = [
@@ -114,7 +109,7 @@ PARAMS = [
           lo=0.01, hi=600.0),
     Param("realtime", True, "without lockstep: true = integrate in real time, false = as fast as possible",
           read_only=True),
-    Param("config_file", "", "path of plant.yaml ('' = share/mts_bringup/config/plant.yaml)", read_only=True),
+    Param("config_file", "", "path of plant.yaml ('' = the one mts_core ships, mts_core/data/plant.yaml)", read_only=True),
     Param("autofeed", False, "feed a sheet at start", read_only=True),
     Param("max_full_step_rate", 7500.0, "full steps/s, fastest step rate the simulated drive follows: a faster "
           "sim/stepper rate is clamped to it and counted (step_rate_clamped); 5 x the pull-out corner, where "

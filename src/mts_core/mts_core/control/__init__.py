@@ -45,6 +45,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
+from mts_core.data import data_dir
+
 CONTROLLERS = ("fuzzy2", "fuzzy4", "pi", "open_loop", "slipmap")
 
 
@@ -148,11 +150,6 @@ class RollerSample:
     driven: float
 
 
-def default_rule_base_dir() -> Path:
-    """mts_bringup/config in the source tree (the installed share dir is found by the node)."""
-    return Path(__file__).resolve().parents[4] / "mts_bringup" / "config"
-
-
 @dataclass
 class ControllerConfig:
     controller: str = "fuzzy4"
@@ -168,7 +165,7 @@ class ControllerConfig:
     accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
     hold_time: float = 1.0  # s, the trim is held this long after the sheet is lost, then reset
     min_quality: float = 0.6  # below: the estimate is no measurement (acquiring, extrapolated): hold
-    rule_base_dir: str = ""  # '' = default_rule_base_dir()
+    rule_base_dir: str = ""  # '' = mts_core's data directory (mts_core.data)
     fuzzy2_file: str = "fuzzy2.yaml"
     fuzzy4_file: str = "fuzzy4.yaml"
     semantics: str = "skfuzzy"
@@ -246,7 +243,7 @@ class Controller:
 
     @staticmethod
     def _rule_base_dir(cfg: ControllerConfig) -> Path:
-        return Path(cfg.rule_base_dir) if cfg.rule_base_dir else default_rule_base_dir()
+        return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
 
     # ------------------------------------------------------------------ configuration
     def reconfigure(self, config: ControllerConfig) -> None:
@@ -418,5 +415,4 @@ __all__ = [
     "RollersLike",
     "SheetLike",
     "SheetSample",
-    "default_rule_base_dir",
 ]

@@ -1,6 +1,6 @@
 """Project rule bases: YAML in scikit-fuzzy's vocabulary, with explicit scaling gains.
 
-Schema (see mts_bringup/config/fuzzy2.yaml for a commented example)::
+Schema (see mts_core/data/fuzzy2.yaml for a commented example)::
 
     name: fuzzy2
     and: min            # min | prod    (Rule and_func)

@@ -1,4 +1,5 @@
-"""Plant parameters: dataclasses with SI fields, loaded from ``mts_bringup/config/plant.yaml``.
+"""Plant parameters: dataclasses with SI fields, loaded from a ``plant.yaml``
+(the shipped one is ``mts_core/data/plant.yaml``).
 
 The YAML file groups parameters by section (``motor``, ``rollers``, ``contact``, ``sheet``,
 ``flexible``, ``guide``, ``encoders``, ``load_cells``, ``line_sensors``, ``integration``). A key
