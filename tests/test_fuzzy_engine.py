@@ -12,7 +12,9 @@ from mts_core.fuzzy import compile_control_system, evaluator, load_rule_base, re
 # scikit-fuzzy itself calls np.maximum(a, b, out) positionally (deprecated in numpy 2)
 pytestmark = pytest.mark.filterwarnings("ignore:Passing more than 2 positional:DeprecationWarning")
 
-CONFIG = Path(__file__).resolve().parents[1] / "mts_bringup" / "config"
+from tests.graph import CORE_DATA  # noqa: E402
+
+CONFIG = CORE_DATA  # the rule bases mts_core ships
 DATA = Path(__file__).resolve().parent / "data" / "fuzzy"
 TOL = 1e-9
 

@@ -23,7 +23,9 @@ from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSa
 from mts_core.fuzzy import evaluator, load_rule_base, read_fis
 from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
 
-CONFIG = Path(__file__).resolve().parents[1] / "mts_bringup" / "config"
+from tests.graph import CORE_DATA  # noqa: E402
+
+CONFIG = CORE_DATA  # the rule bases mts_core ships
 TIPPER = Path(__file__).resolve().parent / "data" / "fuzzy" / "tipper.fis"
 
 EXAMPLES = int(os.environ.get("MTS_HYPOTHESIS_EXAMPLES", "60"))

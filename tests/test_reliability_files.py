@@ -26,7 +26,9 @@ from mts_core.fuzzy import load_rule_base, read_fis
 from mts_core.fuzzy.model import ModelError
 from mts_core.plant.config import load_plant_config
 
-CONFIG = Path(__file__).resolve().parents[1] / "mts_bringup" / "config"
+from tests.graph import CORE_DATA  # noqa: E402
+
+CONFIG = CORE_DATA  # the rule bases mts_core ships
 
 
 def plant(p: Path) -> Any:
