@@ -170,7 +170,7 @@ def jit() -> None:
 def closed_loop(force: float, target: float, seconds: float, seed: int) -> None:
     import numpy as np
     from mts_core.analysis.metrics import step_metrics
-    from mts_core.control.closed_loop import run_closed_loop
+    from mts_core.simulation.closed_loop import run_closed_loop
 
     rows = []
     for kind in ("open_loop", "pi", "fuzzy2", "fuzzy4"):

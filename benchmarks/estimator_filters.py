@@ -1,6 +1,6 @@
 """Filter choice for the line-sensor velocity estimator: the figures in docs/estimator.md.
 
-Runs the estimator core on exact synthetic edge streams (mts_core.estimation.synthetic) over
+Runs the estimator core on exact synthetic edge streams (mts_core.simulation.edges) over
 the plant's line pattern (seed 0, sigma 3 % of the pitch), 10 us timestamp jitter, and prints
 side by side, for each filter setting:
   noise at 30/60/150 mm/s (velocity RMS error, % of speed, true table),
@@ -20,8 +20,8 @@ import sys
 
 import numpy as np
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable
-from mts_core.estimation import synthetic as syn
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
+from mts_core.simulation import edges as syn
 
 JITTER = 10e-6
 

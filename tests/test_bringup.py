@@ -120,8 +120,8 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
     from mts_bringup.graph import config_dir
-    from mts_core.control.closed_loop import run_closed_loop
     from mts_core.estimation.lut import load_lut
+    from mts_core.simulation.closed_loop import run_closed_loop
 
     seconds = 2.0
     res = run_recorded(

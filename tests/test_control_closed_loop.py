@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mts_core.control.closed_loop import run_closed_loop
+from mts_core.simulation.closed_loop import run_closed_loop
 
 TARGET = 0.060
 

@@ -13,9 +13,9 @@ import sys
 import numpy as np
 import pytest
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable, load_lut
-from mts_core.estimation import synthetic as syn
 from mts_core.estimation.calibration import write_edges_csv
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
+from mts_core.simulation import edges as syn
 
 V = 0.06
 JITTER = 10e-6
@@ -184,7 +184,7 @@ def test_without_a_table_the_nominal_pitch_is_trusted_only_to_the_printing_toler
     filter slipped lines at 150 mm/s and peaked 152 % off; now 4.5-8 % peak, 1.6-2.1 % RMS
     (the uneven spacing itself, which only a table removes), the index within one line."""
     from mts_core.estimation.estimator import UNCALIBRATED_POSITION_NOISE, uncalibrated
-    from mts_core.plant.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
+    from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
 
     nominal = LineTable.uniform(N_LINES, NOMINAL_PITCH, FIRST_LINE, LINE_THICKNESS)
     config = uncalibrated(EstimatorConfig(table=nominal))

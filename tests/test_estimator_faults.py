@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 from mts_core.estimation import Estimator, EstimatorConfig, LineTable
-from mts_core.estimation import synthetic as syn
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
+from mts_core.simulation import edges as syn
 
 V = 0.06
 LINE_PERIOD = 0.6e-3 / V  # s

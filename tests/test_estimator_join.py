@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mts_core.estimation import synthetic as sy
 from mts_core.estimation.counting import CountingEstimator
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimator, EstimatorConfig
 from mts_core.estimation.lut import load_lut
+from mts_core.simulation import edges as sy
 
 LUT = Path(__file__).resolve().parents[1] / "mts_bringup" / "config" / "line_lut.csv"
 V = 0.06  # m/s

@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 from mts_core.estimation import LineTable, save_lut
-from mts_core.estimation import synthetic as syn
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
+from mts_core.simulation import edges as syn
 
 from tests.graph import node_executable, processes, ros_args, start_node, wait_for
 

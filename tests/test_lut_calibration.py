@@ -7,10 +7,11 @@ import sys
 
 import numpy as np
 import pytest
-from mts_core.estimation import synthetic as syn
-from mts_core.estimation.calibration import CalibrationError, simulate_run, table_from_edges, validate
+from mts_core.estimation.calibration import CalibrationError, table_from_edges, validate
 from mts_core.estimation.lut import LineTable, load_lut, write_profile_csv
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
+from mts_core.simulation import edges as syn
+from mts_core.simulation.calibration_run import simulate_run
 
 TRUE = LineTable.from_pattern(generate(0))
 SPAN = float(TRUE.leading[-1] - TRUE.leading[0])

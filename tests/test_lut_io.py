@@ -12,7 +12,7 @@ from mts_core.estimation.lut import (
     save_lut,
     write_profile_csv,
 )
-from mts_core.plant.lines import generate
+from mts_core.lines import generate
 
 TRUE = LineTable.from_pattern(generate(3))
 

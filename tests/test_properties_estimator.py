@@ -22,8 +22,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mts_core.estimation import Estimate, Estimator, EstimatorConfig, LineTable
-from mts_core.estimation import synthetic as syn
-from mts_core.plant.lines import N_LINES, generate
+from mts_core.lines import N_LINES, generate
+from mts_core.simulation import edges as syn
 
 TABLE = LineTable.from_pattern(generate(0))
 # modest and repeatable in CI; MTS_HYPOTHESIS_EXAMPLES=5000 for a long random search

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from mts_core.control.closed_loop import run_closed_loop
 from mts_core.plant import Plant, PlantConfig
 from mts_core.scenarios import SCENARIOS, PlantEvents, Timeline, scenario
+from mts_core.simulation.closed_loop import run_closed_loop
 
 
 def test_timeline_hands_out_each_event_once_at_or_after_its_time() -> None:

@@ -20,12 +20,12 @@ from mts_core.estimation.calibration import (
     CalibrationError,
     read_edges_bag,
     read_edges_csv,
-    simulate_run,
     table_from_edges,
     validate,
 )
 from mts_core.estimation.lut import LineTable, LutError, load_profile_csv, save_lut
-from mts_core.plant.lines import FIRST_LINE, N_LINES, generate
+from mts_core.lines import FIRST_LINE, N_LINES, generate
+from mts_core.simulation.calibration_run import simulate_run
 
 
 def _parser() -> argparse.ArgumentParser:

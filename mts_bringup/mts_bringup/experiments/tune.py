@@ -403,9 +403,9 @@ def _verify(
 
 def _core_trace(exp: Any) -> Any:
     """The core run of ``exp`` with its samples (what run_experiment reduces to metrics)."""
-    from mts_core.control.closed_loop import run_closed_loop
     from mts_core.estimation.lut import load_lut
     from mts_core.experiment import PROFILE_ESTIMATOR
+    from mts_core.simulation.closed_loop import run_closed_loop
 
     return run_closed_loop(
         exp.controller,

@@ -80,9 +80,9 @@ def run_experiment(exp: Experiment, config_file: str | None = None) -> dict[str,
 
 def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
     """The graph-equivalent core run of ``exp``, every sample kept (ClosedLoopRun)."""
-    from mts_core.control.closed_loop import run_closed_loop
     from mts_core.estimation.lut import load_lut
     from mts_core.scenarios import scenario
+    from mts_core.simulation.closed_loop import run_closed_loop
 
     sc = scenario(exp.scenario, exp.target)
     seconds = exp.seconds or sc.seconds

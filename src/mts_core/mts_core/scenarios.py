@@ -3,7 +3,7 @@
 A scenario is data: when sheets are fed, when the target speed or the normal force changes,
 when a downstream pair pulls or holds the sheet, and which paper grade runs. The simulated
 plant (``sim_plant``), the controller (``fuzzy_controller``) and the core-only loop
-(:func:`mts_core.control.closed_loop.run_closed_loop`) read the same definition by name and
+(:func:`mts_core.simulation.closed_loop.run_closed_loop`) read the same definition by name and
 apply its events at the first sample stamped at or after each event's time (s of simulated
 time since the run started), so a lockstep graph run and a core run see the same scenario
 sample for sample.

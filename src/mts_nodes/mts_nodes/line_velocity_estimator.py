@@ -36,7 +36,7 @@ from typing import Any
 from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
 from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, direction_hint, uncalibrated
 from mts_core.estimation.lut import LineTable, LutError, load_lut
-from mts_core.plant.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
+from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
 from rclpy.node import Node
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState

@@ -660,7 +660,7 @@ class Estimator:
 
 # m: the edge position error of an uncalibrated pattern, the spacing irregularity the look-up
 # table corrects (seed paper, sec. 2.2); 3 % of the 0.6 mm pitch, as the simulated printer
-# (plant/lines.py, sigma 3 %)
+# (mts_core/lines.py, sigma 3 %)
 UNCALIBRATED_POSITION_NOISE = 18e-6
 
 

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from mts_core.plant.lines import LINE_THICKNESS, LinePattern
+from mts_core.lines import LINE_THICKNESS, LinePattern
 
 HEADER = "line_index,position_m"
 HEADER_TRAILING = "line_index,position_m,trailing_m"

@@ -14,7 +14,7 @@ import math
 import random
 from bisect import bisect_right
 
-from mts_core.plant.lines import LinePattern
+from mts_core.lines import LinePattern
 
 ADC_MIN = -(2**23)
 ADC_MAX = 2**23 - 1

@@ -37,7 +37,8 @@ import random
 from bisect import bisect_right
 from dataclasses import dataclass, field
 
-from mts_core.plant import contact, lines
+from mts_core import lines
+from mts_core.plant import contact
 from mts_core.plant.config import G, PlantConfig
 from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor

@@ -1,5 +1,9 @@
 """The printed line pattern on the sheet (seed paper, section 2.2).
 
+Sheet data, not plant code: the simulator's line sensors (plant.devices) cross these lines,
+and the rig's estimator (estimation.lut, the line_velocity_estimator node) reads the same
+nominal geometry (FIRST_LINE, N_LINES, NOMINAL_PITCH, LINE_THICKNESS) from here.
+
 460 black lines, 0.3 mm thick, printed across the sheet; their spacing is irregular (a laser
 printer's feed is not perfect), which is why the paper corrects the measured speed with a
 look-up table of the line positions measured on a profile machine.
