@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import select
 import signal
 import statistics
 import subprocess
@@ -47,7 +48,10 @@ def tick():
     pub.publish(msg)
 n.create_timer(1.0 / float(sys.argv[1]), tick)
 print("ready", flush=True)
-rclpy.spin(n)
+try:
+    rclpy.spin(n)
+except KeyboardInterrupt:
+    pass
 """
 
 SUBSCRIBER = r"""
@@ -67,17 +71,20 @@ rclpy.spin(n)
 """
 
 
-def first_message(proc: subprocess.Popen[str], limit: float) -> float | None:
+def first_message(proc: subprocess.Popen[bytes], limit: float) -> float | None:
     """Seconds from start to the subscriber's first message, None when deaf for ``limit``."""
+    assert proc.stdout is not None
     t0 = time.monotonic()
-    os.set_blocking(proc.stdout.fileno(), False)  # type: ignore[union-attr]
-    buf = ""
-    while time.monotonic() - t0 < limit:
-        chunk = proc.stdout.read() or ""  # type: ignore[union-attr]
-        buf += chunk
-        if "first" in buf:
-            return time.monotonic() - t0
-        time.sleep(0.005)
+    buf = b""
+    while (left := limit - (time.monotonic() - t0)) > 0:
+        ready, _, _ = select.select([proc.stdout], [], [], min(left, 0.05))
+        if ready:
+            chunk = os.read(proc.stdout.fileno(), 4096)
+            if not chunk:
+                return None  # it died
+            buf += chunk
+            if b"first" in buf:
+                return time.monotonic() - t0
     return None
 
 

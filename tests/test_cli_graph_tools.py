@@ -174,7 +174,9 @@ def test_param_set_changes_the_target_speed_and_a_refused_value_prints_the_nodes
     assert target == 0.08
     speed = wait_value("/rig/rollers/surface_speeds", "driving", lambda v: v > 0.075)
     assert speed is not None and speed > 0.075, f"the rollers did not speed up towards 0.08 m/s: {speed}"
-    bad = mts("param", "set", "/rig/fuzzy_controller", "controller", "fuzzy9")
+    # --timeout: a loaded machine (another worker's graphs) can hold up discovery of the
+    # busiest processes by more than the default 5 s; the refusal, not the lookup, is tested
+    bad = mts("param", "set", "/rig/fuzzy_controller", "controller", "fuzzy9", "--timeout", "30")
     assert bad.returncode == 1
     assert bad.stderr.startswith("Setting parameter failed: ") and "fuzzy9" in bad.stderr, bad.stderr
     assert "fuzzy4" in bad.stderr  # the reason names what is allowed
@@ -221,7 +223,13 @@ def test_node_and_topic_listings_and_info(sim: Path) -> None:
         assert section in lines
     topics = mts("topic", "list", "-t")
     assert "/rig/sheet/state [mts_interfaces/msg/SheetState]" in topics.stdout.splitlines()
-    tinfo = mts("topic", "info", "/rig/sheet/state").stdout.splitlines()
+    # discovery is asynchronous: on a loaded machine one call can list the topic (from its
+    # subscribers) before the estimator's publisher is known; a later call sees it
+    end = time.monotonic() + 30.0
+    while True:
+        tinfo = mts("topic", "info", "/rig/sheet/state").stdout.splitlines()
+        if tinfo[1:2] == ["Publisher count: 1"] or time.monotonic() > end:
+            break
     assert tinfo[0] == "Type: mts_interfaces/msg/SheetState" and tinfo[1] == "Publisher count: 1"
     assert mts("topic", "type", "/rig/feed/speed_command").stdout == "mts_interfaces/msg/SpeedCommand\n"
     missing = mts("node", "info", "/rig/no_such_node", "--spin-time", "1")

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.analysis.metrics import RippleMetrics, StepMetrics, ripple_metrics, steady_slice, step_metrics
-from mts_core.analysis.series import Run, iter_decoded
+from mts_core.analysis.series import Run
 
 MIN_QUALITY = 0.6  # below: acquisition, or extrapolated past overdue edges (0.5); not a measurement
 
@@ -41,24 +41,15 @@ def run_target(run: Run, default: float | None = None) -> float:
     raise ValueError("the bag has no controller/state: give the target speed")
 
 
-def controller_name(bag: Path, namespace: str) -> str:
-    for _topic, msg, _ in iter_decoded(bag, [f"{namespace}/controller/state"]):
-        return str(msg.controller)
-    return "unknown"
-
-
-def normal_force(bag: Path, namespace: str, t0: float = -math.inf, t1: float = math.inf) -> float:
+def normal_force(run: Run, t0: float = -math.inf, t1: float = math.inf) -> float:
     """Median measured nip force (N) over samples stamped in [t0, t1]: a window the run
     fixes, not how many samples the recorder caught while the graph stopped (the median of
     an even count averages two adjacent ADC levels)."""
-    vals = []
-    for _topic, msg, _log in iter_decoded(bag, [f"{namespace}/nip/force"]):
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if t0 <= t <= t1:
-            vals.append(float(msg.wrench.force.z))
-    if vals:
-        return float(np.median(vals))
-    return math.nan
+    if not run.has("force"):
+        return math.nan
+    f = run["force"]
+    sel = (f.t >= t0) & (f.t <= t1)
+    return float(np.median(f["normal_force"][sel])) if sel.any() else math.nan
 
 
 def sheet_metrics(run: Run, target: float, steady_fraction: float = 0.4) -> StepMetrics:
@@ -154,8 +145,8 @@ def summarize(
             if name in windows:
                 ripple.update(truth_ripple(run, r, windows[name]).as_dict(f"true_{name}"))
     out: dict[str, Any] = {
-        "controller": controller_name(bag, run.namespace),
-        "normal_force_n": normal_force(bag, run.namespace, *((t0, t1) if mask.any() else ())),
+        "controller": run.controller,
+        "normal_force_n": normal_force(run, *((t0, t1) if mask.any() else ())),
         "target_speed_mps": r,
         "sheet_speed_mean_mps": met.sheet_speed_mean_mps,
         "steady_state_error_pct": met.steady_state_error_pct,

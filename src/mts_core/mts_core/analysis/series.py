@@ -69,7 +69,10 @@ FIELDS: dict[str, list[str]] = {
         "normal_force",
         "sheet_in_nip",
     ],
+    "force": ["normal_force"],
 }
+# fields that are not top-level attributes of the message
+_NESTED: dict[str, Any] = {"force": lambda m: [float(m.wrench.force.z)]}
 
 
 @dataclass
@@ -78,6 +81,7 @@ class Run:
 
     series: dict[str, Series]
     namespace: str
+    controller: str = "unknown"  # the law named by the first controller/state
 
     def __getitem__(self, key: str) -> Series:
         return self.series[key]
@@ -92,13 +96,14 @@ class Run:
         for k, ser in self.series.items():
             keep = ser.t <= t_end + 1e-9
             cut[k] = Series(ser.t[keep], {c: v[keep] for c, v in ser.cols.items()})
-        return Run(cut, self.namespace)
+        return Run(cut, self.namespace, self.controller)
 
 
 def load_run(bag: Path, namespace: str | None = None) -> Run:
-    """Read the rig topics of a bag. The namespace is found from the topics when not given
-    (the first ``/<ns>/sheet/state``)."""
+    """Read the rig topics of a bag in one pass. The namespace is found from the topics when
+    not given (the first ``/<ns>/sheet/state``)."""
     rows: dict[str, list[tuple[float, list[float]]]] = {k: [] for k in FIELDS}
+    controller = ""
     ns = namespace
     by_topic: dict[str, str] = {}
     for topic, msg, _log in iter_decoded(bag):
@@ -114,8 +119,12 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
         key = by_topic.get(topic)
         if key is None or key not in FIELDS:
             continue
+        if key == "controller" and not controller:
+            controller = str(getattr(msg, "controller", "") or "")
+        nested = _NESTED.get(key)
         try:
-            rows[key].append((_stamp(msg), [float(getattr(msg, f)) for f in FIELDS[key]]))
+            values = nested(msg) if nested else [float(getattr(msg, f)) for f in FIELDS[key]]
+            rows[key].append((_stamp(msg), values))
         except (AttributeError, TypeError, ValueError):
             continue
     series: dict[str, Series] = {}
@@ -124,4 +133,4 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
         t = np.array([r[0] for r in data], dtype=float)
         vals = np.array([r[1] for r in data], dtype=float).reshape(len(data), len(FIELDS[key]))
         series[key] = Series(t=t, cols={f: vals[:, i] for i, f in enumerate(FIELDS[key])})
-    return Run(series=series, namespace=ns or "")
+    return Run(series=series, namespace=ns or "", controller=controller or "unknown")

@@ -1,7 +1,8 @@
 """Fuzzy inference for the rig: a fast exact scikit-fuzzy engine, MATLAB evalfis semantics,
 project YAML rule bases and MATLAB .fis import. See docs/fuzzy.md."""
 
-from .engine import EngineError, Evaluation, FuzzyEngine, compile_control_system, probor
+from .compile import compile_control_system
+from .engine import EngineError, Evaluation, FuzzyEngine, probor
 from .evaluators import ScaledEvaluator, evaluator
 from .fis import FisError, read_fis
 from .model import FuzzyModel, ModelError

@@ -25,7 +25,7 @@ def evaluator(model: FuzzyModel, semantics: str = "skfuzzy", points: int | None 
     """
     model.validate()
     if semantics == "skfuzzy":
-        from .engine import compile_control_system
+        from .compile import compile_control_system
 
         defaults = {}
         for v in model.outputs:

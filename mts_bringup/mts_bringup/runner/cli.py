@@ -1,0 +1,156 @@
+"""``mts launch``'s command line: the graph from the launch arguments, the runner under
+Ctrl-C and SIGTERM, and the exit status."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from mts_bringup.ament import NotFound, executable
+from mts_bringup.graph import (
+    Graph,
+    GraphError,
+    argument_defaults,
+    load_graph,
+    parse_param_override,
+    read_params_file,
+)
+from mts_bringup.isolation import DomainError, parse_domain
+from mts_bringup.runner.graph_runner import Runner
+
+
+def build_graph_from_cli(
+    profile: str, arg_items: Sequence[str], param_items: Sequence[str], params_files: Sequence[str]
+) -> Graph:
+    arguments: dict[str, str] = {}
+    for item in arg_items:
+        if ":=" not in item and "=" not in item:
+            raise GraphError(f"launch argument {item!r}: expected NAME:=VALUE")
+        k, v = item.split(":=", 1) if ":=" in item else item.split("=", 1)
+        arguments[k.strip()] = v.strip()
+    overrides: dict[str, dict[str, Any]] = {}
+    for f in params_files:
+        for node, params in read_params_file(Path(f)).items():
+            overrides.setdefault(node, {}).update(params)
+    for item in param_items:
+        node, param, value = parse_param_override(item)
+        overrides.setdefault(node, {})[param] = value
+    return load_graph(profile, arguments, overrides)
+
+
+def main(argv: list[str]) -> int:
+    args_help = "\n".join(f"  {k} (default {d!r}): {desc}" for k, (d, desc) in argument_defaults().items())
+    parser = argparse.ArgumentParser(
+        prog="mts launch",
+        description=__doc__,
+        epilog="launch arguments (NAME:=VALUE):\n" + args_help,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("profile", choices=["sim", "rig", "replay"], help="which graph to start")
+    parser.add_argument(
+        "arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi"
+    )
+    parser.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NODE.PARAM:=VALUE",
+        help="override one node parameter (SI units), e.g. -p sim_plant.normal_force:=0.3",
+    )
+    parser.add_argument(
+        "--params-file",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a ROS 2 parameter YAML file (node: {ros__parameters: ...}); applied before -p",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="stop by itself after S wall-clock seconds (0 = until Ctrl-C)",
+    )
+    parser.add_argument(
+        "--log-dir", type=Path, default=None, help="also write each node's output to DIR/<node>.log"
+    )
+    parser.add_argument(
+        "--domain",
+        default=None,
+        metavar="N",
+        help="ROS domain id to run the graph on (to join another graph); default: ROS_DOMAIN_ID when "
+        "set, else (sim, replay) a free domain of its own, localhost only; rig: the network settings",
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true", help="print the processes and their parameters, start nothing"
+    )
+    ns = parser.parse_args(argv)
+    try:
+        domain_id = parse_domain(ns.domain, "--domain") if ns.domain is not None else None
+        graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
+        for proc in graph.processes:
+            executable(proc.package, proc.executable)
+    except (GraphError, NotFound, DomainError) as e:
+        print(f"mts launch: {e}", file=sys.stderr)
+        return 2
+    if ns.dry_run:
+        for proc in graph.processes:
+            where = f"/{proc.namespace}/{proc.name} (container)" if proc.container else proc.nodes[0].fqn
+            sched = f" (SCHED_FIFO {proc.sched_priority})" if proc.sched_priority else ""
+            print(
+                f"{where}{sched}: {proc.package}/{proc.executable} "
+                f"{' '.join([*proc.executable_args(), *proc.ros_args()])}"
+            )
+        return 0
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    runner = Runner(graph, log_dir=ns.log_dir, requested_domain=domain_id)
+    deadline = time.monotonic() + ns.duration if ns.duration > 0 else None
+    try:
+        try:
+            domain = runner.choose_domain()
+        except DomainError as e:
+            print(f"mts launch: {e}", file=sys.stderr)
+            return 1
+        join = " ".join(f"{k}={v}" for k, v in domain.env().items())
+        if ns.log_dir is not None:
+            join = f"source {domain.write(ns.log_dir)}"
+        runner.say(f"to join this graph ({domain.describe()}): {join}")
+        runner.start()
+        runner.say(
+            f"{graph.profile} graph up: {len(graph.nodes)} nodes in {len(graph.processes)} processes "
+            f"under /{graph.namespace}; Ctrl-C stops"
+        )
+        runner.run(
+            lambda: (
+                stop.is_set()
+                or bool(runner.refused)
+                or (deadline is not None and time.monotonic() > deadline)
+            )
+        )
+    finally:
+        runner.say("stopping: motor first")
+        codes = runner.shutdown()
+    if runner.refused:
+        for name, why in runner.refused.items():
+            print(f"mts launch: {name} exited with 2 at start-up: {why}", file=sys.stderr)
+        return 2
+    bad = {k: v for k, v in codes.items() if v not in (0, None, -signal.SIGINT)}
+    if bad:
+        runner.say("nodes that did not exit cleanly: " + ", ".join(f"{k} ({v})" for k, v in bad.items()))
+        return 1
+    runner.say("all nodes stopped cleanly")
+    return 0
