@@ -147,13 +147,9 @@ def _play(argv: list[str]) -> int:
     )
     p.add_argument("--ns", default="", help="node namespace (its services live there)")
     a = p.parse_args(argv)
-    from mts_core.bag.reader import BagError, open_bag
+    from mts_core.bag.reader import open_bag
 
-    try:
-        open_bag(a.bag).info()
-    except BagError as e:
-        print(f"mts bag play: {e}", file=sys.stderr)
-        return 1
+    open_bag(a.bag).info()  # a bag that cannot be read stops here (main: exit 1)
     if a.rate <= 0:
         print(f"mts bag play: --rate {a.rate} must be positive", file=sys.stderr)
         return 2
@@ -191,13 +187,9 @@ def _info(argv: list[str]) -> int:
     )
     a = p.parse_args(argv)
     from mts_core.bag.info import bag_info, info_dict
-    from mts_core.bag.reader import BagError, open_bag
+    from mts_core.bag.reader import open_bag
 
-    try:
-        print(json.dumps(info_dict(open_bag(a.bag).info()), indent=2) if a.json else bag_info(a.bag))
-    except BagError as e:
-        print(f"mts bag info: {e}", file=sys.stderr)
-        return 1
+    print(json.dumps(info_dict(open_bag(a.bag).info()), indent=2) if a.json else bag_info(a.bag))
     return 0
 
 
@@ -234,36 +226,30 @@ def _filter(argv: list[str]) -> int:
         help="s: split files after this (0: never)",
     )
     a = p.parse_args(argv)
-    from mts_core.bag.reader import BagError, open_bag
+    from mts_core.bag.reader import open_bag
     from mts_core.bag.rewrite import OutputBag, rewrite
 
     for name in ("start", "end"):
         v = getattr(a, name)
         if v is not None and not (v >= 0 and v == v and v != float("inf")):
             p.error(f"--{name} {v}: must be a finite number of seconds >= 0")
-    try:
-        t0 = min(open_bag(b).info().starting_time_ns for b in a.bag)
-        out = OutputBag(
-            uri=a.output,
-            all_topics=not a.topics and not a.regex,
-            all_services=not a.topics and not a.regex,
-            topics=a.topics,
-            regex=a.regex,
-            exclude_topics=a.exclude_topics,
-            exclude_regex=a.exclude_regex,
-            start_time_ns=None if a.start is None else t0 + round(a.start * 1e9),
-            end_time_ns=None if a.end is None else t0 + round(a.end * 1e9),
-            compression_format="" if a.compression == "none" else a.compression,
-            max_bagfile_size=a.max_bag_size,
-            max_bagfile_duration=a.max_bag_duration,
-        )
-        (report,) = rewrite(a.bag, [out])
-    except ValueError as e:
-        print(f"mts bag filter: {e}", file=sys.stderr)
-        return 2
-    except BagError as e:
-        print(f"mts bag filter: {e}", file=sys.stderr)
-        return 1
+    # errors are main's: exit 2 for a bad value, 1 for a bag that cannot be read
+    t0 = min(open_bag(b).info().starting_time_ns for b in a.bag)
+    out = OutputBag(
+        uri=a.output,
+        all_topics=not a.topics and not a.regex,
+        all_services=not a.topics and not a.regex,
+        topics=a.topics,
+        regex=a.regex,
+        exclude_topics=a.exclude_topics,
+        exclude_regex=a.exclude_regex,
+        start_time_ns=None if a.start is None else t0 + round(a.start * 1e9),
+        end_time_ns=None if a.end is None else t0 + round(a.end * 1e9),
+        compression_format="" if a.compression == "none" else a.compression,
+        max_bagfile_size=a.max_bag_size,
+        max_bagfile_duration=a.max_bag_duration,
+    )
+    (report,) = rewrite(a.bag, [out])
     print(report.summary())
     return 0
 
@@ -283,7 +269,6 @@ def _convert(argv: list[str]) -> int:
     )  # fmt: skip
     p.add_argument("-o", "--output-options", required=True, help="YAML file of output_bags")
     a = p.parse_args(argv)
-    from mts_core.bag.reader import BagError
     from mts_core.bag.rewrite import output_bags_from_yaml, rewrite
 
     inputs = []
@@ -291,14 +276,7 @@ def _convert(argv: list[str]) -> int:
         if len(item) > 2 or (len(item) == 2 and item[1] != "mcap"):
             p.error(f"--input {' '.join(item)}: takes a URI and optionally the storage id mcap")
         inputs.append(item[0])
-    try:
-        reports = rewrite(inputs, output_bags_from_yaml(a.output_options))
-    except ValueError as e:
-        print(f"mts bag convert: {e}", file=sys.stderr)
-        return 2
-    except BagError as e:
-        print(f"mts bag convert: {e}", file=sys.stderr)
-        return 1
+    reports = rewrite(inputs, output_bags_from_yaml(a.output_options))
     for r in reports:
         print(r.summary())
     return 0
@@ -317,14 +295,9 @@ def _recover(argv: list[str]) -> int:
     p.add_argument("-o", "--output", default=None, help="new bag directory (default <bag>_recovered)")
     p.add_argument("--compression", choices=["none", "zstd", "lz4"], default="none", help="chunk compression")
     a = p.parse_args(argv)
-    from mts_core.bag.reader import BagError
     from mts_core.bag.recover import recover
 
-    try:
-        report = recover(a.bag, a.output, a.compression)
-    except BagError as e:
-        print(f"mts bag recover: {e}", file=sys.stderr)
-        return 1
+    report = recover(a.bag, a.output, a.compression)
     print(report.summary())
     return 0
 
@@ -343,25 +316,13 @@ def _export(argv: list[str]) -> int:
         "--overwrite", action="store_true", help="replace an earlier export in DIR (else DIR is refused)"
     )
     a = p.parse_args(argv)
-    from mts_core.bag.export import TopicNotInBag, export_csv
-    from mts_core.bag.reader import BagError
+    from mts_core.bag.export import export_csv
 
-    from mts_bringup.experiments.common import UsageError, fresh_output
+    from mts_bringup.experiments.common import fresh_output
 
-    try:  # no CSV of an earlier export left beside this one's
-        fresh_output(Path(a.csv), a.overwrite, "--csv", entries=("*.csv",), what="an export")
-    except UsageError as e:
-        print(f"mts bag export: {e}", file=sys.stderr)
-        return 2
-
-    try:
-        result = export_csv(a.bag, a.csv, a.topics)
-    except TopicNotInBag as e:
-        print(f"mts bag export: {e}", file=sys.stderr)
-        return 2
-    except BagError as e:
-        print(f"mts bag export: {e}", file=sys.stderr)
-        return 1
+    # no CSV of an earlier export left beside this one's (refused: UsageError, exit 2)
+    fresh_output(Path(a.csv), a.overwrite, "--csv", entries=("*.csv",), what="an export")
+    result = export_csv(a.bag, a.csv, a.topics)
     for topic, (path, rows) in sorted(result.items()):
         print(f"{topic}: {rows} rows -> {path}")
     return 0
@@ -386,4 +347,16 @@ def main(argv: list[str]) -> int:
     if cmd is None:
         print(f"mts bag: unknown command {argv[0]!r} (one of {', '.join(COMMANDS)})", file=sys.stderr)
         return 2
-    return cmd(argv[1:])
+    from mts_core.bag.export import TopicNotInBag
+    from mts_core.bag.reader import BagError
+
+    # one answer for every verb: a bad value or a topic the bag lacks is the request's fault
+    # (2), a bag that cannot be read or written is the run's (1); as ros2 bag, no traceback
+    try:
+        return cmd(argv[1:])
+    except (ValueError, TopicNotInBag) as e:
+        print(f"mts bag {argv[0]}: {e}", file=sys.stderr)
+        return 2
+    except BagError as e:
+        print(f"mts bag {argv[0]}: {e}", file=sys.stderr)
+        return 1

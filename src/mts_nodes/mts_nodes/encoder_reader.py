@@ -32,12 +32,10 @@ from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds
 from mts_nodes.framework import (
-    ERROR,
     OK,
     SAMPLE_QOS,
     Diagnostics,
     Param,
-    ParameterError,
     Parameters,
     SensorDriver,
     run,
@@ -92,10 +90,7 @@ class EncoderReader(SensorDriver):
         self._joint_pub = self.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
         self._speed_pub = self.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
         self.diag.set(OK, "unconfigured")
-        if self.params["autostart"]:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise ParameterError(f"encoder_reader: configure failed: {self.diag.message}")
-            self.trigger_activate()
+        self.autostart()
 
     # -- lifecycle ---------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -117,13 +112,8 @@ class EncoderReader(SensorDriver):
             }  # fmt: skip
         except (DeviceError, ValueError) as e:
             self.counters = {}
-            self.get_logger().error(f"configure failed: {e}")
-            self.diag.set(ERROR, f"configure failed: {e}")
-            return TransitionCallbackReturn.FAILURE
-        self._stage = "inactive"
-        self.diag.hardware_id = f"encoders/{p['backend']}"
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
+            return self._configure_failed(e)
+        return self._configured(f"encoders/{p['backend']}")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         for ch in self.channels.values():
@@ -148,19 +138,9 @@ class EncoderReader(SensorDriver):
 
     def _on_poll(self) -> None:
         now = self.get_clock().now()
-        try:
-            raw = {s: c.read() for s, c in self.counters.items()}
-        except DeviceError as e:
-            self.diag.count("read_error")
-            self._read_errors += 1
-            if self._read_errors == 1 or self._read_errors % 500 == 0:
-                self.get_logger().error(str(e))
-            self.diag.set(ERROR, f"counter read failed: {e}")
-            return
-        if self._read_errors:
-            self._read_errors = 0
-            self.diag.set(OK, "active")
-        self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
+        raw = self._read(lambda: {s: c.read() for s, c in self.counters.items()}, "counter read", 500)
+        if raw is not None:
+            self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
 
     def _process(self, raw: dict[str, int], t: float, stamp: Any) -> None:
         out: dict[str, EncoderSample] = {}

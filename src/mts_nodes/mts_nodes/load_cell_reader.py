@@ -159,10 +159,7 @@ class LoadCellReader(SensorDriver):
         self._waiting.create_service(Trigger, "~/tare", self._on_tare)
         self._waiting.create_service(CalibrateSpan, "~/calibrate_span", self._on_span)
         self.diag.set(OK, "unconfigured")
-        if self.params["autostart"]:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise ParameterError(f"load_cell_reader: configure failed: {self.diag.message}")
-            self.trigger_activate()
+        self.autostart()
 
     def static_transforms(self) -> TFMessage:
         """nip -> left_load_cell (+y) and nip -> right_load_cell (-y), ``cell_offset`` m each."""
@@ -205,14 +202,9 @@ class LoadCellReader(SensorDriver):
                     a.open()
         except (CalibrationFileError, DeviceError) as e:
             self.adcs = {}
-            self.get_logger().error(f"configure failed: {e}")
-            self.diag.set(ERROR, f"configure failed: {e}")
-            return TransitionCallbackReturn.FAILURE
-        self._stage = "inactive"
-        self.diag.hardware_id = f"load_cells/{p['backend']}"
+            return self._configure_failed(e)
         self.diag.kv["calibration_file"] = str(self.cal_path)
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
+        return self._configured(f"load_cells/{p['backend']}")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._last_t = None
@@ -248,18 +240,10 @@ class LoadCellReader(SensorDriver):
             self._process(raw, t, msg.header.stamp)
 
     def _on_poll(self) -> None:
-        try:
-            raw: dict[str, tuple[int, float | None]] = {c: a.read() for c, a in self.adcs.items()}
-        except DeviceError as e:
-            self.diag.count("read_error")
-            self._read_errors += 1
-            if self._read_errors == 1 or self._read_errors % 100 == 0:
-                self.get_logger().error(str(e))
-            self.diag.set(ERROR, f"ADC read failed: {e}")
+        read = self._read(lambda: {c: a.read() for c, a in self.adcs.items()}, "ADC read", 100)
+        if read is None:
             return
-        if self._read_errors:
-            self._read_errors = 0
-            self.diag.set(OK, "active")
+        raw: dict[str, tuple[int, float | None]] = dict(read)
         now = self.get_clock().now()
         self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
 

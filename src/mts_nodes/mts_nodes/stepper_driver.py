@@ -54,7 +54,7 @@ from mts_core.devices.stepper import (
 from mts_core.devices.sysfs import DeviceError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import SetBool, Trigger
 
 from mts_interfaces.msg import SpeedCommand, StepperOutput
@@ -63,12 +63,11 @@ from mts_nodes.framework import (
     OK,
     SAMPLE_QOS,
     WARN,
+    DeviceNode,
     Diagnostics,
     InputGate,
     Param,
-    ParameterError,
     Parameters,
-    answer_invalid_transitions,
     run,
     stamp_to_sec,
 )
@@ -159,11 +158,11 @@ class _PwmBackend:
         self._dev.close()
 
 
-class StepperDriver(LifecycleNode):
+class StepperDriver(DeviceNode):
+    device_params = frozenset(DEVICE_PARAMS)
+
     def __init__(self) -> None:
         super().__init__("stepper_driver")
-        answer_invalid_transitions(self)
-        self._stage = "unconfigured"
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self._t0_ns = self.get_clock().now().nanoseconds
         self.diag = Diagnostics(self, hardware_id="stepper")
@@ -190,10 +189,7 @@ class StepperDriver(LifecycleNode):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
-        if self.params["autostart"]:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise ParameterError(f"stepper_driver: configure failed: {self.diag.message}")
-            self.trigger_activate()
+        self.autostart()
 
     # -- helpers -----------------------------------------------------------------------
     @property
@@ -208,9 +204,9 @@ class StepperDriver(LifecycleNode):
         return (now.nanoseconds - self._t0_ns) * 1e-9
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
-        fixed = sorted(set(changes) & DEVICE_PARAMS)
-        if fixed and self._stage != "unconfigured":
-            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        locked = super()._on_change(changes)
+        if locked is not None:
+            return locked
         if "output_period" in changes and self._timer is not None:
             return "output_period can only change while inactive"
         if self.logic is not None:
@@ -259,9 +255,7 @@ class StepperDriver(LifecycleNode):
             geometry = StepperGeometry(p["roller_radius"], p["full_steps_per_rev"], p["microsteps"])
             self.backend = _SimBackend(self) if p["backend"] == "sim" else _PwmBackend(self, p)
         except (DeviceError, ValueError) as e:
-            self.get_logger().error(f"configure failed: {e}")
-            self.diag.set(ERROR, f"configure failed: {e}")
-            return TransitionCallbackReturn.FAILURE
+            return self._configure_failed(e)
         self.logic = StepperLogic(geometry, p["accel_limit"], p["max_speed"], p["command_timeout"],
                                   allow_reverse=p["allow_reverse"])  # fmt: skip
         self.logic.estopped = self._estop_latched

@@ -5,7 +5,7 @@
   its reason, the old value kept);
 * :mod:`.diagnostics`: one status per node on /diagnostics;
 * :mod:`.inputs`: the gate stamped inputs pass, and the stamp <-> seconds conversion;
-* :mod:`.lifecycle`: the sensor-driver lifecycle base;
+* :mod:`.lifecycle`: the device-node lifecycle base (DeviceNode) and the sensor drivers' (SensorDriver);
 * :mod:`.companions`: helper nodes for services that wait and polled subscriptions;
 * :mod:`.process`: main(), the executor, the safe stop on SIGINT/SIGTERM, real-time scheduling.
 
@@ -38,6 +38,7 @@ from mts_nodes.framework.inputs import (
     stamp_to_sec,
 )
 from mts_nodes.framework.lifecycle import (
+    DeviceNode,
     SensorDriver,
     answer_invalid_transitions,
 )
@@ -85,6 +86,7 @@ __all__ = [
     "STAMP_HORIZON",
     "START_ONLY",
     "STATE_QOS",
+    "DeviceNode",
     "SensorDriver",
     "SpunCompanion",
     "WARN",

@@ -1,16 +1,21 @@
-"""Lifecycle nodes: the answer to invalid transitions, and the sensor-driver base class
-(configure opens the device, activate publishes, a failure reported with its reason)."""
+"""Lifecycle nodes: the answer to invalid transitions, the device-node base the drivers share
+(device parameters locked while configured, autostart, a failed configure or device read
+reported with its reason), and the sensor-driver base on it (configure opens the device,
+activate publishes)."""
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
+from mts_core.devices.sysfs import DeviceError
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from mts_nodes.framework.diagnostics import OK, Diagnostics
+from mts_nodes.framework.diagnostics import ERROR, OK, Diagnostics
 from mts_nodes.framework.inputs import InputGate
-from mts_nodes.framework.params import Parameters
+from mts_nodes.framework.params import ParameterError, Parameters
 from mts_nodes.framework.qos import SAMPLE_QOS
+
+T = TypeVar("T")
 
 
 # --- Lifecycle ------------------------------------------------------------------------------
@@ -40,16 +45,16 @@ def answer_invalid_transitions(node: LifecycleNode) -> None:
         srv.callback = change_state
 
 
-# --- Sensor drivers -------------------------------------------------------------------------
-class SensorDriver(LifecycleNode):
-    """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader).
+# --- Device nodes ---------------------------------------------------------------------------
+class DeviceNode(LifecycleNode):
+    """What every driver of a device shares (stepper_driver, encoder_reader, load_cell_reader).
 
-    The ``sim`` backend answers the plant's samples (a subscription made on activate); a
-    hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
-    cleaning up also closes the devices. Parameters in ``device_params`` change only while
-    unconfigured. A subclass sets ``params`` and ``diag``, and provides ``_on_sim``,
-    ``_on_poll`` and ``_close_devices``; its ``on_activate`` resets what it needs and ends
-    with ``_start_input``; it may extend ``_stop``."""
+    Invalid transitions are answered (success=false, logged). Parameters in
+    ``device_params`` change only while unconfigured (``_on_change``). ``autostart()``
+    configures and activates, or stops start-up with the reason. ``_configure_failed`` and
+    ``_configured`` end ``on_configure``; ``_read`` polls a device, counting, throttling the
+    log of and reporting a failed read until one succeeds. A subclass sets ``params`` and
+    ``diag`` before it calls these."""
 
     device_params: frozenset[str] = frozenset()
 
@@ -57,8 +62,6 @@ class SensorDriver(LifecycleNode):
         super().__init__(name)
         answer_invalid_transitions(self)
         self._stage = "unconfigured"
-        self._sub: Any = None
-        self._timer: Any = None
         self._read_errors: int = 0
         self.params: Parameters
         self.diag: Diagnostics
@@ -68,6 +71,61 @@ class SensorDriver(LifecycleNode):
         if fixed and self._stage != "unconfigured":
             return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
         return None
+
+    def autostart(self) -> None:
+        """With the ``autostart`` parameter: configure and activate now; a failed configure
+        stops the node's start-up (ParameterError, exit status 2) with the reason."""
+        if not self.params["autostart"]:
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise ParameterError(f"{self.get_name()}: configure failed: {self.diag.message}")
+        self.trigger_activate()
+
+    def _configure_failed(self, e: Exception) -> TransitionCallbackReturn:
+        self.get_logger().error(f"configure failed: {e}")
+        self.diag.set(ERROR, f"configure failed: {e}")
+        return TransitionCallbackReturn.FAILURE
+
+    def _configured(self, hardware_id: str) -> TransitionCallbackReturn:
+        self._stage = "inactive"
+        self.diag.hardware_id = hardware_id
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _read(self, read: Callable[[], T], what: str, log_every: int) -> T | None:
+        """``read()``, or None after a DeviceError: counted (``read_error``), logged on the
+        first and every ``log_every``-th in a row, and diagnostics ERROR "<what> failed"
+        until a read succeeds again (then OK "active")."""
+        try:
+            value = read()
+        except DeviceError as e:
+            self.diag.count("read_error")
+            self._read_errors += 1
+            if self._read_errors == 1 or self._read_errors % log_every == 0:
+                self.get_logger().error(str(e))
+            self.diag.set(ERROR, f"{what} failed: {e}")
+            return None
+        if self._read_errors:
+            self._read_errors = 0
+            self.diag.set(OK, "active")
+        return value
+
+
+# --- Sensor drivers -------------------------------------------------------------------------
+class SensorDriver(DeviceNode):
+    """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader).
+
+    The ``sim`` backend answers the plant's samples (a subscription made on activate); a
+    hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
+    cleaning up also closes the devices. Parameters in ``device_params`` change only while
+    unconfigured. A subclass sets ``params`` and ``diag``, and provides ``_on_sim``,
+    ``_on_poll`` and ``_close_devices``; its ``on_activate`` resets what it needs and ends
+    with ``_start_input``; it may extend ``_stop``."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self._sub: Any = None
+        self._timer: Any = None
 
     def _on_sim(self, msg: Any) -> None:
         raise NotImplementedError
