@@ -68,7 +68,7 @@ def reference_21_rule_system(points: int = 201):  # type: ignore[no-untyped-def]
 
 
 def engine(calls: int, reference_calls: int, check: int) -> None:
-    from mts_bringup.cli_fuzzy import _load, _resolve, backend_label, bench_system, print_bench
+    from mts_bringup.cli.fuzzy import _load, _resolve, backend_label, bench_system, print_bench
 
     systems = []
     for name in ("fuzzy2", "fuzzy4"):
@@ -110,7 +110,7 @@ import json, sys, time
 t0 = time.perf_counter()
 import numba
 t_numba = time.perf_counter() - t0
-from mts_bringup.cli_fuzzy import _load, _resolve
+from mts_bringup.cli.fuzzy import _load, _resolve
 from mts_core.fuzzy import compile_control_system
 res = {"import_numba_s": t_numba}
 for name in sys.argv[1:]:

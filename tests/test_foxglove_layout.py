@@ -201,7 +201,7 @@ def test_layout_has_the_panels_that_act_on_the_rig() -> None:
 def test_layout_follows_the_namespace() -> None:
     """`mts layout --namespace /lab/rig2` moves every topic and service name of the layout;
     the shipped file is what it gives for graph.yaml's namespace."""
-    from mts_bringup.cli_layout import graph_namespace, layout_for
+    from mts_bringup.cli.layout import graph_namespace, layout_for
 
     assert layout_for(graph_namespace()) == layout()
     moved = json.dumps(layout_for("/lab/rig2"))

@@ -249,7 +249,7 @@ def _paper(ns: argparse.Namespace) -> int:
           and r13["true_sheet_rms_pct"] <= 0.5)  # fmt: skip
 
     # Fig. 12: the output surfaces
-    from mts_bringup.cli_fuzzy import cmd_surface
+    from mts_bringup.cli.fuzzy import cmd_surface
 
     for rb, x, y in (("fuzzy2", "e", "a"), ("fuzzy4", "e", "ed")):
         a = argparse.Namespace(rulebase=str(data_file(f"{rb}.yaml")), semantics="skfuzzy", points=None,

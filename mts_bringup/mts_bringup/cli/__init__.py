@@ -4,6 +4,12 @@
 ``eval "$(register-python-argcomplete mts)"`` in the venv. Every verb module
 exposes ``main(argv: list[str]) -> int`` and parses its own options, so ``mts VERB --help``
 explains that verb's options (with units).
+
+The verbs of the command line itself live in this package (``cli/bag.py``, ``cli/topic.py``,
+...); the experiments' verbs are the ``main`` of their modules in ``experiments/`` and
+``mts launch`` is the runner's (``runner/cli.py``), beside the code they drive. Exit status
+(README, "Everything else"): 0 done, 2 the request is wrong (nothing done), 1 it failed
+while running; the ros2cli stand-ins answer as ros2cli does.
 """
 
 from __future__ import annotations
@@ -42,19 +48,19 @@ VERBS: dict[str, tuple[str, str]] = {
     ),
     "analyze": ("mts_bringup.experiments.analyze", "summary, metrics and plots from any recorded bag"),
     "launch": ("mts_bringup.runner", "start a graph (sim | rig | replay), each node its own process"),
-    "run": ("mts_bringup.run", "run one node executable, as `ros2 run PKG EXE` does"),
-    "bag": ("mts_bringup.cli_bag", "record, play, info, filter, convert, recover, export rosbag2 MCAP bags"),
-    "fuzzy": ("mts_bringup.cli_fuzzy", "evaluate, benchmark and plot fuzzy rule bases"),
-    "calibrate": ("mts_bringup.cli_calibrate", "build line-sensor look-up tables"),
-    "topic": ("mts_bringup.cli_topic", "list, info, type, echo, hz, bw, pub: the topics of a running graph"),
-    "node": ("mts_bringup.cli_node", "list, info: the nodes of a running graph"),
-    "param": ("mts_bringup.cli_param", "list, get, set, describe, dump, load node parameters"),
-    "service": ("mts_bringup.cli_service", "list, type, call the services of a running graph"),
-    "lifecycle": ("mts_bringup.cli_lifecycle", "nodes, list, get, set: lifecycle states and transitions"),
-    "interface": ("mts_bringup.cli_interface", "list, show: the installed message and service types"),
-    "layout": ("mts_bringup.cli_layout", "the Foxglove layout of the rig for the graph's namespace"),
-    "bench": ("mts_bringup.cli_bench", "run a benchmark of benchmarks/ with the workspace environment"),
-    "test": ("mts_bringup.cli_test", "run ruff, mypy on every Python package, and pytest"),
+    "run": ("mts_bringup.cli.run", "run one node executable, as `ros2 run PKG EXE` does"),
+    "bag": ("mts_bringup.cli.bag", "record, play, info, filter, convert, recover, export rosbag2 MCAP bags"),
+    "fuzzy": ("mts_bringup.cli.fuzzy", "evaluate, benchmark and plot fuzzy rule bases"),
+    "calibrate": ("mts_bringup.cli.calibrate", "build line-sensor look-up tables"),
+    "topic": ("mts_bringup.cli.topic", "list, info, type, echo, hz, bw, pub: the topics of a running graph"),
+    "node": ("mts_bringup.cli.node", "list, info: the nodes of a running graph"),
+    "param": ("mts_bringup.cli.param", "list, get, set, describe, dump, load node parameters"),
+    "service": ("mts_bringup.cli.service", "list, type, call the services of a running graph"),
+    "lifecycle": ("mts_bringup.cli.lifecycle", "nodes, list, get, set: lifecycle states and transitions"),
+    "interface": ("mts_bringup.cli.interface", "list, show: the installed message and service types"),
+    "layout": ("mts_bringup.cli.layout", "the Foxglove layout of the rig for the graph's namespace"),
+    "bench": ("mts_bringup.cli.bench", "run a benchmark of benchmarks/ with the workspace environment"),
+    "test": ("mts_bringup.cli.test", "run ruff, mypy on every Python package, and pytest"),
 }
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 
 def workspace() -> Path:
-    return Path(os.environ.get("MTS_WORKSPACE", Path(__file__).resolve().parents[2]))
+    return Path(os.environ.get("MTS_WORKSPACE", Path(__file__).resolve().parents[3]))
 
 
 def _run(title: str, cmd: list[str], cwd: Path) -> int:
