@@ -1,7 +1,7 @@
 # A full ROS 2 Jazzy image with this workspace built by colcon, so that `ros2 run`,
 # `ros2 launch mts_bringup sim.launch.py` and `ros2 bag play` work on it.
 # Build from the repository root:  docker build -f docker/Dockerfile -t mts .
-# Not built by CI (no Docker engine runs on the CI machines); tests/test_package_deps.py
+# Not built by CI (no Docker engine runs on the CI machines); tests/bringup/test_package_deps.py
 # checks that it installs every Python package the nodes import.
 #
 # Running the rig backends (mts_bringup rig.launch.py) needs the devices inside the container:

@@ -1,7 +1,7 @@
 """``mts paper``: everything the seed paper reports, reproduced, in one report.
 
 Runs the paper's experiments on the simulated rig through the core engine (the core-only
-loop that the lockstep graph agrees with to 1e-6 m/s, tests/test_bringup.py) on every core,
+loop that the lockstep graph agrees with to 1e-6 m/s, tests/bringup/test_bringup.py) on every core,
 and writes DIR/report.html (each of the paper's Figs. 5, 7, 9, 10, 11, 12, 13 beside its
 reproduction: the paper's own words for what its figure shows, our figure, the measured
 figure and whether the claim holds), DIR/claims.csv (claim, paper, measured, holds),

@@ -6,7 +6,7 @@ computed on the same windows from the same samples: the measured window (the est
 present with quality >= 0.6), its last ``steady_fraction`` for the steady figures, and the
 sheet window (from there until the trailing edge leaves the nip). The graph engine runs the
 same experiment as a recorded lockstep graph; the two agree on every true quantity to 1e-6
-(tests/test_bringup.py, tests/test_experiment.py).
+(tests/bringup/test_bringup.py, tests/test_experiment.py).
 """
 
 from __future__ import annotations

@@ -680,7 +680,7 @@ def uncalibrated(config: EstimatorConfig) -> EstimatorConfig:
     off the nominal position by the printing's irregularity, so that is the position
     measurement's noise at least. With the table's 2 um the filter trusted the nominal
     positions, slipped two lines and peaked 152 % off at 150 mm/s (RMS 7.2 %); with this floor
-    4.5 % (RMS 1.6 %), and at 60 mm/s 11.8 -> 8.0 % (tests/test_estimator_accuracy.py)."""
+    4.5 % (RMS 1.6 %), and at 60 mm/s 11.8 -> 8.0 % (tests/core/test_estimator_accuracy.py)."""
     if config.position_noise >= UNCALIBRATED_POSITION_NOISE:
         return config
     return replace(config, position_noise=UNCALIBRATED_POSITION_NOISE)

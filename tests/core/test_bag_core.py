@@ -26,7 +26,7 @@ from mts_core.bag.writer import BagWriter
 from tests.graph import SAMPLE_BAGS
 
 SAMPLES = SAMPLE_BAGS
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 # (sample, total, {topic: count}) as counted by two independent readers (samples README)
 SAMPLE_COUNTS = [

@@ -18,7 +18,7 @@ import pytest
 
 from tests.graph import CORE_DATA
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def mts(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:

@@ -10,7 +10,7 @@ import pytest
 from mts_bringup.graph import GraphError, load_graph, parse_param_override, read_params_file
 from mts_bringup.launch_support import node_actions
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def _check_launch_params(launch_params: dict, spec) -> None:

@@ -43,7 +43,7 @@ TARGET = 0.06  # m/s
 WATCHDOG_BUDGET = (
     0.200  # s, from the kill to a disabled stepper output (the stop budget docs/reliability.md sets)
 )
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 class Rig:

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from mts_bringup.package_deps import THIRD_PARTY, check, imports, manifest
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 PYTHON_PACKAGES = [WS / "src/mts_core", WS / "src/mts_nodes", WS / "mts_bringup"]
 WORKSPACE = {manifest(p)[0] for p in PYTHON_PACKAGES} | {"mts_interfaces"}
 # keys of THIRD_PARTY that rosdistro's rosdep/python.yaml defines (checked against rosdistro of

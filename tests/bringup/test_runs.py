@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from mts_bringup.isolation import DOMAIN_MAX, DOMAIN_MIN, choose, claim
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def user_env() -> dict[str, str]:

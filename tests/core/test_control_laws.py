@@ -187,7 +187,7 @@ def test_control_step_mirrors_the_controller_state_message() -> None:
 
     from mts_core.control import ControlStep
 
-    msg = Path(__file__).resolve().parents[1] / "mts_interfaces" / "msg" / "ControllerState.msg"
+    msg = Path(__file__).resolve().parents[2] / "mts_interfaces" / "msg" / "ControllerState.msg"
     names = [ln.split()[1] for ln in msg.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
     assert set(names) - {"header"} <= {f.name for f in dataclasses.fields(ControlStep)}
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def declared_nodes() -> dict[str, str]:

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 import yaml
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 LAYOUT = WS / "mts_bringup" / "config" / "foxglove_layout.json"
 GRAPH_DOC = WS / "docs" / "graph.md"
 GRAPH_YAML = WS / "mts_bringup" / "config" / "graph.yaml"

@@ -26,7 +26,7 @@ from tests.graph import start_node, stop, wait_for
 
 pytestmark = pytest.mark.graph
 
-JS = Path(__file__).resolve().parent / "js_ws"
+JS = Path(__file__).resolve().parents[1] / "js_ws"
 JS_DEPS = ("@foxglove/ws-protocol", "@foxglove/rosmsg", "@foxglove/rosmsg2-serialization", "ws")
 SHEET = "/rig/sheet/state"
 JOINTS = "/rig/rollers/joint_states"

@@ -10,7 +10,7 @@ from mts_core.plant import Plant, PlantConfig, load_plant_config
 
 from tests.graph import CORE_DATA
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 YAML = CORE_DATA / "plant.yaml"
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from tests.graph import SAMPLE_BAGS, node_executable, ros_args
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("argv,reason", [

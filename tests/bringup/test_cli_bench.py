@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def mts(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.filterwarnings("ignore:Passing more than 2 positional:D
 from tests.graph import CORE_DATA  # noqa: E402
 
 CONFIG = CORE_DATA  # the rule bases mts_core ships
-DATA = Path(__file__).resolve().parent / "data" / "fuzzy"
+DATA = Path(__file__).resolve().parents[1] / "data" / "fuzzy"
 TOL = 1e-9
 
 

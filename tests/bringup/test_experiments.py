@@ -13,7 +13,7 @@ import pytest
 
 pytestmark = pytest.mark.graph
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 
 
 def mts(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:

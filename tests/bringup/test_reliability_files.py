@@ -56,7 +56,7 @@ cells:
     offset: -8000.0
     scale: 0.000135
 """
-FIS = (Path(__file__).resolve().parent / "data" / "fuzzy" / "tipper.fis").read_text()
+FIS = (Path(__file__).resolve().parents[1] / "data" / "fuzzy" / "tipper.fis").read_text()
 FIS_LINES = FIS.splitlines()
 
 
@@ -262,7 +262,7 @@ def test_mts_launch_given_a_malformed_params_file_exits_naming_file_and_line(tmp
           ros__parameters:
             kp: [1, 2
         """), encoding="utf-8")  # fmt: skip
-    mts = Path(__file__).resolve().parents[1] / "mts"
+    mts = Path(__file__).resolve().parents[2] / "mts"
     res = subprocess.run([str(mts), "launch", "sim", "--params-file", str(bad), "--dry-run"],
                          capture_output=True, timeout=60)  # fmt: skip
     out = (res.stdout + res.stderr).decode("utf-8", "replace")
@@ -283,7 +283,7 @@ def test_mts_launch_refuses_a_launch_argument_of_the_wrong_type_before_starting_
 ) -> None:
     """A launch argument is checked against its default's type (a node declared as double
     once refused target_speed:=abc only after the launch was up, and was respawned forever)."""
-    mts = Path(__file__).resolve().parents[1] / "mts"
+    mts = Path(__file__).resolve().parents[2] / "mts"
     res = subprocess.run([str(mts), "launch", "sim", argument], capture_output=True, timeout=60)
     out = (res.stdout + res.stderr).decode("utf-8", "replace")
     assert res.returncode == 2 and says in out and "started" not in out, out
@@ -291,7 +291,7 @@ def test_mts_launch_refuses_a_launch_argument_of_the_wrong_type_before_starting_
 
 @pytest.mark.graph
 def test_a_node_that_refuses_its_parameters_ends_the_launch_with_exit_2_not_a_respawn_loop() -> None:
-    mts = Path(__file__).resolve().parents[1] / "mts"
+    mts = Path(__file__).resolve().parents[2] / "mts"
     res = subprocess.run([str(mts), "launch", "sim", "-p", "fuzzy_controller.max_rate:=-5.0", "--duration", "60"],
                          capture_output=True, timeout=90)  # fmt: skip
     out = (res.stdout + res.stderr).decode("utf-8", "replace")

@@ -17,7 +17,7 @@ from tests.graph import CORE_DATA
 # scikit-fuzzy itself calls np.maximum(a, b, out) positionally (deprecated in numpy 2)
 pytestmark = pytest.mark.filterwarnings("ignore:Passing more than 2 positional:DeprecationWarning")
 
-WS = Path(__file__).resolve().parents[1]
+WS = Path(__file__).resolve().parents[2]
 DATA = WS / "tests" / "data" / "fuzzy"
 TIPPER = (DATA / "tipper.fis").read_text()
 

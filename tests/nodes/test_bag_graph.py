@@ -18,7 +18,7 @@ import pytest
 from tests.graph import start_node, stop, wait_for
 
 pytestmark = pytest.mark.graph
-JS = Path(__file__).resolve().parent / "js"
+JS = Path(__file__).resolve().parents[1] / "js"
 N = 40  # messages per topic
 
 

@@ -16,7 +16,7 @@ from mts_core.estimation.estimator import JOINED_QUALITY, Estimator, EstimatorCo
 from mts_core.estimation.lut import load_lut
 from mts_core.simulation import edges as sy
 
-LUT = Path(__file__).resolve().parents[1] / "mts_bringup" / "config" / "line_lut.csv"
+LUT = Path(__file__).resolve().parents[2] / "mts_bringup" / "config" / "line_lut.csv"
 V = 0.06  # m/s
 SAMPLE = 0.001  # s, the rate the estimate is read at (a DAQ / the node's timer)
 

@@ -26,7 +26,7 @@ from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
 from tests.graph import CORE_DATA  # noqa: E402
 
 CONFIG = CORE_DATA  # the rule bases mts_core ships
-TIPPER = Path(__file__).resolve().parent / "data" / "fuzzy" / "tipper.fis"
+TIPPER = Path(__file__).resolve().parents[1] / "data" / "fuzzy" / "tipper.fis"
 
 EXAMPLES = int(os.environ.get("MTS_HYPOTHESIS_EXAMPLES", "60"))
 SETTINGS = settings(
