@@ -103,6 +103,7 @@ def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path
         run = load_run(res.bag)
         s = run["sheet"]
         assert len(s) > 500, f"run {k}: only {len(s)} sheet/state messages"
+        assert run.lockstep_stalls == 0, f"run {k} (compose {compose}): {run.lockstep_stalls} lockstep stalls"
         values.append(np.column_stack([s.t, s["position"], s["velocity"], s["acceleration"]]))
     # the recorder may join a few samples later in one run: compare at the common stamps
     common, i0, i1 = np.intersect1d(values[0][:, 0], values[1][:, 0], return_indices=True)

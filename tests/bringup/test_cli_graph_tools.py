@@ -49,6 +49,15 @@ def echo_once(topic: str, field: str | None = None, timeout: float = 30.0) -> An
     return yaml.safe_load(docs[0]) if docs else None
 
 
+def until_output(call: Any, line: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
+    """``call()`` again until its stdout has ``line`` (or ``timeout`` s passed): the last result."""
+    end = time.monotonic() + timeout
+    while True:
+        r = call()
+        if line in r.stdout.splitlines() or time.monotonic() > end:
+            return r  # type: ignore[no-any-return]
+
+
 def wait_value(topic: str, field: str, pred: Any, timeout: float = 20.0) -> Any:
     end = time.monotonic() + timeout
     while True:
@@ -221,15 +230,15 @@ def test_node_and_topic_listings_and_info(sim: Path) -> None:
     assert "    /rig/stepper_driver/emergency_stop: std_srvs/srv/Trigger" in lines
     for section in ("  Publishers:", "  Service Servers:", "  Service Clients:", "  Action Servers:"):
         assert section in lines
-    topics = mts("topic", "list", "-t")
+    # discovery is asynchronous: on a loaded machine (another worker's graphs) one call can
+    # settle before the busiest nodes' endpoints are known; a later call sees them
+    topics = until_output(
+        lambda: mts("topic", "list", "-t"), "/rig/sheet/state [mts_interfaces/msg/SheetState]"
+    )
     assert "/rig/sheet/state [mts_interfaces/msg/SheetState]" in topics.stdout.splitlines()
-    # discovery is asynchronous: on a loaded machine one call can list the topic (from its
-    # subscribers) before the estimator's publisher is known; a later call sees it
-    end = time.monotonic() + 30.0
-    while True:
-        tinfo = mts("topic", "info", "/rig/sheet/state").stdout.splitlines()
-        if tinfo[1:2] == ["Publisher count: 1"] or time.monotonic() > end:
-            break
+    tinfo = until_output(
+        lambda: mts("topic", "info", "/rig/sheet/state"), "Publisher count: 1"
+    ).stdout.splitlines()
     assert tinfo[0] == "Type: mts_interfaces/msg/SheetState" and tinfo[1] == "Publisher count: 1"
     assert mts("topic", "type", "/rig/feed/speed_command").stdout == "mts_interfaces/msg/SpeedCommand\n"
     missing = mts("node", "info", "/rig/no_such_node", "--spin-time", "1")

@@ -51,6 +51,14 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
         f"rise {f('rise_time_s', fmt='.3f')} s, overshoot {f('overshoot_pct', fmt='.2f')} %, IAE {f('iae_m', 1e3, '.4f')} mm\n"
         f"  files: {out}/summary.json, {out}/report.png, bag {summary['bag']}"
     )
+    stalls = summary.get("lockstep_stalls")
+    if stalls:
+        print(
+            f"  WARNING: the plant stalled {stalls} time(s) (lockstep_timeout passed without the "
+            "loop's answer, so it stepped on with the last output): this run is not the "
+            "deterministic one its seed names; the machine was overloaded or a node hung",
+            file=sys.stderr,
+        )
 
 
 def main(argv: list[str]) -> int:

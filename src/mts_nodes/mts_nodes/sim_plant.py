@@ -105,7 +105,10 @@ PARAMS = [
           "logic runs on the samples' stamps, /clock only drives their timers and log times", lo=0.0, hi=1.0),
     Param("start_on_request", False, "lockstep: hold the first step until sim/start is called "
           "(the runner calls it once the recorder has subscribed to every topic)", read_only=True),
-    Param("lockstep_timeout", 2.0, "s (wall), lockstep: advance anyway after this long, counting a stall",
+    # 10 s, not less: lockstep has no real-time duty, and on a loaded machine the first sample
+    # crossing a graph of a process per node took over 2 s (a stall, so a run that was no
+    # longer deterministic); the timeout is only there so a hung node cannot hang the run
+    Param("lockstep_timeout", 10.0, "s (wall), lockstep: advance anyway after this long, counting a stall",
           lo=0.01, hi=600.0),
     Param("realtime", True, "without lockstep: true = integrate in real time, false = as fast as possible",
           read_only=True),

@@ -146,6 +146,7 @@ def summarize(
                 ripple.update(truth_ripple(run, r, windows[name]).as_dict(f"true_{name}"))
     out: dict[str, Any] = {
         "controller": run.controller,
+        "lockstep_stalls": run.lockstep_stalls,
         "normal_force_n": normal_force(run, *((t0, t1) if mask.any() else ())),
         "target_speed_mps": r,
         "sheet_speed_mean_mps": met.sheet_speed_mean_mps,

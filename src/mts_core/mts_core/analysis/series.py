@@ -82,6 +82,9 @@ class Run:
     series: dict[str, Series]
     namespace: str
     controller: str = "unknown"  # the law named by the first controller/state
+    # lockstep steps the plant took without the loop's answer (its last /diagnostics report;
+    # None: the bag holds none). A run with stalls is not the deterministic run it claims.
+    lockstep_stalls: int | None = None
 
     def __getitem__(self, key: str) -> Series:
         return self.series[key]
@@ -96,7 +99,7 @@ class Run:
         for k, ser in self.series.items():
             keep = ser.t <= t_end + 1e-9
             cut[k] = Series(ser.t[keep], {c: v[keep] for c, v in ser.cols.items()})
-        return Run(cut, self.namespace, self.controller)
+        return Run(cut, self.namespace, self.controller, self.lockstep_stalls)
 
 
 def load_run(bag: Path, namespace: str | None = None) -> Run:
@@ -104,9 +107,17 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
     not given (the first ``/<ns>/sheet/state``)."""
     rows: dict[str, list[tuple[float, list[float]]]] = {k: [] for k in FIELDS}
     controller = ""
+    stalls: int | None = None
     ns = namespace
     by_topic: dict[str, str] = {}
     for topic, msg, _log in iter_decoded(bag):
+        if topic == "/diagnostics":
+            for st in msg.status:
+                if st.name.endswith("/sim_plant") and (ns is None or st.name == f"{ns}/sim_plant"):
+                    value = next((kv.value for kv in st.values if kv.key == "lockstep_stalls"), None)
+                    if value is not None and value.isdigit():
+                        stalls = int(value)
+            continue
         if ns is None:
             for _key, rel in TOPICS.items():
                 if topic.endswith("/" + rel):
@@ -133,4 +144,4 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
         t = np.array([r[0] for r in data], dtype=float)
         vals = np.array([r[1] for r in data], dtype=float).reshape(len(data), len(FIELDS[key]))
         series[key] = Series(t=t, cols={f: vals[:, i] for i, f in enumerate(FIELDS[key])})
-    return Run(series=series, namespace=ns or "", controller=controller or "unknown")
+    return Run(series=series, namespace=ns or "", controller=controller or "unknown", lockstep_stalls=stalls)
