@@ -209,3 +209,59 @@ def test_one_far_future_edge_does_not_blind_a_sensor_across_sheets(tmp_path) -> 
           f"mm/s, quality min {q.min():.2f}")  # fmt: skip
     assert all(m.sheet_present for m in late)
     assert np.sqrt(np.mean((v - 0.06) ** 2)) / 0.06 < 0.01 and q.min() > 0.5
+
+
+def test_a_lifecycle_node_that_answers_edges_only_while_active(tmp_path) -> None:
+    """autostart:=false: the estimator waits unconfigured (nothing opened, nothing answered);
+    configure and activate (`mts lifecycle set`) make it answer each edge array; deactivate
+    stops it again, and the state is what `mts lifecycle get` says."""
+    import rclpy
+    from mts_nodes.framework import SAMPLE_QOS
+    from rclpy.node import Node
+
+    from mts_interfaces.msg import LineEdgeArray, SheetState
+
+    def lifecycle(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-m", "mts_bringup.cli", "lifecycle", *args, "--spin-time", "20"],
+                              capture_output=True, text=True, timeout=90)  # fmt: skip
+
+    name = "/rig/line_velocity_estimator"
+    rclpy.init()
+    node = Node("test_estimator_lifecycle", namespace="/rig")
+    got: list[SheetState] = []
+    node.create_subscription(SheetState, "sheet/state", got.append, SAMPLE_QOS)
+    pub = node.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
+    spin = lambda: rclpy.spin_once(node, timeout_sec=0.01)  # noqa: E731
+
+    def answered(seconds: float) -> tuple[int, int]:
+        """Edge arrays stamped now, for ``seconds``: (arrays sent, sheet/state that came back)."""
+        got.clear()
+        sent = 0
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            m = LineEdgeArray()
+            m.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(m)
+            sent += 1
+            for _ in range(5):
+                spin()
+        return sent, len(got)
+
+    try:
+        with processes(start_node("line_velocity_estimator", {"autostart": False}, log=tmp_path / "est.log")):
+            assert lifecycle("get", name).stdout.strip() == "unconfigured [1]"
+            assert answered(1.0)[1] == 0
+            for transition in ("configure", "activate"):
+                r = lifecycle("set", name, transition)
+                assert (r.returncode, r.stdout.strip()) == (0, "Transitioning successful"), r.stderr
+            wait_for(lambda: pub.get_subscription_count() > 0, 20, spin, "the estimator's edge subscription")
+            sent, back = answered(1.0)
+            assert sent >= 10 and back >= sent // 2, (sent, back)
+            r = lifecycle("set", name, "deactivate")
+            assert r.returncode == 0, r.stderr
+            assert lifecycle("get", name).stdout.strip() == "inactive [2]"
+            answered(0.5)  # the last answers in flight
+            assert answered(1.0)[1] == 0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()

@@ -20,6 +20,12 @@ than the horizon is dropped (``far_edge_stamp``), so one far-future edge cannot 
 later edge of its sensor look "backwards" (the core's lost_timeout then ends a sheet whose
 edges stop).
 
+A lifecycle node (framework.DeviceNode): configure reads the table, builds the core and, on
+the rig, opens the GPIO lines; activate subscribes (or starts the reader timer); deactivate
+stops answering; cleanup closes the lines. ``autostart`` (default true: the node runs as soon
+as it starts, as it always has; a failed configure stops start-up with exit status 2 and the
+reason) does the first two.
+
 An estimator started (or respawned) with a sheet already under the sensors cannot know which
 line it sees: it reports the sheet present at quality 0.1 (no measurement for the
 controller, which holds its command) until the next sheet, and says so on /diagnostics (WARN,
@@ -37,7 +43,7 @@ from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
 from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, direction_hint, uncalibrated
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 from mts_nodes.framework import (
@@ -47,6 +53,7 @@ from mts_nodes.framework import (
     STAMP_HORIZON,
     STATE_QOS,
     WARN,
+    DeviceNode,
     Diagnostics,
     InputGate,
     Param,
@@ -85,6 +92,8 @@ PARAMS = [
     Param("spot_size", 0.2e-3, "m, laser spot diameter (sets the minimum pulse width)", lo=1e-6, hi=5e-3),
     Param("pulse_fraction", 0.5, "minimum pulse width = pulse_fraction * spot_size / |v|", lo=0.0, hi=0.99),
     Param("backend", "sim", "edge source", choices=BACKENDS, read_only=True),
+    Param("autostart", True, "configure and activate at start (false: wait for lifecycle transitions)",
+          read_only=True),
     Param("gpio_chip", "/dev/gpiochip0", "gpio: GPIO character device", read_only=True),
     Param("gpio_lines", [17, 27], "gpio: line offsets of sensor 0 and sensor 1", read_only=True),
     Param("gpio_dark_high", True, "gpio: sensor output is high over a dark line", read_only=True),
@@ -109,19 +118,13 @@ PARAMS = [
 ]  # fmt: skip
 
 
-class LineVelocityEstimator(Node):
+class LineVelocityEstimator(DeviceNode):
     def __init__(self) -> None:
         super().__init__("line_velocity_estimator")
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        p = self.params
         self.diag = Diagnostics(self, hardware_id="line_sensors")
-        table, source = self._load_table(p["lut_file"], p["line_thickness"])
-        self._nominal = not p["lut_file"]
-        try:
-            self.est = self._make(self._config(table, p.values), p.values)
-        except ValueError as e:
-            raise ParameterError(f"{self.get_name()}: {e}") from e
-        self.diag.kv["lut"] = source
+        self.est: Any = None
+        self._nominal = False
         self._reported: dict[str, int] = {}
         self._joined_seen = 0  # the current core's joined_sheets already reported
         self._joined_total = 0  # those of the cores replaced (time reset, method change)
@@ -130,22 +133,78 @@ class LineVelocityEstimator(Node):
         self._clock_gate = InputGate(self.diag, "nonfinite_edge_stamp", "backwards_edge_array",
                                      far="far_edge_array_stamp", clock=self.get_clock())  # fmt: skip
         self.pub = self.create_publisher(SheetState, "sheet/state", STATE_QOS)
-        self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
         self.gpio: Any = None
-        if p["backend"] == "sim":
-            self.create_subscription(LineEdgeArray, "sim/line_edges", self._on_edges, SAMPLE_QOS)
-        else:
-            from mts_core.estimation.gpio import GpioEdgeSource
+        self._inputs: list[Any] = []  # the subscriptions and the timer of the active state
+        self.diag.set(OK, "unconfigured")
+        self.autostart()
 
-            lines = [int(x) for x in p["gpio_lines"]]
-            try:
-                self.gpio = GpioEdgeSource(p["gpio_chip"], lines, dark_high=p["gpio_dark_high"])
-            except Exception as e:  # no chip, no permission, no gpiod
-                raise ParameterError(
-                    f"{self.get_name()}: cannot open {p['gpio_chip']} lines {lines}: {e}"
-                ) from e
-            self.create_timer(1.0 / p["rate"], self._on_timer)
+    # --- lifecycle -------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.params
+        try:
+            table, source = self._load_table(p["lut_file"], p["line_thickness"])
+            self._nominal = not p["lut_file"]
+            self.est = self._make(self._config(table, p.values), p.values)
+            if p["backend"] == "gpio":
+                from mts_core.estimation.gpio import GpioEdgeSource
+
+                lines = [int(x) for x in p["gpio_lines"]]
+                try:
+                    self.gpio = GpioEdgeSource(p["gpio_chip"], lines, dark_high=p["gpio_dark_high"])
+                except Exception as e:  # no chip, no permission, no gpiod
+                    raise ParameterError(f"cannot open {p['gpio_chip']} lines {lines}: {e}") from e
+        except (ParameterError, ValueError) as e:
+            self.est = None
+            return self._configure_failed(e)
+        self.diag.kv["lut"] = source
+        self._reported = {}
         self.get_logger().info(f"estimating from {p['backend']} edges, table: {source}")
+        return self._configured("line_sensors")
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._inputs = [self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
+                                                 SAMPLE_QOS)]  # fmt: skip
+        if self.params["backend"] == "sim":
+            self._inputs.append(self.create_subscription(LineEdgeArray, "sim/line_edges", self._on_edges,
+                                                         SAMPLE_QOS))  # fmt: skip
+        else:
+            self._inputs.append(self.create_timer(1.0 / self.params["rate"], self._on_timer))
+        self._stage = "active"
+        if self._nominal:
+            self.diag.set(WARN, "no look-up table: nominal pitch")
+        else:
+            self.diag.set(OK, "ok")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_inputs(self) -> None:
+        for handle in self._inputs:
+            if hasattr(handle, "cancel"):
+                self.destroy_timer(handle)
+            else:
+                self.destroy_subscription(handle)
+        self._inputs = []
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_inputs()
+        self._stage = "inactive"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_inputs()
+        self.safe_stop()
+        self.est = None
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.on_cleanup(state)
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
 
     # --- configuration -------------------------------------------------------------------
     def _load_table(self, path: str, thickness: float) -> tuple[LineTable, str]:
@@ -154,12 +213,11 @@ class LineVelocityEstimator(Node):
                 "lut_file is empty: using the nominal uniform pitch; velocity errors of a few % follow "
                 "the printer's uneven spacing (build a table with `mts calibrate lut`)"
             )
-            self.diag.set(1, "no look-up table: nominal pitch")
             return LineTable.uniform(N_LINES, NOMINAL_PITCH, FIRST_LINE, thickness), "nominal uniform pitch"
         try:
             return load_lut(path, thickness=thickness), str(Path(path).resolve())
         except LutError as e:
-            raise ParameterError(f"{self.get_name()}: lut_file: {e}") from e
+            raise ParameterError(f"lut_file: {e}") from e
 
     def _config(self, table: LineTable, values: dict[str, Any]) -> EstimatorConfig:
         return self._floor(EstimatorConfig(table=table, **{f: values[k] for k, f in FILTER_FIELDS.items()}))
@@ -174,6 +232,8 @@ class LineVelocityEstimator(Node):
         return make_estimator(config, values["method"], counting)
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
+        if self.est is None:  # unconfigured: configure reads the parameters
+            return None
         fields = {FILTER_FIELDS[k]: v for k, v in changes.items() if k in FILTER_FIELDS}
         try:
             config = self._floor(replace(self.est.config, **fields))
@@ -282,6 +342,7 @@ class LineVelocityEstimator(Node):
     def safe_stop(self) -> None:
         if self.gpio is not None:
             self.gpio.close()
+            self.gpio = None
 
 
 def main(args: list[str] | None = None) -> int:
