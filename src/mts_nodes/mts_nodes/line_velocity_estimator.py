@@ -176,7 +176,7 @@ class LineVelocityEstimator(DeviceNode):
             self.diag.set(OK, "ok")
         return TransitionCallbackReturn.SUCCESS
 
-    def _stop_inputs(self) -> None:
+    def _stop(self) -> None:
         for handle in self._inputs:
             if hasattr(handle, "cancel"):
                 self.destroy_timer(handle)
@@ -184,27 +184,9 @@ class LineVelocityEstimator(DeviceNode):
                 self.destroy_subscription(handle)
         self._inputs = []
 
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_inputs()
-        self._stage = "inactive"
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_inputs()
+    def _close_devices(self) -> None:
         self.safe_stop()
         self.est = None
-        self._stage = "unconfigured"
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.on_cleanup(state)
-        self._stage = "finalized"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self.on_cleanup(state)
 
     # --- configuration -------------------------------------------------------------------
     def _load_table(self, path: str, thickness: float) -> tuple[LineTable, str]:

@@ -92,6 +92,35 @@ class DeviceNode(LifecycleNode):
         self.diag.set(OK, "inactive")
         return TransitionCallbackReturn.SUCCESS
 
+    # deactivate stops what activate started (``_stop``), cleanup also closes the devices
+    # (``_close_devices``); shutdown and error clean up. A node with more to do overrides them.
+    def _stop(self) -> None:
+        pass
+
+    def _close_devices(self) -> None:
+        pass
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._stage = "inactive"
+        self.diag.set(OK, "inactive")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop()
+        self._close_devices()
+        self._stage = "unconfigured"
+        self.diag.set(OK, "unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.on_cleanup(state)
+        self._stage = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
     def _read(self, read: Callable[[], T], what: str, log_every: int) -> T | None:
         """``read()``, or None after a DeviceError: counted (``read_error``), logged on the
         first and every ``log_every``-th in a row, and diagnostics ERROR "<what> failed"
@@ -165,24 +194,3 @@ class SensorDriver(DeviceNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        self._stage = "inactive"
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        self._close_devices()
-        self._stage = "unconfigured"
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.on_cleanup(state)
-        self._stage = "finalized"
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return self.on_cleanup(state)
