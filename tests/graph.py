@@ -24,6 +24,17 @@ CORE_DATA = data_dir()
 NODES_DATA = package_data("mts_nodes")
 
 
+def mts(
+    *args: str, timeout: float = 60.0, input_: str | None = None, cwd: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    """One ``mts`` command line (``python -m mts_bringup.cli``) in this environment, its
+    output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "mts_bringup.cli", *args],
+        capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), input=input_, cwd=cwd,
+    )  # fmt: skip
+
+
 def node_executable(pkg: str, exe: str) -> Path:
     """The executable `ros2 run pkg exe` would start in this workspace."""
     return INSTALL / pkg / "lib" / pkg / exe

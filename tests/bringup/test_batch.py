@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -17,15 +16,13 @@ from pathlib import Path
 import pytest
 
 from tests.graph import CORE_DATA
+from tests.graph import mts as mts_cli
 
 WS = Path(__file__).resolve().parents[2]
 
 
 def mts(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mts_bringup.cli", *args],
-        capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), cwd=WS,
-    )  # fmt: skip
+    return mts_cli(*args, timeout=timeout, cwd=WS)
 
 
 def same(a: dict, b: dict) -> bool:

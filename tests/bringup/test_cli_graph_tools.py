@@ -16,19 +16,14 @@ from typing import Any
 import pytest
 import yaml
 
+from tests.graph import mts
+
 pytestmark = pytest.mark.graph
 
 SAMPLE_PERIOD = 0.002  # s, the simulated rig's sample period (config/graph.yaml)
 HZ_LINE = re.compile(
     r"average rate: (\d+\.\d{3})\n\tmin: \d+\.\d{3}s max: \d+\.\d{3}s std dev: \d+\.\d{5}s window: (\d+)"
 )
-
-
-def mts(*args: str, timeout: float = 60.0, input_: str | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "mts_bringup.cli", *args],
-        capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), input=input_,
-    )  # fmt: skip
 
 
 TYPES = {

@@ -12,7 +12,7 @@ from mts_core.estimation import LineTable, save_lut
 from mts_core.lines import generate
 from mts_core.simulation import edges as syn
 
-from tests.graph import node_executable, processes, ros_args, start_node, wait_for
+from tests.graph import mts, node_executable, processes, ros_args, start_node, wait_for
 
 pytestmark = pytest.mark.graph
 TRUE = LineTable.from_pattern(generate(0))
@@ -222,8 +222,7 @@ def test_a_lifecycle_node_that_answers_edges_only_while_active(tmp_path) -> None
     from mts_interfaces.msg import LineEdgeArray, SheetState
 
     def lifecycle(*args: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run([sys.executable, "-m", "mts_bringup.cli", "lifecycle", *args, "--spin-time", "20"],
-                              capture_output=True, text=True, timeout=90)  # fmt: skip
+        return mts("lifecycle", *args, "--spin-time", "20", timeout=90)
 
     name = "/rig/line_velocity_estimator"
     rclpy.init()

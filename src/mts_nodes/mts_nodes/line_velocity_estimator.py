@@ -20,7 +20,7 @@ than the horizon is dropped (``far_edge_stamp``), so one far-future edge cannot 
 later edge of its sensor look "backwards" (the core's lost_timeout then ends a sheet whose
 edges stop).
 
-A lifecycle node (framework.DeviceNode): configure reads the table, builds the core and, on
+A lifecycle node (framework.SensorDriver): configure reads the table, builds the core and, on
 the rig, opens the GPIO lines; activate subscribes (or starts the reader timer); deactivate
 stops answering; cleanup closes the lines. ``autostart`` (default true: the node runs as soon
 as it starts, as it always has; a failed configure stops start-up with exit status 2 and the
@@ -53,12 +53,12 @@ from mts_nodes.framework import (
     STAMP_HORIZON,
     STATE_QOS,
     WARN,
-    DeviceNode,
     Diagnostics,
     InputGate,
     Param,
     ParameterError,
     Parameters,
+    SensorDriver,
     run,
     sec_to_stamp,
     stamp_to_sec,
@@ -118,7 +118,7 @@ PARAMS = [
 ]  # fmt: skip
 
 
-class LineVelocityEstimator(DeviceNode):
+class LineVelocityEstimator(SensorDriver):
     def __init__(self) -> None:
         super().__init__("line_velocity_estimator")
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
@@ -134,7 +134,7 @@ class LineVelocityEstimator(DeviceNode):
                                      far="far_edge_array_stamp", clock=self.get_clock())  # fmt: skip
         self.pub = self.create_publisher(SheetState, "sheet/state", STATE_QOS)
         self.gpio: Any = None
-        self._inputs: list[Any] = []  # the subscriptions and the timer of the active state
+        self._rollers: Any = None  # the rollers/surface_speeds subscription while active
         self.diag.set(OK, "unconfigured")
         self.autostart()
 
@@ -162,27 +162,21 @@ class LineVelocityEstimator(DeviceNode):
         return self._configured("line_sensors")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._inputs = [self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
-                                                 SAMPLE_QOS)]  # fmt: skip
-        if self.params["backend"] == "sim":
-            self._inputs.append(self.create_subscription(LineEdgeArray, "sim/line_edges", self._on_edges,
-                                                         SAMPLE_QOS))  # fmt: skip
-        else:
-            self._inputs.append(self.create_timer(1.0 / self.params["rate"], self._on_timer))
-        self._stage = "active"
+        """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
+        self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
+                                                 SAMPLE_QOS)  # fmt: skip
+        result = self._start_input(LineEdgeArray, "sim/line_edges")
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:
             self.diag.set(OK, "ok")
-        return TransitionCallbackReturn.SUCCESS
+        return result
 
     def _stop(self) -> None:
-        for handle in self._inputs:
-            if hasattr(handle, "cancel"):
-                self.destroy_timer(handle)
-            else:
-                self.destroy_subscription(handle)
-        self._inputs = []
+        super()._stop()
+        if self._rollers is not None:
+            self.destroy_subscription(self._rollers)
+            self._rollers = None
 
     def _close_devices(self) -> None:
         self.safe_stop()
@@ -260,7 +254,7 @@ class LineVelocityEstimator(DeviceNode):
         self._joined_seen = joined
         self.diag.kv["joined_sheets"] = self._joined_total + joined
 
-    def _on_edges(self, msg: LineEdgeArray) -> None:
+    def _on_sim(self, msg: LineEdgeArray) -> None:
         t_k = stamp_to_sec(msg.header.stamp)
         if self._clock_gate.off_clock(t_k):
             self.diag.count(self._clock_gate.far)
@@ -283,7 +277,7 @@ class LineVelocityEstimator(DeviceNode):
         self.pub.publish(self._msg(est, msg.header.stamp))
         self._count_drops()
 
-    def _on_timer(self) -> None:
+    def _on_poll(self) -> None:
         if self.gpio.error is not None:
             self.diag.set(ERROR, f"GPIO reader stopped: {self.gpio.error}")
         elif self.diag.level == ERROR:

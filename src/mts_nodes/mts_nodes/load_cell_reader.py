@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -240,14 +241,13 @@ class LoadCellReader(SensorDriver):
             self._process(raw, t, msg.header.stamp)
 
     def _on_poll(self) -> None:
-        read = self._read(lambda: {c: a.read() for c, a in self.adcs.items()}, "ADC read", 100)
-        if read is None:
+        raw = self._read(lambda: {c: a.read() for c, a in self.adcs.items()}, "ADC read", 100)
+        if raw is None:
             return
-        raw: dict[str, tuple[int, float | None]] = dict(read)
         now = self.get_clock().now()
         self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
 
-    def _process(self, raw: dict[str, tuple[int, float | None]], t: float, stamp: Any) -> None:
+    def _process(self, raw: Mapping[str, tuple[int, float | None]], t: float, stamp: Any) -> None:
         if self._last_t is not None and t <= self._last_t:
             self.diag.count("time_backwards")
             return

@@ -47,7 +47,7 @@ def answer_invalid_transitions(node: LifecycleNode) -> None:
 
 # --- Device nodes ---------------------------------------------------------------------------
 class DeviceNode(LifecycleNode):
-    """What every driver of a device shares (stepper_driver, encoder_reader, load_cell_reader).
+    """What every node that owns a device shares (stepper_driver, and the sensor drivers below).
 
     Invalid transitions are answered (success=false, logged). Parameters in
     ``device_params`` change only while unconfigured (``_on_change``). ``autostart()``
@@ -142,7 +142,7 @@ class DeviceNode(LifecycleNode):
 
 # --- Sensor drivers -------------------------------------------------------------------------
 class SensorDriver(DeviceNode):
-    """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader).
+    """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader, line_velocity_estimator).
 
     The ``sim`` backend answers the plant's samples (a subscription made on activate); a
     hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
