@@ -38,7 +38,17 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from mts_nodes.bag_recorder import import_message
-from mts_nodes.framework import ERROR, OK, WARN, Diagnostics, Param, ParameterError, Parameters, run
+from mts_nodes.framework import (
+    ERROR,
+    OK,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    Parameters,
+    ns_to_stamp,
+    run,
+)
 
 
 def deserialize(msgtype: str, raw: bytes) -> Any:
@@ -202,7 +212,7 @@ class BagPlayer(Node):
             return
         t = min(self.playback_time(), self._end_ns)
         msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
+        msg.clock = ns_to_stamp(t)
         self._clock_pub.publish(msg)
 
     # -- playback thread ------------------------------------------------------------------------

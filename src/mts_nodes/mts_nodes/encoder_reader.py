@@ -34,10 +34,12 @@ from mts_interfaces.msg import EncoderCounts, RollerSpeeds
 from mts_nodes.framework import (
     OK,
     SAMPLE_QOS,
-    Diagnostics,
     Param,
-    Parameters,
     SensorDriver,
+    autostart_param,
+    close_all,
+    open_all,
+    poll_rate_param,
     run,
     stamp_to_sec,
 )
@@ -73,8 +75,8 @@ PARAMS = [
     Param("driving_counter", 0, "counter_sysfs: counter device index of the driving shaft", lo=0, hi=1023),
     Param("driven_counter", 1, "counter_sysfs: counter device index of the driven shaft", lo=0, hi=1023),
     Param("count_index", 0, "counter_sysfs: count<K> within each device", lo=0, hi=63),
-    Param("rate", 500.0, "Hz, counter_sysfs polling rate", lo=1.0, hi=10000.0),
-    Param("autostart", False, "configure and activate at start"),
+    poll_rate_param(500.0, 10000.0, "counter_sysfs"),
+    autostart_param(),
 ]  # fmt: skip
 
 
@@ -82,13 +84,11 @@ class EncoderReader(SensorDriver):
     device_params = frozenset(DEVICE_PARAMS)
 
     def __init__(self) -> None:
-        super().__init__("encoder_reader")
-        self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        self.diag = Diagnostics(self, hardware_id="encoders")
+        super().__init__("encoder_reader", PARAMS, hardware_id="encoders")
         self.channels: dict[str, EncoderChannel] = {}
         self.counters: dict[str, CounterEncoder] = {}
-        self._joint_pub = self.create_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
-        self._speed_pub = self.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
+        self._joint_pub = self.create_lifecycle_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
+        self._speed_pub = self.create_lifecycle_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
         self.diag.set(OK, "unconfigured")
         self.autostart()
 
@@ -97,12 +97,9 @@ class EncoderReader(SensorDriver):
         p = self.params.values
         try:
             if p["backend"] == "counter_sysfs":
-                self.counters = {
-                    "driving": CounterEncoder(p["counter_root"], p["driving_counter"], p["count_index"]),
-                    "driven": CounterEncoder(p["counter_root"], p["driven_counter"], p["count_index"]),
-                }
-                for c in self.counters.values():
-                    c.open()
+                self.counters = open_all({
+                    s: CounterEncoder(p["counter_root"], p[f"{s}_counter"], p["count_index"]) for s in SHAFTS
+                })  # fmt: skip
             mod = {k: c.modulus for k, c in self.counters.items()}
             radius = {"driving": p["roller_radius"], "driven": p["driven_roller_radius"]}
             self.channels = {
@@ -118,11 +115,10 @@ class EncoderReader(SensorDriver):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         for ch in self.channels.values():
             ch.reset()
-        return self._start_input(EncoderCounts, "sim/encoders")
+        return self._start_input(state, EncoderCounts, "sim/encoders")
 
     def _close_devices(self) -> None:
-        for c in self.counters.values():
-            c.close()
+        close_all(self.counters)
         self.counters = {}
         self.channels = {}
 

@@ -45,8 +45,9 @@ from __future__ import annotations
 
 import re
 import threading
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import foxglove
 from foxglove.websocket import Capability, ServerListener, StatusLevel
@@ -74,6 +75,14 @@ from mts_nodes.framework import (
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 ABSOLUTE_TOPICS = (DIAGNOSTICS_TOPIC, "/tf", "/tf_static")  # relayed from outside the namespace too
+
+
+T = TypeVar("T")
+
+
+def _fox_parameters(values: Mapping[str, Any]) -> list[Any]:
+    """ROS parameter values (node/name -> ParameterValue) as the Foxglove client's, by name."""
+    return [FoxParameter(n, value=to_python(v)) for n, v in sorted(values.items())]
 
 
 def _host_reason(value: str) -> str | None:
@@ -199,28 +208,30 @@ class _Listener(ServerListener):
     def on_get_parameters(
         self, client: Any, param_names: list[str], request_id: str | None = None
     ) -> list[Any]:
-        if self.params is None:
-            return []
-        try:
-            values = self.params.get(list(param_names))
-        except TimeoutError as e:
-            self._status(str(e), "Warning")
-            return []
-        return [FoxParameter(n, value=to_python(v)) for n, v in sorted(values.items())]
+        values = self._ask_graph(lambda params: params.get(list(param_names)))
+        return [] if values is None else _fox_parameters(values)
 
     def on_set_parameters(
         self, client: Any, parameters: list[Any], request_id: str | None = None
     ) -> list[Any]:
-        if self.params is None:
+        result = self._ask_graph(lambda params: params.set({p.name: p.get_value() for p in parameters}))
+        if result is None:
             return []
-        try:
-            after, refused = self.params.set({p.name: p.get_value() for p in parameters})
-        except TimeoutError as e:
-            self._status(str(e), "Warning")
-            return []
+        after, refused = result
         for reason in refused:
             self._status(f"parameter not set: {reason}", "Error")
-        return [FoxParameter(n, value=to_python(v)) for n, v in sorted(after.items())]
+        return _fox_parameters(after)
+
+    def _ask_graph(self, request: Callable[[GraphParameters], T]) -> T | None:
+        """``request`` on the graph's parameters, or None: the Parameters capability is off,
+        or the graph did not answer in time (said to the client as a warning status)."""
+        if self.params is None:
+            return None
+        try:
+            return request(self.params)
+        except TimeoutError as e:
+            self._status(str(e), "Warning")
+            return None
 
     def _status(self, message: str, level: str) -> None:
         if self.server is not None:

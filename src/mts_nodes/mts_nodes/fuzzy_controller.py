@@ -37,11 +37,13 @@ from mts_nodes.framework import (
     WARN,
     Diagnostics,
     InputGate,
+    Mirror,
     Param,
     ParameterError,
     Parameters,
     run,
     sec_to_stamp,
+    stamp_to_ns,
     stamp_to_sec,
 )
 
@@ -95,20 +97,8 @@ PARAMS = [
 ]  # fmt: skip
 
 _CFG_FIELDS = {f.name for f in dataclasses.fields(ControllerConfig)}
-# ControlStep mirrors ControllerState: every field of the message but its header, each taken
-# in the message's type (a law's numbers may be numpy scalars, which the message refuses)
-_CONVERT: dict[str, Any] = {
-    "string": str,
-    "double": float,
-    "boolean": bool,
-    "sequence<string>": lambda v: [str(x) for x in v],
-    "sequence<double>": lambda v: [float(x) for x in v],
-}
-STATE_FIELDS = {
-    name: _CONVERT[kind]
-    for name, kind in ControllerState.get_fields_and_field_types().items()
-    if name != "header"
-}
+# ControlStep mirrors ControllerState: every field of the message but its header
+STATE = Mirror(ControllerState)
 
 
 class FuzzyController(Node):
@@ -191,9 +181,7 @@ class FuzzyController(Node):
             t, float(msg.velocity), float(msg.acceleration), bool(msg.sheet_present), float(msg.quality)
         )
         if self.lockstep:
-            key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            self._pending_sheet[key] = s
-            self._try_lockstep(key)
+            self._try_lockstep(self._pending_sheet, msg.header.stamp, s)
         else:
             self._sheet = s
             self._compute(t, msg.header.stamp)
@@ -204,13 +192,15 @@ class FuzzyController(Node):
             return
         r = RollerSample(t, float(msg.driving), float(msg.driven))
         if self.lockstep:
-            key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            self._pending_rollers[key] = r
-            self._try_lockstep(key)
+            self._try_lockstep(self._pending_rollers, msg.header.stamp, r)
         else:
             self._rollers = r
 
-    def _try_lockstep(self, key: int) -> None:
+    def _try_lockstep(self, pending: dict[int, Any], stamp: Any, sample: Any) -> None:
+        """Lockstep: hold ``sample`` under its stamp (ns) in ``pending``; once the sheet and
+        the rollers sample of one stamp are both in, the law runs on the pair."""
+        key = stamp_to_ns(stamp)
+        pending[key] = sample
         if key in self._pending_sheet and key in self._pending_rollers:
             self._sheet = self._pending_sheet.pop(key)
             self._rollers = self._pending_rollers.pop(key)
@@ -238,11 +228,7 @@ class FuzzyController(Node):
         out.header.stamp = stamp
         out.speed = float(cmd)
         self.cmd_pub.publish(out)
-        s = ControllerState()
-        s.header.stamp = stamp
-        for name, convert in STATE_FIELDS.items():  # ControlStep mirrors ControllerState
-            setattr(s, name, convert(getattr(st, name)))
-        self.state_pub.publish(s)
+        self.state_pub.publish(STATE(st, stamp))
         if not self.lockstep:
             self._last_publish_wall = self._wall.now().nanoseconds * 1e-9
         self._update_diag(st)

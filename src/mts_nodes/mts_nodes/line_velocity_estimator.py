@@ -53,12 +53,11 @@ from mts_nodes.framework import (
     STAMP_HORIZON,
     STATE_QOS,
     WARN,
-    Diagnostics,
     InputGate,
     Param,
     ParameterError,
-    Parameters,
     SensorDriver,
+    autostart_param,
     run,
     sec_to_stamp,
     stamp_to_sec,
@@ -92,8 +91,7 @@ PARAMS = [
     Param("spot_size", 0.2e-3, "m, laser spot diameter (sets the minimum pulse width)", lo=1e-6, hi=5e-3),
     Param("pulse_fraction", 0.5, "minimum pulse width = pulse_fraction * spot_size / |v|", lo=0.0, hi=0.99),
     Param("backend", "sim", "edge source", choices=BACKENDS, read_only=True),
-    Param("autostart", True, "configure and activate at start (false: wait for lifecycle transitions)",
-          read_only=True),
+    autostart_param(True),
     Param("gpio_chip", "/dev/gpiochip0", "gpio: GPIO character device", read_only=True),
     Param("gpio_lines", [17, 27], "gpio: line offsets of sensor 0 and sensor 1", read_only=True),
     Param("gpio_dark_high", True, "gpio: sensor output is high over a dark line", read_only=True),
@@ -120,9 +118,7 @@ PARAMS = [
 
 class LineVelocityEstimator(SensorDriver):
     def __init__(self) -> None:
-        super().__init__("line_velocity_estimator")
-        self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        self.diag = Diagnostics(self, hardware_id="line_sensors")
+        super().__init__("line_velocity_estimator", PARAMS, hardware_id="line_sensors")
         self.est: Any = None
         self._nominal = False
         self._reported: dict[str, int] = {}
@@ -132,7 +128,7 @@ class LineVelocityEstimator(SensorDriver):
         self._last_header = -float("inf")
         self._clock_gate = InputGate(self.diag, "nonfinite_edge_stamp", "backwards_edge_array",
                                      far="far_edge_array_stamp", clock=self.get_clock())  # fmt: skip
-        self.pub = self.create_publisher(SheetState, "sheet/state", STATE_QOS)
+        self.pub = self.create_lifecycle_publisher(SheetState, "sheet/state", STATE_QOS)
         self.gpio: Any = None
         self._rollers: Any = None  # the rollers/surface_speeds subscription while active
         self.diag.set(OK, "unconfigured")
@@ -165,7 +161,7 @@ class LineVelocityEstimator(SensorDriver):
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
-        result = self._start_input(LineEdgeArray, "sim/line_edges")
+        result = self._start_input(state, LineEdgeArray, "sim/line_edges")
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:

@@ -60,12 +60,14 @@ from mts_nodes.framework import (
     LATCHED_QOS,
     OK,
     SAMPLE_QOS,
-    Diagnostics,
     Param,
     ParameterError,
-    Parameters,
     SensorDriver,
     WaitingServices,
+    autostart_param,
+    close_all,
+    open_all,
+    poll_rate_param,
     run,
     stamp_to_sec,
 )
@@ -98,8 +100,8 @@ PARAMS = [
     Param("left_device", 0, "iio_sysfs: iio:device index of the left cell's HX711", lo=0, hi=1023),
     Param("right_device", 1, "iio_sysfs: iio:device index of the right cell's HX711", lo=0, hi=1023),
     Param("iio_channel", 0, "iio_sysfs: voltage channel (HX711: 0 = input A, 1 = input B)", lo=0, hi=15),
-    Param("rate", 80.0, "Hz, iio_sysfs polling rate (HX711: 10 or 80 samples/s)", lo=0.1, hi=1000.0),
-    Param("autostart", False, "configure and activate at start"),
+    poll_rate_param(80.0, 1000.0, "iio_sysfs", " (HX711: 10 or 80 samples/s)", lo=0.1),
+    autostart_param(),
     Param("cell_offset", 0.05, "m, each cell's distance from the nip's centre along the driven shaft "
           "(the static transforms nip -> left/right_load_cell); measure it on the rig", lo=0.0, hi=2.0,
           read_only=True),
@@ -131,9 +133,7 @@ class LoadCellReader(SensorDriver):
     device_params = frozenset(DEVICE_PARAMS)
 
     def __init__(self) -> None:
-        super().__init__("load_cell_reader")
-        self.params = Parameters(self, PARAMS, on_change=self._on_change)
-        self.diag = Diagnostics(self, hardware_id="load_cells")
+        super().__init__("load_cell_reader", PARAMS, hardware_id="load_cells")
         self.cells = list(CELL_NAMES)
         self.cal: dict[str, CellCalibration] = {}
         self.cal_path = self._calibration_path()
@@ -143,11 +143,11 @@ class LoadCellReader(SensorDriver):
             raise ParameterError(str(e)) from e
         self.adcs: dict[str, IioAdc] = {}
         self._pubs = {
-            "left": self.create_publisher(WrenchStamped, "nip/left/wrench", SAMPLE_QOS),
-            "right": self.create_publisher(WrenchStamped, "nip/right/wrench", SAMPLE_QOS),
-            "total": self.create_publisher(WrenchStamped, "nip/force", SAMPLE_QOS),
+            "left": self.create_lifecycle_publisher(WrenchStamped, "nip/left/wrench", SAMPLE_QOS),
+            "right": self.create_lifecycle_publisher(WrenchStamped, "nip/right/wrench", SAMPLE_QOS),
+            "total": self.create_lifecycle_publisher(WrenchStamped, "nip/force", SAMPLE_QOS),
         }
-        self._overload_pub = self.create_publisher(Bool, "nip/overload", LATCHED_QOS)
+        self._overload_pub = self.create_lifecycle_publisher(Bool, "nip/overload", LATCHED_QOS)
         self._tf_static = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
         self._tf_static.publish(self.static_transforms())
         self.overload: bool | None = None
@@ -195,12 +195,9 @@ class LoadCellReader(SensorDriver):
         try:
             self.cal = load_calibration(self.cal_path, self.cells)
             if p["backend"] == "iio_sysfs":
-                self.adcs = {
-                    "left": IioAdc(p["iio_root"], p["left_device"], p["iio_channel"]),
-                    "right": IioAdc(p["iio_root"], p["right_device"], p["iio_channel"]),
-                }
-                for a in self.adcs.values():
-                    a.open()
+                self.adcs = open_all({
+                    c: IioAdc(p["iio_root"], p[f"{c}_device"], p["iio_channel"]) for c in self.cells
+                })  # fmt: skip
         except (CalibrationFileError, DeviceError) as e:
             self.adcs = {}
             return self._configure_failed(e)
@@ -209,7 +206,7 @@ class LoadCellReader(SensorDriver):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._last_t = None
-        return self._start_input(LoadCellRaw, "sim/load_cells")
+        return self._start_input(state, LoadCellRaw, "sim/load_cells")
 
     def _stop(self) -> None:
         super()._stop()
@@ -219,8 +216,7 @@ class LoadCellReader(SensorDriver):
                 self._pending.done.set()
 
     def _close_devices(self) -> None:
-        for a in self.adcs.values():
-            a.close()
+        close_all(self.adcs)
         self.adcs = {}
 
     def destroy_node(self) -> None:
@@ -300,8 +296,8 @@ class LoadCellReader(SensorDriver):
     def _collect(self, kind: str, cells: list[str]) -> tuple[_Pending | None, str]:
         """Average the next tare_samples readings of ``cells``; blocks this service thread."""
         with self._lock:
-            if self._stage != "active":
-                return None, f"load_cell_reader is {self._stage}, not active"
+            if self.stage != "active":
+                return None, f"load_cell_reader is {self.stage}, not active"
             if self._pending is not None:
                 return None, f"a {self._pending.kind} is already in progress"
             pending = _Pending(kind, cells, self.params["tare_samples"])

@@ -66,6 +66,7 @@ from mts_nodes.framework import (
     WARN,
     Diagnostics,
     InputGate,
+    Mirror,
     Param,
     ParameterError,
     Parameters,
@@ -81,6 +82,9 @@ def default_config_file() -> str:
     """The plant.yaml mts_core ships (mts_core.data)."""
     return str(data_file("plant.yaml"))
 
+
+# the core's PlantTruth mirrors the message, field by field
+TRUTH = Mirror(PlantTruth)
 
 PARAMS = [
     Param("normal_force", 0.7, "N, total nip normal force (three roller pairs)", lo=0.0, hi=100.0),
@@ -384,26 +388,7 @@ class SimPlant(Node):
             lc.name = ["left", "right"]
             lc.adc_counts = list(sample.load_cells)
             self.pub_lc.publish(lc)
-        tr = sample.truth
-        m = PlantTruth()
-        m.header.stamp = stamp
-        m.sheet_id = tr.sheet_id
-        m.sheet_in_nip = tr.sheet_in_nip
-        m.sheet_position = tr.sheet_position
-        m.sheet_velocity = tr.sheet_velocity
-        m.sheet_acceleration = tr.sheet_acceleration
-        m.driving_roller_speed = tr.driving_roller_speed
-        m.driven_roller_speed = tr.driven_roller_speed
-        m.slip = tr.slip
-        m.slip_percent = tr.slip_percent
-        m.normal_force = tr.normal_force
-        m.friction_driving = tr.friction_driving
-        m.friction_driven = tr.friction_driven
-        m.friction_guide = tr.friction_guide
-        m.motor_torque = tr.motor_torque
-        m.load_angle = tr.load_angle
-        m.lost_steps = tr.lost_steps
-        self.pub_truth.publish(m)
+        self.pub_truth.publish(TRUTH(sample.truth, stamp))
         self.samples += 1
         self.last_sample_stamp = t
 

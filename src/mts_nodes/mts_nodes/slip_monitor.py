@@ -21,11 +21,15 @@ from mts_nodes.framework import (
     STATE_QOS,
     Diagnostics,
     InputGate,
+    Mirror,
     Param,
     Parameters,
     run,
     stamp_to_sec,
 )
+
+# the core's SlipSample mirrors the message, field by field
+SLIP = Mirror(Slip)
 
 PARAMS = [
     Param("max_age", 0.05, "s, an input older than this makes the slip invalid", lo=1e-4, hi=60.0),
@@ -63,14 +67,7 @@ class SlipMonitor(Node):
             rt, rv = self._roller
             age = abs(t - rt)
         s = slip(rv, float(msg.velocity), bool(msg.sheet_present), age, 0.0, self.params["max_age"])
-        out = Slip()
-        out.header.stamp = msg.header.stamp
-        out.roller_speed = s.roller_speed
-        out.sheet_speed = s.sheet_speed
-        out.slip = s.slip
-        out.slip_percent = s.slip_percent
-        out.valid = s.valid
-        self.pub.publish(out)
+        self.pub.publish(SLIP(s, msg.header.stamp))
         self.diag.kv["valid"] = s.valid
         self.diag.kv["slip_percent"] = round(s.slip_percent, 3)
 

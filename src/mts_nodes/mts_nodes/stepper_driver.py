@@ -64,11 +64,11 @@ from mts_nodes.framework import (
     SAMPLE_QOS,
     WARN,
     DeviceNode,
-    Diagnostics,
     InputGate,
     Param,
-    Parameters,
+    autostart_param,
     run,
+    stamp_to_ns,
     stamp_to_sec,
 )
 
@@ -108,7 +108,7 @@ PARAMS = [
     Param("direction_gpio", -1, "pwm_sysfs: GPIO line of the DIR input (-1 = not set: configure fails)",
           lo=-1, hi=100000),
     Param("direction_invert", False, "pwm_sysfs: true drives DIR low for the feeding direction"),
-    Param("autostart", False, "configure and activate at start"),
+    autostart_param(),
 ]  # fmt: skip
 
 
@@ -123,7 +123,8 @@ class _SimBackend:
     def __init__(self, node: StepperDriver) -> None:
         self._node = node
         # one publisher for the node's lifetime: destroying it right after the final
-        # "disabled" message could lose that message
+        # "disabled" message could lose that message. A plain publisher, not a lifecycle
+        # one: the "disabled" output must reach the plant from every state, inactive too.
         if node._sim_pub is None:
             node._sim_pub = node.create_publisher(StepperOutput, "sim/stepper", SAMPLE_QOS)
         self._pub = node._sim_pub
@@ -162,10 +163,8 @@ class StepperDriver(DeviceNode):
     device_params = frozenset(DEVICE_PARAMS)
 
     def __init__(self) -> None:
-        super().__init__("stepper_driver")
-        self.params = Parameters(self, PARAMS, on_change=self._on_change)
+        super().__init__("stepper_driver", PARAMS, hardware_id="stepper")
         self._t0_ns = self.get_clock().now().nanoseconds
-        self.diag = Diagnostics(self, hardware_id="stepper")
         self.backend: _SimBackend | _PwmBackend | None = None
         self._sim_pub: Any = None
         self._fault: str | None = None
@@ -231,7 +230,7 @@ class StepperDriver(DeviceNode):
         self._report(state)
 
     def _report(self, state: StepperState) -> None:
-        self.diag.kv.update(state=self._stage, reason=state.reason, speed=f"{state.speed:.6f}",
+        self.diag.kv.update(state=self.stage, reason=state.reason, speed=f"{state.speed:.6f}",
                             step_rate=f"{state.step_rate:.3f}", enabled=str(state.enabled),
                             watchdog_trips=str(self.logic.watchdog_trips if self.logic else 0),
                             backstop_trips=str(self.backstop_trips),
@@ -246,7 +245,7 @@ class StepperDriver(DeviceNode):
         elif state.reason == "disabled":
             self.diag.set(OK, "disabled by request")
         else:
-            self.diag.set(OK, f"{self._stage}, {state.reason}")
+            self.diag.set(OK, f"{self.stage}, {state.reason}")
 
     # -- lifecycle ---------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -260,7 +259,6 @@ class StepperDriver(DeviceNode):
                                   allow_reverse=p["allow_reverse"])  # fmt: skip
         self.logic.estopped = self._estop_latched
         self._fault = None
-        self._stage = "inactive"
         self._now()
         self._output(StepperState(0.0, 0.0, False, "inactive"))
         self.diag.hardware_id = f"stepper/{p['backend']}"
@@ -268,7 +266,6 @@ class StepperDriver(DeviceNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.logic is not None
-        self._stage = "active"
         self.logic.reset(self._now())
         self.logic.estopped = self._estop_latched
         self._arm()
@@ -300,7 +297,6 @@ class StepperDriver(DeviceNode):
         self._output(StepperState(0.0, 0.0, False, reason))
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stage = "inactive"
         self._stop_output("inactive")
         return TransitionCallbackReturn.SUCCESS
 
@@ -316,20 +312,17 @@ class StepperDriver(DeviceNode):
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("unconfigured")
         self._release()
-        self._stage = "unconfigured"
         self.diag.set(OK, "unconfigured")
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("shutdown")
         self._release()
-        self._stage = "finalized"
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("error")
         self._release()
-        self._stage = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
     def safe_stop(self) -> None:
@@ -342,7 +335,6 @@ class StepperDriver(DeviceNode):
             # the process exits next: make sure the plant got the "disabled" output
             self._sim_pub.wait_for_all_acked(Duration(seconds=0.5))
         self._release()
-        self._stage = "unconfigured"
         self.get_logger().info("output disabled (stop signal)")
 
     # -- callbacks ---------------------------------------------------------------------
@@ -358,7 +350,7 @@ class StepperDriver(DeviceNode):
         self._last_cmd_wall = time.monotonic()
 
     def _on_command(self, msg: SpeedCommand) -> None:
-        if self.logic is None or self._stage != "active":
+        if self.logic is None or self.stage != "active":
             return
         if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
             msg.header.stamp = self.get_clock().now().to_msg()  # unstamped: now
@@ -372,7 +364,7 @@ class StepperDriver(DeviceNode):
         if self.lockstep:
             # the ramp runs on the sample instants themselves, not on when /clock happened to
             # be processed here: a lockstep run must not depend on callback order
-            t = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec - self._t0_ns) * 1e-9
+            t = (stamp_to_ns(msg.header.stamp) - self._t0_ns) * 1e-9
         self.logic.command(msg.speed, t)
         if self.logic.last_clip:
             self.diag.count(f"command_clipped_{self.logic.last_clip}")
@@ -425,8 +417,8 @@ class StepperDriver(DeviceNode):
             self._output(self._last_state)
 
     def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
-        if self.logic is None or self._stage != "active":
-            resp.success, resp.message = False, f"stepper_driver is {self._stage}, not active"
+        if self.logic is None or self.stage != "active":
+            resp.success, resp.message = False, f"stepper_driver is {self.stage}, not active"
             return resp
         self.logic.set_enabled(bool(req.data), self._now())
         if req.data:

@@ -4,7 +4,8 @@
 * :mod:`.params`: validated parameters (declared with a range or check, a bad value refused with
   its reason, the old value kept);
 * :mod:`.diagnostics`: one status per node on /diagnostics;
-* :mod:`.inputs`: the gate stamped inputs pass, and the stamp <-> seconds conversion;
+* :mod:`.inputs`: the gate stamped inputs pass, and the stamp <-> seconds (and -> ns) conversion;
+* :mod:`.messages`: a message filled from the core dataclass that mirrors it;
 * :mod:`.lifecycle`: the device-node lifecycle base (DeviceNode) and the sensor drivers' (SensorDriver);
 * :mod:`.companions`: helper nodes for services that wait and polled subscriptions;
 * :mod:`.process`: main(), the executor, the safe stop on SIGINT/SIGTERM, real-time scheduling.
@@ -34,14 +35,21 @@ from mts_nodes.framework.inputs import (
     STAMP_HORIZON,
     InputGate,
     finite,
+    ns_to_stamp,
     sec_to_stamp,
+    stamp_to_ns,
     stamp_to_sec,
 )
 from mts_nodes.framework.lifecycle import (
     DeviceNode,
     SensorDriver,
     answer_invalid_transitions,
+    autostart_param,
+    close_all,
+    open_all,
+    poll_rate_param,
 )
+from mts_nodes.framework.messages import Mirror
 from mts_nodes.framework.params import (
     START_ONLY,
     Param,
@@ -73,6 +81,7 @@ __all__ = [
     "ERROR",
     "InputGate",
     "LATCHED_QOS",
+    "Mirror",
     "OK",
     "Param",
     "ParameterError",
@@ -93,17 +102,23 @@ __all__ = [
     "WaitingServices",
     "adapted_qos",
     "answer_invalid_transitions",
+    "autostart_param",
     "apply_realtime_scheduling",
+    "close_all",
     "companion_name",
     "companion_node",
     "default_executor",
     "exit_process",
     "finite",
+    "ns_to_stamp",
+    "open_all",
     "param_type_name",
+    "poll_rate_param",
     "regex_check",
     "run",
     "run_nodes",
     "sec_to_stamp",
+    "stamp_to_ns",
     "stamp_to_sec",
     "wait_until_delivered",
 ]

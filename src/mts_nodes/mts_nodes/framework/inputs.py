@@ -1,9 +1,10 @@
 """Stamped inputs: the drop-and-count gate every stamped input passes (non-finite values,
-stamps going backwards or off the clock), and the one stamp <-> seconds conversion."""
+stamps going backwards or off the clock), and the one stamp <-> seconds (and ns) conversion."""
 
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -26,6 +27,7 @@ STAMP_HORIZON = 2.0
 RESYNC_AFTER = 0.5
 
 
+@dataclass(eq=False)
 class InputGate:
     """One input topic's guard. A sample is dropped and counted on the node's diagnostics when
 
@@ -41,27 +43,20 @@ class InputGate:
 
     ``last_t`` is the newest accepted stamp."""
 
-    def __init__(
-        self,
-        diag: Diagnostics,
-        nonfinite: str,
-        backwards: str,
-        far: str = "",
-        resync: str = "",
-        clock: Clock | Callable[[], float] | None = None,
-        horizon: float = STAMP_HORIZON,
-        resync_after: float = RESYNC_AFTER,
-    ) -> None:
-        self.diag = diag
-        self.nonfinite = nonfinite
-        self.backwards = backwards
-        self.far = far or backwards.replace("backwards", "far")
-        self.resync = resync or backwards.replace("backwards", "resync")
-        self.clock = clock
-        self.horizon = horizon
-        self.resync_after = resync_after
-        self.last_t = -math.inf
-        self._backwards_since: float | None = None  # monotonic s of the first drop in a row
+    diag: Diagnostics
+    nonfinite: str
+    backwards: str
+    far: str = ""
+    resync: str = ""
+    clock: Clock | Callable[[], float] | None = None
+    horizon: float = STAMP_HORIZON
+    resync_after: float = RESYNC_AFTER
+    last_t: float = field(default=-math.inf, init=False)
+    _backwards_since: float | None = field(default=None, init=False)  # monotonic s of the first drop in a row
+
+    def __post_init__(self) -> None:
+        self.far = self.far or self.backwards.replace("backwards", "far")
+        self.resync = self.resync or self.backwards.replace("backwards", "resync")
 
     def off_clock(self, t: float) -> bool:
         """True when stamp t (s) is more than ``horizon`` from the clock's now."""
@@ -96,7 +91,19 @@ class InputGate:
 
 
 def stamp_to_sec(stamp: Any) -> float:
+    """builtin_interfaces/Time to seconds (float)."""
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    """builtin_interfaces/Time to integer nanoseconds: an exact key (lockstep pairs samples by it)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(t: int) -> Time:
+    """Integer nanoseconds to builtin_interfaces/Time."""
+    sec, nsec = divmod(int(t), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
 
 
 def sec_to_stamp(t: float) -> Time:

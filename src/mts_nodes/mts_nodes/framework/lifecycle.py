@@ -4,7 +4,7 @@ reported with its reason), and the sensor-driver base on it (configure opens the
 activate publishes)."""
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from mts_core.devices.sysfs import DeviceError
 from rclpy._rclpy_pybind11 import RCLError
@@ -12,10 +12,38 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 
 from mts_nodes.framework.diagnostics import ERROR, OK, Diagnostics
 from mts_nodes.framework.inputs import InputGate
-from mts_nodes.framework.params import ParameterError, Parameters
+from mts_nodes.framework.params import Param, ParameterError, Parameters
 from mts_nodes.framework.qos import SAMPLE_QOS
 
 T = TypeVar("T")
+
+
+class Device(Protocol):
+    def open(self) -> None: ...
+    def close(self) -> None: ...
+
+
+D = TypeVar("D", bound=Device)
+
+
+def open_all(devices: dict[str, D]) -> dict[str, D]:
+    """Opens every device in turn and returns them; if one fails, the ones already open are
+    closed again before the DeviceError goes on (a failed configure holds no device)."""
+    opened: list[D] = []
+    try:
+        for d in devices.values():
+            d.open()
+            opened.append(d)
+    except BaseException:
+        close_all(opened)
+        raise
+    return devices
+
+
+def close_all(devices: dict[str, D] | list[D]) -> None:
+    """Closes every device (a close does not raise: the sysfs devices log and go on)."""
+    for d in devices.values() if isinstance(devices, dict) else devices:
+        d.close()
 
 
 # --- Lifecycle ------------------------------------------------------------------------------
@@ -34,7 +62,7 @@ def answer_invalid_transitions(node: LifecycleNode) -> None:
             try:
                 return inner(req, resp)
             except RCLError as e:
-                label = getattr(node, "_stage", "?")
+                label = node._state_machine.current_state[1]
                 node.get_logger().warning(
                     f"lifecycle transition {req.transition.id} {req.transition.label!r} refused in "
                     f"state {label}: {str(e).splitlines()[0]}"
@@ -45,6 +73,29 @@ def answer_invalid_transitions(node: LifecycleNode) -> None:
         srv.callback = change_state
 
 
+# the primary state each transition state of the ROS 2 lifecycle leads to on success
+_LEADS_TO = {
+    "configuring": "inactive",
+    "activating": "active",
+    "deactivating": "inactive",
+    "cleaningup": "unconfigured",
+    "shuttingdown": "finalized",
+    "errorprocessing": "unconfigured",
+}
+
+
+def autostart_param(default: bool = False) -> Param:
+    """The ``autostart`` parameter that ``DeviceNode.autostart()`` reads, for a device
+    node's table. Fixed at start-up: it acts once, in the constructor."""
+    return Param("autostart", default, "configure and activate at start (false: wait for lifecycle transitions)",
+                 read_only=True)  # fmt: skip
+
+
+def poll_rate_param(default: float, hi: float, backend: str, note: str = "", lo: float = 1.0) -> Param:
+    """The ``rate`` parameter at which ``SensorDriver`` polls a hardware ``backend`` (Hz)."""
+    return Param("rate", default, f"Hz, {backend} polling rate{note}", lo=lo, hi=hi)
+
+
 # --- Device nodes ---------------------------------------------------------------------------
 class DeviceNode(LifecycleNode):
     """What every node that owns a device shares (stepper_driver, and the sensor drivers below).
@@ -53,23 +104,37 @@ class DeviceNode(LifecycleNode):
     ``device_params`` change only while unconfigured (``_on_change``). ``autostart()``
     configures and activates, or stops start-up with the reason. ``_configure_failed`` and
     ``_configured`` end ``on_configure``; ``_read`` polls a device, counting, throttling the
-    log of and reporting a failed read until one succeeds. A subclass sets ``params`` and
-    ``diag`` before it calls these."""
+    log of and reporting a failed read until one succeeds. ``stage`` is the lifecycle state,
+    from rclpy's state machine. Data publishers are lifecycle publishers
+    (``create_lifecycle_publisher``): enabled on activate, silent once deactivated. A subclass
+    passes its parameter table and hardware id to the constructor."""
 
     device_params: frozenset[str] = frozenset()
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, params: list[Param], hardware_id: str) -> None:
+        """Declares ``params`` (a bad start-up value stops here, ParameterError naming it;
+        later changes go through ``_on_change``) and the node's diagnostics (``hardware_id``)."""
         super().__init__(name)
         answer_invalid_transitions(self)
-        self._stage = "unconfigured"
         self._read_errors: int = 0
-        self.params: Parameters
-        self.diag: Diagnostics
+        self.params = Parameters(self, params, on_change=self._on_change)
+        self.diag = Diagnostics(self, hardware_id=hardware_id)
+
+    @property
+    def stage(self) -> str:
+        """The lifecycle state this node is in ("unconfigured", "inactive", "active",
+        "finalized"), read from rclpy's state machine. Inside a transition callback it is the
+        state the transition leads to: what the callback reports (diagnostics, refusals) is
+        what holds once it returns success."""
+        label: str = self._state_machine.current_state[1]
+        return _LEADS_TO.get(label, label)
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         fixed = sorted(set(changes) & self.device_params)
-        if fixed and self._stage != "unconfigured":
-            return f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self._stage}"
+        if fixed and self.stage != "unconfigured":
+            return (
+                f"{', '.join(fixed)} can only change while unconfigured (cleanup first); node is {self.stage}"
+            )
         return None
 
     def autostart(self) -> None:
@@ -87,7 +152,6 @@ class DeviceNode(LifecycleNode):
         return TransitionCallbackReturn.FAILURE
 
     def _configured(self, hardware_id: str) -> TransitionCallbackReturn:
-        self._stage = "inactive"
         self.diag.hardware_id = hardware_id
         self.diag.set(OK, "inactive")
         return TransitionCallbackReturn.SUCCESS
@@ -102,23 +166,22 @@ class DeviceNode(LifecycleNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop()
-        self._stage = "inactive"
+        LifecycleNode.on_deactivate(self, state)  # the lifecycle publishers stop publishing
         self.diag.set(OK, "inactive")
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop()
         self._close_devices()
-        self._stage = "unconfigured"
         self.diag.set(OK, "unconfigured")
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.on_cleanup(state)
-        self._stage = "finalized"
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        LifecycleNode.on_deactivate(self, state)  # an error from active silences them too
         return self.on_cleanup(state)
 
     def _read(self, read: Callable[[], T], what: str, log_every: int) -> T | None:
@@ -147,12 +210,12 @@ class SensorDriver(DeviceNode):
     The ``sim`` backend answers the plant's samples (a subscription made on activate); a
     hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
     cleaning up also closes the devices. Parameters in ``device_params`` change only while
-    unconfigured. A subclass sets ``params`` and ``diag``, and provides ``_on_sim``,
+    unconfigured. A subclass provides ``_on_sim``,
     ``_on_poll`` and ``_close_devices``; its ``on_activate`` resets what it needs and ends
     with ``_start_input``; it may extend ``_stop``."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, params: list[Param], hardware_id: str) -> None:
+        super().__init__(name, params, hardware_id)
         self._sub: Any = None
         self._timer: Any = None
 
@@ -177,13 +240,15 @@ class SensorDriver(DeviceNode):
     def _close_devices(self) -> None:
         raise NotImplementedError
 
-    def _start_input(self, msg_type: Any, topic: str) -> TransitionCallbackReturn:
+    def _start_input(self, state: LifecycleState, msg_type: Any, topic: str) -> TransitionCallbackReturn:
+        """Activate: the lifecycle publishers publish from now on (rclpy's own on_activate
+        enables them), then the input starts (the sim subscription or the polling timer)."""
+        LifecycleNode.on_activate(self, state)
         self._read_errors = 0
         if self.params["backend"] == "sim":
             self._sub = self.create_subscription(msg_type, topic, self._on_sim, SAMPLE_QOS)
         else:
             self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
-        self._stage = "active"
         self.diag.set(OK, "active")
         return TransitionCallbackReturn.SUCCESS
 
