@@ -70,12 +70,9 @@ def test_analyze_recomputes_the_demo_summary_from_its_bag(demo_dir: Path, tmp_pa
 def test_analyze_refuses_a_missing_or_foreign_bag(tmp_path: Path) -> None:
     r = mts("analyze", str(tmp_path / "nope"))
     assert r.returncode == 2 and "no such bag" in r.stderr
-    sample = Path("/work/shared/data/rosbag2-samples/talker")
-    if not sample.is_dir():
-        sample = WS.parent / "shared/data/rosbag2-samples/talker"
-    if sample.is_dir():
-        r = mts("analyze", str(sample), "--out", str(tmp_path))
-        assert r.returncode == 2 and "no sheet/state" in r.stderr and "Traceback" not in r.stderr
+    sample = WS / "tests/data/rosbag2-samples/talker"  # rosbag2's own test bag: no rig topics
+    r = mts("analyze", str(sample), "--out", str(tmp_path))
+    assert r.returncode == 2 and "no sheet/state" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_sweep_shows_the_papers_trends(tmp_path: Path) -> None:
