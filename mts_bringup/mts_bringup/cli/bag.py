@@ -20,13 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-FORMATTER = argparse.RawDescriptionHelpFormatter
-
 
 def _ros_args(params: dict[str, Any], ns: str) -> list[str]:
+    """The ``--ros-args`` a node is started with: its namespace, then ``-p NAME:=VALUE`` per
+    parameter, each value spelt so that the node reads it with its Python type."""
     args = ["--ros-args"]
     if ns:
         args += ["-r", f"__ns:={ns}"]
@@ -41,12 +42,27 @@ def _ros_args(params: dict[str, Any], ns: str) -> list[str]:
     return args
 
 
-def _record(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag record",
-        description="Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process).",
-        formatter_class=FORMATTER,
-    )
+def _run_node(
+    node_main: Callable[[list[str]], Any], name: str, ns: str, params: dict[str, Any], given: dict[str, Any]
+) -> int:
+    """Run a node's ``main`` in this process (record and play: the node does the work) with
+    ``params`` and those of ``given`` that were given (not empty): a parameter left out keeps
+    the node's default, and an empty list would have no ROS type."""
+    params = params | {k: v for k, v in given.items() if v}
+    return int(node_main([name, *_ros_args(params, ns)]) or 0)
+
+
+def _add_bag_argument(p: argparse.ArgumentParser) -> None:
+    """The bag a verb reads (ros2bag's standard reader argument)."""
+    p.add_argument("bag", help="bag directory or .mcap file")
+
+
+def _add_compression_argument(p: argparse.ArgumentParser, help_: str = "MCAP chunk compression") -> None:
+    """The chunk compression of the bag a verb writes (``--compression none`` writes none)."""
+    p.add_argument("--compression", choices=["none", "zstd", "lz4"], default="none", help=help_)
+
+
+def _record_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("topics", nargs="*", help="topics to record (relative names resolve in --ns)")
     p.add_argument(
         "-o", "--output", default="", help="bag directory to create (default rosbag2_<date>-<time>)"
@@ -58,9 +74,7 @@ def _record(argv: list[str]) -> int:
         "-e", "--regex", default="", help="also record topics whose absolute name fully matches REGEX"
     )
     p.add_argument("-x", "--exclude", default="", help="never record topics fully matching REGEX")
-    p.add_argument(
-        "--compression", choices=["none", "zstd", "lz4"], default="none", help="MCAP chunk compression"
-    )
+    _add_compression_argument(p)
     p.add_argument(
         "--max-bag-size",
         type=int,
@@ -95,7 +109,10 @@ def _record(argv: list[str]) -> int:
     p.add_argument(
         "--use-sim-time", action="store_true", help="stamp log_time with /clock instead of receive time"
     )
-    a = p.parse_args(argv)
+
+
+def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process)."""
     params: dict[str, Any] = {
         "output": a.output,
         "all": True,
@@ -107,24 +124,14 @@ def _record(argv: list[str]) -> int:
         "start_paused": a.start_paused,
         "use_sim_time": a.use_sim_time,
     }
-    if a.topics:
-        params["topics"] = list(a.topics)
-    if a.regex:
-        params["regex"] = a.regex
-    if a.exclude:
-        params["exclude"] = a.exclude
+    given = {"topics": list(a.topics), "regex": a.regex, "exclude": a.exclude}
     from mts_nodes.bag_recorder import main as recorder_main
 
-    return int(recorder_main(["mts_bag_record", *_ros_args(params, a.ns)]) or 0)
+    return _run_node(recorder_main, "mts_bag_record", a.ns, params, given)
 
 
-def _play(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag play",
-        description="Replay a bag paced by its log time (the bag_player node in this process).",
-        formatter_class=FORMATTER,
-    )
-    p.add_argument("bag", help="bag directory or .mcap file")
+def _play_arguments(p: argparse.ArgumentParser) -> None:
+    _add_bag_argument(p)
     p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1.0)")
     p.add_argument("-l", "--loop", action="store_true", help="start over at the end")
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
@@ -146,7 +153,10 @@ def _play(argv: list[str]) -> int:
         help="do not read SPACE (pause/resume), s (step), UP/DOWN (rate) from the terminal",
     )
     p.add_argument("--ns", default="", help="node namespace (its services live there)")
-    a = p.parse_args(argv)
+
+
+def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """Replay a bag paced by its log time (the bag_player node in this process)."""
     from mts_core.bag.reader import open_bag
 
     open_bag(a.bag).info()  # a bag that cannot be read stops here (main: exit 1)
@@ -162,30 +172,23 @@ def _play(argv: list[str]) -> int:
         "start_paused": a.start_paused,
         "keyboard_controls": not a.disable_keyboard_controls and sys.stdin.isatty(),
     }
-    if a.clock > 0:
-        params["clock_rate"] = a.clock
-    if a.topics:
-        params["topics"] = list(a.topics)
-    if a.remap:
-        params["remap"] = list(a.remap)
+    given = {"clock_rate": a.clock if a.clock > 0 else None, "topics": list(a.topics), "remap": list(a.remap)}
     from mts_nodes.bag_player import main as player_main
 
-    return int(player_main(["mts_bag_play", *_ros_args(params, a.ns)]) or 0)
+    return _run_node(player_main, "mts_bag_play", a.ns, params, given)
 
 
-def _info(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag info",
-        description="What `ros2 bag info` shows: files, size, duration, start/end, counts per topic.",
-        formatter_class=FORMATTER,
-    )
-    p.add_argument("bag", help="bag directory or .mcap file")
+def _info_arguments(p: argparse.ArgumentParser) -> None:
+    _add_bag_argument(p)
     p.add_argument(
         "--json",
         action="store_true",
         help="the same as one JSON object (times in ns, sizes in bytes, each topic with its QoS and hash)",
     )
-    a = p.parse_args(argv)
+
+
+def _info(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """What `ros2 bag info` shows: files, size, duration, start/end, counts per topic."""
     from mts_core.bag.info import bag_info, info_dict
     from mts_core.bag.reader import open_bag
 
@@ -193,13 +196,7 @@ def _info(argv: list[str]) -> int:
     return 0
 
 
-def _filter(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag filter",
-        description="A new bag with some of a bag's topics, a time range, other compression or file "
-        "splits (one output of `mts bag convert`, from options on the command line).",
-        formatter_class=FORMATTER,
-    )
+def _filter_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", nargs="+", help="input bag directories or .mcap files (several are merged)")
     p.add_argument("-o", "--output", required=True, help="new bag directory")
     p.add_argument("--topics", nargs="+", default=[], help="keep these topics (default: all)")
@@ -212,9 +209,7 @@ def _filter(argv: list[str]) -> int:
     p.add_argument(
         "--end", type=float, default=None, metavar="S", help="s after the bag's first message: drop later"
     )
-    p.add_argument(
-        "--compression", choices=["none", "zstd", "lz4"], default="none", help="MCAP chunk compression"
-    )
+    _add_compression_argument(p)
     p.add_argument(
         "--max-bag-size", type=int, default=0, metavar="B", help="bytes: split files at this size (0: never)"
     )
@@ -225,7 +220,11 @@ def _filter(argv: list[str]) -> int:
         metavar="S",
         help="s: split files after this (0: never)",
     )
-    a = p.parse_args(argv)
+
+
+def _filter(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """A new bag with some of a bag's topics, a time range, other compression or file splits
+    (one output of `mts bag convert`, from options on the command line)."""
     from mts_core.bag.reader import open_bag
     from mts_core.bag.rewrite import OutputBag, rewrite
 
@@ -254,21 +253,19 @@ def _filter(argv: list[str]) -> int:
     return 0
 
 
-def _convert(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag convert",
-        description="As `ros2 bag convert`: merge input bags into, or split them across, output bags "
-        "described by an options file (top-level key output_bags: a list of rosbag2 "
-        "StorageOptions/RecordOptions entries: uri, topics, all_topics, regex, exclude_topics, "
-        "start_time_ns, end_time_ns, compression_format, max_bagfile_size, ...; docs/bags.md).",
-        formatter_class=FORMATTER,
-    )
+def _convert_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "-i", "--input", required=True, action="append", nargs="+", metavar=("URI", "STORAGE_ID"),
         help="an input bag (and optionally its storage id, mcap); may be given more than once",
     )  # fmt: skip
     p.add_argument("-o", "--output-options", required=True, help="YAML file of output_bags")
-    a = p.parse_args(argv)
+
+
+def _convert(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """As `ros2 bag convert`: merge input bags into, or split them across, output bags described
+    by an options file (top-level key output_bags: a list of rosbag2
+    StorageOptions/RecordOptions entries: uri, topics, all_topics, regex, exclude_topics,
+    start_time_ns, end_time_ns, compression_format, max_bagfile_size, ...; docs/bags.md)."""
     from mts_core.bag.rewrite import output_bags_from_yaml, rewrite
 
     inputs = []
@@ -282,19 +279,16 @@ def _convert(argv: list[str]) -> int:
     return 0
 
 
-def _recover(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag recover",
-        description="Rebuild a truncated bag (e.g. a recorder "
-        "killed mid-run) as a complete, indexed bag with metadata.yaml. Every complete "
-        "chunk is kept; only the chunk open at the crash (at most one flush interval) "
-        "is lost.",
-        formatter_class=FORMATTER,
-    )
-    p.add_argument("bag", help="bag directory or .mcap file")
+def _recover_arguments(p: argparse.ArgumentParser) -> None:
+    _add_bag_argument(p)
     p.add_argument("-o", "--output", default=None, help="new bag directory (default <bag>_recovered)")
-    p.add_argument("--compression", choices=["none", "zstd", "lz4"], default="none", help="chunk compression")
-    a = p.parse_args(argv)
+    _add_compression_argument(p, "chunk compression")
+
+
+def _recover(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """Rebuild a truncated bag (e.g. a recorder killed mid-run) as a complete, indexed bag with
+    metadata.yaml. Every complete chunk is kept; only the chunk open at the crash (at most one
+    flush interval) is lost."""
     from mts_core.bag.recover import recover
 
     report = recover(a.bag, a.output, a.compression)
@@ -302,20 +296,18 @@ def _recover(argv: list[str]) -> int:
     return 0
 
 
-def _export(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts bag export",
-        description="One CSV file per topic, fields flattened "
-        "(header.stamp.sec, position.0, ...); times in ns and s.",
-        formatter_class=FORMATTER,
-    )
-    p.add_argument("bag", help="bag directory or .mcap file")
+def _export_arguments(p: argparse.ArgumentParser) -> None:
+    _add_bag_argument(p)
     p.add_argument("--csv", required=True, metavar="DIR", help="directory for the CSV files (created)")
     p.add_argument("--topics", nargs="+", default=None, help="export only these topics")
     p.add_argument(
         "--overwrite", action="store_true", help="replace an earlier export in DIR (else DIR is refused)"
     )
-    a = p.parse_args(argv)
+
+
+def _export(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """One CSV file per topic, fields flattened (header.stamp.sec, position.0, ...); times in ns
+    and s."""
     from mts_core.bag.export import export_csv
 
     from mts_bringup.experiments.common import fresh_output
@@ -328,14 +320,19 @@ def _export(argv: list[str]) -> int:
     return 0
 
 
-COMMANDS = {
-    "record": _record,
-    "play": _play,
-    "info": _info,
-    "filter": _filter,
-    "convert": _convert,
-    "recover": _recover,
-    "export": _export,
+# verb -> (its arguments, what it does), as ros2cli's verb extensions are made: each verb has
+# its own parser, ``mts bag VERB``, whose description is the docstring of what the verb does
+Verb = tuple[
+    Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace, argparse.ArgumentParser], int]
+]
+COMMANDS: dict[str, Verb] = {
+    "record": (_record_arguments, _record),
+    "play": (_play_arguments, _play),
+    "info": (_info_arguments, _info),
+    "filter": (_filter_arguments, _filter),
+    "convert": (_convert_arguments, _convert),
+    "recover": (_recover_arguments, _recover),
+    "export": (_export_arguments, _export),
 }
 
 
@@ -343,20 +340,29 @@ def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(__doc__)
         return 0
-    cmd = COMMANDS.get(argv[0])
-    if cmd is None:
-        print(f"mts bag: unknown command {argv[0]!r} (one of {', '.join(COMMANDS)})", file=sys.stderr)
+    verb = argv[0]
+    if verb not in COMMANDS:
+        print(f"mts bag: unknown command {verb!r} (one of {', '.join(COMMANDS)})", file=sys.stderr)
         return 2
     from mts_core.bag.export import TopicNotInBag
     from mts_core.bag.reader import BagError
 
+    add_arguments, run = COMMANDS[verb]
+    # usage and errors name `mts bag VERB`, as each ros2 bag verb's do; the run gets the parser
+    # too, for the checks argparse cannot make
+    p = argparse.ArgumentParser(
+        prog=f"mts bag {verb}",
+        description=" ".join((run.__doc__ or "").split()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_arguments(p)
     # one answer for every verb: a bad value or a topic the bag lacks is the request's fault
     # (2), a bag that cannot be read or written is the run's (1); as ros2 bag, no traceback
     try:
-        return cmd(argv[1:])
+        return run(p.parse_args(argv[1:]), p)
     except (ValueError, TopicNotInBag) as e:
-        print(f"mts bag {argv[0]}: {e}", file=sys.stderr)
+        print(f"mts bag {verb}: {e}", file=sys.stderr)
         return 2
     except BagError as e:
-        print(f"mts bag {argv[0]}: {e}", file=sys.stderr)
+        print(f"mts bag {verb}: {e}", file=sys.stderr)
         return 1

@@ -119,6 +119,21 @@ class BenchResult:
         return self.skfuzzy_s / self.engine_s
 
 
+def _best_per_call(engine: Any, rows: list[list[float]], passes: int) -> float:
+    """Seconds per ``engine.evaluate`` call, the best of ``passes`` passes over ``rows``, after
+    an untimed warm-up over the first 200 rows so that first-call costs do not count. One
+    measure for every backend, so their figures compare."""
+    for x in rows[:200]:
+        engine.evaluate(x)
+    best = math.inf
+    for _ in range(passes):
+        t0 = time.perf_counter()
+        for x in rows:
+            engine.evaluate(x)
+        best = min(best, (time.perf_counter() - t0) / len(rows))
+    return best
+
+
 def bench_system(
     cs: Any,
     names: list[str],
@@ -170,25 +185,10 @@ def bench_system(
     t0 = time.perf_counter()
     ref = [ref_one(x) for x in rows[:n_ref]]
     t_sk = (time.perf_counter() - t0) / n_ref
-    for x in rows[:200]:  # warm-up
-        eng.evaluate(x)
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for x in rows:
-            eng.evaluate(x)
-        best = min(best, (time.perf_counter() - t0) / len(rows))
+    best = _best_per_call(eng, rows, passes=5)
     t_py = None
     if time_python and eng.backend != "python":
-        py = compile_control_system(cs, names, backend="python")
-        for x in rows[:200]:
-            py.evaluate(x)
-        t_py = math.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            for x in rows:
-                py.evaluate(x)
-            t_py = min(t_py, (time.perf_counter() - t0) / len(rows))
+        t_py = _best_per_call(compile_control_system(cs, names, backend="python"), rows, passes=3)
     pairs = list(zip(rows[:n_ref], ref, strict=True))
     if check > 0 and len(out_names) == 1:
         Xc = rng.uniform(lo_a - 0.1 * span, hi_a + 0.1 * span, size=(check, len(lo)))

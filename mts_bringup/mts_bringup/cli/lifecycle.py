@@ -21,10 +21,7 @@ SERVICE_WAIT = 5.0  # s: longest wait for a lifecycle service and its answer
 
 def build_parser() -> argparse.ArgumentParser:
     p, sub = s.family_parser(NAME, __doc__)
-    v = sub.add_parser("nodes", help="the nodes that have a lifecycle")
-    v.add_argument("-a", "--all", action="store_true", help="hidden nodes as well")
-    v.add_argument("-c", "--count-nodes", action="store_true", help="only the number of nodes")
-    s.add_node_arguments(v)
+    s.add_node_listing_arguments(sub.add_parser("nodes", help="the nodes that have a lifecycle"))
     v = sub.add_parser("get", help="the current state of one lifecycle node, or of all")
     s.completer(v.add_argument("node_name", nargs="?", help="node name; all lifecycle nodes if omitted"),
                 s.complete_nodes)  # fmt: skip
@@ -85,13 +82,7 @@ def _request(node: Any, srv_type: Any, service: str, request: Any) -> Any:
 
 
 def _nodes(a: Any) -> int:
-    with s.cli_node(a) as node:
-        names = s.settled(node, lambda: _lifecycle_nodes(node, a.all), a.spin_time)
-    if a.count_nodes:
-        print(len(names))
-    elif names:
-        print(*names, sep="\n")
-    return 0
+    return s.print_listing(s.listing(a, lambda node: _lifecycle_nodes(node, a.all)), a.count_nodes)
 
 
 def _get(a: Any) -> int:

@@ -17,10 +17,7 @@ NAME = "mts node"
 
 def build_parser() -> argparse.ArgumentParser:
     p, sub = s.family_parser(NAME, __doc__)
-    v = sub.add_parser("list", help="the nodes of the graph")
-    v.add_argument("-a", "--all", action="store_true", help="hidden nodes as well")
-    v.add_argument("-c", "--count-nodes", action="store_true", help="only the number of nodes")
-    s.add_node_arguments(v)
+    s.add_node_listing_arguments(sub.add_parser("list", help="the nodes of the graph"))
     v = sub.add_parser("info", help="a node's subscriptions, publishers, services and actions")
     s.completer(v.add_argument("node_name", help="node name (e.g. /rig/stepper_driver)"), s.complete_nodes)
     v.add_argument("--include-hidden", action="store_true", help="hidden topics and services as well")
@@ -29,19 +26,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _list(a: Any) -> int:
-    with s.cli_node(a) as node:
-        names = s.settled(node, lambda: sorted(s.node_names(node, a.all)), a.spin_time)
-    if a.count_nodes:
-        print(len(names))
-    elif names:
-        if len(set(names)) < len(names):
-            print(
-                "WARNING: Be aware that there are nodes in the graph that share an exact name, "
-                "which can have unintended side effects.",
-                file=sys.stderr,
-            )
-        print(*names, sep="\n")
-    return 0
+    names = s.listing(a, lambda node: sorted(s.node_names(node, a.all)))
+    if not a.count_nodes and len(set(names)) < len(names):
+        print(
+            "WARNING: Be aware that there are nodes in the graph that share an exact name, "
+            "which can have unintended side effects.",
+            file=sys.stderr,
+        )
+    return s.print_listing(names, a.count_nodes)
 
 
 def _section(title: str, entries: list[tuple[str, list[str]]], hidden: bool) -> None:

@@ -8,7 +8,6 @@ mts service call SERVICE TYPE [VALUES] [-r HZ]     (VALUES in YAML: '{data: true
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from typing import Any
 
@@ -20,9 +19,7 @@ NAME = "mts service"
 def build_parser() -> argparse.ArgumentParser:
     p, sub = s.family_parser(NAME, __doc__)
     v = sub.add_parser("list", help="the services of the graph")
-    v.add_argument("-t", "--show-types", action="store_true", help="also show each service's type")
-    v.add_argument("-c", "--count-services", action="store_true", help="only the number of services")
-    v.add_argument("--include-hidden-services", action="store_true", help="hidden services as well")
+    s.add_name_listing_arguments(v, "service")
     s.add_node_arguments(v)
     v = sub.add_parser("type", help="the type of a service")
     s.completer(v.add_argument("service_name", help="service name"), s.complete_services)
@@ -32,25 +29,19 @@ def build_parser() -> argparse.ArgumentParser:
                 s.complete_services)  # fmt: skip
     s.completer(v.add_argument("service_type", help="service type (e.g. std_srvs/srv/Trigger)"),
                 s.complete_service_types)  # fmt: skip
-    g = v.add_mutually_exclusive_group()
-    g.add_argument(
-        "values", nargs="?", default="{}", help="request fields in YAML ('{data: true}'); default all zero"
+    s.add_values_arguments(
+        v,
+        "request fields in YAML ('{data: true}'); default all zero",
+        "read the request fields from standard input",
     )
-    g.add_argument("--stdin", action="store_true", help="read the request fields from standard input")
     v.add_argument("-r", "--rate", type=float, metavar="N", help="Hz: repeat the call at this rate")
     s.add_node_arguments(v)
     return p
 
 
 def _list(a: Any) -> int:
-    with s.cli_node(a) as node:
-        found = s.settled(node, lambda: sorted(s.services(node, a.include_hidden_services)), a.spin_time)
-    if a.count_services:
-        print(len(found))
-        return 0
-    for n, types in found:
-        print(f"{n} [{', '.join(types)}]" if a.show_types else n)
-    return 0
+    found = s.listing(a, lambda node: sorted(s.services(node, a.include_hidden_services)))
+    return s.print_listing(s.typed_names(found, a.show_types), a.count_services)
 
 
 def _type(a: Any) -> int:
@@ -68,20 +59,13 @@ def _type(a: Any) -> int:
 def _call(a: Any) -> int:
     import rclpy
 
-    from mts_bringup.rostools.convert import parse_yaml_values, set_fields
-    from mts_bringup.rostools.interfaces import InterfaceError, get_service
+    from mts_bringup.rostools.interfaces import get_service
 
     if a.rate is not None and not a.rate > 0:
         raise s.CliError(f"--rate {a.rate}: must be > 0 Hz", 2)
-    try:
-        srv = get_service(a.service_type)
-    except InterfaceError as e:
-        raise s.CliError(str(e), 2) from None
-    try:
-        request = srv.Request()
-        set_fields(request, parse_yaml_values(sys.stdin.read() if a.stdin else a.values, "request"))
-    except ValueError as e:
-        raise s.CliError(f"Failed to populate field: {e}", 2) from None
+    srv = s.interface_class(get_service, a.service_type)
+    request = srv.Request()
+    s.fill(request, a, "request")
     with s.cli_node(a) as node:
         client = node.create_client(srv, a.service_name)
         if not client.service_is_ready():

@@ -20,44 +20,48 @@ import math
 import sys
 import time
 from collections import deque
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from mts_bringup.rostools import session as s
 from mts_bringup.rostools.qos import add_qos_arguments, profile_from_args, subscription_profile
+
+T = TypeVar("T")
 
 NAME = "mts topic"
 DEFAULT_WINDOW = 10000
 HZ_QUEUE_DEPTH = 1000  # messages held for `hz` while it waits for the CPU
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a positive integer")
-    return v
+def _checked(
+    convert: Callable[[str], T], ok: Callable[[T], bool], must: str, unreadable: str = ""
+) -> Callable[[str], T]:
+    """An argparse type: ``convert(text)`` where ``ok`` holds for it; otherwise argparse reports
+    "argument -w/--window: 'TEXT': MUST" (UNREADABLE instead, when given, for text ``convert``
+    cannot read) and exits 2. The number options differ only in what they convert to, test
+    and say."""
+
+    def parse(text: str) -> T:
+        try:
+            v = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: {unreadable or must}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{text!r}: {must}")
+        return v
+
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: not a number") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
-    return v
+_positive_int = _checked(int, lambda v: v > 0, "must be a positive integer")
+_nonnegative_int = _checked(int, lambda v: v >= 0, "must be an integer >= 0")
+_positive_float = _checked(float, lambda v: v > 0 and math.isfinite(v), "must be > 0", "not a number")
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 0")
-    return v
+def _filter_arg(p: argparse.ArgumentParser, help_: str, metavar: str | None = None) -> None:
+    """``--filter``: a Python expression of the message ``m`` (echo, hz), compiled by
+    :func:`_filter` into the test each message passes."""
+    p.add_argument("--filter", dest="filter_expr", metavar=metavar, help=help_)
 
 
 def _topic_arg(
@@ -70,9 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     p, sub = s.family_parser(NAME, __doc__)
 
     v = sub.add_parser("list", help="the topics of the graph")
-    v.add_argument("-t", "--show-types", action="store_true", help="also show each topic's type")
-    v.add_argument("-c", "--count-topics", action="store_true", help="only the number of topics")
-    v.add_argument("--include-hidden-topics", action="store_true", help="hidden topics as well")
+    s.add_name_listing_arguments(v, "topic")
     v.add_argument("-v", "--verbose", action="store_true", help="publishers and subscribers of each topic")
     s.add_node_arguments(v)
 
@@ -105,11 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--flow-style", action="store_true", help="YAML flow style (not with --csv)")
     v.add_argument("--no-lost-messages", action="store_true", help="do not report lost messages")
     v.add_argument("--raw", action="store_true", help="print the serialized bytes")
-    v.add_argument(
-        "--filter",
-        dest="filter_expr",
-        help="print only messages for which this Python expression of m is true",
-    )
+    _filter_arg(v, "print only messages for which this Python expression of m is true")
     v.add_argument("--once", action="store_true", help="print the first message and exit")
     v.add_argument("--timeout", type=_positive_float, metavar="S", help="s, stop after this long")
     v.add_argument("-i", "--include-message-info", action="store_true", help="also print each message's info")
@@ -119,9 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     _topic_arg(v)
     v.add_argument("-w", "--window", dest="window_size", type=_positive_int, default=DEFAULT_WINDOW, metavar="WINDOW",
                    help=f"window, in messages, of the statistics (default {DEFAULT_WINDOW})")  # fmt: skip
-    v.add_argument(
-        "--filter", dest="filter_expr", metavar="EXPR", help="count only messages for which EXPR of m is true"
-    )
+    _filter_arg(v, "count only messages for which EXPR of m is true", "EXPR")
     v.add_argument(
         "--wall-time", dest="use_wtime", action="store_true", help="measure on the wall clock, not ROS time"
     )
@@ -137,11 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
     _topic_arg(v)
     s.completer(v.add_argument("message_type", help="type (e.g. mts_interfaces/msg/SpeedCommand)"),
                 s.complete_message_types)  # fmt: skip
-    g = v.add_mutually_exclusive_group()
-    g.add_argument(
-        "values", nargs="?", default="{}", help="field values in YAML ('{speed: 0.05}'); default all zero"
+    s.add_values_arguments(
+        v, "field values in YAML ('{speed: 0.05}'); default all zero", "read the values from standard input"
     )
-    g.add_argument("--stdin", action="store_true", help="read the values from standard input")
     v.add_argument(
         "-r", "--rate", type=_positive_float, default=1.0, metavar="N", help="Hz, publishing rate (default 1)"
     )
@@ -171,15 +165,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _list(a: Any) -> int:
-    with s.cli_node(a) as node:
-        found = s.settled(node, lambda: sorted(s.topics(node, a.include_hidden_topics)), a.spin_time)
+    # the endpoint counts of -v are taken from the same settled graph as the names
+    def snapshot(node: Any) -> tuple[list[tuple[str, list[str]]], dict[str, tuple[int, int]]]:
+        found = sorted(s.topics(node, a.include_hidden_topics))
         counts = (
             {n: (node.count_publishers(n), node.count_subscribers(n)) for n, _ in found} if a.verbose else {}
         )
-    if a.count_topics:
-        print(len(found))
-        return 0
-    if a.verbose:
+        return found, counts
+
+    found, counts = s.listing(a, snapshot)
+    if a.verbose and not a.count_topics:
         for pub in (True, False):
             lines = ["Published topics:" if pub else "Subscribed topics:"]
             for n, types in found:
@@ -189,9 +184,7 @@ def _list(a: Any) -> int:
                     lines.append(f" * {n} [{', '.join(types)}] {c} {kind}{'s' if c > 1 else ''}")
             print("\n".join(lines) + "\n")
         return 0
-    for n, types in found:
-        print(f"{n} [{', '.join(types)}]" if a.show_types else n)
-    return 0
+    return s.print_listing(s.typed_names(found, a.show_types), a.count_topics)
 
 
 def _types_of(node: Any, topic: str, spin_time: float) -> list[str] | None:
@@ -229,12 +222,9 @@ def _type(a: Any) -> int:
 
 
 def _msg_class(node: Any, topic: str, type_name: str | None, wait: float) -> Any:
-    from mts_bringup.rostools.interfaces import InterfaceError, get_message
+    from mts_bringup.rostools.interfaces import get_message
 
-    try:
-        return get_message(type_name or s.wait_for_topic_type(node, topic, wait))
-    except InterfaceError as e:
-        raise s.CliError(str(e), 2) from None
+    return s.interface_class(get_message, type_name or s.wait_for_topic_type(node, topic, wait))
 
 
 def _filter(expr: str | None) -> Any:
@@ -419,20 +409,11 @@ def _bw(a: Any) -> int:
 def _pub(a: Any) -> int:
     import rclpy
 
-    from mts_bringup.rostools.convert import parse_yaml_values, set_fields
-    from mts_bringup.rostools.interfaces import InterfaceError, get_message
+    from mts_bringup.rostools.interfaces import get_message
 
-    try:
-        cls = get_message(a.message_type)
-    except InterfaceError as e:
-        raise s.CliError(str(e), 2) from None
-    text = sys.stdin.read() if a.stdin else a.values
-    try:
-        values = parse_yaml_values(text)
-        msg = cls()
-        stampers = set_fields(msg, values, expand_header_auto=True, expand_time_now=True)
-    except ValueError as e:
-        raise s.CliError(f"Failed to populate field: {e}", 2) from None
+    cls = s.interface_class(get_message, a.message_type)
+    msg = cls()
+    stampers = s.fill(msg, a, stamp_now=True)
     times = 1 if a.once else a.times
     wait_subs = (
         a.wait_matching_subscriptions if a.wait_matching_subscriptions is not None else int(times != 0)

@@ -6,14 +6,25 @@ import argparse
 from typing import Any
 
 
+def _policies() -> list[tuple[str, Any, str]]:
+    """The settings given by a short key, in the order of the help: (setting, its rclpy policy
+    enum, a note for its help). ``--qos-SETTING`` takes the enum's short keys and sets
+    ``profile.SETTING``; reliability and durability, when not given, follow what the
+    publishers offer (:func:`subscription_profile`)."""
+    from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSLivelinessPolicy, QoSReliabilityPolicy
+
+    offered = "; default: what the running endpoints offer"
+    return [
+        ("history", QoSHistoryPolicy, ""),
+        ("reliability", QoSReliabilityPolicy, offered),
+        ("durability", QoSDurabilityPolicy, offered),
+        ("liveliness", QoSLivelinessPolicy, ""),
+    ]
+
+
 def add_qos_arguments(p: argparse.ArgumentParser, verb: str, default_profile: str) -> None:
-    from rclpy.qos import (
-        QoSDurabilityPolicy,
-        QoSHistoryPolicy,
-        QoSLivelinessPolicy,
-        QoSPresetProfiles,
-        QoSReliabilityPolicy,
-    )
+    """ros2topic's add_qos_arguments: a preset, and one option per setting that overrides it."""
+    from rclpy.qos import QoSPresetProfiles
 
     p.add_argument(
         "--qos-profile",
@@ -24,24 +35,10 @@ def add_qos_arguments(p: argparse.ArgumentParser, verb: str, default_profile: st
     p.add_argument(
         "--qos-depth", metavar="N", type=int, help=f"queue size to {verb} with (overrides the profile)"
     )
-    p.add_argument(
-        "--qos-history", choices=QoSHistoryPolicy.short_keys(), help="history (overrides the profile)"
-    )
-    p.add_argument(
-        "--qos-reliability",
-        choices=QoSReliabilityPolicy.short_keys(),
-        help="reliability (overrides the profile; default: what the running endpoints offer)",
-    )
-    p.add_argument(
-        "--qos-durability",
-        choices=QoSDurabilityPolicy.short_keys(),
-        help="durability (overrides the profile; default: what the running endpoints offer)",
-    )
-    p.add_argument(
-        "--qos-liveliness",
-        choices=QoSLivelinessPolicy.short_keys(),
-        help="liveliness (overrides the profile)",
-    )
+    for name, policy, note in _policies():
+        p.add_argument(
+            f"--qos-{name}", choices=policy.short_keys(), help=f"{name} (overrides the profile{note})"
+        )
     p.add_argument(
         "--qos-liveliness-lease-duration-seconds",
         type=float,
@@ -51,35 +48,22 @@ def add_qos_arguments(p: argparse.ArgumentParser, verb: str, default_profile: st
 
 
 def qos_overridden(args: Any) -> bool:
-    return any(
-        getattr(args, k) is not None
-        for k in (
-            "qos_reliability", "qos_durability", "qos_depth", "qos_history", "qos_liveliness",
-            "qos_liveliness_lease_duration_seconds",
-        )
-    )  # fmt: skip
+    """Whether a setting was given: then a subscription takes exactly what was asked for, not
+    what the publishers offer."""
+    keys = ["qos_depth", "qos_liveliness_lease_duration_seconds", *(f"qos_{n}" for n, _, _ in _policies())]
+    return any(getattr(args, k) is not None for k in keys)
 
 
 def profile_from_args(args: Any) -> Any:
     """The preset named by --qos-profile with every --qos-* override applied."""
     from rclpy.duration import Duration
-    from rclpy.qos import (
-        QoSDurabilityPolicy,
-        QoSHistoryPolicy,
-        QoSLivelinessPolicy,
-        QoSPresetProfiles,
-        QoSReliabilityPolicy,
-    )
+    from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles
 
     profile = QoSPresetProfiles.get_from_short_key(args.qos_profile)
-    if args.qos_history:
-        profile.history = QoSHistoryPolicy.get_from_short_key(args.qos_history)
-    if args.qos_durability:
-        profile.durability = QoSDurabilityPolicy.get_from_short_key(args.qos_durability)
-    if args.qos_reliability:
-        profile.reliability = QoSReliabilityPolicy.get_from_short_key(args.qos_reliability)
-    if args.qos_liveliness:
-        profile.liveliness = QoSLivelinessPolicy.get_from_short_key(args.qos_liveliness)
+    for name, policy, _ in _policies():
+        key = getattr(args, f"qos_{name}")
+        if key:
+            setattr(profile, name, policy.get_from_short_key(key))
     lease = args.qos_liveliness_lease_duration_seconds
     if lease is not None and lease >= 0:
         profile.liveliness_lease_duration = Duration(nanoseconds=int(lease * 1e9))
@@ -103,24 +87,18 @@ def subscription_profile(node: Any, topic: str, args: Any) -> tuple[Any, list[st
     if not pubs:
         return profile, []
     notes = []
-    reliable = sum(1 for i in pubs if i.qos_profile.reliability == QoSReliabilityPolicy.RELIABLE)
-    latched = sum(1 for i in pubs if i.qos_profile.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL)
-    if reliable == len(pubs):
-        profile.reliability = QoSReliabilityPolicy.RELIABLE
-    else:
-        if reliable:
+    # what every publisher offers (reliable, transient local), else what connects to all of
+    # them, saying so as ros2cli does
+    for setting, policy, offered, fallback in (
+        ("reliability", QoSReliabilityPolicy, "RELIABLE", "BEST_EFFORT"),
+        ("durability", QoSDurabilityPolicy, "TRANSIENT_LOCAL", "VOLATILE"),
+    ):
+        offering = sum(1 for i in pubs if getattr(i.qos_profile, setting) == policy[offered])
+        if 0 < offering < len(pubs):
+            label = f"QoS{setting.capitalize()}Policy"
             notes.append(
-                "Some, but not all, publishers are offering QoSReliabilityPolicy.RELIABLE. Falling back "
-                "to QoSReliabilityPolicy.BEST_EFFORT as it will connect to all publishers"
+                f"Some, but not all, publishers are offering {label}.{offered}. Falling back "
+                f"to {label}.{fallback} as it will connect to all publishers"
             )
-        profile.reliability = QoSReliabilityPolicy.BEST_EFFORT
-    if latched == len(pubs):
-        profile.durability = QoSDurabilityPolicy.TRANSIENT_LOCAL
-    else:
-        if latched:
-            notes.append(
-                "Some, but not all, publishers are offering QoSDurabilityPolicy.TRANSIENT_LOCAL. Falling "
-                "back to QoSDurabilityPolicy.VOLATILE as it will connect to all publishers"
-            )
-        profile.durability = QoSDurabilityPolicy.VOLATILE
+        setattr(profile, setting, policy[offered if offering == len(pubs) else fallback])
     return profile, notes

@@ -60,6 +60,33 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_node_listing_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of a verb that lists nodes (``node list``, ``lifecycle nodes``), as ros2cli
+    spells them for both, then the node options; the verb lists with :func:`listing` and
+    prints with :func:`print_listing`."""
+    p.add_argument("-a", "--all", action="store_true", help="hidden nodes as well")
+    p.add_argument("-c", "--count-nodes", action="store_true", help="only the number of nodes")
+    add_node_arguments(p)
+
+
+def add_name_listing_arguments(p: argparse.ArgumentParser, kind: str) -> None:
+    """The options that ``topic list`` and ``service list`` share, as ros2cli spells them for
+    KIND (topic, service): -t for the types, -c for the count, hidden ones on request; the
+    verb prints with :func:`typed_names` and :func:`print_listing`."""
+    p.add_argument("-t", "--show-types", action="store_true", help=f"also show each {kind}'s type")
+    p.add_argument("-c", f"--count-{kind}s", action="store_true", help=f"only the number of {kind}s")
+    p.add_argument(f"--include-hidden-{kind}s", action="store_true", help=f"hidden {kind}s as well")
+
+
+def add_values_arguments(p: argparse.ArgumentParser, values_help: str, stdin_help: str) -> None:
+    """Where the fields of a message come from, as ``ros2 topic pub`` and ``ros2 service call``
+    take them: YAML on the command line (default all zero) or, with --stdin, standard input.
+    :func:`fill` reads them."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("values", nargs="?", default="{}", help=values_help)
+    g.add_argument("--stdin", action="store_true", help=stdin_help)
+
+
 def run_cli(
     name: str, parser: argparse.ArgumentParser, argv: list[str], dispatch: Callable[[Any], int]
 ) -> int:
@@ -235,6 +262,56 @@ def settled(node: Any, snapshot: Callable[[], T], spin_time: float) -> T:
         cur = _graph(node)
         if cur != last:
             last, since = cur, time.monotonic()
+
+
+def listing(args: Any, snapshot: Callable[[Any], T]) -> T:
+    """What a listing verb lists: ``snapshot(node)`` of the settled graph, seen by the tool's
+    own node (started and shut down here) within ``--spin-time``."""
+    with cli_node(args) as node:
+        return settled(node, lambda: snapshot(node), args.spin_time)
+
+
+def typed_names(found: list[tuple[str, list[str]]], show_types: bool) -> list[str]:
+    """Names as ``topic list`` and ``service list`` print them: 'NAME [TYPE, ...]' with -t."""
+    return [f"{n} [{', '.join(types)}]" if show_types else n for n, types in found]
+
+
+def print_listing(lines: list[str], count_only: bool) -> int:
+    """A listing as ros2cli prints it: one entry a line, or with ``-c`` only how many; exit 0."""
+    if count_only:
+        print(len(lines))
+    else:
+        for line in lines:
+            print(line)
+    return 0
+
+
+# --- interfaces -------------------------------------------------------------------------
+
+
+def interface_class(get: Callable[[str], T], identifier: str) -> T:
+    """``get(identifier)`` (``get_message``, ``get_service``) for a type the user named; a type
+    that is not installed is the request's fault: CliError, exit 2."""
+    from mts_bringup.rostools.interfaces import InterfaceError
+
+    try:
+        return get(identifier)
+    except InterfaceError as e:
+        raise CliError(str(e), 2) from None
+
+
+def fill(msg: Any, args: Any, what: str = "values", stamp_now: bool = False) -> list[Callable[[Any], None]]:
+    """Fill ``msg`` from the YAML of :func:`add_values_arguments`; a field that does not fit is
+    the request's fault: CliError "Failed to populate field: ...", exit 2. With ``stamp_now`` a
+    Header given as 'auto' and a Time given as 'now' are left to the setters returned
+    (``set_fields``), to be stamped at each publication."""
+    from mts_bringup.rostools.convert import parse_yaml_values, set_fields
+
+    try:
+        values = parse_yaml_values(sys.stdin.read() if args.stdin else args.values, what)
+        return set_fields(msg, values, expand_header_auto=stamp_now, expand_time_now=stamp_now)
+    except ValueError as e:
+        raise CliError(f"Failed to populate field: {e}", 2) from None
 
 
 # --- names ------------------------------------------------------------------------------
