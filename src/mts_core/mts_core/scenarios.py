@@ -20,6 +20,17 @@ from typing import Any
 EPS = 1e-9  # s: an event at t applies to the sample stamped t
 
 
+def _value_at(changes: tuple[tuple[float, float], ...], t: float, base: float) -> float:
+    """The value in force at ``t`` (s) under the step changes ``(t_change, value)``: the value
+    of the last change, in the order listed, at or before ``t`` (an event at t applies to the
+    sample stamped t); ``base`` before any."""
+    value = base
+    for t_change, v in changes:
+        if t + EPS >= t_change:
+            value = v
+    return value
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One run's timeline (SI units; times in s since the run started).
@@ -47,19 +58,11 @@ class Scenario:
 
     def target_at(self, t: float, base: float) -> float:
         """m/s, the target at ``t`` (``base`` before the first change)."""
-        v = base
-        for te, speed in self.targets:
-            if t + EPS >= te:
-                v = speed
-        return v
+        return _value_at(self.targets, t, base)
 
     def force_at(self, t: float, base: float) -> float:
         """N, the normal force at ``t`` (``base`` before the first change)."""
-        n = base
-        for te, force in self.forces:
-            if t + EPS >= te:
-                n = force
-        return n
+        return _value_at(self.forces, t, base)
 
     def sheet_force_at(self, t: float) -> float:
         """N, the downstream pair's force on the sheet at ``t``."""

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.analysis.metrics import RippleMetrics, StepMetrics, ripple_metrics, steady_slice, step_metrics
-from mts_core.analysis.series import Run
+from mts_core.analysis.series import Run, Series
 
 MIN_QUALITY = 0.6  # below: acquisition, or extrapolated past overdue edges (0.5); not a measurement
 
@@ -29,6 +29,12 @@ def measured_window(run: Run) -> NDArray[np.bool_]:
     out = np.zeros_like(mask)
     out[idx[0] : idx[-1] + 1] = mask[idx[0] : idx[-1] + 1]
     return out
+
+
+def _in_nip(truth: Series) -> NDArray[np.bool_]:
+    """Mask of the sim/truth samples taken with the sheet in the nip (``sheet_in_nip`` is
+    recorded as 0 or 1)."""
+    return truth["sheet_in_nip"] > 0.5
 
 
 def run_target(run: Run, default: float | None = None) -> float:
@@ -87,7 +93,7 @@ def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[fl
     out = {"steady": (ts, t1)}
     if run.has("truth"):
         tr = run["truth"]
-        nip = (tr["sheet_in_nip"] > 0.5) & (tr.t >= ts)
+        nip = _in_nip(tr) & (tr.t >= ts)
         if nip.any():
             out["sheet"] = (ts, float(tr.t[nip][-1]))
     return out
@@ -96,7 +102,7 @@ def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[fl
 def truth_ripple(run: Run, target: float, window: tuple[float, float]) -> RippleMetrics:
     """Ripple of the TRUE sheet speed (sim/truth) over ``window``."""
     tr = run["truth"]
-    sel = (tr.t >= window[0]) & (tr.t <= window[1]) & (tr["sheet_in_nip"] > 0.5)
+    sel = (tr.t >= window[0]) & (tr.t <= window[1]) & _in_nip(tr)
     r = target_at(run, tr.t[sel], target)
     return ripple_metrics(tr.t[sel], tr["sheet_velocity"][sel], tr["sheet_position"][sel], r)
 
@@ -168,6 +174,33 @@ def summarize(
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
 
 
+# plant-truth traces are drawn thinner and faded under the measured ones
+_TRUTH_STYLE: dict[str, Any] = {"lw": 0.8, "alpha": 0.7}
+# the report's panels, top to bottom: y label, legend position
+_PANELS = (
+    ("sheet speed (mm/s)", "lower right"),
+    ("roller surface speed (mm/s)", "lower right"),
+    ("slip (mm/s)", "upper right"),
+    ("command (mm/s)", "center right"),
+)
+
+
+def _trace(
+    ax: Any,
+    series: Series,
+    name: str,
+    t_ref: float,
+    label: str,
+    sel: NDArray[np.bool_] | None = None,
+    lw: float = 1.0,
+    **style: Any,
+) -> None:
+    """Plot the speed ``series[name]`` (m/s) in mm/s against the time since ``t_ref`` (s),
+    over the samples ``sel`` (all without)."""
+    t, y = (series.t, series[name]) if sel is None else (series.t[sel], series[name][sel])
+    ax.plot(t - t_ref, 1e3 * y, lw=lw, label=label, **style)
+
+
 def plot_report(run: Run, path: Path, title: str, target: float | None = None) -> Path:
     """Sheet speed, roller speeds, slip and command against time (the paper's Fig. 13)."""
     import matplotlib
@@ -180,61 +213,42 @@ def plot_report(run: Run, path: Path, title: str, target: float | None = None) -
     mask = measured_window(run)
     t_ref = float(s.t[mask][0]) if mask.any() else (float(s.t[0]) if len(s) else 0.0)
     r = run_target(run, target) if (run.has("controller") or target is not None) else None
-    ax = axes[0]
+    tr = run["truth"] if run.has("truth") else None
+    speed_ax, roller_ax, slip_ax, command_ax = axes
     if mask.any():
-        ax.plot(s.t[mask] - t_ref, 1e3 * s["velocity"][mask], lw=1.0, label="sheet (line sensors)")
-    if run.has("truth"):
-        tr = run["truth"]
-        sel = tr["sheet_in_nip"] > 0.5
-        ax.plot(
-            tr.t[sel] - t_ref, 1e3 * tr["sheet_velocity"][sel], lw=0.8, alpha=0.7, label="sheet (plant truth)"
-        )
+        _trace(speed_ax, s, "velocity", t_ref, "sheet (line sensors)", mask)
+    if tr is not None:
+        _trace(speed_ax, tr, "sheet_velocity", t_ref, "sheet (plant truth)", _in_nip(tr), **_TRUTH_STYLE)
     if r is not None:
-        ax.axhline(1e3 * r, color="k", ls="--", lw=0.8, label=f"target {1e3 * r:.0f} mm/s")
-    if r is not None:
+        speed_ax.axhline(1e3 * r, color="k", ls="--", lw=0.8, label=f"target {1e3 * r:.0f} mm/s")
         lo, hi = 1e3 * r * 0.93, 1e3 * r * 1.05
-        if run.has("truth"):  # a run that oscillates beyond the usual band is shown whole
-            tr = run["truth"]
-            v = 1e3 * tr["sheet_velocity"][(tr["sheet_in_nip"] > 0.5) & (tr.t >= t_ref)]
+        if tr is not None:  # a run that oscillates beyond the usual band is shown whole
+            v = 1e3 * tr["sheet_velocity"][_in_nip(tr) & (tr.t >= t_ref)]
             if v.size:
                 lo, hi = min(lo, float(v.min()) - 1.0), max(hi, float(v.max()) + 1.0)
-        ax.set_ylim(lo, hi)
-    ax.set_ylabel("sheet speed (mm/s)")
-    ax.legend(loc="lower right", fontsize=8)
-    ax = axes[1]
+        speed_ax.set_ylim(lo, hi)
     if run.has("rollers"):
-        ro = run["rollers"]
-        ax.plot(ro.t - t_ref, 1e3 * ro["driving"], lw=1.0, label="driving roller")
-        ax.plot(ro.t - t_ref, 1e3 * ro["driven"], lw=0.8, label="driven roller")
-    ax.set_ylabel("roller surface speed (mm/s)")
-    ax.legend(loc="lower right", fontsize=8)
-    ax = axes[2]
+        for shaft, lw in (("driving", 1.0), ("driven", 0.8)):
+            _trace(roller_ax, run["rollers"], shaft, t_ref, f"{shaft} roller", lw=lw)
     if run.has("slip"):
         sl = run["slip"]
         valid = sl["valid"] > 0.5
         if mask.any():  # only while the sheet speed is a measurement (not during acquisition)
             valid &= (sl.t >= s.t[mask][0]) & (sl.t <= s.t[mask][-1])
-        ax.plot(sl.t[valid] - t_ref, 1e3 * sl["slip"][valid], lw=1.0, label="slip (measured)")
-    if run.has("truth"):
-        tr = run["truth"]
-        sel = tr["sheet_in_nip"] > 0.5
-        ax.plot(tr.t[sel] - t_ref, 1e3 * tr["slip"][sel], lw=0.8, alpha=0.7, label="slip (plant truth)")
-    ax.set_ylabel("slip (mm/s)")
-    ax.legend(loc="upper right", fontsize=8)
-    ax = axes[3]
+        _trace(slip_ax, sl, "slip", t_ref, "slip (measured)", valid)
+    if tr is not None:
+        _trace(slip_ax, tr, "slip", t_ref, "slip (plant truth)", _in_nip(tr), **_TRUTH_STYLE)
     if run.has("command"):
-        c = run["command"]
-        ax.plot(c.t - t_ref, 1e3 * c["speed"], lw=1.0, label="speed command")
+        _trace(command_ax, run["command"], "speed", t_ref, "speed command")
     if run.has("controller"):
-        cs = run["controller"]
-        ax.plot(cs.t - t_ref, 1e3 * cs["trim"], lw=0.8, label="trim")
-    ax.set_ylabel("command (mm/s)")
-    ax.set_xlabel("time since the first line was read (s)")
-    ax.legend(loc="center right", fontsize=8)
-    if mask.any():
-        axes[0].set_xlim(min(-0.2, float(axes[0].get_xlim()[0])), float(s.t[mask][-1] - t_ref) + 0.3)
-    for a in axes:
+        _trace(command_ax, run["controller"], "trim", t_ref, "trim", lw=0.8)
+    command_ax.set_xlabel("time since the first line was read (s)")
+    for a, (ylabel, legend_at) in zip(axes, _PANELS, strict=True):
+        a.set_ylabel(ylabel)
+        a.legend(loc=legend_at, fontsize=8)
         a.grid(True, alpha=0.3)
+    if mask.any():
+        speed_ax.set_xlim(min(-0.2, float(speed_ax.get_xlim()[0])), float(s.t[mask][-1] - t_ref) + 0.3)
     fig.suptitle(title)
     path = Path(path)
     fig.savefig(path, dpi=110)

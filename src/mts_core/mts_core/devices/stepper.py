@@ -99,6 +99,7 @@ class StepperState:
     reason: str
 
 
+@dataclass(eq=False)
 class StepperLogic:
     """Commands in, drive output out: ramp, speed limit, watchdog, enable and e-stop.
 
@@ -119,21 +120,14 @@ class StepperLogic:
       ``reset`` (activation) keeps the latch.
     """
 
-    def __init__(
-        self,
-        geometry: StepperGeometry,
-        accel_limit: float = ACCEL_LIMIT,
-        max_speed: float = MAX_SPEED,
-        command_timeout: float = COMMAND_TIMEOUT,
-        max_dt: float = MAX_DT,
-        allow_reverse: bool = False,
-    ) -> None:
-        self.geometry = geometry
-        self.max_dt = max_dt
-        self.accel_limit = accel_limit
-        self.max_speed = max_speed
-        self.command_timeout = command_timeout
-        self.allow_reverse = allow_reverse
+    geometry: StepperGeometry
+    accel_limit: float = ACCEL_LIMIT  # m/s^2 at the roller surface
+    max_speed: float = MAX_SPEED  # m/s, largest target magnitude
+    command_timeout: float = COMMAND_TIMEOUT  # s, longest silence before the watchdog stops
+    max_dt: float = MAX_DT  # s, longest interval one update ramps over
+    allow_reverse: bool = False  # negative targets allowed (down to -max_speed), else clipped to 0
+
+    def __post_init__(self) -> None:
         self.last_clip = ""
         self.target = 0.0
         self.speed = 0.0

@@ -416,54 +416,41 @@ def _core_py(B: FloatArray) -> float:
     return res
 
 
-def _k1(B: FloatArray, x0: float) -> float:
-    B[int(B[H_IN])] = x0
+def _with_inputs_py(B: FloatArray, x: tuple[float, ...]) -> float:
+    """Write the inputs ``x`` into the buffer's input slots, then evaluate (``_core``).
+
+    The arity kernels hand their arguments over as one tuple. numba inlines this into each
+    of them (``inline="always"``: typed for the kernel's tuple length inside the kernel's own
+    compilation, no separate function to compile or cache), so a kernel compiles and runs as
+    fast as one with its stores written out."""
+    o = int(B[H_IN])
+    for i in range(len(x)):
+        B[o + i] = x[i]
     return _core(B)
+
+
+def _k1(B: FloatArray, x0: float) -> float:
+    return _with_inputs(B, (x0,))
 
 
 def _k2(B: FloatArray, x0: float, x1: float) -> float:
-    o = int(B[H_IN])
-    B[o] = x0
-    B[o + 1] = x1
-    return _core(B)
+    return _with_inputs(B, (x0, x1))
 
 
 def _k3(B: FloatArray, x0: float, x1: float, x2: float) -> float:
-    o = int(B[H_IN])
-    B[o] = x0
-    B[o + 1] = x1
-    B[o + 2] = x2
-    return _core(B)
+    return _with_inputs(B, (x0, x1, x2))
 
 
 def _k4(B: FloatArray, x0: float, x1: float, x2: float, x3: float) -> float:
-    o = int(B[H_IN])
-    B[o] = x0
-    B[o + 1] = x1
-    B[o + 2] = x2
-    B[o + 3] = x3
-    return _core(B)
+    return _with_inputs(B, (x0, x1, x2, x3))
 
 
 def _k5(B: FloatArray, x0: float, x1: float, x2: float, x3: float, x4: float) -> float:
-    o = int(B[H_IN])
-    B[o] = x0
-    B[o + 1] = x1
-    B[o + 2] = x2
-    B[o + 3] = x3
-    B[o + 4] = x4
-    return _core(B)
+    return _with_inputs(B, (x0, x1, x2, x3, x4))
 
 
 def _k6(B: FloatArray, x0: float, x1: float, x2: float, x3: float, x4: float, x5: float) -> float:
-    o = int(B[H_IN])
-    B[o] = x0
-    B[o + 1] = x1
-    B[o + 2] = x2
-    B[o + 3] = x3
-    B[o + 4] = x4
-    B[o + 5] = x5
-    return _core(B)
+    return _with_inputs(B, (x0, x1, x2, x3, x4, x5))
 
 
 def _kb(B: FloatArray) -> float:
@@ -476,9 +463,11 @@ _ARITY: dict[int, Callable[..., float]] = {1: _k1, 2: _k2, 3: _k3, 4: _k4, 5: _k
 # time, so they are rebound to dispatchers when numba is present
 _centroid: Any = _centroid_py
 _core: Any = _core_py
+_with_inputs: Any = _with_inputs_py
 if numba is not None:
     _centroid = numba.njit(cache=True)(_centroid_py)
     _core = numba.njit(cache=True)(_core_py)
+    _with_inputs = numba.njit(inline="always")(_with_inputs_py)
 
 
 @cache

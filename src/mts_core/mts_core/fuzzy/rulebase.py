@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -134,19 +135,19 @@ def _parse_expr(text: str, model: FuzzyModel, where: str) -> Node:
         except ModelError as e:
             raise RuleBaseError(f"{where}: {e}") from None
 
-    def conj() -> Node:
-        n = atom()
-        while peek() == "&":
+    def chain(op: str, kind: str, operand: Callable[[], Node]) -> Node:
+        """``operand (op operand)*``, grouped to the left: ``a & b & c`` is ((a & b) & c)."""
+        n = operand()
+        while peek() == op:
             take()
-            n = ("and", n, atom())
+            n = (kind, n, operand())
         return n
 
+    def conj() -> Node:
+        return chain("&", "and", atom)
+
     def disj() -> Node:
-        n = conj()
-        while peek() == "|":
-            take()
-            n = ("or", n, conj())
-        return n
+        return chain("|", "or", conj)
 
     node = disj()
     if i != len(toks):

@@ -1,7 +1,9 @@
-"""Friction laws of the nip and the guide, with their slopes for the implicit integrator.
+"""Friction laws of the nip, the guide and the bearings, with their slopes for the implicit
+integrator.
 
-Each law returns ``(F, dF/d(dv))``: the tangential force in N that a surface moving faster by
-``dv`` (m/s) exerts on the slower one, and its derivative with respect to ``dv``.
+Each contact law returns ``(F, dF/d(dv))``: the tangential force in N that a surface moving
+faster by ``dv`` (m/s) exerts on the slower one, and its derivative with respect to ``dv``.
+The bearing law (:func:`make_bearing`) returns a shaft's friction torque and its slope.
 
 * ``coulomb``: the paper's law, F = mu N sgn(dv) (eqs. 3-5). sgn() is regularised linearly over
   ``coulomb_velocity`` so an implicit step can stick; below that speed the contact sticks.
@@ -124,3 +126,28 @@ def make_law(mu_n: float, coulomb_law: bool, c_creep: float, v_min: float, v_eps
         return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr), 0
 
     return creep_fast
+
+
+Bearing = Callable[[float], tuple[float, float]]
+
+
+def make_bearing(t_c: float, c_v: float, w_eps: float) -> Bearing:
+    """``bearing(omega) -> (T_b, dT_b/d(omega))`` for one shaft, its constants bound.
+
+    T_b (N m) is the bearings' friction torque resisting the shaft speed ``omega`` (rad/s),
+    T_b1 and T_b2 of eqs. (3) and (5): Coulomb ``t_c`` (N m) plus viscous ``c_v`` (N m s/rad),
+    T_b = t_c sgn(omega) + c_v omega, with sgn() regularised linearly over ``|omega| < w_eps``
+    (rad/s) as the nip's Coulomb law is, so that an implicit step can bring the shaft to rest.
+    The slope (N m s/rad) linearises T_b in the step. Both shafts use the same law; the
+    integrator calls it every substep, hence the closure.
+    """
+    stick = t_c / w_eps + c_v  # N m s/rad, the slope inside the regularised band
+
+    def bearing(omega: float) -> tuple[float, float]:
+        if omega > w_eps:
+            return t_c + c_v * omega, c_v
+        if omega < -w_eps:
+            return -t_c + c_v * omega, c_v
+        return stick * omega, stick
+
+    return bearing

@@ -61,11 +61,19 @@ class _Constants:
         self.em_damping = mo.em_damping
         tb = cfg.testbed if cfg.profile == "testbed" else None
         enc_torque = tb.encoder_torque if tb is not None else 0.0
-        self.tc1, self.cv1 = ro.bearing_torque_driving + enc_torque, ro.bearing_viscous_driving
-        self.tc2, self.cv2 = ro.bearing_torque_driven + enc_torque, ro.bearing_viscous_driven
+        # T_b1, T_b2 of eqs. (3) and (5); sgn() regularised over the shaft speed at which the
+        # roller surface moves at coulomb_velocity
+        self.bearing1 = contact.make_bearing(
+            ro.bearing_torque_driving + enc_torque,
+            ro.bearing_viscous_driving,
+            co.coulomb_velocity / ro.radius_driving,
+        )
+        self.bearing2 = contact.make_bearing(
+            ro.bearing_torque_driven + enc_torque,
+            ro.bearing_viscous_driven,
+            co.coulomb_velocity / ro.radius_driven,
+        )
         self.v_eps = co.coulomb_velocity
-        self.w_eps1 = co.coulomb_velocity / ro.radius_driving
-        self.w_eps2 = co.coulomb_velocity / ro.radius_driven
         self.v_min = co.creep_speed_min
         self.mu3 = cfg.guide.mu
         self.length = cfg.sheet.length
@@ -340,8 +348,7 @@ class Plant:
         f_full = abs(step_rate) / k.microsteps
         T_po = k.holding_torque / math.sqrt(1.0 + (f_full / k.pullout_corner) ** 2)
         c_d = k.em_damping if enabled else 0.0
-        tc1, cv1, tc2, cv2 = k.tc1, k.cv1, k.tc2, k.cv2
-        w_eps1, w_eps2, v_eps = k.w_eps1, k.w_eps2, k.v_eps
+        bearing1, bearing2, v_eps = k.bearing1, k.bearing2, k.v_eps
         mu3, length = k.mu3, k.length
         mu1n, mu2n, murrn = self._mu1n, self._mu2n, self._murrn
         law1, law2, law_rr = self._laws
@@ -384,18 +391,8 @@ class Plant:
                 self._k_wrap = 0
                 T0 = k_m = 0.0
             # bearings: Coulomb (regularised) + viscous, linearised
-            if om1 > w_eps1:
-                Tb1, dTb1 = tc1 + cv1 * om1, cv1
-            elif om1 < -w_eps1:
-                Tb1, dTb1 = -tc1 + cv1 * om1, cv1
-            else:
-                Tb1, dTb1 = (tc1 / w_eps1 + cv1) * om1, tc1 / w_eps1 + cv1
-            if om2 > w_eps2:
-                Tb2, dTb2 = tc2 + cv2 * om2, cv2
-            elif om2 < -w_eps2:
-                Tb2, dTb2 = -tc2 + cv2 * om2, cv2
-            else:
-                Tb2, dTb2 = (tc2 / w_eps2 + cv2) * om2, tc2 / w_eps2 + cv2
+            Tb1, dTb1 = bearing1(om1)
+            Tb2, dTb2 = bearing2(om2)
             a1 = J1 / h + k_m * h + c_d + dTb1
             r1 = J1 / h * om1 + T0 + c_d * w_c - Tb1 + dTb1 * om1 + load_torque
             a3 = J2 / h + dTb2
