@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from mts_core.plant import Plant, PlantConfig
-from mts_core.plant.config import G
+from mts_core.plant.config import FlexibleConfig, G
 from mts_core.plant.flexible import SegmentChain
 
 EI = 2.25e9 * 1e-4**3 / 12 * 0.210  # N m^2, the plant's sheet (plate reading, full width)
@@ -78,7 +78,7 @@ def test_sheet_decelerates_under_coulomb_guide_friction(mu: float) -> None:
 def settle_cantilever(kappa: float, n: int = 40, length: float = 0.12) -> float:
     """Tip drop / length of a clamped chain with kappa = w L^3 / (E I), settled with damping."""
     mu = kappa * EI / (G * length**3)
-    chain = SegmentChain(n, length / n, EI, mu, damping_time=0.05, theta=1.0)
+    chain = SegmentChain(FlexibleConfig(n, length / n, damping_time=0.05, theta=1.0), EI, mu)
     chain.set_free(n)
     prev = 0.0
     for i in range(5000):
@@ -105,7 +105,7 @@ def test_first_natural_frequency_of_a_clamped_strip() -> None:
     """omega1 = (beta1 L)^2 sqrt(EI / (rho A L^4)), beta1 L = 1.8751, within 1 %."""
     mu, length, n = 0.0168, 0.10, 40
     omega_theory = 1.8751**2 * math.sqrt(EI / (mu * length**4))
-    chain = SegmentChain(n, length / n, EI, mu, damping_time=1e-3, theta=0.5, gravity=0.0)
+    chain = SegmentChain(FlexibleConfig(n, length / n, damping_time=1e-3, theta=0.5), EI, mu, gravity=0.0)
     chain.set_free(n)
     x = (np.arange(n)[::-1] + 0.5) / n  # distance of each segment from the clamp / L
     chain.theta[:n] = -0.01 * (2 * x - x * x)  # a static-deflection-like shape: mostly mode 1
@@ -125,7 +125,7 @@ def test_energy_is_conserved_without_friction_or_damping() -> None:
     """A strip released flat swings under gravity; kinetic + spring + gravity energy stays
     constant within 1 % of the largest kinetic energy reached."""
     length, n = 0.062, 30
-    chain = SegmentChain(n, length / n, EI, EI / (G * length**3), damping_time=0.0, theta=0.5)
+    chain = SegmentChain(FlexibleConfig(n, length / n, damping_time=0.0, theta=0.5), EI, EI / (G * length**3))
     chain.set_free(n)
     e0 = sum(chain.energy())
     drift, kin_max = 0.0, 0.0

@@ -32,7 +32,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from mts_core.plant.config import G
+from mts_core.plant.config import FlexibleConfig, G
 
 FloatArray = NDArray[np.float64]
 Floor = Callable[[FloatArray], FloatArray]
@@ -42,14 +42,12 @@ class SegmentChain:
     """Free overhang of a segmented sheet; see the module docstring for coordinates.
 
     Args:
-        n_segments: 1, segments in the whole sheet (the paper: 99).
-        segment_length: m, L (the paper: 3 mm).
+        chain: the chain's discretisation and joints (FlexibleConfig: n_segments, 1;
+            segment_length L, m; damping_time, s, joint damper c = k * damping_time;
+            contact_stiffness, N/m, and contact_damping, N s/m, the penalty per node against
+            the floor; theta, 1, the implicit weight in [0.5, 1]).
         ei: N m^2, bending stiffness of the whole width; joint spring k = EI / L.
         mass_per_length: kg/m, of the whole width; segment mass m = mass_per_length * L.
-        damping_time: s, joint damper c = k * damping_time.
-        contact_stiffness: N/m, penalty stiffness per node against the floor.
-        contact_damping: N s/m, penalty damping per node.
-        theta: 1, implicit weight in [0.5, 1].
         floor: maps node x positions (m) to the floor height (m, -inf where there is none),
             or None for no contact.
         gravity: m/s^2, downward.
@@ -57,38 +55,34 @@ class SegmentChain:
 
     def __init__(
         self,
-        n_segments: int,
-        segment_length: float,
+        chain: FlexibleConfig,
         ei: float,
         mass_per_length: float,
-        damping_time: float = 0.0,
-        contact_stiffness: float = 0.0,
-        contact_damping: float = 0.0,
-        theta: float = 0.5,
         floor: Floor | None = None,
         gravity: float = G,
     ) -> None:
+        c = chain
         for name, value, lo in (
-            ("n_segments", n_segments, 1),
-            ("segment_length", segment_length, 1e-9),
+            ("n_segments", c.n_segments, 1),
+            ("segment_length", c.segment_length, 1e-9),
             ("ei", ei, 1e-15),
             ("mass_per_length", mass_per_length, 1e-12),
-            ("damping_time", damping_time, 0.0),
-            ("contact_stiffness", contact_stiffness, 0.0),
-            ("contact_damping", contact_damping, 0.0),
+            ("damping_time", c.damping_time, 0.0),
+            ("contact_stiffness", c.contact_stiffness, 0.0),
+            ("contact_damping", c.contact_damping, 0.0),
         ):
             if not value >= lo:
                 raise ValueError(f"{name} = {value} is below its limit {lo}")
-        if not 0.5 <= theta <= 1.0:
-            raise ValueError(f"theta = {theta} is outside its limits [0.5, 1]")
-        self.n_segments = n_segments
-        self.L = segment_length
-        self.m = mass_per_length * segment_length
-        self.k = ei / segment_length
-        self.c = self.k * damping_time
-        self.kc = contact_stiffness
-        self.cc = contact_damping
-        self.alpha = theta
+        if not 0.5 <= c.theta <= 1.0:
+            raise ValueError(f"theta = {c.theta} is outside its limits [0.5, 1]")
+        n_segments = self.n_segments = c.n_segments
+        self.L = c.segment_length
+        self.m = mass_per_length * c.segment_length
+        self.k = ei / c.segment_length
+        self.c = self.k * c.damping_time
+        self.kc = c.contact_stiffness
+        self.cc = c.contact_damping
+        self.alpha = c.theta
         self.floor = floor
         self.g = gravity
         p = np.arange(n_segments, dtype=np.float64)

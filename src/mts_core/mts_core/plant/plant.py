@@ -178,15 +178,7 @@ class Plant:
         self.chain: SegmentChain | None = None
         if sh.model == "flexible":
             self.chain = SegmentChain(
-                fx.n_segments,
-                fx.segment_length,
-                sh.ei,
-                sh.mass_per_length,
-                fx.damping_time,
-                fx.contact_stiffness,
-                fx.contact_damping,
-                fx.theta,
-                feed_floor(self.R2, cfg.guide.drop, cfg.guide.start),
+                fx, sh.ei, sh.mass_per_length, feed_floor(self.R2, cfg.guide.drop, cfg.guide.start)
             )
         # state
         self.t = 0.0
