@@ -183,13 +183,11 @@ def config_dir() -> Path:
 
 
 def read_yaml(path: Path) -> Any:
-    """YAML from a file; a syntax error names the file and the line."""
+    """YAML from a file; a file that cannot be read is named, a syntax error with its line."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as e:
         raise GraphError(f"{path}: cannot read: {e.strerror}") from None
-    try:
-        return yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""

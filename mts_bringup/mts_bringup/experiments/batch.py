@@ -433,7 +433,7 @@ def _on_dask(
 
 def add_batch_options(parser: Any, resume: bool = True) -> None:
     """--cluster, --workers (and --resume) of a batch verb."""
-    from mts_bringup.experiments.common import number
+    from mts_bringup.experiments.options import number
 
     parser.add_argument(
         "--cluster",

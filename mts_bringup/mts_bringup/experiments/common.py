@@ -8,7 +8,6 @@ feeds the sheet; the run ends when the line sensors have lost the sheet.
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import json
 import math
@@ -27,59 +26,9 @@ from mts_bringup.isolation import Domain, DomainError, choose
 from mts_bringup.runner import Runner
 
 SHEET_LENGTH = 0.294  # m, paper section 2.2
-
-# Argument limits of the experiment verbs (SI units). They are those of the node parameters
-# the values end up in: sim_plant normal_force and seed, fuzzy_controller target_speed (at most
-# its max_speed 0.2 m/s), stepper_driver max_speed (0.3 m/s, open-loop sweeps).
-FORCE_RANGE = (0.01, 20.0)  # N, total nip normal force of a closed-loop run
-TARGET_SPEED_RANGE = (0.001, 0.2)  # m/s
-SEED_RANGE = (0, 2**31 - 1)
-
-
-def number(what: str, lo: float, hi: float, integer: bool = False) -> Callable[[str], Any]:
-    """An argparse ``type``: a finite number (an integer if ``integer``) in [lo, hi]. A bad
-    value is refused by argparse before anything starts: the reason on stderr, exit 2."""
-    import argparse
-
-    def parse(text: str) -> float | int:
-        try:
-            v: float | int = int(text) if integer else float(text)
-        except ValueError:
-            kind = "an integer" if integer else "a number"
-            raise argparse.ArgumentTypeError(f"{what} must be {kind}, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{what} must be finite, got {text}")
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{what} = {text} is outside [{lo}, {hi}]")
-        return v
-
-    return parse
-
-
-def add_run_arguments(p: Any) -> None:
-    """--force, --speed, --model, --seed of a closed-loop run (demo, step), checked by argparse."""
-    p.add_argument("--force", type=number("force (N)", *FORCE_RANGE), default=0.7,
-                   help="total nip normal force, N (sim only; default 0.7)")  # fmt: skip
-    p.add_argument("--speed", type=number("speed (m/s)", *TARGET_SPEED_RANGE), default=0.06,
-                   help="target sheet speed, m/s (default 0.06)")  # fmt: skip
-    p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
-    p.add_argument("--seed", type=number("seed", *SEED_RANGE, integer=True), default=0,
-                   help="plant random seed (sim only)")  # fmt: skip
-
-
-def number_list(what: str, lo: float, hi: float) -> Callable[[str], list[float]]:
-    """An argparse ``type``: comma-separated finite numbers, each in [lo, hi], at least one."""
-    import argparse
-
-    one = number(what, lo, hi)
-
-    def parse(text: str) -> list[float]:
-        vals = [one(x.strip()) for x in text.split(",") if x.strip()]
-        if not vals:
-            raise argparse.ArgumentTypeError(f"{what} is empty")
-        return vals
-
-    return parse
+# s of wall time after which a run stops wherever it has got to: the safety net against a graph
+# that stalls or a sheet the operator never feeds, not a limit a run is meant to reach
+WALL_TIMEOUT = 180.0
 
 
 class UsageError(ValueError):
@@ -94,14 +43,6 @@ class RunFailed(RuntimeError):
 RUN_ENTRIES = (
     "ros_env", "bag", "logs", "logs.txt", "summary.json", "results.csv", "metrics.csv", "runs", "batch.json",
 )  # fmt: skip
-
-
-def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace what an earlier run left in --out (without it an --out that holds a run is refused)",
-    )
 
 
 def fresh_output(
@@ -226,7 +167,8 @@ class RunResult:
 
 
 class _Watch:
-    """Follows sim/truth (simulation) or sheet/state (rig) from the runner's node."""
+    """Follows the sheet from the runner's node: the plant's sim/truth in simulation, the
+    estimator's sheet/state on the rig (where there is no truth to read)."""
 
     def __init__(self, runner: Runner, rig: bool) -> None:
         self.lock = threading.Lock()
@@ -241,29 +183,32 @@ class _Watch:
         if rig:
             from mts_interfaces.msg import SheetState
 
-            runner.node.create_subscription(SheetState, f"{ns}/sheet/state", self._on_state, SAMPLE_QOS)
+            runner.node.create_subscription(
+                SheetState,
+                f"{ns}/sheet/state",
+                lambda m: self._on_sheet(m.header.stamp, m.position, m.sheet_present),
+                SAMPLE_QOS,
+            )
         else:
             from mts_interfaces.msg import PlantTruth
 
-            runner.node.create_subscription(PlantTruth, f"{ns}/sim/truth", self._on_truth, SAMPLE_QOS)
+            runner.node.create_subscription(
+                PlantTruth,
+                f"{ns}/sim/truth",
+                lambda m: self._on_sheet(m.header.stamp, m.sheet_position, m.sheet_in_nip),
+                SAMPLE_QOS,
+            )
 
-    def _on_truth(self, msg: Any) -> None:
+    def _on_sheet(self, stamp: Any, position: float, present: bool) -> None:
+        """One sample of the sheet, from either topic: when it was taken, where the sheet is,
+        and whether it is there (in the nip in simulation; seen by the line sensors on the
+        rig). It is gone at the first sample without it after one with it, and back should
+        it show again."""
         with self.lock:
-            self.sim_time = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            self.position = msg.sheet_position
+            self.sim_time = stamp.sec + 1e-9 * stamp.nanosec
+            self.position = position
             self.last_msg_wall = time.monotonic()
-            if msg.sheet_in_nip:
-                self.seen_sheet = True
-                self.sheet_gone_at = None
-            elif self.seen_sheet and self.sheet_gone_at is None:
-                self.sheet_gone_at = self.sim_time
-
-    def _on_state(self, msg: Any) -> None:
-        with self.lock:
-            self.sim_time = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            self.position = msg.position
-            self.last_msg_wall = time.monotonic()
-            if msg.sheet_present:
+            if present:
                 self.seen_sheet = True
                 self.sheet_gone_at = None
             elif self.seen_sheet and self.sheet_gone_at is None:
@@ -277,7 +222,6 @@ def run_recorded(
     rig: bool = False,
     max_sim_time: float = 12.0,
     settle_after: float = 0.3,
-    wall_timeout: float = 180.0,
     progress: Progress | None = None,
     quiet: bool = True,
     sim_seconds: float | None = None,
@@ -287,7 +231,10 @@ def run_recorded(
     """Start the graph recorded to ``out/bag``, feed one sheet, stop when it has gone
     (or, with ``sim_seconds``, once that much time has been simulated: enough for a steady
     slip reading without waiting for the whole sheet). ``before_run(runner)`` runs once the
-    graph is up (on the rig: the operator sets and confirms the normal force).
+    graph is up (on the rig: the operator sets and confirms the normal force). A sheet
+    not gone by ``max_sim_time`` ends the run incomplete; either way it runs ``settle_after``
+    s of simulated time more (the sheet coasts clear of the line sensors), and never longer
+    than WALL_TIMEOUT s of wall time.
 
     The graph goes on ``domain`` (else the Runner chooses: a domain of its own), written to
     ``out/ros_env``. A process the run needs that ends by itself (the recorder cannot create
@@ -341,8 +288,8 @@ def run_recorded(
                 elif gone is not None or st >= max_sim_time:
                     completed = st < max_sim_time
                     done_at.append(st)
-                return time.monotonic() - t_wall > wall_timeout
-            return st >= done_at[0] + settle_after or time.monotonic() - t_wall > wall_timeout
+                return time.monotonic() - t_wall > WALL_TIMEOUT
+            return st >= done_at[0] + settle_after or time.monotonic() - t_wall > WALL_TIMEOUT
 
         runner.run(finished)
         if runner.failed:

@@ -15,14 +15,12 @@ from pathlib import Path
 from mts_core.bag.reader import BagError
 
 from mts_bringup.experiments.analyze import analyze, print_summary
-from mts_bringup.experiments.common import (
-    Progress,
+from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.options import (
     add_overwrite_option,
+    add_profile_option,
     add_run_arguments,
-    guarded,
-    run_dir,
-    run_recorded,
-    verb_domain,
+    run_arguments,
 )
 
 
@@ -38,12 +36,11 @@ def main(argv: list[str]) -> int:
         help="controller (default fuzzy4)",
     )
     add_run_arguments(p)
-    p.add_argument(
-        "--profile",
-        default="testbed",
-        choices=["ideal", "testbed"],
-        help="plant profile (sim only): testbed (default: the paper's rig, its sensing and "
+    add_profile_option(
+        p,
+        "plant profile (sim only): testbed (default: the paper's rig, its sensing and "
         "disturbances; docs/plant.md) or ideal (clean physics)",
+        default="testbed",
     )
     p.add_argument(
         "--rig", action="store_true", help="run on the hardware (backends hw); feed the sheet by hand"
@@ -56,9 +53,7 @@ def main(argv: list[str]) -> int:
 
 def _demo(ns: argparse.Namespace) -> int:
     out = run_dir("demo", ns.out, ns.overwrite)
-    args = {"controller": ns.controller, "target_speed": str(ns.speed)}
-    if not ns.rig:
-        args.update(normal_force=str(ns.force), sheet_model=ns.model, seed=str(ns.seed), profile=ns.profile)
+    args = run_arguments(ns, ns.controller)
     print(
         f"mts demo: {'rig' if ns.rig else f'simulated rig ({ns.profile} profile)'}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s target, "
         f"{ns.controller}; writing {out}"

@@ -20,7 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.experiments.common import Progress, add_overwrite_option, guarded, run_dir, write_json
+from mts_bringup.experiments.common import Progress, guarded, run_dir, write_json
+from mts_bringup.experiments.options import add_overwrite_option
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
 SPEEDS = (0.03, 0.06, 0.12, 0.15)  # m/s

@@ -27,12 +27,12 @@ from mts_bringup.experiments.batch import (
     verify_on_graph,
     write_table,
 )
-from mts_bringup.experiments.common import (
+from mts_bringup.experiments.common import UsageError, guarded
+from mts_bringup.experiments.options import (
     FORCE_RANGE,
     SEED_RANGE,
-    UsageError,
     add_overwrite_option,
-    guarded,
+    add_profile_option,
     number,
 )
 
@@ -82,11 +82,8 @@ def add_set_options(p: argparse.ArgumentParser, samples: int) -> None:
         default=samples,
         help=f"Monte Carlo samples per controller (default {samples})",
     )
-    p.add_argument(
-        "--profile",
-        default="ideal",
-        choices=["ideal", "testbed"],
-        help="plant profile: ideal, or testbed (the paper's rig, its run-out used; docs/plant.md)",
+    add_profile_option(
+        p, "plant profile: ideal, or testbed (the paper's rig, its run-out used; docs/plant.md)"
     )
     p.add_argument(
         "--seed",
@@ -111,6 +108,12 @@ def add_set_options(p: argparse.ArgumentParser, samples: int) -> None:
     add_batch_options(p)
 
 
+def add_verify_option(p: argparse.ArgumentParser, help_text: str) -> None:
+    """--verify N of a Monte Carlo verb (shared with mts tune): how many of the core engine's
+    results to run again as recorded lockstep graph runs, to compare the two (at most 50)."""
+    p.add_argument("--verify", type=number("verify", 0, 50, integer=True), default=0, help=help_text)
+
+
 def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any], ...] = ()) -> list[Any]:
     """The Monte Carlo set of ``ns`` for one controller (the same samples for every one).
     The estimator reads the sheet's own printed line positions (each sheet calibrated: the
@@ -132,6 +135,32 @@ def plant_config() -> str:
     from mts_core.data import data_file
 
     return str(data_file("plant.yaml"))
+
+
+def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> Path:
+    """The batch directory of a Monte Carlo verb (batch_dir, under --out), once the set's
+    options are known to agree: a Dask cluster runs core runs only, the graph engine's
+    recorded runs go one after another here."""
+    if ns.engine == "graph" and ns.cluster:
+        raise UsageError("--cluster runs the core engine; the graph engine runs here, one run after another")
+    return batch_dir(kind, ns.out, ns.overwrite, ns.resume, argv)
+
+
+def run_mc(ns: argparse.Namespace, experiments: list[Any], out: Path, label: str) -> list[dict[str, Any]]:
+    """Metrics of ``experiments`` (of mc_set) on the shipped plant config, run as the set's
+    options ask (--workers, --cluster, --engine); every result is stored under out/results,
+    where a batch run again (--resume, or mts tune's later trials) finds it, and every
+    graph-engine run's bag under out/runs."""
+    return run_batch(
+        experiments,
+        plant_config(),
+        workers=ns.workers,
+        store=out / "results",
+        cluster=ns.cluster,
+        label=label,
+        engine=ns.engine,
+        runs_dir=out / "runs",
+    )
 
 
 def percentile(vals: list[float], q: float) -> float:
@@ -251,11 +280,9 @@ def main(argv: list[str]) -> int:
         help="worst samples listed per controller (default 5)",
     )
     add_set_options(p, samples=100)
-    p.add_argument(
-        "--verify",
-        type=number("verify", 0, 50, integer=True),
-        default=0,
-        help="re-run this many of the results (best and worst RMS in turn) as recorded graph runs "
+    add_verify_option(
+        p,
+        "re-run this many of the results (best and worst RMS in turn) as recorded graph runs "
         "and report the difference (verify.csv; default 0)",
     )
     ns = p.parse_args(argv)
@@ -263,21 +290,10 @@ def main(argv: list[str]) -> int:
 
 
 def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
-    if ns.engine == "graph" and ns.cluster:
-        raise UsageError("--cluster runs the core engine; the graph engine runs here, one run after another")
-    out = batch_dir("robust", ns.out, ns.overwrite, ns.resume, argv)
+    out = mc_dir("robust", ns, argv)
     exps = [e for c in ns.controller for e in mc_set(ns, c)]
     t0 = time.monotonic()
-    rows = run_batch(
-        exps,
-        plant_config(),
-        workers=ns.workers,
-        store=out / "results",
-        cluster=ns.cluster,
-        label=f"robust ({len(exps)} runs, {ns.engine} engine)",
-        engine=ns.engine,
-        runs_dir=out / "runs",
-    )
+    rows = run_mc(ns, exps, out, f"robust ({len(exps)} runs, {ns.engine} engine)")
     wall = time.monotonic() - t0
     if not rows:
         raise UsageError("no runs")

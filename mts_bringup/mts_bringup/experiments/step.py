@@ -17,14 +17,12 @@ from typing import Any
 from mts_core.scenarios import SCENARIOS
 
 from mts_bringup.experiments.analyze import analyze
-from mts_bringup.experiments.common import (
-    Progress,
+from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.options import (
     add_overwrite_option,
+    add_profile_option,
     add_run_arguments,
-    guarded,
-    run_dir,
-    run_recorded,
-    verb_domain,
+    run_arguments,
 )
 
 CONTROLLERS = ["open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap"]
@@ -116,12 +114,7 @@ def main(argv: list[str]) -> int:
     )
     add_run_arguments(p)
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-step)")
-    p.add_argument(
-        "--profile",
-        default="ideal",
-        choices=["ideal", "testbed"],
-        help="plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)",
-    )
+    add_profile_option(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
     p.add_argument(
         "--scenario",
         default="constant",
@@ -148,15 +141,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
             bar.update(i / len(names), name)
             run_out = out / name
             run_out.mkdir(parents=True, exist_ok=True)
-            args = {"controller": name, "target_speed": str(ns.speed)}
-            if not ns.rig:
-                args.update(
-                    normal_force=str(ns.force),
-                    sheet_model=ns.model,
-                    seed=str(ns.seed),
-                    profile=ns.profile,
-                    scenario=ns.scenario,
-                )
+            args = run_arguments(ns, name, scenario=ns.scenario)
             timed = not ns.rig and ns.scenario != "constant"  # a timeline runs its whole length
             sc = SCENARIOS[ns.scenario]
             res = run_recorded(

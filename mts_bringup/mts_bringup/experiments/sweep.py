@@ -21,17 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.experiments.batch import add_batch_options, batch_dir, write_table
-from mts_bringup.experiments.common import (
+from mts_bringup.experiments.common import Progress, UsageError, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.options import (
     SEED_RANGE,
-    Progress,
-    UsageError,
     add_overwrite_option,
-    guarded,
+    add_profile_option,
     number,
     number_list,
-    run_dir,
-    run_recorded,
-    verb_domain,
 )
 from mts_bringup.isolation import Domain
 
@@ -192,12 +188,7 @@ def main(argv: list[str]) -> int:
         default=0.005,
         help="sim only: plant sample period, s (open loop needs no 500 Hz; default 0.005)",
     )
-    p.add_argument(
-        "--profile",
-        default="ideal",
-        choices=["ideal", "testbed"],
-        help="plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)",
-    )
+    add_profile_option(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
     p.add_argument("--rig", action="store_true", help="on the hardware: the operator sets each force")
     p.add_argument(
         "--force-tolerance",

@@ -30,15 +30,19 @@ from typing import Any, cast
 
 import numpy as np
 
-from mts_bringup.experiments.batch import batch_dir, run_batch, write_table
-from mts_bringup.experiments.common import UsageError, guarded, number, write_json
+from mts_bringup.experiments.batch import write_table
+from mts_bringup.experiments.common import guarded, write_json
+from mts_bringup.experiments.options import number
 from mts_bringup.experiments.robust import (
     COLUMNS,
     add_set_options,
+    add_verify_option,
+    mc_dir,
     mc_set,
     percentile,
     plant_config,
     plot_distributions,
+    run_mc,
     summary_rows,
 )
 
@@ -152,12 +156,7 @@ def main(argv: list[str]) -> int:
         default=20,
         help="optuna trials (the hand design is the first; default 20)",
     )
-    p.add_argument(
-        "--verify",
-        type=number("verify", 0, 50, integer=True),
-        default=0,
-        help="re-run this many points of the tuned law as recorded graph runs (default 0)",
-    )
+    add_verify_option(p, "re-run this many points of the tuned law as recorded graph runs (default 0)")
     add_set_options(p, samples=20)
     ns = p.parse_args(argv)
     return guarded("tune", lambda: _tune(ns, argv))
@@ -166,11 +165,7 @@ def main(argv: list[str]) -> int:
 def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     import optuna
 
-    if ns.engine == "graph" and ns.cluster:
-        raise UsageError("--cluster runs the core engine; the graph engine runs here, one run after another")
-    out = batch_dir("tune", ns.out, ns.overwrite, ns.resume, argv)
-    store = out / "results"
-    cfg = plant_config()
+    out = mc_dir("tune", ns, argv)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name="tune",
@@ -186,16 +181,7 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     def evaluate(trial: Any) -> float:
         point = suggest(trial, ns.controller)
         params = controller_params(ns.controller, point, out / "trials" / f"{trial.number:04d}")
-        rows = run_batch(
-            mc_set(ns, ns.controller, params),
-            cfg,
-            workers=ns.workers,
-            store=store,
-            cluster=ns.cluster,
-            label=f"trial {trial.number + 1}/{ns.trials}",
-            engine=ns.engine,
-            runs_dir=out / "runs",
-        )
+        rows = run_mc(ns, mc_set(ns, ns.controller, params), out, f"trial {trial.number + 1}/{ns.trials}")
         return objective_of(rows, ns.objective)
 
     remaining = ns.trials - sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
@@ -235,16 +221,7 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     for set_name, set_ns in (("tuning", ns), ("validation", val)):
         for variant, params in (("hand", ()), ("tuned", tuned_params)):
             exps = mc_set(set_ns, ns.controller, params)
-            for r in run_batch(
-                exps,
-                cfg,
-                workers=ns.workers,
-                store=store,
-                cluster=ns.cluster,
-                label=f"{variant} on the {set_name} set",
-                engine=ns.engine,
-                runs_dir=out / "runs",
-            ):
+            for r in run_mc(ns, exps, out, f"{variant} on the {set_name} set"):
                 rows.append({**r, "variant": f"{variant} ({set_name})", "set": set_name})
     groups = [f"{v} ({s})" for s in ("tuning", "validation") for v in ("hand", "tuned")]
     write_table(rows, ["variant", "set", *COLUMNS], out / "compare")
