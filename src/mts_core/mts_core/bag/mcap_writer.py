@@ -17,7 +17,7 @@ Reference: the MCAP specification, https://mcap.dev/spec.
 from __future__ import annotations
 
 import time
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -28,6 +28,18 @@ _COMPRESSION = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4
 # out of reach.
 _LIBRARY_CHUNK_SIZE = 1 << 62
 _MESSAGE_OVERHEAD = 9 + 2 + 4 + 8 + 8  # record header + Message fixed fields, bytes
+# The layout the module docstring describes, named in full rather than left to the library's
+# defaults: chunked, every index and summary group, Statistics, SummaryOffsets, CRCs. A
+# reader (rosbag2's MCAP plugin, Foxglove, `mts bag info`) seeks through the summary.
+_LAYOUT: dict[str, Any] = {
+    "use_chunking": True,
+    "index_types": IndexType.ALL,
+    "repeat_channels": True,
+    "repeat_schemas": True,
+    "use_statistics": True,
+    "use_summary_offsets": True,
+    "enable_crcs": True,
+}
 
 
 class McapWriter:
@@ -55,16 +67,7 @@ class McapWriter:
         self.path = path
         self._f: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed in finish() or abandon()
         self._w = Writer(
-            self._f,
-            chunk_size=_LIBRARY_CHUNK_SIZE,
-            compression=_COMPRESSION[compression],
-            index_types=IndexType.ALL,
-            repeat_channels=True,
-            repeat_schemas=True,
-            use_chunking=True,
-            use_statistics=True,
-            use_summary_offsets=True,
-            enable_crcs=True,
+            self._f, chunk_size=_LIBRARY_CHUNK_SIZE, compression=_COMPRESSION[compression], **_LAYOUT
         )
         self._w.start(profile=profile, library=library)
         self._chunk_size = chunk_size
