@@ -11,7 +11,8 @@ speed: the same experiments (pi and fuzzy4, ideal and testbed profiles, 5 s, rig
 a fresh process for each tree (REF's src/mts_core exported by git archive, default main),
 the median of 3 CPU and wall times per run, and the largest difference of any metric.
 sweep: `mts sweep` with --engine core and --engine graph as subprocesses (wall, including
-start-up), and per condition the difference of the plant's true slip. mc: fuzzy4 over the
+start-up), per condition the difference of the plant's true slip, and the core sweep again
+with --resume (every result reused) as a fraction of its first run. mc: fuzzy4 over the
 Monte Carlo set (mts_core.montecarlo) with --runs samples, 5 s each, rigid sheet, on the
 local pool (one worker per core). scaling: the same N runs on a Dask LocalCluster of 1 and
 of 2 worker processes (cluster start-up excluded), throughput ratio (ideal 2).
@@ -96,6 +97,7 @@ def sweep() -> list[tuple[str, str, str]]:
         for engine in ("core", "graph"):
             walls[engine] = mts("sweep", "--engine", engine, "--out", f"{d}/{engine}")
             rows[engine] = list(csv.DictReader(open(f"{d}/{engine}/results.csv")))
+        walls["resume"] = mts("sweep", "--engine", "core", "--out", f"{d}/core", "--resume")
     diffs = [
         abs(float(a["true_slip_mps"]) - float(b["true_slip_mps"]))
         for a, b in zip(rows["core"], rows["graph"], strict=True)
@@ -104,6 +106,8 @@ def sweep() -> list[tuple[str, str, str]]:
         ("16-condition open-loop sweep", f"core: {walls['core']:.1f} s wall (target <= 10 s)",
          f"graph: {walls['graph']:.1f} s wall; true slip agrees per condition within {max(diffs):.1e} m/s "
          f"({sum(x <= 1e-6 for x in diffs)}/16 within 1e-6)"),
+        ("the same sweep --resume (all 16 stored)", f"core, run: {walls['core']:.1f} s wall",
+         f"resumed: {walls['resume']:.1f} s wall, x{walls['resume'] / walls['core']:.2f} of the run (start-up included)"),
     ]  # fmt: skip
 
 

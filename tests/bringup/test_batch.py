@@ -113,10 +113,11 @@ def test_a_killed_sweep_loses_only_its_unfinished_runs(tmp_path: Path, sig: int)
     assert (out / "results.csv").read_text() == (ref / "results.csv").read_text()
 
 
-def test_sweep_resume_reuses_every_result_in_under_2_s(tmp_path: Path) -> None:
+def test_sweep_resume_reuses_every_result_and_runs_none_again(tmp_path: Path) -> None:
     """mts sweep --out D (today's columns plus run_hash, CSV and Parquet), then the same with
-    --resume: every result reused, the same table, in under 2 s wall; without --resume the
-    batch directory is refused (exit 2)."""
+    --resume: every stored result is reused (none written again), the same table; without
+    --resume the batch directory is refused (exit 2). How fast a resume is belongs to the
+    batch benchmark, not here."""
     import pyarrow.parquet as pq
     from mts_bringup.experiments.sweep import COLUMNS
 
@@ -126,12 +127,15 @@ def test_sweep_resume_reuses_every_result_in_under_2_s(tmp_path: Path) -> None:
     rows = list(csv.DictReader(first.splitlines()))
     assert list(rows[0]) == COLUMNS and len(rows) == 16 and all(r["run_hash"] for r in rows)
     assert pq.read_table(tmp_path / "s" / "results.parquet").num_rows == 16
-    t0 = time.monotonic()
+    stored = {
+        p: p.stat().st_mtime_ns for p in (tmp_path / "s").rglob("*") if p.is_file() and "results" in p.parts
+    }
+    assert len(stored) >= 16, sorted(stored)
     r = mts("sweep", "--out", str(tmp_path / "s"), "--resume")
-    wall = time.monotonic() - t0
     assert r.returncode == 0, r.stderr[-2000:]
     assert (tmp_path / "s" / "results.csv").read_text() == first
-    assert wall < 2.0, f"--resume took {wall:.2f} s"
+    after = {p: p.stat().st_mtime_ns for p in stored}
+    assert after == stored, "a stored result was written again: --resume ran it"
     r = mts("sweep", "--out", str(tmp_path / "s"))
     assert r.returncode == 2 and "--overwrite" in r.stderr and "Traceback" not in r.stderr
 

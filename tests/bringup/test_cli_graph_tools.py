@@ -53,6 +53,14 @@ def until_output(call: Any, line: str, timeout: float = 30.0) -> subprocess.Comp
             return r  # type: ignore[no-any-return]
 
 
+def param(*args: str) -> subprocess.CompletedProcess[str]:
+    """``mts param ...`` with ``--timeout 30``: a loaded machine (another worker's graphs) can
+    hold up discovery of the busiest processes by more than the default 5 s. The lookup
+    returns as soon as the node is seen, so a found node costs no more; what the test checks
+    is the answer, not the lookup."""
+    return mts("param", *args, "--timeout", "30")
+
+
 def wait_value(topic: str, field: str, pred: Any, timeout: float = 20.0) -> Any:
     end = time.monotonic() + timeout
     while True:
@@ -169,32 +177,26 @@ def test_topic_hz_reports_the_rate_the_sheet_state_arrives_at_500_hz_nominal(sim
 
 
 def test_param_set_changes_the_target_speed_and_a_refused_value_prints_the_nodes_reason(sim: Path) -> None:
-    r = mts("param", "set", "/rig/fuzzy_controller", "target_speed", "0.08")
+    r = param("set", "/rig/fuzzy_controller", "target_speed", "0.08")
     assert (r.returncode, r.stdout.strip()) == (0, "Set parameter successful"), r.stderr
-    assert (
-        mts("param", "get", "/rig/fuzzy_controller", "target_speed").stdout.strip() == "Double value is: 0.08"
-    )
+    assert param("get", "/rig/fuzzy_controller", "target_speed").stdout.strip() == "Double value is: 0.08"
     target = wait_value("/rig/controller/state", "target_speed", lambda v: v == 0.08)
     assert target == 0.08
     speed = wait_value("/rig/rollers/surface_speeds", "driving", lambda v: v > 0.075)
     assert speed is not None and speed > 0.075, f"the rollers did not speed up towards 0.08 m/s: {speed}"
-    # --timeout: a loaded machine (another worker's graphs) can hold up discovery of the
-    # busiest processes by more than the default 5 s; the refusal, not the lookup, is tested
-    bad = mts("param", "set", "/rig/fuzzy_controller", "controller", "fuzzy9", "--timeout", "30")
+    bad = param("set", "/rig/fuzzy_controller", "controller", "fuzzy9")
     assert bad.returncode == 1
     assert bad.stderr.startswith("Setting parameter failed: ") and "fuzzy9" in bad.stderr, bad.stderr
     assert "fuzzy4" in bad.stderr  # the reason names what is allowed
-    high = mts("param", "set", "/rig/fuzzy_controller", "target_speed", "5.0")
+    high = param("set", "/rig/fuzzy_controller", "target_speed", "5.0")
     assert high.returncode == 1 and "target_speed" in high.stderr, high.stderr
-    assert (
-        mts("param", "get", "/rig/fuzzy_controller", "target_speed", "--hide-type").stdout.strip() == "0.08"
-    )
+    assert param("get", "/rig/fuzzy_controller", "target_speed", "--hide-type").stdout.strip() == "0.08"
 
 
 def test_param_dump_is_a_parameter_file_that_load_sets_back(sim: Path, tmp_path: Path) -> None:
     from rclpy.parameter import parameter_dict_from_yaml_file
 
-    r = mts("param", "dump", "/rig/fuzzy_controller")
+    r = param("dump", "/rig/fuzzy_controller")
     assert r.returncode == 0, r.stderr
     path = tmp_path / "fc.yaml"
     path.write_text(r.stdout)
@@ -203,17 +205,15 @@ def test_param_dump_is_a_parameter_file_that_load_sets_back(sim: Path, tmp_path:
         params["target_speed"].value.double_value == 0.08
         and params["controller"].value.string_value == "fuzzy4"
     )
-    assert mts("param", "set", "/rig/fuzzy_controller", "target_speed", "0.07").returncode == 0
+    assert param("set", "/rig/fuzzy_controller", "target_speed", "0.07").returncode == 0
     text = yaml.safe_load(r.stdout)
     only = {"/rig/fuzzy_controller": {"ros__parameters": {"target_speed": 0.08, "ki": 10.0}}}
     assert text["/rig/fuzzy_controller"]["ros__parameters"]["ki"] == 10.0
     path.write_text(yaml.safe_dump(only))
-    load = mts("param", "load", "/rig/fuzzy_controller", str(path))
+    load = param("load", "/rig/fuzzy_controller", str(path))
     assert load.returncode == 0, load.stderr
     assert "Set parameter target_speed successful" in load.stdout
-    assert (
-        mts("param", "get", "/rig/fuzzy_controller", "target_speed").stdout.strip() == "Double value is: 0.08"
-    )
+    assert param("get", "/rig/fuzzy_controller", "target_speed").stdout.strip() == "Double value is: 0.08"
 
 
 def test_node_and_topic_listings_and_info(sim: Path) -> None:
@@ -283,12 +283,12 @@ def test_topic_bw_reports_bandwidth_and_message_sizes(sim: Path) -> None:
 
 
 def test_param_list_prints_the_names_indented_sorted(sim: Path) -> None:
-    r = mts("param", "list", "/rig/stepper_driver")
+    r = param("list", "/rig/stepper_driver")
     assert r.returncode == 0, r.stderr
     names = r.stdout.splitlines()
     assert names == sorted(names) and all(n.startswith("  ") for n in names)
     assert "  max_speed" in names and "  use_sim_time" in names
-    typed = mts("param", "list", "/rig/stepper_driver", "--param-type", "--filter", "max_")
+    typed = param("list", "/rig/stepper_driver", "--param-type", "--filter", "max_")
     assert typed.stdout.splitlines() == ["  max_speed (type: double)"], typed.stdout
 
 
