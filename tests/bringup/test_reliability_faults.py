@@ -1,4 +1,4 @@
-"""Issue 10, faults on the running graph (sim profile, real time, the project's runner).
+"""Faults on the running graph (sim profile, real time, the project's runner).
 
 * SIGKILL the controller: the stepper output ramps down and is disabled within 200 ms (the
   driver's command watchdog, command_timeout 0.1 s), and stepper_driver's diagnostics say
@@ -363,7 +363,7 @@ def test_hostile_input_on_every_input_topic_every_node_survives_and_the_loop_rec
     future or the past, three of each, then a burst of far-future ones. Every node survives
     without a respawn, its drops are counted on /diagnostics, the stepper driver's output never
     exceeds its max_speed, and the loop is back on target within RECOVERY s."""
-    from mts_nodes.bag_recorder import import_message as get_message
+    from mts_nodes.framework import interface_class as get_message
 
     rig.until_tracking(time.monotonic(), 30.0, "the loop on target before the hostile input")
     n = rig.runner.node

@@ -1,4 +1,4 @@
-"""Issue 10, bad input: every malformed configuration file is refused with a clear error that
+"""Bad input: every malformed configuration file is refused with a clear error that
 names the file and the line of the defect.
 
 Covered loaders: the graph and ROS parameter files (mts_bringup.graph), plant.yaml

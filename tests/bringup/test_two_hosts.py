@@ -1,4 +1,4 @@
-"""Issue 10, two hosts: the plant and the drivers on one "host", estimator, controller, slip
+"""Two hosts: the plant and the drivers on one "host", estimator, controller, slip
 monitor and recorder on another, joined by one Ethernet link.
 
 The hosts are two Linux network namespaces joined by a veth pair that the test makes itself

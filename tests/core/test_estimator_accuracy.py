@@ -1,4 +1,4 @@
-"""Issue 5: velocity accuracy of the line-sensor estimator against an exact edge stream.
+"""Velocity accuracy of the line-sensor estimator against an exact edge stream.
 
 The plant's irregular pattern (lines.generate, sigma = 3 % of the pitch), 10 us timestamp
 jitter (the plant's default), both sensors, constant 60 mm/s unless stated. Errors are RMS

@@ -1,4 +1,4 @@
-"""Issue 5: missed, spurious and bouncing edges must not move the velocity estimate by more
+"""Missed, spurious and bouncing edges must not move the velocity estimate by more
 than 1 % for more than one line period; invalid timestamps are dropped and counted."""
 
 from __future__ import annotations

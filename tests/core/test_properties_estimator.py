@@ -1,4 +1,4 @@
-"""Issue 10, property-based: the line-sensor estimator never raises and never reports a
+"""Property-based: the line-sensor estimator never raises and never reports a
 non-finite or out-of-range state, whatever edge stream it is fed.
 
 The streams are a real feed (the seeded 460-line pattern crossed at 30..150 mm/s, both

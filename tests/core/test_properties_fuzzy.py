@@ -1,4 +1,4 @@
-"""Issue 10, property-based: the fuzzy engine (both semantics) and the control law built on it
+"""Property-based: the fuzzy engine (both semantics) and the control law built on it
 never raise on finite input, and always answer finite values inside the output universe.
 
 * The shipped rule bases (fuzzy2, fuzzy4) and a MATLAB .fis, at any finite input, however

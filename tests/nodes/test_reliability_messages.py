@@ -1,4 +1,4 @@
-"""Issue 10, bad input on the wire: NaN/inf values, counts out of range and time going
+"""Bad input on the wire: NaN/inf values, counts out of range and time going
 backwards, published to the real nodes (sim backends) over DDS.
 
 For every node: good messages first (the node answers), then each kind of bad message three

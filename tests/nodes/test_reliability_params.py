@@ -1,4 +1,4 @@
-"""Issue 10, bad input: every node's parameters, tried through its parameter services.
+"""Bad input: every node's parameters, tried through its parameter services.
 
 Each node runs as a real process (tests/graph.py start_node). The test asks the node itself
 what it has (rcl_interfaces list_parameters / describe_parameters), then for every

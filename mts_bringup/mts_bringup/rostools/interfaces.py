@@ -3,11 +3,10 @@
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
-KINDS = ("msg", "srv", "action")
+from mts_nodes.framework.interfaces import KINDS, interface_class, split_interface_name
 
 
 class InterfaceError(ValueError):
@@ -15,23 +14,17 @@ class InterfaceError(ValueError):
 
 
 def split_name(identifier: str, default_kind: str) -> tuple[str, str, str]:
-    """'pkg/msg/T' or 'pkg/T' -> (pkg, kind, T)."""
-    parts = identifier.strip().split("/")
-    if len(parts) == 2:
-        parts = [parts[0], default_kind, parts[1]]
-    if len(parts) != 3 or not all(parts) or parts[1] not in KINDS:
-        raise InterfaceError(
-            f"{identifier!r} is not an interface name (expected 'package/{default_kind}/Name', "
-            f"e.g. 'std_msgs/msg/String')"
-        )
-    return parts[0], parts[1], parts[2]
+    """'pkg/msg/T' or 'pkg/T' -> (pkg, kind, T); InterfaceError naming the expected form."""
+    try:
+        return split_interface_name(identifier, default_kind)
+    except ValueError as e:
+        raise InterfaceError(str(e)) from None
 
 
 def _import(identifier: str, default_kind: str) -> Any:
     pkg, kind, name = split_name(identifier, default_kind)
     try:
-        module = importlib.import_module(f"{pkg}.{kind}")
-        return getattr(module, name)
+        return interface_class(f"{pkg}/{kind}/{name}")
     except (ImportError, AttributeError):
         raise InterfaceError(
             f"{pkg}/{kind}/{name} is not an installed interface (see `mts interface list`)"

@@ -37,7 +37,6 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from mts_nodes.bag_recorder import import_message
 from mts_nodes.framework import (
     ERROR,
     OK,
@@ -46,6 +45,7 @@ from mts_nodes.framework import (
     Param,
     ParameterError,
     Parameters,
+    interface_class,
     ns_to_stamp,
     run,
 )
@@ -53,7 +53,7 @@ from mts_nodes.framework import (
 
 def deserialize(msgtype: str, raw: bytes) -> Any:
     """Raw CDR of type 'pkg/msg/Type' (or 'pkg/Type') -> the rclpy message object."""
-    return deserialize_message(raw, import_message(normalize_type(msgtype)))
+    return deserialize_message(raw, interface_class(normalize_type(msgtype)))
 
 
 def read_ros_messages(bag: str, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, int, Any]]:
@@ -62,7 +62,7 @@ def read_ros_messages(bag: str, topics: Iterable[str] | None = None) -> Iterator
     for topic, msgtype, log_t, pub_t, raw in read_messages(bag, topics):
         cls = classes.get(msgtype)
         if cls is None:
-            cls = classes[msgtype] = import_message(msgtype)
+            cls = classes[msgtype] = interface_class(msgtype)
         yield topic, log_t, pub_t, deserialize_message(raw, cls)
 
 
@@ -153,7 +153,7 @@ class BagPlayer(Node):
             if wanted and t.name not in wanted:
                 continue
             try:
-                cls = import_message(normalize_type(t.type))
+                cls = interface_class(normalize_type(t.type))
             except (ImportError, AttributeError, ValueError):
                 self.get_logger().warning(f"skipping {t.name}: type {t.type} is not installed")
                 self.diag.count(f"uninstalled type {t.type}")
@@ -396,6 +396,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())
+    raise SystemExit(main())

@@ -8,7 +8,7 @@ recorded. Subscription QoS follows what the publishers offer (rosbag2's rule): R
 if every publisher is reliable, TRANSIENT_LOCAL only if every publisher is; KEEP_LAST 10000 (half a second at 20 kHz, so a
 scheduling hiccup of the recorder does not overwrite unread samples).
 
-The recording subscriptions are polled (``common.PolledReaders``): they live on a companion
+The recording subscriptions are polled (``framework.PolledReaders``): they live on a companion
 node, ``bag_recorder_readers``, that no executor spins, and a thread takes every waiting
 message (``take_message`` until None) every ``poll_period``, so the recorder wakes a few
 hundred times a second whatever the message rate, instead of once per message; the readers'
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import collections
 import errno
-import importlib
 import re
 import threading
 from datetime import datetime
@@ -54,20 +53,10 @@ from mts_nodes.framework import (
     PolledReaders,
     adapted_qos,
     exit_process,
+    interface_class,
     regex_check,
     run,
 )
-
-
-def import_message(type_name: str) -> Any:
-    """'pkg/msg/Type' -> the generated Python class (ImportError/AttributeError if absent)."""
-    parts = type_name.split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3:
-        raise ImportError(f"{type_name!r} is not a message type name")
-    module = importlib.import_module(f"{parts[0]}.{parts[1]}")
-    return getattr(module, parts[2])
 
 
 def write_failure(e: BaseException) -> str:
@@ -226,8 +215,8 @@ class BagRecorder(Node):
             if not infos:
                 continue  # no publisher discovered yet: its QoS decides ours, so wait for it
             try:
-                msg_type = import_message(type_name)
-            except (ImportError, AttributeError):
+                msg_type = interface_class(type_name)
+            except (ImportError, AttributeError, ValueError):
                 self.diag.count(f"unknown type {type_name}")
                 self._subs[name] = None
                 continue
@@ -409,6 +398,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())
+    raise SystemExit(main())

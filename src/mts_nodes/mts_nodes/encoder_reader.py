@@ -37,6 +37,7 @@ from mts_nodes.framework import (
     Param,
     SensorDriver,
     autostart_param,
+    clock_seconds,
     close_all,
     open_all,
     poll_rate_param,
@@ -136,7 +137,7 @@ class EncoderReader(SensorDriver):
         now = self.get_clock().now()
         raw = self._read(lambda: {s: c.read() for s, c in self.counters.items()}, "counter read", 500)
         if raw is not None:
-            self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
+            self._process(raw, clock_seconds(now), now.to_msg())
 
     def _process(self, raw: dict[str, int], t: float, stamp: Any) -> None:
         out: dict[str, EncoderSample] = {}

@@ -17,7 +17,7 @@ namespace, so the app's 3D panel resolves the frames the wrenches are stamped in
 Cheap when nobody is watching: a topic's ROS subscription (raw, serialized CDR bytes) exists
 only while at least one WebSocket client is subscribed to its channel; when the last client
 unsubscribes or disconnects the subscription is destroyed, so an idle bridge costs the rig's
-publishers nothing. The subscriptions are polled (``common.PolledReaders``, every
+publishers nothing. The subscriptions are polled (``framework.PolledReaders``, every
 ``poll_period``), so a watched 500 Hz graph does not wake the bridge once per message. Each
 message is logged with its receive time on the node clock (ns; the simulated clock when
 ``use_sim_time`` is true, so a lockstep run shows simulated time).
@@ -61,7 +61,6 @@ from rclpy.subscription import Subscription
 from mts_nodes.foxglove_params import GraphParameters, to_python
 from mts_nodes.foxglove_ros import RosSide
 from mts_nodes.foxglove_services import ClientPublishers, GraphServices
-from mts_nodes.foxglove_services import interface_class as message_class
 from mts_nodes.framework import (
     Diagnostics,
     Param,
@@ -72,6 +71,7 @@ from mts_nodes.framework import (
     regex_check,
     run,
 )
+from mts_nodes.framework import interface_class as message_class
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 ABSOLUTE_TOPICS = (DIAGNOSTICS_TOPIC, "/tf", "/tf_static")  # relayed from outside the namespace too
@@ -441,11 +441,11 @@ class FoxgloveBridge(Node):
         super().destroy_node()
 
 
-def main() -> None:
+def main(args: list[str] | None = None) -> int:
     # the client-watch guard condition needs the wait-set executor (the EventsExecutor has
     # no guard conditions); the messages themselves are polled, not executed
-    raise SystemExit(run(FoxgloveBridge, executor_factory=SingleThreadedExecutor))
+    return run(FoxgloveBridge, args, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -17,7 +17,6 @@ driver's command watchdog, as any other commander does.
 
 from __future__ import annotations
 
-import importlib
 import threading
 import time
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from mts_nodes.foxglove_ros import RosSide
+from mts_nodes.framework import interface_class
 
 # what rclcpp and rclpy add to every node; offered to the app through other capabilities
 HIDDEN_SERVICE_SUFFIXES = (
@@ -42,17 +42,6 @@ HIDDEN_SERVICE_SUFFIXES = (
     "/get_type_description",
 )
 ENCODING = "cdr"
-
-
-def interface_class(type_name: str) -> Any:
-    """The generated Python class of 'pkg/msg/Type' or 'pkg/srv/Type' (ImportError,
-    AttributeError or ValueError when it is not installed or not such a name)."""
-    parts = type_name.split("/")
-    if len(parts) == 2:  # 'pkg/Type', as ROS 1 style schema names come
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3 or parts[1] not in ("msg", "srv"):
-        raise ValueError(f"{type_name!r} is not a type name of the form pkg/msg/Type or pkg/srv/Type")
-    return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
 
 
 def service_schema(type_name: str) -> ServiceSchema:

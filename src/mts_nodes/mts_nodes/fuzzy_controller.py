@@ -3,7 +3,7 @@
 A thin adapter around :class:`mts_core.control.Controller` (laws fuzzy2, fuzzy4, pi,
 open_loop; feedforward = target sheet speed, trim added, saturation and rate limit, stale
 input, or a sheet/state whose quality is below ``min_quality`` (a lost or blinded line sensor),
-holds the feedforward). Stamps are checked by common.InputGate (off the node's clock, going
+holds the feedforward). Stamps are checked by framework.InputGate (off the node's clock, going
 backwards, not finite). Timing (docs/graph.md):
 
 * lockstep (``use_sim_time`` true): computes exactly once per sample, when it holds both
@@ -41,8 +41,8 @@ from mts_nodes.framework import (
     Param,
     ParameterError,
     Parameters,
+    clock_seconds,
     run,
-    sec_to_stamp,
     stamp_to_ns,
     stamp_to_sec,
 )
@@ -209,10 +209,10 @@ class FuzzyController(Node):
                 for k in [k for k in d if k < key]:
                     del d[k]
                     self.diag.count("unpaired_sample")
-            self._compute(self._sheet.t, sec_to_stamp(self._sheet.t))
+            self._compute(self._sheet.t, stamp)  # the pair's own stamp, passed on exactly
 
     def _watchdog(self) -> None:
-        now = self._wall.now().nanoseconds * 1e-9
+        now = clock_seconds(self._wall.now())
         if now - self._last_publish_wall < self._keepalive:
             return
         self._compute(now, self._wall.now().to_msg())
@@ -230,7 +230,7 @@ class FuzzyController(Node):
         self.cmd_pub.publish(out)
         self.state_pub.publish(STATE(st, stamp))
         if not self.lockstep:
-            self._last_publish_wall = self._wall.now().nanoseconds * 1e-9
+            self._last_publish_wall = clock_seconds(self._wall.now())
         self._update_diag(st)
 
     def _update_diag(self, st: ControlStep | None) -> None:
@@ -262,9 +262,9 @@ class FuzzyController(Node):
             pass
 
 
-def main() -> int:
-    return run(FuzzyController)
+def main(args: list[str] | None = None) -> int:
+    return run(FuzzyController, args)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

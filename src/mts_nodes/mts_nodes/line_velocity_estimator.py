@@ -14,7 +14,7 @@ Backends (parameter ``backend``):
 The core is mts_core.estimation (Kalman filter on LUT positions, see docs/estimator.md).
 Dropped edges (non-finite or backwards timestamps, bounces, spurious edges) are counted and
 reported as WARN on /diagnostics. Before the core sees them, stamps are checked against the
-node's clock (common.InputGate, STAMP_HORIZON): an edge array stamped off the clock is dropped
+node's clock (framework.InputGate, STAMP_HORIZON): an edge array stamped off the clock is dropped
 unanswered (``far_edge_array_stamp``), an edge off the clock or off its array's stamp by more
 than the horizon is dropped (``far_edge_stamp``), so one far-future edge cannot make every
 later edge of its sensor look "backwards" (the core's lost_timeout then ends a sheet whose
@@ -34,7 +34,6 @@ controller, which holds its command) until the next sheet, and says so on /diagn
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -58,6 +57,7 @@ from mts_nodes.framework import (
     ParameterError,
     SensorDriver,
     autostart_param,
+    clock_seconds,
     run,
     sec_to_stamp,
     stamp_to_sec,
@@ -290,7 +290,7 @@ class LineVelocityEstimator(SensorDriver):
             if e is not None:
                 self.pub.publish(self._msg(e, sec_to_stamp(e.t)))
         now = self.get_clock().now()
-        self.pub.publish(self._msg(self.est.predict(now.nanoseconds * 1e-9), now.to_msg()))
+        self.pub.publish(self._msg(self.est.predict(clock_seconds(now)), now.to_msg()))
         lost_key = self._reported.get("_gpio_lost", 0)
         self._count_drops()
         self._reported["_gpio_lost"] = lost_key
@@ -322,4 +322,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

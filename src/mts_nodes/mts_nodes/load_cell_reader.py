@@ -65,6 +65,7 @@ from mts_nodes.framework import (
     SensorDriver,
     WaitingServices,
     autostart_param,
+    clock_seconds,
     close_all,
     open_all,
     poll_rate_param,
@@ -241,7 +242,7 @@ class LoadCellReader(SensorDriver):
         if raw is None:
             return
         now = self.get_clock().now()
-        self._process(raw, now.nanoseconds * 1e-9, now.to_msg())
+        self._process(raw, clock_seconds(now), now.to_msg())
 
     def _process(self, raw: Mapping[str, tuple[int, float | None]], t: float, stamp: Any) -> None:
         if self._last_t is not None and t <= self._last_t:

@@ -70,6 +70,7 @@ from mts_nodes.framework import (
     Param,
     ParameterError,
     Parameters,
+    clock_seconds,
     run,
     sec_to_stamp,
     stamp_to_sec,
@@ -221,7 +222,7 @@ class SimPlant(Node):
         self.latency = LatencyWindow(min(1_000_000, max(1, round(p["latency_window"] / self.dt))))
         self._latency_stamp = -math.inf  # newest sample stamp whose answer was timed
         self._wall0 = time.monotonic()
-        self._ros0 = self.get_clock().now().nanoseconds * 1e-9
+        self._ros0 = clock_seconds(self.get_clock().now())
         self._last_tick = None  # type: float | None
         self._late_ticks = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -417,9 +418,9 @@ class SimPlant(Node):
         self.diag.publish()
 
 
-def main() -> int:
-    return run(SimPlant)
+def main(args: list[str] | None = None) -> int:
+    return run(SimPlant, args)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -10,7 +10,6 @@ sees no sheet or either input is older than ``max_age`` at that instant.
 from __future__ import annotations
 
 import math
-import sys
 
 from mts_core.estimation.slip import slip
 from rclpy.node import Node
@@ -77,4 +76,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -26,7 +26,7 @@ Safety invariants (docs/drivers.md):
   (``wall_timeout``): no command for that long disables the output at once, whatever the
   node's clock does (sim time stalled, system clock stepped back); use_sim_time cannot be
   changed at runtime;
-* commands are checked by common.InputGate (not finite, stamp off the node's clock by more
+* commands are checked by framework.InputGate (not finite, stamp off the node's clock by more
   than STAMP_HORIZON, going backwards; a zero stamp counts as "now"); commands beyond
   max_speed, or below 0 unless ``allow_reverse``, are clipped and counted.
 """
@@ -67,6 +67,7 @@ from mts_nodes.framework import (
     InputGate,
     Param,
     autostart_param,
+    clock_seconds,
     run,
     stamp_to_ns,
     stamp_to_sec,
@@ -346,7 +347,7 @@ class StepperDriver(DeviceNode):
 
     def _arm(self) -> None:
         """Activation or enable: only commands stamped from now on may move the motor."""
-        self._armed_stamp = self.get_clock().now().nanoseconds * 1e-9
+        self._armed_stamp = clock_seconds(self.get_clock().now())
         self._last_cmd_wall = time.monotonic()
 
     def _on_command(self, msg: SpeedCommand) -> None:

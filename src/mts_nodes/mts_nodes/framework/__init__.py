@@ -6,6 +6,7 @@
 * :mod:`.diagnostics`: one status per node on /diagnostics;
 * :mod:`.inputs`: the gate stamped inputs pass, and the stamp <-> seconds (and -> ns) conversion;
 * :mod:`.messages`: a message filled from the core dataclass that mirrors it;
+* :mod:`.interfaces`: an interface type name to its generated class;
 * :mod:`.lifecycle`: the device-node lifecycle base (DeviceNode) and the sensor drivers' (SensorDriver);
 * :mod:`.companions`: helper nodes for services that wait and polled subscriptions;
 * :mod:`.process`: main(), the executor, the safe stop on SIGINT/SIGTERM, real-time scheduling.
@@ -34,12 +35,14 @@ from mts_nodes.framework.inputs import (
     RESYNC_AFTER,
     STAMP_HORIZON,
     InputGate,
+    clock_seconds,
     finite,
     ns_to_stamp,
     sec_to_stamp,
     stamp_to_ns,
     stamp_to_sec,
 )
+from mts_nodes.framework.interfaces import interface_class, split_interface_name
 from mts_nodes.framework.lifecycle import (
     DeviceNode,
     SensorDriver,
@@ -104,12 +107,14 @@ __all__ = [
     "answer_invalid_transitions",
     "autostart_param",
     "apply_realtime_scheduling",
+    "clock_seconds",
     "close_all",
     "companion_name",
     "companion_node",
     "default_executor",
     "exit_process",
     "finite",
+    "interface_class",
     "ns_to_stamp",
     "open_all",
     "param_type_name",
@@ -118,6 +123,7 @@ __all__ = [
     "run",
     "run_nodes",
     "sec_to_stamp",
+    "split_interface_name",
     "stamp_to_ns",
     "stamp_to_sec",
     "wait_until_delivered",

@@ -62,7 +62,7 @@ class InputGate:
         """True when stamp t (s) is more than ``horizon`` from the clock's now."""
         if self.clock is None:
             return False
-        now = self.clock.now().nanoseconds * 1e-9 if isinstance(self.clock, Clock) else self.clock()
+        now = clock_seconds(self.clock.now()) if isinstance(self.clock, Clock) else self.clock()
         return now != 0 and abs(t - now) > self.horizon
 
     def accept(self, t: float, *values: float) -> bool:
@@ -93,6 +93,11 @@ class InputGate:
 def stamp_to_sec(stamp: Any) -> float:
     """builtin_interfaces/Time to seconds (float)."""
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def clock_seconds(now: Any) -> float:
+    """An rclpy Time (a clock's ``now()``) in seconds (float)."""
+    return float(now.nanoseconds * 1e-9)
 
 
 def stamp_to_ns(stamp: Any) -> int:

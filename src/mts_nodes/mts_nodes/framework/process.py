@@ -49,7 +49,8 @@ def default_executor() -> Any:
     fraction of the CPU per callback of the wait-set executors, which matters in a lockstep
     graph where every sample crosses five processes), else SingleThreadedExecutor.
     ``MTS_EXECUTOR=single`` forces the latter. The EventsExecutor is only ever driven with
-    ``spin_once`` (its ``spin()`` is unreliable in this rclpy: ENVIRONMENT.md)."""
+    ``spin_once``: in the Jazzy wheels its ``spin()`` delivered no message, spun a core at
+    100 % and ignored SIGTERM, where a ``spin_once`` loop delivered every one."""
     import os
 
     if os.environ.get("MTS_EXECUTOR", "events") != "single":
