@@ -10,18 +10,23 @@ hands it back (:meth:`Law.accept`) so the law keeps what it learned. The laws:
   form); fuzzy2 reads (e, sheet acceleration), fuzzy4 adds the driven roller's error and
   acceleration;
 * :class:`SlipMapLaw`: feedforward from a slip map, trim = ki_map * integral(e).
+
+Each law class carries its name; :data:`LAWS` registers them by name (:data:`CONTROLLERS`,
+the names in order) and :func:`make_law` builds the one a configuration names with the law's
+``from_config``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
+from mts_core.control.slipmap import SlipMap
 from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
 
-if TYPE_CHECKING:
-    from mts_core.control import ControllerConfig, SlipMap
+if TYPE_CHECKING:  # annotations only: config imports CONTROLLERS from here
+    from mts_core.control.config import ControllerConfig
 
 
 @dataclass
@@ -56,12 +61,18 @@ class LawInputs:
 
 
 class Law:
-    """One control law (see the module docstring)."""
+    """One control law (see the module docstring). A subclass names itself (``name``, the
+    ``controller`` value that selects it) and is built by :meth:`from_config`."""
 
-    def __init__(self, name: str, holds_trim: bool = True, needs_rollers: bool = False) -> None:
-        self.name = name
-        self.holds_trim = holds_trim  # False: the trim is dropped while the input is stale
-        self.needs_rollers = needs_rollers  # True: stale without fresh roller speeds
+    name: ClassVar[str]
+    holds_trim: ClassVar[bool] = True  # False: the trim is dropped while the input is stale
+    needs_rollers: ClassVar[bool] = False  # True: stale without fresh roller speeds
+
+    @classmethod
+    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+        """The law for ``cfg``, its files (``rule_base_dir``: the rule bases' directory)
+        loaded; ValueError naming the file and the problem."""
+        return cls()
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         """m/s, the roller speed before the trim."""
@@ -78,8 +89,8 @@ class Law:
 
 
 class OpenLoop(Law):
-    def __init__(self) -> None:
-        super().__init__("open_loop", holds_trim=False)
+    name = "open_loop"
+    holds_trim = False
 
     def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
         return Proposal(0.0, 0.0, ["error", "sheet_acceleration"], [x.e, x.accel])
@@ -90,8 +101,7 @@ class OpenLoop(Law):
 
 
 class PI(Law):
-    def __init__(self) -> None:
-        super().__init__("pi")
+    name = "pi"
 
     def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
         integral = state.integral + cfg.ki * x.e * x.dt
@@ -104,32 +114,68 @@ class PI(Law):
 
 
 class Fuzzy(Law):
-    """fuzzy2 (e, sheet acceleration) or fuzzy4 (+ driven-roller error and acceleration)."""
+    """A fuzzy rule base's trim rate, integrated: :class:`Fuzzy2` reads (e, sheet
+    acceleration), :class:`Fuzzy4` adds the driven roller's error and acceleration."""
 
-    def __init__(self, kind: str, rule_base: Path, semantics: str) -> None:
-        super().__init__(kind, needs_rollers=kind == "fuzzy4")
+    n_inputs: ClassVar[int]
+
+    def __init__(self, rule_base: Path, semantics: str) -> None:
         model = load_rule_base(rule_base)
-        want = 2 if kind == "fuzzy2" else 4
-        if len(model.inputs) != want or len(model.outputs) != 1:
+        if len(model.inputs) != self.n_inputs or len(model.outputs) != 1:
             raise ValueError(
-                f"{rule_base}: {kind} needs {want} inputs and 1 output, "
+                f"{rule_base}: {self.name} needs {self.n_inputs} inputs and 1 output, "
                 f"got {model.input_names} -> {model.output_names}"
             )
-        self.kind = kind
         self.evaluator: ScaledEvaluator = evaluator(model, semantics)
         self.input_names = model.input_names
 
+    def values(self, x: LawInputs) -> list[float]:
+        """The rule base's inputs, in its order."""
+        raise NotImplementedError
+
     def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
-        v = [x.e, x.accel] if self.kind == "fuzzy2" else [x.e, x.accel, x.driven_error, x.driven_accel]
+        v = self.values(x)
         out, nf = self.evaluator.evaluate(v)
         rate = out[0]
         return Proposal(state.trim + x.dt * rate, rate, list(self.input_names), v, no_rule_fired=bool(nf[0]))
 
 
+class Fuzzy2(Fuzzy):
+    name = "fuzzy2"
+    n_inputs = 2
+
+    @classmethod
+    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+        return cls(rule_base_dir / cfg.fuzzy2_file, cfg.semantics)
+
+    def values(self, x: LawInputs) -> list[float]:
+        return [x.e, x.accel]
+
+
+class Fuzzy4(Fuzzy):
+    name = "fuzzy4"
+    n_inputs = 4
+    needs_rollers = True
+
+    @classmethod
+    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+        return cls(rule_base_dir / cfg.fuzzy4_file, cfg.semantics)
+
+    def values(self, x: LawInputs) -> list[float]:
+        return [x.e, x.accel, x.driven_error, x.driven_accel]
+
+
 class SlipMapLaw(Law):
+    name = "slipmap"
+
     def __init__(self, slip_map: SlipMap) -> None:
-        super().__init__("slipmap")
         self.slip_map = slip_map
+
+    @classmethod
+    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+        return cls(
+            SlipMap.load(Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv")
+        )
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         return self.slip_map.roller_speed(cfg.normal_force, target)
@@ -138,22 +184,15 @@ class SlipMapLaw(Law):
         return Proposal(state.trim + cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
 
 
+# the laws by name, in the order the CLI and the docs list them
+LAWS: dict[str, type[Law]] = {law.name: law for law in (Fuzzy2, Fuzzy4, PI, OpenLoop, SlipMapLaw)}
+CONTROLLERS: tuple[str, ...] = tuple(LAWS)
+
+
 def make_law(cfg: ControllerConfig, rule_base_dir: Path) -> Law:
     """The law ``cfg.controller`` names, its rule base or slip map loaded (ValueError naming
     the file and the problem)."""
-    from mts_core.control import SlipMap
-
-    kind = cfg.controller
-    if kind == "open_loop":
-        return OpenLoop()
-    if kind == "pi":
-        return PI()
-    if kind in ("fuzzy2", "fuzzy4"):
-        return Fuzzy(
-            kind, rule_base_dir / (cfg.fuzzy2_file if kind == "fuzzy2" else cfg.fuzzy4_file), cfg.semantics
-        )
-    if kind == "slipmap":
-        return SlipMapLaw(
-            SlipMap.load(Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv")
-        )
-    raise ValueError(f"controller {kind!r} is unknown")
+    law = LAWS.get(cfg.controller)
+    if law is None:
+        raise ValueError(f"controller {cfg.controller!r} is unknown")
+    return law.from_config(cfg, rule_base_dir)

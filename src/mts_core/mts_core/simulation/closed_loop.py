@@ -96,9 +96,9 @@ def run_closed_loop(
     ctl = Controller(
         ControllerConfig(
             controller=controller, target_speed=target, control_period=T, **(controller_overrides or {})
-        )
+        ),
+        last_command=0.0,  # the rollers start at rest: the first command is rate-limited from 0
     )
-    ctl.last_command = 0.0
     cmd = 0.0
     plant.feed_sheet()
     events = PlantEvents(sc)

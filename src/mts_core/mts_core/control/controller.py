@@ -1,0 +1,186 @@
+"""The :class:`Controller`: one control law stepped once per sample, with saturation, rate
+limit, anti-windup and the stale-input hold (see :mod:`mts_core.control`)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from mts_core.control.config import ControllerConfig, ControlStep, RollersLike, SheetLike
+from mts_core.control.laws import Law, LawInputs, LawState, make_law
+from mts_core.data import data_dir
+
+
+class Controller:
+    """One control law, stepped once per sample (see :mod:`mts_core.control`).
+
+    ``last_command`` (m/s): the command the actuator starts from, so the rate limit ramps the
+    first command from it (0.0: the rollers at rest); None, no command history: the first
+    command is not rate-limited.
+    """
+
+    def __init__(self, config: ControllerConfig | None = None, last_command: float | None = None) -> None:
+        self.config = config if config is not None else ControllerConfig()
+        reason = self.config.check()
+        if reason is not None:
+            raise ValueError(reason)
+        self.law: Law = make_law(self.config, self._rule_base_dir(self.config))
+        self.reset(last_command)
+
+    @staticmethod
+    def _rule_base_dir(cfg: ControllerConfig) -> Path:
+        return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
+
+    # ------------------------------------------------------------------ configuration
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Take a new configuration (law, gains, limits, files) bumplessly: what the laws
+        learned (trim, integral) and the time and command history are kept; the open loop
+        drops the trim. A configuration that is refused (ValueError naming the problem: a bad
+        value, a rule base or slip map that does not load) changes nothing."""
+        reason = config.check()
+        if reason is not None:
+            raise ValueError(reason)
+        law = make_law(config, self._rule_base_dir(config))  # its files read afresh
+        self.config, self.law = config, law
+        if not law.holds_trim:  # the open loop starts without a trim
+            self.state.trim = 0.0
+
+    def set_target(self, speed: float) -> None:
+        if not (math.isfinite(speed) and self.config.min_speed <= speed <= self.config.max_speed):
+            raise ValueError(
+                f"target speed {speed} m/s is outside [{self.config.min_speed}, {self.config.max_speed}] m/s"
+            )
+        self.config.target_speed = float(speed)
+
+    @property
+    def trim(self) -> float:
+        """m/s, the trim the law has learned."""
+        return self.state.trim
+
+    def reset(self, last_command: float | None = None) -> None:
+        """Forget what the law learned, the time and command history and the counters;
+        ``last_command`` as in the constructor."""
+        self.state = LawState()
+        self.last_t: float | None = None
+        self.last_command: float | None = last_command
+        self._driven_prev: tuple[float, float] | None = None
+        self.driven_accel = 0.0
+        self.invalid_inputs = 0
+        self.backwards = 0
+        self.no_fire_count = 0
+        self.stale_count = 0
+        self._absent_since: float | None = None
+
+    # ------------------------------------------------------------------ the law
+    def _driven_acceleration(self, rollers: RollersLike) -> None:
+        if self._driven_prev is not None:
+            t0, v0 = self._driven_prev
+            dt = rollers.t - t0
+            if dt > 0:
+                raw = (rollers.driven - v0) / dt
+                alpha = dt / (self.config.accel_filter + dt)
+                accel = self.driven_accel + alpha * (raw - self.driven_accel)
+                if math.isfinite(accel):  # a finite but absurd speed jump must not poison the filter
+                    self.driven_accel = accel
+                else:
+                    self.invalid_inputs += 1
+        self._driven_prev = (rollers.t, rollers.driven)
+
+    def _stale(self, t: float, sheet: SheetLike | None, rollers: RollersLike | None) -> str:
+        """Why the input cannot be used this step ('' when it can)."""
+        cfg = self.config
+        if sheet is None:
+            return "no sheet state"
+        if not finite(sheet.t, sheet.velocity, sheet.acceleration):
+            self.invalid_inputs += 1
+            return "non-finite sheet state"
+        if not sheet.sheet_present:
+            return "sheet absent"
+        quality = getattr(sheet, "quality", 1.0)
+        if quality < cfg.min_quality:
+            return f"measurement quality {quality:.2f} below {cfg.min_quality}"
+        if t - sheet.t > cfg.stale_timeout:
+            return f"sheet state {t - sheet.t:.3f} s old (> {cfg.stale_timeout} s)"
+        if self.law.needs_rollers and (rollers is None or t - rollers.t > cfg.stale_timeout):
+            return "roller speeds missing or stale"
+        return ""
+
+    def step(
+        self, t: float, sheet: SheetLike | None, rollers: RollersLike | None
+    ) -> tuple[float, ControlStep]:
+        cfg = self.config
+        law = self.law
+        target = cfg.target_speed
+        ff = law.feedforward(cfg, target)
+        out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
+        if not math.isfinite(t):
+            self.invalid_inputs += 1
+            out.command = self.last_command if self.last_command is not None else target
+            out.stale_input, out.stale_reason = True, "non-finite time"
+            return out.command, out
+        if self.last_t is not None and t < self.last_t:
+            self.backwards += 1
+            out.command = self.last_command if self.last_command is not None else target
+            out.stale_input, out.stale_reason = True, "time went backwards"
+            return out.command, out
+        dt = cfg.control_period if self.last_t is None or t == self.last_t else t - self.last_t
+        dt = min(dt, 10.0 * cfg.control_period)  # a long gap must not integrate a huge step
+        self.last_t = t
+
+        if rollers is not None:
+            if finite(rollers.t, rollers.driving, rollers.driven):
+                self._driven_acceleration(rollers)
+            else:
+                self.invalid_inputs += 1
+                rollers = None
+        stale = self._stale(t, sheet, rollers)
+        st = self.state
+        if stale:
+            # bumpless: hold what the law has learned (the sheet's tail is still in the nip
+            # after the last printed line has passed the sensors); forget it only once the
+            # sheet has been absent for hold_time
+            self.stale_count += 1
+            if stale in ("sheet absent", "no sheet state"):
+                if self._absent_since is None:
+                    self._absent_since = t
+                if t - self._absent_since >= cfg.hold_time:
+                    st.trim = 0.0
+                    st.integral = 0.0
+            if not law.holds_trim:
+                st.trim = 0.0
+            cmd_raw = ff + st.trim
+            out.stale_input, out.stale_reason = True, stale
+        else:
+            assert sheet is not None
+            self._absent_since = None
+            e = target - sheet.velocity
+            out.error, out.sheet_acceleration = e, sheet.acceleration
+            driven_error = target - rollers.driven if rollers is not None else 0.0
+            p = law.propose(cfg, st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
+            if p.no_rule_fired:
+                self.no_fire_count += 1
+                out.no_rule_fired = True
+            out.input_names, out.inputs = p.input_names, p.inputs
+            trim = max(-cfg.trim_limit, min(cfg.trim_limit, p.trim))
+            cmd_raw = ff + trim
+            # anti-windup: do not accept growth that the saturation will clip anyway
+            clipped = (cmd_raw > cfg.max_speed and p.grow > 0) or (cmd_raw < cfg.min_speed and p.grow < 0)
+            law.accept(cfg, st, p, trim, clipped)
+        cmd = min(cfg.max_speed, max(cfg.min_speed, cmd_raw))
+        out.saturated = cmd != cmd_raw
+        if self.last_command is not None:
+            step_max = cfg.max_rate * dt
+            if cmd > self.last_command + step_max:
+                cmd = self.last_command + step_max
+                out.rate_limited = True
+            elif cmd < self.last_command - step_max:
+                cmd = self.last_command - step_max
+                out.rate_limited = True
+        self.last_command = cmd
+        out.trim = cmd_raw - ff
+        out.command = cmd
+        return cmd, out
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
