@@ -179,7 +179,36 @@ def default_graph_file() -> Path:
 
 
 def config_dir() -> Path:
+    """mts_bringup's config/ directory (graph.yaml, line_lut.csv, the Foxglove layout).
+
+    Two steps, on purpose: config/ lies beside the Python package, not in it (setup.py installs
+    it as data_files to share/mts_bringup/config), so importlib.resources (mts_core.data's
+    lookup) cannot see it, and the source tree comes before the ament share so that a
+    symlink install or a checkout reads the files as edited, a config file added since the
+    last colcon build included."""
     return default_graph_file().parent
+
+
+def _is_workspace(path: Path) -> bool:
+    return (path / "mts").is_file() and (path / "mts_bringup" / "setup.py").is_file()
+
+
+def workspace_root() -> Path | None:
+    """The mts workspace, the checkout holding ``./mts`` (tests/, benchmarks/, .cache/):
+    MTS_WORKSPACE, which ``./mts`` sets; else the checkout this package is imported from (a
+    source or symlink install); else the nearest parent of the working directory that is one.
+    None outside any workspace (a copied install run from elsewhere)."""
+    env = os.environ.get("MTS_WORKSPACE")
+    if env:
+        return Path(env)
+    try:
+        cwd = Path.cwd().resolve()
+    except OSError:  # the working directory was removed
+        cwd = None
+    candidates = [Path(__file__).resolve().parents[2]]
+    if cwd is not None:
+        candidates += [cwd, *cwd.parents]
+    return next((p for p in candidates if _is_workspace(p)), None)
 
 
 def read_yaml(path: Path) -> Any:
@@ -460,8 +489,3 @@ def _compose(
         else p
         for p in out
     ]
-
-
-def workspace_root() -> Path | None:
-    ws = os.environ.get("MTS_WORKSPACE")
-    return Path(ws) if ws else None

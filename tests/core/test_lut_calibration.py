@@ -60,8 +60,9 @@ def test_cli_bad_input_names_the_file_and_line(tmp_path) -> None:
     bad = tmp_path / "edges.csv"
     bad.write_text("t_s,sensor,rising\n0.1,0,1\n0.2,5,0\n")
     r = cli("lut", "--from-edges", str(bad), "--out", str(tmp_path / "x.csv"))
-    assert r.returncode == 1
+    assert r.returncode == 2  # the request is wrong: nothing written
     assert "edges.csv:3: sensor must be 0 or 1" in r.stderr
+    assert not (tmp_path / "x.csv").exists()
 
 
 def test_cli_from_a_bag_of_sim_line_edges(tmp_path) -> None:

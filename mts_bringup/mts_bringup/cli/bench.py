@@ -16,18 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-
-def workspace() -> Path:
-    """The workspace root: MTS_WORKSPACE (set by ./mts), else the nearest parent of the working
-    directory with a benchmarks/ directory."""
-    env = os.environ.get("MTS_WORKSPACE")
-    if env:
-        return Path(env)
-    here = Path.cwd().resolve()
-    for p in (here, *here.parents):
-        if (p / "benchmarks").is_dir() and (p / "mts").is_file():
-            return p
-    raise FileNotFoundError("no mts workspace here (run ./mts bench from the repository)")
+from mts_bringup.graph import workspace_root
 
 
 def benchmarks(ws: Path) -> dict[str, Path]:
@@ -49,10 +38,9 @@ def summary(script: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
-    try:
-        ws = workspace()
-    except FileNotFoundError as e:
-        print(f"mts bench: {e}", file=sys.stderr)
+    ws = workspace_root()
+    if ws is None:
+        print("mts bench: no mts workspace here (run ./mts bench from the repository)", file=sys.stderr)
         return 2
     scripts = benchmarks(ws)
     if not argv or argv[0] in ("-h", "--help", "--list"):

@@ -150,18 +150,17 @@ def main(argv: list[str]) -> int:
                 edges, length, first=args.first, sensor=args.sensor, n_lines=n_lines, spot_size=args.spot_size
             )
             source += f", L = {length:.6f} m, sensor {args.sensor}"
-    except (CalibrationError, LutError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        # validated before the table is written: a table that cannot be compared with the
+        # pattern asked for is refused with nothing written
+        report = validate(table, truth).report() if truth is not None else None
+    except (CalibrationError, LutError) as e:  # the input or the options (file:line, the limit)
+        print(f"mts calibrate lut: {e}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     save_lut(table, out, comment=f"mts line look-up table: {table.n_lines} lines\nsource: {source}")
     print(f"wrote {out}: {table.n_lines} lines, mean pitch {table.pitch * 1e3:.4f} mm ({source})")
-    if truth is not None:
-        try:
-            print("validation against the true line positions: " + validate(table, truth).report())
-        except CalibrationError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 1
+    if report is not None:
+        print("validation against the true line positions: " + report)
     return 0
 
 

@@ -66,12 +66,12 @@ def cmd_eval(a: argparse.Namespace) -> int:
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
-            print(f"error: {a.csv}: empty file (need a header row of input names)", file=sys.stderr)
+            print(f"mts fuzzy eval: {a.csv}: empty file (need a header row of input names)", file=sys.stderr)
             return 2
         missing = [n for n in model.input_names if n not in header]
         if missing:
             print(
-                f"error: {a.csv}:1: header lacks input(s) {', '.join(missing)} "
+                f"mts fuzzy eval: {a.csv}:1: header lacks input(s) {', '.join(missing)} "
                 f"(inputs: {', '.join(model.input_names)})",
                 file=sys.stderr,
             )
@@ -86,10 +86,10 @@ def cmd_eval(a: argparse.Namespace) -> int:
             try:
                 x = [float(row[c]) for c in cols]
             except (ValueError, IndexError):
-                print(f"error: {a.csv}:{lineno}: not a number in {row}", file=sys.stderr)
+                print(f"mts fuzzy eval: {a.csv}:{lineno}: not a number in {row}", file=sys.stderr)
                 return 2
             if not all(math.isfinite(v) for v in x):
-                print(f"error: {a.csv}:{lineno}: non-finite input {x}", file=sys.stderr)
+                print(f"mts fuzzy eval: {a.csv}:{lineno}: non-finite input {x}", file=sys.stderr)
                 return 2
             y, nf = ev.evaluate(x)
             w.writerow([repr(float(v)) for v in y] + ([int(any(nf))] if a.flags else []))
@@ -253,7 +253,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
         ("--check", a.check, 0),
     ):
         if v < least:
-            print(f"error: {opt} must be >= {least}, got {v}", file=sys.stderr)
+            print(f"mts fuzzy bench: {opt} must be >= {least}, got {v}", file=sys.stderr)
             return 2
     path = _resolve(a.rulebase)
     model = _load(path)
@@ -290,7 +290,7 @@ def cmd_surface(a: argparse.Namespace) -> int:
     yn = a.y or (names[1] if len(names) > 1 else names[0])
     for n in (xn, yn):
         if n not in names:
-            print(f"error: {n!r} is not an input of {path} ({', '.join(names)})", file=sys.stderr)
+            print(f"mts fuzzy surface: {n!r} is not an input of {path} ({', '.join(names)})", file=sys.stderr)
             return 2
     xi, yi = names.index(xn), names.index(yn)
     vx, vy = model.inputs[xi], model.inputs[yi]
@@ -328,7 +328,9 @@ def main(argv: list[str]) -> int:
 
     def common(sp: argparse.ArgumentParser, semantics: bool = True) -> None:
         sp.add_argument(
-            "rulebase", help="project YAML or MATLAB .fis (path, or a name in mts_bringup/config)"
+            "rulebase",
+            help="project YAML or MATLAB .fis: a path, or the bare name of a rule base mts_core ships "
+            "(fuzzy4 -> mts_core/data/fuzzy4.yaml)",
         )
         if semantics:
             sp.add_argument(
@@ -387,5 +389,5 @@ def main(argv: list[str]) -> int:
     try:
         return {"eval": cmd_eval, "bench": cmd_bench, "surface": cmd_surface}[a.verb](a)
     except (ModelError, EngineError, FileNotFoundError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"mts fuzzy {a.verb}: {err}", file=sys.stderr)
         return 2

@@ -24,6 +24,8 @@ def main(argv: list[str]) -> int:
     try:
         path = executable(ns.package, ns.executable)
     except NotFound as e:
+        # 1, not 2: a ros2cli stand-in keeps ros2cli's code, and `ros2 run` answers an unknown
+        # package or executable with 1 (ros2run's "No executable found"; README, exit status)
         print(f"mts run: {e}", file=sys.stderr)
         return 1
     os.execv(sys.executable, [sys.executable, str(path), *ns.args])

@@ -16,9 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-
-def workspace() -> Path:
-    return Path(os.environ.get("MTS_WORKSPACE", Path(__file__).resolve().parents[3]))
+from mts_bringup.graph import workspace_root
 
 
 def _run(title: str, cmd: list[str], cwd: Path) -> int:
@@ -37,7 +35,12 @@ def main(argv: list[str]) -> int:
         help="xdist workers for the tests not marked realtime (1: no workers; default %(default)s)",
     )
     args, pytest_args = parser.parse_known_args(argv)
-    ws = workspace()
+    if args.workers < 1:  # refused before ruff, mypy or pytest runs
+        parser.error(f"--workers {args.workers}: must be >= 1")
+    ws = workspace_root()
+    if ws is None:
+        print("mts test: no mts workspace here (run ./mts test from the repository)", file=sys.stderr)
+        return 2
     py = sys.executable
     if not args.fast:
         paths = ["src", "mts_bringup", "tests", "benchmarks"]
@@ -55,8 +58,6 @@ def main(argv: list[str]) -> int:
         "for c in ('fuzzy2', 'fuzzy4'): Controller(ControllerConfig(controller=c))"
     )
     _run("fuzzy kernels", [py, "-c", warm], ws)
-    if args.workers < 1:
-        parser.error(f"--workers {args.workers}: must be >= 1")
     if pytest_args:
         return _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     workers = ["-n", str(args.workers), "--dist", "loadfile"] if args.workers > 1 else []
