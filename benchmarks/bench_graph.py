@@ -112,7 +112,7 @@ def latency(seconds: float, record: bool, layout: dict[str, str]) -> dict[str, f
 
 
 def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
-    from mts_nodes.framework import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
     from rosgraph_msgs.msg import Clock
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -130,7 +130,7 @@ def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
             runner.start()
 
             def on_clock(msg: Clock) -> None:
-                sim[0] = msg.clock.sec + 1e-9 * msg.clock.nanosec
+                sim[0] = stamp_to_sec(msg.clock)
 
             runner.node.create_subscription(Clock, "/clock", on_clock, SAMPLE_QOS)
             end = time.monotonic() + 3.0

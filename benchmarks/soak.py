@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy  # noqa: F401  (the runner initialises it)
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401
-    from mts_nodes.framework import SAMPLE_QOS
+    from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
     from std_srvs.srv import Trigger
 
     from mts_interfaces.msg import ControllerState, SpeedCommand
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         node = runner.node
 
         def on_cmd(m: SpeedCommand) -> None:
-            cmd_stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+            cmd_stamps.append(stamp_to_sec(m.header.stamp))
             cmd_arrival.append(time.monotonic())
 
         def on_state(m: ControllerState) -> None:
@@ -235,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     rec_target = [0, 0, 0]
     if len(warm) >= 2:
         for _topic, _ty, _lt, _pt, m in decode_messages(bag, ["/rig/controller/state"]):
-            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            # a decoded message (mcap_ros2): its Time has .sec and .nanosec, all stamp_to_sec reads
+            stamp = stamp_to_sec(m.header.stamp)
             if st0 + margin < stamp <= st1 + margin and not m.stale_input:
                 rec_target[2] += 1
                 rec_target[0] += abs(m.error) <= 0.01 * m.target_speed

@@ -11,18 +11,31 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mts_core.bag.reader import BagError
 
 from mts_bringup.experiments.common import write_json
 
+if TYPE_CHECKING:
+    from mts_core.analysis.series import Run
 
-def analyze(bag: Path, out: Path, title: str | None = None, target: float | None = None) -> dict[str, Any]:
+
+def analyze(
+    bag: Path,
+    out: Path,
+    title: str | None = None,
+    target: float | None = None,
+    *,
+    run: Run | None = None,
+) -> dict[str, Any]:
+    """summary.json and report.png of ``bag`` in ``out``; the summary. ``run``: the bag
+    already read (``load_run(bag)``), so a caller that needs it too reads the bag once."""
     from mts_core.analysis.report import plot_report, summarize
     from mts_core.analysis.series import load_run
 
-    run = load_run(bag)
+    if run is None:
+        run = load_run(bag)
     if not run.has("sheet"):
         raise ValueError(f"{bag}: no sheet/state messages: nothing to analyse")
     summary = summarize(run, bag, target=target)

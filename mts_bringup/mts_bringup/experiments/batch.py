@@ -42,23 +42,21 @@ from typing import Any
 
 from mts_core.experiment import Experiment, run_experiment
 
+from mts_bringup.experiments.common import BatchInterrupted  # defined with the verbs' other errors
+
 STORE_VERSION = 1
-
-
-class BatchInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a batch: ``done`` of ``total`` results are kept (in the store)."""
-
-    def __init__(self, done: int, total: int, store: Path | None) -> None:
-        super().__init__(f"{done} of {total} runs finished")
-        self.done, self.total, self.store = done, total, store
 
 
 def numba_cache_dir() -> str:
     """The numba cache every worker of a batch shares (set in os.environ for the workers)."""
     d = os.environ.get("NUMBA_CACHE_DIR")
     if not d:
-        d = str(Path(__file__).resolve().parents[3] / ".cache" / "numba")
-        if not os.access(Path(d).parent.parent, os.W_OK):
+        from mts_bringup.graph import workspace_root
+
+        ws = workspace_root()
+        if ws is not None and os.access(ws, os.W_OK):
+            d = str(ws / ".cache" / "numba")
+        else:
             d = str(Path.home() / ".cache" / "mts" / "numba")
         os.environ["NUMBA_CACHE_DIR"] = d
     Path(d).mkdir(parents=True, exist_ok=True)
@@ -94,11 +92,10 @@ def plant_file_for(exp: Experiment, config_file: str | None, out: Path) -> Path:
 def graph_metrics(exp: Experiment, config_file: str | None, out: Path) -> dict[str, Any]:
     """``exp`` as a recorded lockstep graph run under ``out`` (its bag in out/bag), reduced to
     the metrics the core engine reports for it (mts_core.experiment.metrics_of's names)."""
-    from mts_core.analysis.report import summarize
+    from mts_core.analysis.report import steady_truth, summarize
     from mts_core.analysis.series import load_run
 
     from mts_bringup.experiments.common import run_recorded
-    from mts_bringup.experiments.sweep import steady_truth
 
     args = {
         "controller": exp.controller,

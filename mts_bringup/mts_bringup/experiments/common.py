@@ -39,6 +39,15 @@ class RunFailed(RuntimeError):
     """The run could not be carried out (a node it needs failed); the message says why."""
 
 
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a batch (mts_bringup.experiments.batch.run_batch): ``done`` of
+    ``total`` results are kept (in the store)."""
+
+    def __init__(self, done: int, total: int, store: Path | None) -> None:
+        super().__init__(f"{done} of {total} runs finished")
+        self.done, self.total, self.store = done, total, store
+
+
 # what a run directory holds (any of them marks one; ros_env is written first)
 RUN_ENTRIES = (
     "ros_env", "bag", "logs", "logs.txt", "summary.json", "results.csv", "metrics.csv", "runs", "batch.json",
@@ -103,8 +112,6 @@ def guarded(verb: str, body: Callable[[], int]) -> int:
         print(f"\nmts {verb}: the run failed: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as e:
-        from mts_bringup.experiments.batch import BatchInterrupted
-
         if not isinstance(e, BatchInterrupted):
             raise
         kept = f"; the results are kept in {e.store}, --resume continues" if e.store else ""
@@ -178,7 +185,7 @@ class _Watch:
         self.sheet_gone_at: float | None = None
         self.last_msg_wall = time.monotonic()
         ns = f"/{runner.graph.namespace}"
-        from mts_nodes.framework import SAMPLE_QOS
+        from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
 
         if rig:
             from mts_interfaces.msg import SheetState
@@ -186,7 +193,7 @@ class _Watch:
             runner.node.create_subscription(
                 SheetState,
                 f"{ns}/sheet/state",
-                lambda m: self._on_sheet(m.header.stamp, m.position, m.sheet_present),
+                lambda m: self._on_sheet(stamp_to_sec(m.header.stamp), m.position, m.sheet_present),
                 SAMPLE_QOS,
             )
         else:
@@ -195,17 +202,17 @@ class _Watch:
             runner.node.create_subscription(
                 PlantTruth,
                 f"{ns}/sim/truth",
-                lambda m: self._on_sheet(m.header.stamp, m.sheet_position, m.sheet_in_nip),
+                lambda m: self._on_sheet(stamp_to_sec(m.header.stamp), m.sheet_position, m.sheet_in_nip),
                 SAMPLE_QOS,
             )
 
-    def _on_sheet(self, stamp: Any, position: float, present: bool) -> None:
-        """One sample of the sheet, from either topic: when it was taken, where the sheet is,
-        and whether it is there (in the nip in simulation; seen by the line sensors on the
-        rig). It is gone at the first sample without it after one with it, and back should
-        it show again."""
+    def _on_sheet(self, t: float, position: float, present: bool) -> None:
+        """One sample of the sheet, from either topic: when it was taken (its stamp, s), where
+        the sheet is, and whether it is there (in the nip in simulation; seen by the line
+        sensors on the rig). It is gone at the first sample without it after one with it, and
+        back should it show again."""
         with self.lock:
-            self.sim_time = stamp.sec + 1e-9 * stamp.nanosec
+            self.sim_time = t
             self.position = position
             self.last_msg_wall = time.monotonic()
             if present:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mts_core.scenarios import SCENARIOS
 
@@ -24,6 +24,9 @@ from mts_bringup.experiments.options import (
     add_run_arguments,
     run_arguments,
 )
+
+if TYPE_CHECKING:
+    from mts_core.analysis.series import Run
 
 CONTROLLERS = ["open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap"]
 METRICS = [
@@ -50,17 +53,16 @@ def fmt(v: Any, pattern: str, scale: float = 1.0) -> str:
     return "n/a" if v is None else pattern.format(v * scale)
 
 
-def plot_compare(results: dict[str, dict[str, Any]], out: Path, target: float, title: str) -> None:
+def plot_compare(runs: dict[str, Run], out: Path, target: float, title: str) -> None:
+    """The sheet speed of every run (by name, as load_run read its bag) against time."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from mts_core.analysis.report import measured_window
-    from mts_core.analysis.series import load_run
 
     fig, ax = plt.subplots(figsize=(9, 4.8), constrained_layout=True)
-    for name, summary in results.items():
-        run = load_run(Path(summary["bag"]))
+    for name, run in runs.items():
         s = run["sheet"]
         m = measured_window(run)
         if m.any():
@@ -133,9 +135,12 @@ def main(argv: list[str]) -> int:
 
 
 def _step(ns: argparse.Namespace, names: list[str]) -> int:
+    from mts_core.analysis.series import load_run
+
     out = run_dir("step", ns.out, ns.overwrite)
     bar = Progress(f"step ({len(names)} runs)")
     results: dict[str, dict[str, Any]] = {}
+    runs: dict[str, Run] = {}  # each bag read once: for its analysis and for compare.png
     with verb_domain("step", ns.rig, out) as domain:
         for i, name in enumerate(names):
             bar.update(i / len(names), name)
@@ -148,7 +153,8 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
                 run_out, args, rig=ns.rig, domain=domain, sim_seconds=sc.seconds if timed else None
             )
             title = f"{name}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s, {ns.profile} profile"
-            results[name] = analyze(res.bag, run_out, title=title)
+            runs[name] = load_run(res.bag)
+            results[name] = analyze(res.bag, run_out, title=title, run=runs[name])
             results[name]["completed"] = res.completed
     bar.done()
     title = f"{ns.force} N, target {ns.speed * 1e3:.0f} mm/s ({'rig' if ns.rig else ns.profile + ' profile'})"
@@ -158,7 +164,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
         w.writerow(["controller", "profile", "scenario", *cols, "sheet_speed_mean_mps"])
         for n, s in results.items():
             w.writerow([n, ns.profile, ns.scenario, *[s.get(k) for k in cols], s.get("sheet_speed_mean_mps")])
-    plot_compare(results, out / "compare.png", ns.speed, title)
+    plot_compare(runs, out / "compare.png", ns.speed, title)
     plot_table(results, out / "metrics.png", title)
     print(f"{'controller':<10} " + " ".join(f"{label:>20}" for _, label, _ in METRICS))
     for n, s in results.items():

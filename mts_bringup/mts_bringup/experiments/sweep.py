@@ -47,20 +47,6 @@ COLUMNS = [
 ]
 
 
-def steady_truth(run: Any) -> tuple[float, float]:
-    """The plant's true steady slip (m/s, %) over the run's measured window."""
-    from mts_core.analysis.report import measured_window, steady_mean
-
-    if not run.has("truth") or not run.has("sheet"):
-        return math.nan, math.nan
-    m = measured_window(run)
-    if not m.any():
-        return math.nan, math.nan
-    t0, t1 = float(run["sheet"].t[m][0]), float(run["sheet"].t[m][-1])
-    tr = run["truth"]
-    return (steady_mean(tr.t, tr["slip"], t0, t1), steady_mean(tr.t, tr["slip_percent"], t0, t1))
-
-
 def core_rows(
     conditions: list[tuple[float, float]], ns: Any, progress: Any = None, store: Path | None = None
 ) -> list[dict[str, Any]]:
@@ -221,7 +207,7 @@ def _sweep(ns: argparse.Namespace, forces: list[float], speeds: list[float], arg
 def _sweep_runs(
     ns: argparse.Namespace, forces: list[float], speeds: list[float], out: Path, domain: Domain | None
 ) -> int:
-    from mts_core.analysis.report import summarize
+    from mts_core.analysis.report import steady_truth, summarize
     from mts_core.analysis.series import load_run
 
     conditions = [(f, v) for f in forces for v in speeds]

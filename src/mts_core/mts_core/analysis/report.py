@@ -78,6 +78,19 @@ def steady_mean(
     return float(np.mean(v[steady_slice(t, steady_fraction)]))
 
 
+def steady_truth(run: Run) -> tuple[float, float]:
+    """The plant's true steady slip (m/s, %) over the run's measured window (NaN, NaN when
+    the run holds no sim/truth or no measured sheet/state)."""
+    if not run.has("truth") or not run.has("sheet"):
+        return math.nan, math.nan
+    m = measured_window(run)
+    if not m.any():
+        return math.nan, math.nan
+    t0, t1 = float(run["sheet"].t[m][0]), float(run["sheet"].t[m][-1])
+    tr = run["truth"]
+    return (steady_mean(tr.t, tr["slip"], t0, t1), steady_mean(tr.t, tr["slip_percent"], t0, t1))
+
+
 def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[float, float]]:
     """The windows the ripple metrics are taken over (s, sample stamps): ``steady``, the last
     ``steady_fraction`` of the interval the line sensors measured the sheet (as the
