@@ -34,7 +34,7 @@ from mts_bringup.runner import Runner  # noqa: E402
 from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from mts_interfaces.msg import ControllerState, StepperOutput  # noqa: E402
+from mts_interfaces.msg import ControllerState, PlantTruth, StepperOutput  # noqa: E402
 
 # realtime: its assertions are wall-clock figures; `mts test` runs these alone, after the rest
 pytestmark = [pytest.mark.graph, pytest.mark.realtime]
@@ -64,6 +64,14 @@ class Rig:
                               lambda m: self.ctl.append((time.monotonic(), m)), SAMPLE_QOS)  # fmt: skip
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self._feed = n.create_client(Trigger, "sim/feed_sheet")
+        # for why_not: the plant's truth (where the sheet is, what the rollers do) and what
+        # the plant answered to each feed request
+        self.truth: list[PlantTruth] = []
+        n.create_subscription(PlantTruth, "sim/truth", self._on_truth, SAMPLE_QOS)
+        self.feeds: list[tuple[bool, str]] = []
+
+    def _on_truth(self, msg: PlantTruth) -> None:
+        self.truth = [msg]  # the last one is all why_not reads
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for s in msg.status:
@@ -82,6 +90,8 @@ class Rig:
         assert self._feed.wait_for_service(timeout_sec=10.0)
         fut = self._feed.call_async(Trigger.Request())
         self.run_until(fut.done, 10.0, "sim/feed_sheet")
+        answer = fut.result()
+        self.feeds.append((bool(answer.success), str(answer.message)))
 
     def tracking(self, since: float, tol: float = 0.05, span: float = 0.3) -> bool:
         """The loop is closed and on target over the last ``span`` seconds: controller states
@@ -123,8 +133,17 @@ class Rig:
         return (
             f"{len(recent)} controller states in the last 1 s, (stale, error, command) {states[:12]}; "
             f"stepper (enabled, rate) {sorted({(m.enabled, round(m.step_rate)) for m in out})[:6]}; "
-            f"diagnostics {status}; counters {counters}"
+            f"diagnostics {status}; counters {counters}; the plant's last answers to feed_sheet "
+            f"{self.feeds[-3:]}; its last truth {self._truth_now()}"
         )
+
+    def _truth_now(self) -> dict[str, Any]:
+        if not self.truth:
+            return {}
+        t = self.truth[-1]
+        fields = ("sheet_id", "sheet_in_nip", "sheet_position", "sheet_velocity", "driving_roller_speed",
+                  "driven_roller_speed", "lost_steps", "load_angle")  # fmt: skip
+        return {f: round(v, 5) if isinstance(v := getattr(t, f), float) else v for f in fields}
 
     def close(self) -> None:
         self.runner.shutdown()
