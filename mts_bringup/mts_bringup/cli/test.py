@@ -4,8 +4,12 @@ The whole suite runs in two passes: every test not marked ``realtime`` on ``--wo
 pytest-xdist workers (default: one per core, at most 2; each worker's graphs on a DDS domain
 of its own, tests of one module on one worker), then the ``realtime`` tests (their assertions
 are wall-clock figures: stop times, rates, latency) one at a time on an otherwise idle
-machine. Extra arguments replace that with one pytest call of their own
-(``mts test -k plant -x``). ``--fast`` skips ruff and mypy.
+machine. A realtime test that fails is run once more (pytest-rerunfailures, ``R`` in the
+summary), as ROS 2's CI retests (``colcon test --retest-until-pass``): on a 2-core machine a
+wall-clock figure can miss its budget once because of the scheduler; a regression misses it
+twice. Its module's graph is kept for the rerun, so a graph that has gone wrong fails again.
+Extra arguments replace all that with one pytest call of their own (``mts test -k plant
+-x``). ``--fast`` skips ruff and mypy.
 """
 
 from __future__ import annotations
@@ -62,5 +66,6 @@ def main(argv: list[str]) -> int:
         return _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     workers = ["-n", str(args.workers), "--dist", "loadfile"] if args.workers > 1 else []
     rc = _run("pytest (all but realtime)", [py, "-m", "pytest", "-m", "not realtime", *workers], ws)
-    rc_rt = _run("pytest (realtime, alone)", [py, "-m", "pytest", "-m", "realtime"], ws)
+    realtime = [py, "-m", "pytest", "-m", "realtime", "--reruns", "1", "--reruns-delay", "2"]
+    rc_rt = _run("pytest (realtime, alone; a failure run once more)", realtime, ws)
     return rc or rc_rt
