@@ -110,11 +110,10 @@ def test_domain_claims_never_collide_and_free_on_release() -> None:
 def test_two_demos_and_a_launch_at_once_each_keep_their_own_graph(
     solo_demo: tuple[Path, dict[str, Any], str], tmp_path: Path
 ) -> None:
-    """``mts launch sim`` running; a demo at 0.7 N, and one second later one at 0.3 N (with
-    --overwrite into the solo run's directory), both at 60 mm/s so that they take the same
-    time: the 0.7 N demo gives exactly its solo figures, the 0.3 N one its own force and
-    target, each on a domain of its own, and the launched graph hears neither (one plant, one
-    controller, no lockstep /clock)."""
+    """``mts launch sim`` running; a demo at 60 mm/s, and one second later one at 30 mm/s
+    (0.3 N, with --overwrite into the solo run's directory): the 60 mm/s demo gives exactly
+    its solo figures, the 30 mm/s one its own target and force, each on a domain of its own,
+    and the launched graph hears neither (one plant, one controller, no lockstep /clock)."""
     import rclpy
     from rclpy.context import Context
 
@@ -140,7 +139,7 @@ def test_two_demos_and_a_launch_at_once_each_keep_their_own_graph(
                 time.sleep(0.2)
             a = demo(tmp_path / "a")
             time.sleep(1.0)
-            b = demo(solo_out, "--force", "0.3", "--overwrite")
+            b = demo(solo_out, "--speed", "0.03", "--force", "0.3", "--overwrite")
             while a.poll() is None or b.poll() is None:
                 time.sleep(1.0)
                 for topic, seen in counts.items():
@@ -161,14 +160,13 @@ def test_two_demos_and_a_launch_at_once_each_keep_their_own_graph(
     assert launch.returncode == 0 and "all nodes stopped cleanly" in text_launch, text_launch[-3000:]
     domains = [domain_of(text_a), domain_of(text_b), launch_domain]
     assert len(set(domains)) == 3, domains
-    assert figures(tmp_path / "a") == solo, "the 0.7 N demo did not reproduce its solo figures"
+    assert figures(tmp_path / "a") == solo, "the 60 mm/s demo did not reproduce its solo figures"
     fb = figures(solo_out)  # --overwrite: the new run, not the solo one
     # the load cells' median over the measured window: on the demo's test-bed profile the force
     # follows the rollers' run-out (+-0.076 N at the adjuster's 1000 N/m), so 0.3 N within 0.02 N
     # (the old run said 0.7 N)
-    assert fb["target_speed_mps"] == 0.06 and fb["normal_force_n"] == pytest.approx(0.3, abs=0.02), fb
-    assert abs(fb["sheet_speed_mean_mps"] - 0.06) < 0.06 * 0.005, fb
-    assert fb != solo, "the 0.3 N demo's summary is the solo run's"
+    assert fb["target_speed_mps"] == 0.03 and fb["normal_force_n"] == pytest.approx(0.3, abs=0.02), fb
+    assert abs(fb["sheet_speed_mean_mps"] - 0.03) < 0.03 * 0.005, fb
 
 
 # --- no stale results -----------------------------------------------------------------------------
