@@ -119,7 +119,7 @@ class EncoderReader(SensorDriver):
         return self._start_input(state, EncoderCounts, "sim/encoders")
 
     def _close_devices(self) -> None:
-        close_all(self.counters)
+        close_all(self.counters.values())
         self.counters = {}
         self.channels = {}
 

@@ -217,7 +217,7 @@ class LoadCellReader(SensorDriver):
                 self._pending.done.set()
 
     def _close_devices(self) -> None:
-        close_all(self.adcs)
+        close_all(self.adcs.values())
         self.adcs = {}
 
     def destroy_node(self) -> None:

@@ -3,7 +3,7 @@
 reported with its reason), and the sensor-driver base on it (configure opens the device,
 activate publishes)."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, Protocol, TypeVar
 
 from mts_core.devices.sysfs import DeviceError
@@ -40,9 +40,9 @@ def open_all(devices: dict[str, D]) -> dict[str, D]:
     return devices
 
 
-def close_all(devices: dict[str, D] | list[D]) -> None:
+def close_all(devices: Iterable[Device]) -> None:
     """Closes every device (a close does not raise: the sysfs devices log and go on)."""
-    for d in devices.values() if isinstance(devices, dict) else devices:
+    for d in devices:
         d.close()
 
 
