@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from mts_core.plant import Plant, PlantConfig, load_plant_config
+from mts_core.plant import Plant, PlantConfig, load_plant_config, load_uncertainty
 
 from tests.graph import CORE_DATA
 
@@ -86,3 +86,70 @@ def test_plant_refuses_negative_normal_force_at_run_time() -> None:
         plant.step(0.0, True, 0.0)
     with pytest.raises(ValueError, match="step_rate"):
         plant.step(float("nan"), True, 0.002)
+
+
+# ---------------------------------------------------------------- the uncertainty section
+FITTED = """profile: testbed
+contact:
+  creep_coefficient: 0.58
+uncertainty:
+  contact.creep_coefficient: [0.55, 0.61]
+  testbed.adjuster_stiffness: [1150.0, 1290.0]
+  sheet.youngs_modulus: [2.0e9, 2.5e9]
+"""
+
+
+def test_uncertainty_section_is_read_and_ignored_by_the_config(tmp_path: Path) -> None:
+    f = tmp_path / "fitted.yaml"
+    f.write_text(FITTED)
+    assert load_uncertainty(f) == {
+        "contact.creep_coefficient": (0.55, 0.61),
+        "testbed.adjuster_stiffness": (1150.0, 1290.0),
+        "sheet.youngs_modulus": (2.0e9, 2.5e9),
+    }
+    cfg = load_plant_config(f)
+    assert cfg == PlantConfig().with_overrides({"profile": "testbed", "contact.creep_coefficient": 0.58})
+    assert load_uncertainty(YAML) == {}  # the shipped file has none
+
+
+@pytest.mark.parametrize(
+    ("entry", "words"),
+    [
+        ("contact.creep_coefficient: [0.61, 0.55]", "low 0.61 is above high 0.55"),
+        ("contact.creep_coefficient: [0.55, .nan]", "must be [low, high], two finite numbers"),
+        ("contact.creep_coefficient: [0.55]", "must be [low, high], two finite numbers"),
+        ("contact.creep_coefficient: 0.55", "must be [low, high], two finite numbers"),
+        ("contact.creep_coefficient: [low, 0.6]", "must be [low, high], two finite numbers"),
+        ("contact.creep: [0.5, 0.6]", "uncertainty.contact.creep: not a plant parameter"),
+        ("cotnact.mu_driving: [0.3, 0.4]", "uncertainty.cotnact.mu_driving: not a plant parameter"),
+        ("sheet.length_mm: [290, 300]", "SI names here: sheet.length"),
+        ("rollers.n_pairs: [2, 4]", "uncertainty.rollers.n_pairs: is an integer"),
+        ("contact.law: [0, 1]", "uncertainty.contact.law: is a choice"),
+        ("contact.mu_driving: [2.5, 3.0]", "lies outside the parameter's limits [0.0, 2.0]"),
+    ],
+)
+def test_a_bad_uncertainty_entry_names_file_line_and_reason(tmp_path: Path, entry: str, words: str) -> None:
+    f = tmp_path / "fitted.yaml"
+    f.write_text(f"contact:\n  normal_force: 0.7\nuncertainty:\n  guide.mu: [0.1, 0.3]\n  {entry}\n")
+    for load in (load_uncertainty, load_plant_config):
+        with pytest.raises(ValueError) as exc:
+            load(f)
+        assert str(exc.value).startswith(f"{f}:5: ") and words in str(exc.value), exc.value
+
+
+def test_uncertainty_must_be_a_mapping_and_name_each_parameter_once(tmp_path: Path) -> None:
+    f = tmp_path / "fitted.yaml"
+    f.write_text("uncertainty: [0.5, 0.6]\n")
+    with pytest.raises(ValueError, match=r"fitted.yaml:1: section 'uncertainty' must be a mapping"):
+        load_uncertainty(f)
+    f.write_text("uncertainty:\n  guide.mu: [0.1, 0.3]\n  guide.mu: [0.1, 0.2]\n")
+    with pytest.raises(ValueError, match=r"fitted.yaml:3: uncertainty.guide.mu: given twice"):
+        load_uncertainty(f)
+
+
+def test_an_override_naming_no_section_is_refused_naming_the_sections() -> None:
+    for key in ("validate.x", "uncertainty.contact", "contact", "sheet.density"):
+        with pytest.raises(ValueError, match=rf"unknown plant parameter {key!r}"):
+            PlantConfig().with_overrides({key: 1.0})
+    with pytest.raises(ValueError, match=r"SI names here: sheet.length, in m"):
+        PlantConfig().with_overrides({"sheet.length_mm": 294.0})

@@ -2,11 +2,18 @@
 (the shipped one is ``mts_core/data/plant.yaml``).
 
 The YAML file groups parameters by section (``motor``, ``rollers``, ``contact``, ``sheet``,
-``flexible``, ``guide``, ``encoders``, ``load_cells``, ``line_sensors``, ``integration``). A key
-ending in ``_mm`` is in millimetres and is converted to metres once, here, at load (the field
-name drops the suffix). Every value is checked: a non-physical value (negative mass, friction
-coefficient outside [0, 2], negative force, ...) raises ``ValueError`` naming the parameter,
-its limit and, when it came from a file, the file and line.
+``flexible``, ``guide``, ``encoders``, ``load_cells``, ``line_sensors``, ``integration``,
+``testbed``) and sets ``profile``. A key ending in ``_mm`` is in millimetres and is converted to
+metres once, here, at load (the field name drops the suffix). Every value is checked: a
+non-physical value (negative mass, friction coefficient outside [0, 2], negative force, ...)
+raises ``ValueError`` naming the parameter, its limit and, when it came from a file, the file
+and line.
+
+An optional top-level ``uncertainty:`` section maps dotted SI parameter names to ``[low,
+high]`` 95 % intervals (a fitted plant says how well it knows its numbers). PlantConfig
+ignores it; :func:`load_uncertainty` returns it, validated (each key a real-valued parameter,
+each value two finite numbers with low <= high that meet the parameter's limits). ``mts
+robust --plant FILE`` draws those parameters around the file's values (docs/batch.md).
 
 Two readings of the paper's numbers are fixed here (see docs/plant.md):
 
@@ -232,14 +239,30 @@ class PlantConfig:
                 cfg = replace(cfg, profile=_coerce(key, cfg.profile, value))
                 continue
             section, _, name = key.partition(".")
-            if not name or not hasattr(cfg, section):
-                raise ValueError(f"unknown plant parameter {key!r} (expected section.name)")
+            if not name or section not in SECTIONS:
+                raise ValueError(
+                    f"unknown plant parameter {key!r} (expected profile or SECTION.NAME, SECTION one of "
+                    f"{', '.join(SECTIONS)})"
+                )
             sub = getattr(cfg, section)
             if name not in {f.name for f in fields(sub)}:
-                raise ValueError(f"unknown plant parameter {key!r}")
+                hint = f" (SI names here: {key[:-3]}, in m)" if name.endswith("_mm") else ""
+                raise ValueError(f"unknown plant parameter {key!r}{hint}")
             cfg = replace(cfg, **{section: replace(sub, **{name: _coerce(key, getattr(sub, name), value)})})
         return cfg.validate()
 
+    def value(self, key: str) -> Any:
+        """The value of a dotted SI name (``"contact.creep_coefficient"``, or ``"profile"``)."""
+        if key == "profile":
+            return self.profile
+        section, _, name = key.partition(".")
+        if section not in SECTIONS or name not in {f.name for f in fields(getattr(self, section))}:
+            raise ValueError(f"unknown plant parameter {key!r}")
+        return getattr(getattr(self, section), name)
+
+
+# the sections of PlantConfig (its dataclass fields but profile)
+SECTIONS = tuple(f.name for f in fields(PlantConfig) if f.name != "profile")
 
 _INF = math.inf
 # section -> name -> (lo, hi), inclusive. Masses, inertias, forces, stiffnesses >= 0;
@@ -330,6 +353,17 @@ _CHOICES: dict[str, dict[str, tuple[str, ...]]] = {
 }
 
 
+def parameter_limits(key: str) -> tuple[float, float]:
+    """The physical limits (inclusive) of a numeric parameter, by dotted SI name; a real-valued
+    parameter without limits of its own is (-inf, inf). ValueError for an unknown name or one
+    that is not a number (a choice, the profile)."""
+    default = PlantConfig().value(key) if key != "profile" else ""
+    if isinstance(default, str):
+        raise ValueError(f"plant parameter {key!r} is not a number")
+    section, _, name = key.partition(".")
+    return _LIMITS.get(section, {}).get(name, (-_INF, _INF))
+
+
 def _check(name: str, value: Any, lo: float, hi: float) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"{name} must be a number, got {value!r}")
@@ -364,7 +398,8 @@ def load_plant_config(path: str | Path | None = None, overrides: dict[str, Any] 
     """Read plant.yaml (None: the defaults of the dataclasses), apply overrides, validate.
 
     Args:
-        path: the YAML file. Sections and keys as the dataclasses; ``*_mm`` keys in mm.
+        path: the YAML file. Sections and keys as the dataclasses; ``*_mm`` keys in mm; an
+            ``uncertainty:`` section is validated and otherwise ignored (load_uncertainty).
         overrides: dotted SI names -> values, e.g. ``{"contact.normal_force": 0.3}``.
 
     Raises:
@@ -373,11 +408,28 @@ def load_plant_config(path: str | Path | None = None, overrides: dict[str, Any] 
     """
     cfg = PlantConfig()
     if path is not None:
-        cfg = _load_file(Path(path))
+        cfg, _ = _load_file(Path(path))
     return cfg.with_overrides(overrides or {})
 
 
-def _load_file(path: Path) -> PlantConfig:
+def load_uncertainty(path: str | Path) -> dict[str, tuple[float, float]]:
+    """The ``uncertainty:`` section of a plant.yaml: dotted SI name -> (low, high), the
+    parameter's 95 % interval; {} when the file has none. The whole file is checked as
+    load_plant_config checks it.
+
+    Raises:
+        ValueError: naming the file and line: a key that is not a real-valued plant parameter
+            (an integer, a choice, a ``_mm`` name), a value that is not two finite numbers with
+            low <= high, an interval wholly outside the parameter's limits, a key given twice.
+    """
+    _, uncertainty = _load_file(Path(path))
+    return uncertainty
+
+
+UNCERTAINTY = "uncertainty"  # the optional top-level section of 95 % intervals
+
+
+def _load_file(path: Path) -> tuple[PlantConfig, dict[str, tuple[float, float]]]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
@@ -389,8 +441,9 @@ def _load_file(path: Path) -> PlantConfig:
         line = f":{mark.line + 1}" if mark is not None else ""
         raise ValueError(f"{path}{line}: YAML error: {getattr(e, 'problem', e)}") from e
     cfg = PlantConfig()
+    uncertainty: dict[str, tuple[float, float]] = {}
     if root is None:
-        return cfg
+        return cfg, uncertainty
     if not isinstance(root, yaml.MappingNode):
         raise ValueError(f"{path}:{root.start_mark.line + 1}: the plant config must be a mapping of sections")
     for knode, vnode in root.value:
@@ -403,7 +456,10 @@ def _load_file(path: Path) -> PlantConfig:
                 )
             cfg = replace(cfg, profile=vnode.value)
             continue
-        if section not in {f.name for f in fields(cfg)}:
+        if section == UNCERTAINTY:
+            uncertainty = _uncertainty(path, knode, vnode)
+            continue
+        if section not in SECTIONS:
             raise ValueError(f"{where}: unknown section {section!r}")
         if not isinstance(vnode, yaml.MappingNode):
             raise ValueError(f"{where}: section {section!r} must be a mapping")
@@ -425,4 +481,52 @@ def _load_file(path: Path) -> PlantConfig:
             except (ValueError, TypeError) as e:
                 raise ValueError(f"{where}: {e}") from e
         cfg = replace(cfg, **{section: sub})
-    return cfg
+    return cfg, uncertainty
+
+
+def _uncertainty(path: Path, knode: yaml.Node, vnode: yaml.Node) -> dict[str, tuple[float, float]]:
+    """The uncertainty section's intervals, each checked (see load_uncertainty)."""
+    if not isinstance(vnode, yaml.MappingNode):
+        raise ValueError(
+            f"{path}:{knode.start_mark.line + 1}: section {UNCERTAINTY!r} must be a mapping of "
+            "SECTION.NAME: [low, high] (SI)"
+        )
+    out: dict[str, tuple[float, float]] = {}
+    defaults = PlantConfig()
+    for k, v in vnode.value:
+        key = str(k.value)
+        where = f"{path}:{k.start_mark.line + 1}: {UNCERTAINTY}.{key}"
+        if key in out:
+            raise ValueError(f"{where}: given twice")
+        try:
+            current = defaults.value(key)
+        except ValueError:
+            section, _, name = key.partition(".")
+            hint = f" (SI names here: {key[:-3]}, in m)" if name.endswith("_mm") else ""
+            raise ValueError(
+                f"{where}: not a plant parameter{hint}; expected SECTION.NAME, SECTION one of {', '.join(SECTIONS)}"
+            ) from None
+        if isinstance(current, bool) or not isinstance(current, float):
+            kind = "a choice" if isinstance(current, str) else "an integer"
+            raise ValueError(f"{where}: is {kind}; only real-valued parameters take an interval")
+        bounds: list[float] = []
+        if isinstance(v, yaml.SequenceNode) and len(v.value) == 2:
+            try:
+                bounds = [_coerce(key, 0.0, yaml.safe_load(yaml.serialize(x))) for x in v.value]
+            except ValueError:
+                bounds = []
+        if len(bounds) != 2 or not all(math.isfinite(b) for b in bounds):
+            raise ValueError(f"{where}: must be [low, high], two finite numbers (SI), got {_text(v)}")
+        low, high = bounds
+        if low > high:
+            raise ValueError(f"{where}: low {low} is above high {high}")
+        lo, hi = parameter_limits(key)
+        if high < lo or low > hi:
+            raise ValueError(f"{where}: [{low}, {high}] lies outside the parameter's limits [{lo}, {hi}]")
+        out[key] = (low, high)
+    return out
+
+
+def _text(node: yaml.Node) -> str:
+    """A node as it reads in the file (for messages)."""
+    return yaml.serialize(node).strip().removesuffix("...").strip()
