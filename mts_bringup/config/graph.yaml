@@ -22,6 +22,7 @@ arguments:
   seed: {default: "0", description: "sim only: plant random seed"}
   scenario: {default: constant, description: "sim only: the run's timeline (constant, target_step, sheet_train, force_step, heavy_paper, load_pulse; docs/scenarios.md)"}
   profile: {default: ideal, description: "sim only: ideal (clean physics) or testbed (the paper's rig: its sensing chain, run-out, adjuster, drag; docs/plant.md)"}
+  plant_file: {default: "", description: "sim only: the plant.yaml the simulated plant loads ('' = the one mts_core ships; docs/plant.md); the arguments above that set plant parameters win over it"}
 
 # Which nodes each profile starts, in start order. Stopping goes motor first, then the
 # reverse of this order, and the recorder last.
@@ -86,6 +87,7 @@ nodes:
       profile: $(profile)
       scenario: $(scenario)
       sample_period: $(sample_period)
+      config_file: $(plant_file)
       lockstep: $(lockstep)
       start_on_request: $(lockstep)   # the runner releases it once the recorder listens
       autofeed: true

@@ -354,6 +354,8 @@ def load_graph(
         raise GraphError(f"launch argument backend={backend!r}: one of {', '.join(backends)}")
     if profile == "rig" and backend == "sim":
         raise GraphError("the rig profile has no simulated plant: use backend=hw (or the sim profile)")
+    if args.get("plant_file"):
+        _plant_file_argument(args, "profile" in (arguments or {}))
     plant_profile = args.get("profile", "ideal")
     plant_profiles = doc.get("plant_profiles") or {"ideal": {}}
     if plant_profile not in plant_profiles:
@@ -410,6 +412,23 @@ def load_graph(
         if realtime or (recorder_only and proc.recorder):
             proc.sched_priority = max(n.sched_priority for n in proc.nodes)
     return Graph(profile=profile, namespace=namespace, arguments=args, nodes=nodes, processes=processes)
+
+
+def _plant_file_argument(args: dict[str, str], profile_given: bool) -> None:
+    """Launch argument plant_file: checked here, before any process starts (a bad file is
+    refused naming its line), made absolute (the nodes need not share this directory), and,
+    unless profile was given too, the file's own profile is the graph's (a fitted test-bed
+    twin says ``profile: testbed``; a file without one is ideal, as the loader reads it)."""
+    from mts_core.plant import load_plant_config
+
+    path = Path(args["plant_file"]).expanduser().absolute()
+    try:
+        cfg = load_plant_config(path)
+    except ValueError as e:
+        raise GraphError(f"launch argument plant_file: {e}") from None
+    args["plant_file"] = str(path)
+    if not profile_given:
+        args["profile"] = cfg.profile
 
 
 def _priority(value: Any, path: Path, node: str) -> int:

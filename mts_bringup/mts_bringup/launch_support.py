@@ -71,6 +71,20 @@ def node_actions(graph: Graph) -> list[dict[str, Any]]:
     return out
 
 
+def launch_arguments(
+    values: dict[str, str], defaults: dict[str, tuple[str, str]], argv: list[str]
+) -> dict[str, str]:
+    """The arguments for load_graph from the launch configurations (every declared argument,
+    given or defaulted): ``profile`` is left out when it was not given (not on the command
+    line, ``argv``, and at its default) and ``plant_file`` is, so that load_graph takes the
+    plant file's own profile, as ``mts launch sim plant_file:=F`` does."""
+    args = dict(values)
+    given = {a.split(":=", 1)[0].strip() for a in argv if ":=" in a}
+    if args.get("plant_file") and "profile" not in given and args.get("profile") == defaults["profile"][0]:
+        del args["profile"]
+    return args
+
+
 def generate(profile: str) -> Any:
     """The LaunchDescription of a profile, its arguments declared from graph.yaml."""
     from launch import LaunchDescription
@@ -81,7 +95,8 @@ def generate(profile: str) -> Any:
     defaults = argument_defaults()
 
     def build(context: Any) -> list[Any]:
-        args = {name: LaunchConfiguration(name).perform(context) for name in defaults}
+        values = {name: LaunchConfiguration(name).perform(context) for name in defaults}
+        args = launch_arguments(values, defaults, getattr(context, "argv", None) or [])
         if profile == "rig" and args.get("backend") == "sim":
             args["backend"] = "hw"
         actions = []

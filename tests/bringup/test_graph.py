@@ -202,3 +202,31 @@ def test_sched_fifo_is_taken_where_permitted_and_refused_with_a_warning_elsewher
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["normal", "scheduler", "False"], r.stdout
     assert "SCHED_FIFO priority 30 refused (Operation not permitted)" in r.stderr, r.stderr
+
+
+def test_plant_file_reaches_the_plant_and_brings_its_profile(tmp_path: Path) -> None:
+    from mts_bringup.graph import argument_defaults
+    from mts_bringup.launch_support import launch_arguments
+
+    twin = tmp_path / "twin.yaml"
+    twin.write_text("profile: testbed\ncontact:\n  creep_coefficient: 0.5\n")
+    graph = load_graph("sim", {"plant_file": str(twin)})
+    plant, est = graph.node("sim_plant").parameters, graph.node("line_velocity_estimator").parameters
+    assert plant["config_file"] == str(twin) and plant["profile"] == "testbed"
+    assert est["method"] == "counting", "the test-bed profile's sensing comes with it"
+    given = load_graph("sim", {"plant_file": str(twin), "profile": "ideal"})
+    assert given.node("sim_plant").parameters["profile"] == "ideal", "a profile given wins over the file's"
+    assert load_graph("sim").node("sim_plant").parameters["config_file"] == ""  # the shipped file
+    # the launch files: every argument has a value there; profile defaulted is left to the file
+    defaults = argument_defaults()
+    values = {k: d for k, (d, _) in defaults.items()} | {"plant_file": str(twin)}
+    assert "profile" not in launch_arguments(values, defaults, ["plant_file:=" + str(twin)])
+    assert launch_arguments(values, defaults, ["plant_file:=x", "profile:=ideal"])["profile"] == "ideal"
+    assert launch_arguments({**values, "plant_file": ""}, defaults, [])["profile"] == "ideal"
+
+
+def test_a_bad_plant_file_is_refused_naming_file_and_line(tmp_path: Path) -> None:
+    bad = tmp_path / "twin.yaml"
+    bad.write_text("contact:\n  creep_coefficient: -1\n")
+    with pytest.raises(GraphError, match=rf"plant_file: {bad}:2: contact.creep_coefficient = -1.0 is below"):
+        load_graph("sim", {"plant_file": str(bad)})
