@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerState.msg"
   "msg/PlantTruth.msg"
   "msg/RollerSpeeds.msg"
+  "msg/Segment.msg"
   "srv/SetTargetSpeed.srv"
   "srv/CalibrateSpan.srv"
   DEPENDENCIES builtin_interfaces std_msgs
