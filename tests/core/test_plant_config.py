@@ -153,3 +153,16 @@ def test_an_override_naming_no_section_is_refused_naming_the_sections() -> None:
             PlantConfig().with_overrides({key: 1.0})
     with pytest.raises(ValueError, match=r"SI names here: sheet.length, in m"):
         PlantConfig().with_overrides({"sheet.length_mm": 294.0})
+
+
+def test_plant_yaml_with_sets_si_values_over_mm_keys_and_keeps_the_rest(tmp_path: Path) -> None:
+    from mts_core.plant.config import plant_yaml_with
+
+    sets = {"sheet.length": 0.297, "contact.creep_coefficient": 0.5, "profile": "testbed"}
+    text = plant_yaml_with(YAML.read_text() + "uncertainty:\n  guide.mu: [0.1, 0.3]\n", sets, "# header\n")
+    assert text.startswith("# header\n") and "  length_mm" not in text and "  length: 0.297" in text
+    assert "  guide.mu: [0.1, 0.3]" in text
+    f = tmp_path / "merged.yaml"
+    f.write_text(text)
+    assert load_plant_config(f) == load_plant_config(YAML, sets)
+    assert load_uncertainty(f) == {"guide.mu": (0.1, 0.3)}

@@ -22,17 +22,29 @@ testbed.runout_*       eccentricity uniform 0 .. 38e-6 each pair (0-76 um TIR), 
 target speed           uniform 0.050 .. 0.080                                      m/s
 seed                   the plant's noise seed, from the same stream                1
 =====================  =========================================================  ==========
+
+A plant known to intervals (a fitted rig twin's ``uncertainty:`` section, load_uncertainty)
+adds one draw per named parameter, after those above (so the draws above, and every sample
+of a set without intervals, stay what they were): normal around the plant's value with the
+interval's spread, sd = (high - low) / 3.92 (a 95 % interval is +-1.96 sd), clipped to the
+parameter's physical limits (:class:`Uncertain`). A parameter the table above draws is then
+drawn from its interval instead (the normal force too: its interval replaces the +-20 %),
+each on its own (an interval for contact.mu_driving leaves contact.mu_driven to the table).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from mts_core.experiment import Experiment
+from mts_core.plant.config import PlantConfig, parameter_limits
+
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile: a 95 % interval is +-Z95 sd
 
 
 @dataclass(frozen=True)
@@ -75,20 +87,69 @@ def draw(rng: np.random.Generator, spread: Spread, nominal_force: float) -> dict
     return {"plant": plant, "normal_force": force, "target": target, "seed": seed}
 
 
+@dataclass(frozen=True)
+class Uncertain:
+    """A plant parameter known to a 95 % interval: drawn normal around ``value`` with
+    sd = (high - low) / (2 x 1.96), clipped to the parameter's physical ``limits`` (SI)."""
+
+    value: float
+    low: float
+    high: float
+    limits: tuple[float, float] = (-math.inf, math.inf)
+
+    @property
+    def sd(self) -> float:
+        return (self.high - self.low) / (2.0 * Z95)
+
+    def draw(self, rng: np.random.Generator) -> float:
+        """One value (one normal draw from ``rng``, whatever the clipping)."""
+        v = self.value + self.sd * float(rng.standard_normal())
+        return min(max(v, self.limits[0]), self.limits[1])
+
+
+def uncertain_parameters(
+    config: PlantConfig, intervals: Mapping[str, tuple[float, float]]
+) -> dict[str, Uncertain]:
+    """The parameters of ``intervals`` (dotted SI name -> (low, high), as load_uncertainty
+    returns them) around their values in ``config``, each with its physical limits."""
+    return {
+        key: Uncertain(float(config.value(key)), float(lo), float(hi), parameter_limits(key))
+        for key, (lo, hi) in intervals.items()
+    }
+
+
+def draw_uncertain(rng: np.random.Generator, uncertain: Mapping[str, Uncertain]) -> dict[str, float]:
+    """One value of each uncertain parameter, in sorted name order (a sample depends on its
+    stream and on which parameters are named, not on the order they were given in)."""
+    return {key: uncertain[key].draw(rng) for key in sorted(uncertain)}
+
+
+# the plant parameters each sample draws (the keys of draw()'s "plant"), besides the force
+DRAWN = tuple(draw(np.random.default_rng(0), Spread(), 1.0)["plant"])
+
+
 def monte_carlo_set(
     n: int,
     root: int = 0,
     base: Experiment | None = None,
     spread: Spread | None = None,
+    uncertain: Mapping[str, Uncertain] | None = None,
 ) -> list[Experiment]:
     """``n`` experiments like ``base`` (its controller, profile, scenario, seconds, period,
-    table, controller parameters) over the spread; ``extra`` carries ``sample`` (its index)
-    and the drawn values, so a result row says which paper it ran."""
+    table, controller parameters) over the spread, and ``uncertain``'s parameters each
+    drawn from its interval (uncertain_parameters); ``extra`` carries ``sample`` (its
+    index) and the drawn values (an uncertain one under its dotted name), so a result row
+    says which paper and rig it ran."""
     base = base or Experiment(controller="fuzzy4", seconds=5.0)
     spread = spread or Spread()
     out = []
     for i, child in enumerate(np.random.SeedSequence(root).spawn(n)):
-        d = draw(np.random.default_rng(child), spread, base.normal_force)
+        rng = np.random.default_rng(child)
+        d = draw(rng, spread, base.normal_force)
+        fitted = draw_uncertain(rng, uncertain or {})
+        if "contact.normal_force" in fitted:  # the run's force, not a plant value under it
+            d["normal_force"] = fitted.pop("contact.normal_force")
+        d["plant"].update(fitted)
         plant = {**dict(base.plant), **d["plant"]}
         labels = {
             "sample": i,
@@ -102,6 +163,7 @@ def monte_carlo_set(
             "runout_driven_m": d["plant"]["testbed.runout_driven"],
             "target_speed_set_mps": d["target"],
             "seed": d["seed"],
+            **fitted,
         }
         out.append(
             replace(

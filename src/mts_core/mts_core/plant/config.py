@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -424,6 +425,37 @@ def load_uncertainty(path: str | Path) -> dict[str, tuple[float, float]]:
     """
     _, uncertainty = _load_file(Path(path))
     return uncertainty
+
+
+def plant_yaml_with(text: str, overrides: Mapping[str, Any], header: str = "") -> str:
+    """The plant.yaml ``text`` with dotted SI ``overrides`` set in it, as YAML (its comments
+    are not kept; ``header``, comment lines, goes first). A parameter given in the text as
+    ``NAME_mm`` is replaced by its SI key; ``profile`` is the top-level key; the rest of the
+    text (the uncertainty section among it) is kept. The overrides are not checked here:
+    load the result (or check them with load_plant_config) before a run reads it."""
+    data = yaml.safe_load(text) or {}
+    if not isinstance(data, dict):
+        raise ValueError("the plant config must be a mapping of sections")
+    for key, value in overrides.items():
+        value = value.item() if hasattr(value, "item") else value  # a numpy scalar
+        if key == "profile":
+            data["profile"] = value
+            continue
+        section, _, name = key.partition(".")
+        if not isinstance(data.get(section), dict):
+            data[section] = {}
+        data[section].pop(f"{name}_mm", None)
+        data[section][name] = value
+    return header + yaml.dump(data, Dumper=_PlantDumper, sort_keys=False)
+
+
+class _PlantDumper(yaml.SafeDumper):
+    """Sections as block mappings, lists (the uncertainty intervals) on one line: [low, high]."""
+
+
+_PlantDumper.add_representer(
+    list, lambda d, v: d.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True)
+)
 
 
 UNCERTAINTY = "uncertainty"  # the optional top-level section of 95 % intervals
