@@ -39,6 +39,48 @@ def test_an_experiment_verb_refuses_a_bad_argument_with_exit_2(
     assert not (tmp_path / "out").exists(), "an output directory was made before the refusal"
 
 
+BAD_PLANT = "contact:\n  normal_force: 0.7\n  creep_coefficient: -1\n"  # line 3 is wrong
+
+
+@pytest.mark.parametrize("argv,reason", [
+    (["demo", "--plant", "{bad}"], "{bad}:3: contact.creep_coefficient = -1.0 is below its limit 1e-06"),
+    (["sweep", "--plant", "{bad}"], "{bad}:3: contact.creep_coefficient = -1.0 is below its limit"),
+    (["robust", "--plant", "{bad}"], "{bad}:3: contact.creep_coefficient"),
+    (["paper", "--plant", "{missing}"], "{missing}: cannot read plant config"),
+    (["step", "--set", "contact.creep=0.5"], "--set: unknown plant parameter 'contact.creep'"),
+    (["tune", "--controller", "pi", "--set", "contact.creep_exponent=3"], "contact.creep_exponent = 3.0 is above its limit 2.0"),
+    (["sweep", "--set", "contact.normal_force=0.3"], "--set contact.normal_force: the runs set it themselves (--forces)"),
+    (["robust", "--set", "sheet.grammage=0.1"], "--set sheet.grammage: the runs set it themselves (each sample's draw"),
+    (["demo", "--set", "creep_coefficient"], "expected SECTION.NAME=VALUE"),
+    (["demo", "--rig", "--plant", "{good}"], "--plant is sim only"),
+])  # fmt: skip
+def test_a_bad_plant_file_or_value_is_refused_with_exit_2_before_anything(argv, reason, tmp_path) -> None:
+    files = {
+        "bad": tmp_path / "bad.yaml",
+        "missing": tmp_path / "missing.yaml",
+        "good": tmp_path / "good.yaml",
+    }
+    files["bad"].write_text(BAD_PLANT)
+    files["good"].write_text("profile: testbed\n")
+    argv = [a.format(**files) for a in argv]
+    r = subprocess.run([sys.executable, "-m", "mts_bringup.cli", *argv, "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=60, env=os.environ.copy(), cwd=WS)  # fmt: skip
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"mts {argv[0]}: " in r.stderr and reason.format(**files) in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not r.stdout, r.stdout + r.stderr
+    assert not (tmp_path / "out").exists(), "an output directory was made before the refusal"
+
+
+def test_launch_refuses_a_bad_plant_file_naming_its_line(tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(BAD_PLANT)
+    r = subprocess.run([sys.executable, "-m", "mts_bringup.cli", "launch", "sim", f"plant_file:={bad}", "--dry-run"],
+                       capture_output=True, text=True, timeout=60, env=os.environ.copy(), cwd=WS)  # fmt: skip
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"mts launch: launch argument plant_file: {bad}:3: contact.creep_coefficient" in r.stderr
+    assert not r.stdout, "a process was listed"
+
+
 @pytest.mark.parametrize("exe,param,value,reason", [
     ("stepper_driver", "max_speed", 5.0, "max_speed = 5.0 is above its maximum 2.0"),
     ("stepper_driver", "command_timeout", "nan", "command_timeout must be finite, got nan"),

@@ -69,23 +69,16 @@ ENGINES = ("core", "graph")
 def plant_file_for(exp: Experiment, config_file: str | None, out: Path) -> Path:
     """The plant config of ``exp`` as a file the graph's plant reads: ``config_file`` (the
     shipped plant.yaml by default) with the experiment's dotted overrides set in it."""
-    import yaml
     from mts_core.data import data_file
     from mts_core.plant import load_plant_config
+    from mts_core.plant.config import plant_yaml_with
 
     base = Path(config_file) if config_file else data_file("plant.yaml")
-    overrides = {str(k): (v.item() if hasattr(v, "item") else v) for k, v in exp.plant}
+    overrides = {str(k): v for k, v in exp.plant}
     load_plant_config(str(base), overrides)  # refuses what the core's loader refuses
-    data = yaml.safe_load(base.read_text(encoding="utf-8")) or {}
-    for dotted, value in overrides.items():
-        node = data
-        *path, leaf = dotted.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[leaf] = value
     out.mkdir(parents=True, exist_ok=True)
     written = out / "plant.yaml"
-    written.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    written.write_text(plant_yaml_with(base.read_text(encoding="utf-8"), overrides), encoding="utf-8")
     return written
 
 

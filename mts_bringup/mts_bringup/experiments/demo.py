@@ -18,8 +18,10 @@ from mts_bringup.experiments.analyze import analyze, print_summary
 from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     add_overwrite_option,
-    add_profile_option,
+    add_plant_options,
     add_run_arguments,
+    parse_args,
+    print_plant_notes,
     run_arguments,
 )
 
@@ -36,10 +38,10 @@ def main(argv: list[str]) -> int:
         help="controller (default fuzzy4)",
     )
     add_run_arguments(p)
-    add_profile_option(
+    add_plant_options(
         p,
-        "plant profile (sim only): testbed (default: the paper's rig, its sensing and "
-        "disturbances; docs/plant.md) or ideal (clean physics)",
+        "plant profile (sim only): testbed (the paper's rig, its sensing and disturbances; "
+        "docs/plant.md) or ideal (clean physics)",
         default="testbed",
     )
     p.add_argument(
@@ -47,17 +49,19 @@ def main(argv: list[str]) -> int:
     )
     p.add_argument("--verbose", action="store_true", help="show every node's log lines")
     add_overwrite_option(p)
-    ns = p.parse_args(argv)
+    ns = parse_args(p, argv)
     return guarded("demo", lambda: _demo(ns))
 
 
 def _demo(ns: argparse.Namespace) -> int:
     out = run_dir("demo", ns.out, ns.overwrite)
-    args = run_arguments(ns, ns.controller)
+    plant_file = None if ns.rig else ns.plant.record(out)
+    args = run_arguments(ns, ns.controller, plant_file)
     print(
         f"mts demo: {'rig' if ns.rig else f'simulated rig ({ns.profile} profile)'}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s target, "
         f"{ns.controller}; writing {out}"
     )
+    print_plant_notes("demo", ns)
     with verb_domain("demo", ns.rig, out) as domain:
         result = run_recorded(
             out,

@@ -1,16 +1,22 @@
 """The command-line options the experiment verbs share, and what they mean for a run.
 
-Every value is checked by argparse while the command line is read: a bad one is refused with
-the reason on stderr and exit status 2 before a graph, a batch or an output directory exists.
-The runs these options drive are :mod:`mts_bringup.experiments.common`'s.
+Every value is checked while the command line is read (argparse, then :func:`parse_args` for
+the plant: ``--plant`` loaded, ``--set`` applied to it): a bad one is refused with the reason
+on stderr and exit status 2 before a graph, a batch or an output directory exists. The runs
+these options drive are :mod:`mts_bringup.experiments.common`'s.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mts_core.plant import PlantConfig
 
 # Argument limits of the experiment verbs (SI units). They are those of the node parameters
 # the values end up in: sim_plant normal_force and seed, fuzzy_controller target_speed (at most
@@ -66,10 +72,173 @@ def add_run_arguments(p: Any) -> None:
                    help="plant random seed (sim only)")  # fmt: skip
 
 
-def add_profile_option(p: argparse.ArgumentParser, help_text: str, default: str = "ideal") -> None:
-    """--profile, the simulated plant's profile; ``help_text`` says what it changes for the
-    verb (a graph run's plant, or every sample of a Monte Carlo set)."""
-    p.add_argument("--profile", default=default, choices=PLANT_PROFILES, help=help_text)
+# Plant parameters each run of a verb sets itself (its conditions), with what sets them: a
+# plant file's value of these is not used, and --set refuses them
+RUN_CONDITIONS = {"contact.normal_force": "--force", "sheet.model": "--model"}
+
+
+def add_plant_options(
+    p: argparse.ArgumentParser,
+    profile_help: str | None,
+    default: str = "ideal",
+    conditions: Mapping[str, str] = RUN_CONDITIONS,
+) -> None:
+    """The simulated plant's options: --plant FILE, --set SECTION.NAME=VALUE (repeatable) and,
+    with ``profile_help`` (what the profile changes for the verb: a graph run's plant, or
+    every sample of a Monte Carlo set), --profile. :func:`parse_args` resolves them into
+    ``ns.plant`` (a :class:`PlantInput`) and ``ns.profile``: --profile when given, else a
+    --set profile=, else the --plant file's own profile, else ``default``. ``conditions``:
+    the plant parameters the verb's runs set themselves (name -> what sets them), which
+    --set refuses."""
+    from mts_core.plant.config import SECTIONS
+
+    if profile_help is not None:
+        p.add_argument(
+            "--profile",
+            default=None,
+            choices=PLANT_PROFILES,
+            help=f"{profile_help}; default: --plant's own profile, else {default}",
+        )
+    p.add_argument(
+        "--plant",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        dest="plant_file",
+        help="the plant.yaml to simulate (default: the one mts_core ships; docs/plant.md), "
+        "copied into the output directory as plant.yaml",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.NAME=VALUE",
+        dest="plant_set",
+        help="repeatable: one plant parameter by its dotted SI name (SECTION one of "
+        f"{', '.join(SECTIONS)}; or profile=ideal|testbed), over --plant's value, e.g. "
+        "--set contact.creep_coefficient=0.5 (not " + ", ".join(sorted(conditions)) + ": the runs set them)",
+    )
+    p.set_defaults(plant_default_profile=default, plant_conditions=dict(conditions))
+
+
+@dataclass(frozen=True)
+class PlantInput:
+    """The plant a verb's runs simulate: ``source`` (the --plant file, else the shipped
+    plant.yaml) as it read at start-up (``text``), the --set values (``overrides``, dotted
+    SI names, in the order given), the resulting ``config`` (validated; its profile the
+    run's) and the file's ``uncertainty`` section (dotted name -> (low, high))."""
+
+    source: Path
+    text: str
+    given: bool
+    overrides: tuple[tuple[str, Any], ...]
+    config: PlantConfig
+    uncertainty: Mapping[str, tuple[float, float]]
+
+    def record(self, out: Path) -> Path:
+        """Write ``out/plant.yaml``, the plant the runs read (graph and core alike): the
+        file as it was given, or, with --set, the file with those values set in it (and a
+        header saying so). Returns its path."""
+        from mts_core.plant.config import plant_yaml_with
+
+        text = self.text
+        if self.overrides:
+            header = f"# the plant of this run: {self.source} with\n" + "".join(
+                f"#   --set {k}={v}\n" for k, v in self.overrides
+            )
+            text = plant_yaml_with(self.text, dict(self.overrides), header)
+        path = out / "plant.yaml"
+        path.write_text(text, encoding="utf-8")
+        return path
+
+    def notes(self, conditions: Mapping[str, tuple[Any, str]]) -> list[str]:
+        """What a --plant file sets that the runs do not use: each of ``conditions`` (dotted
+        name -> (the runs' value, the option that sets it)) that the file sets to another
+        value."""
+        import yaml
+
+        if not self.given:
+            return []
+        data = yaml.safe_load(self.text) or {}
+        out = []
+        for key, (value, option) in conditions.items():
+            section, _, name = key.partition(".")
+            given = data.get(section) or {}
+            if (name in given or f"{name}_mm" in given) and self.config.value(key) != value:
+                out.append(
+                    f"{self.source} sets {key} = {self.config.value(key)}; the runs use {value} ({option})"
+                )
+        return out
+
+
+def parse_plant_set(items: list[str]) -> dict[str, Any]:
+    """--set SECTION.NAME=VALUE items -> dotted name -> value (YAML-typed: 0.5, 1e3, rigid);
+    a later item for the same name wins. ValueError naming an item that is not NAME=VALUE."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq or not key or not text.strip():
+            raise ValueError(
+                f"--set {item!r}: expected SECTION.NAME=VALUE, e.g. contact.creep_coefficient=0.5"
+            )
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def plant_input(ns: argparse.Namespace) -> PlantInput:
+    """--plant and --set of ``ns`` (add_plant_options) checked and resolved: the file loaded
+    (a bad one named with its line), the values set (a bad one named with its limit), the
+    profile chosen (add_plant_options says how). ValueError with the reason."""
+    from mts_core.data import data_file
+    from mts_core.plant import load_plant_config, load_uncertainty
+
+    given = ns.plant_file is not None
+    if given and getattr(ns, "rig", False):
+        raise ValueError("--plant is sim only: on --rig the plant is the rig")
+    if ns.plant_set and getattr(ns, "rig", False):
+        raise ValueError("--set is sim only: on --rig the plant is the rig")
+    source = Path(ns.plant_file).expanduser().absolute() if given else data_file("plant.yaml")
+    base = load_plant_config(source)
+    uncertainty = load_uncertainty(source)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except OSError as e:  # gone since it loaded
+        raise ValueError(f"{source}: cannot read plant config: {e}") from None
+    sets = parse_plant_set(ns.plant_set)
+    for key in sets:
+        if key in ns.plant_conditions:
+            raise ValueError(
+                f"--set {key}: the runs set it themselves ({ns.plant_conditions[key]}), a plant value is not used"
+            )
+    try:
+        config = base.with_overrides(sets)
+    except ValueError as e:
+        raise ValueError(f"--set: {e}") from None
+    profile = getattr(ns, "profile", None) or (
+        config.profile if "profile" in sets or given else ns.plant_default_profile
+    )
+    config = replace(config, profile=profile)
+    return PlantInput(source, text, given, tuple(sets.items()), config, uncertainty)
+
+
+def parse_args(p: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+    """``p.parse_args(argv)``, then the plant options resolved (plant_input): ``ns.plant``
+    and ``ns.profile`` set; a bad plant file or --set value ends the verb here with
+    ``PROG: reason`` on stderr and exit status 2, before anything is written."""
+    ns = p.parse_args(argv)
+    try:
+        ns.plant = plant_input(ns)
+    except ValueError as e:
+        p.exit(2, f"{p.prog}: {e}\n")
+    ns.profile = ns.plant.config.profile
+    return ns
 
 
 def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
@@ -81,11 +250,26 @@ def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run_arguments(ns: argparse.Namespace, controller: str, **sim_only: str) -> dict[str, str]:
+def print_plant_notes(verb: str, ns: argparse.Namespace) -> None:
+    """Say which of the --plant file's values the runs of ``ns`` (add_run_arguments' or a
+    sweep's --model) replace by their own conditions (PlantInput.notes)."""
+    conditions: dict[str, tuple[Any, str]] = {}
+    if getattr(ns, "force", None) is not None:
+        conditions["contact.normal_force"] = (ns.force, "--force")
+    if getattr(ns, "model", None) is not None:
+        conditions["sheet.model"] = (ns.model, "--model")
+    for note in ns.plant.notes(conditions):
+        print(f"mts {verb}: note: {note}")
+
+
+def run_arguments(
+    ns: argparse.Namespace, controller: str, plant_file: Path | None, **sim_only: str
+) -> dict[str, str]:
     """The launch arguments of one recorded closed-loop run of ``controller``, from the options
-    of add_run_arguments, add_profile_option and --rig: the target speed always; in simulation
-    also the plant's normal force, sheet model, seed and profile, then ``sim_only``. On the rig
-    the operator sets the force and the sheet is real paper: the graph has none of them to set."""
+    of add_run_arguments, add_plant_options and --rig: the target speed always; in simulation
+    also the plant's file (``plant_file``, PlantInput.record's), normal force, sheet model,
+    seed and profile, then ``sim_only``. On the rig the operator sets the force and the sheet
+    is real paper: the graph has none of them to set."""
     args = {"controller": controller, "target_speed": str(ns.speed)}
     if not ns.rig:
         args.update(
@@ -93,6 +277,7 @@ def run_arguments(ns: argparse.Namespace, controller: str, **sim_only: str) -> d
             sheet_model=ns.model,
             seed=str(ns.seed),
             profile=ns.profile,
+            plant_file=str(plant_file) if plant_file is not None else "",
             **sim_only,
         )
     return args

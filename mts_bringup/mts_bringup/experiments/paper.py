@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.experiments.common import Progress, guarded, run_dir, write_json
-from mts_bringup.experiments.options import add_overwrite_option
+from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
 SPEEDS = (0.03, 0.06, 0.12, 0.15)  # m/s
@@ -132,7 +132,16 @@ def main(argv: list[str]) -> int:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-paper)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     add_overwrite_option(p)
-    ns = p.parse_args(argv)
+    add_plant_options(
+        p,
+        None,
+        conditions={
+            "contact.normal_force": "the paper's forces",
+            "sheet.model": "the paper's figures, rigid and flexible",
+            "profile": "each figure's own: ideal and testbed",
+        },
+    )
+    ns = parse_args(p, argv)
     if ns.workers is not None and ns.workers < 1:
         print(f"mts paper: --workers must be >= 1, got {ns.workers}", file=sys.stderr)
         return 2
@@ -150,7 +159,9 @@ def _paper(ns: argparse.Namespace) -> int:
     from mts_bringup.graph import config_dir
 
     out = run_dir("paper", ns.out, ns.overwrite)
-    cfg = str(data_file("plant.yaml"))
+    cfg = str(ns.plant.record(out))  # every run's plant
+    if ns.plant.given:
+        print(f"mts paper: on the plant of {ns.plant.source} (recorded as {cfg})")
     table = str(config_dir() / "line_lut.csv")
     t_wall = time.monotonic()
     groups = _experiments(1.0, 3.0, table)
@@ -280,7 +291,10 @@ def _paper(ns: argparse.Namespace) -> int:
             runs = csv.DictWriter(f, fieldnames=keys)
             runs.writeheader()
             runs.writerows(rows)
-    write_json(out / "summary.json", {"claims": claims, "wall_time_s": time.monotonic() - t_wall})
+    write_json(
+        out / "summary.json",
+        {"claims": claims, "plant_file": str(ns.plant.source), "wall_time_s": time.monotonic() - t_wall},
+    )
     _html(out, claims, results["controllers"])
     held = sum(c["holds"] == "yes" for c in claims)
     tested = sum(c["holds"] != "n/a" for c in claims)

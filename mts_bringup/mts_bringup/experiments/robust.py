@@ -9,7 +9,10 @@ DIR/results.csv and .parquet (one row per run: the draw and its metrics), DIR/su
 DIR/box.png (the distributions of steady RMS and peak-to-peak speed error, position error
 and slip, one colour per controller), DIR/worst.csv (each controller's worst samples by
 steady RMS error). Results are stored per run under DIR/results/: --resume continues a
-batch that was stopped.
+batch that was stopped. --plant FILE runs the set on that plant (recorded as DIR/plant.yaml);
+the parameters its uncertainty: section names get a draw of their own in every sample,
+normal around the file's values with the section's 95 % intervals (a column each in
+results.csv).
 """
 
 from __future__ import annotations
@@ -32,8 +35,9 @@ from mts_bringup.experiments.options import (
     FORCE_RANGE,
     SEED_RANGE,
     add_overwrite_option,
-    add_profile_option,
+    add_plant_options,
     number,
+    parse_args,
 )
 
 CONTROLLERS = ("open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap")
@@ -82,8 +86,16 @@ def add_set_options(p: argparse.ArgumentParser, samples: int) -> None:
         default=samples,
         help=f"Monte Carlo samples per controller (default {samples})",
     )
-    add_profile_option(
-        p, "plant profile: ideal, or testbed (the paper's rig, its run-out used; docs/plant.md)"
+    from mts_core.montecarlo import DRAWN
+
+    add_plant_options(
+        p,
+        "plant profile: ideal, or testbed (the paper's rig, its run-out used; docs/plant.md)",
+        conditions={
+            "contact.normal_force": "--force, each sample +-20 %",
+            "sheet.model": "rigid in a Monte Carlo set",
+            **{k: "each sample's draw, docs/batch.md" for k in DRAWN},
+        },
     )
     p.add_argument(
         "--seed",
@@ -114,10 +126,20 @@ def add_verify_option(p: argparse.ArgumentParser, help_text: str) -> None:
     p.add_argument("--verify", type=number("verify", 0, 50, integer=True), default=0, help=help_text)
 
 
+def uncertain_of(ns: argparse.Namespace) -> dict[str, Any]:
+    """The --plant file's uncertain parameters (its uncertainty section) around the values
+    the runs use: the plant's, and --force for the normal force."""
+    from mts_core.montecarlo import uncertain_parameters
+
+    config = ns.plant.config.with_overrides({"contact.normal_force": ns.force})
+    return uncertain_parameters(config, ns.plant.uncertainty)
+
+
 def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any], ...] = ()) -> list[Any]:
-    """The Monte Carlo set of ``ns`` for one controller (the same samples for every one).
-    The estimator reads the sheet's own printed line positions (each sheet calibrated: the
-    plant seed also draws the pattern's irregularity, which one shipped table cannot match)."""
+    """The Monte Carlo set of ``ns`` for one controller (the same samples for every one),
+    with the --plant file's uncertain parameters drawn too (uncertain_of). The estimator
+    reads the sheet's own printed line positions (each sheet calibrated: the plant seed also
+    draws the pattern's irregularity, which one shipped table cannot match)."""
     from mts_core.experiment import Experiment
     from mts_core.montecarlo import monte_carlo_set
 
@@ -128,32 +150,36 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
         seconds=ns.seconds,
         controller_params=params,
     )
-    return monte_carlo_set(ns.samples, ns.seed, base)
+    return monte_carlo_set(ns.samples, ns.seed, base, uncertain=uncertain_of(ns))
 
 
-def plant_config() -> str:
-    from mts_core.data import data_file
+def columns_of(ns: argparse.Namespace) -> tuple[str, ...]:
+    """results.csv's columns: COLUMNS, then each uncertain parameter's draw (by its dotted
+    name; the normal force's is normal_force_n)."""
+    return COLUMNS + tuple(k for k in sorted(ns.plant.uncertainty) if k != "contact.normal_force")
 
-    return str(data_file("plant.yaml"))
 
-
-def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> Path:
+def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> tuple[Path, Path]:
     """The batch directory of a Monte Carlo verb (batch_dir, under --out), once the set's
-    options are known to agree: a Dask cluster runs core runs only, the graph engine's
-    recorded runs go one after another here."""
+    options are known to agree (a Dask cluster runs core runs only, the graph engine's
+    recorded runs go one after another here), and the plant every run reads, recorded in it
+    (PlantInput.record)."""
     if ns.engine == "graph" and ns.cluster:
         raise UsageError("--cluster runs the core engine; the graph engine runs here, one run after another")
-    return batch_dir(kind, ns.out, ns.overwrite, ns.resume, argv)
+    out = batch_dir(kind, ns.out, ns.overwrite, ns.resume, argv)
+    return out, ns.plant.record(out)
 
 
-def run_mc(ns: argparse.Namespace, experiments: list[Any], out: Path, label: str) -> list[dict[str, Any]]:
-    """Metrics of ``experiments`` (of mc_set) on the shipped plant config, run as the set's
-    options ask (--workers, --cluster, --engine); every result is stored under out/results,
-    where a batch run again (--resume, or mts tune's later trials) finds it, and every
-    graph-engine run's bag under out/runs."""
+def run_mc(
+    ns: argparse.Namespace, experiments: list[Any], out: Path, plant_file: Path, label: str
+) -> list[dict[str, Any]]:
+    """Metrics of ``experiments`` (of mc_set) on the plant of ``plant_file``, run as the
+    set's options ask (--workers, --cluster, --engine); every result is stored under
+    out/results, where a batch run again (--resume, or mts tune's later trials) finds it,
+    and every graph-engine run's bag under out/runs."""
     return run_batch(
         experiments,
-        plant_config(),
+        str(plant_file),
         workers=ns.workers,
         store=out / "results",
         cluster=ns.cluster,
@@ -285,23 +311,29 @@ def main(argv: list[str]) -> int:
         "re-run this many of the results (best and worst RMS in turn) as recorded graph runs "
         "and report the difference (verify.csv; default 0)",
     )
-    ns = p.parse_args(argv)
+    ns = parse_args(p, argv)
     return guarded("robust", lambda: _robust(ns, argv))
 
 
 def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
-    out = mc_dir("robust", ns, argv)
+    out, plant_file = mc_dir("robust", ns, argv)
+    if ns.plant.uncertainty:
+        print(
+            f"mts robust: each sample also draws {', '.join(sorted(ns.plant.uncertainty))} from "
+            f"{ns.plant.source}'s uncertainty intervals"
+        )
     exps = [e for c in ns.controller for e in mc_set(ns, c)]
     t0 = time.monotonic()
-    rows = run_mc(ns, exps, out, f"robust ({len(exps)} runs, {ns.engine} engine)")
+    rows = run_mc(ns, exps, out, plant_file, f"robust ({len(exps)} runs, {ns.engine} engine)")
     wall = time.monotonic() - t0
     if not rows:
         raise UsageError("no runs")
-    write_table(rows, COLUMNS, out / "results")
+    columns = columns_of(ns)
+    write_table(rows, columns, out / "results")
     summary = summary_rows(rows, ns.controller)
     write_table(summary, list(summary[0]), out / "summary")
     worst = worst_rows(rows, ns.controller, ns.worst)
-    write_table(worst, COLUMNS, out / "worst")
+    write_table(worst, columns, out / "worst")
     title = f"{ns.samples} papers x {len(ns.controller)} controllers ({ns.profile} profile)"
     plot_distributions(rows, ns.controller, out, title)
     print(f"{len(rows)} runs in {wall:.1f} s ({len(rows) / max(wall, 1e-9):.1f} runs/s)")
@@ -325,7 +357,7 @@ def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
     print(f"results: {out / 'results.csv'} (and .parquet), {out / 'summary.csv'}, {out / 'worst.csv'}")
     print(f"figures: {out / 'cdf.png'}, {out / 'box.png'}")
     if ns.verify and ns.engine == "core":
-        report = verify_on_graph(exps, rows, ns.verify, out, plant_config())
+        report = verify_on_graph(exps, rows, ns.verify, out, str(plant_file))
         largest = max((abs(float(point["true_slip_mps_diff"])) for point in report), default=0.0)
         print(
             f"verify: {len(report)} graph runs, max |true slip core - graph| {largest:.1e} m/s ({out / 'verify.csv'})"

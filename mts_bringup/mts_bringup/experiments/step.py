@@ -20,8 +20,10 @@ from mts_bringup.experiments.analyze import analyze
 from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     add_overwrite_option,
-    add_profile_option,
+    add_plant_options,
     add_run_arguments,
+    parse_args,
+    print_plant_notes,
     run_arguments,
 )
 
@@ -116,7 +118,7 @@ def main(argv: list[str]) -> int:
     )
     add_run_arguments(p)
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-step)")
-    add_profile_option(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
+    add_plant_options(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
     p.add_argument(
         "--scenario",
         default="constant",
@@ -126,7 +128,7 @@ def main(argv: list[str]) -> int:
     )
     p.add_argument("--rig", action="store_true", help="on the hardware; feed each sheet by hand")
     add_overwrite_option(p)
-    ns = p.parse_args(argv)
+    ns = parse_args(p, argv)
     names = [c.strip() for c in ns.compare.split(",")] if ns.compare else [ns.controller]
     for n in names:
         if n not in CONTROLLERS:
@@ -138,6 +140,8 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
     from mts_core.analysis.series import load_run
 
     out = run_dir("step", ns.out, ns.overwrite)
+    plant_file = None if ns.rig else ns.plant.record(out)  # every run's plant
+    print_plant_notes("step", ns)
     bar = Progress(f"step ({len(names)} runs)")
     results: dict[str, dict[str, Any]] = {}
     runs: dict[str, Run] = {}  # each bag read once: for its analysis and for compare.png
@@ -146,7 +150,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
             bar.update(i / len(names), name)
             run_out = out / name
             run_out.mkdir(parents=True, exist_ok=True)
-            args = run_arguments(ns, name, scenario=ns.scenario)
+            args = run_arguments(ns, name, plant_file, scenario=ns.scenario)
             timed = not ns.rig and ns.scenario != "constant"  # a timeline runs its whole length
             sc = SCENARIOS[ns.scenario]
             res = run_recorded(

@@ -25,9 +25,11 @@ from mts_bringup.experiments.common import Progress, UsageError, guarded, run_di
 from mts_bringup.experiments.options import (
     SEED_RANGE,
     add_overwrite_option,
-    add_profile_option,
+    add_plant_options,
     number,
     number_list,
+    parse_args,
+    print_plant_notes,
 )
 from mts_bringup.isolation import Domain
 
@@ -48,13 +50,16 @@ COLUMNS = [
 
 
 def core_rows(
-    conditions: list[tuple[float, float]], ns: Any, progress: Any = None, store: Path | None = None
+    conditions: list[tuple[float, float]],
+    ns: Any,
+    plant_file: Path,
+    progress: Any = None,
+    store: Path | None = None,
 ) -> list[dict[str, Any]]:
-    """The sweep through the core engine (mts_core.experiment), the same columns as a graph
-    sweep's (no bag; the load cells are not read: measured_normal_force_n empty). ``store``:
-    the batch's result directory (a result there is reused); ``ns.cluster`` / ``ns.workers``
-    the executor (mts_bringup.experiments.batch)."""
-    from mts_core.data import data_file
+    """The sweep through the core engine (mts_core.experiment) on the plant of ``plant_file``,
+    the same columns as a graph sweep's (no bag; the load cells are not read:
+    measured_normal_force_n empty). ``store``: the batch's result directory (a result there
+    is reused); ``ns.cluster`` / ``ns.workers`` the executor (mts_bringup.experiments.batch)."""
     from mts_core.experiment import Experiment
 
     from mts_bringup.experiments.batch import run_batch
@@ -79,7 +84,7 @@ def core_rows(
         conditions,
         run_batch(
             exps,
-            str(data_file("plant.yaml")),
+            str(plant_file),
             workers=getattr(ns, "workers", None),
             progress=progress,
             store=store,
@@ -174,7 +179,11 @@ def main(argv: list[str]) -> int:
         default=0.005,
         help="sim only: plant sample period, s (open loop needs no 500 Hz; default 0.005)",
     )
-    add_profile_option(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
+    add_plant_options(
+        p,
+        "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)",
+        conditions={"contact.normal_force": "--forces", "sheet.model": "--model"},
+    )
     p.add_argument("--rig", action="store_true", help="on the hardware: the operator sets each force")
     p.add_argument(
         "--force-tolerance",
@@ -184,7 +193,7 @@ def main(argv: list[str]) -> int:
     )
     add_overwrite_option(p)
     add_batch_options(p)
-    ns = p.parse_args(argv)
+    ns = parse_args(p, argv)
     forces, speeds = ns.forces, ns.speeds
     return guarded("sweep", lambda: _sweep(ns, forces, speeds, argv))
 
@@ -198,14 +207,21 @@ def _sweep(ns: argparse.Namespace, forces: list[float], speeds: list[float], arg
         if core
         else run_dir("sweep", ns.out, ns.overwrite)
     )
+    plant_file = None if ns.rig else ns.plant.record(out)  # every run's plant
+    print_plant_notes("sweep", ns)
     if core:
-        return _sweep_runs(ns, forces, speeds, out, None)
+        return _sweep_runs(ns, forces, speeds, out, None, plant_file)
     with verb_domain("sweep", ns.rig, out) as domain:
-        return _sweep_runs(ns, forces, speeds, out, domain)
+        return _sweep_runs(ns, forces, speeds, out, domain, plant_file)
 
 
 def _sweep_runs(
-    ns: argparse.Namespace, forces: list[float], speeds: list[float], out: Path, domain: Domain | None
+    ns: argparse.Namespace,
+    forces: list[float],
+    speeds: list[float],
+    out: Path,
+    domain: Domain | None,
+    plant_file: Path | None,
 ) -> int:
     from mts_core.analysis.report import steady_truth, summarize
     from mts_core.analysis.series import load_run
@@ -213,7 +229,8 @@ def _sweep_runs(
     conditions = [(f, v) for f in forces for v in speeds]
     rows: list[dict[str, Any]] = []
     if domain is None:  # the core engine: a batch, its results stored under out/results
-        rows = core_rows(conditions, ns, store=out / "results")
+        assert plant_file is not None  # the core engine simulates
+        rows = core_rows(conditions, ns, plant_file, store=out / "results")
         conditions = []
     bar = Progress(f"sweep ({len(conditions)} runs, {'rig' if ns.rig else ns.engine})")
     for i, (force, speed) in enumerate(conditions):
@@ -235,6 +252,7 @@ def _sweep_runs(
                 seed=str(ns.seed),
                 sample_period=str(ns.period),
                 profile=ns.profile,
+                plant_file=str(plant_file),
             )
         res = run_recorded(
             run_out,

@@ -1,7 +1,8 @@
 """``mts tune``: optuna (TPE) tunes a controller against a robust objective (core engine).
 
 Every trial runs the controller with its candidate parameters over one fixed Monte Carlo set
-of papers (mts robust's set: --samples, --seed; docs/batch.md) and scores it by --objective
+of papers (mts robust's set: --samples, --seed, --plant with its uncertainty intervals;
+docs/batch.md) and scores it by --objective
 (default p95_rms: the 95th percentile of the steady RMS speed error, % of target; a run that
 does not complete scores 100 %). Searched:
 
@@ -32,15 +33,14 @@ import numpy as np
 
 from mts_bringup.experiments.batch import write_table
 from mts_bringup.experiments.common import guarded, write_json
-from mts_bringup.experiments.options import number
+from mts_bringup.experiments.options import number, parse_args
 from mts_bringup.experiments.robust import (
-    COLUMNS,
     add_set_options,
     add_verify_option,
+    columns_of,
     mc_dir,
     mc_set,
     percentile,
-    plant_config,
     plot_distributions,
     run_mc,
     summary_rows,
@@ -158,14 +158,14 @@ def main(argv: list[str]) -> int:
     )
     add_verify_option(p, "re-run this many points of the tuned law as recorded graph runs (default 0)")
     add_set_options(p, samples=20)
-    ns = p.parse_args(argv)
+    ns = parse_args(p, argv)
     return guarded("tune", lambda: _tune(ns, argv))
 
 
 def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     import optuna
 
-    out = mc_dir("tune", ns, argv)
+    out, plant_file = mc_dir("tune", ns, argv)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name="tune",
@@ -181,7 +181,8 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     def evaluate(trial: Any) -> float:
         point = suggest(trial, ns.controller)
         params = controller_params(ns.controller, point, out / "trials" / f"{trial.number:04d}")
-        rows = run_mc(ns, mc_set(ns, ns.controller, params), out, f"trial {trial.number + 1}/{ns.trials}")
+        exps = mc_set(ns, ns.controller, params)
+        rows = run_mc(ns, exps, out, plant_file, f"trial {trial.number + 1}/{ns.trials}")
         return objective_of(rows, ns.objective)
 
     remaining = ns.trials - sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
@@ -221,10 +222,10 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     for set_name, set_ns in (("tuning", ns), ("validation", val)):
         for variant, params in (("hand", ()), ("tuned", tuned_params)):
             exps = mc_set(set_ns, ns.controller, params)
-            for r in run_mc(ns, exps, out, f"{variant} on the {set_name} set"):
+            for r in run_mc(ns, exps, out, plant_file, f"{variant} on the {set_name} set"):
                 rows.append({**r, "variant": f"{variant} ({set_name})", "set": set_name})
     groups = [f"{v} ({s})" for s in ("tuning", "validation") for v in ("hand", "tuned")]
-    write_table(rows, ["variant", "set", *COLUMNS], out / "compare")
+    write_table(rows, ["variant", "set", *columns_of(ns)], out / "compare")
     summary = summary_rows(rows, groups, key="variant")
     write_table(summary, list(summary[0]), out / "compare_summary")
     paths = plot_distributions(rows, groups, out, f"{ns.controller}: hand-designed vs tuned", key="variant")
@@ -243,7 +244,7 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     print(f"figures: {out / 'history.png'}, {out / 'compare_cdf.png'}, {out / 'compare_box.png'}")
     if ns.verify:
         tuned_rows = [r for r in rows if r["variant"] == "tuned (tuning)"]
-        return _verify(ns, out, tuned_rows, tuned_params, node)
+        return _verify(ns, out, plant_file, tuned_rows, tuned_params, node)
     return 0
 
 
@@ -281,19 +282,22 @@ def _history(trials: list[Any], objective: str, out: Path) -> None:
 def _verify(
     ns: argparse.Namespace,
     out: Path,
+    plant_file: Path,
     rows: list[dict[str, Any]],
     params: tuple[tuple[str, Any], ...],
     node: dict[str, Any],
 ) -> int:
     """The tuned law's best and worst samples again, core and recorded graph, on what the
     graph's parameters carry: the sample's grammage, roller and guide friction, force and
-    target, with plant seed 0 and the shipped look-up table (the graph's estimator reads it)."""
+    target, and the draws of --plant's uncertain parameters (in the plant file the graph
+    reads), with plant seed 0 and the shipped look-up table (the graph's estimator reads it)."""
     from dataclasses import replace
 
     from mts_core.analysis.report import summarize
     from mts_core.analysis.series import load_run
     from mts_core.experiment import Experiment, run_experiment
 
+    from mts_bringup.experiments.batch import plant_file_for
     from mts_bringup.experiments.common import fresh_output, run_recorded
     from mts_bringup.graph import config_dir
 
@@ -314,17 +318,22 @@ def _verify(
             profile=ns.profile,
             seconds=ns.seconds,
             table=str(config_dir() / "line_lut.csv"),
-            plant=(
-                ("contact.mu_driven", mu),
-                ("contact.mu_driving", mu),
-                ("guide.mu", mu_g),
-                ("sheet.grammage", g),
+            plant=tuple(
+                sorted(
+                    {
+                        "contact.mu_driven": mu,
+                        "contact.mu_driving": mu,
+                        "guide.mu": mu_g,
+                        "sheet.grammage": g,
+                        **{k: r[k] for k in columns_of(ns) if "." in k},  # the uncertain draws
+                    }.items()
+                )
             ),
             controller_params=params,
         )
         exp = replace(exp, seed=0)
-        core = run_experiment(exp, plant_config())
-        trace = _core_trace(exp)
+        core = run_experiment(exp, str(plant_file))
+        trace = _core_trace(exp, plant_file)
         run_out = out / "verify" / f"sample{r['sample']:05d}"
         fresh_output(run_out, overwrite=True)  # an earlier --verify of this batch
         run_out.mkdir(parents=True, exist_ok=True)
@@ -337,6 +346,7 @@ def _verify(
                 "normal_force": str(r["normal_force_n"]),
                 "seed": "0",
                 "profile": ns.profile,
+                "plant_file": str(plant_file_for(exp, str(plant_file), run_out)),
             },
             overrides={
                 "sim_plant": {"mu_roller": mu, "mu_guide": mu_g, "grammage": 1e3 * g},
@@ -378,7 +388,7 @@ def _verify(
     return 0 if all(math.isfinite(r["max_sheet_speed_diff_mps"]) for r in report) else 1
 
 
-def _core_trace(exp: Any) -> Any:
+def _core_trace(exp: Any, plant_file: Path) -> Any:
     """The core run of ``exp`` with its samples (what run_experiment reduces to metrics)."""
     from mts_core.estimation.lut import load_lut
     from mts_core.experiment import PROFILE_ESTIMATOR
@@ -393,7 +403,7 @@ def _core_trace(exp: Any) -> Any:
         period=exp.period,
         table=load_lut(exp.table),
         graph_equivalent=True,
-        config_file=plant_config(),
+        config_file=str(plant_file),
         profile=exp.profile,
         estimator=PROFILE_ESTIMATOR[exp.profile],
         plant_overrides={"sheet.model": exp.sheet_model, **dict(exp.plant)},
