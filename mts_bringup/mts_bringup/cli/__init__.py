@@ -46,6 +46,10 @@ VERBS: dict[str, tuple[str, str]] = {
         "mts_bringup.experiments.tune",
         "optuna tunes a controller's gains or rule base against a robust Monte Carlo objective",
     ),
+    "identify": (
+        "mts_bringup.experiments.identify",
+        "record the identification protocol and fit the test-bed plant to a rig's bags",
+    ),
     "analyze": ("mts_bringup.experiments.analyze", "summary, metrics and plots from any recorded bag"),
     "launch": ("mts_bringup.runner", "start a graph (sim | rig | replay), each node its own process"),
     "run": ("mts_bringup.cli.run", "run one node executable, as `ros2 run PKG EXE` does"),

@@ -146,12 +146,16 @@ def nip_interval(rec: Recording, t0: float, t1: float, duration: float) -> tuple
     return float(fine[i]), results[i][1], results[i][2]
 
 
-def intervals_of(rec: Recording, cfg: PlantConfig) -> tuple[list[Interval], list[tuple[float, float, float]]]:
-    """The steady intervals of the recording and, per sheet, (t_in, force step, its sd)."""
+def intervals_of(rec: Recording, cfg: PlantConfig, exclude: set[int] | frozenset[int] = frozenset()
+                 ) -> tuple[list[Interval], list[tuple[float, float, float]]]:  # fmt: skip
+    """The steady intervals of the recording and, per sheet, (t_in, force step, its sd);
+    the segments whose marker index is in ``exclude`` (held out) are left out."""
     out: list[Interval] = []
     steps: list[tuple[float, float, float]] = []
     length = cfg.sheet.length
     for marker, t0, t1 in rec.segment_spans():
+        if marker.index in exclude:
+            continue
         kind = marker.segment.kind
         if kind == "rollers":
             if t1 - t0 > SETTLE_S + 0.5:
@@ -405,15 +409,17 @@ def _speeds(rec: Recording, t0: float, t1: float) -> tuple[float, float]:
             float((rec.theta[m, 1][-1] - rec.theta[m, 1][0]) / (t[-1] - t[0])))  # fmt: skip
 
 
-def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4) -> FitResult:
+def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int] | frozenset[int] = frozenset()
+        ) -> FitResult:  # fmt: skip
     """Fit ``rec``; ``cfg`` gives everything the fit does not estimate (geometry, inertias,
-    friction coefficients, the sheet). Raises FitError naming what is missing or wrong."""
+    friction coefficients, the sheet); segments with a marker index in ``exclude`` are held
+    out. Raises FitError naming what is missing or wrong."""
     kinds = {m.segment.kind for m in rec.markers}
     for need in ("rollers", "sheet"):
         if need not in kinds:
             raise FitError(f"the recording has no {need!r} segment (the protocol's segments: rollers, sheet, step, coast)")
     ro, co = cfg.rollers, cfg.contact
-    ivs, steps = intervals_of(rec, cfg)
+    ivs, steps = intervals_of(rec, cfg, exclude)
     if len(ivs) < 4:
         raise FitError(f"only {len(ivs)} steady intervals in the recording: too few to fit")
     # per-interval levels
@@ -647,8 +653,16 @@ def fit_coast(rec: Recording, cfg: PlantConfig) -> tuple[tuple[float, float], tu
     for marker, t0, t1 in rec.segment_spans():
         if marker.segment.kind != "coast":
             continue
-        t, w1, w2, a1, a2 = _omega(rec, t0 + 0.02, t1)
-        keep = (w1 > 0.5) & (w2 > 0.5)  # the Coulomb terms' regularisation acts below ~0.1 rad/s
+        t, w1, w2, a1, a2 = _omega(rec, t0, t1)
+        if t.size < 20:
+            continue
+        # the cut: the driving roller's first clear slow-down after the marker (the e-stop
+        # reaches the drive a moment after the marker is stamped)
+        dropped = np.nonzero(w1 < 0.98 * w1[0])[0]
+        if not dropped.size:
+            continue
+        start = t[dropped[0]] + 0.02  # past the difference windows that straddle the cut
+        keep = (t >= start) & (w1 > 0.5) & (w2 > 0.5)  # the Coulomb terms' regularisation acts below ~0.1 rad/s
         if keep.sum() < 10:
             continue
         lhs = j1 * a1[keep] + ratio * j2 * a2[keep]

@@ -176,3 +176,52 @@ def from_bag(bag: str | Path) -> Recording:
         markers=markers,
         meta={"namespace": ns, "source": str(path), "kinds": sorted({m.segment.kind for m in markers} & set(KINDS))},
     )
+
+
+def merge(recs: list[Recording], gap: float = 10.0) -> Recording:
+    """Several recordings as one, each later one shifted in time to begin ``gap`` s after the
+    one before ends, and its markers renumbered after the earlier ones' (the fit treats every
+    segment on its own: shafts' angles may jump between recordings)."""
+    if len(recs) == 1:
+        return recs[0]
+    parts = []
+    offset = 0.0
+    n_markers = 0
+    for r in recs:
+        shift = offset - (float(r.enc_t[0]) if r.enc_t.size else 0.0)
+        markers = [Marker(m.t + shift, m.segment, m.index + n_markers, m.force_read) for m in r.markers]
+        parts.append((r, shift, markers))
+        offset = r.end + shift + gap
+        n_markers += max((m.index for m in r.markers), default=-1) + 1
+
+    def cat(attr: str, shift_it: bool = False) -> np.ndarray:
+        return np.concatenate([getattr(r, attr) + (s if shift_it else 0.0) for r, s, _ in parts])
+
+    return Recording(
+        enc_t=cat("enc_t", True), theta=np.vstack([r.theta for r, _, _ in parts]),
+        force_t=cat("force_t", True), force=cat("force"),
+        sheet_t=cat("sheet_t", True), sheet_v=cat("sheet_v"), sheet_x=cat("sheet_x"),
+        sheet_present=cat("sheet_present"), sheet_quality=cat("sheet_quality"),
+        cmd_t=cat("cmd_t", True), command=cat("command"),
+        markers=[m for _, _, ms in parts for m in ms],
+        meta={"source": ", ".join(str(r.meta.get("source", "")) for r in recs), "namespace": recs[0].meta.get("namespace", "")},
+    )  # fmt: skip
+
+
+def holdout_indices(rec: Recording, every: int = 4) -> set[int]:
+    """Marker indices kept out of the fit for validation: every ``every``-th sheet segment
+    (from the third on) with the rollers segment just before it (0: none)."""
+    if every <= 0:
+        return set()
+    out: set[int] = set()
+    n_sheet = 0
+    prev = None
+    for m in rec.markers:
+        if m.segment.kind == "sheet":
+            if n_sheet % every == every // 2:
+                out.add(m.index)
+                if prev is not None and prev.segment.kind == "rollers":
+                    out.add(prev.index)
+            n_sheet += 1
+        prev = m
+    return out
