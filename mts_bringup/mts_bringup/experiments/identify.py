@@ -231,6 +231,18 @@ class Orchestrator:
         return False
 
 
+def sheet_table(cfg: Any, seed: int, out: Path) -> Path:
+    """Write ``out/line_lut.csv``: the true line table of the simulated sheet of ``seed``."""
+    from mts_core.estimation.lut import LineTable, save_lut
+    from mts_core.lines import generate
+
+    path = out / "line_lut.csv"
+    table = LineTable.from_pattern(generate(seed=seed, sigma_frac=cfg.line_sensors.line_sigma))
+    save_lut(table, path, comment=f"the simulated sheet's line table: plant seed {seed}, "
+                                  f"spacing irregularity {cfg.line_sensors.line_sigma}")  # fmt: skip
+    return path
+
+
 def record_parser() -> argparse.ArgumentParser:
     from mts_core.identification.protocol import DEFAULT_FORCES, DEFAULT_SPEEDS
 
@@ -280,6 +292,10 @@ def _record(ns: argparse.Namespace) -> int:
         # no sheet at start; /clock every 5 ms of simulated time (the nodes run on the
         # samples' stamps; the orchestrator's segment times need no finer clock)
         overrides["sim_plant"] = {"autofeed": False, "clock_period": 0.005}
+        # the sheet's own line table, as a lab measures its sheets (graph.yaml's is seed 0's:
+        # another seed's sheet read through it is mis-measured by a few tenths of a per cent,
+        # which the slip, a few per cent, cannot afford)
+        overrides["line_velocity_estimator"] = {"lut_file": str(sheet_table(ns.plant.config, ns.seed, out))}
     nominal = protocol_seconds(protocol)
     where = "the rig" if ns.rig else f"the simulated rig ({ns.profile} profile)"
     print(f"mts identify record: {len(protocol)} segments, {nominal:.0f} s nominal, on {where}; writing {out}")
