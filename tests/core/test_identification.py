@@ -139,12 +139,18 @@ def test_parameters_the_data_cannot_part_are_reported_as_one():
     assert "testbed.encoder_torque" not in res.estimates
     over = fitted_overrides(res, shipped())
     assert over["testbed.encoder_torque"] == 0.0
-    assert over["rollers.bearing_torque_driven"] == pytest.approx(res.estimates["driven.coulomb_torque"].value)
+    assert over["rollers.bearing_torque_driven"] == pytest.approx(
+        res.estimates["driven.coulomb_torque"].value
+    )
 
 
 def test_a_recording_without_sheets_is_refused_naming_what_is_missing():
     cfg = shipped()
-    p = [Segment("rollers", 0.7, 0.06, 2.0), Segment("rollers", 0.7, 0.12, 2.0), Segment("coast", 0.7, 0.12, 1.0)]
+    p = [
+        Segment("rollers", 0.7, 0.06, 2.0),
+        Segment("rollers", 0.7, 0.12, 2.0),
+        Segment("coast", 0.7, 0.12, 1.0),
+    ]
     rec = simulate(cfg, planned_drive(p), seed=1)
     with pytest.raises(FitError, match="no 'sheet' segment"):
         fit(rec, cfg)

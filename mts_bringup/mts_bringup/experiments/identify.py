@@ -57,12 +57,13 @@ class Orchestrator:
 
     def __init__(self, runner: Any, protocol: list[Any], rig: bool, force_tolerance: float = 0.02,
                  ask: Any = input, progress: Progress | None = None) -> None:  # fmt: skip
-        from mts_interfaces.msg import Segment, SheetState
-        from mts_interfaces.srv import SetTargetSpeed
         from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
         from rcl_interfaces.srv import SetParameters
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from std_srvs.srv import SetBool, Trigger
+
+        from mts_interfaces.msg import Segment, SheetState
+        from mts_interfaces.srv import SetTargetSpeed
 
         self.runner, self.protocol, self.rig = runner, protocol, rig
         self.tolerance, self.ask, self.progress = force_tolerance, ask, progress
@@ -135,7 +136,9 @@ class Orchestrator:
             if hasattr(res, "results"):
                 ok = all(r.successful for r in res.results)
             if not ok:
-                reason = getattr(res, "message", "") or "; ".join(r.reason for r in getattr(res, "results", []))
+                reason = getattr(res, "message", "") or "; ".join(
+                    r.reason for r in getattr(res, "results", [])
+                )
                 raise RunFailed(f"{what} was refused: {reason}")
         self.pending = keep
 
@@ -248,14 +251,30 @@ def record_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="mts identify record", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-identify)")
-    p.add_argument("--forces", type=number_list("forces (N)", *FORCE_LIMITS), default=list(DEFAULT_FORCES),
-                   help="normal force levels, N (default " + ",".join(map(str, DEFAULT_FORCES)) + ")")
-    p.add_argument("--speeds", type=number_list("speeds (m/s)", *SPEED_LIMITS), default=list(DEFAULT_SPEEDS),
-                   help="roller speeds, m/s (default " + ",".join(map(str, DEFAULT_SPEEDS)) + ")")
-    p.add_argument("--rig", action="store_true", help="on the hardware: set each force by hand, feed each sheet")
-    p.add_argument("--force-tolerance", type=number("force-tolerance (N)", 1e-4, 10.0), default=0.02,
-                   help="rig: how close the load cells must read each force, N (default 0.02)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output directory (default runs/<timestamp>-identify)"
+    )
+    p.add_argument(
+        "--forces",
+        type=number_list("forces (N)", *FORCE_LIMITS),
+        default=list(DEFAULT_FORCES),
+        help="normal force levels, N (default " + ",".join(map(str, DEFAULT_FORCES)) + ")",
+    )
+    p.add_argument(
+        "--speeds",
+        type=number_list("speeds (m/s)", *SPEED_LIMITS),
+        default=list(DEFAULT_SPEEDS),
+        help="roller speeds, m/s (default " + ",".join(map(str, DEFAULT_SPEEDS)) + ")",
+    )
+    p.add_argument(
+        "--rig", action="store_true", help="on the hardware: set each force by hand, feed each sheet"
+    )
+    p.add_argument(
+        "--force-tolerance",
+        type=number("force-tolerance (N)", 1e-4, 10.0),
+        default=0.02,
+        help="rig: how close the load cells must read each force, N (default 0.02)",
+    )
     p.add_argument("--seed", type=number("seed", *SEED_RANGE, integer=True), default=0,
                    help="plant random seed (sim only)")  # fmt: skip
     add_plant_options(p, "plant profile (sim only)", default="testbed")
@@ -283,7 +302,12 @@ def _record(ns: argparse.Namespace) -> int:
         raise UsageError(str(e)) from None
     out = run_dir("identify", ns.out, ns.overwrite)
     first = protocol[0]
-    args = {"controller": "open_loop", "target_speed": str(first.speed), "record": "true", "bag": str(out / "bag")}
+    args = {
+        "controller": "open_loop",
+        "target_speed": str(first.speed),
+        "record": "true",
+        "bag": str(out / "bag"),
+    }
     overrides: dict[str, dict[str, Any]] = {}
     if not ns.rig:
         plant_file = ns.plant.record(out)
@@ -298,14 +322,20 @@ def _record(ns: argparse.Namespace) -> int:
         overrides["line_velocity_estimator"] = {"lut_file": str(sheet_table(ns.plant.config, ns.seed, out))}
     nominal = protocol_seconds(protocol)
     where = "the rig" if ns.rig else f"the simulated rig ({ns.profile} profile)"
-    print(f"mts identify record: {len(protocol)} segments, {nominal:.0f} s nominal, on {where}; writing {out}")
-    (out / "protocol.json").write_text(json.dumps([asdict(s) for s in protocol], indent=1) + "\n", encoding="utf-8")
+    print(
+        f"mts identify record: {len(protocol)} segments, {nominal:.0f} s nominal, on {where}; writing {out}"
+    )
+    (out / "protocol.json").write_text(
+        json.dumps([asdict(s) for s in protocol], indent=1) + "\n", encoding="utf-8"
+    )
     graph = load_graph("rig" if ns.rig else "sim", args, overrides)
     t_wall = time.monotonic()
     wall_limit = 600.0 + 4.0 * nominal if not ns.rig else math.inf
     with verb_domain("identify record", ns.rig, out) as domain:
         log_dir = out / "logs"
-        sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if not ns.verbose else sys.stdout  # noqa: SIM115
+        sink: IO[str] = (
+            open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if not ns.verbose else sys.stdout
+        )  # noqa: SIM115
         runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
         bar = Progress("identify record")
         orch: Orchestrator | None = None
@@ -339,7 +369,9 @@ def _record(ns: argparse.Namespace) -> int:
     assert orch is not None
     (out / "segments.json").write_text(json.dumps(orch.log, indent=1) + "\n", encoding="utf-8")
     wall = time.monotonic() - t_wall
-    print(f"recorded {len(orch.log)} segments, {orch.now:.1f} s of graph time in {wall:.1f} s wall: {out / 'bag'}")
+    print(
+        f"recorded {len(orch.log)} segments, {orch.now:.1f} s of graph time in {wall:.1f} s wall: {out / 'bag'}"
+    )
     print(f"next: mts identify fit {out} --out DIR")
     return 0
 

@@ -28,8 +28,13 @@ FIT_ENTRIES = ("plant.yaml", "fit.csv", "report.html", "validation.csv")
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mts identify fit", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument("inputs", nargs="+", type=Path, metavar="DIR_OR_BAG",
-                   help="an `mts identify record` directory, or its bag (directory or .mcap)")
+    p.add_argument(
+        "inputs",
+        nargs="+",
+        type=Path,
+        metavar="DIR_OR_BAG",
+        help="an `mts identify record` directory, or its bag (directory or .mcap)",
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--plant", type=Path, default=None, metavar="FILE",
                    help="the config the unfitted parameters come from (geometry, inertias, friction "
@@ -37,8 +42,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--holdout", type=number("holdout", 0, 100, integer=True), default=4,
                    help="every Nth sheet segment (with the rollers segment before it) is kept out of the fit "
                         "and scored: the validation (default 4; 0: fit on everything, no validation)")  # fmt: skip
-    p.add_argument("--seed", type=number("seed", 0, 2**31 - 1, integer=True), default=0,
-                   help="the twin's device-noise seed for the replay (default 0)")
+    p.add_argument(
+        "--seed",
+        type=number("seed", 0, 2**31 - 1, integer=True),
+        default=0,
+        help="the twin's device-noise seed for the replay (default 0)",
+    )
     add_overwrite_option(p)
     return p
 
@@ -160,4 +169,3 @@ def png(fig: Any) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
-

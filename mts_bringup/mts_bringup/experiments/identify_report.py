@@ -5,7 +5,6 @@ correlations, and the validation on held-out segments."""
 from __future__ import annotations
 
 import html
-
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +20,7 @@ def _spans(rec: Any, kind: str) -> list[tuple[Any, float, float]]:
 def _omega(t: np.ndarray, th: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     dt = float(np.median(np.diff(t)))
     h = max(1, int(round(window / 2 / dt)))
-    return t[h:-h], (th[2 * h:] - th[:-2 * h]) / (t[2 * h:] - t[:-2 * h])[:, None]
+    return t[h:-h], (th[2 * h :] - th[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
 
 
 def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: list[Any],
@@ -99,6 +98,9 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         st = (tw.sheet_t >= a) & (tw.sheet_t < b) & tw.sheet_present
         ax[2].plot(rec.sheet_t[sb], 1e3 * rec.sheet_v[sb], lw=0.8, label="line sensors (bag)")
         ax[2].plot(tw.sheet_t[st], 1e3 * tw.sheet_v[st], lw=0.8, ls="--", label="twin")
+        if sb.any():
+            lo, hi = np.percentile(1e3 * rec.sheet_v[sb], [10, 100])
+            ax[2].set_ylim(lo - 0.02 * hi, hi * 1.02)
         ax[2].set_ylabel("sheet speed, mm/s")
         ax[2].set_xlabel("time, s")
         ax[2].legend(fontsize=7)
@@ -119,7 +121,9 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         plt.close(fig)
     coasts = _spans(rec, "coast")
     if coasts:
-        fig, ax = plt.subplots(1, len(coasts), figsize=(6 * len(coasts), 3.6), constrained_layout=True, squeeze=False)
+        fig, ax = plt.subplots(
+            1, len(coasts), figsize=(6 * len(coasts), 3.6), constrained_layout=True, squeeze=False
+        )
         tb, wb = _omega(rec.enc_t, rec.theta)
         tt, wt = _omega(tw.enc_t, tw.theta)
         for j, (m, a, b) in enumerate(coasts):
@@ -133,7 +137,12 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
             ax[0, j].set_ylabel("shaft speed, rad/s")
             ax[0, j].grid(True, alpha=0.3)
             ax[0, j].legend(fontsize=7)
-        figs.append(("Coast-downs: the drive cut, both shafts to rest (the shafts' drag over their inertia)", png(fig)))
+        figs.append(
+            (
+                "Coast-downs: the drive cut, both shafts to rest (the shafts' drag over their inertia)",
+                png(fig),
+            )
+        )
         plt.close(fig)
     # tables
     rows = []
@@ -169,7 +178,9 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         "(encoders, load cells, line sensors, the speed command, the segment markers).</p>",
         "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>",
         "<h2>Parameters (95 % intervals)</h2><table><tr><th>estimate</th><th>plant.yaml key</th><th>value</th>"
-        "<th>interval</th><th>unit</th><th>signal</th><th>residual RMS</th></tr>" + "".join(rows) + "</table>",
+        "<th>interval</th><th>unit</th><th>signal</th><th>residual RMS</th></tr>"
+        + "".join(rows)
+        + "</table>",
         "<p>Rows named <code>check.*</code> are the same quantities from a second signal (the encoders' "
         "angle ripple, through the slip model), a consistency check of the first; <code>coast.*</code> "
         "are both shafts together.</p>",
@@ -183,4 +194,3 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         parts.append(f"<h2>{html.escape(title)}</h2><img src='{src}'>")
     parts.append("</body></html>")
     path.write_text("\n".join(parts), encoding="utf-8")
-

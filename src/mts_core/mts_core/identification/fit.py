@@ -76,7 +76,9 @@ class Interval:
     # filled by the fit
     kappa: float = math.nan  # driven / driving angle ratio
     force: float = math.nan  # N, the mean nip force (load cells)
-    force_levels: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N, deciles of the force over the interval
+    force_levels: np.ndarray = field(
+        default_factory=lambda: np.zeros(0)
+    )  # N, deciles of the force over the interval
     sheet_ratio: float = math.nan  # sheet speed / driving surface speed
     omega1: float = math.nan  # rad/s
     omega2: float = math.nan
@@ -181,7 +183,9 @@ def intervals_of(rec: Recording, cfg: PlantConfig, exclude: set[int] | frozenset
 
 MAX_GAIN = 0.35  # the largest slip share g of an interval the encoders' run-out is fitted on
 MAX_RIPPLE = 0.15  # the largest relative nip-force swing of an interval the run-out is fitted on
-UNSTEADY_RATIO = 0.02  # sd of the driven / driving speed ratio over 0.5 s windows beyond which an interval is not steady
+UNSTEADY_RATIO = (
+    0.02  # sd of the driven / driving speed ratio over 0.5 s windows beyond which an interval is not steady
+)
 
 
 def steady(rec: Recording, iv: Interval) -> bool:
@@ -359,7 +363,9 @@ def slip_ratios(params: np.ndarray, cfg: PlantConfig, nip: np.ndarray, omega2: n
     return 1.0 - driven * cfg.rollers.radius_driving / cfg.rollers.radius_driven
 
 
-def fit_creep(cfg: PlantConfig, ivs: list[Interval], x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def fit_creep(
+    cfg: PlantConfig, ivs: list[Interval], x0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """least_squares over (C_ref, exponent, Tc2, cv2): returns them, their covariance, the
     residuals and the residual RMS (in speed-ratio units)."""
     from scipy.optimize import least_squares
@@ -417,7 +423,9 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
     kinds = {m.segment.kind for m in rec.markers}
     for need in ("rollers", "sheet"):
         if need not in kinds:
-            raise FitError(f"the recording has no {need!r} segment (the protocol's segments: rollers, sheet, step, coast)")
+            raise FitError(
+                f"the recording has no {need!r} segment (the protocol's segments: rollers, sheet, step, coast)"
+            )
     ro, co = cfg.rollers, cfg.contact
     ivs, steps = intervals_of(rec, cfg, exclude)
     if len(ivs) < 4:
@@ -444,9 +452,6 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
     creep = np.array([co.creep_coefficient, co.creep_exponent,
                       ro.bearing_torque_driven + tb.encoder_torque, ro.bearing_viscous_driven])  # fmt: skip
     k_adj = tb.adjuster_stiffness
-    gains = [0.0] * len(ivs)
-    lags: list[float] | None = None
-    kappas: list[float] | None = None
     # 3a. the force steps of the sheets: k t (k directly, the thickness known)
     t_sheet = cfg.sheet.thickness
     good = [(st, sd) for _t, st, sd in steps if math.isfinite(sd) and sd > 0 and st > 0]
@@ -457,6 +462,7 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         step_k_sd = 1.2533 * float(np.std(sv, ddof=1)) / math.sqrt(len(sv)) / t_sheet  # sd of a median
     # 3b. the load cells' ripple at both shaft rates: k e1, k e2 and the phases, no model in between
     lc = fit_loadcell_ripple(rec, ivs)
+    ripple = np.array([(lc.a1 + lc.a2) / iv.force for iv in ivs])  # each interval's relative force swing
     # 2. the encoders: the same run-out through the slip model (iterated with the creep fit)
     gains = [0.0] * len(ivs)
     lags: list[float] | None = None
@@ -482,7 +488,6 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         e1, e1_sd, e2, e2_sd = (e1 * ro.radius_driving, e1_sd * ro.radius_driving,
                                 e2 * ro.radius_driven, e2_sd * ro.radius_driven)  # fmt: skip
         k_adj = step_k if math.isfinite(step_k) else (lc.a1 + lc.a2) / max(e1 + e2, 1e-12)
-        ripple = np.array([(lc.a1 + lc.a2) / iv.force for iv in ivs])
         creep, creep_cov, creep_res, creep_rms = fit_creep(cfg, ivs, creep)
         nip = np.array([iv.force for iv in ivs])
         om2 = np.array([iv.omega2 for iv in ivs])
@@ -497,13 +502,30 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
     coast = fit_coast(rec, cfg)
     est: dict[str, Estimate] = {}
 
-    def add(name: str, v: float, sd: float, unit: str, signal: str, rms: float = math.nan, rms_unit: str = "") -> None:
+    def add(
+        name: str, v: float, sd: float, unit: str, signal: str, rms: float = math.nan, rms_unit: str = ""
+    ) -> None:
         est[name] = Estimate(name, v, v - Z95 * sd, v + Z95 * sd, unit, signal, rms, rms_unit)
 
     sd = np.sqrt(np.maximum(np.diag(creep_cov), 0.0))
-    add("contact.creep_coefficient", creep[0], sd[0], "N", "slip of sheet and driven roller against force and speed",
-        creep_rms, "1 (speed ratio)")
-    add("contact.creep_exponent", creep[1], sd[1], "1", "slip against normal force", creep_rms, "1 (speed ratio)")
+    add(
+        "contact.creep_coefficient",
+        creep[0],
+        sd[0],
+        "N",
+        "slip of sheet and driven roller against force and speed",
+        creep_rms,
+        "1 (speed ratio)",
+    )
+    add(
+        "contact.creep_exponent",
+        creep[1],
+        sd[1],
+        "1",
+        "slip against normal force",
+        creep_rms,
+        "1 (speed ratio)",
+    )
     if math.isfinite(step_k):
         # the run-out from the load cells (k e, exact in the adjuster's model) over k from the
         # steps; the encoders' estimate, through the slip model, is the cross-check
@@ -511,20 +533,56 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         r2 = lc.a2 / step_k
         r1_sd = r1 * math.hypot(lc.a1_sd / lc.a1, step_k_sd / step_k)
         r2_sd = r2 * math.hypot(lc.a2_sd / lc.a2, step_k_sd / step_k)
-        add("testbed.runout_driving", r1, r1_sd, "m", "load-cell ripple at the driving shaft's angle / adjuster stiffness",
-            lc.rms, "N")
+        add(
+            "testbed.runout_driving",
+            r1,
+            r1_sd,
+            "m",
+            "load-cell ripple at the driving shaft's angle / adjuster stiffness",
+            lc.rms,
+            "N",
+        )
         add("testbed.runout_phase_driving", lc.ph1, lc.ph1_sd, "rad", "the same, its phase", lc.rms, "N")
-        add("testbed.runout_driven", r2, r2_sd, "m", "load-cell ripple at the driven shaft's angle / adjuster stiffness",
-            lc.rms, "N")
+        add(
+            "testbed.runout_driven",
+            r2,
+            r2_sd,
+            "m",
+            "load-cell ripple at the driven shaft's angle / adjuster stiffness",
+            lc.rms,
+            "N",
+        )
         add("testbed.runout_phase_driven", lc.ph2, lc.ph2_sd, "rad", "the same, its phase", lc.rms, "N")
-        add("testbed.adjuster_stiffness", step_k, step_k_sd, "N/m",
-            "force step of each sheet's thickness entering the nip (median over the sheets)", lc.rms, "N")
-        add("check.runout_driving_encoders", e1, e1_sd, "m",
+        add(
+            "testbed.adjuster_stiffness",
+            step_k,
+            step_k_sd,
+            "N/m",
+            "force step of each sheet's thickness entering the nip (median over the sheets)",
+            lc.rms,
+            "N",
+        )
+        add(
+            "check.runout_driving_encoders",
+            e1,
+            e1_sd,
+            "m",
             "driven encoder's angle ripple at the driving shaft's angle (slip model: lag and force ripple)",
-            rms_theta, "rad")
-        add("check.runout_phase_driving_encoders", ph1, ph1_sd, "rad", "the same, its phase", rms_theta, "rad")
-        add("check.runout_driven_encoders", e2, e2_sd, "m", "driven encoder's angle ripple at its own angle",
-            rms_theta, "rad")
+            rms_theta,
+            "rad",
+        )
+        add(
+            "check.runout_phase_driving_encoders", ph1, ph1_sd, "rad", "the same, its phase", rms_theta, "rad"
+        )
+        add(
+            "check.runout_driven_encoders",
+            e2,
+            e2_sd,
+            "m",
+            "driven encoder's angle ripple at its own angle",
+            rms_theta,
+            "rad",
+        )
         add("check.runout_phase_driven_encoders", ph2, ph2_sd, "rad", "the same, its phase", rms_theta, "rad")
         if e1 + e2 > 0:
             kr = (lc.a1 + lc.a2) / (e1 + e2)
@@ -532,17 +590,47 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
                                                                        e1_sd / max(e1, 1e-12)),
                 "N/m", "load-cell ripple over the encoders' run-out", lc.rms, "N")  # fmt: skip
     else:
-        add("testbed.runout_driving", e1, e1_sd, "m", "driven encoder's angle ripple at the driving shaft's angle",
-            rms_theta, "rad")
+        add(
+            "testbed.runout_driving",
+            e1,
+            e1_sd,
+            "m",
+            "driven encoder's angle ripple at the driving shaft's angle",
+            rms_theta,
+            "rad",
+        )
         add("testbed.runout_phase_driving", ph1, ph1_sd, "rad", "the same, its phase", rms_theta, "rad")
-        add("testbed.runout_driven", e2, e2_sd, "m", "driven encoder's angle ripple at its own angle", rms_theta, "rad")
+        add(
+            "testbed.runout_driven",
+            e2,
+            e2_sd,
+            "m",
+            "driven encoder's angle ripple at its own angle",
+            rms_theta,
+            "rad",
+        )
         add("testbed.runout_phase_driven", ph2, ph2_sd, "rad", "the same, its phase", rms_theta, "rad")
         kr = (lc.a1 + lc.a2) / max(e1 + e2, 1e-12)
         add("testbed.adjuster_stiffness", kr, kr * 0.1, "N/m", "load-cell ripple over the encoders' run-out "
             "(no sheet's force step to read it from)", lc.rms, "N")  # fmt: skip
-    add("driven.coulomb_torque", creep[2], sd[2], "N m",
-        "driven roller's lag (bearings + encoder: one quantity, the data cannot part them)", creep_rms, "1 (speed ratio)")
-    add("driven.viscous", creep[3], sd[3], "N m s/rad", "driven roller's lag against speed", creep_rms, "1 (speed ratio)")
+    add(
+        "driven.coulomb_torque",
+        creep[2],
+        sd[2],
+        "N m",
+        "driven roller's lag (bearings + encoder: one quantity, the data cannot part them)",
+        creep_rms,
+        "1 (speed ratio)",
+    )
+    add(
+        "driven.viscous",
+        creep[3],
+        sd[3],
+        "N m s/rad",
+        "driven roller's lag against speed",
+        creep_rms,
+        "1 (speed ratio)",
+    )
     details: dict[str, Any] = {
         "adjuster_from_steps": (step_k, step_k_sd), "runout_intervals": n_runout,
         "sheet_steps": steps, "creep_residuals": creep_res,
@@ -552,18 +640,64 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         (tc_tot, tc_sd), (cv_tot, cv_sd), c_rms, c_n = coast
         tc1 = tc_tot - creep[2]
         cv1 = cv_tot - creep[3]
-        add("driving.coulomb_torque", tc1, math.hypot(tc_sd, sd[2]), "N m",
-            "coast-down (both shafts' drag) less the driven shaft's", c_rms, "rad/s^2")
-        add("driving.viscous", cv1, math.hypot(cv_sd, sd[3]), "N m s/rad",
-            "coast-down less the driven shaft's", c_rms, "rad/s^2")
-        add("coast.coulomb_torque_total", tc_tot, tc_sd, "N m", "coast-down: both shafts' Coulomb drag", c_rms, "rad/s^2")
-        add("coast.viscous_total", cv_tot, cv_sd, "N m s/rad", "coast-down: both shafts' viscous drag", c_rms, "rad/s^2")
+        add(
+            "driving.coulomb_torque",
+            tc1,
+            math.hypot(tc_sd, sd[2]),
+            "N m",
+            "coast-down (both shafts' drag) less the driven shaft's",
+            c_rms,
+            "rad/s^2",
+        )
+        add(
+            "driving.viscous",
+            cv1,
+            math.hypot(cv_sd, sd[3]),
+            "N m s/rad",
+            "coast-down less the driven shaft's",
+            c_rms,
+            "rad/s^2",
+        )
+        add(
+            "coast.coulomb_torque_total",
+            tc_tot,
+            tc_sd,
+            "N m",
+            "coast-down: both shafts' Coulomb drag",
+            c_rms,
+            "rad/s^2",
+        )
+        add(
+            "coast.viscous_total",
+            cv_tot,
+            cv_sd,
+            "N m s/rad",
+            "coast-down: both shafts' viscous drag",
+            c_rms,
+            "rad/s^2",
+        )
         details["coast_samples"] = c_n
     drive = fit_drive(rec)
     if drive is not None:
         (acc, acc_sd), (lag, lag_sd), d_rms = drive
-        add("drive.acceleration", acc, acc_sd, "m/s^2", "driving roller's speed during the speed steps", d_rms, "m/s")
-        add("drive.dead_time", lag, lag_sd, "s", "from the command's step to the roller's first move", d_rms, "m/s")
+        add(
+            "drive.acceleration",
+            acc,
+            acc_sd,
+            "m/s^2",
+            "driving roller's speed during the speed steps",
+            d_rms,
+            "m/s",
+        )
+        add(
+            "drive.dead_time",
+            lag,
+            lag_sd,
+            "s",
+            "from the command's step to the roller's first move",
+            d_rms,
+            "m/s",
+        )
     names = ["contact.creep_coefficient", "contact.creep_exponent", "driven.coulomb_torque", "driven.viscous"]
     d = np.sqrt(np.maximum(np.diag(creep_cov), 1e-300))
     corr = creep_cov / np.outer(d, d)
@@ -622,25 +756,30 @@ def fit_loadcell_ripple(rec: Recording, ivs: list[Interval]) -> LoadCellRipple:
                           int(levels.size))  # fmt: skip
 
 
-def _omega(rec: Recording, t0: float, t1: float, window: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _omega(
+    rec: Recording, t0: float, t1: float, window: float = 0.02
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(t, omega1, omega2, omega1', omega2') by central differences of the angles over ``window``."""
     m = _mask(rec.enc_t, t0, t1)
     t = rec.enc_t[m]
     th = rec.theta[m]
     if t.size < 20:
-        return (np.zeros(0),) * 5  # type: ignore[return-value]
+        z = np.zeros(0)
+        return z, z, z, z, z
     dt = float(np.median(np.diff(t)))
     h = max(1, int(round(window / dt)))
     tc = t[h:-h]
-    w = (th[2 * h:] - th[: -2 * h]) / (t[2 * h:] - t[: -2 * h])[:, None]
+    w = (th[2 * h :] - th[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
     # acceleration: the difference of speeds a window apart
     tw = t[h:-h]
-    a = (w[2 * h:] - w[: -2 * h]) / (tw[2 * h:] - tw[: -2 * h])[:, None]
+    a = (w[2 * h :] - w[: -2 * h]) / (tw[2 * h :] - tw[: -2 * h])[:, None]
     wc = w[h:-h]
     return tc[h:-h], wc[:, 0], wc[:, 1], a[:, 0], a[:, 1]
 
 
-def fit_coast(rec: Recording, cfg: PlantConfig) -> tuple[tuple[float, float], tuple[float, float], float, int] | None:
+def fit_coast(
+    rec: Recording, cfg: PlantConfig
+) -> tuple[tuple[float, float], tuple[float, float], float, int] | None:
     """Both shafts' Coulomb and viscous drag from the coast segments: ((Tc1 + Tc2, sd), (cv1 + cv2, sd), rms, n)."""
     ro, mo, tb = cfg.rollers, cfg.motor, cfg.testbed
     i_g1 = ro.n_pairs * ro.roller_mass * ro.radius_driving**2 / 2
@@ -662,7 +801,9 @@ def fit_coast(rec: Recording, cfg: PlantConfig) -> tuple[tuple[float, float], tu
         if not dropped.size:
             continue
         start = t[dropped[0]] + 0.02  # past the difference windows that straddle the cut
-        keep = (t >= start) & (w1 > 0.5) & (w2 > 0.5)  # the Coulomb terms' regularisation acts below ~0.1 rad/s
+        keep = (
+            (t >= start) & (w1 > 0.5) & (w2 > 0.5)
+        )  # the Coulomb terms' regularisation acts below ~0.1 rad/s
         if keep.sum() < 10:
             continue
         lhs = j1 * a1[keep] + ratio * j2 * a2[keep]
@@ -674,7 +815,12 @@ def fit_coast(rec: Recording, cfg: PlantConfig) -> tuple[tuple[float, float], tu
     y = np.concatenate(ys)
     beta, cov, res = _ols(X, y)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return (float(beta[0]), float(sd[0])), (float(beta[1]), float(sd[1])), float(np.sqrt(np.mean(res**2)) / j1), int(y.size)
+    return (
+        (float(beta[0]), float(sd[0])),
+        (float(beta[1]), float(sd[1])),
+        float(np.sqrt(np.mean(res**2)) / j1),
+        int(y.size),
+    )
 
 
 def fit_drive(rec: Recording) -> tuple[tuple[float, float], tuple[float, float], float] | None:

@@ -137,7 +137,9 @@ def from_bag(bag: str | Path) -> Recording:
             k = key_of[topic]
             if k == "joints":
                 if len(msg.position) < 2:
-                    raise RecordingError(f"{path}: {topic} without the two shafts (driving_roller, driven_roller)")
+                    raise RecordingError(
+                        f"{path}: {topic} without the two shafts (driving_roller, driven_roller)"
+                    )
                 enc_t.append(_stamp(msg))
                 theta.append((float(msg.position[0]), float(msg.position[1])))
             elif k == "force":
@@ -174,7 +176,11 @@ def from_bag(bag: str | Path) -> Recording:
         cmd_t=np.array([r[0] for r in c_rows]),
         command=np.array([r[1] for r in c_rows]),
         markers=markers,
-        meta={"namespace": ns, "source": str(path), "kinds": sorted({m.segment.kind for m in markers} & set(KINDS))},
+        meta={
+            "namespace": ns,
+            "source": str(path),
+            "kinds": sorted({m.segment.kind for m in markers} & set(KINDS)),
+        },
     )
 
 

@@ -82,9 +82,11 @@ def drive_of(rec: Recording, feeds: list[float] | None = None) -> Drive:
             force = f
         if m.segment.kind == "coast":
             drive.cuts.append((t0, t1))
-    drive.feeds = list(feeds) if feeds is not None else [
-        t0 + FEED_DELAY for m, t0, _ in spans if m.segment.kind == "sheet"
-    ]
+    drive.feeds = (
+        list(feeds)
+        if feeds is not None
+        else [t0 + FEED_DELAY for m, t0, _ in spans if m.segment.kind == "sheet"]
+    )
     return drive
 
 
@@ -151,7 +153,9 @@ def simulate(cfg: PlantConfig, drive: Drive, seed: int = 0, period: float = PERI
         sh[k] = (st.velocity, float(st.sheet_present), st.quality, st.position)
         if s.load_cells is not None:
             f_t.append(s.t)
-            f_v.append((s.load_cells[0] - lc.offset_left) / lc.scale + (s.load_cells[1] - lc.offset_right) / lc.scale)
+            f_v.append(
+                (s.load_cells[0] - lc.offset_left) / lc.scale + (s.load_cells[1] - lc.offset_right) / lc.scale
+            )
         if tr is not None:
             q = s.truth
             tr[k] = (q.sheet_velocity if q.sheet_in_nip else math.nan, q.driving_roller_speed,

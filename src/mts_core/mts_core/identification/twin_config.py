@@ -47,7 +47,9 @@ def fitted_overrides(result: FitResult, base: PlantConfig) -> dict[str, Any]:
                 v = math.remainder(v, 2 * math.pi)
             out[key] = float(v)
     if "driving.coulomb_torque" not in est:
-        out["rollers.bearing_torque_driving"] = base.rollers.bearing_torque_driving + base.testbed.encoder_torque
+        out["rollers.bearing_torque_driving"] = (
+            base.rollers.bearing_torque_driving + base.testbed.encoder_torque
+        )
     for key, v in out.items():
         if key in ("profile",) or "phase" in key:
             continue
@@ -153,7 +155,7 @@ def replay_drive(rec: Recording, cfg: PlantConfig, result: FitResult | None = No
             by_force.setdefault(seg.force, []).append(float(np.mean(rec.force[mf])))
     drive.feeds = feeds
     # forces: the level each set force gave with a sheet in the nip
-    forces = []
+    forces: list[tuple[float, float]] = []
     last = math.nan
     for m, t0, _t1 in spans:
         f = m.segment.force
@@ -178,10 +180,10 @@ def replay_drive(rec: Recording, cfg: PlantConfig, result: FitResult | None = No
     return drive
 
 
-def _omega(t: np.ndarray, theta: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+def _omega(t: np.ndarray, theta: np.ndarray, window: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     dt = float(np.median(np.diff(t)))
     h = max(1, int(round(window / 2 / dt)))
-    return t[h:-h], (theta[2 * h:] - theta[:-2 * h]) / (t[2 * h:] - t[:-2 * h])[:, None]
+    return t[h:-h], (theta[2 * h :] - theta[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
 
 
 def _nrmse(meas: np.ndarray, model: np.ndarray) -> float:
@@ -194,10 +196,13 @@ def _nrmse(meas: np.ndarray, model: np.ndarray) -> float:
     return float(np.sqrt(np.mean((meas[ok] - model[ok]) ** 2)) / span)
 
 
-def validate(rec: Recording, twin: Recording, spans: list[tuple[float, float]], radius: float) -> dict[str, float]:
+def validate(
+    rec: Recording, twin: Recording, spans: list[tuple[float, float]], radius: float
+) -> dict[str, float]:
     """NRMSE (RMSE over the measured signal's 1-99 % range) of the twin against the bag over
     ``spans``: the two encoder speeds, the load-cell force, the measured slip (driving roller
     speed less the line sensors' sheet speed, where they read the sheet)."""
+
     def within(t: np.ndarray) -> np.ndarray:
         m = np.zeros(t.size, dtype=bool)
         for a, b in spans:
@@ -234,7 +239,9 @@ def load_base(path: str | Path | None) -> tuple[PlantConfig, str]:
     from mts_core.data import data_file
 
     if path is None:
-        return load_plant_config(data_file("plant.yaml"), {"profile": "testbed"}), "the shipped mts_core/data/plant.yaml"
+        return load_plant_config(
+            data_file("plant.yaml"), {"profile": "testbed"}
+        ), "the shipped mts_core/data/plant.yaml"
     return load_plant_config(path, {"profile": "testbed"}), str(path)
 
 
