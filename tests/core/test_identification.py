@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 from mts_core.data import data_file
+from mts_core.identification.examples import HIDDEN_RIGS
 from mts_core.identification.fit import FitError, fit
 from mts_core.identification.protocol import Segment, default_protocol, protocol_seconds
 from mts_core.identification.recording import holdout_indices
@@ -21,24 +22,7 @@ from mts_core.identification.twin import planned_drive, simulate
 from mts_core.identification.twin_config import fitted_overrides, plant_yaml
 from mts_core.plant import load_plant_config
 
-# dotted SI overrides of the shipped test-bed: creep law, run-out, adjuster, driven drag
-HIDDEN = {
-    "H1": {"contact.creep_coefficient": 0.868, "contact.creep_exponent": 0.65,
-           "rollers.bearing_torque_driven": 1.02e-4, "rollers.bearing_viscous_driven": 1.4e-5,
-           "testbed.runout_driving": 57e-6, "testbed.runout_driven": 26.6e-6,
-           "testbed.runout_phase_driving": 1.0, "testbed.runout_phase_driven": -1.5,
-           "testbed.adjuster_stiffness": 600.0},
-    "H2": {"contact.creep_coefficient": 0.434, "contact.creep_exponent": 0.70,
-           "rollers.bearing_torque_driven": 0.35e-4, "rollers.bearing_viscous_driven": 0.75e-5,
-           "testbed.encoder_torque": 1.0e-4, "testbed.runout_driving": 22.8e-6, "testbed.runout_driven": 53.2e-6,
-           "testbed.runout_phase_driving": 2.5, "testbed.runout_phase_driven": 0.5,
-           "testbed.adjuster_stiffness": 1400.0},
-    "H3": {"contact.creep_coefficient": 0.775, "contact.creep_exponent": 0.35,
-           "rollers.bearing_torque_driven": 1.38e-4, "rollers.bearing_viscous_driven": 0.6e-5,
-           "testbed.runout_driving": 49.4e-6, "testbed.runout_driven": 49.4e-6,
-           "testbed.runout_phase_driving": -2.0, "testbed.runout_phase_driven": 3.0,
-           "testbed.adjuster_stiffness": 1250.0},
-}  # fmt: skip
+HIDDEN = HIDDEN_RIGS
 OMEGA = 6.0  # rad/s, 60 mm/s on the 10 mm rollers: where the driven drag is compared
 
 
@@ -178,3 +162,17 @@ def test_held_out_segments_are_sheets_with_their_rollers_segment():
     assert sum(kinds[i] == "sheet" for i in held) == 1  # sheets 0, 1, 2: every 2nd from the 2nd
     assert holdout_indices(rec, every=0) == set()
     assert np.all(np.diff(rec.enc_t) > 0)
+
+
+def test_intervals_where_the_nip_slides_are_dropped_not_fitted():
+    """At 0.1 N the shipped test-bed's run-out takes the nip into gross sliding every
+    revolution (the sheet stalls): those intervals are counted as dropped, and the fit of
+    the rest still recovers the rig."""
+    cfg = shipped()
+    rec = simulate(cfg, planned_drive(default_protocol([0.1, 0.7, 1.0], [0.06, 0.15])), seed=4)
+    res = fit(rec, shipped())
+    dropped = res.details["dropped"] + res.details["sheets_not_found"]
+    assert dropped and all(rec.markers[d[0]].segment.force == 0.1 for d in dropped), dropped
+    assert res.estimates["contact.creep_coefficient"].value == pytest.approx(
+        cfg.contact.creep_coefficient, rel=0.1
+    )

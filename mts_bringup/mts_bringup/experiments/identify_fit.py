@@ -84,7 +84,10 @@ def _fit(ns: argparse.Namespace) -> int:
         base, base_src = load_base(ns.plant)
     except ValueError as e:
         raise UsageError(f"--plant: {e}") from None
-    fresh_output(ns.out, ns.overwrite, entries=FIT_ENTRIES, what="a fit")
+    # refused now if it holds a fit and --overwrite is not given; replaced only once this fit
+    # has succeeded (a failed fit loses nothing of the earlier one)
+    if not ns.overwrite:
+        fresh_output(ns.out, False, entries=FIT_ENTRIES, what="a fit")
     recs = []
     for b in bags:
         try:
@@ -140,6 +143,7 @@ def _fit(ns: argparse.Namespace) -> int:
         from mts_bringup.experiments.identify_report import write_report
 
         write_report(tmp_out / "report.html", result, rec, recs, twins, validation, base, fitted, bags, held)
+        fresh_output(out, ns.overwrite, entries=FIT_ENTRIES, what="a fit")
         out.mkdir(parents=True, exist_ok=True)
         for name in FIT_ENTRIES:
             shutil.move(str(tmp_out / name), str(out / name))
@@ -159,8 +163,8 @@ def _print(result: Any, validation: list[dict[str, Any]], out: Path, t_fit: floa
             print(f"{e.name:<34} {e.value:>12.5g} [{e.low:>11.5g}, {e.high:>11.5g}]  {e.unit}")
     for row in validation:
         print(f"validation ({row['segments']} held-out segments of {Path(row['bag']).parent.name or row['bag']}): "
-              f"NRMSE driving {row['driving_speed']:.3f}, driven {row['driven_speed']:.3f}, "
-              f"force {row['load_cell_force']:.3f}, measured slip {row['measured_slip']:.3f}")  # fmt: skip
+              f"NRMSE driving {row['driving_speed']:.4f}, driven {row['driven_speed']:.4f}, "
+              f"force {row['load_cell_force']:.4f}, measured slip {row['measured_slip']:.4f}")  # fmt: skip
     print(f"fit {t_fit:.1f} s, with replay and report {wall:.1f} s; files: {out}/plant.yaml, fit.csv, "
           f"validation.csv, report.html")  # fmt: skip
 

@@ -165,6 +165,8 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
     notes = [
         f"{len(result.intervals)} steady intervals fitted; {len(dropped)} dropped as not steady "
         "(driven roller stalled or sliding: its speed ratio over 0.5 s windows varied by more than 2 %)",
+        f"{len(result.details.get('sheets_not_found', []))} sheet segments left out: the sheet was not found "
+        "in the nip within its segment (it stalled or came late)",
         f"{len(held)} segments held out of the fit and scored below",
         f"the run-out from the encoders alone used {result.details.get('runout_intervals')} intervals "
         "(where the slip's response to the force ripple is small)",

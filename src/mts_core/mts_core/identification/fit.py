@@ -65,7 +65,7 @@ class Estimate:
         return 0.5 * (self.high - self.low)
 
 
-@dataclass
+@dataclass(eq=False)
 class Interval:
     """A steady stretch of one segment: its marker, span (s), and whether a sheet is in the nip."""
 
@@ -148,10 +148,13 @@ def nip_interval(rec: Recording, t0: float, t1: float, duration: float) -> tuple
     return float(fine[i]), results[i][1], results[i][2]
 
 
-def intervals_of(rec: Recording, cfg: PlantConfig, exclude: set[int] | frozenset[int] = frozenset()
-                 ) -> tuple[list[Interval], list[tuple[float, float, float]]]:  # fmt: skip
-    """The steady intervals of the recording and, per sheet, (t_in, force step, its sd);
+def intervals_of(
+    rec: Recording, cfg: PlantConfig, exclude: set[int] | frozenset[int] = frozenset()
+) -> tuple[list[Interval], list[tuple[float, float, float]], list[tuple[int, str]]]:
+    """The steady intervals of the recording, per sheet (t_in, force step, its sd), and the
+    sheet segments left out because the sheet could not be found in the nip (index, why);
     the segments whose marker index is in ``exclude`` (held out) are left out."""
+    skipped: list[tuple[int, str]] = []
     out: list[Interval] = []
     steps: list[tuple[float, float, float]] = []
     length = cfg.sheet.length
@@ -171,14 +174,18 @@ def intervals_of(rec: Recording, cfg: PlantConfig, exclude: set[int] | frozenset
             if not (v > 0.0):
                 continue
             duration = length / v
-            t_in, step, sd = nip_interval(rec, t0, t1, duration)
+            try:
+                t_in, step, sd = nip_interval(rec, t0, t1, duration)
+            except FitError as e:  # a sheet that did not get through (it stalled): not fitted
+                skipped.append((marker.index, str(e)))
+                continue
             steps.append((t_in, step, sd))
             t_out = t_in + duration
             if t_in - t0 > SETTLE_S + 0.3:
                 out.append(Interval(marker, t0 + SETTLE_S, t_in - 0.05, False))
             if duration > 2 * SETTLE_S + 0.3:
                 out.append(Interval(marker, t_in + SETTLE_S, t_out - SETTLE_S, True))
-    return out, steps
+    return out, steps, skipped
 
 
 MAX_GAIN = 0.35  # the largest slip share g of an interval the encoders' run-out is fitted on
@@ -427,7 +434,7 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
                 f"the recording has no {need!r} segment (the protocol's segments: rollers, sheet, step, coast)"
             )
     ro, co = cfg.rollers, cfg.contact
-    ivs, steps = intervals_of(rec, cfg, exclude)
+    ivs, steps, skipped = intervals_of(rec, cfg, exclude)
     if len(ivs) < 4:
         raise FitError(f"only {len(ivs)} steady intervals in the recording: too few to fit")
     # per-interval levels
@@ -444,7 +451,7 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
                 iv.sheet_ratio = v / (ro.radius_driving * iv.omega1)
     ivs = [iv for iv in ivs if iv.omega1 > 0.5 and math.isfinite(iv.force) and iv.force > 0.005]
     dropped = [iv for iv in ivs if not steady(rec, iv)]
-    ivs = [iv for iv in ivs if iv not in dropped]
+    ivs = [iv for iv in ivs if all(iv is not d for d in dropped)]
     if len(ivs) < 4:
         raise FitError("too few intervals with the rollers turning and the nip closed")
     # initial guesses: the input config's
@@ -635,6 +642,7 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         "adjuster_from_steps": (step_k, step_k_sd), "runout_intervals": n_runout,
         "sheet_steps": steps, "creep_residuals": creep_res,
         "dropped": [(iv.marker.index, iv.marker.segment.kind, iv.t0, iv.t1) for iv in dropped],
+        "sheets_not_found": skipped,
     }  # fmt: skip
     if coast is not None:
         (tc_tot, tc_sd), (cv_tot, cv_sd), c_rms, c_n = coast

@@ -186,12 +186,14 @@ def _omega(t: np.ndarray, theta: np.ndarray, window: float = 0.05) -> tuple[np.n
     return t[h:-h], (theta[2 * h :] - theta[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
 
 
-def _nrmse(meas: np.ndarray, model: np.ndarray) -> float:
+def _range(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, 99) - np.percentile(x, 1)) if x.size >= 10 else math.nan
+
+
+def _nrmse(meas: np.ndarray, model: np.ndarray, span: float) -> float:
     ok = np.isfinite(meas) & np.isfinite(model)
-    if ok.sum() < 10:
-        return math.nan
-    span = float(np.percentile(meas[ok], 99) - np.percentile(meas[ok], 1))
-    if span <= 0:
+    if ok.sum() < 10 or not span > 0:
         return math.nan
     return float(np.sqrt(np.mean((meas[ok] - model[ok]) ** 2)) / span)
 
@@ -199,9 +201,11 @@ def _nrmse(meas: np.ndarray, model: np.ndarray) -> float:
 def validate(
     rec: Recording, twin: Recording, spans: list[tuple[float, float]], radius: float
 ) -> dict[str, float]:
-    """NRMSE (RMSE over the measured signal's 1-99 % range) of the twin against the bag over
-    ``spans``: the two encoder speeds, the load-cell force, the measured slip (driving roller
-    speed less the line sensors' sheet speed, where they read the sheet)."""
+    """NRMSE of the twin against the bag over ``spans``: the RMS error there over the measured
+    signal's 1-99 % range over the whole recording (its operating range: a signal held near
+    one level in a span is not judged against its own tiny spread). Signals: the two encoder
+    speeds, the load-cell force, the measured slip (driving roller speed less the line
+    sensors' sheet speed, where they read the sheet)."""
 
     def within(t: np.ndarray) -> np.ndarray:
         m = np.zeros(t.size, dtype=bool)
@@ -215,17 +219,20 @@ def validate(
     out = {}
     for i, name in enumerate(("driving_speed", "driven_speed")):
         model = np.interp(tb[mb], tt, wt[:, i]) * radius
-        out[name] = _nrmse(wb[mb, i] * radius, model)
+        out[name] = _nrmse(wb[mb, i] * radius, model, _range(wb[:, i] * radius))
     mf = within(rec.force_t)
-    out["load_cell_force"] = _nrmse(rec.force[mf], np.interp(rec.force_t[mf], twin.force_t, twin.force))
+    out["load_cell_force"] = _nrmse(
+        rec.force[mf], np.interp(rec.force_t[mf], twin.force_t, twin.force), _range(rec.force)
+    )
     # measured slip where both read the sheet
     vb = np.interp(rec.sheet_t, tb, wb[:, 0]) * radius - rec.sheet_v
     vt = np.interp(twin.sheet_t, tt, wt[:, 0]) * radius - twin.sheet_v
-    okb = rec.sheet_present & (rec.sheet_quality >= 0.6) & within(rec.sheet_t)
+    reading = rec.sheet_present & (rec.sheet_quality >= 0.6)
+    okb = reading & within(rec.sheet_t)
     okt = twin.sheet_present & (twin.sheet_quality >= 0.6)
     model = np.where(np.interp(rec.sheet_t, twin.sheet_t, okt.astype(float)) > 0.99,
                      np.interp(rec.sheet_t, twin.sheet_t, vt), np.nan)  # fmt: skip
-    out["measured_slip"] = _nrmse(vb[okb], model[okb])
+    out["measured_slip"] = _nrmse(vb[okb], model[okb], _range(vb[reading]))
     return out
 
 
