@@ -85,3 +85,71 @@ def test_record_refuses_bad_arguments_before_anything_starts(tmp_path: Path) -> 
     assert r.returncode == 2 and "bad.yaml:2" in r.stderr and not out.exists(), r.stderr
     r = mts("identify", "bogus")
     assert r.returncode == 2 and "unknown verb" in r.stderr
+
+
+def test_the_rig_protocol_with_a_scripted_operator(tmp_path: Path) -> None:
+    """The --rig path on the simulated plant: the operator (scripted: the plant's parameter and
+    feed service as the hands) sets the force until the load cells read it and feeds the
+    sheet when asked; the sheet segment ends when the line sensors have lost the sheet, not
+    at a nominal time; the markers carry the load cells' reading."""
+    from mts_bringup.experiments.identify import Operator, run_protocol
+    from mts_bringup.graph import load_graph
+    from mts_core.identification.protocol import Segment, sheet_seconds
+    from mts_core.identification.recording import from_bag
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from std_srvs.srv import Trigger
+
+    class Scripted(Operator):
+        def __init__(self) -> None:
+            super().__init__(ask=self.prompts_append)
+            self.prompts: list[str] = []
+            self.fed = 0
+            self.runner = None
+
+        def prompts_append(self, text: str) -> str:
+            self.prompts.append(text)
+            return ""
+
+        def _call(self, runner, srv, name, req):  # type: ignore[no-untyped-def]
+            cli = runner.node.create_client(srv, f"/{runner.graph.namespace}/{name}")
+            assert cli.wait_for_service(timeout_sec=10.0)
+            fut = cli.call_async(req)
+            while not fut.done():
+                runner.spin_once(0.02)
+            runner.node.destroy_client(cli)
+            return fut.result()
+
+        def set_force(self, runner, force, tolerance):  # type: ignore[no-untyped-def]
+            # the adjuster: the shipped rig reads k t = 0.1 N less with no sheet in the nip
+            req = SetParameters.Request()
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=force + 0.1)
+            req.parameters = [Parameter(name="normal_force", value=value)]
+            assert self._call(runner, SetParameters, "sim_plant/set_parameters", req).results[0].successful
+            self.runner = runner
+            return super().set_force(runner, force, tolerance)
+
+        def feed(self, index, total, seg):  # type: ignore[no-untyped-def]
+            assert self.runner is not None
+            assert self._call(self.runner, Trigger, "sim/feed_sheet", Trigger.Request()).success
+            self.fed += 1
+
+    out = tmp_path / "rec"
+    out.mkdir()
+    protocol = [
+        Segment("rollers", 0.5, 0.12, 2.0),
+        Segment("sheet", 0.5, 0.12, sheet_seconds(0.12)),
+        Segment("coast", 0.5, 0.12, 1.0),
+    ]
+    args = {"controller": "open_loop", "target_speed": "0.12", "record": "true", "bag": str(out / "bag"),
+            "normal_force": "0.3", "profile": "testbed", "lockstep": "true"}  # fmt: skip
+    graph = load_graph("sim", args, {"sim_plant": {"autofeed": False}})
+    op = Scripted()
+    orch = run_protocol(out, protocol, graph, rig=True, force_tolerance=0.03, operator=op)
+    assert orch.finished and op.fed == 1
+    assert op.prompts and "0.50 N" in op.prompts[0]
+    rec = from_bag(out / "bag")
+    assert [m.segment.kind for m in rec.markers] == ["rollers", "sheet", "coast"]
+    assert rec.markers[0].force_read == pytest.approx(0.5, abs=0.03)
+    sheet_span = rec.markers[2].t - rec.markers[1].t
+    assert 294e-3 / 0.12 < sheet_span < sheet_seconds(0.12), sheet_span  # ended on the sensors, not the clock

@@ -45,9 +45,31 @@ from mts_bringup.experiments.options import (
 FORCE_LIMITS = (0.05, 5.0)  # N, a protocol's force levels
 SPEED_LIMITS = (0.005, 0.25)  # m/s, a protocol's roller speeds (the driver's max_speed is 0.3)
 MARKER_TOPIC = "identify/segment"
+TAIL_TRAVEL = (
+    0.02  # m of travel from the line sensors losing the sheet to its tail past the nip (14 mm + margin)
+)
 
 
 # -- record ---------------------------------------------------------------------------------
+class Operator:
+    """The person at the rig: sets a force with the position adjuster until the load cells
+    read it (confirmed at the terminal) and feeds a sheet when asked. A test stands a scripted
+    one in (the simulated plant's parameters and services as the hands)."""
+
+    def __init__(self, ask: Any = input) -> None:
+        self.ask = ask
+
+    def set_force(self, runner: Any, force: float, tolerance: float) -> float:
+        """N, the load cells' reading once it holds within ``tolerance`` of ``force``."""
+        from mts_bringup.experiments.rigio import confirm_force
+
+        return confirm_force(runner, force, tolerance, ask=self.ask)
+
+    def feed(self, index: int, total: int, seg: Any) -> None:
+        print(f"  segment {index + 1}/{total}: feed a sheet now ({seg.speed * 1e3:.0f} mm/s, {seg.force:.2f} N)",
+              flush=True)  # fmt: skip
+
+
 class Orchestrator:
     """Runs a protocol on a started graph from the runner's node: sets each segment's force
     (sim: sim_plant's normal_force; rig: the operator, with the load cells' reading) and speed
@@ -56,7 +78,7 @@ class Orchestrator:
     each segment's start on identify/segment, stamped on the graph's clock."""
 
     def __init__(self, runner: Any, protocol: list[Any], rig: bool, force_tolerance: float = 0.02,
-                 ask: Any = input, progress: Progress | None = None) -> None:  # fmt: skip
+                 operator: Operator | None = None, progress: Progress | None = None) -> None:  # fmt: skip
         from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
         from rcl_interfaces.srv import SetParameters
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -66,7 +88,7 @@ class Orchestrator:
         from mts_interfaces.srv import SetTargetSpeed
 
         self.runner, self.protocol, self.rig = runner, protocol, rig
-        self.tolerance, self.ask, self.progress = force_tolerance, ask, progress
+        self.tolerance, self.operator, self.progress = force_tolerance, operator or Operator(), progress
         node = runner.node
         ns = f"/{runner.graph.namespace}"
         self.ns = ns
@@ -144,9 +166,7 @@ class Orchestrator:
 
     def _set_force(self, force: float) -> float:
         if self.rig:
-            from mts_bringup.experiments.rigio import confirm_force
-
-            return confirm_force(self.runner, force, self.tolerance, ask=self.ask)
+            return self.operator.set_force(self.runner, force, self.tolerance)
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 
         req = self._types[3].Request()
@@ -185,8 +205,7 @@ class Orchestrator:
         if seg.kind == "sheet":
             self.seen_sheet, self.gone_at = False, None
             if self.rig:
-                print(f"  segment {i + 1}/{len(self.protocol)}: feed a sheet now ({seg.speed * 1e3:.0f} mm/s, "
-                      f"{seg.force:.2f} N)", flush=True)  # fmt: skip
+                self.operator.feed(i, len(self.protocol), seg)
             else:
                 assert self.feed is not None
                 self._call("feed a sheet", self.feed, self._types[1].Request())
@@ -204,7 +223,12 @@ class Orchestrator:
         if seg.kind == "sheet":
             from mts_core.identification.protocol import SHEET_MARGIN_S
 
-            if self.gone_at is not None and self.now - self.gone_at >= SHEET_MARGIN_S:
+            # the line sensors lose the sheet at its last line, some 14 mm of travel before its
+            # tail leaves the nip: wait for that at the segment's speed, then the margin
+            if (
+                self.gone_at is not None
+                and self.now - self.gone_at >= SHEET_MARGIN_S + TAIL_TRAVEL / seg.speed
+            ):
                 return True
             # the simulated sheet is through within its nominal time; the operator may take longer
             return not self.rig and elapsed >= seg.seconds
@@ -244,6 +268,53 @@ def sheet_table(cfg: Any, seed: int, out: Path) -> Path:
     save_lut(table, path, comment=f"the simulated sheet's line table: plant seed {seed}, "
                                   f"spacing irregularity {cfg.line_sensors.line_sigma}")  # fmt: skip
     return path
+
+
+def run_protocol(out: Path, protocol: list[Any], graph: Any, rig: bool, domain: Any = None,
+                 force_tolerance: float = 0.02, operator: Operator | None = None,
+                 verbose: bool = False) -> Orchestrator:  # fmt: skip
+    """Start ``graph`` recorded into ``out``, run ``protocol`` on it (the orchestrator in the
+    runner's node), stop it motor first. ``rig``: forces and sheets are the ``operator``'s
+    and the segments follow the line sensors (on a simulated graph too, for a scripted
+    operator). RunFailed when a node dies, a call is refused, or the protocol stalls."""
+    from mts_core.identification.protocol import protocol_seconds
+
+    from mts_bringup.isolation import DomainError
+    from mts_bringup.runner import Runner
+
+    t_wall = time.monotonic()
+    wall_limit = 600.0 + 4.0 * protocol_seconds(protocol) if operator is not None or not rig else math.inf
+    log_dir = out / "logs"
+    sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if not verbose else sys.stdout  # noqa: SIM115
+    runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
+    bar = Progress("identify record")
+    try:
+        try:
+            runner.choose_domain().write(out)
+        except DomainError as e:
+            raise RunFailed(str(e)) from None
+        runner.start()
+        if runner.failed:
+            raise RunFailed("; ".join(runner.failed.values()))
+        orch = Orchestrator(runner, protocol, rig, force_tolerance, operator=operator, progress=bar)
+
+        def until() -> bool:
+            if time.monotonic() - t_wall > wall_limit:
+                raise RunFailed(f"the protocol did not finish within {wall_limit:.0f} s of wall time "
+                                f"(segment {orch.index + 1} of {len(protocol)})")  # fmt: skip
+            if not rig and time.monotonic() - orch.last_msg > 30.0:
+                raise RunFailed("the simulated graph stopped advancing (no /clock for 30 s)")
+            return orch.done()
+
+        runner.run(until, period=0.01)
+        if runner.failed:
+            raise RunFailed("; ".join(runner.failed.values()))
+    finally:
+        runner.shutdown()
+        if not verbose:
+            sink.close()
+    bar.done()
+    return orch
 
 
 def record_parser() -> argparse.ArgumentParser:
@@ -293,8 +364,6 @@ def _record(ns: argparse.Namespace) -> int:
     from mts_core.identification.protocol import default_protocol, protocol_seconds
 
     from mts_bringup.graph import load_graph
-    from mts_bringup.isolation import DomainError
-    from mts_bringup.runner import Runner
 
     try:
         protocol = default_protocol(ns.forces, ns.speeds)
@@ -330,43 +399,8 @@ def _record(ns: argparse.Namespace) -> int:
     )
     graph = load_graph("rig" if ns.rig else "sim", args, overrides)
     t_wall = time.monotonic()
-    wall_limit = 600.0 + 4.0 * nominal if not ns.rig else math.inf
     with verb_domain("identify record", ns.rig, out) as domain:
-        log_dir = out / "logs"
-        sink: IO[str] = (
-            open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if not ns.verbose else sys.stdout
-        )  # noqa: SIM115
-        runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
-        bar = Progress("identify record")
-        orch: Orchestrator | None = None
-        try:
-            try:
-                runner.choose_domain().write(out)
-            except DomainError as e:
-                raise RunFailed(str(e)) from None
-            runner.start()
-            if runner.failed:
-                raise RunFailed("; ".join(runner.failed.values()))
-            orch = Orchestrator(runner, protocol, ns.rig, ns.force_tolerance, progress=bar)
-
-            def until() -> bool:
-                assert orch is not None
-                if time.monotonic() - t_wall > wall_limit:
-                    raise RunFailed(f"the protocol did not finish within {wall_limit:.0f} s of wall time "
-                                    f"(segment {orch.index + 1} of {len(protocol)})")  # fmt: skip
-                if not ns.rig and time.monotonic() - orch.last_msg > 30.0:
-                    raise RunFailed("the simulated graph stopped advancing (no /clock for 30 s)")
-                return orch.done()
-
-            runner.run(until, period=0.01)
-            if runner.failed:
-                raise RunFailed("; ".join(runner.failed.values()))
-        finally:
-            runner.shutdown()
-            if not ns.verbose:
-                sink.close()
-        bar.done()
-    assert orch is not None
+        orch = run_protocol(out, protocol, graph, ns.rig, domain, ns.force_tolerance, verbose=ns.verbose)
     (out / "segments.json").write_text(json.dumps(orch.log, indent=1) + "\n", encoding="utf-8")
     wall = time.monotonic() - t_wall
     print(
