@@ -222,6 +222,35 @@ class _Watch:
                 self.sheet_gone_at = self.sim_time
 
 
+@contextmanager
+def started_graph(
+    out: Path, graph: Any, domain: Domain | None = None, quiet: bool = True
+) -> Iterator[Runner]:
+    """A graph started for a run whose directory is ``out``: its ROS domain written to
+    ``out/ros_env``, the nodes' output in ``out/logs`` (on the terminal unless ``quiet``);
+    shut down, motor first, however the block ends. A process the run needs that ends by
+    itself before or during the block (the recorder cannot write, the plant dies) is
+    RunFailed saying why."""
+    log_dir = out / "logs"
+    sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if quiet else sys.stdout  # noqa: SIM115
+    runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
+    try:
+        try:
+            runner.choose_domain().write(out)
+        except DomainError as e:
+            raise RunFailed(str(e)) from None
+        runner.start()
+        if runner.failed:
+            raise RunFailed("; ".join(runner.failed.values()))
+        yield runner
+        if runner.failed:
+            raise RunFailed("; ".join(runner.failed.values()))
+    finally:
+        runner.shutdown()
+        if quiet:
+            sink.close()
+
+
 def run_recorded(
     out: Path,
     arguments: Mapping[str, str],
@@ -252,21 +281,12 @@ def run_recorded(
     args["bag"] = str(out / "bag")
     if not rig:
         args.setdefault("lockstep", "true")
+        args.setdefault("run_dir", str(out))  # a tare or span of the simulated cells is the run's
     graph = load_graph("rig" if rig else "sim", args, overrides)
-    log_dir = out / "logs"
-    sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if quiet else sys.stdout  # noqa: SIM115
     t_wall = time.monotonic()
-    runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
     completed = False
     watch: _Watch | None = None
-    try:
-        try:
-            runner.choose_domain().write(out)
-        except DomainError as e:
-            raise RunFailed(str(e)) from None
-        runner.start()
-        if runner.failed:
-            raise RunFailed("; ".join(runner.failed.values()))
+    with started_graph(out, graph, domain, quiet) as runner:
         if before_run is not None:
             before_run(runner)
         watch = _Watch(runner, rig)
@@ -299,12 +319,6 @@ def run_recorded(
             return st >= done_at[0] + settle_after or time.monotonic() - t_wall > WALL_TIMEOUT
 
         runner.run(finished)
-        if runner.failed:
-            raise RunFailed("; ".join(runner.failed.values()))
-    finally:
-        runner.shutdown()
-        if quiet:
-            sink.close()
     sim_time = watch.sim_time if watch is not None else 0.0
     return RunResult(
         bag=out / "bag", sim_time_s=sim_time, wall_time_s=time.monotonic() - t_wall, completed=completed

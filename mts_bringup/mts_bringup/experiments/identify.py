@@ -23,7 +23,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from mts_bringup.experiments.common import (
     Progress,
@@ -31,6 +31,7 @@ from mts_bringup.experiments.common import (
     UsageError,
     guarded,
     run_dir,
+    started_graph,
     verb_domain,
 )
 from mts_bringup.experiments.options import (
@@ -279,23 +280,10 @@ def run_protocol(out: Path, protocol: list[Any], graph: Any, rig: bool, domain: 
     operator). RunFailed when a node dies, a call is refused, or the protocol stalls."""
     from mts_core.identification.protocol import protocol_seconds
 
-    from mts_bringup.isolation import DomainError
-    from mts_bringup.runner import Runner
-
     t_wall = time.monotonic()
     wall_limit = 600.0 + 4.0 * protocol_seconds(protocol) if operator is not None or not rig else math.inf
-    log_dir = out / "logs"
-    sink: IO[str] = open(log_dir.with_suffix(".txt"), "w", encoding="utf-8") if not verbose else sys.stdout  # noqa: SIM115
-    runner = Runner(graph, out=sink, log_dir=log_dir, domain=domain)
     bar = Progress("identify record")
-    try:
-        try:
-            runner.choose_domain().write(out)
-        except DomainError as e:
-            raise RunFailed(str(e)) from None
-        runner.start()
-        if runner.failed:
-            raise RunFailed("; ".join(runner.failed.values()))
+    with started_graph(out, graph, domain, quiet=not verbose) as runner:
         orch = Orchestrator(runner, protocol, rig, force_tolerance, operator=operator, progress=bar)
 
         def until() -> bool:
@@ -307,12 +295,6 @@ def run_protocol(out: Path, protocol: list[Any], graph: Any, rig: bool, domain: 
             return orch.done()
 
         runner.run(until, period=0.01)
-        if runner.failed:
-            raise RunFailed("; ".join(runner.failed.values()))
-    finally:
-        runner.shutdown()
-        if not verbose:
-            sink.close()
     bar.done()
     return orch
 

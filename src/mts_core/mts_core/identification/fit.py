@@ -533,93 +533,47 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         creep_rms,
         "1 (speed ratio)",
     )
+    # the encoders' run-out (through the slip model): the twin's where no sheet's step gives
+    # k, else the check of the load cells' (the row names say which)
+    encoders = [
+        ("runout_driving", e1, e1_sd, "m", "driven encoder's angle ripple at the driving shaft's angle"),
+        ("runout_phase_driving", ph1, ph1_sd, "rad", "the same, its phase"),
+        ("runout_driven", e2, e2_sd, "m", "driven encoder's angle ripple at its own angle"),
+        ("runout_phase_driven", ph2, ph2_sd, "rad", "the same, its phase"),
+    ]
+    k_ripple = (lc.a1 + lc.a2) / max(e1 + e2, 1e-12)  # the load cells' ripple over the encoders' run-out
+    k_ripple_sd = k_ripple * math.hypot(math.hypot(lc.a1_sd, lc.a2_sd) / max(lc.a1 + lc.a2, 1e-12),
+                                        math.hypot(e1_sd, e2_sd) / max(e1 + e2, 1e-12))  # fmt: skip
     if math.isfinite(step_k):
         # the run-out from the load cells (k e, exact in the adjuster's model) over k from the
         # steps; the encoders' estimate, through the slip model, is the cross-check
-        r1 = lc.a1 / step_k
-        r2 = lc.a2 / step_k
-        r1_sd = r1 * math.hypot(lc.a1_sd / lc.a1, step_k_sd / step_k)
-        r2_sd = r2 * math.hypot(lc.a2_sd / lc.a2, step_k_sd / step_k)
-        add(
-            "testbed.runout_driving",
-            r1,
-            r1_sd,
-            "m",
-            "load-cell ripple at the driving shaft's angle / adjuster stiffness",
-            lc.rms,
-            "N",
-        )
-        add("testbed.runout_phase_driving", lc.ph1, lc.ph1_sd, "rad", "the same, its phase", lc.rms, "N")
-        add(
-            "testbed.runout_driven",
-            r2,
-            r2_sd,
-            "m",
-            "load-cell ripple at the driven shaft's angle / adjuster stiffness",
-            lc.rms,
-            "N",
-        )
-        add("testbed.runout_phase_driven", lc.ph2, lc.ph2_sd, "rad", "the same, its phase", lc.rms, "N")
-        add(
-            "testbed.adjuster_stiffness",
-            step_k,
-            step_k_sd,
-            "N/m",
-            "force step of each sheet's thickness entering the nip (median over the sheets)",
-            lc.rms,
-            "N",
-        )
-        add(
-            "check.runout_driving_encoders",
-            e1,
-            e1_sd,
-            "m",
-            "driven encoder's angle ripple at the driving shaft's angle (slip model: lag and force ripple)",
-            rms_theta,
-            "rad",
-        )
-        add(
-            "check.runout_phase_driving_encoders", ph1, ph1_sd, "rad", "the same, its phase", rms_theta, "rad"
-        )
-        add(
-            "check.runout_driven_encoders",
-            e2,
-            e2_sd,
-            "m",
-            "driven encoder's angle ripple at its own angle",
-            rms_theta,
-            "rad",
-        )
-        add("check.runout_phase_driven_encoders", ph2, ph2_sd, "rad", "the same, its phase", rms_theta, "rad")
-        if e1 + e2 > 0:
-            kr = (lc.a1 + lc.a2) / (e1 + e2)
-            add("check.adjuster_stiffness_ripple", kr, kr * math.hypot(lc.a1_sd / max(lc.a1, 1e-12),
-                                                                       e1_sd / max(e1, 1e-12)),
-                "N/m", "load-cell ripple over the encoders' run-out", lc.rms, "N")  # fmt: skip
+        for n, amp, amp_sd, ph, ph_sd, where in (
+            ("driving", lc.a1, lc.a1_sd, lc.ph1, lc.ph1_sd, "the driving shaft's angle"),
+            ("driven", lc.a2, lc.a2_sd, lc.ph2, lc.ph2_sd, "the driven shaft's angle"),
+        ):
+            r = amp / step_k
+            add(f"testbed.runout_{n}", r, r * math.hypot(amp_sd / max(amp, 1e-12), step_k_sd / step_k), "m",
+                f"load-cell ripple at {where} / adjuster stiffness", lc.rms, "N")  # fmt: skip
+            add(f"testbed.runout_phase_{n}", ph, ph_sd, "rad", "the same, its phase", lc.rms, "N")
+        add("testbed.adjuster_stiffness", step_k, step_k_sd, "N/m",
+            "force step of each sheet's thickness entering the nip (median over the sheets)", lc.rms, "N")  # fmt: skip
+        for n, v, v_sd, unit, signal in encoders:
+            add(
+                f"check.{n}_encoders",
+                v,
+                v_sd,
+                unit,
+                signal + " (slip model: lag and force ripple)",
+                rms_theta,
+                "rad",
+            )
+        add("check.adjuster_stiffness_ripple", k_ripple, k_ripple_sd, "N/m",
+            "load-cell ripple over the encoders' run-out", lc.rms, "N")  # fmt: skip
     else:
-        add(
-            "testbed.runout_driving",
-            e1,
-            e1_sd,
-            "m",
-            "driven encoder's angle ripple at the driving shaft's angle",
-            rms_theta,
-            "rad",
-        )
-        add("testbed.runout_phase_driving", ph1, ph1_sd, "rad", "the same, its phase", rms_theta, "rad")
-        add(
-            "testbed.runout_driven",
-            e2,
-            e2_sd,
-            "m",
-            "driven encoder's angle ripple at its own angle",
-            rms_theta,
-            "rad",
-        )
-        add("testbed.runout_phase_driven", ph2, ph2_sd, "rad", "the same, its phase", rms_theta, "rad")
-        kr = (lc.a1 + lc.a2) / max(e1 + e2, 1e-12)
-        add("testbed.adjuster_stiffness", kr, kr * 0.1, "N/m", "load-cell ripple over the encoders' run-out "
-            "(no sheet's force step to read it from)", lc.rms, "N")  # fmt: skip
+        for n, v, v_sd, unit, signal in encoders:
+            add(f"testbed.{n}", v, v_sd, unit, signal, rms_theta, "rad")
+        add("testbed.adjuster_stiffness", k_ripple, k_ripple_sd, "N/m",
+            "load-cell ripple over the encoders' run-out (no sheet's force step to read it from)", lc.rms, "N")  # fmt: skip
     add(
         "driven.coulomb_torque",
         creep[2],
