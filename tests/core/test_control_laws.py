@@ -214,3 +214,19 @@ def test_reconfigure_is_bumpless_and_a_refused_configuration_changes_nothing() -
     assert c.law.name == "fuzzy4" and c.config.max_rate == 3.0 and c.trim == learned
     c.reconfigure(dataclasses.replace(c.config, controller="open_loop"))
     assert c.trim == 0.0
+
+
+@pytest.mark.parametrize("quality", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_quality_is_no_measurement_and_is_counted(quality: float) -> None:
+    """NaN < min_quality is False, so a NaN quality once passed as a good measurement (a false
+    speed of 0 raised the command 0.060 -> 0.065 m/s in 0.5 s); inf passed the threshold too.
+    It is stale input now, counted in invalid_inputs, and the trim is held."""
+    c = Controller(ControllerConfig(controller="fuzzy4"))
+    for k in range(100):
+        c.step(k * T, SheetSample(k * T, 0.06, 0.0, True, 1.0), RollerSample(k * T, 0.06, 0.06))
+    cmd0, trim0 = c.last_command, c.trim
+    for k in range(100, 350):  # 0.5 s of a false speed of 0 at that quality
+        cmd, st = c.step(k * T, SheetSample(k * T, 0.0, 0.0, True, quality), RollerSample(k * T, 0.06, 0.06))
+        assert st.stale_input and st.stale_reason == "non-finite measurement quality"
+    assert c.invalid_inputs == 250
+    assert c.trim == trim0 and cmd == pytest.approx(cmd0, abs=1e-12)

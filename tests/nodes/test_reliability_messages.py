@@ -83,10 +83,10 @@ def command(t: float, speed: float = 0.06) -> SpeedCommand:
     return m
 
 
-def sheet(t: float, v: float = 0.06, a: float = 0.0) -> SheetState:
+def sheet(t: float, v: float = 0.06, a: float = 0.0, q: float = 1.0) -> SheetState:
     m = SheetState()
     m.header.stamp = stamp(t)
-    m.velocity, m.acceleration, m.sheet_present, m.quality = v, a, True, 1.0
+    m.velocity, m.acceleration, m.sheet_present, m.quality = v, a, True, q
     return m
 
 
@@ -201,6 +201,8 @@ CASES = {
         lambda t: [("rollers/surface_speeds", rollers(t)), ("sheet/state", sheet(t))],
         {
             "NaN sheet speed": (lambda t: [("sheet/state", sheet(t, math.nan))], "nonfinite_sheet_speed"),
+            "NaN sheet quality": (lambda t: [("sheet/state", sheet(t, q=math.nan))], "nonfinite_sheet_quality"),
+            "inf sheet quality": (lambda t: [("sheet/state", sheet(t, q=math.inf))], "nonfinite_sheet_quality"),
             "inf roller speed": (lambda t: [("rollers/surface_speeds", rollers(t, math.inf))],
                                  "nonfinite_roller_speed"),
             "sheet time going backwards": (lambda t: [("sheet/state", sheet(t - 1.0))], "backwards_sheet_stamp"),
@@ -216,6 +218,8 @@ CASES = {
         lambda t: [("rollers/surface_speeds", rollers(t)), ("sheet/state", sheet(t))],
         {
             "NaN sheet velocity": (lambda t: [("sheet/state", sheet(t, math.nan))], "nonfinite_sheet_state"),
+            "NaN sheet quality": (lambda t: [("sheet/state", sheet(t, q=math.nan))], "nonfinite_sheet_quality"),
+            "inf sheet quality": (lambda t: [("sheet/state", sheet(t, q=-math.inf))], "nonfinite_sheet_quality"),
             "inf sheet acceleration": (lambda t: [("sheet/state", sheet(t, 0.06, -math.inf))],
                                        "nonfinite_sheet_state"),
             "NaN roller speed": (lambda t: [("rollers/surface_speeds", rollers(t, 0.06, math.nan))],

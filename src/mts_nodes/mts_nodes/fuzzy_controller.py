@@ -174,6 +174,9 @@ class FuzzyController(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_sheet(self, msg: SheetState) -> None:
+        if not math.isfinite(msg.quality):  # NaN < min_quality is False: it would pass as good
+            self.diag.count("nonfinite_sheet_quality")
+            return
         t = stamp_to_sec(msg.header.stamp)
         if not self._sheet_gate.accept(t, msg.velocity, msg.acceleration):
             return

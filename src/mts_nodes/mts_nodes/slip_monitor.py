@@ -57,6 +57,9 @@ class SlipMonitor(Node):
         self._roller = (t, float(msg.driving))
 
     def _on_sheet(self, msg: SheetState) -> None:
+        if not math.isfinite(msg.quality):  # no measurement: never a valid slip
+            self.diag.count("nonfinite_sheet_quality")
+            return
         t = stamp_to_sec(msg.header.stamp)
         if not self._sheet_gate.accept(t, msg.velocity):
             return

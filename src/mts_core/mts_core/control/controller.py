@@ -97,6 +97,9 @@ class Controller:
         if not sheet.sheet_present:
             return "sheet absent"
         quality = getattr(sheet, "quality", 1.0)
+        if not math.isfinite(quality):  # NaN < min_quality is False: it would pass as good
+            self.invalid_inputs += 1
+            return "non-finite measurement quality"
         if quality < cfg.min_quality:
             return f"measurement quality {quality:.2f} below {cfg.min_quality}"
         if t - sheet.t > cfg.stale_timeout:
