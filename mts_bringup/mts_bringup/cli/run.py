@@ -9,8 +9,23 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from mts_bringup.ament import NotFound, executable
+from mts_bringup.graph import GraphError, read_yaml
+
+
+def ros_params_files(args: list[str]) -> list[str]:
+    """The files of ``--params-file FILE`` inside the --ros-args sections of a node's arguments."""
+    files, in_ros = [], False
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a == "--params-file" and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
 
 
 def main(argv: list[str]) -> int:
@@ -21,6 +36,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("executable", help="executable name, e.g. sim_plant")
     parser.add_argument("args", nargs=argparse.REMAINDER, help="passed to the node (--ros-args ...)")
     ns = parser.parse_args(argv)
+    try:  # rcl would block on a FIFO and read /dev/zero forever: refused here first
+        for f in ros_params_files(ns.args):
+            read_yaml(Path(f))
+    except GraphError as e:
+        print(f"mts run: --params-file {e}", file=sys.stderr)
+        return 2
     try:
         path = executable(ns.package, ns.executable)
     except NotFound as e:
