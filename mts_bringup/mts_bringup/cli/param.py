@@ -183,12 +183,16 @@ def _report(name: str | None, result: Any) -> bool:
 
 def _set(a: Any) -> int:
     from rcl_interfaces.msg import Parameter
-    from rclpy.parameter import get_parameter_value
+
+    from mts_bringup.rostools.convert import parameter_value
 
     with s.cli_node(a) as node:
         full = s.wait_for_node(node, a.node_name, a.timeout, a.include_hidden_nodes)
-        p = Parameter(name=a.parameter_name, value=get_parameter_value(a.value))
-        res = _call(node, _client(node, full).set_parameters([p]), full, "set_parameters")
+        client = _client(node, full)
+        described = _call(node, client.describe_parameters([a.parameter_name]), full, "describe_parameters")
+        declared = described.descriptors[0].type if described.descriptors else None
+        p = Parameter(name=a.parameter_name, value=parameter_value(a.value, declared))
+        res = _call(node, client.set_parameters([p]), full, "set_parameters")
     return 0 if _report(None, res.results[0]) else 1
 
 

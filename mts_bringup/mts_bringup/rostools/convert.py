@@ -145,6 +145,17 @@ _INT_RANGES = {
 }  # fmt: skip
 
 
+def _number_text(text: str) -> float | str:
+    """A float field's value that YAML 1.1 left as text: ``6e-2`` and ``1e308`` (its floats
+    need a dot) are numbers to ros2topic pub and ros2service call, whose set_message_fields
+    (rosidl_runtime_py, Jazzy) gives a float field ``float(value)``. Text float() cannot read
+    stays text (and is refused by the caller)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def _primitive(value: Any, t: Any, full: str) -> Any:
     """A YAML scalar checked against a primitive field type (and converted: int -> float)."""
     label = _type_label(t)
@@ -158,6 +169,8 @@ def _primitive(value: Any, t: Any, full: str) -> Any:
             raise ValueError(f"field '{full}' (bool): expected true or false, got {value!r}")
         return value
     if name in ("float", "double", "long double"):
+        if isinstance(value, str):  # 6e-2, 1e308: YAML 1.1 text, a number as ros2cli reads it
+            value = _number_text(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"field '{full}' ({label}): expected a number, got {value!r}")
         return float(value)
@@ -268,3 +281,21 @@ def parse_yaml_values(text: str, what: str = "values") -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ValueError(f"{what}: expected a YAML mapping such as '{{data: 1.0}}', got {text!r}")
     return data
+
+
+def parameter_value(text: str, declared: int | None = None) -> Any:
+    """VALUE of ``mts param set`` as a ParameterValue, typed as ros2param set types it (rclpy's
+    get_parameter_value: YAML 1.1 through yaml.safe_load). One difference, for a parameter the
+    node declares a double (``declared``, its ParameterType): a number YAML 1.1 reads as text
+    (``6e-2``, ``1e308``: its floats need a dot) is sent as the double float() reads, where
+    ros2param sends a string the node refuses as the wrong type; a string parameter still gets
+    the text, and text float() cannot read stays a string."""
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter import get_parameter_value
+
+    value = get_parameter_value(text)
+    if declared == ParameterType.PARAMETER_DOUBLE and value.type == ParameterType.PARAMETER_STRING:
+        number = _number_text(text.strip())
+        if isinstance(number, float):
+            value.type, value.string_value, value.double_value = ParameterType.PARAMETER_DOUBLE, "", number
+    return value
