@@ -22,6 +22,7 @@ arguments:
   seed: {default: "0", description: "sim only: plant random seed"}
   scenario: {default: constant, description: "sim only: the run's timeline (constant, target_step, sheet_train, force_step, heavy_paper, load_pulse; docs/scenarios.md)"}
   profile: {default: ideal, description: "sim only: ideal (clean physics) or testbed (the paper's rig: its sensing chain, run-out, adjuster, drag; docs/plant.md)"}
+  run_dir: {default: "", description: "sim only: the run's own directory, where a tare or span of the simulated load cells writes load_cells.yaml ('' = a temporary directory of the reader; never the user's rig calibration)"}
   plant_file: {default: "", description: "sim only: the plant.yaml the simulated plant loads ('' = the one mts_core ships; docs/plant.md); the arguments above that set plant parameters win over it"}
 
 # Which nodes each profile starts, in start order. Stopping goes motor first, then the
@@ -116,7 +117,8 @@ nodes:
     executable: load_cell_reader
     lifecycle: true
     respawn: true
-    parameters: {}
+    parameters:
+      calibration_dir: $(run_dir)   # sim: tare and span write the run's own calibration here
   line_velocity_estimator:
     package: mts_nodes
     executable: line_velocity_estimator

@@ -141,3 +141,20 @@ def test_shipped_calibration_matches_the_sim_plant_adc_model():
     assert cal["right"].offset == lc.offset_right
     for c in cal.values():
         assert c.scale == pytest.approx(1.0 / lc.scale, rel=1e-12)
+
+
+def test_a_loaded_tare_and_a_span_beyond_2x_the_datasheet_are_refused() -> None:
+    from mts_core.devices.load_cell import CellCalibration, span, span_refusal, tare_refusal
+
+    cal = CellCalibration(offset=12000.0, scale=1 / 7400.0)
+    assert tare_refusal("left", cal, 12000.0 + 0.049 * 7400.0) == ""  # drift: within 0.05 N
+    why = tare_refusal("left", cal, 12000.0 + 0.35 * 7400.0)
+    assert why == ("the left cell reads +0.350 N with the present calibration, more than 0.05 N from its "
+                   "zero: is the nip loaded?")  # fmt: skip
+    assert tare_refusal("left", cal, float("nan")) != ""
+    reading = 12000.0 + 0.35 * 7400.0  # 0.35 N on the cell
+    assert span_refusal("left", span(cal, reading, 0.5), cal) == ""  # 1.43 x
+    why = span_refusal("left", span(cal, reading, 490.0), cal)  # the operator typed 490 N
+    assert why.startswith("the left scale 1.8919e-01 N/count is 1.4e+03 x the datasheet's 1.3514e-04")
+    assert "(allowed 0.5 x to 2 x)" in why
+    assert span_refusal("left", span(cal, reading, 0.1), cal) != ""  # 0.29 x

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import threading
 import time
@@ -177,17 +178,20 @@ def test_tare_and_span_persist_to_the_calibration_file(probe, cal_file):
         ls.close()
 
 
-def test_without_a_calibration_file_span_is_bounded_and_writes_the_user_file_not_the_share(
+def test_without_a_calibration_file_a_sim_span_is_bounded_and_writes_the_run_not_the_user_or_share(
     probe, tmp_path, monkeypatch
 ):
     """The shipped file is the source tree in a symlink install: a span (or tare) without
-    calibration_file writes $XDG_CONFIG_HOME/mts/load_cells.yaml; a known force beyond the
-    cell's rated range (1e308 N was once accepted and saved) is refused."""
+    calibration_file on the sim backend writes calibration_dir/load_cells.yaml (the run's),
+    neither the user's $XDG_CONFIG_HOME/mts/load_cells.yaml nor the share; a known force beyond
+    the cell's rated range (1e308 N was once accepted and saved) is refused."""
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    run = tmp_path / "run"
+    run.mkdir()
     shipped = SHIPPED.read_bytes()
     ls = Listen(probe)
     feed = Feeder(probe, 0.5, 0.0)
-    proc = start_node("load_cell_reader", {"autostart": True, "tare_samples": 8})
+    proc = start_node("load_cell_reader", {"autostart": True, "tare_samples": 8, "calibration_dir": str(run)})
     try:
         wait_for(lambda: len(ls.left) > 3 and abs(ls.left[-1].wrench.force.z - 0.5) < 0.01, 20, ls.spin,
                  "left cell reading 0.5 N")  # fmt: skip
@@ -198,12 +202,142 @@ def test_without_a_calibration_file_span_is_bounded_and_writes_the_user_file_not
         r = call(probe, CalibrateSpan, "load_cell_reader/calibrate_span",
                  CalibrateSpan.Request(cell="left", known_force=0.6))  # fmt: skip
         assert r.success, r.message
-        user = tmp_path / "config" / "mts" / "load_cells.yaml"
-        assert load_calibration(user)["left"].scale == pytest.approx(r.scale, rel=1e-12)
+        assert load_calibration(run / "load_cells.yaml")["left"].scale == pytest.approx(r.scale, rel=1e-12)
+        assert not (tmp_path / "config").exists(), "a simulated span wrote the user's rig calibration"
         assert SHIPPED.read_bytes() == shipped, "the span wrote the shipped (source-tree) calibration"
     finally:
         stop(proc)
         feed.close(probe)
+        ls.close()
+
+
+def _tared_user_calibration(config: Path, loaded: float) -> Path:
+    """The user's rig calibration as a tare with ``loaded`` N on each cell left it."""
+    from mts_core.devices.load_cell import save_calibration
+
+    cal = load_calibration(SHIPPED)
+    user = config / "mts" / "load_cells.yaml"
+    user.parent.mkdir(parents=True)
+    save_calibration(user, {c: dataclasses.replace(cal[c], offset=OFF[c] + loaded * K) for c in cal})
+    return user
+
+
+def test_a_sim_reader_beside_a_tared_user_calibration_reads_the_set_force_and_its_tare_leaves_it_alone(
+    probe, tmp_path, monkeypatch
+):
+    """A tare on the rig with the nip loaded at 0.70 N, saved in ~/.config/mts/load_cells.yaml,
+    once made every later simulated run read 0.0 N at 0.7 N. The sim backend reads the datasheet
+    calibration, and its tare writes the run's file, never the user's."""
+    config = tmp_path / "config"
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(config))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    user = _tared_user_calibration(config, 0.35)
+    before = user.read_bytes()
+    run = tmp_path / "run"
+    run.mkdir()
+    ls = Listen(probe)
+    feed = Feeder(probe, 0.35, 0.35)  # 0.70 N set on the nip
+    proc = start_node("load_cell_reader", {"autostart": True, "tare_samples": 8, "calibration_dir": str(run)})
+    try:
+        wait_for(lambda: len(ls.total) > 5, 20, ls.spin, "nip/force")
+        got = ls.total[-1].wrench.force.z
+        print(f"simulated nip force beside a user calibration tared at 0.70 N: {got:.4f} N (set 0.70 N)")
+        assert got == pytest.approx(0.70, abs=0.02)
+        feed.forces = {"left": 0.0, "right": 0.0}
+        wait_for(lambda: abs(ls.total[-1].wrench.force.z) < 0.01, 10, ls.spin, "unloaded nip")
+        r = call(probe, Trigger, "load_cell_reader/tare", Trigger.Request())
+        assert r.success, r.message
+        assert user.read_bytes() == before, "a simulated tare wrote the user's rig calibration"
+        assert set(load_calibration(run / "load_cells.yaml")) == {"left", "right"}
+    finally:
+        stop(proc)
+        feed.close(probe)
+        ls.close()
+    # a respawned reader of the same run reads the run's tare, still not the user's
+    assert user.read_bytes() == before
+
+
+def _iio_tree(root: Path, left_n: float, right_n: float) -> None:
+    """Two fake HX711 IIO devices reading ``left_n``, ``right_n`` N with the shipped calibration."""
+    for dev, cell, force in ((0, "left", left_n), (1, "right", right_n)):
+        d = root / f"iio:device{dev}"
+        d.mkdir(exist_ok=True)
+        (d / "in_voltage0_raw").write_text(f"{int(round(OFF[cell] + K * force))}\n")
+        (d / "in_voltage_scale").write_text("0.000152590\n")
+
+
+def _set_param(probe, node: str, name: str, value: bool) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    req = SetParameters.Request(parameters=[
+        Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
+    ])  # fmt: skip
+    r = call(probe, SetParameters, f"{node}/set_parameters", req)
+    assert r.results[0].successful, r.results[0].reason
+
+
+def test_on_the_rig_a_tare_with_the_nip_loaded_is_refused_unless_forced(probe, tmp_path, cal_file):
+    """IIO backend: a tare reading 0.35 N per cell (the nip loaded) is refused with the reason and
+    the file kept; near zero (0.01 N of drift) it is accepted; with force_tare it is accepted."""
+    iio = tmp_path / "iio"
+    iio.mkdir()
+    _iio_tree(iio, 0.35, 0.35)
+    ls = Listen(probe)
+    proc = start_node("load_cell_reader", {"autostart": True, "backend": "iio_sysfs", "iio_root": str(iio),
+                                           "calibration_file": str(cal_file), "rate": 50.0,
+                                           "tare_samples": 4})  # fmt: skip
+    try:
+        wait_for(lambda: len(ls.total) > 3, 20, ls.spin, "nip/force from IIO")
+        before = cal_file.read_bytes()
+        r = call(probe, Trigger, "load_cell_reader/tare", Trigger.Request())
+        assert not r.success
+        assert r.message.startswith("tare refused: the left cell reads +0.350 N with the present calibration, "
+                                    "more than 0.05 N from its zero: is the nip loaded?"), r.message  # fmt: skip
+        assert "force_tare" in r.message
+        assert cal_file.read_bytes() == before
+        _iio_tree(iio, 0.01, -0.01)  # drift within the bound
+        time.sleep(0.3)
+        r = call(probe, Trigger, "load_cell_reader/tare", Trigger.Request())
+        assert r.success, r.message
+        assert load_calibration(cal_file)["left"].offset == pytest.approx(OFF["left"] + 0.01 * K, abs=1)
+        _iio_tree(iio, 0.7, 0.0)
+        time.sleep(0.3)
+        _set_param(probe, "load_cell_reader", "force_tare", True)
+        r = call(probe, Trigger, "load_cell_reader/tare", Trigger.Request())
+        assert r.success, r.message
+        assert load_calibration(cal_file)["left"].offset == pytest.approx(OFF["left"] + 0.7 * K, abs=1)
+    finally:
+        stop(proc)
+        ls.close()
+
+
+def test_a_span_far_from_the_datasheet_is_refused(probe, tmp_path, cal_file):
+    """calibrate_span left 490 under a real 0.35 N was accepted (a scale 1400 x the datasheet's,
+    nip/force then 489 N) and saved: a scale outside 0.5 x - 2 x the datasheet's is refused."""
+    iio = tmp_path / "iio"
+    iio.mkdir()
+    _iio_tree(iio, 0.35, 0.0)
+    ls = Listen(probe)
+    proc = start_node("load_cell_reader", {"autostart": True, "backend": "iio_sysfs", "iio_root": str(iio),
+                                           "calibration_file": str(cal_file), "rate": 50.0,
+                                           "tare_samples": 4})  # fmt: skip
+    try:
+        wait_for(lambda: len(ls.total) > 3, 20, ls.spin, "nip/force from IIO")
+        before = cal_file.read_bytes()
+        for known, ratio in ((490.0, "1.4e+03 x"), (0.1, "0.286 x")):
+            r = call(probe, CalibrateSpan, "load_cell_reader/calibrate_span",
+                     CalibrateSpan.Request(cell="left", known_force=known))  # fmt: skip
+            assert not r.success and r.message.startswith("span refused: the left scale "), r.message
+            assert f"is {ratio} the datasheet's" in r.message and "(allowed 0.5 x to 2 x)" in r.message, (
+                r.message
+            )
+            assert cal_file.read_bytes() == before
+        r = call(probe, CalibrateSpan, "load_cell_reader/calibrate_span",
+                 CalibrateSpan.Request(cell="left", known_force=0.4))  # fmt: skip
+        assert r.success and r.scale == pytest.approx(0.4 / 0.35 / K, rel=1e-3), r.message
+    finally:
+        stop(proc)
         ls.close()
 
 

@@ -6,17 +6,24 @@ A lifecycle node with one backend (parameter ``backend``):
   ADC counts) and answers every sample at once, stamped with the sample's stamp.
 * ``iio_sysfs``: polls two HX711 IIO devices at ``rate`` (in_voltage<C>_raw and the scale).
 
-Counts become force with the calibration file (``calibration_file``; empty = the user's
-calibration, $XDG_CONFIG_HOME/mts/load_cells.yaml (~/.config/mts/...), when it exists, else the
-datasheet calibration mts_nodes ships, mts_nodes/data/load_cells.yaml): F = (counts - offset) * scale
-(mts_core.devices.load_cell). Publishes nip/left/wrench, nip/right/wrench and nip/force
+Counts become force with the calibration file (``calibration_file``; empty: on the rig's
+backend the user's calibration, $XDG_CONFIG_HOME/mts/load_cells.yaml (~/.config/mts/...), when
+it exists, else the datasheet calibration mts_nodes ships, mts_nodes/data/load_cells.yaml; on
+the sim backend the run's own calibration, ``calibration_dir``/load_cells.yaml, when a tare or
+span there wrote one, else the datasheet's, never the user's: a simulated run is hermetic):
+F = (counts - offset) * scale (mts_core.devices.load_cell). Publishes nip/left/wrench, nip/right/wrench and nip/force
 (geometry_msgs/WrenchStamped, force.z = normal force in N), and nip/overload (std_msgs/Bool,
 latched, on change). Services (private, ~/): load_cell_reader/tare (std_srvs/Trigger: averages the next
 ``tare_samples`` readings and sets the offsets) and load_cell_reader/calibrate_span
 (mts_interfaces/CalibrateSpan: the same for one cell under a known force, setting its scale;
 the force must be within the cell's ``rated_force``); both persist atomically to
-``calibration_file`` or, when that is empty, to the user's calibration: never into the
-installed package data, which is the source tree in a symlink install.
+``calibration_file`` or, when that is empty, to the user's calibration on the rig and to
+``calibration_dir`` (the run's directory; '' = a temporary directory of the process) in
+simulation: never into the installed package data, which is the source tree in a symlink
+install. On the rig a tare whose reading is more than TARE_LIMIT (0.05 N) per cell from the
+calibration's zero (the nip is loaded) is refused unless ``force_tare`` is set; on every
+backend a span whose scale is more than SPAN_RATIO (2) times the datasheet's, or less than half
+of it, is refused.
 
 Frames: the wrenches are stamped in ``left_load_cell``, ``right_load_cell`` and ``nip``; the
 node publishes the first two as static transforms from ``nip`` on /tf_static
@@ -27,6 +34,7 @@ the driven shaft's axis (y) from the nip's centre, so Foxglove's 3D panel and tf
 from __future__ import annotations
 
 import os
+import tempfile
 import threading
 from collections.abc import Mapping
 from pathlib import Path
@@ -44,7 +52,9 @@ from mts_core.devices.load_cell import (
     saturated,
     save_calibration,
     span,
+    span_refusal,
     tare,
+    tare_refusal,
     valid_adc,
 )
 from mts_core.devices.sysfs import DeviceError
@@ -88,8 +98,14 @@ DEVICE_PARAMS = {
 PARAMS = [
     Param("backend", "sim", "device backend", choices=BACKENDS),
     Param("calibration_file", "", "calibration YAML (offset counts, scale N/count per cell); empty = "
-          "$XDG_CONFIG_HOME/mts/load_cells.yaml if it exists, else the one mts_nodes ships (mts_nodes/data/load_cells.yaml) "
-          "(tare and span then write the former)"),
+          "on the rig $XDG_CONFIG_HOME/mts/load_cells.yaml if it exists (tare and span then write it), in "
+          "simulation calibration_dir/load_cells.yaml if a tare or span wrote it; else the one mts_nodes "
+          "ships (mts_nodes/data/load_cells.yaml)"),
+    Param("calibration_dir", "", "sim backend, calibration_file empty: the directory tare and span write "
+          "load_cells.yaml into (the run's; graph.yaml passes $(run_dir)); '' = a temporary directory of "
+          "this process. A simulated graph never reads or writes the user's rig calibration"),
+    Param("force_tare", False, "rig backends: tare even when a cell reads more than 0.05 N from the "
+          "calibration's zero (a tare with the nip loaded is refused without it)"),
     Param("rated_force", 490.0, "N, rated capacity of each cell (50 kg): calibrate_span refuses a known "
           "force above it", lo=0.01, hi=1e5),
     Param("overload_force", 10.0, "N, per-cell force above which the reading is an overload", lo=0.01, hi=1e4),
@@ -137,6 +153,11 @@ class LoadCellReader(SensorDriver):
         super().__init__("load_cell_reader", PARAMS, hardware_id="load_cells")
         self.cells = list(CELL_NAMES)
         self.cal: dict[str, CellCalibration] = {}
+        self._sim_dir: tempfile.TemporaryDirectory[str] | None = None  # calibration_dir '' in sim
+        try:
+            self.datasheet = load_calibration(default_calibration_file(), self.cells)
+        except CalibrationFileError as e:
+            raise ParameterError(str(e)) from e
         self.cal_path = self._calibration_path()
         try:  # a bad calibration file stops the start, naming file and line
             load_calibration(self.cal_path, self.cells)
@@ -177,17 +198,37 @@ class LoadCellReader(SensorDriver):
             out.transforms.append(t)
         return out
 
+    def _simulated(self) -> bool:
+        return bool(self.params["backend"] == "sim")
+
+    def _run_calibration_file(self, create: bool) -> Path | None:
+        """Simulation's own calibration file: in calibration_dir, else in a temporary directory
+        of this process (made when ``create``; None before a tare or span made it)."""
+        d = self.params["calibration_dir"]
+        if d:
+            return Path(d) / "load_cells.yaml"
+        if self._sim_dir is None:
+            if not create:
+                return None
+            self._sim_dir = tempfile.TemporaryDirectory(prefix="mts-load-cells-")
+        return Path(self._sim_dir.name) / "load_cells.yaml"
+
     def _calibration_path(self) -> Path:
-        """The file read: calibration_file, else the user's calibration, else the shipped one."""
+        """The file read: calibration_file; else on the rig the user's calibration, in simulation
+        the run's own (never the user's); else the shipped one."""
         p = self.params["calibration_file"]
         if p:
             return Path(p)
-        user = user_calibration_file()
-        return user if user.exists() else default_calibration_file()
+        own = self._run_calibration_file(create=False) if self._simulated() else user_calibration_file()
+        return own if own is not None and own.exists() else default_calibration_file()
 
     def _write_path(self) -> Path:
         p = self.params["calibration_file"]
-        return Path(p) if p else user_calibration_file()
+        if p:
+            return Path(p)
+        own = self._run_calibration_file(create=True) if self._simulated() else user_calibration_file()
+        assert own is not None
+        return own
 
     # -- lifecycle ---------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -223,6 +264,8 @@ class LoadCellReader(SensorDriver):
     def destroy_node(self) -> None:
         self._stop()  # a waiting tare/span returns "cancelled" before its thread is stopped
         self._waiting.destroy()
+        if self._sim_dir is not None:
+            self._sim_dir.cleanup()
         super().destroy_node()
 
     # -- samples -----------------------------------------------------------------------
@@ -331,6 +374,19 @@ class LoadCellReader(SensorDriver):
         if pending is None:
             resp.success, resp.message = False, reason
             return resp
+        if not self._simulated() and not self.params["force_tare"]:
+            loaded = [
+                tare_refusal(c, self.cal[c], pending.avg.mean(c), pending.avg.adc_scale[c])
+                for c in self.cells
+            ]
+            if any(loaded):
+                resp.success = False
+                resp.message = (
+                    "tare refused: " + "; ".join(r for r in loaded if r)
+                    + " Unload the nip and tare again, or set force_tare to true to tare as it is"
+                )  # fmt: skip
+                self.get_logger().warning(resp.message)
+                return resp
         new = dict(self.cal)
         for c in self.cells:
             new[c] = tare(self.cal[c], pending.avg.mean(c), pending.avg.adc_scale[c])
@@ -362,6 +418,11 @@ class LoadCellReader(SensorDriver):
                         pending.avg.adc_scale[req.cell])  # fmt: skip
         except ValueError as e:
             resp.success, resp.message = False, str(e)
+            return resp
+        far = span_refusal(req.cell, cell, self.datasheet[req.cell])
+        if far:
+            resp.success, resp.message = False, f"span refused: {far}"
+            self.get_logger().warning(resp.message)
             return resp
         new = dict(self.cal)
         new[req.cell] = cell

@@ -39,6 +39,13 @@ CELL_NAMES = ("left", "right")
 ADC_MIN = -(2**23)  # HX711: 24-bit two's complement
 ADC_MAX = 2**23 - 1
 MIN_SPAN_COUNTS = 100.0  # a span load must move the reading by at least this many counts
+# N per cell: on the rig, a tare whose reading is further than this from the calibration's zero
+# is refused unless forced (the nip is loaded: 0.05 N is 7 % of the 0.7 N the rig runs at,
+# several times a cell's drift between calibrations)
+TARE_LIMIT = 0.05
+# a span may set a cell's scale within this factor of the datasheet's, either way: a wrong
+# known force (490 N under 0.35 N: 1400x) is refused instead of saved
+SPAN_RATIO = 2.0
 
 
 class CalibrationFileError(ValueError):
@@ -227,6 +234,38 @@ def span(
     if adc_scale is not None and cal.adc_scale is None:
         return replace(cal, scale=known_force / delta, adc_scale=adc_scale)
     return replace(cal, scale=known_force / delta)
+
+
+def tare_refusal(
+    cell: str,
+    cal: CellCalibration,
+    mean_counts: float,
+    adc_scale: float | None = None,
+    limit: float = TARE_LIMIT,
+) -> str:
+    """Why a tare of ``cell`` at ``mean_counts`` would set a loaded nip as zero ('' if it would
+    not): the present calibration reads it as more than ``limit`` N from zero."""
+    implied = cal.force(mean_counts, adc_scale)
+    if math.isfinite(implied) and abs(implied) <= limit:
+        return ""
+    return (
+        f"the {cell} cell reads {implied:+.3f} N with the present calibration, more than {limit} N "
+        "from its zero: is the nip loaded?"
+    )
+
+
+def span_refusal(
+    cell: str, new: CellCalibration, datasheet: CellCalibration, ratio: float = SPAN_RATIO
+) -> str:
+    """Why a span's new scale for ``cell`` is not to be saved ('' if it may be): it is more than
+    ``ratio`` times the datasheet's, or less than 1/``ratio`` of it (or of the other sign)."""
+    r = new.scale / datasheet.scale
+    if math.isfinite(r) and 1.0 / ratio <= r <= ratio:
+        return ""
+    return (
+        f"the {cell} scale {new.scale:.4e} N/count is {r:.3g} x the datasheet's {datasheet.scale:.4e} "
+        f"(allowed {1.0 / ratio:g} x to {ratio:g} x): is the known force right, is the weight on the {cell} cell?"
+    )
 
 
 def valid_adc(counts: int) -> bool:
