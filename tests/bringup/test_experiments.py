@@ -150,3 +150,25 @@ def test_paper_reproduces_its_claims_in_one_report(tmp_path: Path) -> None:
         "fig13.png",
     ):
         assert f"src='{img}'" in page and (tmp_path / img).stat().st_size > 10_000
+
+
+def test_a_simulated_run_reads_its_own_sheets_line_table(tmp_path: Path) -> None:
+    """common.sheet_table: seed 0's is the shipped table; another seed's sheet gets the table
+    the same calibration gives for it (within 3 um of its true lines), never seed 0's, whose
+    lines lie tens of um away (a sheet read through it: fuzzy4 1.03 % RMS instead of 0.37 %)."""
+    import numpy as np
+    from mts_bringup.experiments.common import sheet_table
+    from mts_bringup.graph import config_dir
+    from mts_core.estimation.lut import load_lut
+    from mts_core.lines import generate
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    assert sheet_table(a, 0).read_bytes() == (config_dir() / "line_lut.csv").read_bytes()
+    own = load_lut(sheet_table(b, 4))
+    true4 = generate(seed=4)
+    seed0 = load_lut(config_dir() / "line_lut.csv")
+    err_own = np.max(np.abs(np.asarray(own.leading) - np.asarray(true4.leading)))
+    err_0 = np.max(np.abs(np.asarray(seed0.leading) - np.asarray(true4.leading)))
+    assert err_own < 3e-6 < 10 * 3e-6 < err_0, (err_own, err_0)

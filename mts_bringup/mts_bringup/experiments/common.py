@@ -222,6 +222,32 @@ class _Watch:
                 self.sheet_gone_at = self.sim_time
 
 
+def sheet_table(out: Path, seed: int) -> Path:
+    """``out/line_lut.csv``: the line table of the simulated sheet of plant seed ``seed`` as a
+    lab has it for its sheets, so a run never reads a sheet through another sheet's table
+    (graph.yaml's is seed 0's: seed 4's sheet through it gave fuzzy4 1.03 % RMS against 0.38 %
+    through its own). Seed 0: the shipped table (config/line_lut.csv); another seed: the same
+    calibration that table came from (`mts calibrate lut --from-sim --seed N`: the plant core
+    open loop at 60 mm/s, its edges through table_from_edges), which reproduces the shipped
+    one to 1 nm at seed 0."""
+    from mts_core.estimation.calibration import table_from_edges
+    from mts_core.estimation.lut import save_lut
+    from mts_core.simulation.calibration_run import simulate_run
+
+    from mts_bringup.graph import config_dir
+
+    path = out / "line_lut.csv"
+    if seed == 0:
+        shutil.copyfile(config_dir() / "line_lut.csv", path)
+        return path
+    edges, truth = simulate_run(0.06, seed)
+    length = float(truth.leading[-1] - truth.leading[0])
+    table = table_from_edges(edges, length, sensor=0)
+    save_lut(table, path, comment=f"mts line look-up table: {table.n_lines} lines\nsource: plant core, open loop "
+                                  f"at 0.06 m/s, seed {seed}, L = {length:.6f} m, sensor 0 (mts run: the sheet's own)")  # fmt: skip
+    return path
+
+
 @contextmanager
 def started_graph(
     out: Path, graph: Any, domain: Domain | None = None, quiet: bool = True
@@ -282,6 +308,14 @@ def run_recorded(
     if not rig:
         args.setdefault("lockstep", "true")
         args.setdefault("run_dir", str(out))  # a tare or span of the simulated cells is the run's
+    if not rig and not (overrides or {}).get("line_velocity_estimator", {}).get("lut_file"):
+        # the simulated sheet read through its own table (written into the run directory)
+        table = sheet_table(out, int(args.get("seed", "0")))
+        overrides = {**(overrides or {})}
+        overrides["line_velocity_estimator"] = {
+            **overrides.get("line_velocity_estimator", {}),
+            "lut_file": str(table),
+        }
     graph = load_graph("rig" if rig else "sim", args, overrides)
     t_wall = time.monotonic()
     completed = False

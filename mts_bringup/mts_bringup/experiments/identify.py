@@ -31,6 +31,7 @@ from mts_bringup.experiments.common import (
     UsageError,
     guarded,
     run_dir,
+    sheet_table,
     started_graph,
     verb_domain,
 )
@@ -259,18 +260,6 @@ class Orchestrator:
         return False
 
 
-def sheet_table(cfg: Any, seed: int, out: Path) -> Path:
-    """Write ``out/line_lut.csv``: the true line table of the simulated sheet of ``seed``."""
-    from mts_core.estimation.lut import LineTable, save_lut
-    from mts_core.lines import generate
-
-    path = out / "line_lut.csv"
-    table = LineTable.from_pattern(generate(seed=seed, sigma_frac=cfg.line_sensors.line_sigma))
-    save_lut(table, path, comment=f"the simulated sheet's line table: plant seed {seed}, "
-                                  f"spacing irregularity {cfg.line_sensors.line_sigma}")  # fmt: skip
-    return path
-
-
 def run_protocol(out: Path, protocol: list[Any], graph: Any, rig: bool, domain: Any = None,
                  force_tolerance: float = 0.02, operator: Operator | None = None,
                  verbose: bool = False) -> Orchestrator:  # fmt: skip
@@ -370,7 +359,7 @@ def _record(ns: argparse.Namespace) -> int:
         # the sheet's own line table, as a lab measures its sheets (graph.yaml's is seed 0's:
         # another seed's sheet read through it is mis-measured by a few tenths of a per cent,
         # which the slip, a few per cent, cannot afford)
-        overrides["line_velocity_estimator"] = {"lut_file": str(sheet_table(ns.plant.config, ns.seed, out))}
+        overrides["line_velocity_estimator"] = {"lut_file": str(sheet_table(out, ns.seed))}
     nominal = protocol_seconds(protocol)
     where = "the rig" if ns.rig else f"the simulated rig ({ns.profile} profile)"
     print(
