@@ -176,3 +176,20 @@ def test_intervals_where_the_nip_slides_are_dropped_not_fitted():
     assert res.estimates["contact.creep_coefficient"].value == pytest.approx(
         cfg.contact.creep_coefficient, rel=0.1
     )
+
+
+def test_several_recordings_fit_as_one():
+    """Two bags of one rig (two force levels each, recorded apart) fit as one recording:
+    the segments renumbered, the angles free to jump between them."""
+    from mts_core.identification.recording import merge
+
+    cfg = hidden("H1")
+    a = simulate(cfg, planned_drive(default_protocol([0.5, 1.0], [0.06, 0.15])), seed=21)
+    b = simulate(cfg, planned_drive(default_protocol([0.3, 0.7], [0.06, 0.15])), seed=22)
+    m = merge([a, b])
+    assert len(m.markers) == len(a.markers) + len(b.markers)
+    assert len({mk.index for mk in m.markers}) == len(m.markers)
+    assert np.all(np.diff(m.enc_t) > 0) and m.markers[len(a.markers)].t > a.end
+    e = {k: v.value for k, v in fit(m, shipped()).estimates.items()}
+    assert e["contact.creep_exponent"] == pytest.approx(cfg.contact.creep_exponent, rel=0.1)
+    assert e["testbed.adjuster_stiffness"] == pytest.approx(cfg.testbed.adjuster_stiffness, rel=0.15)

@@ -201,7 +201,7 @@ def merge(recs: list[Recording], gap: float = 10.0) -> Recording:
         n_markers += max((m.index for m in r.markers), default=-1) + 1
 
     def cat(attr: str, shift_it: bool = False) -> np.ndarray:
-        return np.concatenate([getattr(r, attr) + (s if shift_it else 0.0) for r, s, _ in parts])
+        return np.concatenate([getattr(r, attr) + s if shift_it else getattr(r, attr) for r, s, _ in parts])
 
     return Recording(
         enc_t=cat("enc_t", True), theta=np.vstack([r.theta for r, _, _ in parts]),
