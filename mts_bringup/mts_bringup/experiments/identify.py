@@ -352,7 +352,7 @@ def _record(ns: argparse.Namespace) -> int:
     if not ns.rig:
         plant_file = ns.plant.record(out)
         args.update(normal_force=str(first.force), profile=ns.profile, seed=str(ns.seed),
-                    plant_file=str(plant_file), lockstep="true")  # fmt: skip
+                    plant_file=str(plant_file), lockstep="true", run_dir=str(out))  # fmt: skip
         # no sheet at start; /clock every 5 ms of simulated time (the nodes run on the
         # samples' stamps; the orchestrator's segment times need no finer clock)
         overrides["sim_plant"] = {"autofeed": False, "clock_period": 0.005}
