@@ -158,7 +158,7 @@ def test_topic_hz_reports_the_rate_the_sheet_state_arrives_at_500_hz_nominal(sim
         _, err = proc.communicate(timeout=20)
         node.destroy_node()
         rclpy.shutdown()
-    assert proc.returncode in (0, 130) and "Traceback" not in err, err  # Ctrl-C ends it cleanly
+    assert proc.returncode == 2 and "Traceback" not in err, err  # Ctrl-C: ros2cli's signal.SIGINT
     assert len(reports) >= 3, "".join(text)
     (t1, r1, n1), (t2, r2, n2) = reports[1], reports[-1]
     # hz's rate over the messages between its second and its last report (about 3 s), and the
@@ -185,11 +185,11 @@ def test_param_set_changes_the_target_speed_and_a_refused_value_prints_the_nodes
     speed = wait_value("/rig/rollers/surface_speeds", "driving", lambda v: v > 0.075)
     assert speed is not None and speed > 0.075, f"the rollers did not speed up towards 0.08 m/s: {speed}"
     bad = param("set", "/rig/fuzzy_controller", "controller", "fuzzy9")
-    assert bad.returncode == 1
+    assert bad.returncode == 0  # ros2param set reports a refused value on stderr and exits 0
     assert bad.stderr.startswith("Setting parameter failed: ") and "fuzzy9" in bad.stderr, bad.stderr
     assert "fuzzy4" in bad.stderr  # the reason names what is allowed
     high = param("set", "/rig/fuzzy_controller", "target_speed", "5.0")
-    assert high.returncode == 1 and "target_speed" in high.stderr, high.stderr
+    assert high.returncode == 0 and "target_speed" in high.stderr, high.stderr
     assert param("get", "/rig/fuzzy_controller", "target_speed", "--hide-type").stdout.strip() == "0.08"
 
 
@@ -300,7 +300,7 @@ def test_topic_pub_once_publishes_the_yaml_values(sim: Path) -> None:
         and "publishing #1: std_msgs.msg.Float64(data=2.0)" in r.stdout
     )
     bad = mts("topic", "pub", "/rig/cli_test/value", "std_msgs/msg/Float64", "{data: fast}", "-1")
-    assert bad.returncode == 2 and "field 'data' (double)" in bad.stderr, bad.stderr
+    assert bad.returncode == 1 and "field 'data' (double)" in bad.stderr, bad.stderr
 
 
 def test_lifecycle_set_deactivate_stops_the_motor_and_activate_restarts_it(sim: Path) -> None:
@@ -333,4 +333,4 @@ def test_service_call_emergency_stop_latches_the_estop(sim: Path) -> None:
     assert still is not None and abs(still) < 1e-6, still
     # a bad request is refused before anything is called
     bad = mts("service", "call", "/rig/stepper_driver/enable", "std_srvs/srv/SetBool", "{data: 3}")
-    assert bad.returncode == 2 and "expected true or false" in bad.stderr, bad.stderr
+    assert bad.returncode == 1 and "expected true or false" in bad.stderr, bad.stderr

@@ -134,7 +134,7 @@ def test_interface_show_prints_the_definition_with_nested_types_indented_by_tabs
     srv = mts("interface", "show", "std_srvs/srv/SetBool", "--no-comments").stdout
     assert srv == "bool data\n---\nbool success\nstring message\n"
     bad = mts("interface", "show", "std_msgs/msg/Nope")
-    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.returncode == 1 and "Traceback" not in bad.stderr
 
 
 def test_interface_list_has_the_three_sections() -> None:

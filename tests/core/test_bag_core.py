@@ -277,8 +277,8 @@ def test_info_and_play_on_truncated_or_garbage_files_give_a_clear_error(tmp_path
             r = _mts("bag", verb, str(tmp_path / name))
             assert r.returncode == 1, (verb, name, r.stdout, r.stderr)
             assert expect in r.stderr and "Traceback" not in r.stderr, (verb, name, r.stderr)
-    r = _mts("bag", "info", str(tmp_path / "nothing_here"))
-    assert r.returncode == 1 and "no such bag" in r.stderr
+    r = _mts("bag", "info", str(tmp_path / "nothing_here"))  # rosbag2's argparse path check: 2
+    assert r.returncode == 2 and "Bag path '" in r.stderr and "nothing_here' does not exist!" in r.stderr
 
 
 def test_cli_recover_then_info_reports_the_recovered_messages(tmp_path: Path, typestore) -> None:  # type: ignore[no-untyped-def]

@@ -141,8 +141,8 @@ def test_bad_output_options_name_the_entry_and_key(tmp_path: Path) -> None:
         OutputBag(uri="x", compression_format="gzip")
     with pytest.raises(ValueError, match="storage_id 'sqlite3'"):
         OutputBag(uri="x", storage_id="sqlite3")
-    r = mts("convert", "-i", "nowhere", "-o", str(opts))
-    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = mts("convert", "-i", "nowhere", "-o", str(opts))  # rosbag2's bag_rewrite raises: 1
+    assert r.returncode == 1 and "Traceback" not in r.stderr
 
 
 def test_filter_refuses_an_existing_output_and_a_missing_input(tmp_path: Path, typestore) -> None:  # type: ignore[no-untyped-def]

@@ -68,6 +68,11 @@ VERBS: dict[str, tuple[str, str]] = {
 }
 
 
+# the verbs that stand in for ros2cli's and rosbag2's: their exit statuses are those tools'
+# (docs/cli.md, "Exit statuses"), not the convention of the other verbs
+ROS2CLI_VERBS = ("topic", "node", "param", "service", "lifecycle", "interface", "bag", "run")
+
+
 def usage() -> str:
     width = max(len(v) for v in VERBS)
     lines = ["usage: mts VERB [options]   (mts VERB --help for a verb's options)", "", "verbs:"]
@@ -114,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(module.main(rest) or 0)
     except KeyboardInterrupt:
-        return 130
+        # the ros2cli stand-ins answer Ctrl-C as ros2cli's main does (signal.SIGINT, 2)
+        return 2 if verb in ROS2CLI_VERBS else 130
 
 
 if __name__ == "__main__":

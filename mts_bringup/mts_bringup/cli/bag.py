@@ -1,6 +1,8 @@
 """``mts bag``: record, play, info, recover and export rosbag2 MCAP bags (no rosbag2 needed).
 
-  mts bag record [-o DIR] [-a | TOPIC ... | -e REGEX] [-x REGEX] [--compression zstd] ...
+  mts bag record [-o DIR] [-s mcap] [-a | --topics T ... | TOPIC ... | -e REGEX] [--exclude-regex REGEX]
+                 [-b BYTES] [-d S] [--compression-mode file --compression-format zstd]
+                 [--max-cache-size BYTES] [--start-paused] [--use-sim-time] [--node-name NAME] ...
   mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
                    [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, s step, UP/DOWN rate)
   mts bag info BAG [--json]
@@ -21,8 +23,14 @@ import argparse
 import json
 import sys
 from collections.abc import Callable
+from datetime import datetime
 from pathlib import Path
 from typing import Any
+
+
+class BagRefused(Exception):
+    """A request rosbag2 refuses after parsing it (its verb returns the error string, which
+    ros2cli's main passes to sys.exit): the message on stderr, exit 1."""
 
 
 def _ros_args(params: dict[str, Any], ns: str) -> list[str]:
@@ -43,18 +51,32 @@ def _ros_args(params: dict[str, Any], ns: str) -> list[str]:
 
 
 def _run_node(
-    node_main: Callable[[list[str]], Any], name: str, ns: str, params: dict[str, Any], given: dict[str, Any]
+    node_main: Callable[[list[str]], Any],
+    name: str,
+    ns: str,
+    params: dict[str, Any],
+    given: dict[str, Any],
+    remaps: list[str] | None = None,
 ) -> int:
     """Run a node's ``main`` in this process (record and play: the node does the work) with
-    ``params`` and those of ``given`` that were given (not empty): a parameter left out keeps
-    the node's default, and an empty list would have no ROS type."""
-    params = params | {k: v for k, v in given.items() if v}
-    return int(node_main([name, *_ros_args(params, ns)]) or 0)
+    ``params`` and those of ``given`` that were given (not empty or None; 0 counts as
+    given): a parameter left out keeps the node's default, and an empty list would have no
+    ROS type."""
+    params = params | {k: v for k, v in given.items() if v is not None and v != "" and v != []}
+    return int(node_main([name, *_ros_args(params, ns), *(remaps or [])]) or 0)
 
 
-def _add_bag_argument(p: argparse.ArgumentParser) -> None:
-    """The bag a verb reads (ros2bag's standard reader argument)."""
-    p.add_argument("bag", help="bag directory or .mcap file")
+def _existing_bag(value: str) -> str:
+    """ros2bag's check_path_exists: a path that is not there is refused by argparse (exit 2)."""
+    if not Path(value).exists():
+        raise argparse.ArgumentTypeError(f"Bag path '{value}' does not exist!")
+    return value
+
+
+def _add_bag_argument(p: argparse.ArgumentParser, must_exist: bool = False) -> None:
+    """The bag a verb reads; ``must_exist`` for rosbag2's own verbs (info, play: its standard
+    reader argument checks the path at parse time)."""
+    p.add_argument("bag", type=_existing_bag if must_exist else str, help="bag directory or .mcap file")
 
 
 def _add_compression_argument(p: argparse.ArgumentParser, help_: str = "MCAP chunk compression") -> None:
@@ -62,20 +84,73 @@ def _add_compression_argument(p: argparse.ArgumentParser, help_: str = "MCAP chu
     p.add_argument("--compression", choices=["none", "zstd", "lz4"], default="none", help=help_)
 
 
+STORAGES = ("mcap",)  # the storage plugins here: the MCAP writer only
+COMPRESSION_MODES = ("none", "file", "message")  # rosbag2's choices
+COMPRESSION_FORMATS = ("zstd",)  # rosbag2's registered compressors (rosbag2_compression_zstd)
+RECORDER_NODE = "rosbag2_recorder"  # rosbag2's default --node-name
+
+
+def _storage(value: str) -> str:
+    """-s: rosbag2 lets argparse refuse a storage with no plugin installed (exit 2)."""
+    if value not in STORAGES:
+        raise argparse.ArgumentTypeError(
+            f"{value!r}: no such storage plugin here; this recorder writes MCAP only (-s mcap)"
+        )
+    return value
+
+
 def _record_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("topics", nargs="*", help="topics to record (relative names resolve in --ns)")
+    """``ros2 bag record``'s options on Jazzy (ros2bag/verb/record.py), and a few of mts's own."""
     p.add_argument(
         "-o", "--output", default="", help="bag directory to create (default rosbag2_<date>-<time>)"
     )
     p.add_argument(
-        "-a", "--all", action="store_true", help="record every topic (the default without topics/-e)"
+        "-s",
+        "--storage",
+        default="mcap",
+        type=_storage,
+        help="storage plugin: mcap (the only one here, as rosbag2's default on Jazzy)",
+    )
+    topics = p.add_mutually_exclusive_group()
+    topics.add_argument(
+        "topics_positional", nargs="*", default=[], metavar="TOPIC",
+        help="topics to record (relative names resolve in --ns; rosbag2 deprecates the positional form)",
+    )  # fmt: skip
+    topics.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="topics to record")
+    p.add_argument(
+        "-a",
+        "--all",
+        action="store_true",
+        help="record every topic (overrides --topics and -e; also the default without topics or -e)",
     )
     p.add_argument(
-        "-e", "--regex", default="", help="also record topics whose absolute name fully matches REGEX"
+        "-e", "--regex", default="", help="also record topics whose absolute name contains a match of REGEX"
     )
-    p.add_argument("-x", "--exclude", default="", help="never record topics fully matching REGEX")
-    _add_compression_argument(p)
     p.add_argument(
+        "-x",
+        "--exclude-regex",
+        "--exclude",
+        dest="exclude",
+        default="",
+        metavar="REGEX",
+        help="never record topics whose absolute name contains a match of REGEX",
+    )
+    p.add_argument(
+        "--compression-mode",
+        default="none",
+        choices=COMPRESSION_MODES,
+        help="file or message: the bag's data compressed with --compression-format (default zstd) "
+        "as MCAP chunk compression, which every MCAP reader undoes (as `mts bag convert` maps it)",
+    )
+    p.add_argument(
+        "--compression-format",
+        default="",
+        choices=COMPRESSION_FORMATS,
+        help="compression algorithm (needs --compression-mode)",
+    )
+    _add_compression_argument(p, "MCAP chunk compression (mts's own spelling; lz4 too)")
+    p.add_argument(
+        "-b",
         "--max-bag-size",
         type=int,
         default=0,
@@ -83,11 +158,21 @@ def _record_arguments(p: argparse.ArgumentParser) -> None:
         help="split into a new .mcap file after BYTES bytes (0 = never; minimum 1024)",
     )
     p.add_argument(
+        "-d",
         "--max-bag-duration",
         type=float,
         default=0.0,
         metavar="S",
         help="split into a new .mcap file after S seconds of log time (0 = never)",
+    )
+    p.add_argument(
+        "--max-cache-size",
+        type=int,
+        default=None,
+        metavar="BYTES",
+        help="bytes of messages held in memory before they are written: the MCAP chunk size "
+        "(default 786432; 0 = the smallest chunk, 1024 B; at most 1 GiB). --flush-interval "
+        "bounds the time a message stays in memory",
     )
     p.add_argument(
         "--flush-interval",
@@ -104,19 +189,82 @@ def _record_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="look for new topics every S seconds (default 0.5 s)",
     )
-    p.add_argument("--start-paused", action="store_true", help="drop messages until bag_recorder/pause false")
-    p.add_argument("--ns", default="", help="node namespace, e.g. /rig (relative topics resolve in it)")
+    p.add_argument(
+        "--start-paused", action="store_true", help="drop messages until NODE_NAME/pause false is called"
+    )
     p.add_argument(
         "--use-sim-time", action="store_true", help="stamp log_time with /clock instead of receive time"
     )
+    p.add_argument(
+        "--node-name",
+        default=RECORDER_NODE,
+        help="the recorder node's name, its services under it (default %(default)s, as rosbag2's)",
+    )
+    p.add_argument("--ns", default="", help="node namespace, e.g. /rig (relative topics resolve in it)")
+
+
+def _contains(regex: str) -> str:
+    """rosbag2's -e/--exclude-regex match anywhere in the name (std::regex_search); the
+    recorder's parameters match the whole name: the same set, as a full match."""
+    return f".*(?:{regex}).*" if regex else ""
 
 
 def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
-    """Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process)."""
+    """Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process, named
+    rosbag2_recorder unless --node-name says otherwise)."""
+    import re
+
+    from rclpy.exceptions import InvalidNodeNameException
+    from rclpy.validate_node_name import validate_node_name
+
+    topics = list(a.topics or a.topics_positional)
+    # rosbag2's own refusals of a sound command line (validate_parsed_arguments) print an error
+    # and return it: exit 1
+    output = a.output or datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+    if Path(output).is_dir():
+        raise BagRefused(f"Output folder '{output}' already exists.")
+    if a.compression_format and a.compression_mode == "none":
+        raise BagRefused("Invalid choice: Cannot specify compression format without a compression mode.")
+    # either mode is MCAP chunk compression, as `mts bag convert` maps rosbag2's
+    # compression_mode: the writer compresses chunks of messages (every MCAP reader undoes
+    # it), neither each message nor the closed file
+    compression = a.compression
+    if a.compression_mode != "none":
+        if compression != "none" and compression != (a.compression_format or "zstd"):
+            p.error(
+                f"--compression {compression} and --compression-format {a.compression_format}: choose one"
+            )
+        compression = a.compression_format or "zstd"
+    for flag, regex in (("--regex", a.regex), ("--exclude-regex", a.exclude)):
+        try:
+            re.compile(regex)
+        except re.error as e:
+            p.error(f"{flag} {regex!r}: not a regular expression ({e})")
+    from mts_core.bag.writer import MIN_SPLIT_SIZE
+
+    if a.max_bag_size < 0 or 0 < a.max_bag_size < MIN_SPLIT_SIZE:  # rosbag2's writer throws: 1
+        raise BagRefused(
+            f"--max-bag-size {a.max_bag_size}: must be 0 (no split) or at least {MIN_SPLIT_SIZE} bytes"
+        )
+    if a.max_bag_duration < 0:
+        raise BagRefused(f"--max-bag-duration {a.max_bag_duration}: must be 0 (no split) or positive")
+    if a.max_cache_size is not None and not 0 <= a.max_cache_size <= 1 << 30:
+        p.error(f"--max-cache-size {a.max_cache_size}: must be 0 to {1 << 30} bytes")
+    try:
+        validate_node_name(a.node_name)
+    except InvalidNodeNameException as e:
+        raise BagRefused(f"--node-name {a.node_name!r}: {e}") from None
+    regex = a.regex
+    if a.all:  # rosbag2's warnings, on stdout as it prints them
+        if topics:
+            print("[WARN] [ros2bag]: --all or --all-topics will override --topics")
+        if regex:
+            print("[WARN] [ros2bag]: --all, --all-topics or --all-services will override --regex")
+        topics, regex = [], ""
     params: dict[str, Any] = {
-        "output": a.output,
+        "output": output,
         "all": True,
-        "compression": a.compression,
+        "compression": compression,
         "max_bag_size": a.max_bag_size,
         "max_bag_duration": a.max_bag_duration,
         "flush_interval": a.flush_interval,
@@ -124,14 +272,21 @@ def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         "start_paused": a.start_paused,
         "use_sim_time": a.use_sim_time,
     }
-    given = {"topics": list(a.topics), "regex": a.regex, "exclude": a.exclude}
+    given = {
+        "topics": topics,
+        "regex": _contains(regex),
+        "exclude": _contains(a.exclude),
+        "max_cache_size": a.max_cache_size,
+    }
     from mts_nodes.bag_recorder import main as recorder_main
 
-    return _run_node(recorder_main, "mts_bag_record", a.ns, params, given)
+    # the remap names only the recorder (its readers' companion node keeps its own name)
+    remap = ["-r", f"bag_recorder:__node:={a.node_name}"]
+    return _run_node(recorder_main, "mts_bag_record", a.ns, params, given, remap)
 
 
 def _play_arguments(p: argparse.ArgumentParser) -> None:
-    _add_bag_argument(p)
+    _add_bag_argument(p, must_exist=True)
     p.add_argument("-r", "--rate", type=float, default=1.0, help="speed factor (default 1.0)")
     p.add_argument("-l", "--loop", action="store_true", help="start over at the end")
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
@@ -179,7 +334,7 @@ def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
 
 
 def _info_arguments(p: argparse.ArgumentParser) -> None:
-    _add_bag_argument(p)
+    _add_bag_argument(p, must_exist=True)
     p.add_argument(
         "--json",
         action="store_true",
@@ -268,12 +423,17 @@ def _convert(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     start_time_ns, end_time_ns, compression_format, max_bagfile_size, ...; docs/bags.md)."""
     from mts_core.bag.rewrite import output_bags_from_yaml, rewrite
 
+    # rosbag2's convert checks nothing at parse time: a bad --input, a missing bag or a bad
+    # options file ends it with 1 (bag_rewrite's RuntimeError)
     inputs = []
     for item in a.input:
         if len(item) > 2 or (len(item) == 2 and item[1] != "mcap"):
-            p.error(f"--input {' '.join(item)}: takes a URI and optionally the storage id mcap")
+            raise BagRefused(f"--input {' '.join(item)}: takes a URI and optionally the storage id mcap")
         inputs.append(item[0])
-    reports = rewrite(inputs, output_bags_from_yaml(a.output_options))
+    try:
+        reports = rewrite(inputs, output_bags_from_yaml(a.output_options))
+    except ValueError as e:
+        raise BagRefused(str(e)) from None
     for r in reports:
         print(r.summary())
     return 0
@@ -356,13 +516,15 @@ def main(argv: list[str]) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_arguments(p)
-    # one answer for every verb: a bad value or a topic the bag lacks is the request's fault
-    # (2), a bag that cannot be read or written is the run's (1); as ros2 bag, no traceback
+    # rosbag2's verbs (record, play, info, convert) answer as ros2bag does: 2 for what argparse
+    # refuses, 1 for what the verb refuses or fails at; mts's own (filter, recover, export):
+    # a bad value or a topic the bag lacks is the request's fault (2), a bag that cannot be
+    # read or written is the run's (1). No traceback either way
     try:
         return run(p.parse_args(argv[1:]), p)
+    except (BagRefused, BagError) as e:
+        print(f"mts bag {verb}: {e}", file=sys.stderr)
+        return 1
     except (ValueError, TopicNotInBag) as e:
         print(f"mts bag {verb}: {e}", file=sys.stderr)
         return 2
-    except BagError as e:
-        print(f"mts bag {verb}: {e}", file=sys.stderr)
-        return 1

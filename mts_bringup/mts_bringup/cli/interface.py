@@ -100,7 +100,7 @@ def _show(identifier: str, comments: bool, nested_comments: bool, indent: int, o
 def _show_cmd(a: Any) -> int:
     name = sys.stdin.readline().strip() if a.type == "-" else a.type
     if not name:
-        raise s.CliError("no type given (stdin was empty)", 2)
+        raise s.CliError("no type given (stdin was empty)")
     try:
         split_name(name, "msg")
         if len(name.split("/")) != 3:
@@ -108,7 +108,8 @@ def _show_cmd(a: Any) -> int:
         out: list[str] = []
         _show(name, not a.no_comments, a.all_comments, 0, out)
     except InterfaceError as e:
-        raise s.CliError(str(e), 2) from None
+        # ros2interface show returns the ValueError's or LookupError's text: exit 1
+        raise s.CliError(str(e)) from None
     print("\n".join(out))
     return 0
 

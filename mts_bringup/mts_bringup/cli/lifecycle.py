@@ -138,14 +138,21 @@ def _set(a: Any) -> int:
         if chosen is None:
             listing = "".join(f"\n- {t.transition.label} [{t.transition.id}]" for t in available)
             raise s.CliError(f"Unknown transition requested, available ones are:{listing}")
-        ok = _request(
-            node, ChangeState, f"{full}/change_state", ChangeState.Request(transition=chosen)
-        ).success
+        # ros2lifecycle set: a refused transition, or a change_state call that raised, is
+        # reported on stderr and the command returns nothing (exit 0); an unknown transition
+        # or node returns its message (exit 1)
+        try:
+            ok = _request(
+                node, ChangeState, f"{full}/change_state", ChangeState.Request(transition=chosen)
+            ).success
+        except s.CliError as e:
+            print(f"{NAME}: {e}", file=sys.stderr)
+            return 0
     if ok:
         print("Transitioning successful")
-        return 0
-    print("Transitioning failed", file=sys.stderr)
-    return 1
+    else:
+        print("Transitioning failed", file=sys.stderr)
+    return 0
 
 
 def main(argv: list[str]) -> int:

@@ -8,7 +8,8 @@
   mts param dump NODE > FILE             (a ROS 2 parameter file: --params-file and `load` read it)
   mts param load NODE FILE [--no-use-wildcard]
 
-A value the node refuses prints the node's reason and exits 1.
+A value the node refuses prints "Setting parameter failed: <the node's reason>" on stderr and
+exits 0, as ros2param set does.
 """
 
 from __future__ import annotations
@@ -193,7 +194,8 @@ def _set(a: Any) -> int:
         declared = described.descriptors[0].type if described.descriptors else None
         p = Parameter(name=a.parameter_name, value=parameter_value(a.value, declared))
         res = _call(node, client.set_parameters([p]), full, "set_parameters")
-    return 0 if _report(None, res.results[0]) else 1
+    _report(None, res.results[0])
+    return 0  # ros2param set: a refused value is reported on stderr, and the command succeeded
 
 
 def _describe(a: Any) -> int:
@@ -252,18 +254,19 @@ def _load(a: Any) -> int:
 
     try:
         params = list(parameter_dict_from_yaml_file(a.parameter_file, not a.no_use_wildcard).values())
-    except FileNotFoundError:
-        raise s.CliError(f"{a.parameter_file}: no such file", 2) from None
+    except FileNotFoundError:  # ros2param load: rclpy raises, exit 1
+        raise s.CliError(f"{a.parameter_file}: no such file") from None
     except Exception as e:
-        raise s.CliError(f"{a.parameter_file}: not a ROS 2 parameter file ({e})", 2) from None
+        raise s.CliError(f"{a.parameter_file}: not a ROS 2 parameter file ({e})") from None
     with s.cli_node(a) as node:
         full = s.wait_for_node(node, a.node_name, a.timeout, a.include_hidden_nodes)
         client = _client(node, full)
         res = _call(
             node, client.load_parameter_file(a.parameter_file, not a.no_use_wildcard), full, "set_parameters"
         )
-    ok = [_report(p.name, r) for p, r in zip(params, res.results, strict=True)]
-    return 0 if all(ok) else 1
+    for p, r in zip(params, res.results, strict=True):
+        _report(p.name, r)
+    return 0  # ros2param load: each refused parameter on stderr, the command succeeded
 
 
 VERBS = {"list": _list, "get": _get, "set": _set, "describe": _describe, "dump": _dump, "load": _load}

@@ -62,7 +62,7 @@ def _call(a: Any) -> int:
     from mts_bringup.rostools.interfaces import get_service
 
     if a.rate is not None and not a.rate > 0:
-        raise s.CliError(f"--rate {a.rate}: must be > 0 Hz", 2)
+        raise s.CliError(f"--rate {a.rate}: must be > 0 Hz")  # ros2service: RuntimeError, exit 1
     srv = s.interface_class(get_service, a.service_type)
     request = srv.Request()
     s.fill(request, a, "request")

@@ -233,7 +233,8 @@ def _filter(expr: str | None) -> Any:
     try:
         code = compile(expr, "--filter", "eval")
     except SyntaxError as e:
-        raise s.CliError(f"--filter {expr!r}: not a Python expression ({e.msg})", 2) from None
+        # ros2topic compiles it unguarded: the SyntaxError ends the command with 1
+        raise s.CliError(f"--filter {expr!r}: not a Python expression ({e.msg})") from None
     return lambda m: eval(code, {}, {"m": m})  # the user's own expression, as ros2cli evaluates it
 
 
@@ -244,7 +245,7 @@ def _echo(a: Any) -> int:
 
     field = [f for f in a.field.split(".") if f] if a.field is not None else None
     if field is not None and not field:
-        raise s.CliError(f"--field {a.field!r}: not a field name", 2)
+        raise s.CliError(f"--field {a.field!r}: not a field name")  # ros2topic: RuntimeError, 1
     keep = _filter(a.filter_expr)
     trunc = None if a.full_length else a.truncate_length
     state = {"done": False, "printed": 0}
@@ -255,7 +256,7 @@ def _echo(a: Any) -> int:
             try:
                 sub = getattr(sub, f)
             except AttributeError:
-                raise s.CliError(f"--field {a.field!r}: {type(sub).__name__} has no field {f!r}", 2) from None
+                raise s.CliError(f"--field {a.field!r}: {type(sub).__name__} has no field {f!r}") from None
         if keep is not None and not keep(sub):
             return
         if a.once:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -29,8 +30,10 @@ COMPLETION_EXTRA = 5.0  # s: then longest it waits for a first name that matches
 
 
 class CliError(Exception):
-    """A failure the command reports in one line: exit code 1 (not found, refused, timed
-    out) or 2 (bad input)."""
+    """A failure the command reports in one line, with the exit code ros2cli's verb gives:
+    1 for a verb that returns its error string (not found, refused, timed out, a value that
+    does not fit the message), which ros2cli's ``main`` passes to ``sys.exit``; 2 only where
+    ros2cli refuses the command line itself (argparse)."""
 
     def __init__(self, message: str, code: int = 1) -> None:
         super().__init__(message)
@@ -99,7 +102,9 @@ def run_cli(
     try:
         return int(dispatch(args) or 0)
     except (ExternalShutdownException, KeyboardInterrupt):
-        return 0  # Ctrl-C or SIGTERM: how a streaming verb (echo, hz, bw, pub) is meant to end
+        # ros2cli's main (ros2cli/cli.py): KeyboardInterrupt -> signal.SIGINT (2),
+        # ExternalShutdownException (the context shut down by SIGTERM) -> signal.SIGTERM (15)
+        return int(signal.SIGTERM if _Stop.signum == signal.SIGTERM else signal.SIGINT)
     except CliError as e:
         print(f"{name}: {e}", file=sys.stderr)
         return e.code
@@ -111,7 +116,6 @@ def run_cli(
 @contextmanager
 def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
     """rclpy initialised and the tool's node; everything shut down afterwards."""
-    import signal
     import threading
 
     import rclpy
@@ -122,9 +126,10 @@ def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
     # progress (a RuntimeError out of take_message), and a handler that raises at once can
     # raise inside rclpy's conversion of a message (the same RuntimeError): the handler only
     # notes the stop, and spin_once raises KeyboardInterrupt between two spins, which
-    # run_cli turns into exit 0
+    # run_cli turns into ros2cli's status for the signal
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     _Stop.requested = False
+    _Stop.signum = 0
     main = threading.current_thread() is threading.main_thread()  # (signals are the main thread's)
     previous = (
         {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} if main else {}
@@ -152,12 +157,14 @@ def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
 
 class _Stop:
     requested = False
+    signum = 0  # the signal that asked for the stop (SIGINT or SIGTERM)
 
 
 def _interrupt(signum: int, frame: Any) -> None:
     if _Stop.requested:  # a second Ctrl-C: now
         raise KeyboardInterrupt
     _Stop.requested = True
+    _Stop.signum = signum
 
 
 def check_stop() -> None:
@@ -291,18 +298,20 @@ def print_listing(lines: list[str], count_only: bool) -> int:
 
 def interface_class(get: Callable[[str], T], identifier: str) -> T:
     """``get(identifier)`` (``get_message``, ``get_service``) for a type the user named; a type
-    that is not installed is the request's fault: CliError, exit 2."""
+    that is not installed: CliError, exit 1 (ros2topic pub/echo and ros2service call raise
+    RuntimeError 'The passed ... type is invalid', which ros2cli's main turns into 1)."""
     from mts_bringup.rostools.interfaces import InterfaceError
 
     try:
         return get(identifier)
     except InterfaceError as e:
-        raise CliError(str(e), 2) from None
+        raise CliError(str(e)) from None
 
 
 def fill(msg: Any, args: Any, what: str = "values", stamp_now: bool = False) -> list[Callable[[Any], None]]:
     """Fill ``msg`` from the YAML of :func:`add_values_arguments`; a field that does not fit is
-    the request's fault: CliError "Failed to populate field: ...", exit 2. With ``stamp_now`` a
+    CliError "Failed to populate field: ...", exit 1 (ros2topic pub and ros2service call return
+    that string, which ros2cli's main turns into 1). With ``stamp_now`` a
     Header given as 'auto' and a Time given as 'now' are left to the setters returned
     (``set_fields``), to be stamped at each publication."""
     from mts_bringup.rostools.convert import parse_yaml_values, set_fields
@@ -311,7 +320,7 @@ def fill(msg: Any, args: Any, what: str = "values", stamp_now: bool = False) -> 
         values = parse_yaml_values(sys.stdin.read() if args.stdin else args.values, what)
         return set_fields(msg, values, expand_header_auto=stamp_now, expand_time_now=stamp_now)
     except ValueError as e:
-        raise CliError(f"Failed to populate field: {e}", 2) from None
+        raise CliError(f"Failed to populate field: {e}") from None
 
 
 # --- names ------------------------------------------------------------------------------
@@ -366,7 +375,7 @@ def wait_for_topic_type(node: Any, topic: str, timeout: float) -> str:
     try:
         full = expand_topic_name(topic, node.get_name(), node.get_namespace())
     except Exception as e:
-        raise CliError(f"'{topic}' is not a valid topic name: {e}", 2) from None
+        raise CliError(f"'{topic}' is not a valid topic name: {e}") from None  # rclpy raises: 1
 
     def find() -> list[str] | None:
         return next((t for n, t in node.get_topic_names_and_types() if n == full), None)

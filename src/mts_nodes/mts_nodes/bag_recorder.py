@@ -97,6 +97,10 @@ def _check_size(value: Any) -> str | None:
     return None
 
 
+CACHE_DEFAULT = 768 * 1024  # B: the writer's chunk size, a chunk written once it holds this much
+CACHE_MIN = 1024  # B: the smallest chunk the MCAP writer takes
+CACHE_MAX = 1 << 30  # B: a chunk is built in memory; more than 1 GiB of it is a mistake
+
 PARAMS = [
     Param(
         "output", "", "bag directory to create (empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory)"
@@ -140,6 +144,14 @@ PARAMS = [
         "s (the most a crash can lose)",
         lo=0.01,
         hi=60.0,
+    ),
+    Param(
+        "max_cache_size",
+        CACHE_DEFAULT,
+        "bytes of messages an open chunk holds in memory before it is written (rosbag2's "
+        f"--max-cache-size; 0 = the smallest chunk the writer takes, {CACHE_MIN} B)",
+        lo=0,
+        hi=CACHE_MAX,
     ),
     Param("discovery_period", 0.5, "how often new topics are looked for, s", lo=0.05, hi=60.0),
     Param("start_paused", False, "open the bag but drop messages until bag_recorder/pause false"),
@@ -306,6 +318,7 @@ class BagRecorder(Node):
                     max_bag_size=int(self.params["max_bag_size"]),
                     max_bag_duration=float(self.params["max_bag_duration"]),
                     flush_interval=float(self.params["flush_interval"]),
+                    chunk_size=max(CACHE_MIN, int(self.params["max_cache_size"])),
                 )
             except (OSError, ValueError) as e:
                 return f"cannot create bag {path}: {write_failure(e)}"
