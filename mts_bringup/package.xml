@@ -25,6 +25,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosidl_parser</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>service_msgs</exec_depend>
   <!-- pip-only (rosdep installs it with pip) -->
   <exec_depend>python3-scikit-fuzzy-pip</exec_depend>
   <exec_depend>python3-tqdm-pip</exec_depend>

@@ -5,7 +5,7 @@
                  [--max-cache-size BYTES] [--start-paused] [--use-sim-time] [--node-name NAME] ...
   mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
                    [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, s step, UP/DOWN rate)
-  mts bag info BAG [--json]
+  mts bag info BAG [-t] [-v] [--json]
   mts bag filter BAG ... -o DIR [--topics T ...] [-e REGEX] [-x REGEX] [--start S] [--end S] [--compression zstd]
   mts bag convert -i BAG [-i BAG ...] -o OUTPUT_OPTIONS.yaml     (as ros2 bag convert)
   mts bag recover BAG [-o DIR]
@@ -335,6 +335,13 @@ def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
 
 def _info_arguments(p: argparse.ArgumentParser) -> None:
     _add_bag_argument(p, must_exist=True)
+    p.add_argument("-t", "--topic-name", action="store_true", help="only the topic names (not services)")
+    p.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="each service with its request and response counts (reads the service events)",
+    )
     p.add_argument(
         "--json",
         action="store_true",
@@ -342,12 +349,48 @@ def _info_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _service_counts(bag: str, topics: list[str]) -> dict[str, tuple[int, int]]:
+    """Service event topic -> (requests, responses), as rosbag2_cpp Info::read_service_info
+    counts them: each event's ServiceEventInfo (the head of every Name_Event message) read,
+    a request or response counted once per (client GID, sequence number) however many of
+    its sent/received events were recorded."""
+    from mts_core.bag.reader import read_messages
+    from rclpy.serialization import deserialize_message
+    from service_msgs.msg import ServiceEventInfo as Info
+
+    seen: dict[str, tuple[set[tuple[bytes, int]], set[tuple[bytes, int]]]] = {
+        n: (set(), set()) for n in topics
+    }
+    for topic, _, _, _, raw in read_messages(bag, topics):
+        info = deserialize_message(raw, Info)
+        key = (bytes(info.client_gid), int(info.sequence_number))
+        if info.event_type in (Info.REQUEST_SENT, Info.REQUEST_RECEIVED):
+            seen[topic][0].add(key)
+        elif info.event_type in (Info.RESPONSE_SENT, Info.RESPONSE_RECEIVED):
+            seen[topic][1].add(key)
+    return {n: (len(req), len(res)) for n, (req, res) in seen.items()}
+
+
 def _info(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
-    """What `ros2 bag info` shows: files, size, duration, start/end, counts per topic."""
-    from mts_core.bag.info import bag_info, info_dict
+    """What `ros2 bag info` shows: files, size, duration, start/end, counts per topic, in the
+    order rosbag2 lists the topics (metadata.yaml's)."""
+    from mts_core.bag.info import format_info, info_dict, is_service_event, topic_names
     from mts_core.bag.reader import open_bag
 
-    print(json.dumps(info_dict(open_bag(a.bag).info()), indent=2) if a.json else bag_info(a.bag))
+    info = open_bag(a.bag).info(order="rosbag2")
+    if a.json:
+        print(json.dumps(info_dict(info), indent=2))
+        return 0
+    if a.topic_name and a.verbose:  # rosbag2's warning, on stdout as it prints it
+        print("Warning! You have set both the '-t' and '-v' parameters. The '-t' parameter will be ignored.")
+    if a.verbose:
+        events = [t.name for t in info.topics if is_service_event(t.name, t.type)]
+        print(format_info(info, _service_counts(a.bag, events)))
+    elif a.topic_name:
+        for name in topic_names(info):
+            print(name)
+    else:
+        print(format_info(info))
     return 0
 
 

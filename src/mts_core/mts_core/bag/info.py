@@ -25,11 +25,29 @@ def _stamp(ns: int) -> str:
     return f"{human}.{nsec:09d} ({sec}.{nsec:09d})"
 
 
-def format_info(info: BagInfo) -> str:
-    """The ros2 bag info layout: files, size, storage, distro, times, counts, topics."""
+SERVICE_EVENT_SUFFIX = "/_service_event"
+
+
+def is_service_event(name: str, type_name: str) -> bool:
+    """A service's event topic, as rosbag2_cpp's is_service_event_topic tells it: the name
+    ends in /_service_event and the type is a pkg/srv/Name_Event."""
+    return name.endswith(SERVICE_EVENT_SUFFIX) and "/srv/" in type_name and type_name.endswith("_Event")
+
+
+def topic_names(info: BagInfo) -> list[str]:
+    """``ros2 bag info -t``: the names of the topics that are not service events, in order."""
+    return [t.name for t in info.topics if not is_service_event(t.name, t.type)]
+
+
+def format_info(info: BagInfo, service_counts: dict[str, tuple[int, int]] | None = None) -> str:
+    """The ros2 bag info layout (rosbag2_py format_bag_metadata.cpp): files, size, storage,
+    distro, times, the count of messages that are not service events, topics in
+    ``info.topics``' order, then the services with their event counts; with
+    ``service_counts`` (service event topic -> (requests, responses), ``-v``) each service
+    with its request and response counts instead (format_service_info.cpp)."""
     pad = 19
-    topics = [t for t in info.topics if not t.name.endswith("/_service_event")]
-    services = [t for t in info.topics if t.name.endswith("/_service_event")]
+    topics = [t for t in info.topics if not is_service_event(t.name, t.type)]
+    services = [t for t in info.topics if is_service_event(t.name, t.type)]
     lines = [
         f"{'Files:':<{pad}}" + f"\n{'':<{pad}}".join(str(f.name) for f in info.files),
         f"{'Bag size:':<{pad}}{_size(info.size_bytes)}",
@@ -38,7 +56,7 @@ def format_info(info: BagInfo) -> str:
         f"{'Duration:':<{pad}}{info.duration_ns / 1e9:.9f}s",
         f"{'Start:':<{pad}}{_stamp(info.starting_time_ns)}",
         f"{'End:':<{pad}}{_stamp(info.end_time_ns)}",
-        f"{'Messages:':<{pad}}{info.message_count}",
+        f"{'Messages:':<{pad}}{info.message_count - sum(t.message_count for t in services)}",
     ]
     if info.compression:
         lines.append(f"{'Chunk compression:':<{pad}}{info.compression}")
@@ -48,11 +66,19 @@ def format_info(info: BagInfo) -> str:
     ]
     lines.append(f"{'Topic information:':<{pad}}" + f"\n{'':<{pad}}".join(rows))
     lines.append(f"{'Service:':<{pad}}{len(services)}")
-    srows = [
-        f"Service: {t.name[: -len('/_service_event')]} | Type: {t.type} | Event Count: {t.message_count}"
-        for t in services
-    ]
-    lines.append(f"{'Service information:':<{pad}}" + f"\n{'':<{pad}}".join(srows))
+    label = "Service information: "
+    srows = []
+    for t in services:
+        name, type_name = t.name[: -len(SERVICE_EVENT_SUFFIX)], t.type[: -len("_Event")]
+        if service_counts is None:
+            counts = f"Event Count: {t.message_count}"
+        else:
+            requests, responses = service_counts.get(t.name, (0, 0))
+            counts = f"Request Count: {requests} | Response Count: {responses}"
+        srows.append(
+            f"Service: {name} | Type: {type_name} | {counts} | Serialization Format: {t.serialization_format}"
+        )
+    lines.append(label + f"\n{'':<{len(label)}}".join(srows))
     return "\n".join(lines)
 
 
@@ -84,5 +110,6 @@ def info_dict(info: BagInfo) -> dict[str, Any]:
 
 
 def bag_info(path: str | os.PathLike[str]) -> str:
-    """The info report of a bag directory or .mcap file (raises BagError when unreadable)."""
-    return format_info(open_bag(path).info())
+    """The info report of a bag directory or .mcap file, topics in rosbag2's order (raises
+    BagError when unreadable)."""
+    return format_info(open_bag(path).info(order="rosbag2"))

@@ -129,7 +129,12 @@ class Bag:
                 raise BagError(f"{f}: has no summary section; `mts bag recover` rebuilds an indexed bag")
             self._summaries.append(summary)
 
-    def info(self) -> BagInfo:
+    def info(self, order: str = "name") -> BagInfo:
+        """The bag's summary; ``topics`` sorted by name, or with ``order="rosbag2"`` in the
+        order ``ros2 bag info`` lists them: metadata.yaml's, then (a file without one) the
+        order the channels were recorded in."""
+        if order not in ("name", "rosbag2"):
+            raise ValueError(f"order {order!r}: one of name, rosbag2")
         topics: dict[str, TopicInfo] = {}
         start: int | None = None
         end = 0
@@ -182,6 +187,10 @@ class Bag:
                         0,
                     ),
                 )
+        named = [mt.name for mt in self.metadata.topics] if self.metadata is not None else []
+        in_metadata = set(named)
+        listed = [topics[n] for n in named if n in topics]
+        listed += [tp for n, tp in topics.items() if n not in in_metadata]
         return BagInfo(
             path=self.path,
             files=self.files,
@@ -191,7 +200,7 @@ class Bag:
             starting_time_ns=start or 0,
             duration_ns=(end - start) if start is not None else 0,
             message_count=count,
-            topics=sorted(topics.values(), key=lambda t: t.name),
+            topics=sorted(topics.values(), key=lambda t: t.name) if order == "name" else listed,
             compression=", ".join(sorted(compressions)),
             metadata_version=self.metadata.version if self.metadata else None,
         )
