@@ -164,7 +164,8 @@ def test_bag_record_refusals_are_rosbag2s(tmp_path: Path) -> None:
         (["-o", str(tmp_path)], 1, f"Output folder '{tmp_path}' already exists."),
         (["--compression-format", "zstd"], 1, "Cannot specify compression format without a compression mode"),
         (["-b", "100"], 1, "--max-bag-size 100: must be 0 (no split) or at least 1024 bytes"),
-        (["--max-cache-size", "-1"], 2, "--max-cache-size -1: must be 0 to 1073741824 bytes"),
+        (["--max-cache-size", "-1"], 1, "--max-cache-size -1: must be 0 to 1073741824 bytes"),
+        (["-e", "("], 1, "--regex '(': not a regular expression"),
         (["--node-name", "a-b"], 1, "--node-name 'a-b': Invalid node name"),
     ]  # fmt: skip
     for args, code, says in cases:

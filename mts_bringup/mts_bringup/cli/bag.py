@@ -238,8 +238,8 @@ def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     for flag, regex in (("--regex", a.regex), ("--exclude-regex", a.exclude)):
         try:
             re.compile(regex)
-        except re.error as e:
-            p.error(f"{flag} {regex!r}: not a regular expression ({e})")
+        except re.error as e:  # rosbag2: std::regex_error out of the recorder, a RuntimeError: 1
+            raise BagRefused(f"{flag} {regex!r}: not a regular expression ({e})") from None
     from mts_core.bag.writer import MIN_SPLIT_SIZE
 
     if a.max_bag_size < 0 or 0 < a.max_bag_size < MIN_SPLIT_SIZE:  # rosbag2's writer throws: 1
@@ -248,8 +248,8 @@ def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         )
     if a.max_bag_duration < 0:
         raise BagRefused(f"--max-bag-duration {a.max_bag_duration}: must be 0 (no split) or positive")
-    if a.max_cache_size is not None and not 0 <= a.max_cache_size <= 1 << 30:
-        p.error(f"--max-cache-size {a.max_cache_size}: must be 0 to {1 << 30} bytes")
+    if a.max_cache_size is not None and not 0 <= a.max_cache_size <= 1 << 30:  # rosbag2: uint64, 1
+        raise BagRefused(f"--max-cache-size {a.max_cache_size}: must be 0 to {1 << 30} bytes")
     try:
         validate_node_name(a.node_name)
     except InvalidNodeNameException as e:
