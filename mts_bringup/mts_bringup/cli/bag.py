@@ -565,9 +565,9 @@ def main(argv: list[str]) -> int:
     # read or written is the run's (1). No traceback either way
     try:
         return run(p.parse_args(argv[1:]), p)
+    except (ValueError, TopicNotInBag) as e:  # TopicNotInBag is a BagError: it goes first
+        print(f"mts bag {verb}: {e}", file=sys.stderr)
+        return 2
     except (BagRefused, BagError) as e:
         print(f"mts bag {verb}: {e}", file=sys.stderr)
         return 1
-    except (ValueError, TopicNotInBag) as e:
-        print(f"mts bag {verb}: {e}", file=sys.stderr)
-        return 2
