@@ -122,7 +122,7 @@ def _fit(ns: argparse.Namespace) -> int:
     validation: list[dict[str, Any]] = []
     twins = []
     for b, r in zip(bags, recs, strict=True):
-        tw = replay(r, fitted, result, seed=ns.seed)
+        tw = replay(r, fitted, seed=ns.seed)
         twins.append(tw)
         local = holdout_indices(r, ns.holdout)
         spans = [(t0 + 0.3, t1) for m, t0, t1 in r.segment_spans() if m.index in local]

@@ -17,12 +17,6 @@ def _spans(rec: Any, kind: str) -> list[tuple[Any, float, float]]:
     return [(m, a, b) for m, a, b in rec.segment_spans() if m.segment.kind == kind]
 
 
-def _omega(t: np.ndarray, th: np.ndarray, window: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    dt = float(np.median(np.diff(t)))
-    h = max(1, int(round(window / 2 / dt)))
-    return t[h:-h], (th[2 * h :] - th[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
-
-
 def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: list[Any],
                  validation: list[dict[str, Any]], base: Any, fitted: Any, bags: list[Path],
                  held: set[int]) -> None:  # fmt: skip
@@ -31,7 +25,7 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from mts_core.identification.fit import creep_model
-    from mts_core.identification.twin_config import PLANT_KEYS
+    from mts_core.identification.twin_config import PLANT_KEYS, shaft_speeds
 
     figs: list[tuple[str, str]] = []
     R = base.rollers.radius_driving
@@ -74,12 +68,12 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         plt.close(fig)
     # 2. time series: the first bag against its twin, over a held-out sheet (or the first)
     rec, tw = recs[0], twins[0]
+    tb, wb = shaft_speeds(rec.enc_t, rec.theta, window=0.02)
+    tt, wt = shaft_speeds(tw.enc_t, tw.theta, window=0.02)
     sheets = _spans(rec, "sheet")
     chosen = next(((m, a, b) for m, a, b in sheets if m.index in held), sheets[0] if sheets else None)
     if chosen is not None:
         m, a, b = chosen
-        tb, wb = _omega(rec.enc_t, rec.theta)
-        tt, wt = _omega(tw.enc_t, tw.theta)
         fig, ax = plt.subplots(3, 1, figsize=(12, 8), sharex=True, constrained_layout=True)
         sel_b = (tb >= a) & (tb < b)
         sel_t = (tt >= a) & (tt < b)
@@ -124,8 +118,6 @@ def write_report(path: Path, result: Any, merged: Any, recs: list[Any], twins: l
         fig, ax = plt.subplots(
             1, len(coasts), figsize=(6 * len(coasts), 3.6), constrained_layout=True, squeeze=False
         )
-        tb, wb = _omega(rec.enc_t, rec.theta)
-        tt, wt = _omega(tw.enc_t, tw.theta)
         for j, (m, a, b) in enumerate(coasts):
             sb = (tb >= a - 0.2) & (tb < b)
             st = (tt >= a - 0.2) & (tt < b)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mts_core.identification.fit import Estimate, FitError, FitResult, nip_interval
+from mts_core.identification.fit import FitError, FitResult, nip_interval
 from mts_core.identification.recording import Recording
 from mts_core.identification.twin import Drive, drive_of, simulate
 from mts_core.plant.config import _LIMITS, PlantConfig, load_plant_config
@@ -130,7 +130,7 @@ def write_fit_csv(path: Path, result: FitResult) -> None:
 
 
 # -- replay and validation -------------------------------------------------------------------
-def replay_drive(rec: Recording, cfg: PlantConfig, result: FitResult | None = None) -> Drive:
+def replay_drive(rec: Recording, cfg: PlantConfig) -> Drive:
     """The drive of ``rec`` with its events where the data puts them: each sheet fed so that
     it enters the nip when the load cells saw it enter, each force the load cells' reading
     (with a sheet in the nip, as the plant's normal_force means), each cut where the driving
@@ -180,7 +180,8 @@ def replay_drive(rec: Recording, cfg: PlantConfig, result: FitResult | None = No
     return drive
 
 
-def _omega(t: np.ndarray, theta: np.ndarray, window: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+def shaft_speeds(t: np.ndarray, theta: np.ndarray, window: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """(t, omega): both shafts' speeds (rad/s) by central differences of the angles over ``window`` s."""
     dt = float(np.median(np.diff(t)))
     h = max(1, int(round(window / 2 / dt)))
     return t[h:-h], (theta[2 * h :] - theta[: -2 * h]) / (t[2 * h :] - t[: -2 * h])[:, None]
@@ -213,8 +214,8 @@ def validate(
             m |= (t >= a) & (t < b)
         return m
 
-    tb, wb = _omega(rec.enc_t, rec.theta)
-    tt, wt = _omega(twin.enc_t, twin.theta)
+    tb, wb = shaft_speeds(rec.enc_t, rec.theta)
+    tt, wt = shaft_speeds(twin.enc_t, twin.theta)
     mb = within(tb)
     out = {}
     for i, name in enumerate(("driving_speed", "driven_speed")):
@@ -236,8 +237,9 @@ def validate(
     return out
 
 
-def replay(rec: Recording, fitted: PlantConfig, result: FitResult | None = None, seed: int = 0) -> Recording:
-    return simulate(fitted, replay_drive(rec, fitted, result), seed=seed)
+def replay(rec: Recording, fitted: PlantConfig, seed: int = 0) -> Recording:
+    """The twin ``fitted`` over the drive ``rec`` holds (replay_drive)."""
+    return simulate(fitted, replay_drive(rec, fitted), seed=seed)
 
 
 def load_base(path: str | Path | None) -> tuple[PlantConfig, str]:
@@ -250,7 +252,3 @@ def load_base(path: str | Path | None) -> tuple[PlantConfig, str]:
             data_file("plant.yaml"), {"profile": "testbed"}
         ), "the shipped mts_core/data/plant.yaml"
     return load_plant_config(path, {"profile": "testbed"}), str(path)
-
-
-def estimate_rows(result: FitResult) -> list[Estimate]:
-    return list(result.estimates.values())
