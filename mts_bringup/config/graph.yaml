@@ -95,7 +95,7 @@ nodes:
   stepper_driver:
     package: mts_nodes
     executable: stepper_driver
-    sched_priority: 40   # control loop: SCHED_FIFO in real time
+    sched_priority: 45   # above the loop: its command watchdog stops the motor however busy the loop is
     lifecycle: true
     respawn: true
     motor: true          # stopped first on shutdown

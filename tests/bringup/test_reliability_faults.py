@@ -44,6 +44,13 @@ WATCHDOG_BUDGET = (
     0.200  # s, from the kill to a disabled stepper output (the stop budget docs/reliability.md sets)
 )
 WS = Path(__file__).resolve().parents[2]
+# The loop at 250 Hz (the rig's default is 500 Hz). What these tests assert is in seconds and
+# does not depend on the rate: the driver's command_timeout (0.1 s), the controller's
+# stale_timeout, the respawn. At 500 Hz the real-time graph alone takes 1.7-1.9 of this
+# machine's two cores (sim_plant, controller and estimator about a third of a core each), so
+# this probe, an ordinary process that takes every controller state and stepper output,
+# fell seconds behind and the tests failed on its lag; bench_graph measures the 500 Hz loop.
+SAMPLE_PERIOD = "0.004"  # s
 
 
 class Rig:
@@ -51,7 +58,8 @@ class Rig:
     default real-time layout (a process per node, the loop under SCHED_FIFO where permitted)."""
 
     def __init__(self, log: io.TextIOBase) -> None:
-        graph = load_graph("sim", {"lockstep": "false", "realtime": "true", "target_speed": str(TARGET)})
+        graph = load_graph("sim", {"lockstep": "false", "realtime": "true", "target_speed": str(TARGET),
+                                   "sample_period": SAMPLE_PERIOD})  # fmt: skip
         self.runner = Runner(graph, out=log)
         self.runner.start()
         n = self.runner.node
@@ -64,14 +72,11 @@ class Rig:
                               lambda m: self.ctl.append((time.monotonic(), m)), SAMPLE_QOS)  # fmt: skip
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self._feed = n.create_client(Trigger, "sim/feed_sheet")
-        # for why_not: the plant's truth (where the sheet is, what the rollers do) and what
-        # the plant answered to each feed request
-        self.truth: list[PlantTruth] = []
-        n.create_subscription(PlantTruth, "sim/truth", self._on_truth, SAMPLE_QOS)
+        # for why_not: what the plant answered to each feed request (its truth, where the
+        # sheet is and what the rollers do, is read only when a test fails: a 500 Hz topic
+        # more would cost this probe, an ordinary process beside a real-time graph that
+        # takes most of two cores, the CPU it needs to keep up with the rest)
         self.feeds: list[tuple[bool, str]] = []
-
-    def _on_truth(self, msg: PlantTruth) -> None:
-        self.truth = [msg]  # the last one is all why_not reads
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for s in msg.status:
@@ -138,9 +143,14 @@ class Rig:
         )
 
     def _truth_now(self) -> dict[str, Any]:
-        if not self.truth:
+        got: list[PlantTruth] = []
+        sub = self.runner.node.create_subscription(PlantTruth, "sim/truth", got.append, SAMPLE_QOS)
+        end = time.monotonic() + 2.0
+        self.runner.run(lambda: bool(got) or time.monotonic() > end, period=0.005)
+        self.runner.node.destroy_subscription(sub)
+        if not got:
             return {}
-        t = self.truth[-1]
+        t = got[-1]
         fields = ("sheet_id", "sheet_in_nip", "sheet_position", "sheet_velocity", "driving_roller_speed",
                   "driven_roller_speed", "lost_steps", "load_angle")  # fmt: skip
         return {f: round(v, 5) if isinstance(v := getattr(t, f), float) else v for f in fields}

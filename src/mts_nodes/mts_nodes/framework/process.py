@@ -76,14 +76,29 @@ SCHED_ENV = "MTS_SCHED_FIFO"  # real-time priority (1-99) the launcher asks a pr
 
 
 def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
-    """Put this process under SCHED_FIFO at the priority ``MTS_SCHED_FIFO`` names, before
-    any thread exists (DDS's threads, created by rclpy.init, inherit it). A loop process
-    then wakes within microseconds of its message however busy the machine's ordinary
-    processes keep the cores. Where the OS refuses (no root or CAP_SYS_NICE, an RLIMIT_RTPRIO
-    of 0, a container without the capability) the process runs under the normal scheduler
-    and says so once on stderr: the graph works, only its latency under load is worse.
-    The kernel's real-time throttling (sched_rt_runtime_us, 95 % by default) still leaves
-    ordinary processes their share. Returns what was done, for the log."""
+    """Put the thread that runs the nodes' callbacks under SCHED_FIFO at the priority
+    ``MTS_SCHED_FIFO`` names.
+
+    ``run_nodes`` calls it once start-up is over (imports, numba, the nodes built, rclpy's
+    and DDS's threads started) and just before the executor spins. Linux schedules each
+    thread on its own: the calling thread goes real-time (and the threads it starts later
+    inherit it); DDS's threads, already running, stay under the normal scheduler. Two things
+    must not run above the ordinary processes:
+
+    * start-up: a respawned controller spends 2-3 s of CPU importing and compiling; under
+      SCHED_FIFO it took a core from the rest of the loop, which on two cores then missed
+      its deadlines for seconds;
+    * the middleware's threads: Fast DDS's resend thread of reliable writers
+      (``dds.asyn``), spinning toward a reader that had been killed or that it starved (a
+      reader in an ordinary process), livelocked two loop processes at 100 % CPU while it
+      ran under SCHED_FIFO (and an orphaned one spun for 20 minutes).
+
+    A loop process then wakes within microseconds of its message however busy the machine's
+    ordinary processes keep the cores. Where the OS refuses (no root or CAP_SYS_NICE, an
+    RLIMIT_RTPRIO of 0, a container without the capability) the process runs under the
+    normal scheduler and says so once on stderr: the graph works, only its latency under
+    load is worse. The kernel's real-time throttling (sched_rt_runtime_us, 95 % by default)
+    still leaves ordinary processes their share. Returns what was done, for the log."""
     import os
 
     value = (environ if environ is not None else os.environ).get(SCHED_ENV, "").strip()
@@ -146,9 +161,9 @@ def run_nodes(
     still alive (a driver disables its output and publishes that), then the nodes are
     destroyed in reverse order and the context shut down. A ParameterError at start-up
     exits with status 2 and the reason on stderr. ``MTS_SCHED_FIFO`` in the environment
-    asks for real-time scheduling (``apply_realtime_scheduling``).
+    asks for real-time scheduling of the executor's thread once the nodes are built
+    (``apply_realtime_scheduling``).
     """
-    apply_realtime_scheduling()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = _Stop()
     signal.signal(signal.SIGINT, stop)
@@ -169,6 +184,7 @@ def run_nodes(
         # between two samples
         gc.collect()
         gc.freeze()
+        apply_realtime_scheduling()  # start-up done: the callbacks' thread alone goes real-time
         while rclpy.ok() and not stop.requested and _Exit.code is None:
             try:
                 executor.spin_once(timeout_sec=0.05)
