@@ -169,7 +169,8 @@ def test_realtime_scheduling_is_for_the_rigs_loop_and_the_recorder() -> None:
         return {p.name: p.sched_priority for p in load_graph(profile, {"record": "true", **args}).processes}
 
     rig = prio("rig")
-    assert rig["stepper_driver"] == rig["fuzzy_controller"] == rig["line_velocity_estimator"] == 40
+    assert rig["fuzzy_controller"] == rig["line_velocity_estimator"] == rig["encoder_reader"] == 40
+    assert rig["stepper_driver"] == 45, "the drive's watchdog outranks the loop it guards"
     assert rig["bag_recorder"] == 20 and rig["slip_monitor"] == rig["load_cell_reader"] == 0
     assert set(prio("sim").values()) == {0}, "a simulation on a desk asks for it"
     assert prio("sim", realtime="true")["sim_plant"] == 40

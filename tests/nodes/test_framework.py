@@ -72,3 +72,40 @@ def test_a_configure_whose_second_device_fails_leaves_the_first_closed(tmp_path)
     with pytest.raises(DeviceError, match="not open"):
         first.read()
     assert open_all({"driving": first})["driving"].read() == 17
+
+
+def test_a_safety_limit_is_only_tightened_at_runtime_and_its_old_value_kept():
+    """Param(safer=...): command_timeout (safer lower) goes down and back to its start-up
+    value, never above it; accel_limit (safer higher) the other way; a refused request keeps
+    the old value and names the start-up value and the restart that loosens it."""
+    import rclpy
+    from mts_nodes.framework.params import Param, Parameters
+    from rclpy.parameter import Parameter
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("safer_limits", context=ctx)
+        p = Parameters(node, [Param("command_timeout", 0.1, "s", lo=0.005, hi=10.0, safer="lower"),
+                              Param("accel_limit", 2.0, "m/s^2", lo=0.01, hi=100.0, safer="higher")])  # fmt: skip
+
+        def set_(name: str, value: float):
+            return node.set_parameters([Parameter(name, value=value)])[0]
+
+        assert set_("command_timeout", 0.05).successful and p["command_timeout"] == 0.05
+        assert set_("command_timeout", 0.1).successful  # back to the start-up value
+        r = set_("command_timeout", 10.0)
+        assert not r.successful and p["command_timeout"] == 0.1
+        assert (
+            "only lowered at runtime (start-up value 0.1)" in r.reason and "command_timeout:=10.0" in r.reason
+        )
+        assert set_("accel_limit", 4.0).successful
+        r = set_("accel_limit", 0.01)
+        assert not r.successful and "only raised" in r.reason and p["accel_limit"] == 4.0
+        assert (
+            "(a safety limit: at runtime only lowered)"
+            in node.describe_parameter("command_timeout").description
+        )
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -159,6 +159,11 @@ def bad_values(desc, current: Any) -> list[tuple[str, Any]]:
     m = re.search(r"\(one of: ([^)]*)\)", desc.description)
     if m and t == ParameterType.PARAMETER_STRING:
         out.append(("not a choice", "no_such_choice"))
+    # a safety limit moves only its safe way at runtime: loosening it is refused
+    if "(a safety limit: at runtime only lowered)" in desc.description:
+        out.append(("loosened", current * 2 + 1e-3))
+    if "(a safety limit: at runtime only raised)" in desc.description:
+        out.append(("loosened", current / 2))
     if desc.read_only:
         if t == ParameterType.PARAMETER_STRING:
             out.append(("read-only", str(current) + "_changed"))

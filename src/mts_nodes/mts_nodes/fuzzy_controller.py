@@ -56,7 +56,8 @@ PARAMS = [
     Param("semantics", "skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab")),
     Param("control_period", 0.002, "s, nominal sample period", lo=1e-4, hi=1.0),
     Param(
-        "stale_timeout", 0.05, "s, sheet/roller data older than this holds the feedforward", lo=1e-3, hi=10.0
+        "stale_timeout", 0.05, "s, sheet/roller data older than this holds the feedforward", lo=1e-3, hi=10.0,
+        safer="lower",
     ),
     Param(
         "keepalive_period",
@@ -67,7 +68,7 @@ PARAMS = [
         hi=10.0,
         read_only=True,
     ),
-    Param("max_speed", 0.200, "m/s, command upper limit", lo=1e-3, hi=1.0),
+    Param("max_speed", 0.200, "m/s, command upper limit", lo=1e-3, hi=1.0, safer="lower"),
     Param("min_speed", 0.0, "m/s, command lower limit", lo=0.0, hi=1.0),
     Param("max_rate", 2.0, "m/s^2, command rate limit", lo=1e-4, hi=100.0),
     Param("kp", 0.5, "pi: proportional gain, (m/s)/(m/s)", lo=0.0, hi=100.0),
@@ -89,7 +90,7 @@ PARAMS = [
         hi=3600.0,
     ),
     Param("min_quality", 0.6, "sheet/state quality below which the estimate is no measurement (acquiring, "
-          "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0),
+          "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0, safer="higher"),
     Param("slip_map_file", "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as "
           "mts sweep writes it); '' = slip_map.csv in rule_base_dir"),
     Param("normal_force", 0.7, "N, slipmap: the normal force the position adjuster is set to", lo=0.0, hi=100.0),

@@ -27,6 +27,10 @@ class Param:
     ``lo``/``hi`` become the descriptor's range (inclusive; ROS refuses values outside it on
     its own). ``choices`` restricts a string; ``check`` returns a reason string when a value
     is refused, or None. ``read_only`` is for hardware constants fixed at start-up.
+    ``safer`` marks a safety limit ("lower" or "higher": the direction that makes the motor
+    stop sooner or move less): at runtime it may only be moved that way from its start-up
+    value, so no parameter request can switch a protection off; loosening it takes a restart
+    with the new value (a params file, ``-p``), where it is on the record.
     """
 
     name: str
@@ -38,10 +42,13 @@ class Param:
     check: Callable[[Any], str | None] | None = None
     read_only: bool = False
     dynamic_typing: bool = False
+    safer: str | None = None  # "lower" | "higher": the only way a runtime change may move it
     extra: dict[str, Any] = field(default_factory=dict)
 
     def descriptor(self) -> ParameterDescriptor:
         desc = self.description
+        if self.safer:
+            desc += f" (a safety limit: at runtime only {'lowered' if self.safer == 'lower' else 'raised'})"
         if self.choices:
             desc += f" (one of: {', '.join(self.choices)})"
         d = ParameterDescriptor(
@@ -61,6 +68,19 @@ class Param:
                     FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
                 ]
         return d
+
+    def loosens(self, value: Any, start: Any) -> str | None:
+        """Reason a runtime change to ``value`` is refused as loosening the safety limit this
+        parameter had at start-up (``start``), or None."""
+        if self.safer not in ("lower", "higher") or not isinstance(value, (int, float)):
+            return None
+        if (value > start) if self.safer == "lower" else (value < start):
+            way = "lowered" if self.safer == "lower" else "raised"
+            return (
+                f"{self.name} = {value}: a safety limit, only {way} at runtime (start-up value {start}); "
+                f"restart the node with {self.name}:={value} to loosen it"
+            )
+        return None
 
     def validate(self, value: Any) -> str | None:
         """Reason the value is refused, or None. Also enforced for the initial value."""
@@ -130,6 +150,7 @@ class Parameters:
         self._on_change = on_change
         self._start_only = START_ONLY if start_only is None else start_only
         self.values: dict[str, Any] = {}
+        self.start: dict[str, Any] = {}  # the start-up values: the bounds of the safety limits
         for p in params:
             try:
                 node.declare_parameter(p.name, p.default, p.descriptor())
@@ -145,6 +166,7 @@ class Parameters:
             if reason is not None:
                 raise ParameterError(f"{node.get_name()}: {reason}")
             self.values[p.name] = value
+            self.start[p.name] = value
         node.add_on_set_parameters_callback(self._on_set)
 
     def __getitem__(self, name: str) -> Any:
@@ -170,7 +192,7 @@ class Parameters:
                         successful=False,
                         reason=f"{param.name} must be of type {expected.__name__}, got {type(value).__name__}",
                     )
-            reason = spec.validate(value)
+            reason = spec.validate(value) or spec.loosens(value, self.start[param.name])
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
             changes[param.name] = value
