@@ -6,6 +6,10 @@ first record cut off by the end of the file (what a SIGKILL leaves: the open chu
 one flush interval of messages) or at the first corrupt chunk. The messages are rewritten
 with their original channels (topic, type, schema text, QoS, type hash) and times into a
 new bag directory, by default ``<bag>_recovered`` beside the original (never in place).
+Each channel is registered once (its QoS parsed once), so a recover runs at the speed of
+reading. An output holds a marker file while it is written: a recover interrupted (Ctrl-C,
+a kill) leaves its partial output marked, and the next recover into it starts it again; an
+output without the marker, a bag of somebody's, is never overwritten.
 """
 
 from __future__ import annotations
@@ -45,6 +49,9 @@ class RecoverReport:
         return "\n".join(lines)
 
 
+INCOMPLETE = ".mts-recover-incomplete"  # in an output being written; removed when it is complete
+
+
 def _source_files(src: Path) -> list[Path]:
     if not src.exists():
         raise BagError(f"{src}: no such bag (directory or .mcap file)")
@@ -64,7 +71,9 @@ def recover(
     files = _source_files(src_p)
     out = Path(output) if output is not None else src_p.with_name(src_p.stem + "_recovered")
     if out.exists():
-        raise BagError(f"{out}: output already exists; choose another with --output")
+        if not (out / INCOMPLETE).is_file():
+            raise BagError(f"{out}: output already exists; choose another with --output")
+        shutil.rmtree(out)  # the partial output of an interrupted recover: start it again
     scans = []
     for f in files:
         try:
@@ -86,8 +95,10 @@ def recover(
     w: BagWriter | None = None
     try:
         w = BagWriter(out, compression=compression, flush_interval=0.0, custom_data=custom, ros_distro=distro)
+        (out / INCOMPLETE).write_text(f"mts bag recover of {src_p} in progress\n", encoding="utf-8")
         _copy(scans, w, report)
         w.close()
+        (out / INCOMPLETE).unlink()
     except OSError as e:
         # the output cannot be written (disk full, read-only, permission): say so and
         # leave nothing half-written behind; the source is never touched
@@ -101,30 +112,47 @@ def recover(
             f"{out}: cannot write the recovered bag: {reason}; {src_p} is unchanged: "
             "write it elsewhere with -o DIR"
         ) from None
+    except BaseException:
+        # interrupted (Ctrl-C) or failed otherwise: nothing half-written is left as if whole
+        if w is not None:
+            w.abandon()
+        shutil.rmtree(out, ignore_errors=True)
+        raise
     return report
+
+
+def _register(s: Any, channel_id: int, w: BagWriter) -> str | None:
+    """Register one scanned channel with the writer; its topic, or None without a channel."""
+    ch = s.channels.get(channel_id)
+    if ch is None:
+        return None
+    schema = s.schemas.get(ch.schema_id)
+    try:
+        qos = parse_qos_profiles(ch.metadata.get("offered_qos_profiles", ""))
+    except Exception:
+        qos = []
+    w.add_topic(
+        ch.topic,
+        schema.name if schema else "",
+        qos,
+        ch.metadata.get("topic_type_hash", ""),
+        ch.message_encoding,
+        definition=(schema.encoding, schema.data.decode("utf-8", "replace")) if schema else ("", ""),
+    )
+    return str(ch.topic)
 
 
 def _copy(scans: list[tuple[Path, Any]], w: BagWriter, report: RecoverReport) -> None:
     for f, s in scans:
         n = 0
+        topics: dict[int, str | None] = {}  # this file's channel id -> topic (None: no channel)
         for msg in s.messages:
-            ch = s.channels.get(msg.channel_id)
-            if ch is None:
+            topic = topics.get(msg.channel_id, "")
+            if topic == "":
+                topic = topics[msg.channel_id] = _register(s, msg.channel_id, w)
+            if topic is None:
                 continue
-            schema = s.schemas.get(ch.schema_id)
-            try:
-                qos = parse_qos_profiles(ch.metadata.get("offered_qos_profiles", ""))
-            except Exception:
-                qos = []
-            w.add_topic(
-                ch.topic,
-                schema.name if schema else "",
-                qos,
-                ch.metadata.get("topic_type_hash", ""),
-                ch.message_encoding,
-                definition=(schema.encoding, schema.data.decode("utf-8", "replace")) if schema else ("", ""),
-            )
-            w.write(ch.topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
+            w.write(topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
             n += 1
         report.files.append(FileReport(f, s.complete, n, s.problem))
         report.messages += n
