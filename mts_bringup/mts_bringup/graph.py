@@ -416,6 +416,16 @@ def load_graph(
     plant_settings = {str(k): dict(v or {}) for k, v in (plant_profiles[plant_profile] or {}).items()}
     lockstep = parse_scalar(args.get("lockstep", "false")) is True
     use_sim_time = lockstep or parse_scalar(args.get("use_sim_time", "false")) is True
+    if use_sim_time and not lockstep and profile in ("sim", "rig"):
+        # nothing in these graphs publishes /clock outside lockstep: every stamp would be 0,
+        # the watchdogs' node clock would stand still and only the drive's 1 s wall-clock
+        # backstop would stop a motor whose commander died (measured: 1075 ms)
+        raise GraphError(
+            f"use_sim_time=true without lockstep: the {profile} graph has no clock source (the "
+            "simulated plant publishes /clock only in lockstep), so every stamp would be 0 and the "
+            "watchdogs would wait on a clock that never moves; use lockstep:=true on the simulated "
+            "plant, or leave use_sim_time false"
+        )
     names = list(profiles[profile])
     for arg_name, node_name in (doc.get("optional") or {}).items():
         if parse_scalar(args.get(arg_name, "false")) is True and node_name not in names:

@@ -164,6 +164,22 @@ def test_launch_description_builds(profile: str) -> None:
     assert ld.entities
 
 
+def test_use_sim_time_without_a_clock_source_is_refused_at_launch() -> None:
+    """Outside lockstep nothing in the sim or rig graph publishes /clock: use_sim_time:=true
+    there once ran with every stamp 0 and only the 1 s wall-clock backstop acting (a stop
+    1075 ms after the controller's SIGKILL). Lockstep and replay (the player's clock) keep it."""
+    for profile in ("sim", "rig"):
+        with pytest.raises(
+            GraphError, match=f"use_sim_time=true without lockstep: the {profile} graph has no clock"
+        ):
+            load_graph(profile, {"use_sim_time": "true"})
+    assert all(n.parameters["use_sim_time"] is True for n in load_graph("sim", {"lockstep": "true"}).nodes)
+    assert all(
+        n.parameters["use_sim_time"] is True
+        for n in load_graph("replay", {"use_sim_time": "true", "bag": "/tmp/b"}).nodes
+    )
+
+
 def test_realtime_scheduling_is_for_the_rigs_loop_and_the_recorder() -> None:
     def prio(profile: str, **args: str) -> dict[str, int]:
         return {p.name: p.sched_priority for p in load_graph(profile, {"record": "true", **args}).processes}
