@@ -39,10 +39,10 @@ def probe():
 
 
 class Outputs:
-    def __init__(self, node) -> None:
+    def __init__(self, node, topic: str = "sim/stepper") -> None:
         self.msgs: list[tuple[float, StepperOutput]] = []
         self.node = node
-        self.sub = node.create_subscription(StepperOutput, "sim/stepper", self._cb, SAMPLE_QOS)
+        self.sub = node.create_subscription(StepperOutput, topic, self._cb, SAMPLE_QOS)
 
     def _cb(self, m: StepperOutput) -> None:
         self.msgs.append((time.monotonic(), m))
@@ -259,6 +259,63 @@ def test_estop_disables_at_once_and_latches_until_enable_through_reactivation(pr
         assert out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate > 0
     finally:
         stop(proc)
+        out.close()
+        probe.destroy_publisher(pub)
+
+
+def test_an_estop_and_a_crash_while_driving_survive_a_respawn_until_enable(probe, tmp_path):
+    """The latch lives outside the process (latch_file; under the launcher the launch's state
+    directory): e-stop, SIGKILL of the driver, a new driver process: it comes up active with
+    the output off and commands do not move it until stepper_driver/enable true. A driver
+    SIGKILLed while driving comes back latched off the same way. (Before, the latch lived in
+    process memory: the respawn drove the motor at 0.06 m/s 50 ms after its activation.)"""
+    # a namespace of its own: the killed drivers' services linger in discovery for a while,
+    # and a later test's request to /rig/stepper_driver must not be answered by a ghost
+    ns = "/latch"
+    out = Outputs(probe, f"{ns}/sim/stepper")
+    pub = probe.create_publisher(SpeedCommand, f"{ns}/feed/speed_command", SAMPLE_QOS)
+    latch = tmp_path / "stepper.latch"
+    params = {"autostart": True, "command_timeout": 5.0, "latch_file": str(latch)}
+
+    def respawned_stays_off() -> None:
+        drive(pub, out, 0.0, 0.2)  # what the killed process sent before its end, taken now
+        t_start = time.time()
+        proc = start_node("stepper_driver", params, ns=ns)
+        try:
+
+            def new_outputs() -> list[StepperOutput]:  # stamped by the new process (wall clock)
+                return [
+                    m for _, m in out.msgs if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > t_start
+                ]
+
+            end = time.monotonic() + 10.0
+            while len(new_outputs()) < 40 and time.monotonic() < end:
+                drive(pub, out, 0.06, 0.05)
+            after = new_outputs()
+            assert len(after) >= 20 and all(not m.enabled and m.step_rate == 0.0 for m in after)
+            assert call(probe, SetBool, f"{ns}/stepper_driver/enable", SetBool.Request(data=True)).success
+            drive_until_running(pub, out)  # and only then it moves
+        finally:
+            stop(proc)
+
+    try:
+        proc = start_node("stepper_driver", params, ns=ns)
+        drive_until_running(pub, out)
+        assert latch.read_text().strip() == "running"
+        assert call(probe, Trigger, f"{ns}/stepper_driver/emergency_stop", Trigger.Request()).success
+        assert latch.read_text().strip() == "estop"
+        proc.kill()
+        proc.wait()
+        respawned_stays_off()  # the e-stop survived the crash
+        assert not latch.exists(), "a clean stop leaves nothing latched"
+        proc = start_node("stepper_driver", params, ns=ns)
+        drive_until_running(pub, out)
+        proc.kill()  # killed while driving
+        proc.wait()
+        respawned_stays_off()
+    finally:
+        if proc.poll() is None:
+            stop(proc)
         out.close()
         probe.destroy_publisher(pub)
 

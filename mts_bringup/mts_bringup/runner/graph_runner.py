@@ -14,6 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+from mts_nodes.framework import STATE_DIR_ENV
+
 from mts_bringup.graph import (
     Graph,
 )
@@ -97,6 +99,9 @@ class Runner:
                 self._owns_domain = True
         self._env.clear()
         self._env.update(self.domain.env())
+        # this launch's own state, which outlives a process it respawns (the drive's e-stop
+        # latch and its running mark: stepper_driver's latch_file) and no later launch sees
+        self._env[STATE_DIR_ENV] = self._tmp.name
         return self.domain
 
     def _init_rclpy(self) -> None:

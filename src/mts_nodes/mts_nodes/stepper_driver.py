@@ -20,8 +20,9 @@ Safety invariants (docs/drivers.md):
 * the motor moves only on a command stamped after the last activation or enable (an older
   one, queued or replayed, is dropped and counted ``command_before_enable``); enabling starts
   from a target of 0 with the watchdog armed, so without a new command it stops again;
-* an e-stop stays latched through deactivate/activate and cleanup/configure: only
-  stepper_driver/enable true clears it;
+* an e-stop stays latched through deactivate/activate and cleanup/configure, and through a
+  crash of this process (``latch_file``): only stepper_driver/enable true clears it; a driver
+  that died while active comes back latched too (the motor it drove stopped without it);
 * the watchdog runs on the node's clock, with a backstop on the steady wall clock
   (``wall_timeout``): no command for that long disables the output at once, whatever the
   node's clock does (sim time stalled, system clock stepped back); use_sim_time cannot be
@@ -34,7 +35,9 @@ Safety invariants (docs/drivers.md):
 from __future__ import annotations
 
 import math
+import os
 import time
+from pathlib import Path
 from typing import Any
 
 from builtin_interfaces.msg import Time
@@ -62,6 +65,7 @@ from mts_nodes.framework import (
     ERROR,
     OK,
     SAMPLE_QOS,
+    STATE_DIR_ENV,
     WARN,
     DeviceNode,
     InputGate,
@@ -100,6 +104,9 @@ PARAMS = [
           "disables the output at once, whatever the node's clock; never sooner than 1.5 x (command_timeout "
           "+ max_speed / accel_limit), when the watchdog's own ramped stop is over", lo=0.01, hi=60.0,
           safer="lower"),
+    Param("latch_file", "", "file keeping the drive's safe state across a crash of this process (the e-stop "
+          "latch, and a mark while active); '' = <$MTS_STATE_DIR>/<node>.latch under the launcher, which keeps "
+          "that directory for the launch's life, else none (in memory only)", read_only=True),
     Param("allow_reverse", False, "accept negative (reverse) speed commands; false clips them to 0"),
     Param("output_period", 0.002, "s, period of the output/watchdog timer (node clock)", lo=0.0005, hi=0.1),
     Param("ready_period", 0.1, "s, wall-clock period of the idle output in lockstep before commands flow",
@@ -191,9 +198,45 @@ class StepperDriver(DeviceNode):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
+        self._latch = _latch_path(self.params["latch_file"], self.get_fully_qualified_name())
+        self._restart_reason = self._read_latch()
+        if self._restart_reason:
+            self._estop_latched = True
+            self.get_logger().warning(
+                f"{self._restart_reason}: output latched off until stepper_driver/enable true"
+            )
         self.autostart()
 
     # -- helpers -----------------------------------------------------------------------
+    def _read_latch(self) -> str:
+        """Why an earlier process of this driver left the drive latched off ('' if it did not)."""
+        if self._latch is None:
+            return ""
+        try:
+            mark = self._latch.read_text(encoding="utf-8").strip()
+        except OSError:
+            return ""
+        if mark == "estop":
+            return "an e-stop latched before this driver process restarted"
+        if mark == "running":
+            return "the previous driver process died while the drive was active"
+        return ""
+
+    def _write_latch(self, mark: str | None) -> None:
+        """Keep the drive's safe state where a respawn of this process reads it: "estop",
+        "running" (active, not latched), or None (stopped cleanly: nothing to keep)."""
+        if self._latch is None:
+            return
+        try:
+            if mark is None:
+                self._latch.unlink(missing_ok=True)
+            else:
+                tmp = self._latch.with_name(self._latch.name + ".tmp")
+                tmp.write_text(mark + "\n", encoding="utf-8")
+                tmp.replace(self._latch)  # whole or not at all
+        except OSError as e:
+            self.get_logger().error(f"latch_file {self._latch}: {e.strerror or e}")
+
     @property
     def lockstep(self) -> bool:
         return bool(self.get_parameter("use_sim_time").value)
@@ -285,6 +328,7 @@ class StepperDriver(DeviceNode):
             # sim time does not run before the plant starts, and the plant starts on our output
             self._ready_timer = self.create_timer(self.params["ready_period"], self._on_ready, clock=steady)
         self._output(self.logic.update(self._now()))
+        self._write_latch("estop" if self._estop_latched else "running")
         return TransitionCallbackReturn.SUCCESS
 
     def _stop_output(self, reason: str) -> None:
@@ -301,6 +345,7 @@ class StepperDriver(DeviceNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("inactive")
+        self._write_latch("estop" if self._estop_latched else None)
         return TransitionCallbackReturn.SUCCESS
 
     def _release(self) -> None:
@@ -321,6 +366,7 @@ class StepperDriver(DeviceNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("shutdown")
         self._release()
+        self._write_latch("estop" if self._estop_latched else None)
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -332,7 +378,9 @@ class StepperDriver(DeviceNode):
         """SIGINT/SIGTERM: disable the output at once (no ramp), then release the device."""
         if self.logic is not None:
             self.logic.estop()
-            self._estop_latched = False  # the process ends: this is not the e-stop service
+        # the process ends on a stop signal: the drive stopped cleanly; an e-stop latched
+        # before stays latched for the next process of this launch
+        self._write_latch("estop" if self._estop_latched else None)
         self._stop_output("shutdown")
         if self._sim_pub is not None:
             # the process exits next: make sure the plant got the "disabled" output
@@ -426,6 +474,8 @@ class StepperDriver(DeviceNode):
         self.logic.set_enabled(bool(req.data), self._now())
         if req.data:
             self._estop_latched = False
+            self._restart_reason = ""
+            self._write_latch("running")
             self._arm()
         resp.success = True
         resp.message = (
@@ -438,6 +488,7 @@ class StepperDriver(DeviceNode):
 
     def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._estop_latched = True
+        self._write_latch("estop")
         if self.logic is not None:
             self.logic.estop()
             self._output(self.logic.update(self._now()))
@@ -448,6 +499,14 @@ class StepperDriver(DeviceNode):
         resp.message = "output disabled; latched until stepper_driver/enable true"
         self.get_logger().warning("emergency stop")
         return resp
+
+
+def _latch_path(param: str, fqn: str) -> Path | None:
+    """latch_file, or the launch's state directory's file for this node, or None."""
+    if param:
+        return Path(param)
+    state_dir = os.environ.get(STATE_DIR_ENV, "")
+    return Path(state_dir) / (fqn.strip("/").replace("/", ".") + ".latch") if state_dir else None
 
 
 def main(args: list[str] | None = None) -> int:

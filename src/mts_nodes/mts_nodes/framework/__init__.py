@@ -63,6 +63,7 @@ from mts_nodes.framework.params import (
 )
 from mts_nodes.framework.process import (
     SCHED_ENV,
+    STATE_DIR_ENV,
     apply_realtime_scheduling,
     default_executor,
     exit_process,
@@ -94,6 +95,7 @@ __all__ = [
     "RESYNC_AFTER",
     "SAMPLE_QOS",
     "SCHED_ENV",
+    "STATE_DIR_ENV",
     "STALE",
     "STAMP_HORIZON",
     "START_ONLY",
