@@ -53,6 +53,17 @@ def build_graph_from_cli(
     return load_graph(profile, arguments, overrides)
 
 
+def died(runner: Runner) -> dict[str, str]:
+    """The processes with no respawn that ended by themselves on a failure: name -> what."""
+    return {
+        name: why
+        for name, why in runner.failed.items()
+        if name in runner.exit_codes
+        and runner.exit_codes[name] not in (0, None)
+        and name not in runner.refused
+    }
+
+
 def main(argv: list[str]) -> int:
     args_help = "\n".join(f"  {k} (default {d!r}): {desc}" for k, (d, desc) in argument_defaults().items())
     parser = argparse.ArgumentParser(
@@ -147,6 +158,10 @@ def main(argv: list[str]) -> int:
             lambda: (
                 stop.is_set()
                 or bool(runner.refused)
+                # a process the graph cannot do its job without ended by itself on a failure
+                # (no respawn: the recorder, the plant): the run ends, motor first, as `mts
+                # demo`'s does (a player at the end of its bag exits 0 and is not a failure)
+                or bool(died(runner))
                 or (deadline is not None and time.monotonic() > deadline)
             )
         )
@@ -157,6 +172,11 @@ def main(argv: list[str]) -> int:
         for name, why in runner.refused.items():
             print(f"mts launch: {name} exited with 2 at start-up: {why}", file=sys.stderr)
         return 2
+    if died(runner) and not stop.is_set():
+        for why in died(runner).values():
+            print(f"mts launch: {why}: the graph cannot go on without it, the run ended (motor first)",
+                  file=sys.stderr)  # fmt: skip
+        return 1
     bad = {k: v for k, v in codes.items() if v not in (0, None, -signal.SIGINT)}
     if bad:
         runner.say("nodes that did not exit cleanly: " + ", ".join(f"{k} ({v})" for k, v in bad.items()))
