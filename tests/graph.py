@@ -77,6 +77,18 @@ def start_node(
     )
 
 
+def read_until_graph_up(proc: subprocess.Popen[bytes], lines: list[str], timeout: float) -> None:
+    """Collect the output lines of an `mts launch` process into ``lines`` until it says
+    "graph up" (or ``timeout`` s pass); AssertionError with its last lines when it did not."""
+    assert proc.stdout is not None
+    end = time.monotonic() + timeout
+    for raw in iter(proc.stdout.readline, b""):
+        lines.append(raw.decode("utf-8", "replace").rstrip())
+        if "graph up" in lines[-1] or time.monotonic() > end:
+            break
+    assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
+
+
 def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
     if proc.poll() is None:
         proc.send_signal(sig)

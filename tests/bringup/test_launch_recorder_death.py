@@ -14,6 +14,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from tests.graph import read_until_graph_up  # noqa: E402
+
 pytestmark = pytest.mark.graph
 WS = Path(__file__).resolve().parents[2]
 
@@ -23,16 +25,12 @@ def test_a_recorder_killed_under_mts_launch_ends_the_run_motor_first_with_exit_1
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     lines: list[str] = []
     try:
-        assert proc.stdout is not None
-        end = time.monotonic() + 60.0
-        recorder = None
-        for raw in iter(proc.stdout.readline, b""):
-            lines.append(raw.decode("utf-8", "replace").rstrip())
-            m = re.search(r"started bag_recorder \(pid (\d+)\)", lines[-1])
-            recorder = int(m.group(1)) if m else recorder
-            if "graph up" in lines[-1] or time.monotonic() > end:
-                break
-        assert recorder is not None and any("graph up" in line for line in lines), "\n".join(lines[-40:])
+        read_until_graph_up(proc, lines, 60.0)
+        pids = [
+            int(m.group(1)) for line in lines if (m := re.search(r"started bag_recorder \(pid (\d+)\)", line))
+        ]
+        assert pids, "\n".join(lines[-40:])
+        recorder = pids[-1]
         time.sleep(2.0)  # the loop running, the recorder writing
         t_kill = time.monotonic()
         os.kill(recorder, signal.SIGKILL)

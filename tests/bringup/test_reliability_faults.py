@@ -35,6 +35,7 @@ from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import ControllerState, PlantTruth, StepperOutput  # noqa: E402
+from tests.graph import read_until_graph_up  # noqa: E402
 
 # realtime: its assertions are wall-clock figures; `mts test` runs these alone, after the rest
 pytestmark = [pytest.mark.graph, pytest.mark.realtime]
@@ -212,14 +213,8 @@ def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(t
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     lines: list[str] = []
     try:
-        assert proc.stdout is not None
-        end = time.monotonic() + 40.0
         # up, the loop running: wait for the graph, then a few seconds of closed loop
-        for raw in iter(proc.stdout.readline, b""):
-            lines.append(raw.decode("utf-8", "replace").rstrip())
-            if "graph up" in lines[-1] or time.monotonic() > end:
-                break
-        assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
+        read_until_graph_up(proc, lines, 40.0)
         # "graph up" means the lifecycle drivers are active; the controller may still be
         # starting (imports, rule base): wait for the motor to run, then a while of closed loop
         _wait_for_the_motor_to_run(60.0, "\n".join(lines[-40:]))

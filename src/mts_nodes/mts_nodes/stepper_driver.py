@@ -199,11 +199,11 @@ class StepperDriver(DeviceNode):
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
         self._latch = _latch_path(self.params["latch_file"], self.get_fully_qualified_name())
-        self._restart_reason = self._read_latch()
-        if self._restart_reason:
+        restart_reason = self._read_latch()
+        if restart_reason:
             self._estop_latched = True
             self.get_logger().warning(
-                f"{self._restart_reason}: output latched off until stepper_driver/enable true"
+                f"{restart_reason}: output latched off until stepper_driver/enable true"
             )
         self.autostart()
 
@@ -222,11 +222,13 @@ class StepperDriver(DeviceNode):
             return "the previous driver process died while the drive was active"
         return ""
 
-    def _write_latch(self, mark: str | None) -> None:
-        """Keep the drive's safe state where a respawn of this process reads it: "estop",
-        "running" (active, not latched), or None (stopped cleanly: nothing to keep)."""
+    def _write_latch(self, running: bool) -> None:
+        """Keep the drive's safe state where a respawn of this process reads it: "estop" while
+        the e-stop is latched, else "running" while the drive is active, else nothing (stopped
+        cleanly)."""
         if self._latch is None:
             return
+        mark = "estop" if self._estop_latched else "running" if running else None
         try:
             if mark is None:
                 self._latch.unlink(missing_ok=True)
@@ -328,7 +330,7 @@ class StepperDriver(DeviceNode):
             # sim time does not run before the plant starts, and the plant starts on our output
             self._ready_timer = self.create_timer(self.params["ready_period"], self._on_ready, clock=steady)
         self._output(self.logic.update(self._now()))
-        self._write_latch("estop" if self._estop_latched else "running")
+        self._write_latch(running=True)
         return TransitionCallbackReturn.SUCCESS
 
     def _stop_output(self, reason: str) -> None:
@@ -345,7 +347,7 @@ class StepperDriver(DeviceNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("inactive")
-        self._write_latch("estop" if self._estop_latched else None)
+        self._write_latch(running=False)
         return TransitionCallbackReturn.SUCCESS
 
     def _release(self) -> None:
@@ -366,7 +368,7 @@ class StepperDriver(DeviceNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("shutdown")
         self._release()
-        self._write_latch("estop" if self._estop_latched else None)
+        self._write_latch(running=False)
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -380,7 +382,7 @@ class StepperDriver(DeviceNode):
             self.logic.estop()
         # the process ends on a stop signal: the drive stopped cleanly; an e-stop latched
         # before stays latched for the next process of this launch
-        self._write_latch("estop" if self._estop_latched else None)
+        self._write_latch(running=False)
         self._stop_output("shutdown")
         if self._sim_pub is not None:
             # the process exits next: make sure the plant got the "disabled" output
@@ -474,8 +476,7 @@ class StepperDriver(DeviceNode):
         self.logic.set_enabled(bool(req.data), self._now())
         if req.data:
             self._estop_latched = False
-            self._restart_reason = ""
-            self._write_latch("running")
+            self._write_latch(running=True)
             self._arm()
         resp.success = True
         resp.message = (
@@ -488,7 +489,7 @@ class StepperDriver(DeviceNode):
 
     def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         self._estop_latched = True
-        self._write_latch("estop")
+        self._write_latch(running=False)  # the latch set above: "estop"
         if self.logic is not None:
             self.logic.estop()
             self._output(self.logic.update(self._now()))

@@ -147,9 +147,9 @@ def _copy(scans: list[tuple[Path, Any]], w: BagWriter, report: RecoverReport) ->
         n = 0
         topics: dict[int, str | None] = {}  # this file's channel id -> topic (None: no channel)
         for msg in s.messages:
-            topic = topics.get(msg.channel_id, "")
-            if topic == "":
-                topic = topics[msg.channel_id] = _register(s, msg.channel_id, w)
+            if msg.channel_id not in topics:
+                topics[msg.channel_id] = _register(s, msg.channel_id, w)
+            topic = topics[msg.channel_id]
             if topic is None:
                 continue
             w.write(topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
