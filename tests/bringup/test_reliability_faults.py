@@ -254,7 +254,10 @@ def test_sigkill_controller_watchdog_stops_the_motor_within_200_ms_and_respawn_r
     def stopped() -> bool:
         return any(t > t_kill and not m.enabled and m.step_rate == 0.0 for t, m in rig.stepper)
 
-    rig.run_until(stopped, 2.0, "a disabled stepper output after the controller was killed")
+    # how long this probe waits to *receive* the disabled output; the budget is checked below
+    # on the driver's own stamp (a loaded clean clone's probe once took more than 2 s to read
+    # an output the plant's truth showed applied)
+    rig.run_until(stopped, 10.0, "a disabled stepper output after the controller was killed")
     t_off, off = next((t, m) for t, m in rig.stepper if t > t_kill and not m.enabled and m.step_rate == 0.0)
     # the driver's own stamp of that output (wall clock in real time), not when we read it
     latency = stamp_s(off.header.stamp) - wall_kill
