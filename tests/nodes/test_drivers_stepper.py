@@ -77,13 +77,22 @@ def drive(pub, out: Outputs, speed: float, seconds: float) -> None:
 
 
 def drive_until_running(pub, out: Outputs, speed: float = 0.06, timeout: float = 15.0) -> None:
-    """Command until the driver answers with a moving output (discovery takes a moment)."""
+    """Command until the driver answers with a moving output stamped after this call began
+    (discovery takes a moment; an output that an earlier driver process sent before it
+    stopped, taken from the queue only now, is not an answer: it once let a test kill a
+    driver that had not come up yet)."""
+    since = time.time()
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         drive(pub, out, speed, 0.05)
-        if out.msgs and out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate != 0.0:
+        last = out.msgs[-1][1] if out.msgs else None
+        if last is not None and last.enabled and last.step_rate != 0.0 and stamp_s(last) > since:
             return
     raise AssertionError("stepper_driver never answered the speed commands")
+
+
+def stamp_s(m: StepperOutput) -> float:
+    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
 
 def command(pub, speed: float, stamp: Time | None = None) -> None:
@@ -277,22 +286,25 @@ def test_an_estop_and_a_crash_while_driving_survive_a_respawn_until_enable(probe
     latch = tmp_path / "stepper.latch"
     params = {"autostart": True, "command_timeout": 5.0, "latch_file": str(latch)}
 
-    def respawned_stays_off() -> None:
+    def respawned_stays_off(log: Path) -> None:
         drive(pub, out, 0.0, 0.2)  # what the killed process sent before its end, taken now
         t_start = time.time()
-        proc = start_node("stepper_driver", params, ns=ns)
+        mark = latch.read_text().strip() if latch.exists() else None
+        proc = start_node("stepper_driver", params, ns=ns, log=log)
         try:
 
             def new_outputs() -> list[StepperOutput]:  # stamped by the new process (wall clock)
-                return [
-                    m for _, m in out.msgs if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > t_start
-                ]
+                return [m for _, m in out.msgs if stamp_s(m) > t_start]
 
             end = time.monotonic() + 10.0
             while len(new_outputs()) < 40 and time.monotonic() < end:
                 drive(pub, out, 0.06, 0.05)
             after = new_outputs()
-            assert len(after) >= 20 and all(not m.enabled and m.step_rate == 0.0 for m in after)
+            moving = [(stamp_s(m) - t_start, m.step_rate) for m in after if m.enabled or m.step_rate != 0.0]
+            assert len(after) >= 20 and not moving, (
+                f"latch {mark!r} at the respawn; enabled outputs (s after the respawn, steps/s) "
+                f"{moving[:5]}; the respawn's log:\n{log.read_text()}"
+            )
             assert call(probe, SetBool, f"{ns}/stepper_driver/enable", SetBool.Request(data=True)).success
             drive_until_running(pub, out)  # and only then it moves
         finally:
@@ -306,13 +318,13 @@ def test_an_estop_and_a_crash_while_driving_survive_a_respawn_until_enable(probe
         assert latch.read_text().strip() == "estop"
         proc.kill()
         proc.wait()
-        respawned_stays_off()  # the e-stop survived the crash
+        respawned_stays_off(tmp_path / "respawn1.log")  # the e-stop survived the crash
         assert not latch.exists(), "a clean stop leaves nothing latched"
         proc = start_node("stepper_driver", params, ns=ns)
         drive_until_running(pub, out)
         proc.kill()  # killed while driving
         proc.wait()
-        respawned_stays_off()
+        respawned_stays_off(tmp_path / "respawn2.log")
     finally:
         if proc.poll() is None:
             stop(proc)
