@@ -457,6 +457,57 @@ def test_pwm_sysfs_node_writes_the_exact_period_and_disables_on_sigterm(probe, t
         probe.destroy_publisher(pub)
 
 
+def test_an_event_queued_before_a_deactivate_cannot_re_enable_the_drive(tmp_path):
+    """Issue 26, item 2: with the PWM backend, 9 of 100 deactivations under a 500 Hz
+    commander left enable=1 at the running period 0.3 s later: a tick or backstop event
+    already queued when the deactivate ran was served after it and wrote the still-running
+    ramp out. Made deterministic here: the driver (its own process, fake sysfs tree) runs at
+    60 mm/s, is deactivated, then each queued callback runs once more, and an enabled output
+    goes to the output gate directly: every output stays disabled, the gate's counted."""
+    ch, _ = _fake_pwm(tmp_path)
+    script = tmp_path / "race.py"
+    script.write_text(
+        textwrap.dedent(f"""
+        import sys, time
+        import rclpy
+        from mts_interfaces.msg import SpeedCommand
+        from mts_core.devices.stepper import StepperState
+        from mts_nodes.stepper_driver import StepperDriver
+
+        rclpy.init(args=["x", "--ros-args", "-r", "__ns:=/race", "-p", "autostart:=true",
+                         "-p", "backend:=pwm_sysfs", "-p", "pwm_root:={tmp_path / "pwm"}",
+                         "-p", "gpio_root:={tmp_path / "gpio"}", "-p", "direction_gpio:=12"])
+        d = StepperDriver()
+        enable = lambda: open("{ch / "enable"}").read().strip()
+        for _ in range(100):  # 0.2 s at 500 Hz: up to speed
+            m = SpeedCommand()
+            m.speed = 0.06
+            m.header.stamp = d.get_clock().now().to_msg()
+            d._on_command(m)
+            time.sleep(0.002)
+        print("running", enable(), d._last_state.step_rate, flush=True)
+        d.trigger_deactivate()
+        print("deactivated", enable(), flush=True)
+        m.header.stamp = d.get_clock().now().to_msg()
+        running = StepperState(0.06, 3055.8, True, "running")  # what any other path would write
+        for queued in (d._on_tick, d._on_backstop, d._on_ready, lambda: d._on_command(m),
+                       lambda: d._output(running)):
+            queued()
+            print("after", enable(), d._last_state.enabled, flush=True)
+        print("counted", d.diag.counts.get("output_after_deactivate", 0), flush=True)
+        d.destroy_node()
+        rclpy.shutdown()
+    """)
+    )
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    lines = out.stdout.splitlines()
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert lines[0].startswith("running 1 ") and float(lines[0].split()[2]) > 3000, lines
+    assert lines[1] == "deactivated 0", lines
+    assert lines[2:7] == ["after 0 False"] * 5, lines
+    assert lines[7] == "counted 1", lines  # the gate itself, reached by the last path
+
+
 def test_pwm_sysfs_without_a_chip_exits_naming_the_path(tmp_path):
     proc = start_node("stepper_driver", {"autostart": True, "backend": "pwm_sysfs", "pwm_root": str(tmp_path),
                                          "direction_gpio": 3}, log=tmp_path / "log.txt")  # fmt: skip

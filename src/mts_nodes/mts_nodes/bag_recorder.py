@@ -56,6 +56,7 @@ from mts_nodes.framework import (
     interface_class,
     regex_check,
     run,
+    uninterruptible,
 )
 
 
@@ -189,13 +190,18 @@ class BagRecorder(Node):
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(SetBool, "~/pause", self._srv_pause)
-        reason = self._start()
-        if reason:
-            self._running = False
-            raise ParameterError(f"bag_recorder: {reason}")
-        self._discover()
-        self._timer = self.create_timer(float(self.params["discovery_period"]), self._discover, clock=_STEADY)
-        self.create_timer(1.0, self._update_diag, clock=_STEADY)
+        # from the bag's opening on, a stop signal waits until the node is built, so that its
+        # safe stop closes the bag whole
+        with uninterruptible():
+            reason = self._start()
+            if reason:
+                self._running = False
+                raise ParameterError(f"bag_recorder: {reason}")
+            self._discover()
+            self._timer = self.create_timer(
+                float(self.params["discovery_period"]), self._discover, clock=_STEADY
+            )
+            self.create_timer(1.0, self._update_diag, clock=_STEADY)
 
     # -- parameters ------------------------------------------------------------------------
     def _on_change(self, changes: dict[str, Any]) -> str | None:

@@ -70,6 +70,7 @@ from mts_nodes.framework import (
     adapted_qos,
     regex_check,
     run,
+    uninterruptible,
 )
 from mts_nodes.framework import interface_class as message_class
 
@@ -264,34 +265,37 @@ class FoxgloveBridge(Node):
         capabilities = [Capability.Parameters, Capability.Services, Capability.ClientPublish]
         if sim_time:
             capabilities.append(Capability.Time)
-        try:
-            self._server: Any = foxglove.start_server(
-                name=f"mts {self.get_namespace()}",
-                host=host,
-                port=port,
-                context=self._fox_context,
-                server_listener=self._listener,
-                capabilities=capabilities,
-                supported_encodings=["cdr"],
+        # from the server's start on, a stop signal waits until the node is built, so that
+        # its safe stop closes the server (clients see the connection close)
+        with uninterruptible():
+            try:
+                self._server: Any = foxglove.start_server(
+                    name=f"mts {self.get_namespace()}",
+                    host=host,
+                    port=port,
+                    context=self._fox_context,
+                    server_listener=self._listener,
+                    capabilities=capabilities,
+                    supported_encodings=["cdr"],
+                )
+            except RuntimeError as e:
+                raise ParameterError(f"cannot serve WebSocket on host {host} port {port}: {e}") from e
+            self._ros = RosSide(self)
+            self._listener.params = GraphParameters(self._ros)
+            self._graph_services = GraphServices(
+                self._ros, self._server, timeout=float(self.params["service_timeout"])
             )
-        except RuntimeError as e:
-            raise ParameterError(f"cannot serve WebSocket on host {host} port {port}: {e}") from e
-        self._ros = RosSide(self)
-        self._listener.params = GraphParameters(self._ros)
-        self._graph_services = GraphServices(
-            self._ros, self._server, timeout=float(self.params["service_timeout"])
-        )
-        self._listener.publishers = ClientPublishers(self._ros)
-        self._listener.server = self._server
-        self._time_timer = (
-            self.create_timer(self.params["time_period"], self._broadcast_time) if sim_time else None
-        )
-        self.port = int(self._server.port)
-        self.url = f"ws://{host}:{self.port}"
-        self.diagnostics.kv["url"] = self.url
-        self.get_logger().info(f"Foxglove WebSocket server on {self.url}")
-        self._discovery_timer = self.create_timer(self.params["discovery_period"], self.discover)
-        self.discover()
+            self._listener.publishers = ClientPublishers(self._ros)
+            self._listener.server = self._server
+            self._time_timer = (
+                self.create_timer(self.params["time_period"], self._broadcast_time) if sim_time else None
+            )
+            self.port = int(self._server.port)
+            self.url = f"ws://{host}:{self.port}"
+            self.diagnostics.kv["url"] = self.url
+            self.get_logger().info(f"Foxglove WebSocket server on {self.url}")
+            self._discovery_timer = self.create_timer(self.params["discovery_period"], self.discover)
+            self.discover()
 
     # --- parameters ------------------------------------------------------------------------
     def _on_change(self, changes: dict[str, Any]) -> str | None:

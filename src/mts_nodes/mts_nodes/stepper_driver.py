@@ -20,6 +20,10 @@ Safety invariants (docs/drivers.md):
 * the motor moves only on a command stamped after the last activation or enable (an older
   one, queued or replayed, is dropped and counted ``command_before_enable``); enabling starts
   from a target of 0 with the watchdog armed, so without a new command it stops again;
+* an enabled output leaves only an active driver: every output path (commands, the tick,
+  the backstop, the services) goes through one gate that turns it into the disabled output
+  in any other state, so an event queued before a deactivate cannot re-enable the drive
+  after it (``output_after_deactivate``);
 * an e-stop stays latched through deactivate/activate and cleanup/configure, and through a
   crash of this process (``latch_file``): only stepper_driver/enable true clears it; a driver
   that died while active comes back latched too (the motor it drove stopped without it);
@@ -263,6 +267,13 @@ class StepperDriver(DeviceNode):
         return None
 
     def _output(self, state: StepperState) -> None:
+        """Every output path ends here: whatever computed it (a command, the tick, the
+        backstop, a service), an enabled output leaves only an active driver. An event queued
+        before a deactivate and run after it (a timer tick, a command taken from the queue)
+        gets the disabled output instead, counted (``output_after_deactivate``)."""
+        if state.enabled and self.stage != "active":
+            self.diag.count("output_after_deactivate")
+            state = StepperState(0.0, 0.0, False, self.stage)
         self._last_state = state
         if self.backend is None:
             return
@@ -429,7 +440,13 @@ class StepperDriver(DeviceNode):
     def _on_backstop(self) -> None:
         """Steady wall clock: no command for wall_timeout disables the output at once."""
         lg = self.logic
-        if lg is None or lg.last_command_time is None or lg.estopped or lg.watchdog_tripped:
+        if (
+            lg is None
+            or self.stage != "active"
+            or lg.last_command_time is None
+            or lg.estopped
+            or lg.watchdog_tripped
+        ):
             return
         if time.monotonic() - self._last_cmd_wall <= self.backstop_timeout:
             return
@@ -442,8 +459,8 @@ class StepperDriver(DeviceNode):
         self._output(lg.update(self._now()))
 
     def _on_tick(self) -> None:
-        if self.logic is None:
-            return
+        if self.logic is None or self.stage != "active":
+            return  # a tick queued before a deactivate: the output is already off
         t = self._now()
         if self.lockstep and not (self.logic.watchdog_tripped or self.logic.watchdog_expired(t)):
             # lockstep: the ramp advances only with commands, so a run is deterministic;
@@ -466,7 +483,7 @@ class StepperDriver(DeviceNode):
 
     def _on_ready(self) -> None:
         # lockstep, wall clock: repeat the output until commands flow, so the plant can start
-        if self.logic is not None and not self._commanded:
+        if self.logic is not None and self.stage == "active" and not self._commanded:
             self._output(self._last_state)
 
     def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:

@@ -69,6 +69,7 @@ from mts_nodes.framework.process import (
     exit_process,
     run,
     run_nodes,
+    uninterruptible,
     wait_until_delivered,
 )
 from mts_nodes.framework.qos import (
@@ -107,6 +108,7 @@ __all__ = [
     "WaitingServices",
     "adapted_qos",
     "answer_invalid_transitions",
+    "uninterruptible",
     "autostart_param",
     "apply_realtime_scheduling",
     "clock_seconds",

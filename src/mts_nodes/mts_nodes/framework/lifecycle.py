@@ -13,6 +13,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from mts_nodes.framework.diagnostics import ERROR, OK, Diagnostics
 from mts_nodes.framework.inputs import InputGate
 from mts_nodes.framework.params import Param, ParameterError, Parameters
+from mts_nodes.framework.process import uninterruptible
 from mts_nodes.framework.qos import SAMPLE_QOS
 
 T = TypeVar("T")
@@ -142,9 +143,10 @@ class DeviceNode(LifecycleNode):
         stops the node's start-up (ParameterError, exit status 2) with the reason."""
         if not self.params["autostart"]:
             return
-        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            raise ParameterError(f"{self.get_name()}: configure failed: {self.diag.message}")
-        self.trigger_activate()
+        with uninterruptible():  # a stop signal now is acted on once the node is built
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(f"{self.get_name()}: configure failed: {self.diag.message}")
+            self.trigger_activate()
 
     def _configure_failed(self, e: Exception) -> TransitionCallbackReturn:
         self.get_logger().error(f"configure failed: {e}")

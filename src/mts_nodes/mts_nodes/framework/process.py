@@ -1,11 +1,13 @@
 """A node process: main() (:func:`run`, :func:`run_nodes`), its executor, the safe stop on
 SIGINT/SIGTERM before the context ends, exit codes, and real-time scheduling."""
 
+import faulthandler
 import gc
 import signal
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import rclpy
@@ -34,14 +36,69 @@ def exit_process(code: int, reason: str) -> None:
     _Exit.code = code
 
 
+# s from the stop signal to the end of the process, at most: a stop still running then (a
+# callback or the middleware's teardown hung) prints every thread's stack to stderr and the
+# process exits with status 1, before the launcher's 10 s grace runs out and it kills
+# without a word. A stop takes well under it: the safe stops (the stepper waits 0.5 s at
+# most for the plant's acknowledgement) and the delivery of the last samples (5 s at most).
+# ``MTS_STOP_DEADLINE`` (s) sets another, for a launcher with a longer grace.
+STOP_DEADLINE = 8.0
+STOP_DEADLINE_ENV = "MTS_STOP_DEADLINE"
+
+
+def _stop_deadline() -> float:
+    import os
+
+    try:
+        value = float(os.environ.get(STOP_DEADLINE_ENV, "") or STOP_DEADLINE)
+    except ValueError:
+        value = STOP_DEADLINE
+    return value if 0.0 < value < 3600.0 else STOP_DEADLINE
+
+
 class _Stop:
+    """The SIGINT/SIGTERM handler of a node process. While the process starts (imports done,
+    the nodes being built: a controller compiles its kernels, 1-3 s and far more on a loaded
+    machine) a stop signal ends the start-up at once (KeyboardInterrupt), except inside an
+    ``uninterruptible`` step (a device's autostart transitions), where it is acted on when
+    the node is built. The first signal arms the stop deadline."""
+
     def __init__(self) -> None:
         self.requested = False
         self.signum = 0
+        self.starting = True
+        self.critical = 0
+        self.deadline = _stop_deadline()
 
     def __call__(self, signum: int, _frame: Any) -> None:
+        first = not self.requested
         self.requested = True
         self.signum = signum
+        if first:
+            # a C thread of its own: it acts even if the stop hangs holding the GIL
+            faulthandler.dump_traceback_later(self.deadline, exit=True)
+        if first and self.starting and not self.critical:
+            raise KeyboardInterrupt
+
+
+_STOP: _Stop | None = None  # the running process's handler (run_nodes)
+
+
+@contextmanager
+def uninterruptible() -> Iterator[None]:
+    """A start-up step a stop signal must not cut in half: a device node's own configure and
+    activate (``DeviceNode.autostart``), which a KeyboardInterrupt could leave with an output
+    enabled and no node to stop it. A signal that arrives meanwhile is acted on once the node
+    is built: run_nodes then builds nothing more and stops what it built."""
+    stop = _STOP
+    if stop is None:
+        yield
+        return
+    stop.critical += 1
+    try:
+        yield
+    finally:
+        stop.critical -= 1
 
 
 def default_executor() -> Any:
@@ -162,33 +219,46 @@ def run_nodes(
 
     On a stop signal each node's ``safe_stop()`` (if it has one) runs while the context is
     still alive (a driver disables its output and publishes that), then the nodes are
-    destroyed in reverse order and the context shut down. A ParameterError at start-up
-    exits with status 2 and the reason on stderr. ``MTS_SCHED_FIFO`` in the environment
+    destroyed in reverse order and the context shut down. A stop signal during start-up
+    ends it at once (``_Stop``) and stops the nodes built so far; a stop that has not ended
+    the process ``STOP_DEADLINE`` s after the signal prints every thread's stack and exits
+    with status 1. A ParameterError at start-up exits with status 2 and the reason on
+    stderr, after the safe stop of the nodes built before it. ``MTS_SCHED_FIFO`` in the environment
     asks for real-time scheduling of the executor's thread once the nodes are built
     (``apply_realtime_scheduling``).
     """
+    global _STOP
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = _Stop()
+    stop = _STOP = _Stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     nodes: list[Node] = []
+    executor: Any = None
+    code = 0
     try:
         try:
             for factory in node_factories:
                 nodes.append(factory())
+                if stop.requested:
+                    break  # a signal during an uninterruptible step: build nothing more
+            stop.starting = False
         except ParameterError as e:
+            stop.starting = False
             print(f"error: {e}", file=sys.stderr)
-            return 2
-        executor = executor_factory()
-        for node in nodes:
-            executor.add_node(node)
-        # what start-up allocated (modules, numba, the plant) lives as long as the process:
-        # keep it out of the collector, whose full passes would otherwise walk all of it
-        # between two samples
-        gc.collect()
-        gc.freeze()
-        apply_realtime_scheduling()  # start-up done: the callbacks' thread alone goes real-time
-        while rclpy.ok() and not stop.requested and _Exit.code is None:
+            code = 2  # the nodes built before it (a container's) still stop safely
+        except KeyboardInterrupt:
+            stop.starting = False  # a stop signal during start-up: stop what was built
+        if not stop.requested and not code:
+            executor = executor_factory()
+            for node in nodes:
+                executor.add_node(node)
+            # what start-up allocated (modules, numba, the plant) lives as long as the
+            # process: keep it out of the collector, whose full passes would otherwise walk
+            # all of it between two samples
+            gc.collect()
+            gc.freeze()
+            apply_realtime_scheduling()  # start-up done: the callbacks' thread alone goes real-time
+        while executor is not None and rclpy.ok() and not stop.requested and _Exit.code is None:
             try:
                 executor.spin_once(timeout_sec=0.05)
             except RCLError as e:
@@ -203,7 +273,7 @@ def run_nodes(
             if callable(safe_stop) and rclpy.ok():
                 safe_stop()
                 stopped = True
-        if stopped:
+        if stopped and executor is not None:
             # give the last messages a moment on the wire
             for _ in range(5):
                 executor.spin_once(timeout_sec=0.01)
@@ -217,4 +287,4 @@ def run_nodes(
             except Exception:
                 pass
         rclpy.try_shutdown()
-    return _Exit.code or 0
+    return code or _Exit.code or 0
