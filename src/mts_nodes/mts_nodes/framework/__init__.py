@@ -55,6 +55,7 @@ from mts_nodes.framework.lifecycle import (
 from mts_nodes.framework.messages import Mirror
 from mts_nodes.framework.params import (
     START_ONLY,
+    STATE_DIR_ENV,
     Param,
     ParameterError,
     Parameters,
@@ -63,7 +64,6 @@ from mts_nodes.framework.params import (
 )
 from mts_nodes.framework.process import (
     SCHED_ENV,
-    STATE_DIR_ENV,
     apply_realtime_scheduling,
     default_executor,
     exit_process,

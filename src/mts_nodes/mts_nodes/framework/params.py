@@ -1,10 +1,13 @@
-"""Validated node parameters: a declaration per parameter (:class:`Param`) and the
-refusal of a bad value with its reason, the old value kept (:class:`Parameters`)."""
+"""Validated node parameters: a declaration per parameter (:class:`Param`), the refusal of
+a bad value with its reason, the old value kept, and the runtime changes a respawn of the
+node resumes (:class:`Parameters`)."""
 
 import math
+import os
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import (
@@ -17,6 +20,10 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+# a directory of the launch's own, which outlives each process the launcher respawns (and no
+# later launch sees): where a node keeps the state that must survive its own crash
+STATE_DIR_ENV = "MTS_STATE_DIR"
 
 
 # --- Parameters ----------------------------------------------------------------------------
@@ -136,6 +143,15 @@ class Parameters:
     reason and the old values are kept. Values are available as attributes of ``.values``.
     The node-level parameters in ``start_only`` (default START_ONLY: use_sim_time) are
     refused at runtime with their reason.
+
+    Under the launcher (``MTS_STATE_DIR`` set: a directory of the launch's own, which
+    outlives each process it respawns and no later launch sees) every accepted runtime
+    change is also kept in ``<state dir>/<node>.params.yaml``, and a new process of the
+    same node resumes those values over its start-up ones, saying so: an operator's
+    target of 0 m/s, or a max_speed lowered at runtime, survive a crash and respawn of the
+    controller instead of silently reverting to the launch's values. A kept value is
+    checked as a runtime change is (its range, its checks, a safety limit only tightened
+    from the launch's start-up value); one that fails is dropped with a warning.
     """
 
     def __init__(
@@ -167,7 +183,67 @@ class Parameters:
                 raise ParameterError(f"{node.get_name()}: {reason}")
             self.values[p.name] = value
             self.start[p.name] = value
+        self._kept_file = _kept_file(node)
+        self._kept: dict[str, Any] = {}
+        self._resume(node)
         node.add_on_set_parameters_callback(self._on_set)
+
+    def _resume(self, node: Node) -> None:
+        """Apply the runtime changes an earlier process of this node kept (see the class)."""
+        if self._kept_file is None or not self._kept_file.is_file():
+            return
+        import yaml
+
+        try:
+            kept = yaml.safe_load(self._kept_file.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
+            node.get_logger().warning(f"{self._kept_file}: not read ({e}): starting from the launch's values")
+            return
+        resumed: list[str] = []
+        for name, value in (kept if isinstance(kept, dict) else {}).items():
+            spec = self._specs.get(name)
+            if spec is None or spec.read_only:
+                continue
+            value, reason = self._checked(spec, value)
+            if reason is None:
+                result = node.set_parameters([Parameter(name, value=value)])[0]
+                reason = None if result.successful else result.reason
+            if reason is not None:
+                node.get_logger().warning(f"{self._kept_file}: {name} not resumed: {reason}")
+                continue
+            self.values[name] = value
+            self._kept[name] = value
+            resumed.append(f"{name}={value!r}")
+        if resumed:
+            node.get_logger().warning(
+                "resumed the values set at runtime before this process restarted: " + ", ".join(resumed)
+            )
+
+    def _keep(self, changes: dict[str, Any]) -> None:
+        if self._kept_file is None:
+            return
+        import yaml
+
+        self._kept.update(changes)
+        tmp = self._kept_file.with_name(self._kept_file.name + ".tmp")
+        try:
+            tmp.write_text(yaml.safe_dump(self._kept, sort_keys=True), encoding="utf-8")
+            tmp.replace(self._kept_file)  # whole or not at all
+        except OSError as e:
+            self._node.get_logger().error(
+                f"{self._kept_file}: {e.strerror or e}: a respawn would not resume it"
+            )
+
+    def _checked(self, spec: Param, value: Any) -> tuple[Any, str | None]:
+        """A runtime value for ``spec``: converted (an int for a float), else the reason it
+        is refused (type, range, checks, a safety limit loosened)."""
+        expected = type(spec.default)
+        if not spec.dynamic_typing and not isinstance(value, expected):
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            else:
+                return value, f"{spec.name} must be of type {expected.__name__}, got {type(value).__name__}"
+        return value, spec.validate(value) or spec.loosens(value, self.start[spec.name])
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
@@ -180,19 +256,9 @@ class Parameters:
                 if param.name in self._start_only:
                     return SetParametersResult(successful=False, reason=self._start_only[param.name])
                 continue  # other node-level parameters
-            value = param.value
             if param.type_ == Parameter.Type.NOT_SET:
                 return SetParametersResult(successful=False, reason=f"{param.name} cannot be undeclared")
-            expected = type(spec.default)
-            if not spec.dynamic_typing and not isinstance(value, expected):
-                if expected is float and isinstance(value, int) and not isinstance(value, bool):
-                    value = float(value)
-                else:
-                    return SetParametersResult(
-                        successful=False,
-                        reason=f"{param.name} must be of type {expected.__name__}, got {type(value).__name__}",
-                    )
-            reason = spec.validate(value) or spec.loosens(value, self.start[param.name])
+            value, reason = self._checked(spec, param.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
             changes[param.name] = value
@@ -201,7 +267,16 @@ class Parameters:
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
         self.values.update(changes)
+        if changes:
+            self._keep(changes)
         return SetParametersResult(successful=True)
+
+
+def _kept_file(node: Node) -> Path | None:
+    state_dir = os.environ.get(STATE_DIR_ENV, "")
+    if not state_dir:
+        return None
+    return Path(state_dir) / (node.get_fully_qualified_name().strip("/").replace("/", ".") + ".params.yaml")
 
 
 def param_type_name(t: int) -> str:

@@ -130,9 +130,6 @@ def run(
 
 
 SCHED_ENV = "MTS_SCHED_FIFO"  # real-time priority (1-99) the launcher asks a process to run at
-# a directory of the launch's own, which outlives each process the launcher respawns (and no
-# later launch sees): where a node keeps the state that must survive its own crash
-STATE_DIR_ENV = "MTS_STATE_DIR"
 
 
 def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
