@@ -622,8 +622,8 @@ def test_enable_after_a_watchdog_stop_moves_only_on_a_newer_command(probe):
 
 
 def test_stamps_off_the_clock_are_dropped_and_limits_clip_and_count(probe):
-    """A far-future command neither moves the motor nor locks later commands out; a command
-    beyond max_speed drives max_speed, a reverse one 0 (allow_reverse false), both counted;
+    """A far-future command, or one 1.9 s ahead, neither moves the motor nor locks later
+    commands out (one 10 ms ahead is taken, for 10 ms at most); a command beyond max_speed drives max_speed, a reverse one 0 (allow_reverse false), both counted;
     use_sim_time cannot be switched at runtime."""
     out = Outputs(probe)
     diag = Diag(probe)
@@ -640,13 +640,24 @@ def test_stamps_off_the_clock_are_dropped_and_limits_clip_and_count(probe):
             command(pub, 0.06, wall_stamp())
             out.spin(0.002)
         assert out.msgs[-1][1].step_rate == pytest.approx(RATE_60), "locked out after a far-future stamp"
-        # a stamp 1.5 s ahead (inside the horizon) is taken; the commander's own stamps are then
-        # "backwards" until the stream re-synchronises (RESYNC_AFTER 0.5 s)
+        # a stamp 1.9 s ahead, inside the 2 s horizon but beyond AHEAD_HORIZON (20 ms on the
+        # wall clock), is not obeyed (issue 26, item 8: it drove the motor and held the
+        # commander's own, "backwards", commands off for the 0.5 s of RESYNC_AFTER)
         n = len(out.msgs)
-        command(pub, 0.09, wall_stamp(1.5))
+        command(pub, 0.09, wall_stamp(1.9))
+        for _ in range(150):
+            command(pub, 0.06, wall_stamp())
+            out.spin(0.002)
+        assert max(m.step_rate for _, m in out.msgs[n:]) == pytest.approx(RATE_60), (
+            "obeyed a stamp 1.9 s ahead"
+        )
+        # a stamp 10 ms ahead (clock skew between hosts) is taken, and the commander's own
+        # stamps are followed again once they pass it: no lock-out beyond those 10 ms
+        n = len(out.msgs)
+        command(pub, 0.09, wall_stamp(0.01))
         rate_90 = RATE_60 * 1.5
         wait_for(lambda: any(m.step_rate == pytest.approx(rate_90) for _, m in out.msgs[n:]), 3, out.spin,
-                 "the ahead command")  # fmt: skip
+                 "the command 10 ms ahead")  # fmt: skip
         t_ahead = next(t for t, m in out.msgs[n:] if m.step_rate == pytest.approx(rate_90))
         end = time.monotonic() + 3.0
         t_back = None
@@ -655,16 +666,15 @@ def test_stamps_off_the_clock_are_dropped_and_limits_clip_and_count(probe):
             out.spin(0.002)
             if out.msgs[-1][1].step_rate == pytest.approx(RATE_60):
                 t_back = time.monotonic()
-        assert t_back is not None, "the stream never re-synchronised"
-        print(f"\nstamp 1.5 s ahead: commands followed again after {(t_back - t_ahead) * 1000:.0f} ms "
-              f"(RESYNC_AFTER 500 ms + ramp)")  # fmt: skip
-        assert 0.4 < t_back - t_ahead < 1.5
+        assert t_back is not None, "the commander's stream was never followed again"
+        print(f"\nstamp 10 ms ahead: commands followed again after {(t_back - t_ahead) * 1000:.0f} ms")
+        assert t_back - t_ahead < 0.3
         drive(pub, out, 5.0, 0.3)
         assert out.msgs[-1][1].step_rate == pytest.approx(RATE_60 / 0.06 * 0.1)
         drive(pub, out, -0.06, 0.3)
         assert out.msgs[-1][1].enabled and out.msgs[-1][1].step_rate == 0.0
         assert min(m.step_rate for _, m in out.msgs) >= 0.0
-        wait_for(lambda: diag.dropped("command_stamp_off_clock") == 2 and diag.dropped("command_stamp_resync") == 1 and diag.dropped("command_clipped_max_speed")
+        wait_for(lambda: diag.dropped("command_stamp_off_clock") == 3 and diag.dropped("command_stamp_resync") == 0 and diag.dropped("command_clipped_max_speed")
                  > 10 and diag.dropped("command_clipped_reverse") > 10, 5, out.spin, "drops and clips counted")  # fmt: skip
         p = Parameter(
             name="use_sim_time", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)

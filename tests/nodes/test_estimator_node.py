@@ -143,9 +143,11 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     assert np.median([s.slip_percent for s in valid]) == pytest.approx(100 * 0.0018 / 0.0618, abs=0.1)
 
 
-def test_one_far_future_edge_does_not_blind_a_sensor_across_sheets(tmp_path) -> None:
+@pytest.mark.parametrize("ahead", [1e6, 1.9])
+def test_one_far_future_edge_does_not_blind_a_sensor_across_sheets(tmp_path, ahead: float) -> None:
     """A far-future edge in the middle of a sheet is dropped (it would make every later edge
-    of its sensor "backwards"): the sheet is declared gone after its edges stop, and the next
+    of its sensor "backwards"), and so is one 1.9 s ahead of its array, inside the 2 s horizon
+    (issue 26, item 8: it blinded both sensors for 1.9 s, then a 0.71 m/s spike): the sheet is declared gone after its edges stop, and the next
     sheet is estimated at full quality. (A 30-line pattern, so that the first sheet passes
     whole in the 0.5 s it runs: a sheet whose edges stop part-way may be stopped under the
     sensors, and the next one would be read as a join, test_estimator_join.py.)"""
@@ -167,7 +169,7 @@ def test_one_far_future_edge_does_not_blind_a_sensor_across_sheets(tmp_path) -> 
     by_k: dict[int, list[tuple[float, int, bool]]] = {}
     for it in items:
         by_k.setdefault(int(it[0] // period), []).append(it)
-    by_k.setdefault(int(far_at // period), []).append((far_at + 1e6, 0, True))
+    by_k.setdefault(int(far_at // period), []).append((far_at + ahead, 0, True))
     n = int((second + 0.5) // period) + 1
     rclpy.init()
     node = Node("test_estimator_blind", namespace="/rig")

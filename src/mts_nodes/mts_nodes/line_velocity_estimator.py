@@ -14,9 +14,9 @@ Backends (parameter ``backend``):
 The core is mts_core.estimation (Kalman filter on LUT positions, see docs/estimator.md).
 Dropped edges (non-finite or backwards timestamps, bounces, spurious edges) are counted and
 reported as WARN on /diagnostics. Before the core sees them, stamps are checked against the
-node's clock (framework.InputGate, STAMP_HORIZON): an edge array stamped off the clock is dropped
-unanswered (``far_edge_array_stamp``), an edge off the clock or off its array's stamp by more
-than the horizon is dropped (``far_edge_stamp``), so one far-future edge cannot make every
+node's clock (framework.InputGate: STAMP_HORIZON behind, AHEAD_HORIZON ahead on the wall clock):
+an edge array stamped off the clock is dropped unanswered (``far_edge_array_stamp``), an edge
+off the clock or off its array's stamp by more than those is dropped (``far_edge_stamp``), so one far-future edge cannot make every
 later edge of its sensor look "backwards" (the core's lost_timeout then ends a sheet whose
 edges stop).
 
@@ -46,6 +46,7 @@ from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 from mts_nodes.framework import (
+    AHEAD_HORIZON,
     ERROR,
     OK,
     SAMPLE_QOS,
@@ -263,7 +264,10 @@ class LineVelocityEstimator(SensorDriver):
         accepted = False
         for e in msg.edges:
             te = stamp_to_sec(e.stamp)
-            if abs(te - t_k) > STAMP_HORIZON or self._clock_gate.off_clock(te):
+            # an edge lies within its array's sample (one sender, one clock, on sim time as in
+            # real time): not ahead of the array's stamp by more than AHEAD_HORIZON, nor
+            # behind it by more than the horizon, nor off the node's clock
+            if te - t_k > AHEAD_HORIZON or t_k - te > STAMP_HORIZON or self._clock_gate.off_clock(te):
                 self.diag.count("far_edge_stamp")
                 continue
             if self.est.on_edge(te, int(e.sensor), bool(e.rising)) is not None:

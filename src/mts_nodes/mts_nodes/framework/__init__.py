@@ -32,6 +32,7 @@ from mts_nodes.framework.diagnostics import (
     Diagnostics,
 )
 from mts_nodes.framework.inputs import (
+    AHEAD_HORIZON,
     RESYNC_AFTER,
     STAMP_HORIZON,
     InputGate,
@@ -98,6 +99,7 @@ __all__ = [
     "SCHED_ENV",
     "STATE_DIR_ENV",
     "STALE",
+    "AHEAD_HORIZON",
     "STAMP_HORIZON",
     "START_ONLY",
     "STATE_QOS",

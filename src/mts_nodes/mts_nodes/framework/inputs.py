@@ -23,6 +23,14 @@ def finite(*values: float) -> bool:
 # now (a wrong clock, a corrupt or hostile message). Wide enough for a lockstep graph whose
 # /clock runs up to clock_period (<= 1 s) behind the sample stamps.
 STAMP_HORIZON = 2.0
+# s: on the wall clock (real time, the rig) a stamp further than this ahead of the node's
+# clock is not obeyed either. Sender and receiver read one clock (one host, or hosts kept in
+# step by chrony/PTP to well under a millisecond) and a message only ages in transit, so a
+# stamp from the future is a wrong clock or a forged message: one stamped +1.9 s used to take
+# the drive over (0.25 m/s) and lock the real commander out, edges stamped +1.9 s blinded
+# the estimator. 20 ms is 10 periods of the 500 Hz loop. On sim time the samples may run up
+# to clock_period ahead of /clock, and STAMP_HORIZON bounds both sides.
+AHEAD_HORIZON = 0.02
 # s (wall): a stream whose every sample has been "backwards" this long is taken up again.
 RESYNC_AFTER = 0.5
 
@@ -33,9 +41,10 @@ class InputGate:
 
     * its values are not all finite (``nonfinite``);
     * with ``clock`` (the node's rclpy Clock, or a function giving now in s): its stamp t (s)
-      is more than ``horizon`` from the clock's now, far future or far past (``far``; default
-      name: ``backwards`` with "backwards" replaced by "far"). Skipped while the clock reads 0
-      (sim time before the first /clock). Such a stamp never becomes ``last_t``;
+      is more than ``horizon`` behind the clock's now, or ahead of it by more than ``ahead``
+      (default: AHEAD_HORIZON on an rclpy clock not on sim time, else ``horizon``) (``far``;
+      default name: ``backwards`` with "backwards" replaced by "far"). Skipped while the
+      clock reads 0 (sim time before the first /clock). Such a stamp never becomes ``last_t``;
     * its stamp is earlier than the last one accepted (``backwards``). A stream that stays
       backwards, every sample dropped so for ``resync_after`` wall seconds, is taken up
       again at its current stamp (counted ``resync``, default "backwards" -> "resync"): a
@@ -50,6 +59,7 @@ class InputGate:
     resync: str = ""
     clock: Clock | Callable[[], float] | None = None
     horizon: float = STAMP_HORIZON
+    ahead: float | None = None
     resync_after: float = RESYNC_AFTER
     last_t: float = field(default=-math.inf, init=False)
     _backwards_since: float | None = field(default=None, init=False)  # monotonic s of the first drop in a row
@@ -58,12 +68,21 @@ class InputGate:
         self.far = self.far or self.backwards.replace("backwards", "far")
         self.resync = self.resync or self.backwards.replace("backwards", "resync")
 
+    def ahead_limit(self) -> float:
+        """s a stamp may be ahead of the clock's now (see the class)."""
+        if self.ahead is not None:
+            return self.ahead
+        if isinstance(self.clock, Clock) and not getattr(self.clock, "ros_time_is_active", False):
+            return AHEAD_HORIZON
+        return self.horizon
+
     def off_clock(self, t: float) -> bool:
-        """True when stamp t (s) is more than ``horizon`` from the clock's now."""
+        """True when stamp t (s) is more than ``horizon`` behind the clock's now or more than
+        ``ahead_limit()`` ahead of it."""
         if self.clock is None:
             return False
         now = clock_seconds(self.clock.now()) if isinstance(self.clock, Clock) else self.clock()
-        return now != 0 and abs(t - now) > self.horizon
+        return now != 0 and (now - t > self.horizon or t - now > self.ahead_limit())
 
     def accept(self, t: float, *values: float) -> bool:
         if not finite(t, *values):
