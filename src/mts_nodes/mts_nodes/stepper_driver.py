@@ -31,8 +31,8 @@ Safety invariants (docs/drivers.md):
   (``wall_timeout``): no command for that long disables the output at once, whatever the
   node's clock does (sim time stalled, system clock stepped back); use_sim_time cannot be
   changed at runtime;
-* commands are checked by framework.InputGate (not finite, stamp off the node's clock by more
-  than STAMP_HORIZON, going backwards; a zero stamp counts as "now"); commands beyond
+* commands are checked by framework.InputGate (not finite, stamp more than STAMP_HORIZON
+  behind the node's clock or AHEAD_HORIZON ahead of it on the wall clock, going backwards; a zero stamp counts as "now"); commands beyond
   max_speed, or below 0 unless ``allow_reverse``, are clipped and counted.
 """
 
