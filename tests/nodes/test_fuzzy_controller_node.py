@@ -104,3 +104,57 @@ def test_lockstep_computes_once_per_paired_stamp_and_stamps_the_command(probe) -
             _spin(node)()
         assert [c.header.stamp.nanosec for c in got["cmd"]] == [2_000_000 * k for k in range(1, 6)]
         assert all(not s.stale_input for s in got["state"])
+
+
+def test_a_paused_estimators_backlog_never_stamps_a_command_before_the_last_one(probe) -> None:
+    """Issue 26, item 12: an estimator paused (SIGSTOP) for 0.3-1 s delivers its backlog of
+    sheet/states late; meanwhile the controller's keepalives, stamped now, fed the driver.
+    Answering the backlog with commands stamped with its old stamps made the driver drop them
+    as "backwards" (116 of 196) and its watchdog stop the motor with the sheet in the nip.
+    Here the probe is the estimator: 0.4 s of samples held back and then delivered at once,
+    then fresh ones. The commands' stamps never go backwards, the pause is bridged by
+    keepalives, and control resumes on the fresh samples."""
+    import time
+
+    node, got, sheet, rollers = probe
+    sec = lambda t: t.sec + t.nanosec * 1e-9  # noqa: E731
+
+    def run_for(seconds: float, deliver: bool, held: list[Time]) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            now = node.get_clock().now().to_msg()
+            rollers.publish(_rollers(now, 0.06, 0.058))
+            if deliver:
+                sheet.publish(_sheet(now, 0.058))
+            else:
+                held.append(now)
+            rclpy.spin_once(node, timeout_sec=0.002)
+
+    with processes(start_node("fuzzy_controller", {"controller": "fuzzy2", "target_speed": 0.06})):
+        wait_for(lambda: len(got["cmd"]) >= 2, 20.0, _spin(node), "keepalive commands")
+        run_for(0.5, True, [])
+        wait_for(lambda: any(not s.stale_input for s in got["state"]), 10.0, _spin(node), "control")
+        held: list[Time] = []
+        run_for(0.4, False, held)  # paused: sampled, not delivered
+        for st in held:  # resumed: the backlog at once
+            sheet.publish(_sheet(st, 0.058))
+        n_resume = len(got["cmd"])
+        run_for(0.5, True, [])
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+    stamps = [sec(c.header.stamp) for c in got["cmd"]]
+    dropped, newest = 0, float("-inf")
+    for t in stamps:  # what the driver's InputGate drops as "backwards"
+        if t < newest:
+            dropped += 1
+        newest = max(newest, t)
+    assert dropped == 0, f"{dropped} of {len(stamps)} commands stamped before one already sent"
+    # the pause bridged: no gap between the commands' stamps the driver's 100 ms watchdog trips on
+    during = [t for t in stamps if sec(held[0]) - 0.05 < t < sec(held[-1]) + 0.05]
+    gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
+    assert len(during) > 5 and max(gaps) < 0.1, (
+        f"{len(during)} commands, largest gap {max(gaps, default=0):.3f} s"
+    )
+    fresh = [s for s in got["state"][n_resume:] if not s.stale_input]
+    assert fresh, "control never resumed on the fresh samples"

@@ -8,9 +8,15 @@ backwards, not finite). Timing (docs/graph.md):
 
 * lockstep (``use_sim_time`` true): computes exactly once per sample, when it holds both
   sheet/state and rollers/surface_speeds with the same stamp, and stamps the command with it;
-* real time: answers each sheet/state with the newest roller speeds; a watchdog timer also
-  publishes the (stale) feedforward whenever no sheet/state arrived for ``stale_timeout``, so
-  the stepper driver's command watchdog stays fed while the node runs.
+* real time: answers each sheet/state with the newest roller speeds, stamping the command
+  with the sheet's stamp (the stamp of the sample it answers: sim_plant measures the loop's
+  latency by it); a keepalive timer also publishes the (stale) feedforward, stamped now,
+  whenever nothing was published for ``keepalive_period``, so the stepper driver's command
+  watchdog stays fed while the node runs. A command is never stamped before the last one: a
+  sheet/state stamped before the last command sent (the backlog of an estimator that was
+  paused while the keepalives ran) is taken as the newest sheet sample but answered by no
+  command (``late_sheet_state``). Answered, its old stamp made the driver drop it as
+  "backwards" and trip its watchdog with the sheet in the nip.
 
 Service ``~/set_target_speed`` (SetTargetSpeed; private: /<ns>/fuzzy_controller/set_target_speed)
 sets the target; the parameter
@@ -125,6 +131,7 @@ class FuzzyController(Node):
             self.diag, "nonfinite_roller_speed", "backwards_roller_stamp", clock=clock
         )
         self._last_publish_wall = 0.0
+        self._last_command_t = -math.inf  # s, real time: the stamp of the last command sent
         self.cmd_pub = self.create_publisher(SpeedCommand, "feed/speed_command", COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
         self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
@@ -188,6 +195,11 @@ class FuzzyController(Node):
             self._try_lockstep(self._pending_sheet, msg.header.stamp, s)
         else:
             self._sheet = s
+            if t < self._last_command_t:
+                # older than a command already sent (a keepalive while this input was late):
+                # the moment it answers has passed; the next keepalive or sample uses it
+                self.diag.count("late_sheet_state")
+                return
             self._compute(t, msg.header.stamp)
 
     def _on_rollers(self, msg: RollerSpeeds) -> None:
@@ -235,6 +247,7 @@ class FuzzyController(Node):
         self.state_pub.publish(STATE(st, stamp))
         if not self.lockstep:
             self._last_publish_wall = clock_seconds(self._wall.now())
+            self._last_command_t = max(self._last_command_t, t)
         self._update_diag(st)
 
     def _update_diag(self, st: ControlStep | None) -> None:
