@@ -106,6 +106,7 @@ def test_lockstep_computes_once_per_paired_stamp_and_stamps_the_command(probe) -
         assert all(not s.stale_input for s in got["state"])
 
 
+@pytest.mark.realtime  # the keepalives' cadence is a wall-clock budget: run alone
 def test_a_paused_estimators_backlog_never_stamps_a_command_before_the_last_one(probe) -> None:
     """Issue 26, item 12: an estimator paused (SIGSTOP) for 0.3-1 s delivers its backlog of
     sheet/states late; meanwhile the controller's keepalives, stamped now, fed the driver.
