@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import collections
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -16,6 +17,7 @@ from mts_bringup.ament import executable
 from mts_bringup.graph import ProcessSpec
 
 PARAMETERS_REFUSED = 2  # a node's exit status when it refuses its parameters at start-up
+STACKS_GRACE = 1.0  # s between the SIGUSR1 that asks a hung process for its stacks and the SIGKILL
 
 
 class Proc:
@@ -119,8 +121,16 @@ class Proc:
         try:
             rc = self.popen.wait(timeout)
         except subprocess.TimeoutExpired:
-            self.popen.kill()
-            rc = self.popen.wait()
+            # past its grace: SIGUSR1 first, which a node process answers by printing every
+            # thread's stack (run_nodes registers it with faulthandler, in C: it works even
+            # if the process is stuck holding the GIL), so the log shows where it hung; then
+            # SIGKILL
+            try:
+                self.popen.send_signal(signal.SIGUSR1)
+                rc = self.popen.wait(STACKS_GRACE)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                self.popen.kill()
+                rc = self.popen.wait()
         if self._thread:
             self._thread.join(timeout=2.0)
         return rc

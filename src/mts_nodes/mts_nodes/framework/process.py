@@ -225,6 +225,10 @@ def run_nodes(
     (``apply_realtime_scheduling``).
     """
     global _STOP
+    # SIGUSR1 prints every thread's stack and goes on (the launcher asks a process that
+    # outlived its stop grace, just before it kills it); a fatal signal prints them too
+    faulthandler.enable()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = _STOP = _Stop()
     signal.signal(signal.SIGINT, stop)
