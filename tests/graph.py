@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -87,6 +88,14 @@ def read_until_graph_up(proc: subprocess.Popen[bytes], lines: list[str], timeout
         if "graph up" in lines[-1] or time.monotonic() > end:
             break
     assert any("graph up" in line for line in lines), "\n".join(lines[-40:])
+
+
+def stopped_in_order(lines: list[str]) -> list[tuple[int, str]]:
+    """The processes an `mts launch` says it stopped ("stopped NAME (exit N)"), in the order
+    it stopped them: (index of the line in ``lines``, NAME)."""
+    return [
+        (i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))
+    ]
 
 
 def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout: float = 10.0) -> int:

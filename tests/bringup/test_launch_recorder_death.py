@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from tests.graph import read_until_graph_up  # noqa: E402
+from tests.graph import read_until_graph_up, stopped_in_order  # noqa: E402
 
 pytestmark = pytest.mark.graph
 WS = Path(__file__).resolve().parents[2]
@@ -45,7 +45,7 @@ def test_a_recorder_killed_under_mts_launch_ends_the_run_motor_first_with_exit_1
     print(f"recorder SIGKILL -> mts launch exited {proc.returncode} after {took:.1f} s")
     assert proc.returncode == 1, text[-3000:]
     assert "bag_recorder exited with -9" in text and "the run ended (motor first)" in text, text[-3000:]
-    stops = [m.group(1) for line in lines if (m := re.search(r"stopped (\w+) \(exit", line))]
+    stops = [name for _, name in stopped_in_order(lines)]
     assert stops and stops[0] == "stepper_driver", f"the motor did not stop first: {stops}"
     # (13.6 s on a quiet machine: each node is stopped in turn, the motor first; the bound is
     # for a loaded one)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import io
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -35,7 +34,7 @@ from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import ControllerState, PlantTruth, StepperOutput  # noqa: E402
-from tests.graph import read_until_graph_up  # noqa: E402
+from tests.graph import read_until_graph_up, stopped_in_order  # noqa: E402
 
 # realtime: its assertions are wall-clock figures; `mts test` runs these alone, after the rest
 pytestmark = [pytest.mark.graph, pytest.mark.realtime]
@@ -228,9 +227,7 @@ def test_sigterm_to_mts_launch_stops_the_motor_first_and_closes_a_readable_bag(t
             proc.wait()
     text = "\n".join(lines)
     assert proc.returncode == 0, text[-4000:]
-    stops = [
-        (i, m.group(1)) for i, line in enumerate(lines) if (m := re.search(r"stopped (\w+) \(exit", line))
-    ]
+    stops = stopped_in_order(lines)
     assert stops and stops[0][1] == "stepper_driver", f"first stop was not the motor: {stops}"
     motor_off = next(i for i, line in enumerate(lines) if "deactivated (motor stopped)" in line)
     assert motor_off < stops[0][0]

@@ -39,7 +39,6 @@ Safety invariants (docs/drivers.md):
 from __future__ import annotations
 
 import math
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -69,7 +68,6 @@ from mts_nodes.framework import (
     ERROR,
     OK,
     SAMPLE_QOS,
-    STATE_DIR_ENV,
     WARN,
     DeviceNode,
     InputGate,
@@ -79,6 +77,7 @@ from mts_nodes.framework import (
     run,
     stamp_to_ns,
     stamp_to_sec,
+    state_file,
 )
 
 BACKENDS = ("sim", "pwm_sysfs")
@@ -521,10 +520,7 @@ class StepperDriver(DeviceNode):
 
 def _latch_path(param: str, fqn: str) -> Path | None:
     """latch_file, or the launch's state directory's file for this node, or None."""
-    if param:
-        return Path(param)
-    state_dir = os.environ.get(STATE_DIR_ENV, "")
-    return Path(state_dir) / (fqn.strip("/").replace("/", ".") + ".latch") if state_dir else None
+    return Path(param) if param else state_file(fqn, ".latch")
 
 
 def main(args: list[str] | None = None) -> int:

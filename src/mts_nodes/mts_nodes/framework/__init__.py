@@ -62,6 +62,7 @@ from mts_nodes.framework.params import (
     Parameters,
     param_type_name,
     regex_check,
+    state_file,
 )
 from mts_nodes.framework.process import (
     SCHED_ENV,
@@ -111,6 +112,7 @@ __all__ = [
     "adapted_qos",
     "answer_invalid_transitions",
     "uninterruptible",
+    "state_file",
     "autostart_param",
     "apply_realtime_scheduling",
     "clock_seconds",

@@ -272,11 +272,16 @@ class Parameters:
         return SetParametersResult(successful=True)
 
 
-def _kept_file(node: Node) -> Path | None:
+def state_file(fqn: str, suffix: str) -> Path | None:
+    """The file in the launch's state directory (``MTS_STATE_DIR``) where the node ``fqn``
+    keeps a state of its own (``suffix``: ".params.yaml", ".latch"), or None outside the
+    launcher: /rig/stepper_driver -> <state dir>/rig.stepper_driver.latch."""
     state_dir = os.environ.get(STATE_DIR_ENV, "")
-    if not state_dir:
-        return None
-    return Path(state_dir) / (node.get_fully_qualified_name().strip("/").replace("/", ".") + ".params.yaml")
+    return Path(state_dir) / (fqn.strip("/").replace("/", ".") + suffix) if state_dir else None
+
+
+def _kept_file(node: Node) -> Path | None:
+    return state_file(node.get_fully_qualified_name(), ".params.yaml")
 
 
 def param_type_name(t: int) -> str:
