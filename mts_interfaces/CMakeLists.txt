@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlantTruth.msg"
   "msg/RollerSpeeds.msg"
   "msg/Segment.msg"
+  "msg/DriveHeartbeat.msg"
   "srv/SetTargetSpeed.srv"
   "srv/CalibrateSpan.srv"
   DEPENDENCIES builtin_interfaces std_msgs

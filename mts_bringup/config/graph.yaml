@@ -28,8 +28,8 @@ arguments:
 # Which nodes each profile starts, in start order. Stopping goes motor first, then the
 # reverse of this order, and the recorder last.
 profiles:
-  sim: [sim_plant, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
-  rig: [stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
+  sim: [sim_plant, power_stage, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
+  rig: [power_stage, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
   replay: [bag_player]
 
 # Nodes added when a boolean launch argument is true.
@@ -72,8 +72,8 @@ plant_profiles:
 
 # Per-backend choice of each driver's `backend` parameter.
 backends:
-  sim: {stepper_driver: sim, encoder_reader: sim, load_cell_reader: sim, line_velocity_estimator: sim}
-  hw: {stepper_driver: pwm_sysfs, encoder_reader: counter_sysfs, load_cell_reader: iio_sysfs, line_velocity_estimator: gpio}
+  sim: {power_stage: sim, stepper_driver: sim, encoder_reader: sim, load_cell_reader: sim, line_velocity_estimator: sim}
+  hw: {power_stage: pwm_sysfs, stepper_driver: pwm_sysfs, encoder_reader: counter_sysfs, load_cell_reader: iio_sysfs, line_velocity_estimator: gpio}
 
 nodes:
   sim_plant:
@@ -92,6 +92,15 @@ nodes:
       lockstep: $(lockstep)
       start_on_request: $(lockstep)   # the runner releases it once the recorder listens
       autofeed: true
+  power_stage:
+    # the supervisor outside the driver: switches the power stage off within 200 ms when the
+    # driver's heartbeat stops or its process dies. Never composed: it must outlive the driver.
+    package: mts_nodes
+    executable: power_stage
+    sched_priority: 46   # above the driver it watches
+    respawn: true
+    parameters:
+      heartbeat_timeout: 0.15
   stepper_driver:
     package: mts_nodes
     executable: stepper_driver

@@ -6,6 +6,7 @@ package_name = "mts_nodes"
 NODES = {
     "sim_plant": "mts_nodes.sim_plant:main",
     "stepper_driver": "mts_nodes.stepper_driver:main",
+    "power_stage": "mts_nodes.power_stage:main",
     "encoder_reader": "mts_nodes.encoder_reader:main",
     "load_cell_reader": "mts_nodes.load_cell_reader:main",
     "line_velocity_estimator": "mts_nodes.line_velocity_estimator:main",

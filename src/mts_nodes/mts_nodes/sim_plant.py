@@ -1,6 +1,7 @@
 """sim_plant: the simulated rig at the device level (mts_core.plant.Plant behind topics).
 
-Subscribes sim/stepper (mts_interfaces/StepperOutput: the drive's step rate and enable).
+Subscribes sim/stepper (mts_interfaces/StepperOutput: the drive's step rate and enable) and
+sim/power_stage (std_msgs/Bool, latched: the power-stage supervisor's hold on the drive).
 Publishes, per sample period: sim/encoders (EncoderCounts, x4 uint32 counters "driving",
 "driven"), sim/line_edges (LineEdgeArray, every sample, even empty), sim/truth (PlantTruth), and
 sim/load_cells (LoadCellRaw "left", "right", HX711 counts, at the ADC's 80 Hz). Service
@@ -20,8 +21,7 @@ Modes:
   publishes their edges together (``late_ticks`` on /diagnostics), one that comes sooner than
   a quarter period after the last waits for the next. (Clamping the step instead lost the
   late interval: every later edge stamp jumped by it, a stall the sheet never had, which the
-  estimator read as a stop.) After 0.5 s without an output the drive counts as disabled.
-  Stamps: wall clock.
+  estimator read as a stop.) Stamps: wall clock.
 * free running (``lockstep: false``, ``realtime: false``): as fast as possible on /clock with
   the latest StepperOutput (open-loop sweeps).
 
@@ -31,6 +31,13 @@ time since the sample's stamp; in lockstep, the wall time since the sample was p
 p50, p99 and max over the last ``latency_window`` s of samples are on /diagnostics
 (``loop_latency_*_ms``): the time from a device sample to the actuation it causes, measured
 where the hardware would feel it.
+
+The drive's power stage keeps its last output, as the rig's does: a drive whose driver died
+or hung goes on at its last step rate (the PWM peripheral keeps pulsing). Only
+sim/power_stage false (from the power_stage supervisor, when the driver's heartbeat stops or
+its process exits) cuts it, until true again; ``power_stage_cuts`` on /diagnostics counts
+them. (The plant used to take a drive silent for 0.5 s as disabled, which hid from every
+simulated test that nothing outside the driver stopped the rig's motor.)
 
 A sim/stepper step rate beyond ``max_full_step_rate`` is clamped and counted, a microstep
 setting that is not a power of two in 1..256 dropped and counted.
@@ -57,10 +64,12 @@ from mts_core.scenarios import SCENARIOS, PlantEvents, scenario
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from mts_interfaces.msg import EncoderCounts, LineEdge, LineEdgeArray, LoadCellRaw, PlantTruth, StepperOutput
 from mts_nodes.framework import (
+    LATCHED_QOS,
     OK,
     SAMPLE_QOS,
     WARN,
@@ -75,8 +84,6 @@ from mts_nodes.framework import (
     sec_to_stamp,
     stamp_to_sec,
 )
-
-STALE_OUTPUT = 0.5  # s (wall), real-time mode: no StepperOutput this long = drive disabled
 
 
 def default_config_file() -> str:
@@ -200,6 +207,9 @@ class SimPlant(Node):
         self.pub_truth = self.create_publisher(PlantTruth, "sim/truth", SAMPLE_QOS)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", SAMPLE_QOS) if self._on_clock() else None
         self.create_subscription(StepperOutput, "sim/stepper", self._on_stepper, SAMPLE_QOS)
+        self.power_stage = True  # the supervisor's hold: false cuts the drive whatever it outputs
+        self.power_stage_cuts = 0
+        self.create_subscription(Bool, "sim/power_stage", self._on_power_stage, LATCHED_QOS)
         self.create_service(Trigger, "sim/feed_sheet", self._on_feed)
         self.create_service(Trigger, "sim/start", self._on_start)
         self.released = not bool(p["start_on_request"])
@@ -214,7 +224,6 @@ class SimPlant(Node):
         self._gate = InputGate(self.diag, "stepper_not_finite", "stepper_stamp_backwards",
                                far="stepper_stamp_off_clock", resync="stepper_stamp_resync",
                                clock=lambda: self._now() if self.started or not self.lockstep else 0.0)  # fmt: skip
-        self.last_output_wall = -math.inf
         self.stalls = 0
         self.samples = 0
         self.last_sample_stamp = 0.0  # s, the stamp of the newest sample published
@@ -303,7 +312,6 @@ class SimPlant(Node):
         self.enabled = bool(msg.enabled)
         self.last_stamp = stamp
         now = time.monotonic()
-        self.last_output_wall = now
         self.seen_output = True
         if stamp > self._latency_stamp and stamp > 0.0:
             # the first output answering a sample: the loop's latency, where the rig feels it
@@ -322,6 +330,17 @@ class SimPlant(Node):
         elif stamp >= self.plant.t - 1e-9:
             self._advance()
 
+    def _on_power_stage(self, msg: Bool) -> None:
+        on = bool(msg.data)
+        if self.power_stage and not on:
+            self.power_stage_cuts += 1
+        self.power_stage = on
+
+    @property
+    def drive_enabled(self) -> bool:
+        """The drive's last output is on and the power stage lets it through."""
+        return self.enabled and self.power_stage
+
     # --- stepping ------------------------------------------------------------------------
     def _watchdog(self) -> None:
         if not self.started:
@@ -338,7 +357,7 @@ class SimPlant(Node):
         if elapsed < 0.25 * self.dt:
             return  # a timer catching up: the next tick integrates this interval too
         self._last_tick = now
-        enabled = self.enabled and now - self.last_output_wall < STALE_OUTPUT
+        enabled = self.drive_enabled
         f_sheet = self.events.apply(self.plant)
         n = max(1, math.ceil(elapsed / (2.0 * self.dt) - 1e-9))
         rate = self.step_rate if enabled else 0.0
@@ -360,7 +379,7 @@ class SimPlant(Node):
 
     def _advance(self) -> None:
         f_sheet = self.events.apply(self.plant)
-        sample = self.plant.step(self.step_rate, self.enabled, self.dt, sheet_force=f_sheet)
+        sample = self.plant.step(self.step_rate, self.drive_enabled, self.dt, sheet_force=f_sheet)
         self.waiting_since = time.monotonic()
         self._publish(sample, sample.t)
 
@@ -402,6 +421,8 @@ class SimPlant(Node):
             "last_sample_stamp": f"{self.last_sample_stamp:.9f}",
             "mode": "lockstep" if self.lockstep else ("realtime" if self.params["realtime"] else "free"),
             "lockstep_stalls": self.stalls,
+            "power_stage": "on" if self.power_stage else "off",
+            "power_stage_cuts": self.power_stage_cuts,
             "sheet_id": self.plant.sheet_id,
             "lost_steps": self.plant.lost_steps,
             "real_time_factor": f"{self.plant.t / max(time.monotonic() - self._wall0, 1e-9):.2f}",

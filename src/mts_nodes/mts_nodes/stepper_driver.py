@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from mts_core.devices.power_stage import HEARTBEAT_PERIOD, process_identity
 from mts_core.devices.pwm_sysfs import PwmStepper
 from mts_core.devices.stepper import (
     ACCEL_LIMIT,
@@ -63,7 +64,7 @@ from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_srvs.srv import SetBool, Trigger
 
-from mts_interfaces.msg import SpeedCommand, StepperOutput
+from mts_interfaces.msg import DriveHeartbeat, SpeedCommand, StepperOutput
 from mts_nodes.framework import (
     ERROR,
     OK,
@@ -125,8 +126,7 @@ PARAMS = [
 ]  # fmt: skip
 
 
-# s (wall): an unchanged output is repeated on the tick at least this often (the plant takes a
-# drive silent for 0.5 s as disabled; a hardware backend re-asserts its state)
+# s (wall): an unchanged output is repeated on the tick at least this often
 TICK_HEARTBEAT = 0.05
 
 
@@ -168,6 +168,9 @@ class _PwmBackend:
     def apply(self, state: StepperState, command_stamp: Time, microsteps: int) -> None:
         self._dev.apply(state.step_rate, state.enabled)
 
+    def reassert(self) -> None:
+        self._dev.reassert()
+
     def close(self) -> None:
         self._dev.close()
 
@@ -198,6 +201,10 @@ class StepperDriver(DeviceNode):
         self._backstop_timer: Any = None
         self.backstop_trips = 0
         self._last_tick_output = -math.inf
+        # the power-stage supervisor's sign of life, in every state, on the steady clock
+        self._identity = process_identity()
+        self._heartbeat_pub = self.create_publisher(DriveHeartbeat, "~/heartbeat", SAMPLE_QOS)
+        self.create_timer(HEARTBEAT_PERIOD, self._heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
@@ -394,6 +401,7 @@ class StepperDriver(DeviceNode):
         # before stays latched for the next process of this launch
         self._write_latch(running=False)
         self._stop_output("shutdown")
+        self._heartbeat("shutdown")  # the supervisor then reads this process's exit as a clean stop
         if self._sim_pub is not None:
             # the process exits next: make sure the plant got the "disabled" output
             self._sim_pub.wait_for_all_acked(Duration(seconds=0.5))
@@ -401,6 +409,26 @@ class StepperDriver(DeviceNode):
         self.get_logger().info("output disabled (stop signal)")
 
     # -- callbacks ---------------------------------------------------------------------
+    def _heartbeat(self, stage: str | None = None) -> None:
+        """Tell the power-stage supervisor (power_stage) this process is alive, and in what
+        state its output is; on the PWM backend also write the enable again, which the
+        supervisor switched off if this process went silent."""
+        msg = DriveHeartbeat()
+        msg.header.stamp = Clock(clock_type=ClockType.SYSTEM_TIME).now().to_msg()
+        msg.pid = self._identity.pid
+        msg.start_time = self._identity.start_time
+        msg.boot_id = self._identity.boot_id
+        msg.stage = stage or self.stage
+        msg.enabled = bool(self._last_state.enabled)
+        msg.step_rate = float(self._last_state.step_rate)
+        self._heartbeat_pub.publish(msg)
+        if stage is None and isinstance(self.backend, _PwmBackend) and self.stage == "active":
+            try:
+                self.backend.reassert()
+            except DeviceError as e:
+                self.diag.count("device_write_error")
+                self.get_logger().error(str(e))
+
     @property
     def backstop_timeout(self) -> float:
         """s of steady wall time without a command after which the backstop disables."""

@@ -120,6 +120,12 @@ class PwmStepper:
         write_text(self.pwm_dir / "enable", 0)
         self._enabled = False
 
+    def reassert(self) -> None:
+        """Write the enable state again: the power-stage supervisor writes enable=0 when this
+        process falls silent; once it is heard again, its running output comes back here."""
+        if self._open and self._enabled:
+            write_text(self.pwm_dir / "enable", 1)
+
     def apply(self, step_rate: float, enabled: bool = True) -> PwmOutput:
         """Drive ``step_rate`` microsteps/s (signed, + = feeding); stop if 0 or not enabled."""
         if not self._open:
