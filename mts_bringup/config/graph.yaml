@@ -32,6 +32,12 @@ profiles:
   rig: [power_stage, stepper_driver, encoder_reader, load_cell_reader, line_velocity_estimator, slip_monitor, fuzzy_controller]
   replay: [bag_player]
 
+# Nodes left out in lockstep. The power-stage supervisor switches the drive off when the
+# driver falls silent for 0.15 s of wall time; in lockstep the simulated world advances only
+# when the driver answers, so a dead or hung driver stops sim time itself (the plant reports
+# a stall), and a wall-clock cut would make a run depend on the machine's load.
+not_in_lockstep: [power_stage]
+
 # Nodes added when a boolean launch argument is true.
 optional:
   live_view: foxglove_bridge

@@ -427,6 +427,8 @@ def load_graph(
             "plant, or leave use_sim_time false"
         )
     names = list(profiles[profile])
+    if lockstep:
+        names = [n for n in names if n not in (doc.get("not_in_lockstep") or [])]
     for arg_name, node_name in (doc.get("optional") or {}).items():
         if parse_scalar(args.get(arg_name, "false")) is True and node_name not in names:
             names.append(node_name)

@@ -71,8 +71,11 @@ def test_lockstep_composes_the_rig_and_leaves_the_recorder_alone() -> None:
     assert all(not p.container for p in load_graph("sim", {"lockstep": "true", "compose": "false"}).processes)
     # the rig profile composes its drivers, and its containers may respawn
     rig = load_graph("rig", {"compose": "true"}).processes
-    assert [p.name for p in rig] == ["rig_container", "monitor_container"]
-    assert all(p.respawn for p in rig) and rig[0].motor and not rig[1].motor
+    # the power-stage supervisor is never composed: it must outlive the driver it watches
+    assert [p.name for p in rig] == ["power_stage", "rig_container", "monitor_container"]
+    assert all(p.respawn for p in rig) and rig[1].motor and not rig[0].motor and not rig[2].motor
+    sim = [p.name for p in load_graph("sim").processes]
+    assert sim.index("power_stage") < sim.index("stepper_driver")  # up first, stopped after it
 
 
 def test_bad_compose_value_is_refused_by_name() -> None:
@@ -187,6 +190,7 @@ def test_realtime_scheduling_is_for_the_rigs_loop_and_the_recorder() -> None:
     rig = prio("rig")
     assert rig["fuzzy_controller"] == rig["line_velocity_estimator"] == rig["encoder_reader"] == 40
     assert rig["stepper_driver"] == 45, "the drive's watchdog outranks the loop it guards"
+    assert rig["power_stage"] == 46, "the power stage's supervisor outranks the driver it watches"
     assert rig["bag_recorder"] == 20 and rig["slip_monitor"] == rig["load_cell_reader"] == 0
     assert set(prio("sim").values()) == {0}, "a simulation on a desk asks for it"
     assert prio("sim", realtime="true")["sim_plant"] == 40
