@@ -222,9 +222,13 @@ def test_node_and_topic_listings_and_info(sim: Path) -> None:
     lines = info.stdout.splitlines()
     assert lines[0] == "/rig/stepper_driver" and lines[1] == "  Subscribers:"
     assert "    /rig/feed/speed_command: mts_interfaces/msg/SpeedCommand" in lines
-    assert "    /rig/stepper_driver/emergency_stop: std_srvs/srv/Trigger" in lines
+    assert "    /rig/stepper_driver/enable: std_srvs/srv/SetBool" in lines
     for section in ("  Publishers:", "  Service Servers:", "  Service Clients:", "  Action Servers:"):
         assert section in lines
+    # the e-stop has a node (and a thread) of its own, ahead of the driver's queue
+    estop = mts("node", "info", "/rig/stepper_driver_estop").stdout.splitlines()
+    assert "    /rig/stepper_driver/emergency_stop: std_srvs/srv/Trigger" in estop
+    assert "    /rig/estop: std_msgs/msg/Bool" in estop
     # discovery is asynchronous: on a loaded machine (another worker's graphs) one call can
     # settle before the busiest nodes' endpoints are known; a later call sees them
     topics = until_output(

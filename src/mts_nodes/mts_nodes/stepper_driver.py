@@ -12,8 +12,11 @@ The behaviour (ramp, speed limit, watchdog, enable, e-stop) is mts_core.devices.
 Lifecycle: configure opens the device, activate starts output, deactivate disables it at once,
 cleanup releases the device. ``autostart: true`` configures and activates at start.
 Services, private (``~/enable`` is /<ns>/<node name>/enable, so a second driver under another
-name has its own): stepper_driver/enable (std_srvs/SetBool),
-stepper_driver/emergency_stop (Trigger).
+name has its own): stepper_driver/enable (std_srvs/SetBool), stepper_driver/emergency_stop
+(Trigger). The e-stop (that service and the latched topic ``estop``, std_msgs/Bool, true =
+pressed) is served by a node of its own, ``stepper_driver_estop``, on a thread and executor of
+its own, ahead of the command traffic (_EstopPath). ``stepper_driver/heartbeat``
+(DriveHeartbeat, 20 ms, steady clock) tells the power_stage supervisor this process is alive.
 
 Safety invariants (docs/drivers.md):
 
@@ -38,11 +41,16 @@ Safety invariants (docs/drivers.md):
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
+import rclpy
 from builtin_interfaces.msg import Time
 from mts_core.devices.power_stage import HEARTBEAT_PERIOD, process_identity
 from mts_core.devices.pwm_sysfs import PwmStepper
@@ -61,18 +69,23 @@ from mts_core.devices.stepper import (
 from mts_core.devices.sysfs import DeviceError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 from mts_interfaces.msg import DriveHeartbeat, SpeedCommand, StepperOutput
 from mts_nodes.framework import (
     ERROR,
+    LATCHED_QOS,
     OK,
     SAMPLE_QOS,
     WARN,
     DeviceNode,
     InputGate,
     Param,
+    apply_realtime_scheduling,
     autostart_param,
     clock_seconds,
     run,
@@ -130,6 +143,76 @@ PARAMS = [
 TICK_HEARTBEAT = 0.05
 
 
+# The e-stop's request queue: every caller of a burst is answered (rclpy's default, 10, left
+# 89 of 100 parallel calls unanswered); an e-stop is idempotent, so a deep queue costs nothing.
+ESTOP_SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                               reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+
+# s: how long a busy thread keeps the interpreter from a waiting one (Python's default 5 ms).
+# The e-stop thread gives the interpreter up at each system call and waits this long to get
+# it back while the executor's thread is busy: 10-20 hand-overs made an e-stop 60-120 ms.
+ESTOP_SWITCH_INTERVAL = 0.0005
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _locked(fn: F) -> F:
+    """Run a callback under the driver's lock: the e-stop runs on a thread of its own."""
+
+    @functools.wraps(fn)
+    def wrapper(self: StepperDriver, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return fn(self, *args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+class _EstopPath:
+    """The e-stop, served ahead of everything else the driver is asked: a node of its own
+    (``<driver>_estop``, in the driver's namespace) on an executor of its own, spun by a
+    thread of its own. The driver's executor takes events in arrival order, so an e-stop
+    request used to wait behind every queued command (170 ms behind a 2.2 kHz two-publisher
+    flood here, 5 s in the issue's probe) and every queued parameter request. Here it waits
+    only for the driver's lock (one callback) and the interpreter's lock (its switch interval,
+    5 ms). It serves ``<driver>/emergency_stop`` (std_srvs/Trigger; the service keeps the
+    driver's name) and the latched topic ``estop`` (std_msgs/Bool: true = pressed)."""
+
+    def __init__(self, driver: StepperDriver) -> None:
+        ctx = driver.context
+        self.node = rclpy.create_node(f"{driver.get_name()}_estop", namespace=driver.get_namespace(), context=ctx,
+                                      use_global_arguments=False, start_parameter_services=False)  # fmt: skip
+        self.node.create_service(Trigger, f"{driver.get_fully_qualified_name()}/emergency_stop", driver._on_estop,
+                                 qos_profile=ESTOP_SERVICE_QOS)  # fmt: skip
+        self.node.create_subscription(Bool, "estop", driver._on_estop_topic, LATCHED_QOS)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, name="estop", daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        apply_realtime_scheduling()  # this thread, like the executor's, under SCHED_FIFO if asked
+        while not self._stop.is_set() and self.node.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except (ExternalShutdownException, KeyboardInterrupt):
+                break
+            except Exception:  # the context shut down under us
+                if not self.node.context.ok():
+                    break
+                raise
+
+    def close(self) -> None:
+        self._stop.set()
+        if self.thread is not threading.current_thread():
+            self.thread.join(timeout=1.0)
+        try:
+            self.executor.remove_node(self.node)
+            self.node.destroy_node()
+        except Exception:
+            pass
+
+
 class _SimBackend:
     """Publishes the drive output on sim/stepper for sim_plant."""
 
@@ -179,6 +262,8 @@ class StepperDriver(DeviceNode):
     device_params = frozenset(DEVICE_PARAMS)
 
     def __init__(self) -> None:
+        self._lock = threading.RLock()  # before anything can call back
+        sys.setswitchinterval(ESTOP_SWITCH_INTERVAL)
         super().__init__("stepper_driver", PARAMS, hardware_id="stepper")
         self._t0_ns = self.get_clock().now().nanoseconds
         self.backend: _SimBackend | _PwmBackend | None = None
@@ -190,6 +275,8 @@ class StepperDriver(DeviceNode):
         self._stamp = Time()
         self._commanded = False
         self._estop_latched = False  # survives deactivate/activate and cleanup/configure
+        self._estop_pressed = False  # the latched estop topic says true: enable is refused
+        self._pending_log: list[str] = []  # warnings of the e-stop thread, logged by the heartbeat
         self._armed_stamp = -math.inf  # s, node clock at the last activation or enable
         self._last_cmd_wall = -math.inf  # monotonic s of the last accepted command (or enable)
         self._gate = InputGate(self.diag, "nonfinite_command", "command_stamp_backwards",
@@ -206,7 +293,6 @@ class StepperDriver(DeviceNode):
         self._heartbeat_pub = self.create_publisher(DriveHeartbeat, "~/heartbeat", SAMPLE_QOS)
         self.create_timer(HEARTBEAT_PERIOD, self._heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_service(SetBool, "~/enable", self._on_enable)
-        self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.diag.set(OK, "unconfigured")
         self._latch = _latch_path(self.params["latch_file"], self.get_fully_qualified_name())
         restart_reason = self._read_latch()
@@ -215,7 +301,12 @@ class StepperDriver(DeviceNode):
             self.get_logger().warning(
                 f"{restart_reason}: output latched off until stepper_driver/enable true"
             )
+        self._estop_path = _EstopPath(self)
         self.autostart()
+
+    def destroy_node(self) -> Any:
+        self._estop_path.close()
+        return super().destroy_node()
 
     # -- helpers -----------------------------------------------------------------------
     def _read_latch(self) -> str:
@@ -260,6 +351,7 @@ class StepperDriver(DeviceNode):
         self._stamp = now.to_msg()
         return (now.nanoseconds - self._t0_ns) * 1e-9
 
+    @_locked
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         locked = super()._on_change(changes)
         if locked is not None:
@@ -313,6 +405,7 @@ class StepperDriver(DeviceNode):
             self.diag.set(OK, f"{self.stage}, {state.reason}")
 
     # -- lifecycle ---------------------------------------------------------------------
+    @_locked
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.params.values
         try:
@@ -329,6 +422,7 @@ class StepperDriver(DeviceNode):
         self.diag.hardware_id = f"stepper/{p['backend']}"
         return TransitionCallbackReturn.SUCCESS
 
+    @_locked
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         assert self.logic is not None
         self.logic.reset(self._now())
@@ -362,6 +456,7 @@ class StepperDriver(DeviceNode):
         self._now()
         self._output(StepperState(0.0, 0.0, False, reason))
 
+    @_locked
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("inactive")
         self._write_latch(running=False)
@@ -376,23 +471,27 @@ class StepperDriver(DeviceNode):
             self.backend = None
         self.logic = None
 
+    @_locked
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("unconfigured")
         self._release()
         self.diag.set(OK, "unconfigured")
         return TransitionCallbackReturn.SUCCESS
 
+    @_locked
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("shutdown")
         self._release()
         self._write_latch(running=False)
         return TransitionCallbackReturn.SUCCESS
 
+    @_locked
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop_output("error")
         self._release()
         return TransitionCallbackReturn.SUCCESS
 
+    @_locked
     def safe_stop(self) -> None:
         """SIGINT/SIGTERM: disable the output at once (no ramp), then release the device."""
         if self.logic is not None:
@@ -409,10 +508,13 @@ class StepperDriver(DeviceNode):
         self.get_logger().info("output disabled (stop signal)")
 
     # -- callbacks ---------------------------------------------------------------------
+    @_locked
     def _heartbeat(self, stage: str | None = None) -> None:
         """Tell the power-stage supervisor (power_stage) this process is alive, and in what
         state its output is; on the PWM backend also write the enable again, which the
         supervisor switched off if this process went silent."""
+        while self._pending_log:
+            self.get_logger().warning(self._pending_log.pop(0))
         msg = DriveHeartbeat()
         msg.header.stamp = Clock(clock_type=ClockType.SYSTEM_TIME).now().to_msg()
         msg.pid = self._identity.pid
@@ -440,6 +542,7 @@ class StepperDriver(DeviceNode):
         self._armed_stamp = clock_seconds(self.get_clock().now())
         self._last_cmd_wall = time.monotonic()
 
+    @_locked
     def _on_command(self, msg: SpeedCommand) -> None:
         if self.logic is None or self.stage != "active":
             return
@@ -464,6 +567,7 @@ class StepperDriver(DeviceNode):
         self._commanded = True
         self._output(self.logic.update(t))
 
+    @_locked
     def _on_backstop(self) -> None:
         """Steady wall clock: no command for wall_timeout disables the output at once."""
         lg = self.logic
@@ -485,6 +589,7 @@ class StepperDriver(DeviceNode):
         self._now()
         self._output(lg.update(self._now()))
 
+    @_locked
     def _on_tick(self) -> None:
         if self.logic is None or self.stage != "active":
             return  # a tick queued before a deactivate: the output is already off
@@ -508,14 +613,22 @@ class StepperDriver(DeviceNode):
         self._last_tick_output = time.monotonic()
         self._output(state)
 
+    @_locked
     def _on_ready(self) -> None:
         # lockstep, wall clock: repeat the output until commands flow, so the plant can start
         if self.logic is not None and self.stage == "active" and not self._commanded:
             self._output(self._last_state)
 
+    @_locked
     def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
         if self.logic is None or self.stage != "active":
             resp.success, resp.message = False, f"stepper_driver is {self.stage}, not active"
+            return resp
+        if req.data and self._estop_pressed:
+            resp.success = False
+            resp.message = (
+                f"the e-stop is pressed ({self.get_namespace().rstrip('/')}/estop is true): release it first"
+            )
             return resp
         self.logic.set_enabled(bool(req.data), self._now())
         if req.data:
@@ -532,18 +645,38 @@ class StepperDriver(DeviceNode):
         return resp
 
     def _on_estop(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self._estop("stepper_driver/emergency_stop")
+        resp.success = True
+        resp.message = "output disabled; latched until stepper_driver/enable true"
+        return resp
+
+    def _on_estop_topic(self, msg: Bool) -> None:
+        """The latched estop topic: true (pressed) stops at once and latches, and enable is
+        refused while it stays true; false (released) allows enable again, enabling nothing."""
+        pressed = bool(msg.data)
+        with self._lock:
+            self._estop_pressed = pressed
+            self.diag.kv["estop_pressed"] = str(pressed)
+        if pressed:
+            self._estop("the estop topic")
+
+    @_locked
+    def _estop(self, source: str) -> None:
+        """(e-stop thread) Disable at once, no ramp, and latch until enable."""
+        already = self._estop_latched
         self._estop_latched = True
-        self._write_latch(running=False)  # the latch set above: "estop"
+        # the output first: all that follows may give the interpreter to the other thread
         if self.logic is not None:
             self.logic.estop()
             self._output(self.logic.update(self._now()))
         else:
             self._now()
             self._output(StepperState(0.0, 0.0, False, "estop"))
-        resp.success = True
-        resp.message = "output disabled; latched until stepper_driver/enable true"
-        self.get_logger().warning("emergency stop")
-        return resp
+        self._write_latch(running=False)  # the latch set above: "estop"
+        if not already:
+            # logged by the executor's thread (the heartbeat): a log call here waits for
+            # rclpy's logging lock, which under a command flood delayed the answer 60 ms
+            self._pending_log.append(f"emergency stop ({source})")
 
 
 def _latch_path(param: str, fqn: str) -> Path | None:
