@@ -47,6 +47,42 @@ def test_saturation_clips_and_flags() -> None:
     assert cmd == pytest.approx(0.061) and st.saturated
 
 
+@pytest.mark.parametrize("kind", ["fuzzy2", "fuzzy4", "pi"])
+@pytest.mark.parametrize("tolerance", [0.010, 1.0], ids=["anti_windup", "ablation"])
+def test_a_drive_that_does_not_follow_its_command_winds_nothing_up(kind: str, tolerance: float) -> None:
+    """Issue 26 item 12: a paused or stopped drive. The toy plant runs 1 s at its slip, then
+    the drive stops following (the roller coasts to 0 in 0.1 s while the commands go on) for
+    1 s: the sheet slows, the error grows. The trim may not learn it (the roller is further
+    than tracking_tolerance from the command); with the tolerance at 1 m/s (the ablation)
+    it winds up to its limit. What is learned: the fuzzy laws' trim (they integrate a trim
+    rate), PI's integrator (its proportional part follows the error and learns nothing)."""
+
+    def learned(c: Controller) -> float:
+        return c.state.integral if kind == "pi" else c.state.trim
+
+    c = Controller(ControllerConfig(controller=kind, tracking_tolerance=tolerance))
+    cmd, roller, v_prev = 0.06, 0.06, 0.0
+    for k in range(int(2.0 / T)):
+        t = k * T
+        following = t < 1.0
+        roller = cmd if following else max(0.0, roller - 0.6 * T)  # coasting at 0.6 m/s^2
+        v = 0.97 * roller
+        a = (v - v_prev) / T if k else 0.0
+        v_prev = v
+        if k == int(1.0 / T):
+            before = learned(c)
+        cmd, _ = c.step(t, SheetSample(t, v, a, True), RollerSample(t, roller, v))
+    grown = learned(c) - before
+    if tolerance < 1.0:
+        # only while the roller was still within 10 mm/s of the command (17 ms of coasting)
+        assert grown < 0.002, (
+            f"what the law learned grew {grown * 1e3:.2f} mm/s toward a drive that was not following"
+        )
+        assert c.tracking_holds > 400
+    else:
+        assert grown > 0.01 and c.tracking_holds == 0
+
+
 def test_rate_limit_bounds_the_command_change_per_step() -> None:
     c = Controller(ControllerConfig(controller="open_loop", max_rate=1.0))
     c.step(0.0, SheetSample(0.0, 0.06), None)

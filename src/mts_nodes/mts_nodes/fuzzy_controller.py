@@ -97,6 +97,9 @@ PARAMS = [
     ),
     Param("min_quality", 0.6, "sheet/state quality below which the estimate is no measurement (acquiring, "
           "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0, safer="higher"),
+    Param("tracking_tolerance", 0.010, "m/s, the driving roller further than this from the last command is not "
+          "following it (drive stopped or paused): the trim does not grow toward the gap (anti-windup)",
+          lo=1e-4, hi=1.0),
     Param("slip_map_file", "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as "
           "mts sweep writes it); '' = slip_map.csv in rule_base_dir"),
     Param("normal_force", 0.7, "N, slipmap: the normal force the position adjuster is set to", lo=0.0, hi=100.0),
@@ -259,6 +262,7 @@ class FuzzyController(Node):
             stale_steps=c.stale_count,
             no_rule_fired_steps=c.no_fire_count,
             invalid_inputs=c.invalid_inputs,
+            tracking_holds=c.tracking_holds,
             mode="lockstep" if self.lockstep else "real-time",
         )
         if st is not None and st.stale_input:

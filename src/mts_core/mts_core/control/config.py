@@ -60,6 +60,11 @@ class ControllerConfig:
     accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
     hold_time: float = 1.0  # s, the trim is held this long after the sheet is lost, then reset
     min_quality: float = 0.6  # below: the estimate is no measurement (acquiring, extrapolated): hold
+    # m/s: the driving roller further than this from the last command is not following it (a
+    # drive stopped by its watchdog, e-stop, power stage or a paused driver): the trim may not
+    # grow toward the gap (anti-windup). Normal tracking stays within 2.1 mm/s at 30-100 mm/s
+    # and 7.9 mm/s at 150 mm/s (docs/fuzzy.md)
+    tracking_tolerance: float = 0.010
     rule_base_dir: str = ""  # '' = mts_core's data directory (mts_core.data)
     fuzzy2_file: str = "fuzzy2.yaml"
     fuzzy4_file: str = "fuzzy4.yaml"
@@ -85,6 +90,7 @@ class ControllerConfig:
             "accel_filter",
             "hold_time",
             "min_quality",
+            "tracking_tolerance",
             "normal_force",
             "ki_map",
         ):
@@ -95,6 +101,8 @@ class ControllerConfig:
             return "control_period, stale_timeout and max_rate must be > 0"
         if not 0.0 <= self.min_quality <= 1.0:
             return f"min_quality must be in [0, 1], got {self.min_quality}"
+        if self.tracking_tolerance <= 0:
+            return f"tracking_tolerance must be > 0 m/s, got {self.tracking_tolerance}"
         if self.hold_time < 0:
             return f"hold_time must be >= 0 s, got {self.hold_time}"
         if not 0.0 <= self.min_speed < self.max_speed:

@@ -69,6 +69,7 @@ class Controller:
         self.backwards = 0
         self.no_fire_count = 0
         self.stale_count = 0
+        self.tracking_holds = 0  # steps whose trim growth was refused: the drive not following
         self._absent_since: float | None = None
 
     # ------------------------------------------------------------------ the law
@@ -85,6 +86,13 @@ class Controller:
                 else:
                     self.invalid_inputs += 1
         self._driven_prev = (rollers.t, rollers.driven)
+
+    def _tracking_gap(self, t: float, rollers: RollersLike | None) -> float:
+        """m/s, the last command minus the driving roller's measured speed (0 without a
+        fresh roller speed or a command sent)."""
+        if rollers is None or self.last_command is None or t - rollers.t > self.config.stale_timeout:
+            return 0.0
+        return self.last_command - rollers.driving
 
     def _stale(self, t: float, sheet: SheetLike | None, rollers: RollersLike | None) -> str:
         """Why the input cannot be used this step ('' when it can)."""
@@ -168,7 +176,16 @@ class Controller:
             cmd_raw = ff + trim
             # anti-windup: do not accept growth that the saturation will clip anyway
             clipped = (cmd_raw > cfg.max_speed and p.grow > 0) or (cmd_raw < cfg.min_speed and p.grow < 0)
-            law.accept(cfg, st, p, trim, clipped)
+            # nor growth toward a drive that is not following the command it was sent: stopped
+            # (watchdog, e-stop, power stage off) or paused, the sheet slows and the error
+            # grows, which the trim must not learn (+22 % command after a 1 s paused driver)
+            gap = self._tracking_gap(t, rollers)
+            lagging = (gap > cfg.tracking_tolerance and p.grow > 0) or (
+                gap < -cfg.tracking_tolerance and p.grow < 0
+            )
+            if lagging and not clipped:
+                self.tracking_holds += 1
+            law.accept(cfg, st, p, trim, clipped or lagging)
         cmd = min(cfg.max_speed, max(cfg.min_speed, cmd_raw))
         out.saturated = cmd != cmd_raw
         if self.last_command is not None:
