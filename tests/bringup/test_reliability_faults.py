@@ -332,7 +332,9 @@ INT_LIMITS = {"int8": (-(2**7), 2**7 - 1), "int16": (-(2**15), 2**15 - 1), "int3
               "int64": (-(2**63), 2**63 - 1), "uint8": (0, 2**8 - 1), "uint16": (0, 2**16 - 1),
               "uint32": (0, 2**32 - 1), "uint64": (0, 2**64 - 1), "byte": (0, 255), "char": (0, 255)}  # fmt: skip
 FLOAT_MAX = {"double": 1.7e308, "float": 3.4e38}
-SKIP_TOPICS = {"/parameter_events", "/clock", "/rosout"}
+# /rig/sim/power_stage: a latched Bool (no number or stamp to corrupt; its one sample reaches
+# only a latched subscriber), the simulated power stage's input, which false cuts (fail-safe)
+SKIP_TOPICS = {"/parameter_events", "/clock", "/rosout", "/rig/sim/power_stage"}
 RECOVERY = 20.0  # s: the loop is back on target this long after the hostile messages stop
 
 

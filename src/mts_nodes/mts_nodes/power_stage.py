@@ -97,6 +97,8 @@ class PowerStage(Node):
         self._lock = threading.Lock()
         self._pidfd: int | None = None
         self._watched: ProcessIdentity | None = None
+        self._boot_id = boot_id()
+        self._published: bool | None = None  # the state last made so (None: none yet)
         self._pwm = (
             PwmCut(p["pwm_root"], p["pwm_chip"], p["pwm_channel"]) if p["backend"] == "pwm_sysfs" else None
         )
@@ -121,12 +123,20 @@ class PowerStage(Node):
     # -- the watch ---------------------------------------------------------------------
     def _on_heartbeat(self, msg: DriveHeartbeat) -> None:
         who = ProcessIdentity(int(msg.pid), int(msg.start_time), str(msg.boot_id))
+        if who != self._watched and who.boot_id == self._boot_id and start_time(who.pid) != who.start_time:
+            # names a process of this machine that is not there (or whose pid another one now
+            # has): not a driver's sign of life, whatever sent it
+            self.diag.count("heartbeat_of_no_process")
+            return
         with self._lock:
             if self._stop.is_set():
                 return
+            stage = self.logic.last_stage
             self._apply(self.logic.heartbeat(time.monotonic(), who, str(msg.stage)))
             if who != self._watched and self.logic.driver == who:
                 self._watch_process(who)
+            if self.logic.on and (stage != self.logic.last_stage or self._published is None):
+                self._apply(Decision(True, self.logic.reason, True))  # the latched state, and the driver's
 
     def _watch_process(self, who: ProcessIdentity) -> None:
         """(lock held) Watch ``who``'s exit from now on, instead of the one watched before."""
@@ -137,12 +147,7 @@ class PowerStage(Node):
         self.diag.kv["watching"] = f"pid {who.pid}" + ("" if self._pidfd is not None else " (heartbeat only)")
         self.get_logger().info(f"watching the driver: {self.diag.kv['watching']}, "
                                f"heartbeat timeout {self.logic.timeout * 1e3:.0f} ms")  # fmt: skip
-        if (
-            self._pidfd is None
-            and who.boot_id
-            and who.boot_id == boot_id()
-            and start_time(who.pid) != who.start_time
-        ):
+        if self._pidfd is None and who.boot_id == self._boot_id and start_time(who.pid) != who.start_time:
             # on this machine, and gone (or its pid reused) before we could watch it: exited
             self._apply(self.logic.died(who))
 
@@ -185,6 +190,7 @@ class PowerStage(Node):
         """(lock held) Make the power stage what the decision says, if that changed."""
         if not d.changed:
             return
+        self._published = d.on
         try:
             if self._pub is not None:
                 self._pub.publish(Bool(data=d.on))
