@@ -337,6 +337,45 @@ def _substitute(value: Any, args: Mapping[str, str], path: Path, where: str) -> 
     return value
 
 
+def check_node_parameters(graph: Graph) -> None:
+    """Check every node's parameters against what the node itself declares (its module's
+    ``PARAMS``: type, range, choices, checks), so that a launch argument or ``-p`` value the
+    node would refuse stops the launch before anything starts, ``--dry-run`` included (a
+    ``controller:=bogus`` used to pass it). GraphError listing each refusal."""
+    import importlib
+
+    problems: list[str] = []
+    for spec in graph.nodes:
+        try:
+            module = importlib.import_module(f"{spec.package}.{spec.executable}")
+        except ImportError:
+            continue  # not one of ours: the node checks its own parameters when it starts
+        declared = {p.name: p for p in getattr(module, "PARAMS", [])}
+        for name, value in spec.parameters.items():
+            p = declared.get(name)
+            if p is None:
+                continue  # a ROS parameter (use_sim_time) or one the node declares itself
+            reason = _param_type_reason(name, p.default, value) or p.validate(value)
+            if reason is not None:
+                problems.append(f"{spec.name}: {reason}")
+    if problems:
+        raise GraphError("parameters the nodes would refuse:\n  " + "\n  ".join(problems))
+
+
+def _param_type_reason(name: str, default: Any, value: Any) -> str | None:
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    else:
+        return None
+    return None if ok else f"{name} = {value!r} is not a {type(default).__name__}"
+
+
 def argument_defaults(path: Path | None = None) -> dict[str, tuple[str, str]]:
     """name -> (default, description) of the graph's launch arguments."""
     path = path or default_graph_file()

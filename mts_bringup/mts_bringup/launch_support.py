@@ -11,7 +11,14 @@ from __future__ import annotations
 import tempfile
 from typing import Any
 
-from mts_bringup.graph import Graph, NodeSpec, argument_defaults, load_graph, params_file_text
+from mts_bringup.graph import (
+    Graph,
+    NodeSpec,
+    argument_defaults,
+    check_node_parameters,
+    load_graph,
+    params_file_text,
+)
 
 
 def _launch_params(spec: NodeSpec) -> dict[str, Any]:
@@ -100,7 +107,9 @@ def generate(profile: str) -> Any:
         if profile == "rig" and args.get("backend") == "sim":
             args["backend"] = "hw"
         actions = []
-        for kw in node_actions(load_graph(profile, args)):
+        graph = load_graph(profile, args)
+        check_node_parameters(graph)  # a value a node would refuse stops the launch here
+        for kw in node_actions(graph):
             lifecycle = kw.pop("lifecycle")
             composed = kw.pop("container_parameters", None)
             if composed is not None:

@@ -53,11 +53,15 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.01)
 
+        def in_control() -> bool:  # the sheet in the nip, driven near its target on commands
+            return bool(cmds and truth and truth[-1][1].sheet_in_nip and truth[-1][1].sheet_velocity > 0.055)
+
         end = time.monotonic() + 60
-        while not (truth and truth[-1][1].sheet_in_nip) and time.monotonic() < end:
+        while not in_control() and time.monotonic() < end:
             spin(0.05)
-        assert truth and truth[-1][1].sheet_in_nip, "the sheet never reached the nip"
+        assert in_control(), "the loop never drove the sheet in the nip"
         spin(1.5)  # in control
+        assert truth[-1][1].sheet_in_nip, "the sheet left the nip before the pause"
         before = [c for _, c in cmds[-250:]]
         ref = sum(before) / len(before)
         t_stop = time.monotonic()

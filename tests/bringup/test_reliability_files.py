@@ -292,13 +292,13 @@ def test_mts_launch_refuses_a_launch_argument_of_the_wrong_type_before_starting_
 @pytest.mark.graph
 def test_a_node_that_refuses_its_parameters_ends_the_launch_with_exit_2_not_a_respawn_loop() -> None:
     mts = Path(__file__).resolve().parents[2] / "mts"
-    res = subprocess.run([str(mts), "launch", "sim", "-p", "fuzzy_controller.max_rate:=-5.0", "--duration", "60"],
+    # each value inside its declared range (a value outside one is refused before anything
+    # starts, tests/bringup/test_launch_cli.py), the two together refused by the controller
+    res = subprocess.run([str(mts), "launch", "sim", "-p", "fuzzy_controller.min_speed:=0.5", "--duration", "60"],
                          capture_output=True, timeout=90)  # fmt: skip
     out = (res.stdout + res.stderr).decode("utf-8", "replace")
     assert res.returncode == 2, out
-    assert (
-        "fuzzy_controller exited with 2 at start-up" in out and "max_rate = -5.0 is below its minimum" in out
-    )
+    assert "fuzzy_controller exited with 2 at start-up" in out and "min_speed < max_speed" in out, out
     assert "restarted fuzzy_controller" not in out, out
     # the motor was stopped first, as at every end of a launch
     assert "stopping: motor first" in out

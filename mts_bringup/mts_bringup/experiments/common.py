@@ -135,7 +135,9 @@ def verb_domain(verb: str, rig: bool, out: Path) -> Iterator[Domain]:
 
 
 class Progress:
-    """A one-line progress bar on a terminal (plain lines when not a terminal)."""
+    """Progress of a run: a tqdm bar on a terminal (rate, elapsed and ETA), plain lines at
+    each 10 % when not a terminal (a log or a pipe keeps one line per step, no carriage
+    returns)."""
 
     def __init__(self, label: str, stream: IO[str] | None = None, width: int = 30) -> None:
         self.label = label
@@ -143,14 +145,24 @@ class Progress:
         self.width = width
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self._last = -1
+        self._bar: Any = None
+
+    def _tqdm(self) -> Any:
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=100, desc=self.label, file=self.stream, ncols=min(100, 40 + self.width + 30),
+                             bar_format="{desc} |{bar}| {n:3.0f}% [{elapsed}<{remaining}]{postfix}")  # fmt: skip
+        return self._bar
 
     def update(self, fraction: float, note: str = "") -> None:
         f = min(1.0, max(0.0, fraction))
         pct = int(100 * f)
         if self.tty:
-            n = int(self.width * f)
-            self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {pct:3d}% {note}   ")
-            self.stream.flush()
+            bar = self._tqdm()
+            bar.n = 100.0 * f
+            bar.set_postfix_str(note, refresh=False)
+            bar.refresh()
         elif pct // 10 != self._last // 10:
             self.stream.write(f"{self.label}: {pct}% {note}\n")
             self.stream.flush()
@@ -159,8 +171,7 @@ class Progress:
     def done(self, note: str = "done") -> None:
         if self.tty:
             self.update(1.0, note)
-            self.stream.write("\n")
-            self.stream.flush()
+            self._tqdm().close()
         else:
             self.stream.write(f"{self.label}: {note}\n")
 

@@ -13,6 +13,8 @@ shutdown.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import signal
 import sys
 import threading
@@ -21,11 +23,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.ament import NotFound, executable
+from mts_bringup.ament import NotFound, executable, package_share
 from mts_bringup.graph import (
     Graph,
     GraphError,
     argument_defaults,
+    check_node_parameters,
     load_graph,
     parse_param_override,
     read_params_file,
@@ -53,6 +56,63 @@ def build_graph_from_cli(
     return load_graph(profile, arguments, overrides)
 
 
+PROFILES = ("sim", "rig", "replay")
+
+
+def resolve_target(target: str, arguments: Sequence[str]) -> tuple[str, list[str]]:
+    """The profile and launch arguments of a command line given as ``mts launch`` takes it
+    (``sim``) or as ``ros2 launch`` does: ``PACKAGE LAUNCH_FILE`` (the file looked up in the
+    package's share directory) or a launch file's path. A launch file is run only if it is
+    one of mts_bringup's graph launch files (it calls ``generate("<profile>")``): any other
+    needs launch_ros. RuntimeError with ros2launch's message where it would fail."""
+    if target in PROFILES:
+        return target, list(arguments)
+    rest = list(arguments)
+    share: Path | None = None
+    why = f"{target!r} is not a package name"
+    if re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", target):  # (a path is never one)
+        try:
+            share = package_share(target)
+        except NotFound as e:
+            why = str(e)
+    if share is None and not os.path.exists(target):
+        if not rest:
+            raise RuntimeError("No launch file supplied")
+        raise RuntimeError(f"Package '{target}' not found: {why}")
+    if share is None or not rest:  # a launch file's path (ros2launch's "single file" mode)
+        if not os.path.isfile(target):
+            raise RuntimeError("No launch file supplied")
+        path = Path(target)
+    else:
+        name, rest = rest[0], rest[1:]
+        found = sorted(Path(root) / name for root, _, files in os.walk(share) if name in files)
+        if not found:
+            raise RuntimeError(
+                f"file '{name}' was not found in the share directory of package '{target}' which is at '{share}'"
+            )
+        if len(found) > 1:
+            raise RuntimeError(
+                f"file '{name}' was found more than once in the share directory of package '{target}': "
+                f"[{', '.join(repr(str(p)) for p in found)}]"
+            )
+        path = found[0]
+    m = re.search(r"\bgenerate\(\s*[\"'](\w+)[\"']\s*\)", path.read_text(encoding="utf-8", errors="replace"))
+    if m is None or m.group(1) not in PROFILES:
+        raise RuntimeError(
+            f"{path}: not one of mts_bringup's graph launch files ({', '.join(p + '.launch.py' for p in PROFILES)}); "
+            "any other launch file needs ros2 launch (launch_ros), which this environment lacks"
+        )
+    return m.group(1), rest
+
+
+def show_arguments() -> str:
+    """The graph's launch arguments as ``ros2 launch --show-args`` prints a launch file's."""
+    lines = ["Arguments (pass arguments as '<name>:=<value>'):"]
+    for name, (default, description) in argument_defaults().items():
+        lines += ["", f"    '{name}':", f"        {description}", f"        (default: '{default}')"]
+    return "\n".join(lines)
+
+
 def died(runner: Runner) -> dict[str, str]:
     """The processes with no respawn that ended by themselves on a failure: name -> what."""
     return {
@@ -72,7 +132,12 @@ def main(argv: list[str]) -> int:
         epilog="launch arguments (NAME:=VALUE):\n" + args_help,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("profile", choices=["sim", "rig", "replay"], help="which graph to start")
+    parser.add_argument(
+        "profile",
+        metavar="PROFILE|PACKAGE|FILE",
+        help="which graph to start: sim, rig or replay; or as ros2 launch takes it, a package and one of "
+        "its launch files (mts_bringup sim.launch.py) or a launch file's path",
+    )
     parser.add_argument(
         "arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi"
     )
@@ -111,10 +176,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument(
         "--dry-run", action="store_true", help="print the processes and their parameters, start nothing"
     )
+    parser.add_argument(
+        "-s", "--show-args", "--show-arguments", action="store_true",
+        help="show the arguments that may be given (as ros2 launch --show-args), start nothing",
+    )  # fmt: skip
     ns = parser.parse_args(argv)
+    try:
+        ns.profile, ns.arguments = resolve_target(ns.profile, ns.arguments)
+    except RuntimeError as e:
+        print(e, file=sys.stderr)  # ros2cli: a RuntimeError's text, exit 1
+        return 1
+    if ns.show_args:
+        print(show_arguments())
+        return 0
     try:
         domain_id = parse_domain(ns.domain, "--domain") if ns.domain is not None else None
         graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
+        check_node_parameters(graph)
         for proc in graph.processes:
             executable(proc.package, proc.executable)
     except (GraphError, NotFound, DomainError) as e:
