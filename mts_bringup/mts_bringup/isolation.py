@@ -138,6 +138,13 @@ class Domain:
     def write(self, directory: Path) -> Path:
         path = Path(directory) / ENV_FILE
         path.write_text(self.shell(), encoding="utf-8")
+        if self._fd is not None:  # the lock file names it, for running_graphs()
+            try:
+                os.ftruncate(self._fd, 0)
+                os.lseek(self._fd, 0, os.SEEK_SET)
+                os.write(self._fd, f"{os.getpid()}\n{path.resolve()}\n".encode())
+            except OSError:
+                pass
         return path
 
     @property
@@ -154,6 +161,52 @@ class Domain:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+@dataclass(frozen=True)
+class RunningGraph:
+    """A domain some run on this machine holds now: its id, the holder's pid, and the
+    ros_env file that joins it ('' when the run wrote none)."""
+
+    domain_id: int
+    pid: int | None
+    env_file: str
+
+    def join(self) -> str:
+        if self.env_file:
+            return f"source {self.env_file}"
+        return f"ROS_DOMAIN_ID={self.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST mts ..."
+
+
+def running_graphs() -> list[RunningGraph]:
+    """The domains held now by runs of this machine (their lock is taken), newest first."""
+    found: dict[int, tuple[float, RunningGraph]] = {}
+    for directory in lock_dirs():
+        try:
+            entries = list(directory.glob("*.lock"))
+        except OSError:
+            continue
+        for path in entries:
+            try:
+                domain_id = int(path.stem)
+                fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+            except (ValueError, OSError):
+                continue
+            try:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+                    continue  # nobody holds it
+                except OSError:
+                    pass
+                lines = os.read(fd, 4096).decode("utf-8", "replace").split("\n")
+                mtime = os.fstat(fd).st_mtime
+            finally:
+                os.close(fd)
+            pid = int(lines[0]) if lines and lines[0].strip().isdigit() else None
+            env = lines[1].strip() if len(lines) > 1 else ""
+            if domain_id not in found:
+                found[domain_id] = (mtime, RunningGraph(domain_id, pid, env))
+    return [g for _, g in sorted(found.values(), key=lambda x: -x[0])]
 
 
 def claim(localhost: bool = True, rng: random.Random | None = None) -> Domain:

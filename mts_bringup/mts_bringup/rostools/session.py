@@ -283,14 +283,39 @@ def typed_names(found: list[tuple[str, list[str]]], show_types: bool) -> list[st
     return [f"{n} [{', '.join(types)}]" if show_types else n for n, types in found]
 
 
+# what every graph has, the tool's own node included: a listing of only these found nothing
+ALWAYS_THERE = {"/parameter_events", "/rosout"}
+
+
 def print_listing(lines: list[str], count_only: bool) -> int:
-    """A listing as ros2cli prints it: one entry a line, or with ``-c`` only how many; exit 0."""
+    """A listing as ros2cli prints it: one entry a line, or with ``-c`` only how many; exit 0.
+    One that finds nothing says on stderr which graphs run on this machine and how to join
+    them: every graph mts starts is on a ROS domain of its own."""
     if count_only:
         print(len(lines))
     else:
         for line in lines:
             print(line)
+    if not [n for n in lines if n.split(" [")[0] not in ALWAYS_THERE]:
+        print(empty_listing_hint(), file=sys.stderr)
     return 0
+
+
+def empty_listing_hint() -> str:
+    from mts_bringup.isolation import running_graphs
+
+    here = os.environ.get("ROS_DOMAIN_ID", "") or "0"
+    graphs = [g for g in running_graphs() if str(g.domain_id) != here]
+    head = f"(nothing found on ROS domain {here}: every graph mts starts runs on a domain of its own"
+    if not graphs:
+        return head + "; none is running on this machine)"
+    lines = [head + "; running on this machine now:"]
+    lines += [
+        f"  domain {g.domain_id}" + (f" (pid {g.pid})" if g.pid else "") + f": {g.join()}" for g in graphs[:8]
+    ]
+    if len(graphs) > 8:
+        lines.append(f"  ... and {len(graphs) - 8} more")
+    return "\n".join(lines) + ")"
 
 
 # --- interfaces -------------------------------------------------------------------------
