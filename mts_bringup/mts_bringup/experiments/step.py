@@ -43,6 +43,20 @@ METRICS = [
     ("true_steady_position_error_m", "registration (um)", "{:.0f}"),
     ("true_sheet_rms_pct", "sheet+tail RMS (%)", "{:.3f}"),
 ]
+# the columns of the table on stdout, with the headers that keep it within TABLE_WIDTH
+# (every column is in metrics.csv and metrics.png)
+SHORT = {
+    "steady_state_error_pct": "err %",
+    "rise_time_s": "rise s",
+    "overshoot_pct": "over %",
+    "settling_time_s": "settle s",
+    "iae_m": "IAE mm",
+    "slip_pct": "slip %",
+    "true_steady_rms_pct": "RMS %",
+    "true_steady_pp_pct": "p-p %",
+    "true_sheet_rms_pct": "sheet RMS %",
+}
+TABLE_WIDTH = 100
 # also in metrics.csv: every ripple figure of the summary (docs/plant.md, "Metrics")
 RIPPLE_COLUMNS = [
     f"{w}_{m}"
@@ -53,6 +67,27 @@ RIPPLE_COLUMNS = [
 
 def fmt(v: Any, pattern: str, scale: float = 1.0) -> str:
     return "n/a" if v is None else pattern.format(v * scale)
+
+
+def table_lines(results: dict[str, dict[str, Any]]) -> list[str]:
+    """The metrics table as printed: a row per run, the SHORT columns, at most TABLE_WIDTH
+    wide (a column that would not fit is left to metrics.csv)."""
+    first = max([len("controller"), *map(len, results)])
+    cols: list[tuple[str, str, int]] = []
+    width = first
+    for key, _, pattern in METRICS:
+        if key not in SHORT:
+            continue
+        cells = [fmt(s.get(key), pattern, scale_of(key)) for s in results.values()]
+        w = max([len(SHORT[key]), *map(len, cells)]) + 2
+        if width + w > TABLE_WIDTH:
+            break
+        cols.append((key, pattern, w))
+        width += w
+    lines = [f"{'controller':<{first}}" + "".join(f"{SHORT[k]:>{w}}" for k, _, w in cols)]
+    for name, s in results.items():
+        lines.append(f"{name:<{first}}" + "".join(f"{fmt(s.get(k), p, scale_of(k)):>{w}}" for k, p, w in cols))
+    return lines
 
 
 def plot_compare(runs: dict[str, Run], out: Path, target: float, title: str) -> None:
@@ -89,16 +124,22 @@ def plot_table(results: dict[str, dict[str, Any]], out: Path, title: str) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    import textwrap
+
     names = list(results)
     cells = [[fmt(results[n].get(k), p, scale_of(k)) for k, _, p in METRICS] for n in names]
-    fig, ax = plt.subplots(figsize=(10, 0.6 + 0.45 * (len(names) + 1)))
+    # headers wrapped to the column's width: one line each ran into its neighbours
+    labels = ["\n".join(textwrap.wrap(label, 11, break_long_words=False)) for _, label, _ in METRICS]
+    fig, ax = plt.subplots(figsize=(1.1 * (len(METRICS) + 1), 1.0 + 0.32 * (len(names) + 3)))
     ax.axis("off")
-    table = ax.table(
-        cellText=cells, rowLabels=names, colLabels=[label for _, label, _ in METRICS], loc="center"
-    )
+    table = ax.table(cellText=cells, rowLabels=names, colLabels=labels, loc="center", cellLoc="center")
     table.auto_set_font_size(False)
     table.set_fontsize(9)
-    table.scale(1.0, 1.4)
+    table.scale(1.0, 1.5)
+    rows = max(label.count("\n") for label in labels) + 1
+    for (row, _), cell in table.get_celld().items():
+        if row == 0:  # the header row, as tall as its longest label
+            cell.set_height(cell.get_height() * (0.6 + 0.55 * rows))
     ax.set_title(title, fontsize=10)
     fig.savefig(out, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -170,8 +211,8 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
             w.writerow([n, ns.profile, ns.scenario, *[s.get(k) for k in cols], s.get("sheet_speed_mean_mps")])
     plot_compare(runs, out / "compare.png", ns.speed, title)
     plot_table(results, out / "metrics.png", title)
-    print(f"{'controller':<10} " + " ".join(f"{label:>20}" for _, label, _ in METRICS))
-    for n, s in results.items():
-        print(f"{n:<10} " + " ".join(f"{fmt(s.get(k), p, scale_of(k)):>20}" for k, _, p in METRICS))
+    for line in table_lines(results):
+        print(line)
+    print(f"(every column: {out}/metrics.csv)")
     print(f"files: {out}/metrics.csv, {out}/metrics.png, {out}/compare.png, {out}/<controller>/")
     return 0 if all(s["completed"] for s in results.values()) else 1
