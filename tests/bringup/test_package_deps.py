@@ -118,10 +118,23 @@ def test_dockerfile_installs_every_python_package_the_nodes_import() -> None:
         if "==" in line
     )
     text = (WS / "docker/Dockerfile").read_text()
+    # except what the image keeps at the versions `mts test`'s third pass tests (IMAGE_VERSIONS)
+    from mts_bringup.cli.test import IMAGE_VERSIONS
+
+    image = dict(v.lower().split("==") for v in IMAGE_VERSIONS)
     for dist in pip:
-        assert f"{dist}=={lock[dist]}" in text.lower(), (
-            f"{dist} is not pinned at requirements.lock's {lock.get(dist)}"
-        )
+        want = image.get(dist, lock[dist])
+        assert f"{dist}=={want}" in text.lower(), f"{dist} is not pinned at {want}"
+    for dist in set(image) - set(pip):  # the distribution's own: apt, not pip
+        assert f"python3-{dist}" in text, f"{dist}: the image should take noble's python3-{dist}"
+    # PEP 668: pip may install into the system (rosdep's pip keys too), and the rosdep layer is
+    # built from the manifests alone (an edit of the sources does not rerun it)
+    rosdep_at = text.index("rosdep install")
+    assert 0 <= text.find("ENV PIP_BREAK_SYSTEM_PACKAGES=1") < rosdep_at
+    for xml in ("mts_interfaces/package.xml", "src/mts_core/package.xml", "src/mts_nodes/package.xml",
+                "mts_bringup/package.xml"):  # fmt: skip
+        assert 0 <= text.find(f"COPY {xml}") < rosdep_at, xml
+    assert text.find("COPY src ./src") > rosdep_at and text.find("COPY mts_bringup ./mts_bringup") > rosdep_at
     assert (WS / ".dockerignore").is_file()
     ignored = (WS / ".dockerignore").read_text().split()
     assert {".venv", "build", "install", "log", ".git"} <= set(ignored)

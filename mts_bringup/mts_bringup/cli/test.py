@@ -10,6 +10,13 @@ wall-clock figure can miss its budget once because of the scheduler; a regressio
 twice. Its module's graph is kept for the rerun, so a graph that has gone wrong fails again.
 Extra arguments replace all that with one pytest call of their own (``mts test -k plant
 -x``). ``--fast`` skips ruff and mypy.
+
+A third pass runs the core, the analysis and the experiment plots against the numerical
+libraries the docker image brings (IMAGE_VERSIONS: ros:jazzy's Ubuntu noble packages, which
+the image keeps because the distribution's ROS packages are built against its numpy 1.x;
+docker/Dockerfile says why): in ``.venv-image``, a venv holding only those three at those versions,
+every other package taken from the main venv (a .pth after its own site-packages).
+``--no-image`` skips it.
 """
 
 from __future__ import annotations
@@ -28,6 +35,42 @@ def _run(title: str, cmd: list[str], cwd: Path) -> int:
     return subprocess.call(cmd, cwd=cwd)
 
 
+# What ros:jazzy (Ubuntu noble) installs as python3-numpy, python3-scipy, python3-matplotlib
+# and the pyarrow the image pins: the newest that runs on numpy 1.x (26 requires numpy 2)
+IMAGE_VERSIONS = ("numpy==1.26.4", "scipy==1.11.4", "matplotlib==3.6.3", "pyarrow==25.0.0")
+# the core, the analysis and the experiments' plots (tests that need no graph)
+IMAGE_TESTS = (
+    "tests/core",
+    "tests/bringup/test_step_table.py",
+    "tests/bringup/test_progress.py",
+    "tests/bringup/test_batch.py::test_robust_writes_distributions_per_controller",
+)
+
+
+def image_python(ws: Path) -> Path:
+    """The interpreter of ``ws/.venv-image`` (made, or remade when IMAGE_VERSIONS changed):
+    IMAGE_VERSIONS installed in it, every other package from this interpreter's venv."""
+    import sysconfig
+
+    venv = ws / ".venv-image"
+    py = venv / "bin" / "python"
+    stamp = venv / "mts-image-versions"
+    want = "\n".join(IMAGE_VERSIONS) + "\n"
+    if py.exists() and stamp.is_file() and stamp.read_text() == want:
+        return py
+    subprocess.check_call([sys.executable, "-m", "venv", "--clear", str(venv)])
+    subprocess.check_call([str(py), "-m", "pip", "install", "--quiet", "--no-deps", *IMAGE_VERSIONS])
+    own = subprocess.check_output(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], text=True
+    )
+    main = sysconfig.get_paths()["purelib"]
+    # after its own site-packages: numpy, scipy and matplotlib resolve to the image's versions
+    # (a site directory, so that its own .pth files run too: the ROS wheels set themselves up there)
+    (Path(own.strip()) / "zz-main-venv.pth").write_text(f"import site; site.addsitedir({main!r})\n")
+    stamp.write_text(want)
+    return py
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="mts test", description=__doc__)
     parser.add_argument("--fast", action="store_true", help="skip ruff and mypy; pytest only")
@@ -37,6 +80,9 @@ def main(argv: list[str]) -> int:
         default=min(2, os.cpu_count() or 1),
         metavar="N",
         help="xdist workers for the tests not marked realtime (1: no workers; default %(default)s)",
+    )
+    parser.add_argument(
+        "--no-image", action="store_true", help="skip the pass against the image's library versions"
     )
     args, pytest_args = parser.parse_known_args(argv)
     if args.workers < 1:  # refused before ruff, mypy or pytest runs
@@ -68,4 +114,14 @@ def main(argv: list[str]) -> int:
     rc = _run("pytest (all but realtime)", [py, "-m", "pytest", "-m", "not realtime", *workers], ws)
     realtime = [py, "-m", "pytest", "-m", "realtime", "--reruns", "1", "--reruns-delay", "2"]
     rc_rt = _run("pytest (realtime, alone; a failure run once more)", realtime, ws)
-    return rc or rc_rt
+    rc_image = 0
+    if not args.no_image:
+        image = str(image_python(ws))
+        versions = "import numpy, scipy, matplotlib; print(numpy.__version__, scipy.__version__, matplotlib.__version__)"
+        _run("the image's library versions", [image, "-c", versions], ws)
+        rc_image = _run(
+            "pytest (the image's numpy, scipy, matplotlib)",
+            [image, "-m", "pytest", *workers, *IMAGE_TESTS],
+            ws,
+        )
+    return rc or rc_rt or rc_image

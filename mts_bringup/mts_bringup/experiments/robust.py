@@ -261,7 +261,10 @@ def plot_distributions(
             or [math.nan]
             for g in groups
         ]
-        ax.boxplot(data, tick_labels=groups, whis=(5, 95), showfliers=True, flierprops={"markersize": 3})
+        # the keyword is tick_labels from matplotlib 3.9 (labels, deprecated then, is gone in
+        # 3.11); the docker image's Ubuntu noble has 3.6.3
+        names = {"tick_labels" if _mpl_version() >= (3, 9) else "labels": groups}
+        ax.boxplot(data, whis=(5, 95), showfliers=True, flierprops={"markersize": 3}, **names)
         ax.set_title(label, fontsize=10)
         ax.set_ylabel(unit)
         ax.grid(True, axis="y", alpha=0.3)
@@ -366,3 +369,10 @@ def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
     if incomplete:
         print(f"mts robust: {incomplete} runs did not complete (the estimate never reached quality 0.6)")
     return 0
+
+
+def _mpl_version() -> tuple[int, int]:
+    import matplotlib
+
+    major, minor = matplotlib.__version__.split(".")[:2]
+    return int(major), int("".join(c for c in minor if c.isdigit()) or 0)

@@ -86,7 +86,9 @@ def table_lines(results: dict[str, dict[str, Any]]) -> list[str]:
         width += w
     lines = [f"{'controller':<{first}}" + "".join(f"{SHORT[k]:>{w}}" for k, _, w in cols)]
     for name, s in results.items():
-        lines.append(f"{name:<{first}}" + "".join(f"{fmt(s.get(k), p, scale_of(k)):>{w}}" for k, p, w in cols))
+        lines.append(
+            f"{name:<{first}}" + "".join(f"{fmt(s.get(k), p, scale_of(k)):>{w}}" for k, p, w in cols)
+        )
     return lines
 
 
@@ -122,9 +124,9 @@ def plot_table(results: dict[str, dict[str, Any]], out: Path, title: str) -> Non
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     import textwrap
+
+    import matplotlib.pyplot as plt
 
     names = list(results)
     cells = [[fmt(results[n].get(k), p, scale_of(k)) for k, _, p in METRICS] for n in names]
