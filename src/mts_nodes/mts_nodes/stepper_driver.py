@@ -174,7 +174,7 @@ class _EstopPath:
     request used to wait behind every queued command (170 ms behind a 2.2 kHz two-publisher
     flood here, 5 s in the issue's probe) and every queued parameter request. Here it waits
     only for the driver's lock (one callback) and the interpreter's lock (its switch interval,
-    5 ms). It serves ``<driver>/emergency_stop`` (std_srvs/Trigger; the service keeps the
+    ESTOP_SWITCH_INTERVAL). It serves ``<driver>/emergency_stop`` (std_srvs/Trigger; the service keeps the
     driver's name) and the latched topic ``estop`` (std_msgs/Bool: true = pressed)."""
 
     def __init__(self, driver: StepperDriver) -> None:
