@@ -441,19 +441,26 @@ def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
         paused_at = len(got)
         settle(1.0)
         assert len(got) == paused_at, "nothing is published while paused"
-        os.write(master, b"s")
+        os.write(master, b"\x1b[C")  # RIGHT, rosbag2's play-next key
         wait_for(
-            lambda: len(got) == paused_at + 1 and said("stepped one message"), 5.0, spin, "one message on s"
+            lambda: len(got) == paused_at + 1 and said("stepped one message"),
+            5.0,
+            spin,
+            "one message on RIGHT",
         )
         assert got[-1] == f"m{int(got[-2][1:]) + 1}"
+        os.write(master, b"s")  # mts's older key still steps
+        wait_for(lambda: len(got) == paused_at + 2, 5.0, spin, "one message on s")
+        assert got[-1] == f"m{int(got[-2][1:]) + 1}"
+        stepped = 2
         os.write(master, b"\x1b[A")
         wait_for(lambda: said("rate 1.100"), 5.0, spin, "UP: rate x1.1")
         os.write(master, b"\x1b[B")
         wait_for(lambda: said("rate 1.000"), 5.0, spin, "DOWN: rate back to 1.0")
         settle(0.5)
-        assert len(got) == paused_at + 1  # a rate change does not resume
+        assert len(got) == paused_at + stepped  # a rate change does not resume
         os.write(master, b" ")
-        wait_for(lambda: said("Playing") and len(got) > paused_at + 5, 5.0, spin, "resume on SPACE")
+        wait_for(lambda: said("Playing") and len(got) > paused_at + stepped + 4, 5.0, spin, "resume on SPACE")
         assert got == [f"m{int(got[0][1:]) + k}" for k in range(len(got))], "in order, none skipped"
     finally:
         proc.send_signal(signal.SIGINT)
@@ -463,3 +470,17 @@ def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     assert rc == 0, bytes(out).decode("utf-8", "replace")[-2000:]
+
+
+def test_bag_play_clock_without_a_value_is_40_hz_as_ros2_bag_play(tmp_path: Path) -> None:
+    import argparse
+
+    from mts_bringup.cli.bag import _play_arguments
+
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    p = argparse.ArgumentParser()
+    _play_arguments(p)
+    assert p.parse_args([str(bag), "--clock"]).clock == 40.0
+    assert p.parse_args([str(bag), "--clock", "100"]).clock == 100.0
+    assert p.parse_args([str(bag)]).clock == 0.0  # no /clock unless asked

@@ -4,7 +4,7 @@
                  [-b BYTES] [-d S] [--compression-mode file --compression-format zstd]
                  [--max-cache-size BYTES] [--start-paused] [--use-sim-time] [--node-name NAME] ...
   mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
-                   [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, s step, UP/DOWN rate)
+                   [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, RIGHT (or s) step, UP/DOWN rate)
   mts bag info BAG [-t] [-v] [--json]
   mts bag filter BAG ... -o DIR [--topics T ...] [-e REGEX] [-x REGEX] [--start S] [--end S] [--compression zstd]
   mts bag convert -i BAG [-i BAG ...] -o OUTPUT_OPTIONS.yaml     (as ros2 bag convert)
@@ -296,16 +296,16 @@ def _play_arguments(p: argparse.ArgumentParser) -> None:
         "--clock",
         nargs="?",
         type=float,
-        const=100.0,
+        const=40.0,
         default=0.0,
         metavar="HZ",
-        help="publish /clock at HZ (default 100 Hz when given without a value)",
+        help="publish /clock at HZ (40 Hz when given without a value, as ros2 bag play)",
     )
     p.add_argument("--start-paused", action="store_true", help="wait for bag_player/resume (or SPACE)")
     p.add_argument(
         "--disable-keyboard-controls",
         action="store_true",
-        help="do not read SPACE (pause/resume), s (step), UP/DOWN (rate) from the terminal",
+        help="do not read SPACE (pause/resume), RIGHT or s (step), UP/DOWN (rate) from the terminal",
     )
     p.add_argument("--ns", default="", help="node namespace (its services live there)")
 

@@ -11,8 +11,8 @@ Services, private (``~/pause`` is /<ns>/<node name>/pause): bag_player/pause, re
 exits at the end. ``rate`` may change while playing; playback goes on from where it is.
 
 Keyboard controls (``keyboard_controls``, on in ``mts bag play`` when stdin is a terminal), as
-``ros2 bag play`` has them: SPACE pauses and resumes, ``s`` plays the next message while
-paused, UP and DOWN multiply and divide the rate by 1.1.
+``ros2 bag play`` has them: SPACE pauses and resumes, RIGHT plays the next message while
+paused (``s`` too, mts's older key), UP and DOWN multiply and divide the rate by 1.1.
 
 Also here, for code that reads bags with rclpy types: ``deserialize(msgtype, raw)`` and
 ``read_ros_messages(bag, topics)`` (mts_core.bag.reader with rclpy deserialization).
@@ -109,7 +109,14 @@ PARAMS = [
     Param("topics", [""], "play only these topics (absolute names as recorded; [''] = all)", read_only=True),
     Param("remap", [""], "topic renames as from:=to entries", check=_check_remap, read_only=True),
     Param("clock", False, "publish /clock with the playback time"),
-    Param("clock_rate", 100.0, "/clock publication rate, Hz", lo=1.0, hi=10000.0, read_only=True),
+    Param(
+        "clock_rate",
+        40.0,
+        "/clock publication rate, Hz (rosbag2's default for --clock)",
+        lo=1.0,
+        hi=10000.0,
+        read_only=True,
+    ),
     Param("start_paused", False, "wait for bag_player/resume (or step) before the first message"),
     Param(
         "keyboard_controls",
@@ -121,7 +128,9 @@ PARAMS = [
 RATE_STEP = 1.1  # UP multiplies the rate by this, DOWN divides it (as ros2 bag play)
 KEYS = {
     b" ": "toggle",
-    b"s": "step",
+    b"\x1b[C": "step",  # RIGHT, rosbag2's play-next key
+    b"\x1bOC": "step",
+    b"s": "step",  # mts's own, kept
     b"\x1b[A": "faster",
     b"\x1b[B": "slower",
     b"\x1bOA": "faster",
@@ -311,7 +320,7 @@ class BagPlayer(Node):
         saved = termios.tcgetattr(fd)
         say = sys.stderr
         print(
-            "Press SPACE to pause/resume, s to play the next message while paused, "
+            "Press SPACE to pause/resume, RIGHT (or s) to play the next message while paused, "
             f"UP/DOWN to change the rate (x{RATE_STEP:g})",
             file=say,
             flush=True,
@@ -341,7 +350,7 @@ class BagPlayer(Node):
                 paused = self._paused
             return self.resume().capitalize() if paused else self.pause().capitalize()
         if action == "step":
-            return self.step() or "s steps only while paused (press SPACE first)"
+            return self.step() or "RIGHT (or s) steps only while paused (press SPACE first)"
         if action in ("faster", "slower"):
             rate = float(self.params["rate"])
             new = rate * RATE_STEP if action == "faster" else rate / RATE_STEP
