@@ -17,7 +17,8 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import PlantTruth, SpeedCommand  # noqa: E402
 from tests.graph import read_until_graph_up  # noqa: E402
@@ -42,11 +43,17 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         node = rclpy.create_node("paused_driver_probe", namespace="/rig")
         cmds: list[tuple[float, float]] = []
         truth: list[tuple[float, PlantTruth]] = []
-        node.create_subscription(SpeedCommand, "feed/speed_command", lambda m: cmds.append((time.monotonic(), m.speed)),
-                                 SAMPLE_QOS)  # fmt: skip
-        node.create_subscription(
-            PlantTruth, "sim/truth", lambda m: truth.append((time.monotonic(), m)), SAMPLE_QOS
+        # best effort, a short queue: the probe samples the newest messages (with the graph's
+        # reliable 2000-deep queues it could fall seconds behind the two 500 Hz topics)
+        fresh = QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
         )
+        node.create_subscription(SpeedCommand, "feed/speed_command", lambda m: cmds.append((time.monotonic(), m.speed)),
+                                 fresh)  # fmt: skip
+        node.create_subscription(
+            PlantTruth, "sim/truth", lambda m: truth.append((time.monotonic(), m)), fresh
+        )
+        feed = node.create_client(Trigger, "sim/feed_sheet")
 
         def spin(seconds: float) -> None:
             end = time.monotonic() + seconds
@@ -56,10 +63,19 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         def in_control() -> bool:  # the sheet in the nip, driven near its target on commands
             return bool(cmds and truth and truth[-1][1].sheet_in_nip and truth[-1][1].sheet_velocity > 0.055)
 
+        # the sheet fed at start may be through before this probe is up on a loaded machine:
+        # feed one now (refused while one is in the nip or on its way: then that one)
+        assert feed.wait_for_service(timeout_sec=30.0), "no sim/feed_sheet"
+        fut = feed.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         end = time.monotonic() + 60
         while not in_control() and time.monotonic() < end:
             spin(0.05)
-        assert in_control(), "the loop never drove the sheet in the nip"
+        last = truth[-1][1] if truth else None
+        assert in_control(), (
+            f"the loop never drove the sheet in the nip: {len(cmds)} commands, {len(truth)} truth samples, "
+            f"feed_sheet {fut.result() if fut.done() else 'unanswered'}, the last truth {last}"
+        )
         spin(1.5)  # in control
         assert truth[-1][1].sheet_in_nip, "the sheet left the nip before the pause"
         before = [c for _, c in cmds[-250:]]
