@@ -108,6 +108,23 @@ def _driving(out: Outputs, probe, timeout: float = 20.0) -> None:
              spin=lambda: rclpy.spin_once(probe, timeout_sec=0.01), what="a driven output under the flood")  # fmt: skip
 
 
+def _command_until_driving(probe, pub, out: Outputs, timeout: float) -> None:
+    """Publish 60 mm/s commands until the driver answers with a moving output."""
+    end = time.monotonic() + timeout
+    while not out.msgs or not out.msgs[-1][1].enabled or out.msgs[-1][1].step_rate <= 0.0:
+        pub.publish(SpeedCommand(speed=0.06))
+        rclpy.spin_once(probe, timeout_sec=0.002)
+        assert time.monotonic() < end, "the driver never drove on the commands"
+
+
+def _command_for(probe, pub, seconds: float) -> None:
+    """Keep publishing 60 mm/s commands for ``seconds``, spinning the probe."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(SpeedCommand(speed=0.06))
+        rclpy.spin_once(probe, timeout_sec=0.002)
+
+
 def _estop(probe, cli) -> tuple[float, float]:
     """Call the e-stop; (s to its answer, s to the first disabled output) from the request.
 
@@ -171,19 +188,10 @@ def test_an_estop_behind_a_2_khz_two_publisher_command_flood_disables_within_50_
 def test_an_estop_behind_a_parameter_service_flood_disables_within_50_ms(probe, driver):
     proc, out, cli, _ = driver
     floods = [flood("services", "0", "0"), flood("services", "0", "0")]
+    pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
     try:
-        t_end = time.monotonic() + 30
-        while not out.msgs or not out.msgs[-1][1].enabled or out.msgs[-1][1].step_rate <= 0.0:
-            pub = getattr(probe, "_cmd_pub", None) or probe.create_publisher(SpeedCommand, "feed/speed_command",
-                                                                              SAMPLE_QOS)  # fmt: skip
-            probe._cmd_pub = pub
-            pub.publish(SpeedCommand(speed=0.06))
-            rclpy.spin_once(probe, timeout_sec=0.002)
-            assert time.monotonic() < t_end, "the driver never drove under the service flood"
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end:  # keep it driving while the flood builds a backlog
-            probe._cmd_pub.publish(SpeedCommand(speed=0.06))
-            rclpy.spin_once(probe, timeout_sec=0.002)
+        _command_until_driving(probe, pub, out, 30.0)
+        _command_for(probe, pub, 3.0)  # keep it driving while the flood builds a backlog
         answered, disabled = _estop(probe, cli)
         print(f"service flood: e-stop answered after {answered * 1e3:.1f} ms, output disabled after "
               f"{disabled * 1e3:.1f} ms")  # fmt: skip
@@ -192,6 +200,7 @@ def test_an_estop_behind_a_parameter_service_flood_disables_within_50_ms(probe, 
         )
         assert disabled < 5.0, "no disabled output after the e-stop"
     finally:
+        probe.destroy_publisher(pub)
         for f in floods:
             f.kill()
             f.wait()
@@ -217,16 +226,10 @@ def test_the_latched_estop_topic_stops_the_drive_and_holds_enable_off_while_pres
     pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
     button = probe.create_publisher(Bool, "estop", LATCHED_QOS)
     try:
-        t_end = time.monotonic() + 20
-        while not out.msgs or not out.msgs[-1][1].enabled or out.msgs[-1][1].step_rate <= 0.0:
-            pub.publish(SpeedCommand(speed=0.06))
-            rclpy.spin_once(probe, timeout_sec=0.002)
-            assert time.monotonic() < t_end
+        _command_until_driving(probe, pub, out, 20.0)
         t0, t0_wall = time.monotonic(), time.time()
         button.publish(Bool(data=True))
-        while time.monotonic() - t0 < 0.3:
-            pub.publish(SpeedCommand(speed=0.06))
-            rclpy.spin_once(probe, timeout_sec=0.002)
+        _command_for(probe, pub, 0.3)
         disabled = out.first_disabled_after(t0_wall)
         assert disabled is not None and disabled <= ESTOP_BUDGET
         # enable is refused while the button is pressed
@@ -248,10 +251,7 @@ def test_the_latched_estop_topic_stops_the_drive_and_holds_enable_off_while_pres
         n, t_start = len(out.msgs), time.time()
         late = start_node("stepper_driver", {"autostart": True, "command_timeout": 0.1})
         try:
-            end = time.monotonic() + 8.0
-            while time.monotonic() < end:
-                pub.publish(SpeedCommand(speed=0.06))
-                rclpy.spin_once(probe, timeout_sec=0.002)
+            _command_for(probe, pub, 8.0)
             new = [(t, m) for _, m in out.msgs[n:] if (t := _stamp(m)) >= t_start]
             assert new, "the second driver published nothing"
             moving = [t for t, m in new if m.enabled and m.step_rate > 0.0]
