@@ -121,15 +121,22 @@ def test_a_paused_estimators_backlog_never_stamps_a_command_before_the_last_one(
     sec = lambda t: t.sec + t.nanosec * 1e-9  # noqa: E731
 
     def run_for(seconds: float, deliver: bool, held: list[Time]) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        """The estimator's 500 Hz, paced, and the probe drained between samples. (Unpaced, the
+        probe published at its loop rate, several kHz, and took one message a loop while the
+        controller answered each sample with two: its queue overflowed, and commands it lost
+        looked like gaps in the controller's cadence, which is what failed on a loaded CI.)"""
+        tick = time.monotonic()
+        end = tick + seconds
+        while tick < end:
             now = node.get_clock().now().to_msg()
             rollers.publish(_rollers(now, 0.06, 0.058))
             if deliver:
                 sheet.publish(_sheet(now, 0.058))
             else:
                 held.append(now)
-            rclpy.spin_once(node, timeout_sec=0.002)
+            tick += 0.002
+            while (left := tick - time.monotonic()) > 0:
+                rclpy.spin_once(node, timeout_sec=left)
 
     with processes(start_node("fuzzy_controller", {"controller": "fuzzy2", "target_speed": 0.06})):
         wait_for(lambda: len(got["cmd"]) >= 2, 20.0, _spin(node), "keepalive commands")
@@ -154,8 +161,11 @@ def test_a_paused_estimators_backlog_never_stamps_a_command_before_the_last_one(
     # the pause bridged: no gap between the commands' stamps the driver's 100 ms watchdog trips on
     during = [t for t in stamps if sec(held[0]) - 0.05 < t < sec(held[-1]) + 0.05]
     gaps = [b - a for a, b in zip(during, during[1:], strict=False)]
+    worst = max(range(len(gaps)), key=gaps.__getitem__, default=0)
     assert len(during) > 5 and max(gaps) < 0.1, (
-        f"{len(during)} commands, largest gap {max(gaps, default=0):.3f} s"
+        f"{len(during)} commands, largest gap {max(gaps, default=0):.3f} s, from "
+        f"{during[worst] - sec(held[0]):+.3f} s after the pause began (it lasted "
+        f"{sec(held[-1]) - sec(held[0]):.3f} s)"
     )
     fresh = [s for s in got["state"][n_resume:] if not s.stale_input]
     assert fresh, "control never resumed on the fresh samples"
