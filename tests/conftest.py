@@ -16,3 +16,16 @@ if os.environ.get("MTS_TEST_DOMAIN_FIXED") != _WORKER:
     SESSION_DOMAIN.apply()
     os.environ["MTS_TEST_DOMAIN_FIXED"] = _WORKER
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+MARKERS = (
+    "graph: starts real ROS 2 processes and talks DDS",
+    "slow: takes more than a few seconds",
+    "realtime: asserts wall-clock figures (latency, rates); `mts test` runs these alone, after the rest",
+)
+
+
+def pytest_configure(config) -> None:
+    """The markers, here rather than in pyproject.toml, so the packages' `colcon test` runs
+    (their setup.cfg is their configuration file) know them too."""
+    for line in MARKERS:
+        config.addinivalue_line("markers", line)

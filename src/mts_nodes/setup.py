@@ -29,6 +29,9 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["setuptools"],
+    # `colcon test` runs pytest for a package that declares it (as `ros2 pkg create` writes it);
+    # which tests are this package's: the [tool:pytest] section of setup.cfg
+    extras_require={"test": ["pytest"]},
     zip_safe=False,
     maintainer="mts developers",
     maintainer_email="mts@example.org",
