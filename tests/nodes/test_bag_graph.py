@@ -288,16 +288,16 @@ def test_player_republishes_the_bag_with_clock(recorded, tmp_path: Path) -> None
         log=tmp_path / "play.log",
     )
     try:
-        from std_srvs.srv import Trigger
+        from rosbag2_interfaces.srv import Resume
 
-        cli = node.create_client(Trigger, "/rig/bag_player/resume")
+        cli = node.create_client(Resume, "/rig/bag_player/resume")
         assert cli.wait_for_service(timeout_sec=20.0)
 
         def spin() -> None:
             _spin(node, ctx)
 
         wait_for(lambda: len(got["clock"]) > 0, 10.0, spin, "a /clock message while paused")
-        fut = cli.call_async(Trigger.Request())
+        fut = cli.call_async(Resume.Request())
         wait_for(fut.done, 10.0, spin, "resume answered")
         wait_for(
             lambda: len(got["chatter"]) == N and len(got["replay"]) == N, 20.0, spin, "all messages replayed"
@@ -372,7 +372,8 @@ def test_recorder_killed_with_sigkill_loses_at_most_the_flush_interval(tmp_path:
 
 def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
     """`mts bag play` in a terminal, as ros2 bag play: SPACE pauses (nothing is published
-    while paused), s plays one message, UP/DOWN change the rate by x1.1, SPACE resumes."""
+    while paused), RIGHT and s play one message, UP/DOWN add and subtract 0.1 to the rate
+    (rosbag2's keys and steps), SPACE resumes."""
     import os
     import pty
     import threading
@@ -443,7 +444,7 @@ def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
         assert len(got) == paused_at, "nothing is published while paused"
         os.write(master, b"\x1b[C")  # RIGHT, rosbag2's play-next key
         wait_for(
-            lambda: len(got) == paused_at + 1 and said("stepped one message"),
+            lambda: len(got) == paused_at + 1 and said("played the next message"),
             5.0,
             spin,
             "one message on RIGHT",
@@ -454,7 +455,7 @@ def test_bag_play_keyboard_controls_in_a_terminal(tmp_path: Path) -> None:
         assert got[-1] == f"m{int(got[-2][1:]) + 1}"
         stepped = 2
         os.write(master, b"\x1b[A")
-        wait_for(lambda: said("rate 1.100"), 5.0, spin, "UP: rate x1.1")
+        wait_for(lambda: said("rate 1.100"), 5.0, spin, "UP: rate +0.1")
         os.write(master, b"\x1b[B")
         wait_for(lambda: said("rate 1.000"), 5.0, spin, "DOWN: rate back to 1.0")
         settle(0.5)
@@ -484,3 +485,168 @@ def test_bag_play_clock_without_a_value_is_40_hz_as_ros2_bag_play(tmp_path: Path
     assert p.parse_args([str(bag), "--clock"]).clock == 40.0
     assert p.parse_args([str(bag), "--clock", "100"]).clock == 100.0
     assert p.parse_args([str(bag)]).clock == 0.0  # no /clock unless asked
+
+
+def _string_bag(path: Path, topics: dict[str, int], period_ns: int = 50_000_000) -> None:
+    """A bag of std_msgs/String on each topic, message i at 1 s + i * period, data 'm<i>'."""
+    from mts_core.bag.writer import BagWriter
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with BagWriter(path) as w:
+        for topic in topics:
+            w.add_topic(topic, "std_msgs/msg/String")
+        for i in range(max(topics.values())):
+            t = 1_000_000_000 + i * period_ns
+            for topic, n in topics.items():
+                if i < n:
+                    raw = store.serialize_cdr(
+                        store.types["std_msgs/msg/String"](data=f"m{i}"), "std_msgs/msg/String"
+                    )
+                    w.write(topic, t, t, raw)
+
+
+class _Probe:
+    """A node of its own context that collects String messages and calls services."""
+
+    def __init__(self, topics: list[str]) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import String
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("play_probe", context=self.ctx)
+        self.got: dict[str, list[str]] = {t: [] for t in topics}
+        for t in topics:
+            self.node.create_subscription(String, t, lambda m, t=t: self.got[t].append(m.data), 1000)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.clients: dict[str, Any] = {}
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.02)
+
+    def settle(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.spin()
+
+    def call(self, kind: Any, name: str, **fields: Any) -> Any:
+        cli = self.clients.get(name)
+        if cli is None:
+            cli = self.clients[name] = self.node.create_client(kind, name)
+            wait_for(lambda: cli.service_is_ready(), 20.0, self.spin, f"service {name}")
+        fut = cli.call_async(kind.Request(**fields))
+        wait_for(fut.done, 10.0, self.spin, f"{name} answered")
+        return fut.result()
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def test_bag_play_is_rosbag2_player_with_rosbag2_interfaces_services(tmp_path: Path) -> None:
+    """`mts bag play -p` as `ros2 bag play -p`: the node is /rosbag2_player and serves
+    rosbag2_interfaces' pause, resume, toggle_paused, is_paused, get_rate, set_rate,
+    play_next, burst and seek with rosbag2's semantics; a burst to the end ends playback."""
+    from builtin_interfaces.msg import Time
+    from rosbag2_interfaces.srv import (
+        Burst,
+        GetRate,
+        IsPaused,
+        Pause,
+        PlayNext,
+        Seek,
+        SetRate,
+        TogglePaused,
+    )
+
+    n = 60
+    bag = tmp_path / "svc"
+    _string_bag(bag, {"/svc/chatter": n})
+    probe = _Probe(["/svc/chatter"])
+    got = probe.got["/svc/chatter"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mts_bringup.cli", "bag", "play", str(bag), "-p", "--disable-keyboard-controls"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+    )  # fmt: skip
+    s = "/rosbag2_player/"
+    try:
+        assert probe.call(IsPaused, s + "is_paused").paused is True
+        probe.settle(0.5)
+        assert got == [], "nothing is published while started paused"
+        assert probe.call(PlayNext, s + "play_next").success is True
+        wait_for(lambda: got == ["m0"], 5.0, probe.spin, "the first message on play_next")
+        assert probe.call(Burst, s + "burst", num_messages=3).actually_burst == 3
+        wait_for(lambda: len(got) == 4, 5.0, probe.spin, "three more on burst")
+        assert got == ["m0", "m1", "m2", "m3"]
+        assert probe.call(GetRate, s + "get_rate").rate == pytest.approx(1.0)
+        assert probe.call(SetRate, s + "set_rate", rate=2.0).success is True
+        assert probe.call(GetRate, s + "get_rate").rate == pytest.approx(2.0)
+        assert probe.call(SetRate, s + "set_rate", rate=0.0).success is False  # rosbag2: rate > 0
+        assert probe.call(GetRate, s + "get_rate").rate == pytest.approx(2.0)
+        # seek to message 30's time: the next one played is m30
+        assert probe.call(Seek, s + "seek", time=Time(sec=2, nanosec=500_000_000)).success is True
+        assert probe.call(PlayNext, s + "play_next").success is True
+        wait_for(lambda: got[-1:] == ["m30"], 5.0, probe.spin, "m30 after the seek")
+        # toggled to playing: play_next and burst refuse (rosbag2: only while paused)
+        probe.call(TogglePaused, s + "toggle_paused")
+        assert probe.call(IsPaused, s + "is_paused").paused is False
+        assert probe.call(PlayNext, s + "play_next").success is False
+        assert probe.call(Burst, s + "burst", num_messages=2).actually_burst == 0
+        wait_for(lambda: len(got) >= 8, 5.0, probe.spin, "playback at rate 2")
+        probe.call(Pause, s + "pause")
+        assert probe.call(IsPaused, s + "is_paused").paused is True
+        probe.settle(0.3)
+        at = len(got)
+        probe.settle(0.5)
+        assert len(got) == at, "paused: nothing more"
+        last = int(got[-1][1:])
+        rest = probe.call(Burst, s + "burst", num_messages=0).actually_burst  # 0: to the end
+        assert rest == n - 1 - last, (rest, last)
+        wait_for(lambda: got[-1:] == [f"m{n - 1}"], 5.0, probe.spin, "the bag's last message")
+        assert got[4:] == [f"m{k}" for k in range(30, n)], "from the seek on: in order, none skipped"
+        assert proc.wait(15.0) == 0, "the player exits at the end of the bag"
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(15.0)
+        probe.close()
+
+
+def test_bag_play_selects_topics_as_rosbag2_and_stops_at_the_playback_duration(tmp_path: Path) -> None:
+    """--topics, -e (whole-name match), -x, --exclude-topics and --playback-duration as
+    rosbag2's reader and player apply them; -d waits before playing."""
+    bag = tmp_path / "sel"
+    names = ["/a/one", "/a/two", "/a/skip", "/b/one", "/c/listed"]
+    _string_bag(bag, {t: 40 for t in names})
+    probe = _Probe(names)
+    cmd = [
+        sys.executable, "-m", "mts_bringup.cli", "bag", "play", str(bag), "--disable-keyboard-controls",
+        "--topics", "/c/listed", "-e", "/a/.*", "-x", ".*skip", "--exclude-topics", "/a/two",
+        "--playback-duration", "0.5", "-d", "0.2", "-r", "4",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    probe.settle(0.5)
+    probe.close()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    played = {t: v for t, v in probe.got.items() if v}
+    assert set(played) == {"/a/one", "/c/listed"}, played  # /b/one: no match; excluded two, skip
+    # 0.5 s of bag time from the start, at 50 ms: messages 0..10 (the one at exactly 0.5 s too)
+    assert played["/a/one"] == [f"m{i}" for i in range(11)]
+
+
+def test_select_topics_matches_rosbag2s_mcap_reader() -> None:
+    from mts_nodes.bag_player import select_topics
+
+    names = ["/rig/a", "/rig/ab", "/x/rig/a", "/clock"]
+    assert select_topics(names) == names
+    assert select_topics(names, regex="/rig/a") == ["/rig/a"]  # whole name, not searched
+    assert select_topics(names, regex=".*rig/a.*") == ["/rig/a", "/rig/ab", "/x/rig/a"]
+    assert select_topics(names, topics=["/clock"], regex="/rig/.*") == ["/rig/a", "/rig/ab", "/clock"]
+    assert select_topics(names, exclude_regex=".*a") == ["/rig/ab", "/clock"]
+    assert select_topics(names, exclude_topics=["/clock"], exclude_regex="/x/.*") == ["/rig/a", "/rig/ab"]

@@ -3,8 +3,11 @@
   mts bag record [-o DIR] [-s mcap] [-a | --topics T ... | TOPIC ... | -e REGEX] [--exclude-regex REGEX]
                  [-b BYTES] [-d S] [--compression-mode file --compression-format zstd]
                  [--max-cache-size BYTES] [--start-paused] [--use-sim-time] [--node-name NAME] ...
-  mts bag play BAG [--rate R] [--loop] [--start-offset S] [--topics T ...] [--remap A:=B] [--clock HZ]
-                   [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, RIGHT (or s) step, UP/DOWN rate)
+  mts bag play BAG [-r R] [-l] [--start-offset S] [--topics T ...] [-e REGEX] [-x REGEX] [--exclude-topics T ...]
+                   [--remap A:=B] [--clock [HZ]] [-d S] [--playback-duration S] [-p] [--node-name NAME]
+                   [--disable-keyboard-controls]   (in a terminal: SPACE pause/resume, RIGHT (or s) next, UP/DOWN rate)
+                   node rosbag2_player, services as rosbag2's: pause resume toggle_paused is_paused
+                   get_rate set_rate play_next burst seek (rosbag2_interfaces)
   mts bag info BAG [-t] [-v] [--json]
   mts bag filter BAG ... -o DIR [--topics T ...] [-e REGEX] [-x REGEX] [--start S] [--end S] [--compression zstd]
   mts bag convert -i BAG [-i BAG ...] -o OUTPUT_OPTIONS.yaml     (as ros2 bag convert)
@@ -88,6 +91,18 @@ STORAGES = ("mcap",)  # the storage plugins here: the MCAP writer only
 COMPRESSION_MODES = ("none", "file", "message")  # rosbag2's choices
 COMPRESSION_FORMATS = ("zstd",)  # rosbag2's registered compressors (rosbag2_compression_zstd)
 RECORDER_NODE = "rosbag2_recorder"  # rosbag2's default --node-name
+PLAYER_NODE = "rosbag2_player"  # ros2 bag play's node (rosbag2_transport's Player)
+
+
+def _non_negative(value: str) -> float:
+    """ros2bag's positive_float (a misnomer: it takes 0): a number >= 0, else argparse's exit 2."""
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    if not v >= 0:  # NaN too
+        raise argparse.ArgumentTypeError(f"value must be non-negative, got {value}")
+    return v
 
 
 def _storage(value: str) -> str:
@@ -291,7 +306,34 @@ def _play_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-l", "--loop", action="store_true", help="start over at the end")
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
     p.add_argument("--topics", nargs="+", default=[], help="play only these topics")
-    p.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="rename topics")
+    p.add_argument(
+        "-e",
+        "--regex",
+        default="",
+        help="also play topics whose whole name matches REGEX (as rosbag2's reader)",
+    )
+    p.add_argument(
+        "-x", "--exclude-regex", default="", help="do not play topics whose whole name matches REGEX"
+    )
+    p.add_argument(
+        "--exclude-topics", nargs="+", default=[], metavar="TOPIC", help="do not play these topics"
+    )
+    p.add_argument("--remap", "-m", nargs="+", default=[], metavar="FROM:=TO", help="rename topics")
+    p.add_argument(
+        "-d",
+        "--delay",
+        type=_non_negative,
+        default=0.0,
+        metavar="S",
+        help="wait S seconds before playing (each loop)",
+    )
+    p.add_argument(
+        "--playback-duration",
+        type=float,
+        default=-1.0,
+        metavar="S",
+        help="play S seconds of the bag from the start (negative, the default: all of it)",
+    )
     p.add_argument(
         "--clock",
         nargs="?",
@@ -301,17 +343,26 @@ def _play_arguments(p: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="publish /clock at HZ (40 Hz when given without a value, as ros2 bag play)",
     )
-    p.add_argument("--start-paused", action="store_true", help="wait for bag_player/resume (or SPACE)")
+    p.add_argument(
+        "-p",
+        "--start-paused",
+        action="store_true",
+        help="start paused: rosbag2_player/resume (or SPACE) plays",
+    )
     p.add_argument(
         "--disable-keyboard-controls",
         action="store_true",
         help="do not read SPACE (pause/resume), RIGHT or s (step), UP/DOWN (rate) from the terminal",
     )
     p.add_argument("--ns", default="", help="node namespace (its services live there)")
+    p.add_argument("--node-name", default=PLAYER_NODE, help="the player node's name (default %(default)s)")
 
 
 def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
-    """Replay a bag paced by its log time (the bag_player node in this process)."""
+    """Replay a bag paced by its log time (the bag_player node in this process, named
+    rosbag2_player as ros2 bag play's)."""
+    import re
+
     from mts_core.bag.reader import open_bag
 
     open_bag(a.bag).info()  # a bag that cannot be read stops here (main: exit 1)
@@ -326,11 +377,27 @@ def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         "clock": a.clock > 0,
         "start_paused": a.start_paused,
         "keyboard_controls": not a.disable_keyboard_controls and sys.stdin.isatty(),
+        "delay": a.delay,
+        "playback_duration": max(a.playback_duration, -1.0),
     }
-    given = {"clock_rate": a.clock if a.clock > 0 else None, "topics": list(a.topics), "remap": list(a.remap)}
+    for flag, regex in (("--regex", a.regex), ("--exclude-regex", a.exclude_regex)):
+        try:
+            re.compile(regex)
+        except re.error as e:
+            print(f"mts bag play: {flag} {regex!r}: not a regular expression ({e})", file=sys.stderr)
+            return 1  # rosbag2: std::regex_error out of the reader, a RuntimeError: 1
+    given = {
+        "clock_rate": a.clock if a.clock > 0 else None,
+        "topics": list(a.topics),
+        "remap": list(a.remap),
+        "regex": a.regex,
+        "exclude_regex": a.exclude_regex,
+        "exclude_topics": list(a.exclude_topics),
+    }
     from mts_nodes.bag_player import main as player_main
 
-    return _run_node(player_main, "mts_bag_play", a.ns, params, given)
+    remap = ["-r", f"bag_player:__node:={a.node_name}"]
+    return _run_node(player_main, "mts_bag_play", a.ns, params, given, remap)
 
 
 def _info_arguments(p: argparse.ArgumentParser) -> None:
