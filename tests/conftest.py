@@ -29,3 +29,10 @@ def pytest_configure(config) -> None:
     (their setup.cfg is their configuration file) know them too."""
     for line in MARKERS:
         config.addinivalue_line("markers", line)
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """This session's graph daemon (started by a listing of a test) ends with the session."""
+    from mts_bringup.rostools import daemon
+
+    daemon.stop()

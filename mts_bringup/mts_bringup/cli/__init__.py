@@ -60,6 +60,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "node": ("mts_bringup.cli.node", "list, info: the nodes of a running graph"),
     "param": ("mts_bringup.cli.param", "list, get, set, describe, dump, load node parameters"),
     "service": ("mts_bringup.cli.service", "list, type, call the services of a running graph"),
+    "daemon": ("mts_bringup.cli.daemon", "start, stop, status: the graph daemon the listings answer from"),
     "lifecycle": ("mts_bringup.cli.lifecycle", "nodes, list, get, set: lifecycle states and transitions"),
     "interface": ("mts_bringup.cli.interface", "list, show: the installed message and service types"),
     "layout": ("mts_bringup.cli.layout", "the Foxglove layout of the rig for the graph's namespace"),
@@ -70,7 +71,7 @@ VERBS: dict[str, tuple[str, str]] = {
 
 # the verbs that stand in for ros2cli's and rosbag2's: their exit statuses are those tools'
 # (docs/cli.md, "Exit statuses"), not the convention of the other verbs
-ROS2CLI_VERBS = ("topic", "node", "param", "service", "lifecycle", "interface", "bag", "run")
+ROS2CLI_VERBS = ("topic", "node", "param", "service", "lifecycle", "interface", "bag", "run", "daemon")
 
 
 def usage() -> str:

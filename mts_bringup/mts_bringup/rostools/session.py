@@ -1,15 +1,19 @@
 """The command-line tools' own node: rclpy started, a hidden node (``_mts_cli_<pid>``, which
 `mts node list` leaves out, as ros2cli's are), and waiting for the graph.
 
-There is no ros2 daemon here: each call discovers the graph itself. A lookup of a named thing
-(a topic's type, a node's services) returns as soon as it appears; a listing waits until
-the graph has not changed for ``SETTLE`` seconds and every node it
-knows has shown its publishers and services, at most ``--spin-time``.
+A listing (topic, node and service list, tab completion) asks the graph daemon of its ROS
+domain (rostools/daemon.py, ros2's daemon in spirit: started on first use, ``mts daemon``);
+with ``--no-daemon``, or when no daemon can answer, the call discovers the graph itself. A
+lookup of a named thing (a topic's type, a node's services) always discovers it itself and
+returns as soon as it appears. Either way a listing waits until the graph has not changed for
+``SETTLE`` seconds and every node it knows has shown its publishers and services, at most
+``--spin-time``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -22,7 +26,13 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 SETTLE = 1.0  # s: a listing is complete once the graph was unchanged this long
-MIN_LISTING = 1.5  # s: a listing spins at least this long (participants announce themselves late)
+# Fast DDS's participant announcement period (leaseDuration_announcementperiod, 3 s by
+# default): a participant that joins is seen by the others at once, but it sees them only at
+# their next periodic announcement. Measured here, 12 fresh processes against a graph of two
+# nodes: both seen after 0.08-2.93 s, spread evenly (1.5 s of watching, the old rule, gave
+# five listings of one graph 3 to 23 topics).
+DISCOVERY_PERIOD = 3.0
+MIN_LISTING = DISCOVERY_PERIOD + 0.5  # s: a fresh participant watches this long before it lists
 DEFAULT_SPIN_TIME = 5.0  # s: longest a listing waits for the graph to settle
 DEFAULT_WAIT = 5.0  # s: longest a lookup of a named node/topic/service waits for it
 COMPLETION_SPIN = 3.0  # s: longest a tab completion waits for the graph to settle
@@ -59,7 +69,9 @@ def add_node_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("-s", "--use-sim-time", action="store_true", help="the tool's node follows /clock")
     p.add_argument(
-        "--no-daemon", action="store_true", help="accepted for ros2cli compatibility (there is no daemon)"
+        "--no-daemon",
+        action="store_true",
+        help="discover the graph here instead of asking the graph daemon (listings use it; `mts daemon`)",
     )
 
 
@@ -272,10 +284,19 @@ def settled(node: Any, snapshot: Callable[[], T], spin_time: float) -> T:
 
 
 def listing(args: Any, snapshot: Callable[[Any], T]) -> T:
-    """What a listing verb lists: ``snapshot(node)`` of the settled graph, seen by the tool's
-    own node (started and shut down here) within ``--spin-time``."""
+    """What a listing verb lists: ``snapshot(graph)`` of the settled graph within
+    ``--spin-time``: the graph daemon's (started if need be), or with ``--no-daemon`` (or no
+    daemon that can answer) the graph seen by the tool's own node, started and shut down here."""
+    spin_time = float(getattr(args, "spin_time", DEFAULT_SPIN_TIME))
+    if not getattr(args, "no_daemon", False):
+        from mts_bringup.rostools import daemon
+
+        try:
+            return snapshot(daemon.settled_graph(spin_time))
+        except daemon.DaemonError as e:
+            print(f"(no graph daemon: {e}; discovering the graph here)", file=sys.stderr)
     with cli_node(args) as node:
-        return settled(node, lambda: snapshot(node), args.spin_time)
+        return settled(node, lambda: snapshot(node), spin_time)
 
 
 def typed_names(found: list[tuple[str, list[str]]], show_types: bool) -> list[str]:
@@ -421,6 +442,11 @@ def wait_for_topic_type(node: Any, topic: str, timeout: float) -> str:
 
 def _complete(lister: Callable[[Any], list[str]]) -> Callable[..., list[str]]:
     def completer(prefix: str = "", parsed_args: Any = None, **_: Any) -> list[str]:
+        from mts_bringup.rostools import daemon
+
+        with contextlib.suppress(daemon.DaemonError):
+            graph = daemon.settled_graph(COMPLETION_SPIN)
+            return sorted({n for n in lister(graph) if n.startswith(prefix)})
         with cli_node(None) as node:
             names = settled(node, lambda: sorted(set(lister(node))), COMPLETION_SPIN)
             found = [n for n in names if n.startswith(prefix)]

@@ -216,6 +216,7 @@ def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     runner = Runner(graph, log_dir=ns.log_dir, requested_domain=domain_id)
+    graph_daemon = None
     deadline = time.monotonic() + ns.duration if ns.duration > 0 else None
     try:
         try:
@@ -228,6 +229,9 @@ def main(argv: list[str]) -> int:
             join = f"source {domain.write(ns.log_dir)}"
         runner.say(f"to join this graph ({domain.describe()}): {join}")
         runner.start()
+        from mts_bringup.rostools.daemon import LaunchedGraphDaemon
+
+        graph_daemon = LaunchedGraphDaemon({**os.environ, **domain.env()})  # `mts topic list` answers at once
         runner.say(
             f"{graph.profile} graph up: {len(graph.nodes)} nodes in {len(graph.processes)} processes "
             f"under /{graph.namespace}; Ctrl-C stops"
@@ -246,6 +250,8 @@ def main(argv: list[str]) -> int:
     finally:
         runner.say("stopping: motor first")
         codes = runner.shutdown()
+        if graph_daemon is not None:
+            graph_daemon.close()
     if runner.refused:
         for name, why in runner.refused.items():
             print(f"mts launch: {name} exited with 2 at start-up: {why}", file=sys.stderr)
