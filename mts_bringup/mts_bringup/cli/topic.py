@@ -198,16 +198,26 @@ def _info(a: Any) -> int:
         types = _types_of(node, a.topic_name, a.spin_time)
         if types is None:
             raise s.CliError(f"Unknown topic '{a.topic_name}'")
-        s.settled(node, lambda: None, a.spin_time)  # the endpoints of a topic arrive one by one
+        # the endpoints of a topic arrive one by one: the counts and the -v lists are read
+        # together from the settled graph, so they agree (read apart, 2 subscriptions were
+        # counted and then 1 listed)
+        pubs, subs = s.settled(
+            node,
+            lambda: (
+                node.get_publishers_info_by_topic(a.topic_name),
+                node.get_subscriptions_info_by_topic(a.topic_name),
+            ),
+            a.spin_time,
+        )
         end = "\n\n" if a.verbose else "\n"
         print(f"Type: {types[0] if len(types) == 1 else types}", end=end)
-        print(f"Publisher count: {node.count_publishers(a.topic_name)}", end=end)
+        print(f"Publisher count: {len(pubs)}", end=end)
         if a.verbose:
-            for info in node.get_publishers_info_by_topic(a.topic_name):
+            for info in pubs:
                 print(info, end=end)
-        print(f"Subscription count: {node.count_subscribers(a.topic_name)}", end=end)
+        print(f"Subscription count: {len(subs)}", end=end)
         if a.verbose:
-            for info in node.get_subscriptions_info_by_topic(a.topic_name):
+            for info in subs:
                 print(info, end=end)
     return 0
 
