@@ -104,3 +104,22 @@ def test_custom_message_crosses_dds_between_processes() -> None:
         rclpy.try_shutdown()
         proc.kill()
         proc.wait()
+
+
+CACHES = ("__pycache__", ".pyc", "node_modules", ".hypothesis", ".pytest_cache", ".mypy_cache", ".ruff_cache")
+
+
+def test_no_source_file_is_ignored_by_git() -> None:
+    """A source file that .gitignore hides is missing from every clone, and the working copy it
+    was made in hides that (vendor/rosbag2_interfaces was ignored as a `rosbag2_*` bag
+    directory; the clean-clone check caught it)."""
+    if not (WS / ".git").exists():
+        pytest.skip("not a git checkout")
+    r = subprocess.run(
+        ["git", "ls-files", "--others", "--ignored", "--exclude-standard", "--", "vendor", "src", "mts_bringup",
+         "mts_interfaces", "tests", "benchmarks", "docs", "docker"],
+        cwd=WS, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    hidden = [f for f in r.stdout.splitlines() if not any(c in f for c in CACHES)]
+    assert not hidden, "ignored by git, so missing from a clone:\n" + "\n".join(hidden[:20])
