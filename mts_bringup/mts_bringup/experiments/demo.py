@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from mts_core.bag.reader import BagError
+from mts_core.control import CONTROLLERS
 
 from mts_bringup.experiments.analyze import analyze, print_summary
 from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
@@ -34,7 +35,7 @@ def main(argv: list[str]) -> int:
     p.add_argument(
         "--controller",
         default="fuzzy4",
-        choices=["fuzzy4", "fuzzy2", "pi", "open_loop", "slipmap"],
+        choices=CONTROLLERS,
         help="controller (default fuzzy4)",
     )
     add_run_arguments(p)

@@ -20,12 +20,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mts_core.control import CONTROLLERS
+
 from mts_bringup.experiments.common import Progress, guarded, run_dir, write_json
 from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
 SPEEDS = (0.03, 0.06, 0.12, 0.15)  # m/s
-CONTROLLERS = ("open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap")
 SENSING = {
     "ideal": ("ideal", "", ()),
     "testbed (paper's sensing)": ("testbed", "counting", ()),

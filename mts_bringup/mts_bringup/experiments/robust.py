@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mts_core.control import CONTROLLERS
+
 from mts_bringup.experiments.batch import (
     add_batch_options,
     batch_dir,
@@ -40,7 +42,6 @@ from mts_bringup.experiments.options import (
     parse_args,
 )
 
-CONTROLLERS = ("open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap")
 # (column, label, scale to the plotted unit, unit)
 FIGURES = (
     ("true_steady_rms_pct", "steady RMS speed error", 1.0, "% of target"),

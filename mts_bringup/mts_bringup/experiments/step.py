@@ -14,6 +14,7 @@ import csv
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mts_core.control import CONTROLLERS
 from mts_core.scenarios import SCENARIOS
 
 from mts_bringup.experiments.analyze import analyze
@@ -30,7 +31,6 @@ from mts_bringup.experiments.options import (
 if TYPE_CHECKING:
     from mts_core.analysis.series import Run
 
-CONTROLLERS = ["open_loop", "pi", "fuzzy2", "fuzzy4", "slipmap"]
 METRICS = [
     ("steady_state_error_pct", "steady-state error (%)", "{:+.3f}"),
     ("rise_time_s", "rise time (s)", "{:.3f}"),

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+from mts_core.control.laws import FUZZY_LAWS
 
 from mts_bringup.experiments.batch import write_table
 from mts_bringup.experiments.common import guarded, write_json
@@ -54,7 +55,16 @@ OBJECTIVES = {
     "p95_pp": ("true_steady_pp_pct", 95.0),
     "p95_position": ("true_steady_position_error_m", 95.0),
 }
-FUZZY_INPUTS = {"fuzzy2": ("e", "a"), "fuzzy4": ("e", "a", "ed", "ad")}
+TUNABLE = ("pi", *FUZZY_LAWS)  # pi: its gains; a fuzzy law: its rule base's gains and breakpoints
+
+
+def fuzzy_inputs(controller: str) -> list[str]:
+    """The input names of a fuzzy law's hand rule base (the one :func:`rule_base` tunes)."""
+    import yaml
+    from mts_core.data import data_file
+
+    doc = yaml.safe_load(data_file(f"{controller}.yaml").read_text(encoding="utf-8"))
+    return [str(inp["name"]) for inp in doc["inputs"]]
 
 
 def objective_of(rows: list[dict[str, Any]], objective: str) -> float:
@@ -76,7 +86,7 @@ def suggest(trial: Any, controller: str) -> dict[str, float]:
             "kp": trial.suggest_float("kp", 0.05, 5.0, log=True),
             "ki": trial.suggest_float("ki", 0.5, 200.0, log=True),
         }
-    p = {f"gain_{n}": trial.suggest_float(f"gain_{n}", 0.25, 4.0, log=True) for n in FUZZY_INPUTS[controller]}
+    p = {f"gain_{n}": trial.suggest_float(f"gain_{n}", 0.25, 4.0, log=True) for n in fuzzy_inputs(controller)}
     p["gain_out"] = trial.suggest_float("gain_out", 0.25, 4.0, log=True)
     s = trial.suggest_float("e_small", 0.1, 0.5)
     p["e_small"] = s
@@ -91,7 +101,7 @@ def hand_point(controller: str) -> dict[str, float]:
 
         c = ControllerConfig()
         return {"kp": c.kp, "ki": c.ki}
-    p = {f"gain_{n}": 1.0 for n in FUZZY_INPUTS[controller]}
+    p = {f"gain_{n}": 1.0 for n in fuzzy_inputs(controller)}
     p.update(gain_out=1.0, e_small=0.3, e_big=0.6)
     return p
 
@@ -146,7 +156,7 @@ def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(
         prog="mts tune", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--controller", required=True, choices=["pi", "fuzzy2", "fuzzy4"], help="the law to tune")
+    p.add_argument("--controller", required=True, choices=TUNABLE, help="the law to tune")
     p.add_argument(
         "--objective", default="p95_rms", choices=list(OBJECTIVES), help="what is minimised (default p95_rms)"
     )

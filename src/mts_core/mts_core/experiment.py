@@ -3,7 +3,7 @@ scenario, seed) -> metrics, through the core-only, graph-equivalent loop (no ROS
 
 The metrics are those of a recorded graph run's summary (mts_core.analysis.report.summarize),
 computed on the same windows from the same samples: the measured window (the estimate
-present with quality >= 0.6), its last ``steady_fraction`` for the steady figures, and the
+present with quality >= MEASUREMENT_QUALITY), its last ``steady_fraction`` for the steady figures, and the
 sheet window (from there until the trailing edge leaves the nip). The graph engine runs the
 same experiment as a recorded lockstep graph; the two agree on every true quantity to 1e-6
 (tests/bringup/test_bringup.py, tests/test_experiment.py).
@@ -22,7 +22,6 @@ import numpy as np
 
 from mts_core.analysis.metrics import ripple_metrics
 
-MIN_QUALITY = 0.6  # as mts_core.analysis.report.MIN_QUALITY
 PROFILE_ESTIMATOR = {"ideal": "kalman", "testbed": "counting"}  # as config/graph.yaml plant_profiles
 
 
@@ -58,15 +57,17 @@ class Experiment:
 
     def key(self, config_file: str | None = None) -> str:
         """sha256 of the inputs and of the content of every file they read (plant config,
-        rule bases, look-up table): a result stored under it is valid while none changed."""
-        h = hashlib.sha256(json.dumps(self.inputs(), sort_keys=True).encode())
-        files = [config_file, self.table or None]
-        from mts_core.data import data_dir
+        the law's rule base or slip map, look-up table): a result stored under it is valid
+        while none changed."""
+        from mts_core.control import Controller, ControllerConfig
+        from mts_core.control.laws import LAWS
 
-        if self.controller in ("fuzzy2", "fuzzy4"):
-            params = dict(self.controller_params)
-            d = params.get("rule_base_dir") or data_dir()
-            files.append(str(Path(d) / params.get(f"{self.controller}_file", f"{self.controller}.yaml")))
+        h = hashlib.sha256(json.dumps(self.inputs(), sort_keys=True).encode())
+        files: list[str | Path | None] = [config_file, self.table or None]
+        law = LAWS.get(self.controller)
+        if law is not None:  # the files the law reads, as the Controller finds them
+            cfg = ControllerConfig(controller=self.controller, **dict(self.controller_params))
+            files += law.input_files(cfg, Controller._rule_base_dir(cfg))
         for f in files:
             if f:
                 h.update(Path(f).read_bytes())

@@ -30,6 +30,7 @@ import math
 from typing import Any
 
 from mts_core.control import CONTROLLERS, Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
+from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
 from rclpy.node import Node
 
@@ -95,7 +96,7 @@ PARAMS = [
         lo=0.0,
         hi=3600.0,
     ),
-    Param("min_quality", 0.6, "sheet/state quality below which the estimate is no measurement (acquiring, "
+    Param("min_quality", MEASUREMENT_QUALITY, "sheet/state quality below which the estimate is no measurement (acquiring, "
           "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0, safer="higher"),
     Param("tracking_tolerance", 0.010, "m/s, the driving roller further than this from the last command is not "
           "following it (drive stopped or paused): the trim does not grow toward the gap (anti-windup)",

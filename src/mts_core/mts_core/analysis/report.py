@@ -11,8 +11,9 @@ from numpy.typing import NDArray
 
 from mts_core.analysis.metrics import RippleMetrics, StepMetrics, ripple_metrics, steady_slice, step_metrics
 from mts_core.analysis.series import Run, Series
+from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 
-MIN_QUALITY = 0.6  # below: acquisition, or extrapolated past overdue edges (0.5); not a measurement
+MIN_QUALITY = MEASUREMENT_QUALITY  # below: no measurement (the estimator's threshold)
 
 
 def measured_window(run: Run) -> NDArray[np.bool_]:

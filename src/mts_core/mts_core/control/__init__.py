@@ -1,4 +1,4 @@
-"""Roller-speed control laws (ROS-free): fuzzy2, fuzzy4, pi, open_loop, slipmap.
+"""Roller-speed control laws (ROS-free): open_loop, pi, fuzzy2, fuzzy4, slipmap (LAWS).
 
 One :class:`Controller` runs every law the same way, once per sample::
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from mts_core.control.laws import CONTROLLERS
+from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 
 
 class SheetLike(Protocol):
@@ -59,7 +60,9 @@ class ControllerConfig:
     trim_limit: float = 0.030  # m/s, |trim| bound
     accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
     hold_time: float = 1.0  # s, the trim is held this long after the sheet is lost, then reset
-    min_quality: float = 0.6  # below: the estimate is no measurement (acquiring, extrapolated): hold
+    min_quality: float = (
+        MEASUREMENT_QUALITY  # below: the estimate is no measurement (acquiring, extrapolated): hold
+    )
     # m/s: the driving roller further than this from the last command is not following it (a
     # drive stopped by its watchdog, e-stop, power stage or a paused driver): the trim may not
     # grow toward the gap (anti-windup). Normal tracking stays within 2.1 mm/s at 30-100 mm/s

@@ -9,6 +9,7 @@ from pathlib import Path
 from mts_core.control.config import ControllerConfig, ControlStep, RollersLike, SheetLike
 from mts_core.control.laws import Law, LawInputs, LawState, make_law
 from mts_core.data import data_dir
+from mts_core.values import finite
 
 
 class Controller:
@@ -200,7 +201,3 @@ class Controller:
         out.trim = cmd_raw - ff
         out.command = cmd
         return cmd, out
-
-
-def finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)

@@ -74,6 +74,12 @@ class Law:
         loaded; ValueError naming the file and the problem."""
         return cls()
 
+    @classmethod
+    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+        """The files :meth:`from_config` reads for ``cfg``: a result computed with the law is
+        valid while none of them changed (mts_core.experiment.Experiment.key hashes them)."""
+        return []
+
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         """m/s, the roller speed before the trim."""
         return target
@@ -146,7 +152,11 @@ class Fuzzy2(Fuzzy):
 
     @classmethod
     def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-        return cls(rule_base_dir / cfg.fuzzy2_file, cfg.semantics)
+        return cls(cls.input_files(cfg, rule_base_dir)[0], cfg.semantics)
+
+    @classmethod
+    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+        return [rule_base_dir / cfg.fuzzy2_file]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel]
@@ -159,7 +169,11 @@ class Fuzzy4(Fuzzy):
 
     @classmethod
     def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-        return cls(rule_base_dir / cfg.fuzzy4_file, cfg.semantics)
+        return cls(cls.input_files(cfg, rule_base_dir)[0], cfg.semantics)
+
+    @classmethod
+    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+        return [rule_base_dir / cfg.fuzzy4_file]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel, x.driven_error, x.driven_accel]
@@ -173,9 +187,11 @@ class SlipMapLaw(Law):
 
     @classmethod
     def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-        return cls(
-            SlipMap.load(Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv")
-        )
+        return cls(SlipMap.load(cls.input_files(cfg, rule_base_dir)[0]))
+
+    @classmethod
+    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+        return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         return self.slip_map.roller_speed(cfg.normal_force, target)
@@ -184,9 +200,11 @@ class SlipMapLaw(Law):
         return Proposal(state.trim + cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
 
 
-# the laws by name, in the order the CLI and the docs list them
-LAWS: dict[str, type[Law]] = {law.name: law for law in (Fuzzy2, Fuzzy4, PI, OpenLoop, SlipMapLaw)}
+# the laws by name, in the order the CLI and the docs list them: the one registry (every list
+# of law names elsewhere is derived from it; tests/bringup/test_registries.py checks)
+LAWS: dict[str, type[Law]] = {law.name: law for law in (OpenLoop, PI, Fuzzy2, Fuzzy4, SlipMapLaw)}
 CONTROLLERS: tuple[str, ...] = tuple(LAWS)
+FUZZY_LAWS: tuple[str, ...] = tuple(n for n, law in LAWS.items() if issubclass(law, Fuzzy))
 
 
 def make_law(cfg: ControllerConfig, rule_base_dir: Path) -> Law:

@@ -72,6 +72,12 @@ FILTERS = ("kalman", "alpha_beta")
 # that belong to other lines (10-180 % off in a check of 28 joins at 60 mm/s), so it is no
 # measurement (below every controller's min_quality); the sheet is still reported present
 JOINED_QUALITY = 0.1
+# the quality at or above which an estimate is a measurement of the sheet's speed; below it
+# the estimator is acquiring (a sheet's first edges), extrapolating past overdue edges (0.5)
+# or on a sheet joined part-way (JOINED_QUALITY). The one owner of the threshold: the
+# controllers' min_quality default, the analysis' measured window, the identification's sheet
+# samples and the core loop's measured flag read it here.
+MEASUREMENT_QUALITY = 0.6
 
 
 @dataclass(frozen=True)

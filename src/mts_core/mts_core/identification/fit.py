@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.identification.recording import Marker, Recording
 from mts_core.plant.config import G, PlantConfig
 
@@ -169,7 +170,7 @@ def intervals_of(
             if t1 - t0 > SETTLE_S + 0.5:
                 out.append(Interval(marker, t0 + SETTLE_S, t1, False))
         elif kind == "sheet":
-            m = _mask(rec.sheet_t, t0, t1) & rec.sheet_present & (rec.sheet_quality >= 0.6)
+            m = _mask(rec.sheet_t, t0, t1) & rec.sheet_present & (rec.sheet_quality >= MEASUREMENT_QUALITY)
             v = float(np.median(rec.sheet_v[m])) if m.any() else marker.segment.speed
             if not (v > 0.0):
                 continue
@@ -445,7 +446,7 @@ def fit(rec: Recording, cfg: PlantConfig, iterations: int = 4, exclude: set[int]
         if mf.any():
             iv.force_levels = np.percentile(rec.force[mf], np.arange(5.0, 100.0, 10.0))
         if iv.sheet:
-            pres = rec.sheet_present & (rec.sheet_quality >= 0.6)
+            pres = rec.sheet_present & (rec.sheet_quality >= MEASUREMENT_QUALITY)
             v = sheet_speed(rec, iv.t0, iv.t1, pres)
             if math.isfinite(v) and iv.omega1 > 0:
                 iv.sheet_ratio = v / (ro.radius_driving * iv.omega1)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.identification.fit import FitError, FitResult, nip_interval
 from mts_core.identification.recording import Recording
 from mts_core.identification.twin import Drive, drive_of, simulate
@@ -143,7 +144,12 @@ def replay_drive(rec: Recording, cfg: PlantConfig) -> Drive:
         seg = m.segment
         if seg.kind != "sheet":
             continue
-        ms = (rec.sheet_t >= t0) & (rec.sheet_t < t1) & rec.sheet_present & (rec.sheet_quality >= 0.6)
+        ms = (
+            (rec.sheet_t >= t0)
+            & (rec.sheet_t < t1)
+            & rec.sheet_present
+            & (rec.sheet_quality >= MEASUREMENT_QUALITY)
+        )
         v = float(np.median(rec.sheet_v[ms])) if ms.any() else seg.speed
         try:
             t_in, _step, _sd = nip_interval(rec, t0, t1, cfg.sheet.length / max(v, 1e-3))
@@ -228,9 +234,9 @@ def validate(
     # measured slip where both read the sheet
     vb = np.interp(rec.sheet_t, tb, wb[:, 0]) * radius - rec.sheet_v
     vt = np.interp(twin.sheet_t, tt, wt[:, 0]) * radius - twin.sheet_v
-    reading = rec.sheet_present & (rec.sheet_quality >= 0.6)
+    reading = rec.sheet_present & (rec.sheet_quality >= MEASUREMENT_QUALITY)
     okb = reading & within(rec.sheet_t)
-    okt = twin.sheet_present & (twin.sheet_quality >= 0.6)
+    okt = twin.sheet_present & (twin.sheet_quality >= MEASUREMENT_QUALITY)
     model = np.where(np.interp(rec.sheet_t, twin.sheet_t, okt.astype(float)) > 0.99,
                      np.interp(rec.sheet_t, twin.sheet_t, vt), np.nan)  # fmt: skip
     out["measured_slip"] = _nrmse(vb[okb], model[okb], _range(vb[reading]))

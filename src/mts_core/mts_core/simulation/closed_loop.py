@@ -72,7 +72,7 @@ def run_closed_loop(
     from mts_core.devices.encoder import EncoderChannel
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
     from mts_core.estimation.counting import make_estimator
-    from mts_core.estimation.estimator import EstimatorConfig, direction_hint
+    from mts_core.estimation.estimator import MEASUREMENT_QUALITY, EstimatorConfig, direction_hint
     from mts_core.plant import Plant, load_plant_config
 
     T = period
@@ -130,7 +130,7 @@ def run_closed_loop(
             run.truth_all.append(s.truth.sheet_velocity)
             run.truth_pos.append(s.truth.sheet_position)
             run.truth_in_nip.append(s.truth.sheet_in_nip)
-            run.meas.append(st.sheet_present and st.quality >= 0.6)
+            run.meas.append(st.sheet_present and st.quality >= MEASUREMENT_QUALITY)
             run.target_all.append(ctl.config.target_speed)
             run.roller_all.append(e0.surface_speed if e0 is not None else float("nan"))
             run.true_slip_all.append(s.truth.slip)

@@ -8,16 +8,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from builtin_interfaces.msg import Time
+from mts_core.values import finite
 from rclpy.clock import Clock
 
 from mts_nodes.framework.diagnostics import Diagnostics
-
-
-# --- Values --------------------------------------------------------------------------------
-def finite(*values: float) -> bool:
-    """True when every value is a finite float (NaN and inf are sensor faults here)."""
-    return all(math.isfinite(v) for v in values)
-
 
 # s: a stamp further than this from the node's clock, ahead or behind, is not a measurement of
 # now (a wrong clock, a corrupt or hostile message). Wide enough for a lockstep graph whose

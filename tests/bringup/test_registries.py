@@ -1,0 +1,139 @@
+"""One registry each (issue 28): the control laws (mts_core.control.laws.LAWS), the node
+executables (src/mts_nodes/setup.py NODES), the estimate's measurement threshold
+(mts_core.estimation.estimator.MEASUREMENT_QUALITY) and the finite-value check
+(mts_core.values.finite). A list of law names, a quality threshold or a second finite()
+written anywhere else fails here, naming the file and line: a newcomer who adds a law or a
+node changes one place."""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterator
+from pathlib import Path
+
+import yaml
+
+WS = Path(__file__).resolve().parents[2]
+SOURCES = [WS / "src/mts_core/mts_core", WS / "src/mts_nodes/mts_nodes", WS / "mts_bringup/mts_bringup"]
+LAWS_FILE = WS / "src/mts_core/mts_core/control/laws.py"
+
+
+def _modules() -> Iterator[tuple[Path, ast.Module]]:
+    for root in SOURCES:
+        for f in sorted(root.rglob("*.py")):
+            yield f, ast.parse(f.read_text(), filename=str(f))
+
+
+def _law_names() -> set[str]:
+    from mts_core.control.laws import LAWS
+
+    return set(LAWS)
+
+
+def _strings(node: ast.AST) -> list[str]:
+    elts = node.keys if isinstance(node, ast.Dict) else getattr(node, "elts", [])
+    return [e.value for e in elts if isinstance(e, ast.Constant) and isinstance(e.value, str)]
+
+
+def law_name_collections(tree: ast.Module, laws: set[str]) -> list[int]:
+    """Lines of list, tuple or set literals (and dict keys) naming two or more laws: a copy of
+    the registry (choices, a subset tested with ``in``, a table keyed by law)."""
+    return [
+        n.lineno
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.List, ast.Tuple, ast.Set, ast.Dict))
+        and len([s for s in _strings(n) if s in laws]) >= 2
+    ]
+
+
+def _threshold(node: ast.AST | None) -> bool:
+    """A number strictly inside the quality scale (0 and 1 are its ends, not thresholds)."""
+    return isinstance(node, ast.Constant) and isinstance(node.value, float) and 0.0 < node.value < 1.0
+
+
+def quality_thresholds(tree: ast.Module) -> list[int]:
+    """Lines comparing something named *quality* with a number inside (0, 1), or giving a
+    quality field or parameter such a literal default: the measurement threshold written
+    again."""
+    out = []
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Compare):
+            sides = [n.left, *n.comparators]
+            if any("quality" in ast.unparse(s).lower() for s in sides) and any(map(_threshold, sides)):
+                out.append(n.lineno)
+        if isinstance(n, ast.Call) and len(n.args) >= 2:
+            first = n.args[0]
+            if isinstance(first, ast.Constant) and "quality" in str(first.value) and _threshold(n.args[1]):
+                out.append(n.lineno)
+        if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name) and "quality" in n.target.id:
+            if _threshold(n.value):
+                out.append(n.lineno)
+    return out
+
+
+def test_no_list_of_law_names_outside_the_registry() -> None:
+    laws = _law_names()
+    found = [
+        f"{f.relative_to(WS)}:{line}"
+        for f, tree in _modules()
+        if f != LAWS_FILE
+        for line in law_name_collections(tree, laws)
+    ]
+    assert not found, (
+        "law names listed outside mts_core.control.laws.LAWS (use CONTROLLERS or a law attribute):\n"
+        + ("\n".join(found))
+    )
+
+
+def test_the_measurement_threshold_has_one_owner() -> None:
+    found = [f"{f.relative_to(WS)}:{line}" for f, tree in _modules() for line in quality_thresholds(tree)]
+    assert not found, "a quality threshold written as a number (use MEASUREMENT_QUALITY):\n" + "\n".join(
+        found
+    )
+
+
+def test_finite_is_defined_once() -> None:
+    defs = [
+        f"{f.relative_to(WS)}:{n.lineno}"
+        for f, tree in _modules()
+        for n in ast.walk(tree)
+        if isinstance(n, ast.FunctionDef) and n.name == "finite"
+    ]
+    assert defs == ["src/mts_core/mts_core/values.py:9"], defs
+
+
+def test_the_checks_find_what_they_look_for() -> None:
+    """The scans above fail on the patterns they were written against (the old code's)."""
+    laws = {"pi", "fuzzy2", "fuzzy4"}
+    assert law_name_collections(ast.parse('C = ["pi", "fuzzy2", "fuzzy4"]'), laws) == [1]
+    assert law_name_collections(ast.parse('if c in ("fuzzy2", "fuzzy4"): pass'), laws) == [1]
+    assert law_name_collections(ast.parse('d = {"fuzzy2": 1, "fuzzy4": 2}'), laws) == [1]
+    assert law_name_collections(ast.parse('x = ("fuzzy2", "ideal")'), laws) == []  # one law: a choice
+    assert quality_thresholds(ast.parse("ok = st.quality >= 0.6")) == [1]
+    assert quality_thresholds(ast.parse('Param("min_quality", 0.6, "doc")')) == [1]
+    assert quality_thresholds(ast.parse("class C:\n    min_quality: float = 0.6")) == [2]
+    assert quality_thresholds(ast.parse("ok = st.quality >= MEASUREMENT_QUALITY")) == []
+    assert quality_thresholds(ast.parse("ok = 0.0 <= q.min_quality <= 1.0")) == []  # the scale's ends
+
+
+def _setup_nodes() -> dict[str, str]:
+    tree = ast.parse((WS / "src/mts_nodes/setup.py").read_text())
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "NODES" for t in n.targets):
+            return dict(ast.literal_eval(n.value))
+    raise AssertionError("NODES not found in src/mts_nodes/setup.py")
+
+
+def test_the_container_and_graph_yaml_name_only_registered_nodes() -> None:
+    from mts_nodes.container import COMPOSABLE
+
+    nodes = _setup_nodes()
+    for exe, target in COMPOSABLE.items():
+        assert exe in nodes, f"container.py COMPOSABLE names {exe}, not in setup.py NODES"
+        assert target.split(":")[0] == nodes[exe].split(":")[0], (exe, target, nodes[exe])
+    doc = yaml.safe_load((WS / "mts_bringup/config/graph.yaml").read_text())
+    for name, spec in doc["nodes"].items():
+        if spec.get("package", "mts_nodes") == "mts_nodes":
+            assert spec["executable"] in nodes, (
+                f"graph.yaml node {name} runs {spec['executable']}, not in NODES"
+            )
