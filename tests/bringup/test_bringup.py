@@ -139,7 +139,6 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
         seconds=seconds,
         seed=0,
         table=load_lut(config_dir() / "line_lut.csv"),
-        graph_equivalent=True,
         config_file=str(CORE_DATA / "plant.yaml"),
         profile=profile,
         estimator=method,

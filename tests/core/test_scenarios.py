@@ -56,7 +56,7 @@ def test_plant_events_feed_change_force_and_push_at_their_times() -> None:
 def test_a_downstream_pull_against_the_sheet_raises_the_slip_while_it_lasts() -> None:
     """Holding the sheet back with F adds F to the load the driving nip carries: the slip
     during the pulse exceeds the slip before it (open loop, ideal plant)."""
-    run = run_closed_loop("open_loop", seconds=3.2, graph_equivalent=True, scenario="load_pulse")
+    run = run_closed_loop("open_loop", seconds=3.2, scenario="load_pulse")
     t, v = np.array(run.estimated_t), np.array(run.truth_all)
     before = v[(t > 2.2) & (t < 2.5)].mean()
     during = v[(t > 2.8) & (t < 3.0)].mean()

@@ -412,7 +412,6 @@ def _core_trace(exp: Any, plant_file: Path) -> Any:
         seed=exp.seed,
         period=exp.period,
         table=load_lut(exp.table),
-        graph_equivalent=True,
         config_file=str(plant_file),
         profile=exp.profile,
         estimator=PROFILE_ESTIMATOR[exp.profile],

@@ -96,7 +96,6 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
         seed=exp.seed,
         period=exp.period,
         table=load_lut(exp.table) if exp.table else None,
-        graph_equivalent=True,
         config_file=config_file,
         profile=exp.profile,
         estimator=exp.estimator or PROFILE_ESTIMATOR[exp.profile],

@@ -39,8 +39,9 @@ from pathlib import Path
 from typing import Any
 
 from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
-from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, direction_hint, uncalibrated
+from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, uncalibrated
 from mts_core.estimation.lut import LineTable, LutError, load_lut
+from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
@@ -120,7 +121,7 @@ PARAMS = [
 class LineVelocityEstimator(SensorDriver):
     def __init__(self) -> None:
         super().__init__("line_velocity_estimator", PARAMS, hardware_id="line_sensors")
-        self.est: Any = None
+        self.estimator_stage: EstimatorStage | None = None  # the core's per-sample job around the estimator
         self._nominal = False
         self._reported: dict[str, int] = {}
         self._joined_seen = 0  # the current core's joined_sheets already reported
@@ -220,10 +221,20 @@ class LineVelocityEstimator(SensorDriver):
         return None
 
     # --- edges ---------------------------------------------------------------------------
+    @property
+    def est(self) -> Any:
+        """The estimator (None unconfigured), inside its stage (mts_core.estimation.stage)."""
+        return None if self.estimator_stage is None else self.estimator_stage.est
+
+    @est.setter
+    def est(self, value: Any) -> None:
+        self.estimator_stage = None if value is None else EstimatorStage(value)
+
     def _on_rollers(self, msg: RollerSpeeds) -> None:
-        """The sheet moves the way the driving roller turns: a hint for the core's reversal
-        test (an overdue edge after a stall of the samples is not the sheet turning back)."""
-        self.est.set_direction(direction_hint(msg.driving) if self.params["direction_from_rollers"] else None)
+        """The direction hint (the stage's on_rollers)."""
+        if self.estimator_stage is not None:
+            self.estimator_stage.direction_from_rollers = bool(self.params["direction_from_rollers"])
+            self.estimator_stage.on_rollers(msg.driving)
 
     def _replace_core(self, est: Any) -> None:
         self._joined_total += self._joined_seen
@@ -261,7 +272,7 @@ class LineVelocityEstimator(SensorDriver):
             self.diag.count("time_reset")
             self._replace_core(self._make(self.est.config, self.params.values))
         self._last_header = t_k
-        accepted = False
+        edges = []
         for e in msg.edges:
             te = stamp_to_sec(e.stamp)
             # an edge lies within its array's sample (one sender, one clock, on sim time as in
@@ -270,11 +281,10 @@ class LineVelocityEstimator(SensorDriver):
             if te - t_k > AHEAD_HORIZON or t_k - te > STAMP_HORIZON or self._clock_gate.off_clock(te):
                 self.diag.count("far_edge_stamp")
                 continue
-            if self.est.on_edge(te, int(e.sensor), bool(e.rising)) is not None:
-                accepted = True
-        est = self.est.predict(t_k)
-        est.extrapolated = not accepted
-        self.pub.publish(self._msg(est, msg.header.stamp))
+            edges.append((te, int(e.sensor), bool(e.rising)))
+        if self.estimator_stage is None:  # cleaned up under a message in flight
+            return
+        self.pub.publish(self._msg(self.estimator_stage.on_sample(t_k, edges), msg.header.stamp))
         self._count_drops()
 
     def _on_poll(self) -> None:

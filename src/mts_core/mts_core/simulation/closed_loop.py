@@ -1,10 +1,13 @@
-"""One-process closed loop through the core only: plant, encoders, estimator, one law.
+"""One-process closed loop through the core only: plant, encoders, estimator, one law, driver.
 
-Used by benchmarks/bench_fuzzy.py and the closed-loop tests. A sheet is fed with the rollers
-at rest and the law runs from t = 0: every period T the plant is stepped at the commanded
-microstep rate, the encoder counts become surface speeds (EncoderChannel), the line edges go
-through the estimator, and :class:`~mts_core.control.Controller` steps on the estimate (the
-same object the fuzzy_controller node runs). Samples are kept from the feed until the last
+Used by the experiments (mts_core.experiment), benchmarks/bench_fuzzy.py and the closed-loop
+tests. A sheet is fed with the rollers at rest and the law runs from t = 0: every period T
+the plant is stepped at the stepper driver's microstep rate, the encoder counts become
+surface speeds (EncoderChannel), the line edges go through the estimator's stage
+(mts_core.estimation.stage, the object the line_velocity_estimator node runs),
+:class:`~mts_core.control.Controller` steps on the estimate (the object the fuzzy_controller
+node runs) and the driver's StepperLogic (the stepper_driver node's) turns the command into
+the next rate. One wiring: the lockstep graph runs the same objects in the same order. Samples are kept from the feed until the last
 printed line has passed the line sensors (from then on the estimator reports the sheet absent
 and every law holds the feedforward, by design).
 """
@@ -26,7 +29,7 @@ class ClosedLoopRun:
     estimated_speed: list[float] = field(default_factory=list)  # m/s
     command: list[float] = field(default_factory=list)  # m/s
     tail_on_feedforward: float = 0.0  # s in the nip after the last line passed the sensors
-    estimated_t: list[float] = field(default_factory=list)  # s, every sample (with ``keep_all``)
+    estimated_t: list[float] = field(default_factory=list)  # s, every sample
     estimated_all: list[float] = field(default_factory=list)  # m/s, sheet/state velocity, every sample
     truth_all: list[float] = field(default_factory=list)  # m/s, true sheet speed, every sample
     truth_pos: list[float] = field(default_factory=list)  # m, true sheet position, every sample
@@ -47,7 +50,6 @@ def run_closed_loop(
     seed: int = 0,
     period: float = 0.002,
     table: LineTable | None = None,
-    graph_equivalent: bool = False,
     config_file: str | None = None,
     profile: str = "ideal",
     estimator: str = "kalman",
@@ -55,7 +57,13 @@ def run_closed_loop(
     controller_overrides: dict[str, Any] | None = None,
     scenario: str = "constant",
 ) -> ClosedLoopRun:
-    """Run one sheet through the core-only loop.
+    """Run one sheet through the core-only loop, wired as the lockstep graph is: the same
+    stage objects in the same order each sample (plant, encoders, the estimator's stage, the
+    controller, the stepper driver's StepperLogic with its ramp and limits), so the two
+    compare sample by sample. Every sample is kept until ``seconds`` (``estimated_t``,
+    ``*_all``); ``t``, ``sheet_speed``, ``estimated_speed`` and ``command`` hold the
+    measured span (from the feed until the sheet, its last line past the sensors, leaves
+    the nip).
 
     ``config_file``: plant.yaml to load (default: the plant's built-in defaults).
     ``table``: the estimator's look-up table (default: the plant's true line positions).
@@ -64,15 +72,12 @@ def run_closed_loop(
     parameters and ControllerConfig fields; ``scenario``: a name of
     :data:`mts_core.scenarios.SCENARIOS` (its plant parameters, feeds, force and target
     changes, downstream force), applied as the graph's nodes apply it.
-    ``graph_equivalent``: run every stage exactly as the lockstep graph's nodes do, so the
-    two can be compared sample by sample: the stepper driver's StepperLogic (ramp, limits)
-    between controller and plant, the driver's idle output (enabled, rate 0) for the first
-    period, and every sample kept until ``seconds`` (in ``estimated_t/_all``, ``truth_all``).
     """
     from mts_core.devices.encoder import EncoderChannel
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
     from mts_core.estimation.counting import make_estimator
-    from mts_core.estimation.estimator import MEASUREMENT_QUALITY, EstimatorConfig, direction_hint
+    from mts_core.estimation.estimator import MEASUREMENT_QUALITY, EstimatorConfig
+    from mts_core.estimation.stage import EstimatorStage
     from mts_core.plant import Plant, load_plant_config
 
     T = period
@@ -86,12 +91,14 @@ def run_closed_loop(
     overrides.update(plant_overrides or {})
     plant = Plant(load_plant_config(config_file, overrides), seed=seed)
     enc = [EncoderChannel(), EncoderChannel()]
-    est = make_estimator(
-        EstimatorConfig(table=table if table is not None else LineTable.from_pattern(plant.lines)), estimator
+    stage = EstimatorStage(
+        make_estimator(
+            EstimatorConfig(table=table if table is not None else LineTable.from_pattern(plant.lines)),
+            estimator,
+        )
     )
-    logic = StepperLogic(geom) if graph_equivalent else None
-    if logic is not None:
-        logic.reset(0.0)
+    logic = StepperLogic(geom)  # the driver's idle output (enabled, rate 0) for the first period
+    logic.reset(0.0)
     rate = 0.0
     ctl = Controller(
         ControllerConfig(
@@ -99,48 +106,44 @@ def run_closed_loop(
         ),
         last_command=0.0,  # the rollers start at rest: the first command is rate-limited from 0
     )
-    cmd = 0.0
     plant.feed_sheet()
     events = PlantEvents(sc)
     targets = Timeline(list(sc.targets))
     run = ClosedLoopRun(controller)
-    seen = False
+    seen = gone = False
     for _ in range(int(round(seconds / T))):
         f_sheet = events.apply(plant)
-        s = plant.step(rate if logic is not None else geom.step_rate(cmd), True, T, sheet_force=f_sheet)
+        s = plant.step(rate, True, T, sheet_force=f_sheet)
         for v in targets.due(s.t):
             ctl.set_target(v)
-        e = [ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True)]
-        for te, sensor, rising in s.line_edges:
-            est.on_edge(te, sensor, rising)
-        # the estimator node's direction hint: the driving roller's sign, from the speeds the
-        # encoder reader publishes for this sample (they reach it after the sample's edges)
-        if e[0] is not None:
-            est.set_direction(direction_hint(e[0].surface_speed))
-        st = est.predict(s.t)
+        e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
+        st = stage.on_sample(s.t, s.line_edges)
+        if e0 is not None:  # the encoder reader's speeds reach the estimator after the edges
+            stage.on_rollers(e0.surface_speed)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
-        e0, e1 = e
         rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
         cmd, _ = ctl.step(s.t, sheet, rollers)
-        if logic is not None:
-            logic.command(cmd, s.t)
-            rate = logic.update(s.t).step_rate
-            run.estimated_t.append(s.t)
-            run.estimated_all.append(st.velocity)
-            run.truth_all.append(s.truth.sheet_velocity)
-            run.truth_pos.append(s.truth.sheet_position)
-            run.truth_in_nip.append(s.truth.sheet_in_nip)
-            run.meas.append(st.sheet_present and st.quality >= MEASUREMENT_QUALITY)
-            run.target_all.append(ctl.config.target_speed)
-            run.roller_all.append(e0.surface_speed if e0 is not None else float("nan"))
-            run.true_slip_all.append(s.truth.slip)
-            run.estimated_pos.append(st.position)
-            run.true_slip_pct_all.append(s.truth.slip_percent)
+        logic.command(cmd, s.t)
+        rate = logic.update(s.t).step_rate
+        run.estimated_t.append(s.t)
+        run.estimated_all.append(st.velocity)
+        run.truth_all.append(s.truth.sheet_velocity)
+        run.truth_pos.append(s.truth.sheet_position)
+        run.truth_in_nip.append(s.truth.sheet_in_nip)
+        run.meas.append(st.sheet_present and st.quality >= MEASUREMENT_QUALITY)
+        run.target_all.append(ctl.config.target_speed)
+        run.roller_all.append(e0.surface_speed if e0 is not None else float("nan"))
+        run.true_slip_all.append(s.truth.slip)
+        run.estimated_pos.append(st.position)
+        run.true_slip_pct_all.append(s.truth.slip_percent)
+        # the measured span: from the feed until the sheet, its last line read, leaves the nip
+        if gone:
             continue
         seen = seen or st.sheet_present
         if seen and not st.sheet_present:
             if not s.truth.sheet_in_nip:
-                break
+                gone = True
+                continue
             run.tail_on_feedforward += T
             continue
         run.t.append(s.t)

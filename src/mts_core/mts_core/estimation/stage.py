@@ -1,0 +1,42 @@
+"""The line velocity estimator's per-sample job, ROS-free: the one wiring of the estimator that
+the node (mts_nodes.line_velocity_estimator, its lockstep and sim paths) and the core loop
+(mts_core.simulation.closed_loop) both run.
+
+Per sample: the sample's line edges go to the estimator in order, then the state at the
+sample's instant is predicted, flagged ``extrapolated`` when no edge of the sample was
+accepted. Between samples the driving roller's speed gives the direction hint (the sheet moves
+the way the driving roller turns: an overdue edge after a stall of the samples is not the
+sheet turning back); it reaches the estimator after the sample's edges, in the graph (the
+encoder reader's message comes after the plant's edges) as here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from mts_core.estimation.estimator import Estimate, direction_hint
+
+
+class EstimatorStage:
+    """``est``: the estimator (kalman or counting, mts_core.estimation.counting.make_estimator);
+    ``direction_from_rollers``: take the direction hint from the driving roller (the node's
+    parameter of that name)."""
+
+    def __init__(self, est: Any, direction_from_rollers: bool = True) -> None:
+        self.est = est
+        self.direction_from_rollers = direction_from_rollers
+
+    def on_sample(self, t: float, edges: Iterable[tuple[float, int, bool]]) -> Estimate:
+        """One sample: its edges (time s, sensor, rising), then the state at ``t`` (s)."""
+        accepted = False
+        for te, sensor, rising in edges:
+            if self.est.on_edge(te, int(sensor), bool(rising)) is not None:
+                accepted = True
+        e: Estimate = self.est.predict(t)
+        e.extrapolated = not accepted
+        return e
+
+    def on_rollers(self, driving: float) -> None:
+        """The driving roller's surface speed (m/s) of the sample: the direction hint."""
+        self.est.set_direction(direction_hint(driving) if self.direction_from_rollers else None)
