@@ -30,6 +30,7 @@ import math
 from typing import Any
 
 from mts_core.control import CONTROLLERS, Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
+from mts_core.control.stage import ControllerStage
 from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
 from rclpy.node import Node
@@ -123,8 +124,10 @@ class FuzzyController(Node):
             raise ParameterError(f"fuzzy_controller: {e}") from None
         self.lockstep = bool(self.get_parameter("use_sim_time").value)
         sc = scenario(self.params["scenario"], self.params["target_speed"])
-        self._targets = Timeline(list(sc.targets))
-        self._t_origin: float | None = 0.0 if self.lockstep else None
+        # the per-sample job (mts_core.control.stage): scenario targets, the law, the late rule
+        self.control_stage = ControllerStage(
+            self.ctl, Timeline(list(sc.targets)), 0.0 if self.lockstep else None
+        )
         self._sheet: SheetSample | None = None
         self._rollers: RollerSample | None = None
         self._pending_sheet: dict[int, SheetSample] = {}
@@ -135,7 +138,6 @@ class FuzzyController(Node):
             self.diag, "nonfinite_roller_speed", "backwards_roller_stamp", clock=clock
         )
         self._last_publish_wall = 0.0
-        self._last_command_t = -math.inf  # s, real time: the stamp of the last command sent
         self.cmd_pub = self.create_publisher(SpeedCommand, "feed/speed_command", COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
         self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
@@ -199,7 +201,7 @@ class FuzzyController(Node):
             self._try_lockstep(self._pending_sheet, msg.header.stamp, s)
         else:
             self._sheet = s
-            if t < self._last_command_t:
+            if self.control_stage.late(t):
                 # older than a command already sent (a keepalive while this input was late):
                 # the moment it answers has passed; the next keepalive or sample uses it
                 self.diag.count("late_sheet_state")
@@ -239,11 +241,7 @@ class FuzzyController(Node):
 
     # ------------------------------------------------------------------ output
     def _compute(self, t: float, stamp: Any) -> None:
-        if self._t_origin is None:
-            self._t_origin = t
-        for v in self._targets.due(t - self._t_origin):
-            self.ctl.set_target(v)  # the scenario's target change (within the node's limits)
-        cmd, st = self.ctl.step(t, self._sheet, self._rollers)
+        cmd, st = self.control_stage.on_sample(t, self._sheet, self._rollers)
         out = SpeedCommand()
         out.header.stamp = stamp
         out.speed = float(cmd)
@@ -251,7 +249,6 @@ class FuzzyController(Node):
         self.state_pub.publish(STATE(st, stamp))
         if not self.lockstep:
             self._last_publish_wall = clock_seconds(self._wall.now())
-            self._last_command_t = max(self._last_command_t, t)
         self._update_diag(st)
 
     def _update_diag(self, st: ControlStep | None) -> None:

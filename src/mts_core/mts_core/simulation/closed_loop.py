@@ -73,6 +73,7 @@ def run_closed_loop(
     :data:`mts_core.scenarios.SCENARIOS` (its plant parameters, feeds, force and target
     changes, downstream force), applied as the graph's nodes apply it.
     """
+    from mts_core.control.stage import ControllerStage
     from mts_core.devices.encoder import EncoderChannel
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
     from mts_core.estimation.counting import make_estimator
@@ -106,23 +107,21 @@ def run_closed_loop(
         ),
         last_command=0.0,  # the rollers start at rest: the first command is rate-limited from 0
     )
+    control = ControllerStage(ctl, Timeline(list(sc.targets)), origin=0.0)  # sim time, as in lockstep
     plant.feed_sheet()
     events = PlantEvents(sc)
-    targets = Timeline(list(sc.targets))
     run = ClosedLoopRun(controller)
     seen = gone = False
     for _ in range(int(round(seconds / T))):
         f_sheet = events.apply(plant)
         s = plant.step(rate, True, T, sheet_force=f_sheet)
-        for v in targets.due(s.t):
-            ctl.set_target(v)
         e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
         st = stage.on_sample(s.t, s.line_edges)
         if e0 is not None:  # the encoder reader's speeds reach the estimator after the edges
             stage.on_rollers(e0.surface_speed)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
         rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
-        cmd, _ = ctl.step(s.t, sheet, rollers)
+        cmd, _ = control.on_sample(s.t, sheet, rollers)
         logic.command(cmd, s.t)
         rate = logic.update(s.t).step_rate
         run.estimated_t.append(s.t)
