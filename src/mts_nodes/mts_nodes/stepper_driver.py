@@ -302,7 +302,14 @@ class StepperDriver(DeviceNode):
                 f"{restart_reason}: output latched off until stepper_driver/enable true"
             )
         self._estop_path = _EstopPath(self)
-        self.autostart()
+        try:
+            self.autostart()
+        except BaseException:
+            # a start-up that fails (a configure refused: exit 2) never reaches destroy_node:
+            # stop the e-stop path's thread here, or the interpreter's exit kills it inside
+            # the executor and the process aborts (-6) instead of exiting 2
+            self._estop_path.close()
+            raise
 
     def destroy_node(self) -> Any:
         self._estop_path.close()
