@@ -58,6 +58,27 @@ def test_demo_writes_bag_report_and_summary(demo_dir: Path) -> None:
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 30_000
 
 
+def test_demo_records_where_its_wall_time_went(demo_dir: Path) -> None:
+    """timing.json (issue 29): each phase of the run, in order, adding up to the total."""
+    t = json.loads((demo_dir / "timing.json").read_text())
+    phases = ["verb_to_graph", "start", "first_sample", "run", "stop", "analysis"]
+    assert list(t) == [*phases, "total"], t
+    assert all(t[k] >= 0.0 for k in phases), t
+    assert t["run"] > 0.5 and t["start"] > 0.1, t  # a sheet was run through a started graph
+    assert sum(t[k] for k in phases) == pytest.approx(t["total"], abs=0.02), t
+
+
+def test_phases_leave_out_a_phase_the_run_never_reached() -> None:
+    from mts_bringup.experiments.common import _phases
+
+    full = _phases(10.0, {"started": 11.0, "first_sample": 11.5, "ended": 15.0, "stopped": 16.25})
+    assert full == {"start": 1.0, "first_sample": 0.5, "run": 3.5, "stop": 1.25}
+    no_sample = _phases(10.0, {"started": 11.0, "ended": 12.0, "stopped": 12.5})
+    assert no_sample == {"start": 1.0, "first_sample": 1.0, "run": 0.0, "stop": 0.5}
+    failed_early = _phases(10.0, {"started": 11.0, "stopped": 11.2})
+    assert failed_early == {"start": 1.0, "stop": 0.0}
+
+
 def test_analyze_recomputes_the_demo_summary_from_its_bag(demo_dir: Path, tmp_path: Path) -> None:
     r = mts("analyze", str(demo_dir / "bag"), "--out", str(tmp_path), "--json")
     assert r.returncode == 0, r.stderr

@@ -17,7 +17,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -182,6 +182,11 @@ class RunResult:
     sim_time_s: float
     wall_time_s: float
     completed: bool
+    # s of wall time in each phase (issue 29): "start" (the graph started: processes,
+    # discovery, the recorder listening), "first_sample" (from there to the first simulated
+    # sample), "run" (the sheet fed until the run's end), "stop" (its end to every process
+    # stopped and the bag closed)
+    phases: dict[str, float] = field(default_factory=dict)
 
 
 class _Watch:
@@ -329,9 +334,11 @@ def run_recorded(
         }
     graph = load_graph("rig" if rig else "sim", args, overrides)
     t_wall = time.monotonic()
+    marks: dict[str, float] = {}
     completed = False
     watch: _Watch | None = None
     with started_graph(out, graph, domain, quiet) as runner:
+        marks["started"] = time.monotonic()
         if before_run is not None:
             before_run(runner)
         watch = _Watch(runner, rig)
@@ -345,6 +352,8 @@ def run_recorded(
                 return True
             with watch.lock:
                 st, pos, seen, gone = watch.sim_time, watch.position, watch.seen_sheet, watch.sheet_gone_at
+            if st > 0.0:
+                marks.setdefault("first_sample", time.monotonic())
             if progress is not None:
                 if sim_seconds is not None:
                     frac = st / sim_seconds
@@ -364,10 +373,43 @@ def run_recorded(
             return st >= done_at[0] + settle_after or time.monotonic() - t_wall > WALL_TIMEOUT
 
         runner.run(finished)
+        marks["ended"] = time.monotonic()
+    marks["stopped"] = time.monotonic()
     sim_time = watch.sim_time if watch is not None else 0.0
     return RunResult(
-        bag=out / "bag", sim_time_s=sim_time, wall_time_s=time.monotonic() - t_wall, completed=completed
+        bag=out / "bag",
+        sim_time_s=sim_time,
+        wall_time_s=marks["stopped"] - t_wall,
+        completed=completed,
+        phases=_phases(t_wall, marks),
     )
+
+
+def _phases(t0: float, marks: Mapping[str, float]) -> dict[str, float]:
+    """RunResult.phases from the instants a run reached (a phase it never reached is left out)."""
+    first = marks.get("first_sample", marks.get("ended"))
+    out = {"start": marks["started"] - t0}
+    if first is not None:
+        out["first_sample"] = first - marks["started"]
+        out["run"] = marks["ended"] - first
+    out["stop"] = marks["stopped"] - marks.get("ended", marks["stopped"])
+    return {k: round(v, 3) for k, v in out.items()}
+
+
+def write_timing(out: Path, t_verb: float, result: RunResult, **after: float) -> dict[str, float]:
+    """``out/timing.json``: where a verb's wall time went, s: ``verb_to_graph`` (the verb's
+    own start-up before the graph starts: imports, the plant file, the domain), the run's
+    phases, then ``after`` (analysis, figures), and ``total`` from ``t_verb`` (the verb's
+    start, time.monotonic()) to now. `mts bench graph_run` reads it."""
+    before = time.monotonic() - t_verb - result.wall_time_s - sum(after.values())
+    timing = {
+        "verb_to_graph": round(before, 3),
+        **result.phases,
+        **{k: round(v, 3) for k, v in after.items()},
+    }
+    timing["total"] = round(time.monotonic() - t_verb, 3)
+    write_json(out / "timing.json", timing)
+    return timing
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> None:

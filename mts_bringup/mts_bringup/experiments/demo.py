@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from mts_core.bag.reader import BagError
 from mts_core.control import CONTROLLERS
 
 from mts_bringup.experiments.analyze import analyze, print_summary
-from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain, write_timing
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
@@ -55,6 +56,7 @@ def main(argv: list[str]) -> int:
 
 
 def _demo(ns: argparse.Namespace) -> int:
+    t_verb = time.monotonic()
     out = run_dir("demo", ns.out, ns.overwrite)
     plant_file = None if ns.rig else ns.plant.record(out)
     args = run_arguments(ns, ns.controller, plant_file)
@@ -76,6 +78,7 @@ def _demo(ns: argparse.Namespace) -> int:
         print(
             f"mts demo: the sheet did not get through within the time limit (see {out}/logs)", file=sys.stderr
         )
+    t_analysis = time.monotonic()
     try:
         summary = analyze(
             result.bag, out, title=f"mts demo: {ns.controller}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s"
@@ -83,6 +86,7 @@ def _demo(ns: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError, BagError) as e:
         print(f"mts demo: cannot analyse the run: {e} (logs in {out}/logs)", file=sys.stderr)
         return 1
+    write_timing(out, t_verb, result, analysis=time.monotonic() - t_analysis)
     print(f"simulated {result.sim_time_s:.2f} s in {result.wall_time_s:.1f} s wall")
     print_summary(summary, out)
     return 0 if result.completed else 1

@@ -276,7 +276,12 @@ def serve(timeout: float) -> int:
     print(f"mts daemon {os.getpid()}: domain {domain()}, socket {paths.socket}", flush=True)
     try:
         while not stop.wait(REFRESH):
-            keeper.refresh()
+            try:
+                keeper.refresh()
+            except Exception as e:  # a graph query that failed: the loop's age shows it if it lasts
+                print(
+                    f"mts daemon {os.getpid()}: reading the graph failed: {type(e).__name__}: {e}", flush=True
+                )
             if time.monotonic() - last_request[0] > timeout:
                 print(f"mts daemon {os.getpid()}: no request for {timeout:g} s, exiting", flush=True)
                 break
