@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -80,3 +81,26 @@ def test_workspace_root_without_mts_workspace_is_this_checkout(tmp_path: Path, c
 def test_workspace_root_follows_mts_workspace(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("MTS_WORKSPACE", str(tmp_path))
     assert workspace_root() == tmp_path
+
+
+def test_a_command_whose_rclpy_teardown_hangs_still_exits_with_its_status(tmp_path: Path) -> None:
+    """session._teardown_guard: the command's work done and printed, a teardown that hangs
+    (here rclpy.try_shutdown made to sleep) ends the process with the command's status and
+    every thread's stack on stderr, instead of hanging (a CI run's `topic pub -1` hung 60 s)."""
+    script = tmp_path / "hang.py"
+    script.write_text(
+        "import runpy, sys, time\n"
+        "import rclpy\n"
+        "import mts_bringup.rostools.session as s\n"
+        "s.TEARDOWN_LIMIT = 1.0\n"
+        "rclpy.try_shutdown = lambda *a, **k: time.sleep(120)\n"
+        "sys.argv = ['mts', 'topic', 'pub', '/probe_teardown', 'std_msgs/msg/Float64', '{data: 1}', '-1', '-w', '0']\n"
+        "runpy.run_module('mts_bringup.cli', run_name='__main__', alter_sys=True)\n"
+    )
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "publishing #1: std_msgs.msg.Float64(data=1.0)" in r.stdout
+    assert "teardown did not end within 1 s" in r.stderr and "File" in r.stderr, r.stderr[-2000:]
+    assert took < 30, took

@@ -158,13 +158,50 @@ def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
         )
         yield node
     finally:
+        guard = _teardown_guard(sys.exc_info()[1])
         try:
             if node is not None:
                 node.destroy_node()
             rclpy.try_shutdown()
         finally:
+            guard.set()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+
+
+TEARDOWN_LIMIT = 10.0  # s: a command whose rclpy teardown takes longer exits without it
+
+
+def _teardown_guard(exc: BaseException | None) -> Any:
+    """In an `mts` command's own process: an event that, not set within TEARDOWN_LIMIT s,
+    prints every thread's stack and ends the process with the status the command had reached
+    (0, or its error's), its work done and its output flushed. Once in several hundred calls
+    here, `mts topic pub -1` printed its message and then hung 60 s in the node's teardown
+    (a clean clone's CI failed on it); a tool must not hang after its job. Anywhere else (a
+    test, a long-lived process using cli_node) the event does nothing."""
+    import faulthandler
+    import threading
+
+    done = threading.Event()
+    main = sys.modules.get("__main__")
+    spec = getattr(main, "__spec__", None)
+    if getattr(spec, "name", "") != "mts_bringup.cli.__main__":
+        return done
+    code = 0 if exc is None else getattr(exc, "code", 2 if isinstance(exc, KeyboardInterrupt) else 1)
+
+    def watch() -> None:
+        if done.wait(TEARDOWN_LIMIT):
+            return
+        print(
+            f"(rclpy's teardown did not end within {TEARDOWN_LIMIT:g} s: exiting without it)", file=sys.stderr
+        )
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(int(code) if isinstance(code, int) else 1)
+
+    threading.Thread(target=watch, name="teardown_guard", daemon=True).start()
+    return done
 
 
 class _Stop:
