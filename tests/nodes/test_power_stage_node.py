@@ -32,13 +32,23 @@ def _pwm_params(root: Path) -> dict:
     return {"backend": "pwm_sysfs", "pwm_root": str(root / "pwm")}
 
 
+_LAST: dict[Path, str] = {}
+
+
 def _read(f: Path) -> str:
-    """The value in a fake sysfs file. A writer truncates, then writes (``echo v > f``), so a
-    reader can catch it empty in between (a real sysfs attribute never is): read again."""
+    """The value in a fake sysfs file, as a real attribute would hold it. A writer truncates,
+    then writes (``echo v > f``), so a reader can catch the file empty in between (a real
+    sysfs attribute never is: its write is one syscall): read again. A writer SIGKILLed
+    between the two leaves it empty for good (a clean clone's CI looped here 300 s): then the
+    attribute holds what was last written, the last value read."""
+    end = time.monotonic() + 0.05
     while True:
         v = f.read_text().strip()
         if v:
+            _LAST[f] = v
             return v
+        if time.monotonic() > end:
+            return _LAST.get(f, "")
         time.sleep(0.0002)
 
 
