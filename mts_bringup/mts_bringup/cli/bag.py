@@ -105,6 +105,18 @@ def _non_negative(value: str) -> float:
     return v
 
 
+def _check_regexes(*flags: tuple[str, str]) -> None:
+    """Each (flag, value) a regular expression, else BagRefused naming it (exit 1: rosbag2's
+    recorder and reader throw std::regex_error, a RuntimeError, out of the verb)."""
+    import re
+
+    for flag, regex in flags:
+        try:
+            re.compile(regex)
+        except re.error as e:
+            raise BagRefused(f"{flag} {regex!r}: not a regular expression ({e})") from None
+
+
 def _storage(value: str) -> str:
     """-s: rosbag2 lets argparse refuse a storage with no plugin installed (exit 2)."""
     if value not in STORAGES:
@@ -227,7 +239,6 @@ def _contains(regex: str) -> str:
 def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     """Record topics into a rosbag2 MCAP bag (the bag_recorder node in this process, named
     rosbag2_recorder unless --node-name says otherwise)."""
-    import re
 
     from rclpy.exceptions import InvalidNodeNameException
     from rclpy.validate_node_name import validate_node_name
@@ -250,11 +261,7 @@ def _record(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
                 f"--compression {compression} and --compression-format {a.compression_format}: choose one"
             )
         compression = a.compression_format or "zstd"
-    for flag, regex in (("--regex", a.regex), ("--exclude-regex", a.exclude)):
-        try:
-            re.compile(regex)
-        except re.error as e:  # rosbag2: std::regex_error out of the recorder, a RuntimeError: 1
-            raise BagRefused(f"{flag} {regex!r}: not a regular expression ({e})") from None
+    _check_regexes(("--regex", a.regex), ("--exclude-regex", a.exclude))
     from mts_core.bag.writer import MIN_SPLIT_SIZE
 
     if a.max_bag_size < 0 or 0 < a.max_bag_size < MIN_SPLIT_SIZE:  # rosbag2's writer throws: 1
@@ -361,8 +368,6 @@ def _play_arguments(p: argparse.ArgumentParser) -> None:
 def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     """Replay a bag paced by its log time (the bag_player node in this process, named
     rosbag2_player as ros2 bag play's)."""
-    import re
-
     from mts_core.bag.reader import open_bag
 
     open_bag(a.bag).info()  # a bag that cannot be read stops here (main: exit 1)
@@ -380,12 +385,7 @@ def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
         "delay": a.delay,
         "playback_duration": max(a.playback_duration, -1.0),
     }
-    for flag, regex in (("--regex", a.regex), ("--exclude-regex", a.exclude_regex)):
-        try:
-            re.compile(regex)
-        except re.error as e:
-            print(f"mts bag play: {flag} {regex!r}: not a regular expression ({e})", file=sys.stderr)
-            return 1  # rosbag2: std::regex_error out of the reader, a RuntimeError: 1
+    _check_regexes(("--regex", a.regex), ("--exclude-regex", a.exclude_regex))
     given = {
         "clock_rate": a.clock if a.clock > 0 else None,
         "topics": list(a.topics),
