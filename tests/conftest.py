@@ -31,6 +31,19 @@ def pytest_configure(config) -> None:
         config.addinivalue_line("markers", line)
 
 
+def pytest_collection_modifyitems(config, items) -> None:
+    """A test that starts real ROS 2 processes and fails is run once more (``R`` in the
+    summary; pytest-rerunfailures), as ROS 2's CI retests its launch tests: once in a few
+    hundred new participants, Fast DDS matches a reader that then hears nothing (docs/
+    reliability.md, "Known limits"); a regression fails twice. Pure tests are not
+    retried: a number that changes between two runs is a bug."""
+    import pytest
+
+    for item in items:
+        if item.get_closest_marker("graph") and not item.get_closest_marker("flaky"):
+            item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=2))
+
+
 def pytest_sessionfinish(session, exitstatus) -> None:
     """This session's graph daemon (started by a listing of a test) ends with the session."""
     from mts_bringup.rostools import daemon

@@ -29,11 +29,26 @@ def mts(
     *args: str, timeout: float = 60.0, input_: str | None = None, cwd: Path | None = None
 ) -> subprocess.CompletedProcess[str]:
     """One ``mts`` command line (``python -m mts_bringup.cli``) in this environment, its
-    output captured as text."""
-    return subprocess.run(
-        [sys.executable, "-m", "mts_bringup.cli", *args],
-        capture_output=True, text=True, timeout=timeout, env=os.environ.copy(), input=input_, cwd=cwd,
-    )  # fmt: skip
+    output captured as text. A command still running after ``timeout`` s is asked for its
+    threads' stacks (SIGUSR1, the CLI's faulthandler) before it is killed, and the test fails
+    with them: a hang names where it hung."""
+    cmd = [sys.executable, "-m", "mts_bringup.cli", *args]
+    with subprocess.Popen(
+        cmd, stdin=subprocess.PIPE if input_ is not None else None, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, env=os.environ.copy(), cwd=cwd,
+    ) as proc:  # fmt: skip
+        try:
+            out, err = proc.communicate(input_, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+            proc.kill()
+            out, err = proc.communicate()
+            raise AssertionError(
+                f"{' '.join(['mts', *args])} still running after {timeout:g} s; its output:\n{out}\n"
+                f"its stderr, with every thread's stack:\n{err}"
+            ) from None
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
 def node_executable(pkg: str, exe: str) -> Path:

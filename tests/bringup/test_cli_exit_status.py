@@ -84,7 +84,7 @@ def test_workspace_root_follows_mts_workspace(tmp_path: Path, monkeypatch: pytes
 
 
 def test_a_command_whose_rclpy_teardown_hangs_still_exits_with_its_status(tmp_path: Path) -> None:
-    """session._teardown_guard: the command's work done and printed, a teardown that hangs
+    """session._guard: the command's work done and printed, a teardown that hangs
     (here rclpy.try_shutdown made to sleep) ends the process with the command's status and
     every thread's stack on stderr, instead of hanging (a CI run's `topic pub -1` hung 60 s)."""
     script = tmp_path / "hang.py"
@@ -103,4 +103,27 @@ def test_a_command_whose_rclpy_teardown_hangs_still_exits_with_its_status(tmp_pa
     assert r.returncode == 0, r.stdout + r.stderr
     assert "publishing #1: std_msgs.msg.Float64(data=1.0)" in r.stdout
     assert "teardown did not end within 1 s" in r.stderr and "File" in r.stderr, r.stderr[-2000:]
+    assert took < 30, took
+
+
+def test_a_command_whose_rclpy_start_up_hangs_exits_1_naming_it(tmp_path: Path) -> None:
+    """session._guard at start-up: rclpy.init that never returns (here made to sleep) ends
+    the command with 1, the stage named and every thread's stack on stderr, within the
+    limit (a CI run's `topic echo --once --timeout 20` ran past 80 s)."""
+    script = tmp_path / "hang.py"
+    script.write_text(
+        "import runpy, sys, time\n"
+        "import rclpy\n"
+        "import mts_bringup.rostools.session as s\n"
+        "s.STARTUP_LIMIT = 1.0\n"
+        "rclpy.init = lambda *a, **k: time.sleep(120)\n"
+        "sys.argv = ['mts', 'topic', 'echo', '/probe_startup', 'std_msgs/msg/Float64', '--once']\n"
+        "runpy.run_module('mts_bringup.cli', run_name='__main__', alter_sys=True)\n"
+    )
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "rclpy's start-up (the DDS participant) did not end within 1 s" in r.stderr, r.stderr[-2000:]
+    assert "in <lambda>" in r.stderr and "File" in r.stderr, r.stderr[-2000:]
     assert took < 30, took

@@ -8,6 +8,10 @@ machine. A realtime test that fails is run once more (pytest-rerunfailures, ``R`
 summary), as ROS 2's CI retests (``colcon test --retest-until-pass``): on a 2-core machine a
 wall-clock figure can miss its budget once because of the scheduler; a regression misses it
 twice. Its module's graph is kept for the rerun, so a graph that has gone wrong fails again.
+In the first pass a test marked ``graph`` (real processes over DDS) that fails is run once
+more too (tests/conftest.py): once in a few hundred new participants Fast DDS matches a reader
+that then hears nothing, or a command's participant never comes up (docs/reliability.md,
+"Known limits"); pure tests are never retried. The summary lists every rerun (``-rR``).
 Extra arguments replace all that with one pytest call of their own (``mts test -k plant
 -x``). ``--fast`` skips ruff and mypy.
 
@@ -111,8 +115,9 @@ def main(argv: list[str]) -> int:
     if pytest_args:
         return _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     workers = ["-n", str(args.workers), "--dist", "loadfile"] if args.workers > 1 else []
-    rc = _run("pytest (all but realtime)", [py, "-m", "pytest", "-m", "not realtime", *workers], ws)
-    realtime = [py, "-m", "pytest", "-m", "realtime", "--reruns", "1", "--reruns-delay", "2"]
+    # -rfER: the summary names the failures, the errors and the graph tests run once more
+    rc = _run("pytest (all but realtime)", [py, "-m", "pytest", "-m", "not realtime", "-rfER", *workers], ws)
+    realtime = [py, "-m", "pytest", "-m", "realtime", "-rfER", "--reruns", "1", "--reruns-delay", "2"]
     rc_rt = _run("pytest (realtime, alone; a failure run once more)", realtime, ws)
     rc_image = 0
     if not args.no_image:
