@@ -134,7 +134,7 @@ def mc(runs: int) -> list[tuple[str, str, str]]:
 
 def scaling(runs: int) -> list[tuple[str, str, str]]:
     from distributed import Client, LocalCluster
-    from mts_bringup.experiments.batch import _one, numba_cache_dir
+    from mts_bringup.experiments.batch.executors import _one, numba_cache_dir
 
     numba_cache_dir()
     cfg = str(data_dir() / "plant.yaml")

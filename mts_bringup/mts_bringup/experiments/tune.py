@@ -32,7 +32,7 @@ from typing import Any, cast
 import numpy as np
 from mts_core.control.laws import FUZZY_LAWS
 
-from mts_bringup.experiments.batch import write_table
+from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import guarded, write_json
 from mts_bringup.experiments.options import number, parse_args
 from mts_bringup.experiments.robust import (
@@ -307,7 +307,7 @@ def _verify(
     from mts_core.analysis.series import load_run
     from mts_core.experiment import Experiment, run_experiment
 
-    from mts_bringup.experiments.batch import plant_file_for
+    from mts_bringup.experiments.batch.graph_check import plant_file_for
     from mts_bringup.experiments.common import fresh_output, run_recorded
     from mts_bringup.graph import config_dir
 

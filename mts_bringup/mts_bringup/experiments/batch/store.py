@@ -1,0 +1,48 @@
+"""The result store of a batch: one ``<run_hash>.json`` per finished run, written atomically
+the moment it arrives and read back instead of running it again (``--resume``)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from mts_core.experiment import Experiment
+
+STORE_VERSION = 1
+
+
+def _result_path(store: Path, key: str) -> Path:
+    return store / f"{key}.json"
+
+
+def load_result(store: Path, key: str) -> dict[str, Any] | None:
+    """The stored metrics of run ``key``, None when absent or unreadable (then it runs again)."""
+    p = _result_path(store, key)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("version") != STORE_VERSION or data.get("key") != key:
+        return None
+    metrics = data.get("metrics")
+    return metrics if isinstance(metrics, dict) else None
+
+
+def save_result(store: Path, exp: Experiment, key: str, metrics: dict[str, Any]) -> None:
+    """Write one result atomically: a reader sees the whole file or none."""
+    labels = set(exp.extra)
+    data = {
+        "version": STORE_VERSION,
+        "key": key,
+        "inputs": exp.inputs(),
+        "metrics": {k: v for k, v in metrics.items() if k not in labels and k != "run_hash"},
+    }
+    final = _result_path(store, key)
+    tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(data, f, allow_nan=True)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, final)
