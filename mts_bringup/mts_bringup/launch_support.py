@@ -11,14 +11,9 @@ from __future__ import annotations
 import tempfile
 from typing import Any
 
-from mts_bringup.graph import (
-    Graph,
-    NodeSpec,
-    argument_defaults,
-    check_node_parameters,
-    load_graph,
-    params_file_text,
-)
+from mts_bringup.graph import argument_defaults, load_graph
+from mts_bringup.graph.model import Graph, NodeSpec, params_file_text
+from mts_bringup.graph.params import check_node_parameters
 
 
 def _launch_params(spec: NodeSpec) -> dict[str, Any]:

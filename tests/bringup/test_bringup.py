@@ -120,7 +120,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     profile (the test-bed's graph runs the counting estimator). Stated tolerance: the true
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
-    from mts_bringup.graph import config_dir
+    from mts_bringup.graph.files import config_dir
     from mts_core.estimation.lut import load_lut
     from mts_core.simulation.closed_loop import run_closed_loop
 

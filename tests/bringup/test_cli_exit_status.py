@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from mts_bringup.graph import workspace_root
+from mts_bringup.graph.files import workspace_root
 from mts_core.estimation.lut import LineTable, write_profile_csv
 from mts_core.lines import generate
 
@@ -72,7 +72,7 @@ def test_test_refuses_bad_workers_before_anything_runs() -> None:
 def test_workspace_root_without_mts_workspace_is_this_checkout(tmp_path: Path, cwd_inside: bool) -> None:
     env = {k: v for k, v in os.environ.items() if k != "MTS_WORKSPACE"}
     r = subprocess.run(
-        [sys.executable, "-c", "from mts_bringup.graph import workspace_root; print(workspace_root())"],
+        [sys.executable, "-c", "from mts_bringup.graph.files import workspace_root; print(workspace_root())"],
         capture_output=True, text=True, env=env, cwd=WS / "docs" if cwd_inside else tmp_path, timeout=60,
     )  # fmt: skip
     assert r.returncode == 0 and Path(r.stdout.strip()) == WS, r.stderr

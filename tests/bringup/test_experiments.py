@@ -179,7 +179,7 @@ def test_a_simulated_run_reads_its_own_sheets_line_table(tmp_path: Path) -> None
     lines lie tens of um away (a sheet read through it: fuzzy4 1.03 % RMS instead of 0.37 %)."""
     import numpy as np
     from mts_bringup.experiments.common import sheet_table
-    from mts_bringup.graph import config_dir
+    from mts_bringup.graph.files import config_dir
     from mts_core.estimation.lut import load_lut
     from mts_core.lines import generate
 

@@ -7,7 +7,9 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from mts_bringup.graph import GraphError, load_graph, parse_param_override, read_params_file
+from mts_bringup.graph import load_graph
+from mts_bringup.graph.model import GraphError
+from mts_bringup.graph.params import parse_param_override, read_params_file
 from mts_bringup.launch_support import node_actions
 
 WS = Path(__file__).resolve().parents[2]

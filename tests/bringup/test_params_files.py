@@ -10,7 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-from mts_bringup.graph import MAX_YAML_DEPTH, GraphError, read_params_file
+from mts_bringup.graph.files import MAX_YAML_DEPTH
+from mts_bringup.graph.model import GraphError
+from mts_bringup.graph.params import read_params_file
 
 from tests.graph import mts
 

@@ -19,7 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from mts_bringup.graph import GraphError, load_graph, read_params_file
+from mts_bringup.graph import load_graph
+from mts_bringup.graph.model import GraphError
+from mts_bringup.graph.params import read_params_file
 from mts_core.devices.load_cell import CalibrationFileError, load_calibration
 from mts_core.estimation.lut import LutError, load_lut, load_profile_csv
 from mts_core.fuzzy import load_rule_base, read_fis

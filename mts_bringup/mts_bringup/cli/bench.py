@@ -16,7 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mts_bringup.graph import workspace_root
+from mts_bringup.graph.files import workspace_root
 
 
 def benchmarks(ws: Path) -> dict[str, Path]:

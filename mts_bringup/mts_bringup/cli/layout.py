@@ -22,7 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.graph import GraphError, config_dir, default_graph_file, read_yaml
+from mts_bringup.graph.files import config_dir, default_graph_file, read_yaml
+from mts_bringup.graph.model import GraphError
 
 LAYOUT_FILE = "foxglove_layout.json"
 LAYOUT_NAMESPACE = "/rig"  # the namespace the shipped layout is written for

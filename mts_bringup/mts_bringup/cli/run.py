@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 
 from mts_bringup.ament import NotFound, executable
-from mts_bringup.graph import GraphError, read_yaml
+from mts_bringup.graph.files import read_yaml
+from mts_bringup.graph.model import GraphError
 
 
 def ros_params_files(args: list[str]) -> list[str]:

@@ -31,7 +31,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mts_bringup.graph import workspace_root
+from mts_bringup.graph.files import workspace_root
 
 
 def _run(title: str, cmd: list[str], cwd: Path) -> int:

@@ -250,7 +250,7 @@ def sheet_table(out: Path, seed: int) -> Path:
     from mts_core.estimation.lut import save_lut
     from mts_core.simulation.calibration_run import simulate_run
 
-    from mts_bringup.graph import config_dir
+    from mts_bringup.graph.files import config_dir
 
     path = out / "line_lut.csv"
     if seed == 0:

@@ -157,7 +157,7 @@ def _paper(ns: argparse.Namespace) -> int:
     from mts_core.data import data_file
 
     from mts_bringup.experiments.batch import run_batch
-    from mts_bringup.graph import config_dir
+    from mts_bringup.graph.files import config_dir
 
     out = run_dir("paper", ns.out, ns.overwrite)
     cfg = str(ns.plant.record(out))  # every run's plant

@@ -64,7 +64,7 @@ def core_rows(
     from mts_core.experiment import Experiment
 
     from mts_bringup.experiments.batch import run_batch
-    from mts_bringup.graph import config_dir
+    from mts_bringup.graph.files import config_dir
 
     exps = [
         Experiment(

@@ -24,15 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.ament import NotFound, executable, package_share
-from mts_bringup.graph import (
-    Graph,
-    GraphError,
-    argument_defaults,
-    check_node_parameters,
-    load_graph,
-    parse_param_override,
-    read_params_file,
-)
+from mts_bringup.graph import argument_defaults, load_graph
+from mts_bringup.graph.model import Graph, GraphError
+from mts_bringup.graph.params import check_node_parameters, parse_param_override, read_params_file
 from mts_bringup.isolation import DomainError, parse_domain
 from mts_bringup.runner.graph_runner import Runner
 

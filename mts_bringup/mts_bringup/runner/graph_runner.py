@@ -16,9 +16,7 @@ from typing import IO, Any
 
 from mts_nodes.framework import STATE_DIR_ENV
 
-from mts_bringup.graph import (
-    Graph,
-)
+from mts_bringup.graph.model import Graph
 from mts_bringup.isolation import Domain, choose
 from mts_bringup.runner.lifecycle import (
     TRANSITION_ACTIVATE,

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from mts_bringup.graph import NodeSpec
+from mts_bringup.graph.model import NodeSpec
 from mts_bringup.runner.process import Proc
 
 PARAMETERS_REFUSED = 2  # a node's exit status when it refuses its parameters at start-up

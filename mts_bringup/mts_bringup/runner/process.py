@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO
 
 from mts_bringup.ament import executable
-from mts_bringup.graph import ProcessSpec
+from mts_bringup.graph.model import ProcessSpec
 
 PARAMETERS_REFUSED = 2  # a node's exit status when it refuses its parameters at start-up
 STACKS_GRACE = 1.0  # s between the SIGUSR1 that asks a hung process for its stacks and the SIGKILL

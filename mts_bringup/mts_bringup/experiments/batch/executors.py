@@ -19,7 +19,7 @@ def numba_cache_dir() -> str:
     """The numba cache every worker of a batch shares (set in os.environ for the workers)."""
     d = os.environ.get("NUMBA_CACHE_DIR")
     if not d:
-        from mts_bringup.graph import workspace_root
+        from mts_bringup.graph.files import workspace_root
 
         ws = workspace_root()
         if ws is not None and os.access(ws, os.W_OK):

@@ -1,0 +1,90 @@
+"""Node parameters: ROS 2 parameter files, ``NODE.PARAM:=VALUE`` overrides, values typed as
+ROS types them, and the check of a graph's parameters against what each node declares."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mts_bringup.graph.files import line_of, read_yaml
+from mts_bringup.graph.model import Graph, GraphError
+
+
+def parse_scalar(text: str) -> Any:
+    """A command-line value as ROS would type it: true/false, int, float, list, else string."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if value is None:
+        return ""
+    return value
+
+
+def check_node_parameters(graph: Graph) -> None:
+    """Check every node's parameters against what the node itself declares (its module's
+    ``PARAMS``: type, range, choices, checks), so that a launch argument or ``-p`` value the
+    node would refuse stops the launch before anything starts, ``--dry-run`` included (a
+    ``controller:=bogus`` used to pass it). GraphError listing each refusal."""
+    import importlib
+
+    problems: list[str] = []
+    for spec in graph.nodes:
+        try:
+            module = importlib.import_module(f"{spec.package}.{spec.executable}")
+        except ImportError:
+            continue  # not one of ours: the node checks its own parameters when it starts
+        declared = {p.name: p for p in getattr(module, "PARAMS", [])}
+        for name, value in spec.parameters.items():
+            p = declared.get(name)
+            if p is None:
+                continue  # a ROS parameter (use_sim_time) or one the node declares itself
+            reason = _param_type_reason(name, p.default, value) or p.validate(value)
+            if reason is not None:
+                problems.append(f"{spec.name}: {reason}")
+    if problems:
+        raise GraphError("parameters the nodes would refuse:\n  " + "\n  ".join(problems))
+
+
+def _param_type_reason(name: str, default: Any, value: Any) -> str | None:
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    else:
+        return None
+    return None if ok else f"{name} = {value!r} is not a {type(default).__name__}"
+
+
+def read_params_file(path: Path) -> dict[str, dict[str, Any]]:
+    """A ROS 2 parameter file -> node name -> parameters. Node keys may be ``name``,
+    ``/ns/name``, ``ns/name`` or the wildcard ``/**``."""
+    doc = read_yaml(path)
+    if not isinstance(doc, dict):
+        raise GraphError(f"{path}:1: a parameter file maps node names to {{ros__parameters: ...}}")
+    out: dict[str, dict[str, Any]] = {}
+    for key, body in doc.items():
+        if (
+            not isinstance(body, dict)
+            or "ros__parameters" not in body
+            or not isinstance(body["ros__parameters"], dict)
+        ):
+            raise GraphError(f"{line_of(path, str(key))}: {key!r} has no ros__parameters mapping")
+        name = "**" if str(key).strip("/") in ("**", "*") else str(key).strip("/").split("/")[-1]
+        out.setdefault(name, {}).update(body["ros__parameters"])
+    return out
+
+
+def parse_param_override(text: str) -> tuple[str, str, Any]:
+    """``node.param:=value`` (or ``node.param=value``) -> (node, param, typed value)."""
+    m = re.fullmatch(r"([A-Za-z_]\w*)\.([A-Za-z_][\w.]*)\s*:?=(.*)", text)
+    if not m:
+        raise GraphError(f"parameter override {text!r}: expected NODE.PARAM:=VALUE")
+    return m.group(1), m.group(2), parse_scalar(m.group(3))
