@@ -187,7 +187,8 @@ def test_a_second_demo_into_the_same_out_is_refused(solo_demo: tuple[Path, dict[
 
 
 def test_run_dir_refuses_a_run_and_never_replaces_what_is_not_one(tmp_path: Path) -> None:
-    from mts_bringup.experiments.common import UsageError, run_dir
+    from mts_bringup.errors import UsageError
+    from mts_bringup.experiments.common import run_dir
 
     out = tmp_path / "d"
     (out / "bag").mkdir(parents=True)
@@ -223,7 +224,8 @@ def small_fs(tmp_path: Path) -> Any:
 
 @pytest.mark.graph
 def test_a_run_whose_bag_directory_exists_fails_at_once_naming_it(tmp_path: Path) -> None:
-    from mts_bringup.experiments.common import RunFailed, run_recorded
+    from mts_bringup.errors import RunFailed
+    from mts_bringup.experiments.common import run_recorded
 
     (tmp_path / "bag").mkdir()
     t0 = time.monotonic()
@@ -240,7 +242,8 @@ def test_disk_full_stops_the_run_loudly_and_the_bag_is_recoverable_elsewhere(
     """The recorder's disk fills mid-run: the run fails at once saying so, the motor is
     stopped first, every message on disk before the failure is recovered with `-o`
     elsewhere, and recovering in place on the full disk fails cleanly."""
-    from mts_bringup.experiments.common import RunFailed, run_recorded
+    from mts_bringup.errors import RunFailed
+    from mts_bringup.experiments.common import run_recorded
 
     out = tmp_path / "run"
     out.mkdir()
@@ -285,7 +288,8 @@ def test_a_bag_place_the_recorder_cannot_write_fails_the_run_with_the_reason(
     """The recorder cannot create its bag (a read-only filesystem: root ignores permission
     bits, so a read-only mount stands in for "permission denied"): the run fails with the
     OS's reason; and a demo whose --out cannot be created exits 2 naming it."""
-    from mts_bringup.experiments.common import RunFailed, run_recorded
+    from mts_bringup.errors import RunFailed
+    from mts_bringup.experiments.common import run_recorded
 
     subprocess.run(["mount", "-o", "remount,ro", str(small_fs)], check=True)
     with pytest.raises(RunFailed, match=r"bag_recorder exited with 2: .*Read-only file system"):

@@ -30,8 +30,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from mts_bringup.errors import CliError, UsageError, guarded
 
-class BagRefused(Exception):
+
+class BagRefused(CliError):
     """A request rosbag2 refuses after parsing it (its verb returns the error string, which
     ros2cli's main passes to sys.exit): the message on stderr, exit 1."""
 
@@ -372,8 +374,7 @@ def _play(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
 
     open_bag(a.bag).info()  # a bag that cannot be read stops here (main: exit 1)
     if a.rate <= 0:
-        print(f"mts bag play: --rate {a.rate} must be positive", file=sys.stderr)
-        return 2
+        raise UsageError(f"--rate {a.rate} must be positive")
     params: dict[str, Any] = {
         "bag": a.bag,
         "rate": a.rate,
@@ -612,8 +613,7 @@ def main(argv: list[str]) -> int:
         return 0
     verb = argv[0]
     if verb not in COMMANDS:
-        print(f"mts bag: unknown command {verb!r} (one of {', '.join(COMMANDS)})", file=sys.stderr)
-        return 2
+        return guarded("bag", lambda: _unknown(verb))
     from mts_core.bag.export import TopicNotInBag
     from mts_core.bag.reader import BagError
 
@@ -630,11 +630,14 @@ def main(argv: list[str]) -> int:
     # refuses, 1 for what the verb refuses or fails at; mts's own (filter, recover, export):
     # a bad value or a topic the bag lacks is the request's fault (2), a bag that cannot be
     # read or written is the run's (1). No traceback either way
-    try:
-        return run(p.parse_args(argv[1:]), p)
-    except (ValueError, TopicNotInBag) as e:  # TopicNotInBag is a BagError: it goes first
-        print(f"mts bag {verb}: {e}", file=sys.stderr)
-        return 2
-    except (BagRefused, BagError) as e:
-        print(f"mts bag {verb}: {e}", file=sys.stderr)
-        return 1
+    # (TopicNotInBag is a BagError: usage is checked first; BagRefused is a CliError, 1)
+    return guarded(
+        f"bag {verb}",
+        lambda: run(p.parse_args(argv[1:]), p),
+        usage=(ValueError, TopicNotInBag),
+        failed=(BagError,),
+    )
+
+
+def _unknown(verb: str) -> int:
+    raise UsageError(f"unknown command {verb!r} (one of {', '.join(COMMANDS)})")

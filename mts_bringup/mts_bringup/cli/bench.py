@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from mts_bringup.errors import UsageError, guarded
 from mts_bringup.graph.files import workspace_root
 
 
@@ -38,10 +39,13 @@ def summary(script: Path) -> str:
 
 
 def main(argv: list[str]) -> int:
+    return guarded("bench", lambda: _bench(argv))
+
+
+def _bench(argv: list[str]) -> int:
     ws = workspace_root()
     if ws is None:
-        print("mts bench: no mts workspace here (run ./mts bench from the repository)", file=sys.stderr)
-        return 2
+        raise UsageError("no mts workspace here (run ./mts bench from the repository)")
     scripts = benchmarks(ws)
     if not argv or argv[0] in ("-h", "--help", "--list"):
         print(__doc__ if argv[:1] in (["-h"], ["--help"]) else "benchmarks (mts bench NAME [ARGS...]):")
@@ -54,8 +58,7 @@ def main(argv: list[str]) -> int:
         return 0
     script = find(argv[0], scripts)
     if script is None:
-        print(f"mts bench: no benchmark {argv[0]!r} (one of {', '.join(scripts)})", file=sys.stderr)
-        return 2
+        raise UsageError(f"no benchmark {argv[0]!r} (one of {', '.join(scripts)})")
     env = dict(os.environ)
     # the benchmarks import the tests' helpers (tests.graph) from the workspace root
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ws), env.get("PYTHONPATH", "")) if p)

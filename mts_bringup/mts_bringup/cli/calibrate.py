@@ -107,55 +107,54 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
-    from mts_bringup.experiments.common import UsageError, fresh_output
+    from mts_bringup.errors import guarded
 
-    try:  # refused before any work: a table is never silently replaced
-        fresh_output(Path(args.out), args.overwrite)
-    except UsageError as e:
-        print(f"mts calibrate lut: {e}", file=sys.stderr)
-        return 2
+    # the input or the options refused (file:line, the limit): 2, with nothing written
+    return guarded("calibrate lut", lambda: _lut(args), usage=(CalibrationError, LutError))
+
+
+def _lut(args: argparse.Namespace) -> int:
+    from mts_bringup.experiments.common import fresh_output
+
+    fresh_output(Path(args.out), args.overwrite)  # before any work: a table is never silently replaced
     truth: LineTable | None = None
     if args.validate_seed is not None:
         truth = LineTable.from_pattern(generate(args.validate_seed))
     n_lines = args.lines or None
-    try:
-        if args.from_profile:
-            table = load_profile_csv(args.from_profile)
-            source = f"profile export {args.from_profile}"
-        else:
-            if args.from_sim:
-                edges, sim_truth = simulate_run(args.speed, args.seed)
-                truth = truth or sim_truth
-                source = f"plant core, open loop at {args.speed} m/s, seed {args.seed}"
-                length = (
-                    args.length
-                    if args.length is not None
-                    else float(sim_truth.leading[-1] - sim_truth.leading[0])
-                )
-            else:
-                edges = (
-                    read_edges_bag(args.from_bag, args.topic)
-                    if args.from_bag
-                    else read_edges_csv(args.from_edges)
-                )
-                source = f"bag {args.from_bag}" if args.from_bag else f"edges {args.from_edges}"
-                length = args.length if args.length is not None else NOMINAL_LENGTH
-                if args.length is None:
-                    print(
-                        f"warning: --length not given, using the design value {NOMINAL_LENGTH} m; the table's scale "
-                        "is then only as good as the printer's (about 0.1 %)",
-                        file=sys.stderr,
-                    )
-            table = table_from_edges(
-                edges, length, first=args.first, sensor=args.sensor, n_lines=n_lines, spot_size=args.spot_size
+    if args.from_profile:
+        table = load_profile_csv(args.from_profile)
+        source = f"profile export {args.from_profile}"
+    else:
+        if args.from_sim:
+            edges, sim_truth = simulate_run(args.speed, args.seed)
+            truth = truth or sim_truth
+            source = f"plant core, open loop at {args.speed} m/s, seed {args.seed}"
+            length = (
+                args.length
+                if args.length is not None
+                else float(sim_truth.leading[-1] - sim_truth.leading[0])
             )
-            source += f", L = {length:.6f} m, sensor {args.sensor}"
-        # validated before the table is written: a table that cannot be compared with the
-        # pattern asked for is refused with nothing written
-        report = validate(table, truth).report() if truth is not None else None
-    except (CalibrationError, LutError) as e:  # the input or the options (file:line, the limit)
-        print(f"mts calibrate lut: {e}", file=sys.stderr)
-        return 2
+        else:
+            edges = (
+                read_edges_bag(args.from_bag, args.topic)
+                if args.from_bag
+                else read_edges_csv(args.from_edges)
+            )
+            source = f"bag {args.from_bag}" if args.from_bag else f"edges {args.from_edges}"
+            length = args.length if args.length is not None else NOMINAL_LENGTH
+            if args.length is None:
+                print(
+                    f"warning: --length not given, using the design value {NOMINAL_LENGTH} m; the table's scale "
+                    "is then only as good as the printer's (about 0.1 %)",
+                    file=sys.stderr,
+                )
+        table = table_from_edges(
+            edges, length, first=args.first, sensor=args.sensor, n_lines=n_lines, spot_size=args.spot_size
+        )
+        source += f", L = {length:.6f} m, sensor {args.sensor}"
+    # validated before the table is written: a table that cannot be compared with the
+    # pattern asked for is refused with nothing written
+    report = validate(table, truth).report() if truth is not None else None
     out = Path(args.out)
     save_lut(table, out, comment=f"mts line look-up table: {table.n_lines} lines\nsource: {source}")
     print(f"wrote {out}: {table.n_lines} lines, mean pitch {table.pitch * 1e3:.4f} mm ({source})")

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mts_bringup.errors import UsageError, guarded
+
 FIS_SKFUZZY_POINTS = 1001
 
 
@@ -66,16 +68,12 @@ def cmd_eval(a: argparse.Namespace) -> int:
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
-            print(f"mts fuzzy eval: {a.csv}: empty file (need a header row of input names)", file=sys.stderr)
-            return 2
+            raise UsageError(f"{a.csv}: empty file (need a header row of input names)") from None
         missing = [n for n in model.input_names if n not in header]
         if missing:
-            print(
-                f"mts fuzzy eval: {a.csv}:1: header lacks input(s) {', '.join(missing)} "
-                f"(inputs: {', '.join(model.input_names)})",
-                file=sys.stderr,
+            raise UsageError(
+                f"{a.csv}:1: header lacks input(s) {', '.join(missing)} (inputs: {', '.join(model.input_names)})"
             )
-            return 2
         cols = [header.index(n) for n in model.input_names]
         out = io.StringIO()
         w = csv.writer(out, lineterminator="\n")
@@ -86,11 +84,9 @@ def cmd_eval(a: argparse.Namespace) -> int:
             try:
                 x = [float(row[c]) for c in cols]
             except (ValueError, IndexError):
-                print(f"mts fuzzy eval: {a.csv}:{lineno}: not a number in {row}", file=sys.stderr)
-                return 2
+                raise UsageError(f"{a.csv}:{lineno}: not a number in {row}") from None
             if not all(math.isfinite(v) for v in x):
-                print(f"mts fuzzy eval: {a.csv}:{lineno}: non-finite input {x}", file=sys.stderr)
-                return 2
+                raise UsageError(f"{a.csv}:{lineno}: non-finite input {x}")
             y, nf = ev.evaluate(x)
             w.writerow([repr(float(v)) for v in y] + ([int(any(nf))] if a.flags else []))
         sys.stdout.write(out.getvalue())
@@ -253,8 +249,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
         ("--check", a.check, 0),
     ):
         if v < least:
-            print(f"mts fuzzy bench: {opt} must be >= {least}, got {v}", file=sys.stderr)
-            return 2
+            raise UsageError(f"{opt} must be >= {least}, got {v}")
     path = _resolve(a.rulebase)
     model = _load(path)
     cs = model.control_system(_points(path, "skfuzzy", a.points))
@@ -290,8 +285,7 @@ def cmd_surface(a: argparse.Namespace) -> int:
     yn = a.y or (names[1] if len(names) > 1 else names[0])
     for n in (xn, yn):
         if n not in names:
-            print(f"mts fuzzy surface: {n!r} is not an input of {path} ({', '.join(names)})", file=sys.stderr)
-            return 2
+            raise UsageError(f"{n!r} is not an input of {path} ({', '.join(names)})")
     xi, yi = names.index(xn), names.index(yn)
     vx, vy = model.inputs[xi], model.inputs[yi]
     gx = np.linspace(vx.lo / vx.gain, vx.hi / vx.gain, a.grid)
@@ -386,8 +380,7 @@ def main(argv: list[str]) -> int:
         p.error(f"--points must be >= 2, got {a.points}")
     from mts_core.fuzzy import EngineError, ModelError
 
-    try:
-        return {"eval": cmd_eval, "bench": cmd_bench, "surface": cmd_surface}[a.verb](a)
-    except (ModelError, EngineError, FileNotFoundError, OSError) as err:
-        print(f"mts fuzzy {a.verb}: {err}", file=sys.stderr)
-        return 2
+    run = {"eval": cmd_eval, "bench": cmd_bench, "surface": cmd_surface}[a.verb]
+    return guarded(
+        f"fuzzy {a.verb}", lambda: run(a), usage=(ModelError, EngineError, FileNotFoundError, OSError)
+    )

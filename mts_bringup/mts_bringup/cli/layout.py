@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mts_bringup.errors import UsageError, guarded
 from mts_bringup.graph.files import config_dir, default_graph_file, read_yaml
 from mts_bringup.graph.model import GraphError
 
@@ -71,19 +72,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str]) -> int:
     a = build_parser().parse_args(argv)
-    try:
-        namespace = a.namespace if a.namespace is not None else graph_namespace()
-        text = json.dumps(layout_for(namespace), indent=2) + "\n"
-    except (ValueError, GraphError) as e:
-        print(f"mts layout: {e}", file=sys.stderr)
-        return 2
+    return guarded("layout", lambda: _layout(a), usage=(ValueError, GraphError))
+
+
+def _layout(a: argparse.Namespace) -> int:
+    namespace = a.namespace if a.namespace is not None else graph_namespace()
+    text = json.dumps(layout_for(namespace), indent=2) + "\n"
     if a.output is None:
         sys.stdout.write(text)
         return 0
     out = Path(a.output)
     if out.exists() and not a.overwrite:
-        print(f"mts layout: {out} exists; pass --overwrite to replace it", file=sys.stderr)
-        return 2
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
     out.write_text(text, encoding="utf-8")
     print(f"wrote {out} (namespace {'/' + namespace.strip('/')})", file=sys.stderr)
     return 0

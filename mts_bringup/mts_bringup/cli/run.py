@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from mts_bringup.ament import NotFound, executable
+from mts_bringup.errors import CliError, UsageError, guarded
 from mts_bringup.graph.files import read_yaml
 from mts_bringup.graph.model import GraphError
 
@@ -37,18 +38,20 @@ def main(argv: list[str]) -> int:
     parser.add_argument("executable", help="executable name, e.g. sim_plant")
     parser.add_argument("args", nargs=argparse.REMAINDER, help="passed to the node (--ros-args ...)")
     ns = parser.parse_args(argv)
+    return guarded("run", lambda: _run(ns))
+
+
+def _run(ns: argparse.Namespace) -> int:
     try:  # rcl would block on a FIFO and read /dev/zero forever: refused here first
         for f in ros_params_files(ns.args):
             read_yaml(Path(f))
     except GraphError as e:
-        print(f"mts run: --params-file {e}", file=sys.stderr)
-        return 2
+        raise UsageError(f"--params-file {e}") from None
     try:
         path = executable(ns.package, ns.executable)
     except NotFound as e:
         # 1, not 2: a ros2cli stand-in keeps ros2cli's code, and `ros2 run` answers an unknown
         # package or executable with 1 (ros2run's "No executable found"; README, exit status)
-        print(f"mts run: {e}", file=sys.stderr)
-        return 1
+        raise CliError(str(e), 1) from None
     os.execv(sys.executable, [sys.executable, str(path), *ns.args])
     return 0  # not reached

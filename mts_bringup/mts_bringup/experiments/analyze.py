@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from mts_core.bag.reader import BagError
 
+from mts_bringup.errors import UsageError, guarded
 from mts_bringup.experiments.common import write_json
 
 if TYPE_CHECKING:
@@ -85,15 +86,14 @@ def main(argv: list[str]) -> int:
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     ns = p.parse_args(argv)
+    return guarded("analyze", lambda: _analyze(ns), usage=(ValueError, FileNotFoundError, BagError))
+
+
+def _analyze(ns: argparse.Namespace) -> int:
     if not ns.bag.exists():
-        print(f"mts analyze: {ns.bag}: no such bag", file=sys.stderr)
-        return 2
+        raise UsageError(f"{ns.bag}: no such bag")
     out = ns.out or (ns.bag.parent if ns.bag.is_dir() else ns.bag.parent)
-    try:
-        summary = analyze(ns.bag, out, target=ns.target)
-    except (ValueError, FileNotFoundError, BagError) as e:
-        print(f"mts analyze: {e}", file=sys.stderr)
-        return 2
+    summary = analyze(ns.bag, out, target=ns.target)
     if ns.json:
         print(json.dumps(summary, indent=2))
     else:

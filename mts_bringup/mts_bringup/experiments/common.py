@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from mts_bringup.errors import RunFailed, UsageError
 from mts_bringup.graph import load_graph
 from mts_bringup.isolation import Domain, DomainError, choose
 from mts_bringup.runner import Runner
@@ -29,23 +30,6 @@ SHEET_LENGTH = 0.294  # m, paper section 2.2
 # s of wall time after which a run stops wherever it has got to: the safety net against a graph
 # that stalls or a sheet the operator never feeds, not a limit a run is meant to reach
 WALL_TIMEOUT = 180.0
-
-
-class UsageError(ValueError):
-    """Bad command-line input (exit status 2); the message names the thing."""
-
-
-class RunFailed(RuntimeError):
-    """The run could not be carried out (a node it needs failed); the message says why."""
-
-
-class BatchInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a batch (mts_bringup.experiments.batch.run_batch): ``done`` of
-    ``total`` results are kept (in the store)."""
-
-    def __init__(self, done: int, total: int, store: Path | None) -> None:
-        super().__init__(f"{done} of {total} runs finished")
-        self.done, self.total, self.store = done, total, store
 
 
 # what a run directory holds (any of them marks one; ros_env is written first)
@@ -97,26 +81,6 @@ def run_dir(kind: str, out: Path | None, overwrite: bool = False) -> Path:
     except OSError as e:
         raise UsageError(f"--out {path}: cannot create it: {e.strerror}") from None
     return path
-
-
-def guarded(verb: str, body: Callable[[], int]) -> int:
-    """A verb's body with its failures turned into messages and exit codes: UsageError ->
-    2, RunFailed -> 1 (the reason on stderr, on a line of its own after a progress bar), a
-    batch interrupted by Ctrl-C -> 130 (what finished is kept)."""
-    try:
-        return body()
-    except UsageError as e:
-        print(f"mts {verb}: {e}", file=sys.stderr)
-        return 2
-    except RunFailed as e:
-        print(f"\nmts {verb}: the run failed: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt as e:
-        if not isinstance(e, BatchInterrupted):
-            raise
-        kept = f"; the results are kept in {e.store}, --resume continues" if e.store else ""
-        print(f"\nmts {verb}: interrupted: {e.done} of {e.total} runs finished{kept}", file=sys.stderr)
-        return 130
 
 
 @contextmanager

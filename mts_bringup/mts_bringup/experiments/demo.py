@@ -16,8 +16,9 @@ from pathlib import Path
 from mts_core.bag.reader import BagError
 from mts_core.control import CONTROLLERS
 
+from mts_bringup.errors import guarded
 from mts_bringup.experiments.analyze import analyze, print_summary
-from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain, write_timing
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain, write_timing
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,

@@ -19,22 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.experiments.common import (
-    Progress,
-    RunFailed,
-    UsageError,
-    guarded,
-    run_dir,
-    sheet_table,
-    started_graph,
-    verb_domain,
-)
+from mts_bringup.errors import RunFailed, UsageError, guarded
+from mts_bringup.experiments.common import Progress, run_dir, sheet_table, started_graph, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
     add_overwrite_option,
@@ -395,5 +386,8 @@ def main(argv: list[str]) -> int:
         from mts_bringup.experiments.identify_fit import fit_main
 
         return fit_main(rest)
-    print(f"mts identify: unknown verb {verb!r} (record, fit)", file=sys.stderr)
-    return 2
+    return guarded("identify", lambda: _unknown(verb))
+
+
+def _unknown(verb: str) -> int:
+    raise UsageError(f"unknown verb {verb!r} (record, fit)")

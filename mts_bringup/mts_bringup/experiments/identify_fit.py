@@ -19,7 +19,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.experiments.common import RunFailed, UsageError, fresh_output, guarded
+from mts_bringup.errors import RunFailed, UsageError, guarded
+from mts_bringup.experiments.common import fresh_output
 from mts_bringup.experiments.options import add_overwrite_option, number
 
 FIT_ENTRIES = ("plant.yaml", "fit.csv", "report.html", "validation.csv")

@@ -22,7 +22,8 @@ from typing import Any
 
 from mts_core.control import CONTROLLERS
 
-from mts_bringup.experiments.common import Progress, guarded, run_dir, write_json
+from mts_bringup.errors import UsageError, guarded
+from mts_bringup.experiments.common import Progress, run_dir, write_json
 from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
@@ -143,13 +144,12 @@ def main(argv: list[str]) -> int:
         },
     )
     ns = parse_args(p, argv)
-    if ns.workers is not None and ns.workers < 1:
-        print(f"mts paper: --workers must be >= 1, got {ns.workers}", file=sys.stderr)
-        return 2
     return guarded("paper", lambda: _paper(ns))
 
 
 def _paper(ns: argparse.Namespace) -> int:
+    if ns.workers is not None and ns.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {ns.workers}")
     import matplotlib
 
     matplotlib.use("Agg")

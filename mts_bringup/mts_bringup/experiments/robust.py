@@ -25,11 +25,11 @@ from typing import Any
 
 from mts_core.control import CONTROLLERS
 
+from mts_bringup.errors import UsageError, guarded
 from mts_bringup.experiments.batch import run_batch
 from mts_bringup.experiments.batch.graph_check import verify_on_graph
 from mts_bringup.experiments.batch.options import add_batch_options, batch_dir
 from mts_bringup.experiments.batch.tables import write_table
-from mts_bringup.experiments.common import UsageError, guarded
 from mts_bringup.experiments.options import (
     FORCE_RANGE,
     SEED_RANGE,

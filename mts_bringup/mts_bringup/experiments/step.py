@@ -17,8 +17,9 @@ from typing import TYPE_CHECKING, Any
 from mts_core.control import CONTROLLERS
 from mts_core.scenarios import SCENARIOS
 
+from mts_bringup.errors import guarded
 from mts_bringup.experiments.analyze import analyze
-from mts_bringup.experiments.common import Progress, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,

@@ -20,9 +20,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mts_bringup.errors import UsageError, guarded
 from mts_bringup.experiments.batch.options import add_batch_options, batch_dir
 from mts_bringup.experiments.batch.tables import write_table
-from mts_bringup.experiments.common import Progress, UsageError, guarded, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
     add_overwrite_option,

@@ -32,8 +32,9 @@ from typing import Any, cast
 import numpy as np
 from mts_core.control.laws import FUZZY_LAWS
 
+from mts_bringup.errors import guarded
 from mts_bringup.experiments.batch.tables import write_table
-from mts_bringup.experiments.common import guarded, write_json
+from mts_bringup.experiments.common import write_json
 from mts_bringup.experiments.options import number, parse_args
 from mts_bringup.experiments.robust import (
     add_set_options,

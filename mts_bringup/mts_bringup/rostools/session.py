@@ -23,6 +23,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
+from mts_bringup.errors import CliError, guarded
+
 T = TypeVar("T")
 
 SETTLE = 1.0  # s: a listing is complete once the graph was unchanged this long
@@ -37,17 +39,6 @@ DEFAULT_SPIN_TIME = 5.0  # s: longest a listing waits for the graph to settle
 DEFAULT_WAIT = 5.0  # s: longest a lookup of a named node/topic/service waits for it
 COMPLETION_SPIN = 3.0  # s: longest a tab completion waits for the graph to settle
 COMPLETION_EXTRA = 5.0  # s: then longest it waits for a first name that matches
-
-
-class CliError(Exception):
-    """A failure the command reports in one line, with the exit code ros2cli's verb gives:
-    1 for a verb that returns its error string (not found, refused, timed out, a value that
-    does not fit the message), which ros2cli's ``main`` passes to ``sys.exit``; 2 only where
-    ros2cli refuses the command line itself (argparse)."""
-
-    def __init__(self, message: str, code: int = 1) -> None:
-        super().__init__(message)
-        self.code = code
 
 
 def family_parser(name: str, doc: str | None) -> tuple[argparse.ArgumentParser, Any]:
@@ -105,21 +96,19 @@ def add_values_arguments(p: argparse.ArgumentParser, values_help: str, stdin_hel
 def run_cli(
     name: str, parser: argparse.ArgumentParser, argv: list[str], dispatch: Callable[[Any], int]
 ) -> int:
-    """Parse, run, and turn a CliError into its message on stderr and its exit code."""
+    """Parse, run, and turn a CliError into its message on stderr and its exit code
+    (mts_bringup.errors.guarded); a stop signal into ros2cli's status for it."""
     args = parser.parse_args(argv)
     if getattr(args, "spin_time", 1.0) <= 0:
         parser.error(f"--spin-time {args.spin_time}: must be > 0 s")
     from rclpy.executors import ExternalShutdownException
 
     try:
-        return int(dispatch(args) or 0)
+        return guarded(name.removeprefix("mts "), lambda: dispatch(args))
     except (ExternalShutdownException, KeyboardInterrupt):
         # ros2cli's main (ros2cli/cli.py): KeyboardInterrupt -> signal.SIGINT (2),
         # ExternalShutdownException (the context shut down by SIGTERM) -> signal.SIGTERM (15)
         return int(signal.SIGTERM if _Stop.signum == signal.SIGTERM else signal.SIGINT)
-    except CliError as e:
-        print(f"{name}: {e}", file=sys.stderr)
-        return e.code
     except BrokenPipeError:  # `mts topic echo ... | head`
         sys.stderr.close()
         return 0

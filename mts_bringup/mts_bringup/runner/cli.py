@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.ament import NotFound, executable, package_share
+from mts_bringup.errors import guarded
 from mts_bringup.graph import argument_defaults, load_graph
 from mts_bringup.graph.model import Graph, GraphError
 from mts_bringup.graph.params import check_node_parameters, parse_param_override, read_params_file
@@ -183,15 +184,16 @@ def main(argv: list[str]) -> int:
     if ns.show_args:
         print(show_arguments())
         return 0
-    try:
-        domain_id = parse_domain(ns.domain, "--domain") if ns.domain is not None else None
-        graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
-        check_node_parameters(graph)
-        for proc in graph.processes:
-            executable(proc.package, proc.executable)
-    except (GraphError, NotFound, DomainError) as e:
-        print(f"mts launch: {e}", file=sys.stderr)
-        return 2
+    # a graph, argument, parameter or domain refused: 2, before anything starts
+    return guarded("launch", lambda: _launch(ns), usage=(GraphError, NotFound, DomainError))
+
+
+def _launch(ns: argparse.Namespace) -> int:
+    domain_id = parse_domain(ns.domain, "--domain") if ns.domain is not None else None
+    graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
+    check_node_parameters(graph)
+    for proc in graph.processes:
+        executable(proc.package, proc.executable)
     if ns.dry_run:
         for proc in graph.processes:
             where = f"/{proc.namespace}/{proc.name} (container)" if proc.container else proc.nodes[0].fqn

@@ -41,10 +41,10 @@ from typing import Any
 
 from mts_core.experiment import Experiment
 
+from mts_bringup.errors import BatchInterrupted  # defined with the verbs' other errors
 from mts_bringup.experiments.batch.executors import numba_cache_dir, on_dask, on_pool
 from mts_bringup.experiments.batch.graph_check import graph_metrics
 from mts_bringup.experiments.batch.store import load_result, save_result
-from mts_bringup.experiments.common import BatchInterrupted  # defined with the verbs' other errors
 
 ENGINES = ("core", "graph")
 

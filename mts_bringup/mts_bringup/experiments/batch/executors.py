@@ -108,7 +108,7 @@ def on_dask(
         try:
             client = Client(cluster, timeout=10)
         except (OSError, TimeoutError, ValueError) as e:
-            from mts_bringup.experiments.common import RunFailed
+            from mts_bringup.errors import RunFailed
 
             raise RunFailed(f"cannot reach the Dask scheduler at {cluster}: {e}") from None
     try:

@@ -67,7 +67,8 @@ def batch_dir(kind: str, out: Path | None, overwrite: bool, resume: bool, argv: 
     or with ``resume`` the one an earlier batch of this verb left (its batch.json)."""
     import datetime as _dt
 
-    from mts_bringup.experiments.common import UsageError, run_dir
+    from mts_bringup.errors import UsageError
+    from mts_bringup.experiments.common import run_dir
 
     if resume:
         if out is None:
