@@ -1,4 +1,4 @@
-"""One registry each (issue 28): the control laws (mts_core.control.laws.LAWS), the node
+"""One registry each (issue 28), and one error mechanism: the control laws (mts_core.control.laws.LAWS), the node
 executables (src/mts_nodes/setup.py NODES), the estimate's measurement threshold
 (mts_core.estimation.estimator.MEASUREMENT_QUALITY) and the finite-value check
 (mts_core.values.finite). A list of law names, a quality threshold or a second finite()
@@ -137,3 +137,39 @@ def test_the_container_and_graph_yaml_name_only_registered_nodes() -> None:
             assert spec["executable"] in nodes, (
                 f"graph.yaml node {name} runs {spec['executable']}, not in NODES"
             )
+
+
+# a `return 2` left where a verb decides its own usage status: the dispatcher (an unknown verb,
+# Ctrl-C in a ros2cli stand-in) and launch's nodes that refused their start-up (one line per
+# node, their own status passed on)
+OWN_STATUS = {("mts_bringup/mts_bringup/cli/__init__.py", 1), ("mts_bringup/mts_bringup/runner/cli.py", 1)}
+
+
+def verb_status_literals(tree: ast.Module) -> list[int]:
+    """Lines of ``return 2``: a verb that prints its own error and picks its own status,
+    beside mts_bringup.errors (raise UsageError, or pass the library's exception types to
+    guarded)."""
+    return [
+        n.lineno
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Return) and isinstance(n.value, ast.Constant) and n.value.value == 2
+    ]
+
+
+def test_every_verb_reports_its_errors_through_the_one_mechanism() -> None:
+    found: dict[str, list[int]] = {}
+    for f, tree in _modules():
+        rel = str(f.relative_to(WS))
+        if rel.startswith("mts_bringup/") and rel != "mts_bringup/mts_bringup/errors.py":
+            lines = verb_status_literals(tree)
+            if lines:
+                found[rel] = lines
+    extra = {f: ln for f, ln in found.items() if (f, len(ln)) not in OWN_STATUS}
+    assert not extra, f"verbs choosing their own usage status (raise UsageError instead): {extra}"
+
+
+def test_the_status_check_finds_a_verb_that_returns_2_itself() -> None:
+    tree = ast.parse(
+        "def main(argv):\n    if not argv:\n        print('bad')\n        return 2\n    return 0\n"
+    )
+    assert verb_status_literals(tree) == [4]
