@@ -46,6 +46,39 @@ def test_estimator_stage_feeds_the_edges_in_order_and_flags_a_sample_without_an_
     assert est.hints == [1, -1, None]
 
 
+def test_the_real_time_path_per_edge_and_at_the_output_rate_is_the_sampled_path() -> None:
+    """The gpio backend's path (an estimate per accepted edge, a prediction at the output
+    rate) through the same stage and a real estimator gives the sampled path's states."""
+    from mts_core.estimation.counting import make_estimator
+    from mts_core.estimation.estimator import EstimatorConfig
+    from mts_core.estimation.lut import LineTable
+    from mts_core.lines import generate
+
+    table = LineTable.from_pattern(generate(seed=0))
+    v = 0.06  # m/s; both sensors see every line's leading (rising) and trailing (falling) edge
+    edges = sorted(
+        (float(x) / v + 0.05, sensor, rising)
+        for lead, trail in zip(table.leading[:40], table.trailing[:40], strict=True)
+        for x, rising in ((lead, True), (trail, False))
+        for sensor in (0, 1)
+    )
+    sampled = EstimatorStage(make_estimator(EstimatorConfig(table=table)))
+    live = EstimatorStage(make_estimator(EstimatorConfig(table=table)))
+    t, i, seen = 0.0, 0, 0
+    while i < len(edges):
+        t = round(t + 0.002, 9)
+        batch = []
+        while i < len(edges) and edges[i][0] <= t:
+            batch.append(edges[i])
+            i += 1
+        a = sampled.on_sample(t, batch)
+        accepted = [x for x in (live.on_edge(*edge) for edge in batch) if x is not None]
+        b = live.predict(t)
+        seen += len(accepted)
+        assert (a.position, a.velocity, a.sheet_present) == (b.position, b.velocity, b.sheet_present)
+    assert seen > 20 and abs(b.velocity - v) < 1e-3 * v, (seen, b.velocity)
+
+
 def _sheet(t: float, v: float = 0.058) -> SheetSample:
     return SheetSample(t, v, 0.0, True, 1.0)
 

@@ -296,15 +296,18 @@ class LineVelocityEstimator(SensorDriver):
         if lost > 0:
             self.diag.count("kernel_buffer_overflow", lost)
             self._reported["_gpio_lost"] = self.gpio.state.lost
+        stage = self.estimator_stage
+        if stage is None:  # cleaned up under a poll in flight
+            return
         for t, sensor, rising in self.gpio.drain():
             if self._clock_gate.off_clock(t):
                 self.diag.count("far_edge_stamp")
                 continue
-            e = self.est.on_edge(t, sensor, rising)
+            e = stage.on_edge(t, sensor, rising)
             if e is not None:
                 self.pub.publish(self._msg(e, sec_to_stamp(e.t)))
         now = self.get_clock().now()
-        self.pub.publish(self._msg(self.est.predict(clock_seconds(now)), now.to_msg()))
+        self.pub.publish(self._msg(stage.predict(clock_seconds(now)), now.to_msg()))
         lost_key = self._reported.get("_gpio_lost", 0)
         self._count_drops()
         self._reported["_gpio_lost"] = lost_key

@@ -8,6 +8,10 @@ accepted. Between samples the driving roller's speed gives the direction hint (t
 the way the driving roller turns: an overdue edge after a stall of the samples is not the
 sheet turning back); it reaches the estimator after the sample's edges, in the graph (the
 encoder reader's message comes after the plant's edges) as here.
+
+On the rig's real-time path (the node's gpio backend) there are no samples: each edge is
+estimated as it comes (:meth:`EstimatorStage.on_edge`) and the state is predicted at the
+node's fixed output rate (:meth:`EstimatorStage.predict`), through the same stage.
 """
 
 from __future__ import annotations
@@ -31,10 +35,21 @@ class EstimatorStage:
         """One sample: its edges (time s, sensor, rising), then the state at ``t`` (s)."""
         accepted = False
         for te, sensor, rising in edges:
-            if self.est.on_edge(te, int(sensor), bool(rising)) is not None:
+            if self.on_edge(te, sensor, rising) is not None:
                 accepted = True
-        e: Estimate = self.est.predict(t)
+        e = self.predict(t)
         e.extrapolated = not accepted
+        return e
+
+    def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
+        """One edge (time s, sensor 0|1, rising) as it comes: the estimate it gives, or None
+        when the estimator does not accept it."""
+        e: Estimate | None = self.est.on_edge(t, int(sensor), bool(rising))
+        return e
+
+    def predict(self, t: float) -> Estimate:
+        """The state at ``t`` (s) from what the estimator holds."""
+        e: Estimate = self.est.predict(t)
         return e
 
     def on_rollers(self, driving: float) -> None:
