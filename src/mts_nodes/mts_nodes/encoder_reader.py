@@ -26,8 +26,6 @@ from mts_core.devices.encoder import (
     EncoderChannel,
     EncoderSample,
 )
-from mts_core.devices.sysfs import DeviceError
-from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import EncoderCounts, RollerSpeeds
@@ -94,29 +92,26 @@ class EncoderReader(SensorDriver):
         self.autostart()
 
     # -- lifecycle ---------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        p = self.params.values
-        try:
-            if p["backend"] == "counter_sysfs":
-                self.counters = open_all({
-                    s: CounterEncoder(p["counter_root"], p[f"{s}_counter"], p["count_index"]) for s in SHAFTS
-                })  # fmt: skip
-            mod = {k: c.modulus for k, c in self.counters.items()}
-            radius = {"driving": p["roller_radius"], "driven": p["driven_roller_radius"]}
-            self.channels = {
-                s: EncoderChannel(p["counts_per_rev"], radius[s], p[f"{s}_direction"], mod.get(s, 2**32),
-                                  p["velocity_min_counts"], p["velocity_max_window"])
-                for s in SHAFTS
-            }  # fmt: skip
-        except (DeviceError, ValueError) as e:
-            self.counters = {}
-            return self._configure_failed(e)
-        return self._configured(f"encoders/{p['backend']}")
+    sim_input = (EncoderCounts, "sim/encoders")
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def _open(self) -> str:
+        p = self.params.values
+        if p["backend"] == "counter_sysfs":
+            self.counters = open_all({
+                s: CounterEncoder(p["counter_root"], p[f"{s}_counter"], p["count_index"]) for s in SHAFTS
+            })  # fmt: skip
+        mod = {k: c.modulus for k, c in self.counters.items()}
+        radius = {"driving": p["roller_radius"], "driven": p["driven_roller_radius"]}
+        self.channels = {
+            s: EncoderChannel(p["counts_per_rev"], radius[s], p[f"{s}_direction"], mod.get(s, 2**32),
+                              p["velocity_min_counts"], p["velocity_max_window"])
+            for s in SHAFTS
+        }  # fmt: skip
+        return f"encoders/{p['backend']}"
+
+    def _on_activate(self) -> None:
         for ch in self.channels.values():
             ch.reset()
-        return self._start_input(state, EncoderCounts, "sim/encoders")
 
     def _close_devices(self) -> None:
         close_all(self.counters.values())

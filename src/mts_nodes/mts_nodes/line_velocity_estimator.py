@@ -43,7 +43,6 @@ from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, un
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
-from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 from mts_nodes.framework import (
@@ -137,38 +136,35 @@ class LineVelocityEstimator(SensorDriver):
         self.autostart()
 
     # --- lifecycle -------------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        p = self.params
-        try:
-            table, source = self._load_table(p["lut_file"], p["line_thickness"])
-            self._nominal = not p["lut_file"]
-            self.est = self._make(self._config(table, p.values), p.values)
-            if p["backend"] == "gpio":
-                from mts_core.estimation.gpio import GpioEdgeSource
+    sim_input = (LineEdgeArray, "sim/line_edges")
+    open_errors = (ParameterError, ValueError)
 
-                lines = [int(x) for x in p["gpio_lines"]]
-                try:
-                    self.gpio = GpioEdgeSource(p["gpio_chip"], lines, dark_high=p["gpio_dark_high"])
-                except Exception as e:  # no chip, no permission, no gpiod
-                    raise ParameterError(f"cannot open {p['gpio_chip']} lines {lines}: {e}") from e
-        except (ParameterError, ValueError) as e:
-            self.est = None
-            return self._configure_failed(e)
+    def _open(self) -> str:
+        p = self.params
+        table, source = self._load_table(p["lut_file"], p["line_thickness"])
+        self._nominal = not p["lut_file"]
+        self.est = self._make(self._config(table, p.values), p.values)
+        if p["backend"] == "gpio":
+            from mts_core.estimation.gpio import GpioEdgeSource
+
+            lines = [int(x) for x in p["gpio_lines"]]
+            try:
+                self.gpio = GpioEdgeSource(p["gpio_chip"], lines, dark_high=p["gpio_dark_high"])
+            except Exception as e:  # no chip, no permission, no gpiod
+                raise ParameterError(f"cannot open {p['gpio_chip']} lines {lines}: {e}") from e
         self.diag.kv["lut"] = source
         self._reported = {}
         self.get_logger().info(f"estimating from {p['backend']} edges, table: {source}")
-        return self._configured("line_sensors")
+        return "line_sensors"
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def _on_activate(self) -> None:
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
-        result = self._start_input(state, LineEdgeArray, "sim/line_edges")
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:
             self.diag.set(OK, "ok")
-        return result
 
     def _stop(self) -> None:
         super()._stop()

@@ -58,7 +58,6 @@ from mts_core.devices.load_cell import (
     valid_adc,
 )
 from mts_core.devices.sysfs import DeviceError
-from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
@@ -231,24 +230,22 @@ class LoadCellReader(SensorDriver):
         return own
 
     # -- lifecycle ---------------------------------------------------------------------
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+    sim_input = (LoadCellRaw, "sim/load_cells")
+    open_errors = (CalibrationFileError, DeviceError)
+
+    def _open(self) -> str:
         p = self.params.values
         self.cal_path = self._calibration_path()
-        try:
-            self.cal = load_calibration(self.cal_path, self.cells)
-            if p["backend"] == "iio_sysfs":
-                self.adcs = open_all({
-                    c: IioAdc(p["iio_root"], p[f"{c}_device"], p["iio_channel"]) for c in self.cells
-                })  # fmt: skip
-        except (CalibrationFileError, DeviceError) as e:
-            self.adcs = {}
-            return self._configure_failed(e)
+        self.cal = load_calibration(self.cal_path, self.cells)
+        if p["backend"] == "iio_sysfs":
+            self.adcs = open_all({
+                c: IioAdc(p["iio_root"], p[f"{c}_device"], p["iio_channel"]) for c in self.cells
+            })  # fmt: skip
         self.diag.kv["calibration_file"] = str(self.cal_path)
-        return self._configured(f"load_cells/{p['backend']}")
+        return f"load_cells/{p['backend']}"
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def _on_activate(self) -> None:
         self._last_t = None
-        return self._start_input(state, LoadCellRaw, "sim/load_cells")
 
     def _stop(self) -> None:
         super()._stop()

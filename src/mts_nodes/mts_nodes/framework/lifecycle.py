@@ -103,9 +103,10 @@ class DeviceNode(LifecycleNode):
 
     Invalid transitions are answered (success=false, logged). Parameters in
     ``device_params`` change only while unconfigured (``_on_change``). ``autostart()``
-    configures and activates, or stops start-up with the reason. ``_configure_failed`` and
-    ``_configured`` end ``on_configure``; ``_read`` polls a device, counting, throttling the
-    log of and reporting a failed read until one succeeds. ``stage`` is the lifecycle state,
+    configures and activates, or stops start-up with the reason. The transitions are
+    template methods over the hooks ``_open``, ``_start``, ``_stop`` and ``_close_devices``
+    (a sensor driver fills them and never overrides ``on_*``); ``_read`` polls a device,
+    counting, throttling the log of and reporting a failed read until one succeeds. ``stage`` is the lifecycle state,
     from rclpy's state machine. Data publishers are lifecycle publishers
     (``create_lifecycle_publisher``): enabled on activate, silent once deactivated. A subclass
     passes its parameter table and hardware id to the constructor."""
@@ -153,18 +154,47 @@ class DeviceNode(LifecycleNode):
         self.diag.set(ERROR, f"configure failed: {e}")
         return TransitionCallbackReturn.FAILURE
 
-    def _configured(self, hardware_id: str) -> TransitionCallbackReturn:
-        self.diag.hardware_id = hardware_id
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
+    # --- the transitions, as template methods --------------------------------------------
+    # configure opens the devices (``_open``), activate starts the node's work (``_start``),
+    # deactivate stops it (``_stop``), cleanup also closes the devices (``_close_devices``);
+    # shutdown and error clean up. A device node fills those hooks; the diagnostics of each
+    # state are set before its hook runs, so what a hook reports (a warning) stands.
 
-    # deactivate stops what activate started (``_stop``), cleanup also closes the devices
-    # (``_close_devices``); shutdown and error clean up. A node with more to do overrides them.
+    #: what a failed ``_open`` raises: configure fails with the reason, nothing held open
+    open_errors: tuple[type[Exception], ...] = (DeviceError, ValueError)
+
+    def _open(self) -> str:
+        """Configure: open the devices and build what a configuration holds; returns the
+        hardware id the diagnostics name. Raises one of ``open_errors`` to fail (what it
+        had opened is closed again, ``_close_devices``)."""
+        raise NotImplementedError
+
+    def _start(self) -> None:
+        """Activate: start what the node does while active (its input, its timers)."""
+        raise NotImplementedError
+
     def _stop(self) -> None:
         pass
 
     def _close_devices(self) -> None:
         pass
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.diag.set(OK, "inactive")
+        try:
+            hardware_id = self._open()
+        except self.open_errors as e:
+            self._close_devices()
+            return self._configure_failed(e)
+        self.diag.hardware_id = hardware_id
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        LifecycleNode.on_activate(self, state)  # the lifecycle publishers publish from now on
+        self._read_errors = 0
+        self.diag.set(OK, "active")
+        self._start()
+        return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._stop()
@@ -209,17 +239,22 @@ class DeviceNode(LifecycleNode):
 class SensorDriver(DeviceNode):
     """The lifecycle the sensor drivers share (encoder_reader, load_cell_reader, line_velocity_estimator).
 
-    The ``sim`` backend answers the plant's samples (a subscription made on activate); a
-    hardware backend polls its devices on a timer at ``rate``. Deactivating stops either;
-    cleaning up also closes the devices. Parameters in ``device_params`` change only while
-    unconfigured. A subclass provides ``_on_sim``,
-    ``_on_poll`` and ``_close_devices``; its ``on_activate`` resets what it needs and ends
-    with ``_start_input``; it may extend ``_stop``."""
+    The ``sim`` backend answers the plant's samples (``sim_input``: the message type and
+    topic, a subscription made on activate); a hardware backend polls its devices on a timer
+    at ``rate``. Deactivating stops either; cleaning up also closes the devices. Parameters in
+    ``device_params`` change only while unconfigured. A subclass provides ``_open``,
+    ``_on_sim``, ``_on_poll`` and ``_close_devices``, and ``_on_activate`` to reset what it
+    needs before the input starts; it may extend ``_stop``."""
+
+    sim_input: tuple[Any, str]
 
     def __init__(self, name: str, params: list[Param], hardware_id: str) -> None:
         super().__init__(name, params, hardware_id)
         self._sub: Any = None
         self._timer: Any = None
+        # a sim sample stamped off the node's clock is dropped (``_on_clock``)
+        self._clock_gate = InputGate(self.diag, "nonfinite_stamp", "backwards", far="far_stamp",
+                                     clock=self.get_clock())  # fmt: skip
 
     def _on_sim(self, msg: Any) -> None:
         raise NotImplementedError
@@ -228,9 +263,6 @@ class SensorDriver(DeviceNode):
         """A sim sample's stamp t (s) is within STAMP_HORIZON of the node's clock; if not, it
         is dropped and counted (``far_stamp``): one far-future sample would otherwise make
         every later one "backwards" for good."""
-        if not hasattr(self, "_clock_gate"):
-            self._clock_gate = InputGate(self.diag, "nonfinite_stamp", "backwards", far="far_stamp",
-                                         clock=self.get_clock())  # fmt: skip
         if self._clock_gate.off_clock(t):
             self.diag.count(self._clock_gate.far)
             return False
@@ -242,17 +274,17 @@ class SensorDriver(DeviceNode):
     def _close_devices(self) -> None:
         raise NotImplementedError
 
-    def _start_input(self, state: LifecycleState, msg_type: Any, topic: str) -> TransitionCallbackReturn:
-        """Activate: the lifecycle publishers publish from now on (rclpy's own on_activate
-        enables them), then the input starts (the sim subscription or the polling timer)."""
-        LifecycleNode.on_activate(self, state)
-        self._read_errors = 0
+    def _on_activate(self) -> None:
+        """Activate, before the input starts: reset what a new activation starts from."""
+
+    def _start(self) -> None:
+        """The input: the sim subscription or the polling timer."""
+        self._on_activate()
         if self.params["backend"] == "sim":
+            msg_type, topic = self.sim_input
             self._sub = self.create_subscription(msg_type, topic, self._on_sim, SAMPLE_QOS)
         else:
             self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
-        self.diag.set(OK, "active")
-        return TransitionCallbackReturn.SUCCESS
 
     def _stop(self) -> None:
         if self._sub is not None:
