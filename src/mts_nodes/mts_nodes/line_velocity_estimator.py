@@ -166,8 +166,8 @@ class LineVelocityEstimator(SensorDriver):
         else:
             self.diag.set(OK, "ok")
 
-    def _stop(self) -> None:
-        super()._stop()
+    def _stop(self, reason: str = "inactive") -> None:
+        super()._stop(reason)
         if self._rollers is not None:
             self.destroy_subscription(self._rollers)
             self._rollers = None

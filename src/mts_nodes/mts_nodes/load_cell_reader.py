@@ -247,8 +247,8 @@ class LoadCellReader(SensorDriver):
     def _on_activate(self) -> None:
         self._last_t = None
 
-    def _stop(self) -> None:
-        super()._stop()
+    def _stop(self, reason: str = "inactive") -> None:
+        super()._stop(reason)
         with self._lock:
             if self._pending is not None:
                 self._pending.cancelled = True

@@ -70,7 +70,6 @@ from mts_core.devices.sysfs import DeviceError
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
@@ -412,25 +411,22 @@ class StepperDriver(DeviceNode):
             self.diag.set(OK, f"{self.stage}, {state.reason}")
 
     # -- lifecycle ---------------------------------------------------------------------
-    @_locked
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def _guard(self) -> threading.RLock:
+        return self._lock
+
+    def _open(self) -> str:
         p = self.params.values
-        try:
-            geometry = StepperGeometry(p["roller_radius"], p["full_steps_per_rev"], p["microsteps"])
-            self.backend = _SimBackend(self) if p["backend"] == "sim" else _PwmBackend(self, p)
-        except (DeviceError, ValueError) as e:
-            return self._configure_failed(e)
+        geometry = StepperGeometry(p["roller_radius"], p["full_steps_per_rev"], p["microsteps"])
+        self.backend = _SimBackend(self) if p["backend"] == "sim" else _PwmBackend(self, p)
         self.logic = StepperLogic(geometry, p["accel_limit"], p["max_speed"], p["command_timeout"],
                                   allow_reverse=p["allow_reverse"])  # fmt: skip
         self.logic.estopped = self._estop_latched
         self._fault = None
         self._now()
         self._output(StepperState(0.0, 0.0, False, "inactive"))
-        self.diag.hardware_id = f"stepper/{p['backend']}"
-        return TransitionCallbackReturn.SUCCESS
+        return f"stepper/{p['backend']}"
 
-    @_locked
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def _start(self) -> None:
         assert self.logic is not None
         self.logic.reset(self._now())
         self.logic.estopped = self._estop_latched
@@ -449,7 +445,14 @@ class StepperDriver(DeviceNode):
             self._ready_timer = self.create_timer(self.params["ready_period"], self._on_ready, clock=steady)
         self._output(self.logic.update(self._now()))
         self._write_latch(running=True)
-        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self, reason: str = "inactive") -> None:
+        """The output disabled, naming the transition; a deactivate or a shutdown also
+        records that the drive stopped cleanly (the latch file: not running), an error does
+        not (a driver that failed while active comes back latched off)."""
+        self._stop_output(reason)
+        if reason in ("inactive", "shutdown"):
+            self._write_latch(running=False)
 
     def _stop_output(self, reason: str) -> None:
         for attr in ("_timer", "_ready_timer", "_backstop_timer"):
@@ -463,13 +466,7 @@ class StepperDriver(DeviceNode):
         self._now()
         self._output(StepperState(0.0, 0.0, False, reason))
 
-    @_locked
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_output("inactive")
-        self._write_latch(running=False)
-        return TransitionCallbackReturn.SUCCESS
-
-    def _release(self) -> None:
+    def _close_devices(self) -> None:
         if self.backend is not None:
             try:
                 self.backend.close()
@@ -477,26 +474,6 @@ class StepperDriver(DeviceNode):
                 self.get_logger().error(str(e))
             self.backend = None
         self.logic = None
-
-    @_locked
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_output("unconfigured")
-        self._release()
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
-
-    @_locked
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_output("shutdown")
-        self._release()
-        self._write_latch(running=False)
-        return TransitionCallbackReturn.SUCCESS
-
-    @_locked
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_output("error")
-        self._release()
-        return TransitionCallbackReturn.SUCCESS
 
     @_locked
     def safe_stop(self) -> None:
@@ -511,7 +488,7 @@ class StepperDriver(DeviceNode):
         if self._sim_pub is not None:
             # the process exits next: make sure the plant got the "disabled" output
             self._sim_pub.wait_for_all_acked(Duration(seconds=0.5))
-        self._release()
+        self._close_devices()
         self.get_logger().info("output disabled (stop signal)")
 
     # -- callbacks ---------------------------------------------------------------------

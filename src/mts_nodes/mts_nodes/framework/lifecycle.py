@@ -4,10 +4,11 @@ reported with its reason), and the sensor-driver base on it (configure opens the
 activate publishes)."""
 
 from collections.abc import Callable, Iterable
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any, Protocol, TypeVar
 
 from mts_core.devices.sysfs import DeviceError
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError  # a failed rcl call: rclpy exports it from nowhere else
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from mts_nodes.framework.diagnostics import ERROR, OK, Diagnostics
@@ -128,6 +129,8 @@ class DeviceNode(LifecycleNode):
         "finalized"), read from rclpy's state machine. Inside a transition callback it is the
         state the transition leads to: what the callback reports (diagnostics, refusals) is
         what holds once it returns success."""
+        # rclpy's LifecycleNode keeps its state machine as _state_machine, with no public
+        # accessor for the current state's label short of a service call to ourselves
         label: str = self._state_machine.current_state[1]
         return _LEADS_TO.get(label, label)
 
@@ -157,8 +160,11 @@ class DeviceNode(LifecycleNode):
     # --- the transitions, as template methods --------------------------------------------
     # configure opens the devices (``_open``), activate starts the node's work (``_start``),
     # deactivate stops it (``_stop``), cleanup also closes the devices (``_close_devices``);
-    # shutdown and error clean up. A device node fills those hooks; the diagnostics of each
-    # state are set before its hook runs, so what a hook reports (a warning) stands.
+    # shutdown and error stop and close. A device node fills those hooks and never
+    # overrides ``on_*``. The diagnostics of the state a transition leads to are set before
+    # its hooks run, so what a hook reports stands (the estimator's "no look-up table", the
+    # driver's latched e-stop); cleanup's after them (a cleaned-up node is "unconfigured").
+    # Each transition runs under ``_guard()`` (the driver's lock: its e-stop has a thread).
 
     #: what a failed ``_open`` raises: configure fails with the reason, nothing held open
     open_errors: tuple[type[Exception], ...] = (DeviceError, ValueError)
@@ -173,48 +179,63 @@ class DeviceNode(LifecycleNode):
         """Activate: start what the node does while active (its input, its timers)."""
         raise NotImplementedError
 
-    def _stop(self) -> None:
-        pass
+    def _stop(self, reason: str = "inactive") -> None:
+        """Stop what ``_start`` started. ``reason``: the transition's, "inactive"
+        (deactivate), "unconfigured" (cleanup), "shutdown" or "error"."""
 
     def _close_devices(self) -> None:
-        pass
+        """Close what ``_open`` opened (a close does not raise)."""
+
+    def _guard(self) -> AbstractContextManager[Any]:
+        return nullcontext()
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.diag.set(OK, "inactive")
-        try:
-            hardware_id = self._open()
-        except self.open_errors as e:
-            self._close_devices()
-            return self._configure_failed(e)
-        self.diag.hardware_id = hardware_id
-        return TransitionCallbackReturn.SUCCESS
+        with self._guard():
+            self.diag.set(OK, "inactive")
+            try:
+                hardware_id = self._open()
+            except self.open_errors as e:
+                self._close_devices()
+                return self._configure_failed(e)
+            self.diag.hardware_id = hardware_id
+            return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        LifecycleNode.on_activate(self, state)  # the lifecycle publishers publish from now on
-        self._read_errors = 0
-        self.diag.set(OK, "active")
-        self._start()
-        return TransitionCallbackReturn.SUCCESS
+        with self._guard():
+            LifecycleNode.on_activate(self, state)  # the lifecycle publishers publish from now on
+            self._read_errors = 0
+            self.diag.set(OK, "active")
+            self._start()
+            return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        LifecycleNode.on_deactivate(self, state)  # the lifecycle publishers stop publishing
-        self.diag.set(OK, "inactive")
-        return TransitionCallbackReturn.SUCCESS
+        with self._guard():
+            self.diag.set(OK, "inactive")
+            self._stop("inactive")
+            LifecycleNode.on_deactivate(self, state)  # the lifecycle publishers stop publishing
+            return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop()
-        self._close_devices()
-        self.diag.set(OK, "unconfigured")
-        return TransitionCallbackReturn.SUCCESS
+        with self._guard():
+            self._stop("unconfigured")
+            self._close_devices()
+            self.diag.set(OK, "unconfigured")
+            return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.on_cleanup(state)
-        return TransitionCallbackReturn.SUCCESS
+        with self._guard():
+            self.diag.set(OK, "unconfigured")
+            self._stop("shutdown")
+            self._close_devices()
+            return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        LifecycleNode.on_deactivate(self, state)  # an error from active silences them too
-        return self.on_cleanup(state)
+        with self._guard():
+            LifecycleNode.on_deactivate(self, state)  # an error from active silences them too
+            self.diag.set(OK, "unconfigured")
+            self._stop("error")
+            self._close_devices()
+            return TransitionCallbackReturn.SUCCESS
 
     def _read(self, read: Callable[[], T], what: str, log_every: int) -> T | None:
         """``read()``, or None after a DeviceError: counted (``read_error``), logged on the
@@ -286,7 +307,7 @@ class SensorDriver(DeviceNode):
         else:
             self._timer = self.create_timer(1.0 / self.params["rate"], self._on_poll)
 
-    def _stop(self) -> None:
+    def _stop(self, reason: str = "inactive") -> None:
         if self._sub is not None:
             self.destroy_subscription(self._sub)
             self._sub = None
