@@ -173,3 +173,29 @@ def test_the_status_check_finds_a_verb_that_returns_2_itself() -> None:
         "def main(argv):\n    if not argv:\n        print('bad')\n        return 2\n    return 0\n"
     )
     assert verb_status_literals(tree) == [4]
+
+
+TRANSITIONS = ("on_configure", "on_activate", "on_deactivate", "on_cleanup", "on_shutdown", "on_error")
+LIFECYCLE_BASE = WS / "src/mts_nodes/mts_nodes/framework/lifecycle.py"
+
+
+def transition_overrides(tree: ast.Module) -> list[str]:
+    """``Class.on_*`` methods defined in ``tree``: a node that drives its own transitions
+    beside DeviceNode's template methods (its hooks are _open, _start, _stop, _close_devices)."""
+    return [
+        f"{c.name}.{f.name}"
+        for c in ast.walk(tree)
+        if isinstance(c, ast.ClassDef)
+        for f in c.body
+        if isinstance(f, ast.FunctionDef) and f.name in TRANSITIONS
+    ]
+
+
+def test_no_node_overrides_a_lifecycle_transition() -> None:
+    found = {
+        str(f.relative_to(WS)): names
+        for f, tree in _modules()
+        if f != LIFECYCLE_BASE and (names := transition_overrides(tree))
+    }
+    assert not found, f"nodes overriding on_* (fill DeviceNode's hooks instead): {found}"
+    assert len(transition_overrides(ast.parse(LIFECYCLE_BASE.read_text()))) == len(TRANSITIONS)
