@@ -29,9 +29,8 @@ import dataclasses
 import math
 from typing import Any
 
-from mts_core.control import CONTROLLERS, Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
+from mts_core.control import Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
 from mts_core.control.stage import ControllerStage
-from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
 from rclpy.node import Node
 
@@ -50,23 +49,23 @@ from mts_nodes.framework import (
     ParameterError,
     Parameters,
     clock_seconds,
+    params_of,
     run,
     stamp_to_ns,
     stamp_to_sec,
 )
 
+# the ControllerConfig settings the node exposes, default, unit, range and meaning from the
+# config's fields; the safety limits only tighten at runtime (Param.safer)
+CONFIG_PARAMS = (
+    "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
+    "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
+    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map",
+)  # fmt: skip
+SAFER = {"stale_timeout": "lower", "max_speed": "lower", "min_quality": "higher"}
+
 PARAMS = [
-    Param("controller", "fuzzy4", "control law", choices=CONTROLLERS),
-    Param("target_speed", 0.060, "m/s, target sheet speed (the feedforward roller speed)", lo=0.0, hi=1.0),
-    Param("rule_base_dir", "", "directory of the rule-base files ('' = mts_core's data directory)"),
-    Param("fuzzy2_file", "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
-    Param("fuzzy4_file", "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"),
-    Param("semantics", "skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab")),
-    Param("control_period", 0.002, "s, nominal sample period", lo=1e-4, hi=1.0),
-    Param(
-        "stale_timeout", 0.05, "s, sheet/roller data older than this holds the feedforward", lo=1e-3, hi=10.0,
-        safer="lower",
-    ),
+    *params_of(ControllerConfig, CONFIG_PARAMS, safer=SAFER),
     Param(
         "keepalive_period",
         0.02,
@@ -76,12 +75,6 @@ PARAMS = [
         hi=10.0,
         read_only=True,
     ),
-    Param("max_speed", 0.200, "m/s, command upper limit", lo=1e-3, hi=1.0, safer="lower"),
-    Param("min_speed", 0.0, "m/s, command lower limit", lo=0.0, hi=1.0),
-    Param("max_rate", 2.0, "m/s^2, command rate limit", lo=1e-4, hi=100.0),
-    Param("kp", 0.5, "pi: proportional gain, (m/s)/(m/s)", lo=0.0, hi=100.0),
-    Param("ki", 10.0, "pi: integral gain, 1/s", lo=0.0, hi=1000.0),
-    Param("trim_limit", 0.030, "m/s, bound on |trim|", lo=0.0, hi=1.0),
     Param(
         "scenario",
         "constant",
@@ -90,23 +83,7 @@ PARAMS = [
         choices=tuple(SCENARIOS),
         read_only=True,
     ),
-    Param(
-        "hold_time",
-        1.0,
-        "s, the trim is held this long after the sheet is lost (its tail is still in the nip), then reset",
-        lo=0.0,
-        hi=3600.0,
-    ),
-    Param("min_quality", MEASUREMENT_QUALITY, "sheet/state quality below which the estimate is no measurement (acquiring, "
-          "extrapolated past overdue edges): the law holds", lo=0.0, hi=1.0, safer="higher"),
-    Param("tracking_tolerance", 0.010, "m/s, the driving roller further than this from the last command is not "
-          "following it (drive stopped or paused): the trim does not grow toward the gap (anti-windup)",
-          lo=1e-4, hi=1.0),
-    Param("slip_map_file", "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as "
-          "mts sweep writes it); '' = slip_map.csv in rule_base_dir"),
-    Param("normal_force", 0.7, "N, slipmap: the normal force the position adjuster is set to", lo=0.0, hi=100.0),
-    Param("ki_map", 2.0, "1/s, slipmap: integral gain on the sheet-speed error", lo=0.0, hi=1000.0),
-]  # fmt: skip
+]
 
 _CFG_FIELDS = {f.name for f in dataclasses.fields(ControllerConfig)}
 # ControlStep mirrors ControllerState: every field of the message but its header

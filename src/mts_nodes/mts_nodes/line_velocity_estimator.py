@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
-from mts_core.estimation.estimator import FILTERS, Estimate, EstimatorConfig, uncalibrated
+from mts_core.estimation.estimator import Estimate, EstimatorConfig, uncalibrated
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
@@ -59,6 +59,7 @@ from mts_nodes.framework import (
     SensorDriver,
     autostart_param,
     clock_seconds,
+    params_of,
     run,
     sec_to_stamp,
     stamp_to_sec,
@@ -66,31 +67,18 @@ from mts_nodes.framework import (
 
 BACKENDS = ("sim", "gpio")
 
-# parameter -> EstimatorConfig field (changeable while running)
-FILTER_FIELDS = {
-    "filter": "filter",
-    "jerk_psd": "jerk_psd",
-    "position_noise": "position_noise",
-    "timing_noise": "timing_noise",
-    "alpha": "alpha",
-    "gate_sigma": "gate_sigma",
-    "gate_min": "gate_min",
-    "pulse_fraction": "pulse_fraction",
-    "leave_periods": "leave_periods",
-    "lost_timeout": "lost_timeout",
-    "v_max": "v_max",
-    "sensor_spacing": "sensor_spacing",
-    "spot_size": "spot_size",
-}
+# the EstimatorConfig settings the node exposes as parameters of the same names, their
+# defaults, units, ranges and meanings from the config's fields (changeable while running)
+FILTER_FIELDS = (
+    "sensor_spacing", "spot_size", "pulse_fraction", "filter", "jerk_psd", "position_noise", "timing_noise",
+    "alpha", "gate_sigma", "gate_min", "leave_periods", "lost_timeout", "v_max",
+)  # fmt: skip
 
 PARAMS = [
     Param("lut_file", "", "look-up table CSV (line_index,position_m[,trailing_m]); empty = nominal uniform pitch",
           read_only=True),
     Param("line_thickness", LINE_THICKNESS, "m, line thickness for a table without trailing_m", lo=1e-6, hi=0.01,
           read_only=True),
-    Param("sensor_spacing", 0.05, "m, distance between the two line sensors across the sheet", lo=1e-3, hi=1.0),
-    Param("spot_size", 0.2e-3, "m, laser spot diameter (sets the minimum pulse width)", lo=1e-6, hi=5e-3),
-    Param("pulse_fraction", 0.5, "minimum pulse width = pulse_fraction * spot_size / |v|", lo=0.0, hi=0.99),
     Param("backend", "sim", "edge source", choices=BACKENDS, read_only=True),
     autostart_param(True),
     Param("gpio_chip", "/dev/gpiochip0", "gpio: GPIO character device", read_only=True),
@@ -102,16 +90,7 @@ PARAMS = [
     Param("count_window", 0.5, "s, counting: window the lines are counted over", lo=1e-3, hi=10.0),
     Param("count_filter", 0.05, "s, counting: low-pass time constant on velocity and acceleration",
           lo=1e-4, hi=10.0),
-    Param("filter", "kalman", "velocity filter", choices=FILTERS),
-    Param("jerk_psd", 0.03, "m^2/s^5, Kalman process noise (white-jerk spectral density)", lo=1e-9, hi=1e6),
-    Param("position_noise", 2e-6, "m, standard deviation of a table edge position", lo=1e-9, hi=1e-3),
-    Param("timing_noise", 10e-6, "s, standard deviation of an edge timestamp", lo=0.0, hi=1e-2),
-    Param("alpha", 0.5, "alpha-beta-gamma position gain (filter alpha_beta)", lo=0.01, hi=0.99),
-    Param("gate_sigma", 5.0, "association gate, innovation standard deviations", lo=0.5, hi=100.0),
-    Param("gate_min", 30e-6, "m, narrowest association gate", lo=1e-7, hi=1e-3),
-    Param("leave_periods", 3.0, "line periods without an edge after the last line: sheet gone", lo=1.01, hi=1000.0),
-    Param("lost_timeout", 2.0, "s without any edge: sheet lost", lo=0.01, hi=3600.0),
-    Param("v_max", 0.5, "m/s, fastest plausible sheet speed", lo=1e-3, hi=10.0),
+    *params_of(EstimatorConfig, FILTER_FIELDS),
     Param("direction_from_rollers", True, "the driving roller's direction (rollers/surface_speeds) decides "
           "whether an overdue edge is the sheet turning back (Estimator.set_direction)"),
 ]  # fmt: skip
@@ -190,7 +169,7 @@ class LineVelocityEstimator(SensorDriver):
             raise ParameterError(f"lut_file: {e}") from e
 
     def _config(self, table: LineTable, values: dict[str, Any]) -> EstimatorConfig:
-        return self._floor(EstimatorConfig(table=table, **{f: values[k] for k, f in FILTER_FIELDS.items()}))
+        return self._floor(EstimatorConfig(table=table, **{f: values[f] for f in FILTER_FIELDS}))
 
     def _floor(self, config: EstimatorConfig) -> EstimatorConfig:
         """Without a table (nominal pitch): the core's ``uncalibrated`` position noise."""
@@ -204,7 +183,7 @@ class LineVelocityEstimator(SensorDriver):
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if self.est is None:  # unconfigured: configure reads the parameters
             return None
-        fields = {FILTER_FIELDS[k]: v for k, v in changes.items() if k in FILTER_FIELDS}
+        fields = {k: v for k, v in changes.items() if k in FILTER_FIELDS}
         try:
             config = self._floor(replace(self.est.config, **fields))
             if changes.keys() & {"method", "count_window", "count_filter"}:

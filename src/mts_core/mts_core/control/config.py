@@ -11,6 +11,7 @@ from typing import Protocol
 
 from mts_core.control.laws import CONTROLLERS
 from mts_core.estimation.estimator import MEASUREMENT_QUALITY
+from mts_core.fields import setting
 
 
 class SheetLike(Protocol):
@@ -48,33 +49,56 @@ class RollerSample:
 
 @dataclass
 class ControllerConfig:
-    controller: str = "fuzzy4"
-    target_speed: float = 0.060  # m/s
-    control_period: float = 0.002  # s, the nominal sample period (first step, bad dt)
-    stale_timeout: float = 0.05  # s
-    max_speed: float = 0.200  # m/s
-    min_speed: float = 0.0  # m/s
-    max_rate: float = 2.0  # m/s^2, command rate limit
-    kp: float = 0.5  # pi: (m/s)/(m/s)
-    ki: float = 10.0  # pi: (m/s)/(m s^-1 s) = 1/s
-    trim_limit: float = 0.030  # m/s, |trim| bound
-    accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
-    hold_time: float = 1.0  # s, the trim is held this long after the sheet is lost, then reset
-    min_quality: float = (
-        MEASUREMENT_QUALITY  # below: the estimate is no measurement (acquiring, extrapolated): hold
+    """The controller's settings (SI), each described by its field (mts_core.fields.setting):
+    the fuzzy_controller node's parameters of the same names are generated from them."""
+
+    controller: str = setting("fuzzy4", "control law", choices=CONTROLLERS)
+    target_speed: float = setting(0.060, "target sheet speed (the feedforward roller speed)", "m/s", 0.0, 1.0)
+    control_period: float = setting(0.002, "nominal sample period", "s", 1e-4, 1.0)  # (first step, bad dt)
+    stale_timeout: float = setting(
+        0.05, "sheet/roller data older than this holds the feedforward", "s", 1e-3, 10.0
     )
-    # m/s: the driving roller further than this from the last command is not following it (a
-    # drive stopped by its watchdog, e-stop, power stage or a paused driver): the trim may not
-    # grow toward the gap (anti-windup). Normal tracking stays within 2.1 mm/s at 30-100 mm/s
-    # and 7.9 mm/s at 150 mm/s (docs/fuzzy.md)
-    tracking_tolerance: float = 0.010
-    rule_base_dir: str = ""  # '' = mts_core's data directory (mts_core.data)
-    fuzzy2_file: str = "fuzzy2.yaml"
-    fuzzy4_file: str = "fuzzy4.yaml"
-    semantics: str = "skfuzzy"
-    slip_map_file: str = ""  # slipmap: '' = rule_base_dir / slip_map.csv
-    normal_force: float = 0.7  # N, slipmap: the normal force the adjuster is set to
-    ki_map: float = 2.0  # 1/s, slipmap: integral gain on the sheet error
+    max_speed: float = setting(0.200, "command upper limit", "m/s", 1e-3, 1.0)
+    min_speed: float = setting(0.0, "command lower limit", "m/s", 0.0, 1.0)
+    max_rate: float = setting(2.0, "command rate limit", "m/s^2", 1e-4, 100.0)
+    kp: float = setting(0.5, "pi: proportional gain", "(m/s)/(m/s)", 0.0, 100.0)
+    ki: float = setting(10.0, "pi: integral gain", "1/s", 0.0, 1000.0)
+    trim_limit: float = setting(0.030, "bound on |trim|", "m/s", 0.0, 1.0)
+    accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
+    hold_time: float = setting(
+        1.0, "the trim is held this long after the sheet is lost (its tail is still in the nip), then reset",
+        "s", 0.0, 3600.0,
+    )  # fmt: skip
+    min_quality: float = setting(
+        MEASUREMENT_QUALITY,
+        "sheet/state quality below which the estimate is no measurement (acquiring, extrapolated past "
+        "overdue edges): the law holds",
+        lo=0.0,
+        hi=1.0,
+    )
+    # Normal tracking stays within 2.1 mm/s at 30-100 mm/s and 7.9 mm/s at 150 mm/s (docs/fuzzy.md)
+    tracking_tolerance: float = setting(
+        0.010,
+        "the driving roller further than this from the last command is not following it (drive stopped "
+        "or paused): the trim does not grow toward the gap (anti-windup)",
+        "m/s", 1e-4, 1.0,
+    )  # fmt: skip
+    rule_base_dir: str = setting("", "directory of the rule-base files ('' = mts_core's data directory)")
+    fuzzy2_file: str = setting(
+        "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"
+    )
+    fuzzy4_file: str = setting(
+        "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"
+    )
+    semantics: str = setting("skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab"))
+    slip_map_file: str = setting(
+        "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as mts sweep "
+        "writes it); '' = slip_map.csv in rule_base_dir",
+    )  # fmt: skip
+    normal_force: float = setting(
+        0.7, "slipmap: the normal force the position adjuster is set to", "N", 0.0, 100.0
+    )
+    ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
 
     def check(self) -> str | None:
         """Reason the configuration is refused, or None."""

@@ -66,6 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.estimation.lut import LineTable
+from mts_core.fields import setting
 
 FILTERS = ("kalman", "alpha_beta")
 # quality of an estimate from a sheet joined part-way: its speed comes from table positions
@@ -115,24 +116,32 @@ class EstimatorConfig:
     """
 
     table: LineTable
-    sensor_spacing: float = 0.05
-    spot_size: float = 0.2e-3
-    pulse_fraction: float = 0.5
-    v_max: float = 0.5
+    sensor_spacing: float = setting(
+        0.05, "distance between the two line sensors across the sheet", "m", 1e-3, 1.0
+    )
+    spot_size: float = setting(0.2e-3, "laser spot diameter (sets the minimum pulse width)", "m", 1e-6, 5e-3)
+    pulse_fraction: float = setting(
+        0.5, "minimum pulse width = pulse_fraction * spot_size / |v|", lo=0.0, hi=0.99
+    )
+    v_max: float = setting(0.5, "fastest plausible sheet speed", "m/s", 1e-3, 10.0)
     v_min: float = 1e-3
-    filter: str = "kalman"
-    jerk_psd: float = 0.03
-    position_noise: float = 2e-6
-    timing_noise: float = 10e-6
-    alpha: float = 0.5
-    gate_sigma: float = 5.0
-    gate_min: float = 30e-6
+    filter: str = setting("kalman", "velocity filter", choices=FILTERS)
+    jerk_psd: float = setting(
+        0.03, "Kalman process noise (white-jerk spectral density)", "m^2/s^5", 1e-9, 1e6
+    )
+    position_noise: float = setting(2e-6, "standard deviation of a table edge position", "m", 1e-9, 1e-3)
+    timing_noise: float = setting(10e-6, "standard deviation of an edge timestamp", "s", 0.0, 1e-2)
+    alpha: float = setting(0.5, "alpha-beta-gamma position gain (filter alpha_beta)", lo=0.01, hi=0.99)
+    gate_sigma: float = setting(5.0, "association gate, innovation standard deviations", lo=0.5, hi=100.0)
+    gate_min: float = setting(30e-6, "narrowest association gate", "m", 1e-7, 1e-3)
     a_max: float = 1.0
     reacquire_after: int = 3
     max_missed: int = 3
     stale_margin: float = 0.25
-    leave_periods: float = 3.0
-    lost_timeout: float = 2.0
+    leave_periods: float = setting(
+        3.0, "line periods without an edge after the last line: sheet gone", lo=1.01, hi=1000.0
+    )
+    lost_timeout: float = setting(2.0, "time without any edge: sheet lost", "s", 0.01, 3600.0)
     acquire_edges: int = 3
     start_quiet_lines: float = 3.0
 

@@ -61,6 +61,7 @@ from mts_nodes.framework.params import (
     ParameterError,
     Parameters,
     param_type_name,
+    params_of,
     regex_check,
     state_file,
 )
@@ -93,6 +94,7 @@ __all__ = [
     "Param",
     "ParameterError",
     "Parameters",
+    "params_of",
     "PolledReaders",
     "READERS",
     "RESYNC_AFTER",

@@ -118,6 +118,23 @@ def regex_check(name: str) -> Callable[[Any], str | None]:
     return check
 
 
+def params_of(
+    cls: type, names: Sequence[str], read_only: bool = False, safer: dict[str, str] | None = None
+) -> list[Param]:
+    """The parameters of the core dataclass ``cls``'s settings ``names``, default, unit,
+    range and meaning read from the fields themselves (mts_core.fields.setting): a node's
+    parameter table repeats none of them. ``safer``: name -> the node's runtime policy for
+    that safety limit (Param.safer)."""
+    from mts_core.fields import described
+
+    safer = safer or {}
+    return [
+        Param(d.name, d.default, d.description, lo=d.lo, hi=d.hi, choices=d.choices, read_only=read_only,
+              safer=safer.get(d.name))
+        for d in described(cls, names)
+    ]  # fmt: skip
+
+
 def _declare_reason(p: Param, e: Exception) -> str:
     if isinstance(e, InvalidParameterTypeException):
         return f"{p.name} must be of type {type(p.default).__name__} ({e})"
