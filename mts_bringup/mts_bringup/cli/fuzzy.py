@@ -269,47 +269,17 @@ def cmd_bench(a: argparse.Namespace) -> int:
 
 
 def cmd_surface(a: argparse.Namespace) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from mts_core.fuzzy import evaluator
+    from mts_core.fuzzy.surface import plot_surface, surface
 
     path = _resolve(a.rulebase)
     model = _load(path)
-    from mts_core.fuzzy import evaluator
-
     ev = evaluator(model, a.semantics, _points(path, a.semantics, a.points))
-    names = model.input_names
-    xn = a.x or names[0]
-    yn = a.y or (names[1] if len(names) > 1 else names[0])
-    for n in (xn, yn):
-        if n not in names:
-            raise UsageError(f"{n!r} is not an input of {path} ({', '.join(names)})")
-    xi, yi = names.index(xn), names.index(yn)
-    vx, vy = model.inputs[xi], model.inputs[yi]
-    gx = np.linspace(vx.lo / vx.gain, vx.hi / vx.gain, a.grid)
-    gy = np.linspace(vy.lo / vy.gain, vy.hi / vy.gain, a.grid)
-    Z = np.empty((a.grid, a.grid))
-    base = [0.0] * len(names)
-    for i, yv in enumerate(gy):
-        for j, xv in enumerate(gx):
-            x = list(base)
-            x[xi] = float(xv)
-            x[yi] = float(yv)
-            Z[i, j] = ev.evaluate(x)[0][0]
-    out_v = model.outputs[0]
-    fig = plt.figure(figsize=(7, 5))
-    ax = fig.add_subplot(111, projection="3d")
-    GX, GY = np.meshgrid(gx, gy)
-    ax.plot_surface(GX, GY, Z, cmap="viridis", linewidth=0, antialiased=True)
-    ax.set_xlabel(f"{xn} ({model.inputs[xi].unit})")
-    ax.set_ylabel(f"{yn} ({model.inputs[yi].unit})")
-    ax.set_zlabel(f"{out_v.name} ({out_v.unit})")
-    others = [n for n in names if n not in (xn, yn)]
-    ax.set_title(f"{model.name}: output surface" + (f" ({', '.join(others)} = 0)" if others else ""))
-    fig.tight_layout()
-    fig.savefig(a.out, dpi=120)
+    try:
+        s = surface(model, ev.evaluate, a.x, a.y, a.grid)
+    except ValueError as e:
+        raise UsageError(f"{path}: {e}") from None
+    plot_surface(model, s, a.out)
     print(f"wrote {a.out}")
     return 0
 

@@ -262,12 +262,16 @@ def _paper(ns: argparse.Namespace) -> int:
           and r13["true_sheet_rms_pct"] <= 0.5)  # fmt: skip
 
     # Fig. 12: the output surfaces
-    from mts_bringup.cli.fuzzy import cmd_surface
+    from mts_core.fuzzy import evaluator, load_rule_base
+    from mts_core.fuzzy.surface import plot_surface, surface
 
     for rb, x, y in (("fuzzy2", "e", "a"), ("fuzzy4", "e", "ed")):
-        a = argparse.Namespace(rulebase=str(data_file(f"{rb}.yaml")), semantics="skfuzzy", points=None,
-                               x=x, y=y, grid=41, out=str(out / f"fig12_{rb}.png"))  # fmt: skip
-        cmd_surface(a)
+        rule_base = load_rule_base(data_file(f"{rb}.yaml"))
+        fig12 = out / f"fig12_{rb}.png"
+        plot_surface(
+            rule_base, surface(rule_base, evaluator(rule_base, "skfuzzy", None).evaluate, x, y, 41), fig12
+        )
+        print(f"wrote {fig12}")
     claim(
         "12",
         "the rule bases' output surfaces (no figure-level claim to test)",
