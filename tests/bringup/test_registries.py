@@ -199,3 +199,28 @@ def test_no_node_overrides_a_lifecycle_transition() -> None:
     }
     assert not found, f"nodes overriding on_* (fill DeviceNode's hooks instead): {found}"
     assert len(transition_overrides(ast.parse(LIFECYCLE_BASE.read_text()))) == len(TRANSITIONS)
+
+
+BRINGUP = WS / "mts_bringup/mts_bringup"
+
+
+def subpackage_imports(root: Path) -> set[tuple[str, str]]:
+    """(importer, imported) between the top-level modules and subpackages of mts_bringup."""
+    edges = set()
+    for f in root.rglob("*.py"):
+        here = f.relative_to(root).parts[0].removesuffix(".py")
+        for n in ast.walk(ast.parse(f.read_text(), filename=str(f))):
+            if isinstance(n, ast.ImportFrom) and n.module and n.module.startswith("mts_bringup."):
+                there = n.module.split(".")[1]
+                if there != here:
+                    edges.add((here, there))
+    return edges
+
+
+def test_the_cli_and_the_experiments_do_not_import_each_other() -> None:
+    """The verbs of cli/ and the library code of experiments/ share what they both need
+    through leaf modules (errors, outputs, graph), never through each other; the dispatcher
+    starts a verb by its module's name (cli.VERBS)."""
+    edges = subpackage_imports(BRINGUP)
+    assert ("cli", "experiments") not in edges and ("experiments", "cli") not in edges, sorted(edges)
+    assert ("experiments", "runner") in edges  # the check sees real imports

@@ -188,7 +188,7 @@ def test_a_second_demo_into_the_same_out_is_refused(solo_demo: tuple[Path, dict[
 
 def test_run_dir_refuses_a_run_and_never_replaces_what_is_not_one(tmp_path: Path) -> None:
     from mts_bringup.errors import UsageError
-    from mts_bringup.experiments.common import run_dir
+    from mts_bringup.outputs import run_dir
 
     out = tmp_path / "d"
     (out / "bag").mkdir(parents=True)

@@ -581,7 +581,7 @@ def _export(a: argparse.Namespace, p: argparse.ArgumentParser) -> int:
     and s."""
     from mts_core.bag.export import export_csv
 
-    from mts_bringup.experiments.common import fresh_output
+    from mts_bringup.outputs import fresh_output
 
     # no CSV of an earlier export left beside this one's (refused: UsageError, exit 2)
     fresh_output(Path(a.csv), a.overwrite, "--csv", entries=("*.csv",), what="an export")

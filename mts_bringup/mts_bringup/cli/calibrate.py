@@ -114,7 +114,7 @@ def main(argv: list[str]) -> int:
 
 
 def _lut(args: argparse.Namespace) -> int:
-    from mts_bringup.experiments.common import fresh_output
+    from mts_bringup.outputs import fresh_output
 
     fresh_output(Path(args.out), args.overwrite)  # before any work: a table is never silently replaced
     truth: LineTable | None = None

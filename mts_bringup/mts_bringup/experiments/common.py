@@ -8,7 +8,6 @@ feeds the sheet; the run ends when the line sensors have lost the sheet.
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 import math
 import shutil
@@ -21,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from mts_bringup.errors import RunFailed, UsageError
+from mts_bringup.errors import RunFailed
 from mts_bringup.graph import load_graph
 from mts_bringup.isolation import Domain, DomainError, choose
 from mts_bringup.runner import Runner
@@ -30,57 +29,6 @@ SHEET_LENGTH = 0.294  # m, paper section 2.2
 # s of wall time after which a run stops wherever it has got to: the safety net against a graph
 # that stalls or a sheet the operator never feeds, not a limit a run is meant to reach
 WALL_TIMEOUT = 180.0
-
-
-# what a run directory holds (any of them marks one; ros_env is written first)
-RUN_ENTRIES = (
-    "ros_env", "bag", "logs", "logs.txt", "summary.json", "results.csv", "metrics.csv", "runs", "batch.json",
-)  # fmt: skip
-
-
-def fresh_output(
-    path: Path,
-    overwrite: bool,
-    option: str = "--out",
-    entries: tuple[str, ...] = RUN_ENTRIES,
-    what: str = "a run",
-) -> None:
-    """Make sure ``path`` holds nothing from an earlier run, so no stale result is ever
-    read back as this one's: a file, or a directory holding ``what`` (any of the glob
-    patterns ``entries`` in it), is refused (UsageError naming it) unless ``overwrite``,
-    which removes it first. An empty directory is fine; a non-empty one that does not hold
-    ``what`` is never removed."""
-    if not path.exists() and not path.is_symlink():
-        return
-    is_dir = path.is_dir() and not path.is_symlink()
-    if is_dir and not any(path.iterdir()):
-        return  # an empty directory holds nothing stale
-    ours = not is_dir or any(any(path.glob(e)) for e in entries)
-    if not overwrite:
-        held = f"already holds {what}" if is_dir and ours else "already exists"
-        raise UsageError(f"{option} {path} {held}: choose another, or give --overwrite to replace it")
-    if not ours:
-        raise UsageError(f"{option} {path} is a directory that does not hold {what}: not replacing it")
-    if is_dir:
-        shutil.rmtree(path)
-    else:
-        path.unlink()
-
-
-def run_dir(kind: str, out: Path | None, overwrite: bool = False) -> Path:
-    """The verb's output directory, new or emptied (``fresh_output``): ``out``, or
-    runs/<timestamp>-<kind>."""
-    if out is not None:
-        path = Path(out)
-    else:
-        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        path = Path.cwd() / "runs" / f"{stamp}-{kind}"
-    fresh_output(path, overwrite)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise UsageError(f"--out {path}: cannot create it: {e.strerror}") from None
-    return path
 
 
 @contextmanager

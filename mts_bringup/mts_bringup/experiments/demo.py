@@ -18,7 +18,7 @@ from mts_core.control import CONTROLLERS
 
 from mts_bringup.errors import guarded
 from mts_bringup.experiments.analyze import analyze, print_summary
-from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain, write_timing
+from mts_bringup.experiments.common import Progress, run_recorded, verb_domain, write_timing
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
@@ -27,6 +27,7 @@ from mts_bringup.experiments.options import (
     print_plant_notes,
     run_arguments,
 )
+from mts_bringup.outputs import run_dir
 
 
 def main(argv: list[str]) -> int:

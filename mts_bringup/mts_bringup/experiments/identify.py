@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.errors import RunFailed, UsageError, guarded
-from mts_bringup.experiments.common import Progress, run_dir, sheet_table, started_graph, verb_domain
+from mts_bringup.experiments.common import Progress, sheet_table, started_graph, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
     add_overwrite_option,
@@ -34,6 +34,7 @@ from mts_bringup.experiments.options import (
     number_list,
     parse_args,
 )
+from mts_bringup.outputs import run_dir
 
 FORCE_LIMITS = (0.05, 5.0)  # N, a protocol's force levels
 SPEED_LIMITS = (0.005, 0.25)  # m/s, a protocol's roller speeds (the driver's max_speed is 0.3)

@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.errors import RunFailed, UsageError, guarded
-from mts_bringup.experiments.common import fresh_output
 from mts_bringup.experiments.options import add_overwrite_option, number
+from mts_bringup.outputs import fresh_output
 
 FIT_ENTRIES = ("plant.yaml", "fit.csv", "report.html", "validation.csv")
 

@@ -242,7 +242,7 @@ def parse_args(p: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespac
 
 
 def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
-    """--overwrite: the consent ``common.fresh_output`` needs to replace an earlier run."""
+    """--overwrite: the consent ``mts_bringup.outputs.fresh_output`` needs to replace an earlier run."""
     parser.add_argument(
         "--overwrite",
         action="store_true",

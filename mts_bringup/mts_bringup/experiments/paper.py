@@ -23,8 +23,9 @@ from typing import Any
 from mts_core.control import CONTROLLERS
 
 from mts_bringup.errors import UsageError, guarded
-from mts_bringup.experiments.common import Progress, run_dir, write_json
+from mts_bringup.experiments.common import Progress, write_json
 from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
+from mts_bringup.outputs import run_dir
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
 SPEEDS = (0.03, 0.06, 0.12, 0.15)  # m/s

@@ -19,7 +19,7 @@ from mts_core.scenarios import SCENARIOS
 
 from mts_bringup.errors import guarded
 from mts_bringup.experiments.analyze import analyze
-from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.common import Progress, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
@@ -28,6 +28,7 @@ from mts_bringup.experiments.options import (
     print_plant_notes,
     run_arguments,
 )
+from mts_bringup.outputs import run_dir
 
 if TYPE_CHECKING:
     from mts_core.analysis.series import Run

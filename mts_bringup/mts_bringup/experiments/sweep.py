@@ -23,7 +23,7 @@ from typing import Any
 from mts_bringup.errors import UsageError, guarded
 from mts_bringup.experiments.batch.options import add_batch_options, batch_dir
 from mts_bringup.experiments.batch.tables import write_table
-from mts_bringup.experiments.common import Progress, run_dir, run_recorded, verb_domain
+from mts_bringup.experiments.common import Progress, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
     add_overwrite_option,
@@ -34,6 +34,7 @@ from mts_bringup.experiments.options import (
     print_plant_notes,
 )
 from mts_bringup.isolation import Domain
+from mts_bringup.outputs import run_dir
 
 COLUMNS = [
     "normal_force_n",

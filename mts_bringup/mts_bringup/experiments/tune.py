@@ -309,8 +309,9 @@ def _verify(
     from mts_core.experiment import Experiment, run_experiment
 
     from mts_bringup.experiments.batch.graph_check import plant_file_for
-    from mts_bringup.experiments.common import fresh_output, run_recorded
+    from mts_bringup.experiments.common import run_recorded
     from mts_bringup.graph.files import config_dir
+    from mts_bringup.outputs import fresh_output
 
     order = sorted(rows, key=lambda r: float(r.get("true_steady_rms_pct", math.inf)))
     picks: list[dict[str, Any]] = []

@@ -68,7 +68,7 @@ def batch_dir(kind: str, out: Path | None, overwrite: bool, resume: bool, argv: 
     import datetime as _dt
 
     from mts_bringup.errors import UsageError
-    from mts_bringup.experiments.common import run_dir
+    from mts_bringup.outputs import run_dir
 
     if resume:
         if out is None:
