@@ -17,6 +17,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from mts_nodes.framework import stamp_to_sec  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -24,6 +25,8 @@ from mts_interfaces.msg import PlantTruth, SpeedCommand  # noqa: E402
 from tests.graph import read_until_graph_up  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.realtime]
+
+EARLY = 0.12  # m past the nip: with 0.294 m of sheet, 2.9 s of feeding at 60 mm/s remain
 
 
 def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() -> None:
@@ -41,61 +44,84 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
             if (m := re.search(r"started stepper_driver \(pid (\d+)\)", line))
         )
         node = rclpy.create_node("paused_driver_probe", namespace="/rig")
-        cmds: list[tuple[float, float]] = []
-        truth: list[tuple[float, PlantTruth]] = []
-        # best effort, a short queue: the probe samples the newest messages (with the graph's
-        # reliable 2000-deep queues it could fall seconds behind the two 500 Hz topics)
-        fresh = QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
+        cmds: list[tuple[float, float]] = []  # (stamp s: the sample the command answers, speed m/s)
+        truth: list[tuple[float, PlantTruth]] = []  # (stamp s, truth)
+        # every sample, reliably, and judged by the plant's own stamps (the system clock in real
+        # time), not by when this probe got it: on 2 cores the probe can be starved for 0.3 s
+        # while the paused driver's peers retry to it (a window of arrival times then held
+        # nothing, and a best-effort queue dropped what came meanwhile)
+        every = QoSProfile(
+            depth=5000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
         )
-        node.create_subscription(SpeedCommand, "feed/speed_command", lambda m: cmds.append((time.monotonic(), m.speed)),
-                                 fresh)  # fmt: skip
+        node.create_subscription(SpeedCommand, "feed/speed_command",
+                                 lambda m: cmds.append((stamp_to_sec(m.header.stamp), m.speed)), every)  # fmt: skip
         node.create_subscription(
-            PlantTruth, "sim/truth", lambda m: truth.append((time.monotonic(), m)), fresh
+            PlantTruth, "sim/truth", lambda m: truth.append((stamp_to_sec(m.header.stamp), m)), every
         )
         feed = node.create_client(Trigger, "sim/feed_sheet")
+
+        def now() -> float:
+            return float(node.get_clock().now().nanoseconds) * 1e-9
 
         def spin(seconds: float) -> None:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.01)
 
-        def in_control() -> bool:  # the sheet in the nip, driven near its target on commands
-            return bool(cmds and truth and truth[-1][1].sheet_in_nip and truth[-1][1].sheet_velocity > 0.055)
+        def in_control() -> bool:
+            """The sheet early in the nip (2.5 s of feeding left at least), driven near its
+            target on commands: 1.5 s in control and the 1 s pause fit before its tail."""
+            if not (cmds and truth):
+                return False
+            t = truth[-1][1]
+            return bool(t.sheet_in_nip and t.sheet_velocity > 0.055 and t.sheet_position < EARLY)
 
-        # the sheet fed at start may be through before this probe is up on a loaded machine:
-        # feed one now (refused while one is in the nip or on its way: then that one)
+        # the sheet fed at start may be too far through when this probe is up: feed until one
+        # is early in the nip (refused while one is in the nip or on its way)
         assert feed.wait_for_service(timeout_sec=30.0), "no sim/feed_sheet"
-        fut = feed.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         end = time.monotonic() + 60
+        answers = []
         while not in_control() and time.monotonic() < end:
-            spin(0.05)
+            if not truth or not truth[-1][1].sheet_in_nip:
+                fut = feed.call_async(Trigger.Request())
+                rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+                answers.append(fut.result() if fut.done() else "unanswered")
+            spin(0.2)
         last = truth[-1][1] if truth else None
         assert in_control(), (
-            f"the loop never drove the sheet in the nip: {len(cmds)} commands, {len(truth)} truth samples, "
-            f"feed_sheet {fut.result() if fut.done() else 'unanswered'}, the last truth {last}"
+            f"the loop never drove a sheet early in the nip: {len(cmds)} commands, {len(truth)} truth samples, "
+            f"feed_sheet answers {answers[-3:]}, the last truth {last}"
         )
         spin(1.5)  # in control
-        assert truth[-1][1].sheet_in_nip, "the sheet left the nip before the pause"
-        before = [c for _, c in cmds[-250:]]
-        ref = sum(before) / len(before)
-        t_stop = time.monotonic()
+        t_stop = now()
         os.kill(driver, signal.SIGSTOP)
         try:
             spin(1.0)
         finally:
             os.kill(driver, signal.SIGCONT)
-        t_cont = time.monotonic()
+        t_cont = now()
         spin(2.0)
+        t_end, give_up = now(), time.monotonic() + 10.0
+        while (not truth or truth[-1][0] < t_end) and time.monotonic() < give_up:
+            spin(0.05)  # what a starved probe has still to take, up to now
+        before = [c for t, c in cmds if t_stop - 0.5 < t < t_stop]
+        assert [m for t, m in truth if t_stop - 0.01 < t < t_stop][-1].sheet_in_nip, (
+            "the sheet left the nip before the pause"
+        )
+        ref = sum(before) / len(before)
         after = [c for t, c in cmds if t > t_cont]
         paused = [m for t, m in truth if t_stop + 0.5 < t < t_cont]
         resumed = [m for t, m in truth if t > t_cont]
         jump = max(after) / ref - 1.0
         print(f"driver paused 1 s: command {ref:.5f} m/s before, at most {max(after):.5f} after ({jump * 100:+.1f} %); "
-              f"sheet at most {max(m.sheet_velocity for m in resumed) * 1e3:.1f} mm/s after")  # fmt: skip
-        assert paused and max(m.driving_roller_speed for m in paused) < 0.01, (
-            "the drive was not cut while paused"
+              f"sheet at most {max(m.sheet_velocity for m in resumed) * 1e3:.1f} mm/s after; "
+              f"{len(paused)} samples in the last 0.5 s of the pause")  # fmt: skip
+        assert len(paused) > 100, (
+            f"the plant sent {len(paused)} samples in the last 0.5 s of the pause (250 at 500 Hz)"
+        )
+        assert max(m.driving_roller_speed for m in paused) < 0.01, (
+            f"the drive was not cut while paused: the driving roller at up to "
+            f"{max(m.driving_roller_speed for m in paused) * 1e3:.1f} mm/s 0.5-1 s into the pause"
         )
         assert jump < 0.05, f"the command jumped {jump * 100:+.1f} % after the pause"
         assert max(m.sheet_velocity for m in resumed) < 0.063
