@@ -86,3 +86,13 @@ def guarded(
             raise
         print(f"mts {verb}: {e}", file=sys.stderr)
         return code
+
+
+def refused(verb: str, message: str) -> int:
+    """A request refused before any work, where there is no body to guard: ``message`` on
+    stderr as :func:`guarded` reports a UsageError, and its status (2)."""
+
+    def refuse() -> int:
+        raise UsageError(message)
+
+    return guarded(verb, refuse)

@@ -83,23 +83,35 @@ def test_workspace_root_follows_mts_workspace(tmp_path: Path, monkeypatch: pytes
     assert workspace_root() == tmp_path
 
 
-def test_a_command_whose_rclpy_teardown_hangs_still_exits_with_its_status(tmp_path: Path) -> None:
-    """session._guard: the command's work done and printed, a teardown that hangs
-    (here rclpy.try_shutdown made to sleep) ends the process with the command's status and
-    every thread's stack on stderr, instead of hanging (a CI run's `topic pub -1` hung 60 s)."""
+def _hanging(
+    tmp_path: Path, limit: str, patch: str, argv: list[str]
+) -> tuple[subprocess.CompletedProcess[str], float]:
+    """An `mts` command line run as its own process (``python -m mts_bringup.cli``, so the
+    guards are armed) with session's ``limit`` set to 1 s and ``patch`` (an assignment that
+    makes an rclpy call sleep) applied first: the result and its wall time."""
     script = tmp_path / "hang.py"
     script.write_text(
         "import runpy, sys, time\n"
         "import rclpy\n"
         "import mts_bringup.rostools.session as s\n"
-        "s.TEARDOWN_LIMIT = 1.0\n"
-        "rclpy.try_shutdown = lambda *a, **k: time.sleep(120)\n"
-        "sys.argv = ['mts', 'topic', 'pub', '/probe_teardown', 'std_msgs/msg/Float64', '{data: 1}', '-1', '-w', '0']\n"
+        f"s.{limit} = 1.0\n"
+        f"{patch}\n"
+        f"sys.argv = {['mts', *argv]!r}\n"
         "runpy.run_module('mts_bringup.cli', run_name='__main__', alter_sys=True)\n"
     )
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
-    took = time.monotonic() - t0
+    return r, time.monotonic() - t0
+
+
+def test_a_command_whose_rclpy_teardown_hangs_still_exits_with_its_status(tmp_path: Path) -> None:
+    """session._guard: the command's work done and printed, a teardown that hangs
+    (here rclpy.try_shutdown made to sleep) ends the process with the command's status and
+    every thread's stack on stderr, instead of hanging (a CI run's `topic pub -1` hung 60 s)."""
+    r, took = _hanging(
+        tmp_path, "TEARDOWN_LIMIT", "rclpy.try_shutdown = lambda *a, **k: time.sleep(120)",
+        ["topic", "pub", "/probe_teardown", "std_msgs/msg/Float64", "{data: 1}", "-1", "-w", "0"],
+    )  # fmt: skip
     assert r.returncode == 0, r.stdout + r.stderr
     assert "publishing #1: std_msgs.msg.Float64(data=1.0)" in r.stdout
     assert "teardown did not end within 1 s" in r.stderr and "File" in r.stderr, r.stderr[-2000:]
@@ -110,19 +122,10 @@ def test_a_command_whose_rclpy_start_up_hangs_exits_1_naming_it(tmp_path: Path) 
     """session._guard at start-up: rclpy.init that never returns (here made to sleep) ends
     the command with 1, the stage named and every thread's stack on stderr, within the
     limit (a CI run's `topic echo --once --timeout 20` ran past 80 s)."""
-    script = tmp_path / "hang.py"
-    script.write_text(
-        "import runpy, sys, time\n"
-        "import rclpy\n"
-        "import mts_bringup.rostools.session as s\n"
-        "s.STARTUP_LIMIT = 1.0\n"
-        "rclpy.init = lambda *a, **k: time.sleep(120)\n"
-        "sys.argv = ['mts', 'topic', 'echo', '/probe_startup', 'std_msgs/msg/Float64', '--once']\n"
-        "runpy.run_module('mts_bringup.cli', run_name='__main__', alter_sys=True)\n"
-    )
-    t0 = time.monotonic()
-    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
-    took = time.monotonic() - t0
+    r, took = _hanging(
+        tmp_path, "STARTUP_LIMIT", "rclpy.init = lambda *a, **k: time.sleep(120)",
+        ["topic", "echo", "/probe_startup", "std_msgs/msg/Float64", "--once"],
+    )  # fmt: skip
     assert r.returncode == 1, r.stdout + r.stderr
     assert "rclpy's start-up (the DDS participant) did not end within 1 s" in r.stderr, r.stderr[-2000:]
     assert "in <lambda>" in r.stderr and "File" in r.stderr, r.stderr[-2000:]

@@ -30,7 +30,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.errors import CliError, UsageError, guarded
+from mts_bringup.errors import CliError, UsageError, guarded, refused
 
 
 class BagRefused(CliError):
@@ -613,7 +613,7 @@ def main(argv: list[str]) -> int:
         return 0
     verb = argv[0]
     if verb not in COMMANDS:
-        return guarded("bag", lambda: _unknown(verb))
+        return refused("bag", f"unknown command {verb!r} (one of {', '.join(COMMANDS)})")
     from mts_core.bag.export import TopicNotInBag
     from mts_core.bag.reader import BagError
 
@@ -637,7 +637,3 @@ def main(argv: list[str]) -> int:
         usage=(ValueError, TopicNotInBag),
         failed=(BagError,),
     )
-
-
-def _unknown(verb: str) -> int:
-    raise UsageError(f"unknown command {verb!r} (one of {', '.join(COMMANDS)})")

@@ -31,7 +31,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mts_bringup.errors import UsageError, guarded
+from mts_bringup.errors import refused
 from mts_bringup.graph.files import workspace_root
 
 
@@ -94,7 +94,7 @@ def main(argv: list[str]) -> int:
         parser.error(f"--workers {args.workers}: must be >= 1")
     ws = workspace_root()
     if ws is None:
-        return guarded("test", lambda: _no_workspace())
+        return refused("test", "no mts workspace here (run ./mts test from the repository)")
     py = sys.executable
     if not args.fast:
         paths = ["src", "mts_bringup", "tests", "benchmarks"]
@@ -130,7 +130,3 @@ def main(argv: list[str]) -> int:
             ws,
         )
     return rc or rc_rt or rc_image
-
-
-def _no_workspace() -> int:
-    raise UsageError("no mts workspace here (run ./mts test from the repository)")

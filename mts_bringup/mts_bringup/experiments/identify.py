@@ -24,7 +24,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.errors import RunFailed, UsageError, guarded
+from mts_bringup.errors import RunFailed, UsageError, guarded, refused
 from mts_bringup.experiments.common import Progress, sheet_table, started_graph, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
@@ -387,8 +387,4 @@ def main(argv: list[str]) -> int:
         from mts_bringup.experiments.identify_fit import fit_main
 
         return fit_main(rest)
-    return guarded("identify", lambda: _unknown(verb))
-
-
-def _unknown(verb: str) -> int:
-    raise UsageError(f"unknown verb {verb!r} (record, fit)")
+    return refused("identify", f"unknown verb {verb!r} (record, fit)")

@@ -128,7 +128,7 @@ def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
     # raise inside rclpy's conversion of a message (the same RuntimeError): the handler only
     # notes the stop, and spin_once raises KeyboardInterrupt between two spins, which
     # run_cli turns into ros2cli's status for the signal
-    startup = _guard(STARTUP_LIMIT, "rclpy's start-up (the DDS participant)", None)
+    startup = _guard(STARTUP_LIMIT, "rclpy's start-up (the DDS participant)", 1)
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     _Stop.requested = False
     _Stop.signum = 0
@@ -150,7 +150,7 @@ def cli_node(args: Any = None, name: str | None = None) -> Iterator[Any]:
         yield node
     finally:
         startup.set()
-        guard = _guard(TEARDOWN_LIMIT, "rclpy's teardown", sys.exc_info()[1])
+        guard = _guard(TEARDOWN_LIMIT, "rclpy's teardown", _status_of(sys.exc_info()[1]))
         try:
             if node is not None:
                 node.destroy_node()
@@ -165,16 +165,23 @@ TEARDOWN_LIMIT = 10.0  # s: a command whose rclpy teardown takes longer exits wi
 STARTUP_LIMIT = 30.0  # s: rclpy.init and the node's creation (a participant: milliseconds)
 
 
-def _guard(limit: float, what: str, exc: BaseException | None) -> Any:
+def _status_of(exc: BaseException | None) -> int:
+    """The exit status a command's body had reached: 0, or that of the error it raised."""
+    if exc is None:
+        return 0
+    code = getattr(exc, "code", 2 if isinstance(exc, KeyboardInterrupt) else 1)
+    return code if isinstance(code, int) else 1
+
+
+def _guard(limit: float, what: str, code: int) -> Any:
     """In an `mts` command's own process: an event that, not set within ``limit`` s, prints
-    every thread's stack and ends the process. For the teardown (``exc``: how the command's
-    body ended) with the status the command had reached (0, or its error's), its work done
-    and its output flushed: once in several hundred calls here, `mts topic pub -1` printed
-    its message and then hung 60 s in the node's teardown (a clean clone's CI failed on it).
-    For the start-up (``exc`` None) with 1: a clean clone's CI had `mts topic echo --once
-    --timeout 20` still running after 80 s. A tool must not hang, and the stack says where
-    it would have. Anywhere else (a test, a long-lived process using cli_node) the event
-    does nothing."""
+    every thread's stack and ends the process with ``code``, its output flushed. For the
+    teardown, the status the command had reached (its work done): once in several hundred
+    calls here, `mts topic pub -1` printed its message and then hung 60 s in the node's
+    teardown (a clean clone's CI failed on it). For the start-up 1: a clean clone's CI had
+    `mts topic echo --once --timeout 20` still running after 80 s. A tool must not hang, and
+    the stack says where it would have. Anywhere else (a test, a long-lived process using
+    cli_node) the event does nothing."""
     import faulthandler
     import threading
 
@@ -183,10 +190,6 @@ def _guard(limit: float, what: str, exc: BaseException | None) -> Any:
     spec = getattr(main, "__spec__", None)
     if getattr(spec, "name", "") != "mts_bringup.cli.__main__":
         return done
-    if what.endswith("teardown"):
-        code = 0 if exc is None else getattr(exc, "code", 2 if isinstance(exc, KeyboardInterrupt) else 1)
-    else:
-        code = 1
 
     def watch() -> None:
         if done.wait(limit):
@@ -195,7 +198,7 @@ def _guard(limit: float, what: str, exc: BaseException | None) -> Any:
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stdout.flush()
         sys.stderr.flush()
-        os._exit(int(code) if isinstance(code, int) else 1)
+        os._exit(code)
 
     threading.Thread(target=watch, name="cli_guard", daemon=True).start()
     return done
