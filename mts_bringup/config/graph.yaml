@@ -24,6 +24,7 @@ arguments:
   profile: {default: ideal, description: "sim only: ideal (clean physics) or testbed (the paper's rig: its sensing chain, run-out, adjuster, drag; docs/plant.md)"}
   run_dir: {default: "", description: "sim only: the run's own directory, where a tare or span of the simulated load cells writes load_cells.yaml ('' = a temporary directory of the reader; never the user's rig calibration)"}
   plant_file: {default: "", description: "sim only: the plant.yaml the simulated plant loads ('' = the one mts_core ships; docs/plant.md); the arguments above that set plant parameters win over it"}
+  estimator: {default: "", description: "the sheet-state method: kalman | counting | fused (the driven roller's encoder fitted to the line edges; docs/estimator.md); '' = the plant profile's own (ideal: kalman, testbed: counting; the rig: kalman)"}
 
 # Which nodes each profile starts, in start order. Stopping goes motor first, then the
 # reverse of this order, and the recorder last.
@@ -75,6 +76,10 @@ lockstep_containers:
 plant_profiles:
   ideal: {}
   testbed: {line_velocity_estimator: {method: counting}}
+
+# Launch arguments that set one node parameter when given (not empty), over the plant profile's.
+argument_parameters:
+  estimator: {line_velocity_estimator: method}
 
 # Per-backend choice of each driver's `backend` parameter.
 backends:

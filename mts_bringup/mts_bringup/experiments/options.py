@@ -70,6 +70,18 @@ def add_run_arguments(p: Any) -> None:
     p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
     p.add_argument("--seed", type=number("seed", *SEED_RANGE, integer=True), default=0,
                    help="plant random seed (sim only)")  # fmt: skip
+    add_estimator_option(p)
+
+
+def add_estimator_option(p: Any) -> None:
+    """--estimator: the sheet-state method (the line_velocity_estimator's ``method``; in the
+    core loop the same estimator); '' = the profile's own."""
+    from mts_core.estimation.counting import METHODS
+
+    p.add_argument("--estimator", default="", choices=["", *METHODS],
+                   help="sheet-state method: kalman, counting (the paper's counted lines) or fused (the "
+                        "driven roller's encoder fitted to the line edges; docs/estimator.md); default: the "
+                        "profile's own (ideal kalman, testbed counting, the rig kalman)")  # fmt: skip
 
 
 # Plant parameters each run of a verb sets itself (its conditions), with what sets them: a
@@ -266,11 +278,14 @@ def run_arguments(
     ns: argparse.Namespace, controller: str, plant_file: Path | None, **sim_only: str
 ) -> dict[str, str]:
     """The launch arguments of one recorded closed-loop run of ``controller``, from the options
-    of add_run_arguments, add_plant_options and --rig: the target speed always; in simulation
+    of add_run_arguments, add_plant_options and --rig: the target speed and the estimator
+    (when given) always; in simulation
     also the plant's file (``plant_file``, PlantInput.record's), normal force, sheet model,
     seed and profile, then ``sim_only``. On the rig the operator sets the force and the sheet
     is real paper: the graph has none of them to set."""
     args = {"controller": controller, "target_speed": str(ns.speed)}
+    if getattr(ns, "estimator", ""):
+        args["estimator"] = ns.estimator
     if not ns.rig:
         args.update(
             normal_force=str(ns.force),

@@ -62,7 +62,7 @@ TABLE_WIDTH = 100
 # also in metrics.csv: every ripple figure of the summary (docs/plant.md, "Metrics")
 RIPPLE_COLUMNS = [
     f"{w}_{m}"
-    for w in ("true_steady", "true_sheet", "measured_steady")
+    for w in ("true_steady", "true_sheet", "true_whole", "measured_steady")
     for m in ("mean_pct", "rms_pct", "pp_pct", "position_error_m")
 ]
 
@@ -199,7 +199,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
             timed = not ns.rig and ns.scenario != "constant"  # a timeline runs its whole length
             sc = SCENARIOS[ns.scenario]
             res = run_recorded(
-                run_out, args, rig=ns.rig, domain=domain, sim_seconds=sc.seconds if timed else None
+                run_out, args, rig=ns.rig, domain=domain, sim_seconds=sc.seconds_at(ns.speed) if timed else None
             )
             title = f"{name}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s, {ns.profile} profile"
             runs[name] = load_run(res.bag)

@@ -114,6 +114,10 @@ def load_graph(
     if plant_profile not in plant_profiles:
         raise GraphError(f"launch argument profile={plant_profile!r}: one of {', '.join(plant_profiles)}")
     plant_settings = {str(k): dict(v or {}) for k, v in (plant_profiles[plant_profile] or {}).items()}
+    for arg_name, targets in (doc.get("argument_parameters") or {}).items():
+        if str(args.get(arg_name, "")).strip():
+            for node_name, param in dict(targets).items():
+                plant_settings.setdefault(str(node_name), {})[str(param)] = str(args[arg_name]).strip()
     lockstep = parse_scalar(args.get("lockstep", "false")) is True
     use_sim_time = lockstep or parse_scalar(args.get("use_sim_time", "false")) is True
     if use_sim_time and not lockstep and profile in ("sim", "rig"):

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from mts_core.analysis.metrics import ripple_metrics
+from mts_core.analysis.report import WHOLE_SHEET_DELAY
 
 PROFILE_ESTIMATOR = {"ideal": "kalman", "testbed": "counting"}  # as config/graph.yaml plant_profiles
 
@@ -86,7 +87,7 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
     from mts_core.simulation.closed_loop import run_closed_loop
 
     sc = scenario(exp.scenario, exp.target)
-    seconds = exp.seconds or sc.seconds
+    seconds = exp.seconds or sc.seconds_at(exp.target)
     plant = {"sheet.model": exp.sheet_model, **dict(exp.plant)}
     return run_closed_loop(
         exp.controller,
@@ -149,6 +150,13 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
     )
     sel = steady & nip
     out.update(ripple_metrics(t[sel], v[sel], x[sel], r[sel]).as_dict("true_steady"))
-    whole = (t >= ts) & nip
-    out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_sheet"))
+    sheet = (t >= ts) & nip
+    out.update(ripple_metrics(t[sheet], v[sheet], x[sheet], r[sheet]).as_dict("true_sheet"))
+    present = np.asarray(run.present_all, dtype=bool)
+    if present.any():  # as analysis.report.ripple_windows' "whole"
+        tw = float(t[present][0]) + WHOLE_SHEET_DELAY
+        last = np.nonzero(nip & (t >= tw))[0]
+        if last.size:
+            whole = (t >= tw) & (t <= t[last[-1]]) & nip
+            out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_whole"))
     return out

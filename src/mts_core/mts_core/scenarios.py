@@ -56,6 +56,15 @@ class Scenario:
     sheet_forces: tuple[tuple[float, float, float], ...] = ()
     plant: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
+    def seconds_at(self, target: float) -> float:
+        """s, the run's length at the target ``target`` (m/s): ``seconds`` is for
+        REFERENCE_SPEED; a slower sheet takes proportionally longer through the nip (a
+        single-sheet run lasts until its tail has left at every speed; a train's feeds are
+        timed, its length is its own)."""
+        if len(self.feeds) > 1 or not (math.isfinite(target) and target > 0.0):
+            return self.seconds
+        return self.seconds * max(1.0, REFERENCE_SPEED / target)
+
     def target_at(self, t: float, base: float) -> float:
         """m/s, the target at ``t`` (``base`` before the first change)."""
         return _value_at(self.targets, t, base)
@@ -72,6 +81,9 @@ class Scenario:
         """Number of sheets fed in (t0, t1] (the sheet at 0 is fed by the run itself)."""
         return sum(1 for tf in self.feeds if tf > 0.0 and t0 + EPS < tf <= t1 + EPS)
 
+
+# m/s: the speed the scenarios' lengths are for (Scenario.seconds_at scales them to a run's)
+REFERENCE_SPEED = 0.06
 
 # Sheet at 60 mm/s: 294 mm take about 4.9 s through the nip; the line sensors read it for
 # about 4.5 s. Events mid-sheet are at 2.5 s, inside the steady part of the first sheet.

@@ -11,7 +11,9 @@ Backends (parameter ``backend``):
   reader thread); publishes a sheet/state at every accepted edge (stamped with the edge's
   kernel time) and, at ``rate``, an extrapolated one stamped with the node clock.
 
-The core is mts_core.estimation (Kalman filter on LUT positions, see docs/estimator.md).
+The core is mts_core.estimation (``method``: a Kalman filter on LUT positions, the paper's
+counted lines, or ``fused``: the driven roller's encoder, rollers/joint_states, fitted to the
+line edges; see docs/estimator.md).
 Dropped edges (non-finite or backwards timestamps, bounces, spurious edges) are counted and
 reported as WARN on /diagnostics. Before the core sees them, stamps are checked against the
 node's clock (framework.InputGate: STAMP_HORIZON behind, AHEAD_HORIZON ahead on the wall clock):
@@ -34,17 +36,20 @@ controller, which holds its command) until the next sheet, and says so on /diagn
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
 from mts_core.estimation.estimator import Estimate, EstimatorConfig, uncalibrated
+from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
+from sensor_msgs.msg import JointState
 from mts_nodes.framework import (
     AHEAD_HORIZON,
     ERROR,
@@ -74,6 +79,15 @@ FILTER_FIELDS = (
     "alpha", "gate_sigma", "gate_min", "leave_periods", "lost_timeout", "v_max",
 )  # fmt: skip
 
+# the FusedConfig settings (method fused), likewise
+FUSED_FIELDS = (
+    "slow_channel", "roller_radius", "scale_prior", "runout_prior", "edge_noise", "scale_walk", "offset_walk",
+    "learn_runout", "accel_filter", "encoder_stale",
+)  # fmt: skip
+# a method or fused setting changed: a new core (it reads the next sheet from its first edge)
+CORE_PARAMS = frozenset({"method", "count_window", "count_filter", *FUSED_FIELDS})
+DRIVEN_JOINT = "driven_roller"  # encoder_reader's JointState name of the fused method's shaft
+
 PARAMS = [
     Param("lut_file", "", "look-up table CSV (line_index,position_m[,trailing_m]); empty = nominal uniform pitch",
           read_only=True),
@@ -85,12 +99,14 @@ PARAMS = [
     Param("gpio_lines", [17, 27], "gpio: line offsets of sensor 0 and sensor 1", read_only=True),
     Param("gpio_dark_high", True, "gpio: sensor output is high over a dark line", read_only=True),
     Param("rate", 500.0, "Hz, fixed-rate sheet/state output (gpio backend)", lo=1.0, hi=10000.0, read_only=True),
-    Param("method", "kalman", "velocity computation: kalman (edge timestamps into a Kalman filter) or counting "
-          "(the paper's: lines counted over count_window, low-passed; docs/estimator.md)", choices=METHODS),
+    Param("method", "kalman", "velocity computation: kalman (edge timestamps into a Kalman filter), counting "
+          "(the paper's: lines counted over count_window, low-passed) or fused (the driven roller's encoder, "
+          "rollers/joint_states, fitted to the line edges; docs/estimator.md)", choices=METHODS),
     Param("count_window", 0.5, "s, counting: window the lines are counted over", lo=1e-3, hi=10.0),
     Param("count_filter", 0.05, "s, counting: low-pass time constant on velocity and acceleration",
           lo=1e-4, hi=10.0),
     *params_of(EstimatorConfig, FILTER_FIELDS),
+    *params_of(FusedConfig, FUSED_FIELDS),
     Param("direction_from_rollers", True, "the driving roller's direction (rollers/surface_speeds) decides "
           "whether an overdue edge is the sheet turning back (Estimator.set_direction)"),
 ]  # fmt: skip
@@ -111,6 +127,7 @@ class LineVelocityEstimator(SensorDriver):
         self.pub = self.create_lifecycle_publisher(SheetState, "sheet/state", STATE_QOS)
         self.gpio: Any = None
         self._rollers: Any = None  # the rollers/surface_speeds subscription while active
+        self._joints: Any = None  # the rollers/joint_states subscription while active
         self.diag.set(OK, "unconfigured")
         self.autostart()
 
@@ -140,6 +157,7 @@ class LineVelocityEstimator(SensorDriver):
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
+        self._joints = self.create_subscription(JointState, "rollers/joint_states", self._on_joints, SAMPLE_QOS)
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:
@@ -147,9 +165,10 @@ class LineVelocityEstimator(SensorDriver):
 
     def _stop(self, reason: str = "inactive") -> None:
         super()._stop(reason)
-        if self._rollers is not None:
-            self.destroy_subscription(self._rollers)
-            self._rollers = None
+        for sub in (self._rollers, self._joints):
+            if sub is not None:
+                self.destroy_subscription(sub)
+        self._rollers = self._joints = None
 
     def _close_devices(self) -> None:
         self.safe_stop()
@@ -178,7 +197,8 @@ class LineVelocityEstimator(SensorDriver):
     @staticmethod
     def _make(config: EstimatorConfig, values: dict[str, Any]) -> Any:
         counting = CountingConfig(window=values["count_window"], filter_time=values["count_filter"])
-        return make_estimator(config, values["method"], counting)
+        fused = FusedConfig(**{f: values[f] for f in FUSED_FIELDS})
+        return make_estimator(config, values["method"], counting, fused)
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         if self.est is None:  # unconfigured: configure reads the parameters
@@ -186,7 +206,7 @@ class LineVelocityEstimator(SensorDriver):
         fields = {k: v for k, v in changes.items() if k in FILTER_FIELDS}
         try:
             config = self._floor(replace(self.est.config, **fields))
-            if changes.keys() & {"method", "count_window", "count_filter"}:
+            if changes.keys() & CORE_PARAMS:
                 # a new method starts from no sheet: it reads the next sheet from its first edge
                 self._replace_core(self._make(config, {**self.params.values, **changes}))
             elif fields:
@@ -210,6 +230,23 @@ class LineVelocityEstimator(SensorDriver):
         if self.estimator_stage is not None:
             self.estimator_stage.direction_from_rollers = bool(self.params["direction_from_rollers"])
             self.estimator_stage.on_rollers(msg.driving)
+
+    def _on_joints(self, msg: JointState) -> None:
+        """The driven roller's angle and rate: the fused method's fast channel (the stage's
+        on_encoder; the line-only methods ignore it). A sample without the joint, or with a
+        value not finite, is dropped and counted."""
+        if self.estimator_stage is None:
+            return
+        try:
+            i = list(msg.name).index(DRIVEN_JOINT)
+            angle, rate = float(msg.position[i]), float(msg.velocity[i])
+        except (ValueError, IndexError):
+            self.diag.count("joint_states_without_driven_roller")
+            return
+        if not (math.isfinite(angle) and math.isfinite(rate)):
+            self.diag.count("nonfinite_joint_state")
+            return
+        self.estimator_stage.on_encoder(stamp_to_sec(msg.header.stamp), angle, rate)
 
     def _replace_core(self, est: Any) -> None:
         self._joined_total += self._joined_seen

@@ -92,12 +92,19 @@ def steady_truth(run: Run) -> tuple[float, float]:
     return (steady_mean(tr.t, tr["slip"], t0, t1), steady_mean(tr.t, tr["slip_percent"], t0, t1))
 
 
+# s after the first line is read (the sheet reported present) that the whole-sheet figures
+# (true_whole_*) start: the issue's "whole sheet", the start of the sheet included
+WHOLE_SHEET_DELAY = 0.5
+
+
 def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[float, float]]:
     """The windows the ripple metrics are taken over (s, sample stamps): ``steady``, the last
     ``steady_fraction`` of the interval the line sensors measured the sheet (as the
     steady-state error); ``sheet``, from the same start until the sheet's trailing edge left
     the nip (its tail included: the last lines have passed the sensors, the rollers still
-    drive it)."""
+    drive it); ``whole``, from WHOLE_SHEET_DELAY after the first line was read (the sheet
+    reported present) until its trailing edge left the nip: the start of the sheet included,
+    where an estimator that must fill a window first is blind."""
     s = run["sheet"]
     mask = measured_window(run)
     if not mask.any():
@@ -110,6 +117,12 @@ def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[fl
         nip = _in_nip(tr) & (tr.t >= ts)
         if nip.any():
             out["sheet"] = (ts, float(tr.t[nip][-1]))
+        present = s["sheet_present"] > 0.5
+        if present.any():
+            tw = float(s.t[present][0]) + WHOLE_SHEET_DELAY
+            nip = _in_nip(tr) & (tr.t >= tw)
+            if nip.any():
+                out["whole"] = (tw, float(tr.t[nip][-1]))
     return out
 
 
@@ -161,7 +174,7 @@ def summarize(
             ).as_dict("measured_steady")
         )
     if run.has("truth"):
-        for name in ("steady", "sheet"):
+        for name in ("steady", "sheet", "whole"):
             if name in windows:
                 ripple.update(truth_ripple(run, r, windows[name]).as_dict(f"true_{name}"))
     out: dict[str, Any] = {

@@ -37,8 +37,9 @@ from collections import deque
 from dataclasses import dataclass
 
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate, Estimator, EstimatorConfig, _features
+from mts_core.estimation.fused import FusedConfig, FusedEstimator
 
-METHODS = ("kalman", "counting")
+METHODS = ("kalman", "counting", "fused")
 TIME_EPS = 1e-9  # s, two instants this close are the same DAQ sample
 
 
@@ -95,6 +96,14 @@ class CountingEstimator:
     def set_direction(self, direction: int | None) -> None:
         if direction not in (None, 1, -1):
             raise ValueError(f"direction must be +1, -1 or None, got {direction}")
+
+    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+        """The counting method reads the line sensors only."""
+
+    def edge_position(self, sensor: int) -> float:
+        """m, the table position of the last edge ``sensor`` counted (nan: none yet)."""
+        k = self._sensors[sensor].k
+        return float(self._feats[k]) if k >= 0 else math.nan
 
     def _drop(self, reason: str) -> None:
         self.counts[reason] = self.counts.get(reason, 0) + 1
@@ -226,12 +235,21 @@ class CountingEstimator:
 
 
 def make_estimator(
-    config: EstimatorConfig, method: str = "kalman", counting: CountingConfig | None = None
-) -> Estimator | CountingEstimator:
+    config: EstimatorConfig,
+    method: str = "kalman",
+    counting: CountingConfig | None = None,
+    fused: FusedConfig | None = None,
+) -> Estimator | CountingEstimator | FusedEstimator:
     """The sheet-state estimator of ``method``: ``kalman`` (edge timestamps into a Kalman
-    filter) or ``counting`` (the paper's counted lines, window and low-pass)."""
+    filter), ``counting`` (the paper's counted lines, window and low-pass) or ``fused`` (the
+    driven roller's encoder fitted to the line edges,
+    mts_core.estimation.fused; ``fused.slow_channel``'s method)."""
     if method == "kalman":
         return Estimator(config)
     if method == "counting":
         return CountingEstimator(config, counting)
+    if method == "fused":
+        fused = fused or FusedConfig()
+        line = Estimator(config) if fused.slow_channel == "kalman" else CountingEstimator(config, counting)
+        return FusedEstimator(line, fused)
     raise ValueError(f"estimator method {method!r} is not one of {', '.join(METHODS)}")

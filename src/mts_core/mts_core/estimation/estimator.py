@@ -315,6 +315,14 @@ class Estimator:
             raise ValueError(f"direction must be +1, -1 or None, got {direction}")
         self._hint = direction
 
+    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+        """The line filter reads the line sensors only (the fused method adds the encoder)."""
+
+    def edge_position(self, sensor: int) -> float:
+        """m, the table position of the edge ``sensor`` last crossed (nan: none yet)."""
+        k = self._trackers[sensor].k
+        return self._featl[k] if 0 <= k < self._nfeat else math.nan
+
     def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
         """Process one edge: t (s), sensor 0/1, rising = spot entered a dark line.
 

@@ -9,6 +9,10 @@ the way the driving roller turns: an overdue edge after a stall of the samples i
 sheet turning back); it reaches the estimator after the sample's edges, in the graph (the
 encoder reader's message comes after the plant's edges) as here.
 
+The fused method's fast channel, the driven roller's encoder (``on_encoder``), comes as the
+direction hint does, after the sample's edges: a sample's edges enter the fit once the encoder
+sample after them has come (their shaft angles interpolated), in both wirings.
+
 On the rig's real-time path (the node's gpio backend) there are no samples: each edge is
 estimated as it comes (:meth:`EstimatorStage.on_edge`) and the state is predicted at the
 node's fixed output rate (:meth:`EstimatorStage.predict`), through the same stage.
@@ -23,7 +27,7 @@ from mts_core.estimation.estimator import Estimate, direction_hint
 
 
 class EstimatorStage:
-    """``est``: the estimator (kalman or counting, mts_core.estimation.counting.make_estimator);
+    """``est``: the estimator (kalman, counting or fused: mts_core.estimation.counting.make_estimator);
     ``direction_from_rollers``: take the direction hint from the driving roller (the node's
     parameter of that name)."""
 
@@ -55,3 +59,8 @@ class EstimatorStage:
     def on_rollers(self, driving: float) -> None:
         """The driving roller's surface speed (m/s) of the sample: the direction hint."""
         self.est.set_direction(direction_hint(driving) if self.direction_from_rollers else None)
+
+    def on_encoder(self, t: float, driven_angle: float, driven_rate: float) -> None:
+        """The driven roller's shaft angle (rad) and rate (rad/s) latched at ``t`` (s): the
+        fused method's fast channel (the line-only methods ignore it)."""
+        self.est.on_encoder(t, driven_angle, driven_rate)

@@ -34,7 +34,8 @@ class ClosedLoopRun:
     truth_all: list[float] = field(default_factory=list)  # m/s, true sheet speed, every sample
     truth_pos: list[float] = field(default_factory=list)  # m, true sheet position, every sample
     truth_in_nip: list[bool] = field(default_factory=list)  # sheet in the nip, every sample
-    meas: list[bool] = field(default_factory=list)  # estimate present, every sample
+    meas: list[bool] = field(default_factory=list)  # estimate a measurement, every sample
+    present_all: list[bool] = field(default_factory=list)  # sheet reported present, every sample
     target_all: list[float] = field(default_factory=list)  # m/s, the controller's target, every sample
     estimated_pos: list[float] = field(default_factory=list)  # m, sheet/state position, every sample
     roller_all: list[float] = field(default_factory=list)  # m/s, driving roller (encoder), every sample
@@ -117,8 +118,10 @@ def run_closed_loop(
         s = plant.step(rate, True, T, sheet_force=f_sheet)
         e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
         st = stage.on_sample(s.t, s.line_edges)
-        if e0 is not None:  # the encoder reader's speeds reach the estimator after the edges
+        if e0 is not None:  # the encoder reader's messages reach the estimator after the edges
             stage.on_rollers(e0.surface_speed)
+        if e1 is not None:
+            stage.on_encoder(s.t, e1.position, e1.velocity)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
         rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
         cmd, _ = control.on_sample(s.t, sheet, rollers)
@@ -130,6 +133,7 @@ def run_closed_loop(
         run.truth_pos.append(s.truth.sheet_position)
         run.truth_in_nip.append(s.truth.sheet_in_nip)
         run.meas.append(st.sheet_present and st.quality >= MEASUREMENT_QUALITY)
+        run.present_all.append(st.sheet_present)
         run.target_all.append(ctl.config.target_speed)
         run.roller_all.append(e0.surface_speed if e0 is not None else float("nan"))
         run.true_slip_all.append(s.truth.slip)

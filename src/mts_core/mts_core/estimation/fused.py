@@ -1,0 +1,287 @@
+"""The fused estimator (``method: fused``): the driven roller's encoder as the fast channel, the
+line sensors as the slow, unbiased one.
+
+The driven roller is turned by the sheet: it is a measuring wheel on the sheet. Its encoder
+(10,000 counts per turn) is read every sample, with no window to fill, but its scale is not
+the sheet's: the roller creeps behind the sheet (its bearing and encoder drag, a slip that
+changes with force and speed) and its eccentric radius makes its surface speed differ from
+R * omega by a ripple once per turn (38 um on 10 mm: +-0.38 %). The line sensors have no bias
+(the look-up table places every edge to 2 um) but are slow: counted over the paper's window,
+the count lags by W / 2 + tau and its resolution is one edge over the window.
+
+Fusion, as a measuring wheel is calibrated against marks: the sheet coordinate is modelled as
+a function of the driven shaft's angle theta (rad, from the encoder),
+
+    X(theta) = c + a (theta - theta_r) + p sin(theta) + q cos(theta)      (+ d on sensor 1)
+
+``a`` (m/rad) is the effective radius, R (1 - creep): the slip the fusion tracks; (p, q) the
+first harmonic of the run-out, learned once and kept from sheet to sheet (it is the roller's);
+``c`` the sheet's offset at the reference angle, ``d`` sensor 1's offset (the skew). Each
+accepted line edge is a measurement of X at the shaft angle of its instant (interpolated
+between the encoder samples around it). A linear Kalman filter in the angle domain fits them:
+``a`` and ``c`` drift as random walks per radian turned (``scale_walk``, ``offset_walk``),
+so the creep is followed as force and speed change; nothing else drifts. Then at any instant
+
+    position = X(theta(t)),   velocity = (a + p cos(theta) - q sin(theta)) omega(t)
+
+omega from the encoder (its windowed M method). The estimate is a measurement from the sheet's
+first accepted edge: the scale is known from the last sheet (or the prior on the first), so
+there is no window to fill (the counting method is blind for W after a sheet's first line).
+The sheet's presence, its line index, joins part-way and the drop counts are the line
+channel's (counting or kalman, ``slow_channel``); without encoder samples (none for ``encoder_stale``
+seconds) the estimate is the line channel's own.
+
+Why not the driving roller: it is the motor's, and the sheet slips on it by the very creep the
+controller must correct; the driven roller's creep is that of a bearing's drag only (about
+0.1 % here against 2-10 % on the driving side), and it is followed by ``a``.
+
+The design's figures (fuzzy2 and fuzzy4 unchanged, test-bed profile) are in docs/estimator.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mts_core.estimation.estimator import JOINED_QUALITY, Estimate
+from mts_core.fields import setting
+
+LINE_METHODS = ("counting", "kalman")
+# the scale's standard deviation, relative, below which the estimate is a measurement (the
+# Kalman line filter's rule for its speed: 1 %)
+SCALE_CONFIDENCE = 0.01
+
+
+@dataclass(frozen=True)
+class FusedConfig:
+    """Settings of the fused estimator. Lengths m, angles rad, times s."""
+
+    slow_channel: str = setting("counting", "fused: the line sensors' method (the slow channel)", choices=LINE_METHODS)
+    roller_radius: float = setting(0.010, "fused: the driven roller's nominal radius (the scale's prior)", "m", 1e-3, 0.1)
+    scale_prior: float = setting(0.01, "fused: relative standard deviation of the scale before any edge", lo=1e-5, hi=0.5)
+    runout_prior: float = setting(100e-6, "fused: standard deviation of the run-out before any edge", "m", 0.0, 1e-3)
+    edge_noise: float = setting(20e-6, "fused: standard deviation of an edge's position in the fit", "m", 1e-7, 1e-3)
+    scale_walk: float = setting(
+        2e-6, "fused: random walk of the scale (the driven roller's creep), per sqrt(rad) turned", "m/rad", 0.0, 1e-3
+    )
+    offset_walk: float = setting(
+        2e-6, "fused: random walk of the sheet's offset on the roller, per sqrt(rad) turned", "m", 0.0, 1e-3
+    )
+    learn_runout: bool = setting(True, "fused: learn the driven roller's run-out (first harmonic in its angle)")
+    accel_filter: float = setting(0.05, "fused: low-pass time constant on the acceleration", "s", 1e-4, 10.0)
+    encoder_stale: float = setting(0.1, "fused: encoder silent this long, the line channel's estimate", "s", 1e-3, 10.0)
+
+    def __post_init__(self) -> None:
+        if self.slow_channel not in LINE_METHODS:
+            raise ValueError(f"FusedConfig.slow_channel must be one of {LINE_METHODS}, got {self.slow_channel!r}")
+        for name in ("roller_radius", "scale_prior", "edge_noise", "accel_filter", "encoder_stale"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"FusedConfig.{name} = {v} must be finite and > 0")
+        for name in ("runout_prior", "scale_walk", "offset_walk"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"FusedConfig.{name} = {v} must be finite and >= 0")
+
+
+# state indices: offset c, scale a, run-out p (sin) and q (cos), sensor 1's offset d
+_C, _A, _P, _Q, _D = range(5)
+
+
+class FusedEstimator:
+    """Same interface as :class:`~mts_core.estimation.estimator.Estimator` (``on_edge``,
+    ``predict``, ``set_direction``, ``counts``, ``present``) plus ``on_encoder`` for the
+    driven roller's samples; ``line`` is the slow channel (a counting or Kalman estimator)."""
+
+    def __init__(self, line: Any, fused: FusedConfig | None = None) -> None:
+        self.line = line
+        self.fused = fused or FusedConfig()
+        cfg = self.fused
+        self._x = np.zeros(5)
+        self._x[_A] = cfg.roller_radius
+        self._P = np.diag([1.0, (cfg.scale_prior * cfg.roller_radius) ** 2, cfg.runout_prior**2,
+                           cfg.runout_prior**2, 1.0])  # fmt: skip
+        self._theta_r = 0.0  # rad, the reference angle of c
+        self._enc: deque[tuple[float, float, float]] = deque(maxlen=8)  # (t, theta, omega)
+        self._queue: deque[tuple[float, int, float]] = deque()  # edges (t, sensor, x) awaiting angles
+        self._sheet = False  # a sheet is being fitted (its first edge has been fitted)
+        self._edges = 0  # edges fitted on this sheet
+        self._v_prev: tuple[float, float] | None = None
+        self._acc = 0.0
+        self.fitted = 0  # edges fitted since start
+
+    # --- the line channel's interface -----------------------------------------------------
+    @property
+    def config(self) -> Any:
+        """The line channel's EstimatorConfig (its table and filter settings)."""
+        return self.line.config
+
+    @config.setter
+    def config(self, value: Any) -> None:
+        self.line.config = value
+
+    @property
+    def present(self) -> bool:
+        return bool(self.line.present)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        c: dict[str, int] = self.line.counts
+        return c
+
+    @property
+    def edges_accepted(self) -> int:
+        return int(self.line.edges_accepted)
+
+    @property
+    def edges_rejected(self) -> int:
+        return int(self.line.edges_rejected)
+
+    @property
+    def joined_sheets(self) -> int:
+        return int(getattr(self.line, "joined_sheets", 0))
+
+    def set_direction(self, direction: int | None) -> None:
+        self.line.set_direction(direction)
+
+    def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
+        """One line edge into the line channel; an accepted one waits for the encoder sample
+        after it (its shaft angle is interpolated), then enters the fit."""
+        was = self.line.present
+        e: Estimate | None = self.line.on_edge(t, sensor, rising)
+        if e is None:
+            return None
+        if not was or not self._sheet:
+            self._new_sheet()
+        self._queue.append((t, int(sensor), self.line.edge_position(sensor)))
+        self._fit_ready()
+        return self._estimate(t, e, extrapolated=False)
+
+    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+        """The driven roller's sample: shaft angle (rad, unwrapped) and angular velocity
+        (rad/s, positive feeding) at ``t`` (s). Not finite or not after the last: ignored."""
+        if not (math.isfinite(t) and math.isfinite(angle) and math.isfinite(rate)):
+            return
+        if self._enc and t <= self._enc[-1][0]:
+            return
+        self._enc.append((t, angle, rate))
+        self._fit_ready()
+
+    def predict(self, t: float) -> Estimate:
+        e: Estimate = self.line.predict(t)
+        if not self.line.present:
+            self._sheet = False
+            self._queue.clear()
+        return self._estimate(t, e, extrapolated=True)
+
+    # --- the fit --------------------------------------------------------------------------
+    def _new_sheet(self) -> None:
+        """A new sheet: its offsets are unknown, the scale and run-out carry over (the
+        roller's), the scale a little looser (another sheet may creep differently)."""
+        cfg = self.fused
+        self._queue.clear()
+        P = self._P
+        keep = P[np.ix_([_A, _P, _Q], [_A, _P, _Q])].copy()
+        P[:, :] = 0.0
+        P[_C, _C] = P[_D, _D] = 1.0
+        P[np.ix_([_A, _P, _Q], [_A, _P, _Q])] = keep
+        P[_A, _A] += (0.1 * cfg.scale_prior * cfg.roller_radius) ** 2
+        self._x[_C] = self._x[_D] = 0.0
+        self._sheet = True
+        self._edges = 0
+
+    def _angle_at(self, t: float) -> float | None:
+        """The shaft angle at ``t`` between two encoder samples (None: no sample after it yet,
+        or ``t`` older than those kept)."""
+        enc = self._enc
+        if len(enc) < 2 or t > enc[-1][0]:
+            return None
+        for (t0, a0, _), (t1, a1, _) in zip(list(enc)[:-1], list(enc)[1:], strict=True):
+            if t0 <= t <= t1:
+                return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+        return None
+
+    def _fit_ready(self) -> None:
+        while self._queue:
+            t, sensor, x = self._queue[0]
+            if self._enc and t > self._enc[-1][0]:
+                return  # its angle is not known yet
+            self._queue.popleft()
+            theta = self._angle_at(t)
+            if theta is not None:
+                self._update(theta, sensor, x)
+
+    def _rebase(self, theta: float) -> None:
+        """c to the reference angle ``theta``, with the random walks over the angle turned."""
+        cfg = self.fused
+        dth = theta - self._theta_r
+        if dth == 0.0:
+            return
+        F = np.eye(5)
+        F[_C, _A] = dth
+        self._x = F @ self._x
+        s = abs(dth)
+        Q = np.zeros((5, 5))
+        qa = cfg.scale_walk**2
+        Q[_A, _A] = qa * s
+        Q[_C, _A] = Q[_A, _C] = qa * s * s / 2.0 * math.copysign(1.0, dth)
+        Q[_C, _C] = qa * s**3 / 3.0 + cfg.offset_walk**2 * s
+        self._P = F @ self._P @ F.T + Q
+        self._theta_r = theta
+
+    def _update(self, theta: float, sensor: int, x: float) -> None:
+        cfg = self.fused
+        self._rebase(theta)
+        h = np.array([1.0, 0.0, math.sin(theta), math.cos(theta), float(sensor)])
+        if not cfg.learn_runout:
+            h[_P] = h[_Q] = 0.0
+        P = self._P
+        Ph = P @ h
+        S = float(h @ Ph) + cfg.edge_noise**2
+        k = Ph / S
+        self._x = self._x + k * (x - float(h @ self._x))
+        self._P = P - np.outer(k, Ph)
+        self._P = 0.5 * (self._P + self._P.T)
+        self._edges += 1
+        self.fitted += 1
+
+    # --- the estimate ---------------------------------------------------------------------
+    def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
+        if not line.sheet_present or not self._sheet or not self._enc or self._edges == 0:
+            return line
+        te, theta, omega = self._enc[-1]
+        if t - te > self.fused.encoder_stale:
+            return line  # the encoder is silent: the line channel's own estimate
+        theta += omega * (t - te)
+        x_, a, p, q, d = self._x
+        if not self.fused.learn_runout:
+            p = q = 0.0
+        v = (a + p * math.cos(theta) - q * math.sin(theta)) * omega
+        position = x_ + a * (theta - self._theta_r) + p * math.sin(theta) + q * math.cos(theta)
+        if self._v_prev is not None and t > self._v_prev[0]:
+            T = t - self._v_prev[0]
+            g = T / (self.fused.accel_filter + T)
+            self._acc += g * ((v - self._v_prev[1]) / T - self._acc)
+        if self._v_prev is None or t > self._v_prev[0]:
+            self._v_prev = (t, v)
+        rel = math.sqrt(max(self._P[_A, _A], 0.0)) / max(abs(a), 1e-12)
+        quality = 1.0 if rel <= SCALE_CONFIDENCE else max(0.5, SCALE_CONFIDENCE / rel)
+        if line.quality <= JOINED_QUALITY:
+            quality = line.quality  # joined part-way: the position is not the sheet's
+        return Estimate(t, position, v, self._acc, line.skew, True, quality, extrapolated,
+                        line.line_index, line.edges_accepted, line.edges_rejected)  # fmt: skip
+
+    @property
+    def slip(self) -> float:
+        """The driven roller's creep behind the sheet the fit holds, 1 - a / R (fraction)."""
+        return 1.0 - float(self._x[_A]) / self.fused.roller_radius
+
+    @property
+    def runout(self) -> tuple[float, float]:
+        """(amplitude m, phase rad) of the learned run-out: p sin + q cos = amp cos(theta - phase)."""
+        p, q = float(self._x[_P]), float(self._x[_Q])
+        return math.hypot(p, q), math.atan2(p, q)
