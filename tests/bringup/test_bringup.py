@@ -111,13 +111,16 @@ def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path
     np.testing.assert_array_equal(values[0][i0], values[1][i1])
 
 
-@pytest.mark.parametrize(("profile", "method"), [("ideal", "kalman"), ("testbed", "counting")])
+@pytest.mark.parametrize(
+    ("profile", "method"), [("ideal", "kalman"), ("testbed", "counting"), ("testbed", "fused")]
+)
 def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     tmp_path: Path, profile: str, method: str
 ) -> None:
     """The same scenario (fuzzy4, 0.7 N, 60 mm/s, seed 0, the shipped look-up table) run in
     one process through the core alone and through the full graph in lockstep, on each plant
-    profile (the test-bed's graph runs the counting estimator). Stated tolerance: the true
+    profile (the test-bed's graph runs the counting estimator; and the fused one, which reads
+    the encoder reader's rollers/joint_states besides the edges). Stated tolerance: the true
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
     from mts_bringup.graph.files import config_dir
@@ -127,7 +130,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     seconds = 2.0
     res = run_recorded(
         tmp_path,
-        {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0", "profile": profile},
+        {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0", "profile": profile, "estimator": method},
         max_sim_time=seconds,
         settle_after=0.0,
     )

@@ -29,9 +29,9 @@ PROFILE_ESTIMATOR = {"ideal": "kalman", "testbed": "counting"}  # as config/grap
 @dataclass(frozen=True)
 class Experiment:
     """The inputs of one run (SI). ``estimator`` '' = the profile's own (ideal: kalman,
-    testbed: counting); ``seconds`` 0 = the scenario's length; ``plant`` and
-    ``controller_params`` are (name, value) pairs (dotted plant names; ControllerConfig
-    fields); ``table`` a look-up table CSV ('' = the plant's true line positions)."""
+    testbed: counting); ``seconds`` 0 = the scenario's length at the target; ``plant``,
+    ``controller_params`` and ``estimator_params`` are (name, value) pairs (dotted plant names;
+    ControllerConfig fields; the line_velocity_estimator node's parameter names); ``table`` a look-up table CSV ('' = the plant's true line positions)."""
 
     controller: str = "open_loop"
     normal_force: float = 0.7  # N
@@ -45,6 +45,7 @@ class Experiment:
     period: float = 0.002  # s
     plant: tuple[tuple[str, Any], ...] = ()
     controller_params: tuple[tuple[str, Any], ...] = ()
+    estimator_params: tuple[tuple[str, Any], ...] = ()
     table: str = ""
     steady_fraction: float = 0.4
     extra: dict[str, Any] = field(default_factory=dict, compare=False)  # labels carried to the row
@@ -54,6 +55,10 @@ class Experiment:
         d.pop("extra")
         d["plant"] = [list(p) for p in self.plant]
         d["controller_params"] = [list(p) for p in self.controller_params]
+        if self.estimator_params:  # (absent when empty: the keys of earlier results stay valid)
+            d["estimator_params"] = [list(p) for p in self.estimator_params]
+        else:
+            d.pop("estimator_params")
         return d
 
     def key(self, config_file: str | None = None) -> str:
@@ -103,6 +108,7 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
         plant_overrides=plant,
         controller_overrides=dict(exp.controller_params),
         scenario=exp.scenario,
+        estimator_params=dict(exp.estimator_params),
     )
 
 

@@ -58,6 +58,7 @@ def graph_metrics(exp: Experiment, config_file: str | None, out: Path) -> dict[s
     est: dict[str, Any] = {}
     if exp.estimator:
         est["method"] = exp.estimator
+    est.update(dict(exp.estimator_params))  # the node's parameters of the same names
     if exp.table:
         est["lut_file"] = str(exp.table)
     else:  # as the core: the estimator reads this sheet's own line positions (seeded pattern)

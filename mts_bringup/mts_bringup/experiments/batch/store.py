@@ -10,7 +10,7 @@ from typing import Any
 
 from mts_core.experiment import Experiment
 
-STORE_VERSION = 1
+STORE_VERSION = 2  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics
 
 
 def _result_path(store: Path, key: str) -> Path:

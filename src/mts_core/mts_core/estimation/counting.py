@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate, Estimator, EstimatorConfig, _features
 from mts_core.estimation.fused import FusedConfig, FusedEstimator
@@ -253,3 +254,28 @@ def make_estimator(
         line = Estimator(config) if fused.slow_channel == "kalman" else CountingEstimator(config, counting)
         return FusedEstimator(line, fused)
     raise ValueError(f"estimator method {method!r} is not one of {', '.join(METHODS)}")
+
+
+# the estimator's settings by the names the line_velocity_estimator node's parameters give
+# them: EstimatorConfig's fields, the counting window and filter, FusedConfig's fields
+COUNTING_PARAMS = {"count_window": "window", "count_filter": "filter_time"}
+
+
+def estimator_from_params(
+    config: EstimatorConfig, method: str, params: dict[str, Any] | None = None
+) -> Estimator | CountingEstimator | FusedEstimator:
+    """``make_estimator`` with settings named as the node's parameters (``params``: name ->
+    value; an unknown name is a ValueError naming it and the known ones)."""
+    from dataclasses import fields, replace
+
+    params = dict(params or {})
+    est_names = {f.name for f in fields(EstimatorConfig)} - {"table"}
+    fused_names = {f.name for f in fields(FusedConfig)}
+    unknown = sorted(set(params) - est_names - fused_names - set(COUNTING_PARAMS))
+    if unknown:
+        known = ", ".join(sorted(est_names | fused_names | set(COUNTING_PARAMS)))
+        raise ValueError(f"unknown estimator setting(s) {', '.join(unknown)} (known: {known})")
+    config = replace(config, **{k: v for k, v in params.items() if k in est_names})
+    counting = CountingConfig(**{COUNTING_PARAMS[k]: float(v) for k, v in params.items() if k in COUNTING_PARAMS})
+    fused = FusedConfig(**{k: v for k, v in params.items() if k in fused_names})
+    return make_estimator(config, method, counting, fused)

@@ -24,7 +24,7 @@ so the creep is followed as force and speed change; nothing else drifts. Then at
 
     position = X(theta(t)),   velocity = (a + p cos(theta) - q sin(theta)) omega(t)
 
-omega from the encoder (its windowed M method). The estimate is a measurement from the sheet's
+omega the least-squares slope of the encoder's angles over the last ``rate_angle`` turned. The estimate is a measurement from the sheet's
 first accepted edge: the scale is known from the last sheet (or the prior on the first), so
 there is no window to fill (the counting method is blind for W after a sheet's first line).
 The sheet's presence, its line index, joins part-way and the drop counts are the line
@@ -54,6 +54,7 @@ LINE_METHODS = ("counting", "kalman")
 # the scale's standard deviation, relative, below which the estimate is a measurement (the
 # Kalman line filter's rule for its speed: 1 %)
 SCALE_CONFIDENCE = 0.01
+MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encoder's max_window)
 
 
 @dataclass(frozen=True)
@@ -72,13 +73,17 @@ class FusedConfig:
         2e-6, "fused: random walk of the sheet's offset on the roller, per sqrt(rad) turned", "m", 0.0, 1e-3
     )
     learn_runout: bool = setting(True, "fused: learn the driven roller's run-out (first harmonic in its angle)")
+    rate_angle: float = setting(
+        0.12, "fused: the shaft rate is the least-squares slope of the angles over this much turn",
+        "rad", 1e-3, 10.0,
+    )
     accel_filter: float = setting(0.05, "fused: low-pass time constant on the acceleration", "s", 1e-4, 10.0)
     encoder_stale: float = setting(0.1, "fused: encoder silent this long, the line channel's estimate", "s", 1e-3, 10.0)
 
     def __post_init__(self) -> None:
         if self.slow_channel not in LINE_METHODS:
             raise ValueError(f"FusedConfig.slow_channel must be one of {LINE_METHODS}, got {self.slow_channel!r}")
-        for name in ("roller_radius", "scale_prior", "edge_noise", "accel_filter", "encoder_stale"):
+        for name in ("roller_radius", "scale_prior", "edge_noise", "rate_angle", "accel_filter", "encoder_stale"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and > 0")
@@ -106,7 +111,8 @@ class FusedEstimator:
         self._P = np.diag([1.0, (cfg.scale_prior * cfg.roller_radius) ** 2, cfg.runout_prior**2,
                            cfg.runout_prior**2, 1.0])  # fmt: skip
         self._theta_r = 0.0  # rad, the reference angle of c
-        self._enc: deque[tuple[float, float, float]] = deque(maxlen=8)  # (t, theta, omega)
+        self._enc: deque[tuple[float, float, float]] = deque(maxlen=256)  # (t, theta, omega)
+        self._rate: tuple[float, float] | None = None  # (t, rad/s) of the last fitted rate
         self._queue: deque[tuple[float, int, float]] = deque()  # edges (t, sensor, x) awaiting angles
         self._sheet = False  # a sheet is being fitted (its first edge has been fitted)
         self._edges = 0  # edges fitted on this sheet
@@ -200,10 +206,42 @@ class FusedEstimator:
         enc = self._enc
         if len(enc) < 2 or t > enc[-1][0]:
             return None
-        for (t0, a0, _), (t1, a1, _) in zip(list(enc)[:-1], list(enc)[1:], strict=True):
+        for i in range(len(enc) - 1, 0, -1):  # the edge is one of the newest
+            t0, a0, _ = enc[i - 1]
+            t1, a1, _ = enc[i]
             if t0 <= t <= t1:
                 return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+            if t0 < t:
+                break
         return None
+
+    def _shaft_rate(self) -> float:
+        """rad/s: the least-squares slope of the angles over the last ``rate_angle`` turned
+        (20 ms at 60 mm/s, 8 ms at 150), at most MAX_RATE_WINDOW: the counts' quantisation
+        averaged (the M method's two points at 400 counts step by 0.25 %; this slope's
+        error is about 0.05 % at 60 mm/s), a lag of half the window. Fewer than 3 samples:
+        the encoder's own rate."""
+        t_last, a_last, omega = self._enc[-1]
+        if self._rate is not None and self._rate[0] == t_last:
+            return self._rate[1]
+        lo = t_last - MAX_RATE_WINDOW
+        span = self.fused.rate_angle
+        n = st = sa = stt = sta = 0.0
+        for t, a, _ in reversed(self._enc):
+            if t < lo:
+                break
+            dt, da = t - t_last, a - a_last
+            n += 1.0
+            st += dt
+            sa += da
+            stt += dt * dt
+            sta += dt * da
+            if abs(da) >= span and n >= 3.0:
+                break
+        den = n * stt - st * st
+        rate = (n * sta - st * sa) / den if n >= 3.0 and den > 0.0 else omega
+        self._rate = (t_last, rate)
+        return rate
 
     def _fit_ready(self) -> None:
         while self._queue:
@@ -253,9 +291,10 @@ class FusedEstimator:
     def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
         if not line.sheet_present or not self._sheet or not self._enc or self._edges == 0:
             return line
-        te, theta, omega = self._enc[-1]
+        te, theta, _ = self._enc[-1]
         if t - te > self.fused.encoder_stale:
             return line  # the encoder is silent: the line channel's own estimate
+        omega = self._shaft_rate()
         theta += omega * (t - te)
         x_, a, p, q, d = self._x
         if not self.fused.learn_runout:

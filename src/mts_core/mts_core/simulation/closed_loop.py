@@ -57,6 +57,7 @@ def run_closed_loop(
     plant_overrides: dict[str, float | str] | None = None,
     controller_overrides: dict[str, Any] | None = None,
     scenario: str = "constant",
+    estimator_params: dict[str, Any] | None = None,
 ) -> ClosedLoopRun:
     """Run one sheet through the core-only loop, wired as the lockstep graph is: the same
     stage objects in the same order each sample (plant, encoders, the estimator's stage, the
@@ -69,7 +70,8 @@ def run_closed_loop(
     ``config_file``: plant.yaml to load (default: the plant's built-in defaults).
     ``table``: the estimator's look-up table (default: the plant's true line positions).
     ``profile``: the plant's profile (ideal | testbed); ``estimator``: the sheet-state method
-    (kalman | counting); ``plant_overrides`` / ``controller_overrides``: dotted plant
+    (kalman | counting | fused), ``estimator_params`` its settings by the node's parameter
+    names (mts_core.estimation.counting.estimator_from_params); ``plant_overrides`` / ``controller_overrides``: dotted plant
     parameters and ControllerConfig fields; ``scenario``: a name of
     :data:`mts_core.scenarios.SCENARIOS` (its plant parameters, feeds, force and target
     changes, downstream force), applied as the graph's nodes apply it.
@@ -77,7 +79,7 @@ def run_closed_loop(
     from mts_core.control.stage import ControllerStage
     from mts_core.devices.encoder import EncoderChannel
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
-    from mts_core.estimation.counting import make_estimator
+    from mts_core.estimation.counting import estimator_from_params
     from mts_core.estimation.estimator import MEASUREMENT_QUALITY, EstimatorConfig
     from mts_core.estimation.stage import EstimatorStage
     from mts_core.plant import Plant, load_plant_config
@@ -94,9 +96,10 @@ def run_closed_loop(
     plant = Plant(load_plant_config(config_file, overrides), seed=seed)
     enc = [EncoderChannel(), EncoderChannel()]
     stage = EstimatorStage(
-        make_estimator(
+        estimator_from_params(
             EstimatorConfig(table=table if table is not None else LineTable.from_pattern(plant.lines)),
             estimator,
+            estimator_params,
         )
     )
     logic = StepperLogic(geom)  # the driver's idle output (enabled, rate 0) for the first period

@@ -1,0 +1,188 @@
+"""The fused estimator (mts_core.estimation.fused) on exact synthetic data: a sheet at a known
+speed under the line sensors (mts_core.simulation.edges) and a driven roller that creeps behind
+it and is eccentric, read through the encoder's own channel (counts, M-method velocity)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mts_core.devices.encoder import COUNTS_PER_REV, EncoderChannel
+from mts_core.estimation.counting import CountingEstimator, make_estimator
+from mts_core.estimation.estimator import JOINED_QUALITY, MEASUREMENT_QUALITY, EstimatorConfig
+from mts_core.estimation.fused import FusedConfig, FusedEstimator
+from mts_core.estimation.lut import LineTable
+from mts_core.estimation.stage import EstimatorStage
+from mts_core.lines import generate
+from mts_core.simulation.edges import constant_speed, edges
+
+R = 0.010  # m, the driven roller's nominal radius
+T = 0.002  # s, the sample period
+
+
+def _table() -> LineTable:
+    return LineTable.from_pattern(generate(seed=0))
+
+
+def _roller_angle(u: np.ndarray, creep: float, ecc: float, phase: float) -> np.ndarray:
+    """Shaft angle at which the sheet coordinate under the roller is ``u`` (m): the roller rolls
+    on the sheet with radius R (1 - creep) + ecc cos(theta + phase), so
+    u = R (1 - creep) theta + ecc (sin(theta + phase) - sin(phase))."""
+    a = R * (1.0 - creep)
+    theta = u / a
+    for _ in range(6):  # Newton: the map is monotone (ecc << a)
+        f = a * theta + ecc * (np.sin(theta + phase) - math.sin(phase)) - u
+        theta -= f / (a + ecc * np.cos(theta + phase))
+    return theta
+
+
+def _run(
+    speed: float = 0.06,
+    seconds: float = 4.0,
+    creep: float = 0.002,
+    ecc: float = 38e-6,
+    phase: float = 2.0,
+    fused: FusedConfig | None = None,
+    encoder_until: float = math.inf,
+    est: FusedEstimator | None = None,
+) -> tuple[FusedEstimator, np.ndarray, np.ndarray, np.ndarray]:
+    """One sheet at ``speed`` through the stage, as the core loop wires it; returns the
+    estimator and, per sample, t, the estimated velocity and quality."""
+    table = _table()
+    if est is None:
+        est = make_estimator(EstimatorConfig(table=table), "fused", fused=fused or FusedConfig())
+        assert isinstance(est, FusedEstimator)
+    stage = EstimatorStage(est)
+    u_start = -2e-3  # m: the sheet's leading edge 2 mm before sensor 0
+    stream = edges(table, constant_speed(speed, seconds, u0=u_start))
+    enc = EncoderChannel()
+    n = int(round(seconds / T))
+    out_t, out_v, out_q = np.zeros(n), np.zeros(n), np.zeros(n)
+    j = 0
+    for k in range(n):
+        t = (k + 1) * T
+        batch = []
+        while j < len(stream) and stream.t[j] <= t:
+            batch.append((float(stream.t[j]), int(stream.sensor[j]), bool(stream.rising[j])))
+            j += 1
+        e = stage.on_sample(t, batch)
+        out_t[k], out_v[k], out_q[k] = t, e.velocity, e.quality
+        if t <= encoder_until:
+            theta = float(_roller_angle(np.array([speed * t]), creep, ecc, phase)[0])
+            s = enc.update(int(round(theta / (2 * math.pi) * COUNTS_PER_REV)) % 2**32, t)
+            assert s is not None
+            stage.on_encoder(t, s.position, s.velocity)
+    return est, out_t, out_v, out_q
+
+
+def _rms_pct(v: np.ndarray, speed: float, smooth: int = 1) -> float:
+    """RMS error in %, of the ``smooth``-sample moving average (the counts' quantisation is
+    white: averaged away over 50 ms, where a run-out ripple once per turn, 1 Hz, is not)."""
+    if smooth > 1:
+        v = np.convolve(v, np.ones(smooth) / smooth, mode="valid")
+    return float(100.0 * np.sqrt(np.mean((v - speed) ** 2)) / speed)
+
+
+def test_the_fused_estimate_is_the_sheet_speed_to_a_few_hundredths_of_a_percent() -> None:
+    est, t, v, q = _run()
+    late = t > 1.5
+    assert _rms_pct(v[late], 0.06) < 0.25  # each sample: the counts' quantisation
+    assert _rms_pct(v[late], 0.06, smooth=25) < 0.05
+    # the fit holds the roller's creep and its run-out (amplitude, as the roller was made)
+    assert est.slip == pytest.approx(0.002, abs=2e-4)
+    assert est.runout[0] == pytest.approx(38e-6, rel=0.25)
+
+
+def test_without_the_run_out_learned_its_ripple_stays_in_the_estimate() -> None:
+    """The ablation: the same run with learn_runout off carries the eccentric radius's
+    +-0.38 % once-per-turn ripple (0.27 % RMS), which the learned harmonic removes."""
+    _, t, v, _ = _run(fused=FusedConfig(learn_runout=False))
+    assert _rms_pct(v[t > 1.5], 0.06, smooth=25) > 0.2
+    _, t, v, _ = _run(ecc=0.0, fused=FusedConfig(learn_runout=False))
+    assert _rms_pct(v[t > 1.5], 0.06, smooth=25) < 0.05  # no run-out: nothing to learn
+
+
+def test_the_estimate_is_a_measurement_from_the_first_edges_where_counting_is_blind() -> None:
+    """The counting method needs its whole window (0.5 s) after the first line; the fused
+    estimate is a measurement, within 0.5 %, 50 ms after it."""
+    table = _table()
+    est, t, v, q = _run(seconds=1.0)
+    first = t[q > 0.0][0]
+    soon = (t > first + 0.05) & (t < first + 0.5)
+    assert np.all(q[soon] >= MEASUREMENT_QUALITY)
+    assert np.max(np.abs(v[soon] - 0.06)) / 0.06 < 0.005
+    counting = CountingEstimator(EstimatorConfig(table=table))
+    _, t, v, q = _run(seconds=1.0, est=FusedEstimator(counting, FusedConfig(encoder_stale=1e-3)))
+    assert not np.any(q[(t > first + 0.05) & (t < first + 0.45)] >= MEASUREMENT_QUALITY)
+
+
+def test_a_silent_encoder_leaves_the_line_channels_estimate() -> None:
+    _, t, v, q = _run(seconds=3.0, encoder_until=1.5)
+    after = t > 1.5 + FusedConfig().encoder_stale + T
+    line = CountingEstimator(EstimatorConfig(table=_table()))
+    _, t2, v2, q2 = _run(seconds=3.0, est=FusedEstimator(line, FusedConfig()), encoder_until=0.0)
+    np.testing.assert_allclose(v[after], v2[after], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q[after], q2[after], rtol=0, atol=1e-12)
+
+
+def test_bad_encoder_samples_are_ignored_and_a_joined_sheet_stays_no_measurement() -> None:
+    est = make_estimator(EstimatorConfig(table=_table()), "fused")
+    assert isinstance(est, FusedEstimator)
+    est.on_encoder(0.0, 0.0, 6.0)
+    for bad in ((math.nan, 1.0, 6.0), (0.002, math.inf, 6.0), (0.002, 1.0, math.nan), (-1.0, 1.0, 6.0)):
+        est.on_encoder(*bad)
+    assert len(est._enc) == 1
+    # an estimator started with a sheet under the sensors: its first edge is not line 0's
+    stage = EstimatorStage(est)
+    qs = []
+    for k in range(1, 200):
+        t = k * T
+        es = [(t - 1e-4, 0, k % 2 == 1)] if k % 5 == 0 else []
+        qs.append(stage.on_sample(t, es).quality)
+        stage.on_encoder(t, 6.0 * t, 6.0)
+    assert max(qs) <= JOINED_QUALITY
+
+
+def test_fused_config_refuses_bad_settings_naming_them() -> None:
+    with pytest.raises(ValueError, match="slow_channel"):
+        FusedConfig(slow_channel="median")
+    with pytest.raises(ValueError, match="edge_noise"):
+        FusedConfig(edge_noise=0.0)
+    with pytest.raises(ValueError, match="scale_walk"):
+        FusedConfig(scale_walk=-1.0)
+
+
+# --- the issue's operating point, closed loop on the test-bed (core engine) ---------------
+def _point(controller: str, estimator: str, **kw: object) -> dict[str, float]:
+    from mts_core.experiment import Experiment, run_experiment
+
+    params = tuple(kw.items())
+    return run_experiment(
+        Experiment(controller=controller, profile="testbed", estimator=estimator, normal_force=0.7,
+                   target=0.06, estimator_params=params)  # fmt: skip
+    )
+
+
+@pytest.mark.parametrize("controller", ["fuzzy2", "fuzzy4"])
+def test_the_papers_unchanged_fuzzy_laws_hold_the_true_sheet_speed_on_the_fused_estimate(controller: str) -> None:
+    """0.7 N, 60 mm/s, the paper's sensors (DAQ-sampled line sensors, encoders), the
+    test-bed's run-out, adjuster and drag: the TRUE sheet speed, steady RMS <= 0.3 %,
+    |mean| <= 0.2 %, whole sheet (0.5 s after the first line until the tail leaves the nip)
+    <= 0.5 %. On the paper's counted lines the same laws fail it (fuzzy2 about 10 % steady,
+    fuzzy4 about 1.07 % whole-sheet, blind while the window fills)."""
+    m = _point(controller, "fused")
+    assert m["true_steady_rms_pct"] <= 0.3
+    assert abs(m["true_steady_mean_pct"]) <= 0.2
+    assert m["true_whole_rms_pct"] <= 0.5
+    c = _point(controller, "counting")
+    assert c["true_steady_rms_pct"] > 0.3 or c["true_whole_rms_pct"] > 0.5
+
+
+def test_the_fused_estimate_at_the_operating_point_needs_its_slow_channel() -> None:
+    """Attribution: the line edges are what makes the driven roller's speed the sheet's. With
+    the fit's scale frozen at a radius 1 % off (its prior, no walk, a prior so tight the
+    edges cannot move it) the sheet runs 1 % off target."""
+    m = _point("fuzzy2", "fused", roller_radius=0.0101, scale_prior=1e-5, scale_walk=0.0)
+    assert abs(m["true_steady_mean_pct"]) > 0.5
