@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from mts_core.devices.encoder import COUNTS_PER_REV, EncoderChannel
 from mts_core.estimation.counting import CountingEstimator, make_estimator
 from mts_core.estimation.estimator import JOINED_QUALITY, MEASUREMENT_QUALITY, EstimatorConfig
@@ -160,13 +159,21 @@ def _point(controller: str, estimator: str, **kw: object) -> dict[str, float]:
 
     params = tuple(kw.items())
     return run_experiment(
-        Experiment(controller=controller, profile="testbed", estimator=estimator, normal_force=0.7,
-                   target=0.06, estimator_params=params)  # fmt: skip
+        Experiment(
+            controller=controller,
+            profile="testbed",
+            estimator=estimator,
+            normal_force=0.7,
+            target=0.06,
+            estimator_params=params,
+        )  # fmt: skip
     )
 
 
 @pytest.mark.parametrize("controller", ["fuzzy2", "fuzzy4"])
-def test_the_papers_unchanged_fuzzy_laws_hold_the_true_sheet_speed_on_the_fused_estimate(controller: str) -> None:
+def test_the_papers_unchanged_fuzzy_laws_hold_the_true_sheet_speed_on_the_fused_estimate(
+    controller: str,
+) -> None:
     """0.7 N, 60 mm/s, the paper's sensors (DAQ-sampled line sensors, encoders), the
     test-bed's run-out, adjuster and drag: the TRUE sheet speed, steady RMS <= 0.3 %,
     |mean| <= 0.2 %, whole sheet (0.5 s after the first line until the tail leaves the nip)

@@ -199,7 +199,11 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
             timed = not ns.rig and ns.scenario != "constant"  # a timeline runs its whole length
             sc = SCENARIOS[ns.scenario]
             res = run_recorded(
-                run_out, args, rig=ns.rig, domain=domain, sim_seconds=sc.seconds_at(ns.speed) if timed else None
+                run_out,
+                args,
+                rig=ns.rig,
+                domain=domain,
+                sim_seconds=sc.seconds_at(ns.speed) if timed else None,
             )
             title = f"{name}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s, {ns.profile} profile"
             runs[name] = load_run(res.bag)

@@ -47,9 +47,9 @@ from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
+from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
-from sensor_msgs.msg import JointState
 from mts_nodes.framework import (
     AHEAD_HORIZON,
     ERROR,
@@ -157,7 +157,9 @@ class LineVelocityEstimator(SensorDriver):
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
-        self._joints = self.create_subscription(JointState, "rollers/joint_states", self._on_joints, SAMPLE_QOS)
+        self._joints = self.create_subscription(
+            JointState, "rollers/joint_states", self._on_joints, SAMPLE_QOS
+        )
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:

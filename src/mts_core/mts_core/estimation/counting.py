@@ -276,6 +276,8 @@ def estimator_from_params(
         known = ", ".join(sorted(est_names | fused_names | set(COUNTING_PARAMS)))
         raise ValueError(f"unknown estimator setting(s) {', '.join(unknown)} (known: {known})")
     config = replace(config, **{k: v for k, v in params.items() if k in est_names})
-    counting = CountingConfig(**{COUNTING_PARAMS[k]: float(v) for k, v in params.items() if k in COUNTING_PARAMS})
+    counting = CountingConfig(
+        **{COUNTING_PARAMS[k]: float(v) for k, v in params.items() if k in COUNTING_PARAMS}
+    )
     fused = FusedConfig(**{k: v for k, v in params.items() if k in fused_names})
     return make_estimator(config, method, counting, fused)

@@ -61,29 +61,59 @@ MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encod
 class FusedConfig:
     """Settings of the fused estimator. Lengths m, angles rad, times s."""
 
-    slow_channel: str = setting("counting", "fused: the line sensors' method (the slow channel)", choices=LINE_METHODS)
-    roller_radius: float = setting(0.010, "fused: the driven roller's nominal radius (the scale's prior)", "m", 1e-3, 0.1)
-    scale_prior: float = setting(0.01, "fused: relative standard deviation of the scale before any edge", lo=1e-5, hi=0.5)
-    runout_prior: float = setting(100e-6, "fused: standard deviation of the run-out before any edge", "m", 0.0, 1e-3)
-    edge_noise: float = setting(20e-6, "fused: standard deviation of an edge's position in the fit", "m", 1e-7, 1e-3)
+    slow_channel: str = setting(
+        "counting", "fused: the line sensors' method (the slow channel)", choices=LINE_METHODS
+    )
+    roller_radius: float = setting(
+        0.010, "fused: the driven roller's nominal radius (the scale's prior)", "m", 1e-3, 0.1
+    )
+    scale_prior: float = setting(
+        0.01, "fused: relative standard deviation of the scale before any edge", lo=1e-5, hi=0.5
+    )
+    runout_prior: float = setting(
+        100e-6, "fused: standard deviation of the run-out before any edge", "m", 0.0, 1e-3
+    )
+    edge_noise: float = setting(
+        20e-6, "fused: standard deviation of an edge's position in the fit", "m", 1e-7, 1e-3
+    )
     scale_walk: float = setting(
-        2e-6, "fused: random walk of the scale (the driven roller's creep), per sqrt(rad) turned", "m/rad", 0.0, 1e-3
+        2e-6,
+        "fused: random walk of the scale (the driven roller's creep), per sqrt(rad) turned",
+        "m/rad",
+        0.0,
+        1e-3,
     )
     offset_walk: float = setting(
         2e-6, "fused: random walk of the sheet's offset on the roller, per sqrt(rad) turned", "m", 0.0, 1e-3
     )
-    learn_runout: bool = setting(True, "fused: learn the driven roller's run-out (first harmonic in its angle)")
+    learn_runout: bool = setting(
+        True, "fused: learn the driven roller's run-out (first harmonic in its angle)"
+    )
     rate_angle: float = setting(
-        0.12, "fused: the shaft rate is the least-squares slope of the angles over this much turn",
-        "rad", 1e-3, 10.0,
+        0.12,
+        "fused: the shaft rate is the least-squares slope of the angles over this much turn",
+        "rad",
+        1e-3,
+        10.0,
     )
     accel_filter: float = setting(0.05, "fused: low-pass time constant on the acceleration", "s", 1e-4, 10.0)
-    encoder_stale: float = setting(0.1, "fused: encoder silent this long, the line channel's estimate", "s", 1e-3, 10.0)
+    encoder_stale: float = setting(
+        0.1, "fused: encoder silent this long, the line channel's estimate", "s", 1e-3, 10.0
+    )
 
     def __post_init__(self) -> None:
         if self.slow_channel not in LINE_METHODS:
-            raise ValueError(f"FusedConfig.slow_channel must be one of {LINE_METHODS}, got {self.slow_channel!r}")
-        for name in ("roller_radius", "scale_prior", "edge_noise", "rate_angle", "accel_filter", "encoder_stale"):
+            raise ValueError(
+                f"FusedConfig.slow_channel must be one of {LINE_METHODS}, got {self.slow_channel!r}"
+            )
+        for name in (
+            "roller_radius",
+            "scale_prior",
+            "edge_noise",
+            "rate_angle",
+            "accel_filter",
+            "encoder_stale",
+        ):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and > 0")
@@ -296,7 +326,7 @@ class FusedEstimator:
             return line  # the encoder is silent: the line channel's own estimate
         omega = self._shaft_rate()
         theta += omega * (t - te)
-        x_, a, p, q, d = self._x
+        x_, a, p, q, _d = (float(v) for v in self._x)
         if not self.fused.learn_runout:
             p = q = 0.0
         v = (a + p * math.cos(theta) - q * math.sin(theta)) * omega
