@@ -28,6 +28,8 @@ WS = Path(__file__).resolve().parents[2]
     (["sweep", "--forces", ","], "forces (N) is empty"),
     (["sweep", "--speeds", "0.06,0.5"], "speeds (m/s) = 0.5 is outside [0.001, 0.3]"),
     (["sweep", "--period", "0"], "period (s) = 0 is outside"),
+    (["step", "--estimator", "median"], "--estimator: invalid choice: 'median'"),
+    (["robust", "--estimator", "fusion"], "--estimator: invalid choice: 'fusion'"),
 ])  # fmt: skip
 def test_an_experiment_verb_refuses_a_bad_argument_with_exit_2(
     argv: list[str], reason: str, tmp_path

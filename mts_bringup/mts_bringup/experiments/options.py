@@ -78,7 +78,7 @@ def add_estimator_option(p: Any) -> None:
     core loop the same estimator); '' = the profile's own."""
     from mts_core.estimation.counting import METHODS
 
-    p.add_argument("--estimator", default="", choices=["", *METHODS],
+    p.add_argument("--estimator", default="", choices=METHODS, metavar="{" + ",".join(METHODS) + "}",
                    help="sheet-state method: kalman, counting (the paper's counted lines) or fused (the "
                         "driven roller's encoder fitted to the line edges; docs/estimator.md); default: the "
                         "profile's own (ideal kalman, testbed counting, the rig kalman)")  # fmt: skip

@@ -33,6 +33,7 @@ from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.options import (
     FORCE_RANGE,
     SEED_RANGE,
+    add_estimator_option,
     add_overwrite_option,
     add_plant_options,
     number,
@@ -78,6 +79,7 @@ def controller_list(text: str) -> list[str]:
 
 def add_set_options(p: argparse.ArgumentParser, samples: int) -> None:
     """The Monte Carlo set's options (shared with mts tune)."""
+    add_estimator_option(p)
     p.add_argument(
         "--samples",
         type=number("samples", 1, 100000, integer=True),
@@ -145,6 +147,7 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
         controller=controller,
         normal_force=ns.force,
         profile=ns.profile,
+        estimator=ns.estimator,
         seconds=ns.seconds,
         controller_params=params,
     )
