@@ -45,8 +45,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from mts_core.estimation.anglefit import AngleFit
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate
 from mts_core.fields import setting
 
@@ -123,10 +122,6 @@ class FusedConfig:
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and >= 0")
 
 
-# state indices: offset c, scale a, run-out p (sin) and q (cos), sensor 1's offset d
-_C, _A, _P, _Q, _D = range(5)
-
-
 class FusedEstimator:
     """Same interface as :class:`~mts_core.estimation.estimator.Estimator` (``on_edge``,
     ``predict``, ``set_direction``, ``counts``, ``present``) plus ``on_encoder`` for the
@@ -136,11 +131,8 @@ class FusedEstimator:
         self.line = line
         self.fused = fused or FusedConfig()
         cfg = self.fused
-        self._x = np.zeros(5)
-        self._x[_A] = cfg.roller_radius
-        self._P = np.diag([1.0, (cfg.scale_prior * cfg.roller_radius) ** 2, cfg.runout_prior**2,
-                           cfg.runout_prior**2, 1.0])  # fmt: skip
-        self._theta_r = 0.0  # rad, the reference angle of c
+        self.fit = AngleFit(cfg.roller_radius, cfg.scale_prior, cfg.runout_prior, cfg.edge_noise, cfg.scale_walk,
+                            cfg.offset_walk, channels=2, harmonic=cfg.learn_runout)  # fmt: skip
         self._enc: deque[tuple[float, float, float]] = deque(maxlen=256)  # (t, theta, omega)
         self._rate: tuple[float, float] | None = None  # (t, rad/s) of the last fitted rate
         self._queue: deque[tuple[float, int, float]] = deque()  # edges (t, sensor, x) awaiting angles
@@ -220,13 +212,7 @@ class FusedEstimator:
         roller's), the scale a little looser (another sheet may creep differently)."""
         cfg = self.fused
         self._queue.clear()
-        P = self._P
-        keep = P[np.ix_([_A, _P, _Q], [_A, _P, _Q])].copy()
-        P[:, :] = 0.0
-        P[_C, _C] = P[_D, _D] = 1.0
-        P[np.ix_([_A, _P, _Q], [_A, _P, _Q])] = keep
-        P[_A, _A] += (0.1 * cfg.scale_prior * cfg.roller_radius) ** 2
-        self._x[_C] = self._x[_D] = 0.0
+        self.fit.new_offsets(0.1 * cfg.scale_prior * cfg.roller_radius)
         self._sheet = True
         self._edges = 0
 
@@ -281,41 +267,9 @@ class FusedEstimator:
             self._queue.popleft()
             theta = self._angle_at(t)
             if theta is not None:
-                self._update(theta, sensor, x)
-
-    def _rebase(self, theta: float) -> None:
-        """c to the reference angle ``theta``, with the random walks over the angle turned."""
-        cfg = self.fused
-        dth = theta - self._theta_r
-        if dth == 0.0:
-            return
-        F = np.eye(5)
-        F[_C, _A] = dth
-        self._x = F @ self._x
-        s = abs(dth)
-        Q = np.zeros((5, 5))
-        qa = cfg.scale_walk**2
-        Q[_A, _A] = qa * s
-        Q[_C, _A] = Q[_A, _C] = qa * s * s / 2.0 * math.copysign(1.0, dth)
-        Q[_C, _C] = qa * s**3 / 3.0 + cfg.offset_walk**2 * s
-        self._P = F @ self._P @ F.T + Q
-        self._theta_r = theta
-
-    def _update(self, theta: float, sensor: int, x: float) -> None:
-        cfg = self.fused
-        self._rebase(theta)
-        h = np.array([1.0, 0.0, math.sin(theta), math.cos(theta), float(sensor)])
-        if not cfg.learn_runout:
-            h[_P] = h[_Q] = 0.0
-        P = self._P
-        Ph = P @ h
-        S = float(h @ Ph) + cfg.edge_noise**2
-        k = Ph / S
-        self._x = self._x + k * (x - float(h @ self._x))
-        self._P = P - np.outer(k, Ph)
-        self._P = 0.5 * (self._P + self._P.T)
-        self._edges += 1
-        self.fitted += 1
+                self.fit.update(theta, sensor, x)
+                self._edges += 1
+                self.fitted += 1
 
     # --- the estimate ---------------------------------------------------------------------
     def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
@@ -326,18 +280,15 @@ class FusedEstimator:
             return line  # the encoder is silent: the line channel's own estimate
         omega = self._shaft_rate()
         theta += omega * (t - te)
-        x_, a, p, q, _d = (float(v) for v in self._x)
-        if not self.fused.learn_runout:
-            p = q = 0.0
-        v = (a + p * math.cos(theta) - q * math.sin(theta)) * omega
-        position = x_ + a * (theta - self._theta_r) + p * math.sin(theta) + q * math.cos(theta)
+        v = self.fit.slope(theta) * omega
+        position = self.fit.position(theta)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]
             g = T / (self.fused.accel_filter + T)
             self._acc += g * ((v - self._v_prev[1]) / T - self._acc)
         if self._v_prev is None or t > self._v_prev[0]:
             self._v_prev = (t, v)
-        rel = math.sqrt(max(self._P[_A, _A], 0.0)) / max(abs(a), 1e-12)
+        rel = self.fit.scale_std() / max(abs(self.fit.scale), 1e-12)
         quality = 1.0 if rel <= SCALE_CONFIDENCE else max(0.5, SCALE_CONFIDENCE / rel)
         if line.quality <= JOINED_QUALITY:
             quality = line.quality  # joined part-way: the position is not the sheet's
@@ -347,10 +298,9 @@ class FusedEstimator:
     @property
     def slip(self) -> float:
         """The driven roller's creep behind the sheet the fit holds, 1 - a / R (fraction)."""
-        return 1.0 - float(self._x[_A]) / self.fused.roller_radius
+        return self.fit.creep
 
     @property
     def runout(self) -> tuple[float, float]:
         """(amplitude m, phase rad) of the learned run-out: p sin + q cos = amp cos(theta - phase)."""
-        p, q = float(self._x[_P]), float(self._x[_Q])
-        return math.hypot(p, q), math.atan2(p, q)
+        return self.fit.runout

@@ -1,0 +1,157 @@
+"""A position fitted as a function of a shaft's angle: the one filter behind the fused
+estimator (the sheet on the driven roller) and the run-out feed-forward (the sheet on the
+driving roller).
+
+    X(theta) = c_j + a (theta - theta_r) + p sin(theta) + q cos(theta)
+
+``a`` (m/rad) is the effective radius, R (1 - creep); (p, q) the first harmonic of what turns
+with the shaft (its eccentric radius, and the nip force the adjuster makes follow it); ``c_j``
+the offset of measurement channel j (a sensor, or a sheet). A linear Kalman filter in the angle
+domain: ``a`` and the offsets drift as random walks per radian turned (``scale_walk``,
+``offset_walk``; every channel's offset alike), so the creep is followed as force and speed
+change; (p, q) do not drift
+(they are the roller's). The reference angle ``theta_r`` moves to each measurement's, so the
+offsets stay near the present position.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_C = 0  # first channel's offset; the scale and harmonics follow the offsets
+
+
+class AngleFit:
+    """``channels`` offsets, then the scale and the two harmonic coefficients."""
+
+    def __init__(
+        self,
+        radius: float,
+        scale_prior: float,
+        harmonic_prior: float,
+        noise: float,
+        scale_walk: float,
+        offset_walk: float,
+        channels: int = 1,
+        harmonic: bool = True,
+        second: bool = False,
+    ) -> None:
+        self.n = channels
+        self.A, self.P_, self.Q_ = channels, channels + 1, channels + 2  # state indices
+        self.P2, self.Q2 = channels + 3, channels + 4  # the second shaft's harmonic (``second``)
+        self.second = second
+        self.radius = radius
+        self.noise = noise
+        self.scale_walk = scale_walk
+        self.offset_walk = offset_walk
+        self.harmonic = harmonic
+        size = channels + (5 if second else 3)
+        self.x = np.zeros(size)
+        self.x[self.A] = radius
+        diag = [1.0] * channels + [(scale_prior * radius) ** 2] + [harmonic_prior**2] * (size - channels - 1)
+        self.P = np.diag(diag)
+        self.theta_r = 0.0
+        self.updates = 0
+
+    def new_offsets(self, scale_loosen: float = 0.0) -> None:
+        """Forget the offsets (a new sheet: its position on the roller is unknown); the scale
+        and the harmonics carry over, the scale's variance widened by ``scale_loosen`` (m/rad,
+        a standard deviation: another sheet may creep differently)."""
+        n = self.n
+        keep = self.P[n:, n:].copy()
+        self.P[:, :] = 0.0
+        self.P[:n, :n] = np.eye(n)
+        self.P[n:, n:] = keep
+        self.P[self.A, self.A] += scale_loosen**2
+        self.x[:n] = 0.0
+
+    def rebase(self, theta: float) -> None:
+        """The offsets to the reference angle ``theta``, with the random walks over the angle
+        turned since the last."""
+        dth = theta - self.theta_r
+        if dth == 0.0:
+            return
+        n, A = self.n, self.A
+        F = np.eye(self.x.size)
+        F[:n, A] = dth
+        self.x = F @ self.x
+        s = abs(dth)
+        qa = self.scale_walk**2
+        Q = np.zeros_like(self.P)
+        Q[A, A] = qa * s
+        cross = qa * s * s / 2.0 * math.copysign(1.0, dth)
+        Q[:n, A] = Q[A, :n] = cross
+        # the scale's walk and the offset's (the sheet slipping on the roller) move every
+        # channel's offset alike: their differences (the sensors' skew) do not drift
+        Q[:n, :n] = qa * s**3 / 3.0 + self.offset_walk**2 * s
+        self.P = F @ self.P @ F.T + Q
+        self.theta_r = theta
+
+    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
+        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``
+        (and, with ``second``, the other shaft at ``phi``)."""
+        self.rebase(theta)
+        h = np.zeros(self.x.size)
+        h[channel] = 1.0
+        if self.harmonic:
+            h[self.P_], h[self.Q_] = math.sin(theta), math.cos(theta)
+            if self.second:
+                h[self.P2], h[self.Q2] = math.sin(phi), math.cos(phi)
+        P = self.P
+        Ph = P @ h
+        S = float(h @ Ph) + self.noise**2
+        k = Ph / S
+        self.x = self.x + k * (z - float(h @ self.x))
+        self.P = P - np.outer(k, Ph)
+        self.P = 0.5 * (self.P + self.P.T)
+        self.updates += 1
+
+    # --- what the fit says -----------------------------------------------------------------
+    @property
+    def scale(self) -> float:
+        """m/rad, the effective radius a."""
+        return float(self.x[self.A])
+
+    def harmonics(self) -> tuple[float, float]:
+        """(p, q), m: 0 when the harmonic is not fitted."""
+        if not self.harmonic:
+            return 0.0, 0.0
+        return float(self.x[self.P_]), float(self.x[self.Q_])
+
+    def slope(self, theta: float) -> float:
+        """m/rad, dX/dtheta at ``theta``: a + p cos(theta) - q sin(theta)."""
+        p, q = self.harmonics()
+        return self.scale + p * math.cos(theta) - q * math.sin(theta)
+
+    def second_slope(self, phi: float) -> float:
+        """m/rad, dX/dphi: the second shaft's share (0 without ``second``)."""
+        if not (self.harmonic and self.second):
+            return 0.0
+        return float(self.x[self.P2]) * math.cos(phi) - float(self.x[self.Q2]) * math.sin(phi)
+
+    def position(self, theta: float, channel: int = 0) -> float:
+        """m, X(theta) of ``channel``."""
+        p, q = self.harmonics()
+        return (
+            float(self.x[channel])
+            + self.scale * (theta - self.theta_r)
+            + p * math.sin(theta)
+            + q * math.cos(theta)
+        )
+
+    def scale_std(self) -> float:
+        """m/rad, the standard deviation of the scale."""
+        return math.sqrt(max(float(self.P[self.A, self.A]), 0.0))
+
+    @property
+    def creep(self) -> float:
+        """1 - a / R (fraction): how far the position falls behind R theta."""
+        return 1.0 - self.scale / self.radius
+
+    @property
+    def runout(self) -> tuple[float, float]:
+        """(amplitude m, phase rad) of the harmonic: p sin + q cos = amp cos(theta - phase)."""
+        p, q = self.harmonics()
+        return math.hypot(p, q), math.atan2(p, q)
