@@ -148,6 +148,8 @@ class EncoderReader(SensorDriver):
         rs.header.stamp = stamp
         rs.driving = out["driving"].surface_speed
         rs.driven = out["driven"].surface_speed
+        rs.driving_angle = out["driving"].position
+        rs.driven_angle = out["driven"].position
         self._speed_pub.publish(rs)
         js = JointState()
         js.header.stamp = stamp

@@ -60,7 +60,7 @@ from mts_nodes.framework import (
 CONFIG_PARAMS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
-    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map",
+    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "runout_feedforward", "runout_limit",
 )  # fmt: skip
 SAFER = {"stale_timeout": "lower", "max_speed": "lower", "min_quality": "higher"}
 
@@ -189,7 +189,9 @@ class FuzzyController(Node):
         t = stamp_to_sec(msg.header.stamp)
         if not self._roller_gate.accept(t, msg.driving, msg.driven):
             return
-        r = RollerSample(t, float(msg.driving), float(msg.driven))
+        r = RollerSample(
+            t, float(msg.driving), float(msg.driven), float(msg.driving_angle), float(msg.driven_angle)
+        )
         if self.lockstep:
             self._try_lockstep(self._pending_rollers, msg.header.stamp, r)
         else:

@@ -12,8 +12,8 @@ Backends (parameter ``backend``):
   kernel time) and, at ``rate``, an extrapolated one stamped with the node clock.
 
 The core is mts_core.estimation (``method``: a Kalman filter on LUT positions, the paper's
-counted lines, or ``fused``: the driven roller's encoder, rollers/joint_states, fitted to the
-line edges; see docs/estimator.md).
+counted lines, or ``fused``: the driven roller's encoder, rollers/surface_speeds' driven_angle,
+fitted to the line edges; see docs/estimator.md).
 Dropped edges (non-finite or backwards timestamps, bounces, spurious edges) are counted and
 reported as WARN on /diagnostics. Before the core sees them, stamps are checked against the
 node's clock (framework.InputGate: STAMP_HORIZON behind, AHEAD_HORIZON ahead on the wall clock):
@@ -47,7 +47,6 @@ from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
-from sensor_msgs.msg import JointState
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 from mts_nodes.framework import (
@@ -86,7 +85,6 @@ FUSED_FIELDS = (
 )  # fmt: skip
 # a method or fused setting changed: a new core (it reads the next sheet from its first edge)
 CORE_PARAMS = frozenset({"method", "count_window", "count_filter", *FUSED_FIELDS})
-DRIVEN_JOINT = "driven_roller"  # encoder_reader's JointState name of the fused method's shaft
 
 PARAMS = [
     Param("lut_file", "", "look-up table CSV (line_index,position_m[,trailing_m]); empty = nominal uniform pitch",
@@ -101,7 +99,7 @@ PARAMS = [
     Param("rate", 500.0, "Hz, fixed-rate sheet/state output (gpio backend)", lo=1.0, hi=10000.0, read_only=True),
     Param("method", "kalman", "velocity computation: kalman (edge timestamps into a Kalman filter), counting "
           "(the paper's: lines counted over count_window, low-passed) or fused (the driven roller's encoder, "
-          "rollers/joint_states, fitted to the line edges; docs/estimator.md)", choices=METHODS),
+          "rollers/surface_speeds' driven_angle, fitted to the line edges; docs/estimator.md)", choices=METHODS),
     Param("count_window", 0.5, "s, counting: window the lines are counted over", lo=1e-3, hi=10.0),
     Param("count_filter", 0.05, "s, counting: low-pass time constant on velocity and acceleration",
           lo=1e-4, hi=10.0),
@@ -127,7 +125,6 @@ class LineVelocityEstimator(SensorDriver):
         self.pub = self.create_lifecycle_publisher(SheetState, "sheet/state", STATE_QOS)
         self.gpio: Any = None
         self._rollers: Any = None  # the rollers/surface_speeds subscription while active
-        self._joints: Any = None  # the rollers/joint_states subscription while active
         self.diag.set(OK, "unconfigured")
         self.autostart()
 
@@ -157,9 +154,6 @@ class LineVelocityEstimator(SensorDriver):
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
-        self._joints = self.create_subscription(
-            JointState, "rollers/joint_states", self._on_joints, SAMPLE_QOS
-        )
         if self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:
@@ -167,10 +161,9 @@ class LineVelocityEstimator(SensorDriver):
 
     def _stop(self, reason: str = "inactive") -> None:
         super()._stop(reason)
-        for sub in (self._rollers, self._joints):
-            if sub is not None:
-                self.destroy_subscription(sub)
-        self._rollers = self._joints = None
+        if self._rollers is not None:
+            self.destroy_subscription(self._rollers)
+            self._rollers = None
 
     def _close_devices(self) -> None:
         self.safe_stop()
@@ -228,27 +221,21 @@ class LineVelocityEstimator(SensorDriver):
         self.estimator_stage = None if value is None else EstimatorStage(value)
 
     def _on_rollers(self, msg: RollerSpeeds) -> None:
-        """The direction hint (the stage's on_rollers)."""
-        if self.estimator_stage is not None:
-            self.estimator_stage.direction_from_rollers = bool(self.params["direction_from_rollers"])
-            self.estimator_stage.on_rollers(msg.driving)
-
-    def _on_joints(self, msg: JointState) -> None:
-        """The driven roller's angle and rate: the fused method's fast channel (the stage's
-        on_encoder; the line-only methods ignore it). A sample without the joint, or with a
-        value not finite, is dropped and counted."""
-        if self.estimator_stage is None:
+        """The direction hint (the stage's on_rollers) and the driven shaft's angle, the fused
+        method's fast channel (on_encoder; the line-only methods ignore it). An angle that is
+        not finite is dropped and counted."""
+        stage = self.estimator_stage
+        if stage is None:
             return
-        try:
-            i = list(msg.name).index(DRIVEN_JOINT)
-            angle, rate = float(msg.position[i]), float(msg.velocity[i])
-        except (ValueError, IndexError):
-            self.diag.count("joint_states_without_driven_roller")
+        stage.direction_from_rollers = bool(self.params["direction_from_rollers"])
+        stage.on_rollers(msg.driving)
+        angle = float(msg.driven_angle)
+        if not math.isfinite(angle):
+            self.diag.count("nonfinite_driven_angle")
             return
-        if not (math.isfinite(angle) and math.isfinite(rate)):
-            self.diag.count("nonfinite_joint_state")
-            return
-        self.estimator_stage.on_encoder(stamp_to_sec(msg.header.stamp), angle, rate)
+        stage.on_encoder(
+            stamp_to_sec(msg.header.stamp), angle, float(msg.driven) / self.params["roller_radius"]
+        )
 
     def _replace_core(self, est: Any) -> None:
         self._joined_total += self._joined_seen

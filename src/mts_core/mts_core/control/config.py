@@ -25,6 +25,8 @@ class RollersLike(Protocol):
     t: float
     driving: float
     driven: float
+    driving_angle: float
+    driven_angle: float
 
 
 @dataclass
@@ -45,6 +47,8 @@ class RollerSample:
     t: float
     driving: float
     driven: float
+    driving_angle: float = math.nan  # rad, the driving shaft's unwrapped angle (nan: not known)
+    driven_angle: float = math.nan  # rad, the driven shaft's
 
 
 @dataclass
@@ -99,6 +103,16 @@ class ControllerConfig:
         0.7, "slipmap: the normal force the position adjuster is set to", "N", 0.0, 100.0
     )
     ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
+    # off by default: its phase is that of the fused estimate's lag (0.06 rad of shaft angle); on
+    # the counted lines' 0.3 s it makes fuzzy4 worse (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
+    runout_feedforward: bool = setting(
+        False, "every law's command carries a correction of the rollers' run-out, learned by shaft angle "
+        "from the measured sheet speed (mts_core.control.runout; for the fused estimate); needs the "
+        "shafts' angles",
+    )  # fmt: skip
+    runout_limit: float = setting(
+        0.02, "run-out feed-forward: largest relative change of the command", lo=0.0, hi=0.1
+    )
 
     def check(self) -> str | None:
         """Reason the configuration is refused, or None."""
@@ -120,6 +134,7 @@ class ControllerConfig:
             "tracking_tolerance",
             "normal_force",
             "ki_map",
+            "runout_limit",
         ):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -130,6 +145,8 @@ class ControllerConfig:
             return f"min_quality must be in [0, 1], got {self.min_quality}"
         if self.tracking_tolerance <= 0:
             return f"tracking_tolerance must be > 0 m/s, got {self.tracking_tolerance}"
+        if not 0.0 <= self.runout_limit <= 0.1:
+            return f"runout_limit must be in [0, 0.1], got {self.runout_limit}"
         if self.hold_time < 0:
             return f"hold_time must be >= 0 s, got {self.hold_time}"
         if not 0.0 <= self.min_speed < self.max_speed:

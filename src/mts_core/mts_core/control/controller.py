@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mts_core.control.config import ControllerConfig, ControlStep, RollersLike, SheetLike
 from mts_core.control.laws import Law, LawInputs, LawState, make_law
+from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
 from mts_core.data import data_dir
 from mts_core.values import finite
 
@@ -26,6 +27,9 @@ class Controller:
         if reason is not None:
             raise ValueError(reason)
         self.law: Law = make_law(self.config, self._rule_base_dir(self.config))
+        # the driving roller's run-out, learned by shaft angle: the roller's, kept across
+        # resets and law changes
+        self.runout = RunoutFeedforward(self.config.runout_limit)
         self.reset(last_command)
 
     @staticmethod
@@ -43,6 +47,7 @@ class Controller:
             raise ValueError(reason)
         law = make_law(config, self._rule_base_dir(config))  # its files read afresh
         self.config, self.law = config, law
+        self.runout.limit = config.runout_limit
         if not law.holds_trim:  # the open loop starts without a trim
             self.state.trim = 0.0
 
@@ -160,6 +165,7 @@ class Controller:
                     st.integral = 0.0
             if not law.holds_trim:
                 st.trim = 0.0
+            self.runout.forget_sheet()
             cmd_raw = ff + st.trim
             out.stale_input, out.stale_reason = True, stale
         else:
@@ -187,6 +193,14 @@ class Controller:
             if lagging and not clipped:
                 self.tracking_holds += 1
             law.accept(cfg, st, p, trim, clipped or lagging)
+            if cfg.runout_feedforward and rollers is not None and target > 0.0:
+                self.runout.observe(rollers.driving_angle, rollers.driven_angle, -e / target)
+        law_cmd = cmd_raw
+        if cfg.runout_feedforward and rollers is not None:
+            # at the angles half a period ahead: where the command will act
+            lead = t - rollers.t + 0.5 * dt
+            w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
+            cmd_raw *= self.runout.factor(rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead)
         cmd = min(cfg.max_speed, max(cfg.min_speed, cmd_raw))
         out.saturated = cmd != cmd_raw
         if self.last_command is not None:
@@ -198,6 +212,6 @@ class Controller:
                 cmd = self.last_command - step_max
                 out.rate_limited = True
         self.last_command = cmd
-        out.trim = cmd_raw - ff
+        out.trim = law_cmd - ff
         out.command = cmd
         return cmd, out

@@ -121,12 +121,17 @@ def run_closed_loop(
         s = plant.step(rate, True, T, sheet_force=f_sheet)
         e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
         st = stage.on_sample(s.t, s.line_edges)
-        if e0 is not None:  # the encoder reader's messages reach the estimator after the edges
+        if (
+            e0 is not None and e1 is not None
+        ):  # the encoder reader's message reaches the estimator after the edges
             stage.on_rollers(e0.surface_speed)
-        if e1 is not None:
             stage.on_encoder(s.t, e1.position, e1.velocity)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
-        rollers = None if e0 is None or e1 is None else RollerSample(s.t, e0.surface_speed, e1.surface_speed)
+        rollers = (
+            None
+            if e0 is None or e1 is None
+            else RollerSample(s.t, e0.surface_speed, e1.surface_speed, e0.position, e1.position)
+        )
         cmd, _ = control.on_sample(s.t, sheet, rollers)
         logic.command(cmd, s.t)
         rate = logic.update(s.t).step_rate

@@ -1,0 +1,82 @@
+"""The run-out feed-forward (mts_core.control.runout): adaptive cancellation of the ripple
+that turns with the shafts, on a toy plant whose answer is known, and closed loop on the
+test-bed (core engine), where it is needed and where it must stay off."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from mts_core.control.runout import RunoutFeedforward
+
+
+def _toy(turns: float, amp1: float = 0.004, amp2: float = 0.002, creep: float = 0.05) -> tuple[float, float]:
+    """A sheet whose speed is the command times 1 + amp1 cos(theta1 + 0.7) + amp2 cos(theta2 - 1.1)
+    (theta2 falls behind theta1 by the creep); returns the ripple's RMS (relative) over the
+    first and the last turn."""
+    ff = RunoutFeedforward(limit=0.02)
+    d = 0.01  # rad per sample
+    errs: list[float] = []
+    n = int(turns * 2 * math.pi / d)
+    for i in range(n):
+        a1 = i * d
+        a2 = a1 * (1.0 - creep)
+        k = ff.factor(a1, a2)
+        e = k * (1.0 + amp1 * math.cos(a1 + 0.7) + amp2 * math.cos(a2 - 1.1)) - 1.0
+        ff.observe(a1, a2, e)
+        errs.append(e)
+    per_turn = int(2 * math.pi / d)
+    first, last = errs[:per_turn], errs[-per_turn:]
+    rms = lambda xs: math.sqrt(sum(x * x for x in xs) / len(xs))  # noqa: E731
+    return rms(first), rms(last)
+
+
+def test_the_ripple_of_both_shafts_is_cancelled_within_a_few_dozen_turns() -> None:
+    first, last = _toy(40)
+    assert first > 0.002  # the ripple of both shafts, 0.45 % peak
+    assert last < 0.1 * first
+
+
+def test_the_weights_stay_within_the_limit_and_bad_samples_are_ignored() -> None:
+    ff = RunoutFeedforward(limit=0.01)
+    for i in range(10000):
+        ff.observe(i * 0.01, i * 0.01, 0.5)  # a huge error: the weights saturate, no further
+    assert all(abs(w) <= 0.01 for w in ff.w)
+    assert 0.99 - 1e-12 <= ff.factor(0.3, 0.2) <= 1.01 + 1e-12
+    w = list(ff.w)
+    for bad in ((math.nan, 1.0, 0.1), (1.0, math.inf, 0.1), (101.0, 101.0, math.nan)):
+        ff.observe(*bad)
+    ff.observe(50.0, 50.0, 0.1)  # a jump of the angle (a gap): no step
+    assert ff.w == w
+    assert ff.factor(math.nan, 0.0) == 1.0
+
+
+def _rms(ff: bool, force: float, speed: float, estimator: str = "fused") -> float:
+    from mts_core.experiment import Experiment, run_experiment
+
+    m = run_experiment(
+        Experiment(
+            controller="fuzzy2" if estimator == "fused" else "fuzzy4",
+            profile="testbed",
+            estimator=estimator,
+            normal_force=force,
+            target=speed,
+            controller_params=(("runout_feedforward", ff),),
+        )  # fmt: skip
+    )
+    return float(m["true_steady_rms_pct"])
+
+
+@pytest.mark.parametrize(("force", "speed"), [(0.7, 0.15), (1.0, 0.15), (0.3, 0.15)])
+def test_on_the_fused_estimate_it_removes_what_the_law_leaves_at_speed(force: float, speed: float) -> None:
+    """150 mm/s, where the run-out turns at 2.4 Hz, faster than fuzzy2's trim follows: the
+    feed-forward takes the steady RMS down by a third at least (0.31 -> 0.19 %, 0.35 -> 0.09 %,
+    0.50 -> 0.25 % when this test was written)."""
+    off, on = _rms(False, force, speed), _rms(True, force, speed)
+    assert on < 0.67 * off, (off, on)
+
+
+def test_on_the_counted_lines_it_is_worse_which_is_why_it_is_off_by_default() -> None:
+    """Its phase assumes the fused estimate's lag (0.06 rad of shaft angle); the counted lines
+    lag 0.3 s, and fuzzy4 on them gets worse with it (0.37 -> 0.52 % at 0.7 N, 60 mm/s)."""
+    assert _rms(True, 0.7, 0.06, "counting") > _rms(False, 0.7, 0.06, "counting")
