@@ -29,6 +29,11 @@ WS = Path(__file__).resolve().parents[2]
     (["sweep", "--speeds", "0.06,0.5"], "speeds (m/s) = 0.5 is outside [0.001, 0.3]"),
     (["sweep", "--period", "0"], "period (s) = 0 is outside"),
     (["step", "--estimator", "median"], "--estimator: invalid choice: 'median'"),
+    (["step", "--set", "estimator.count_widow=0.1"], "--set estimator.count_widow: unknown estimator setting (known: "),
+    (["robust", "--set", "controller.kp=-1"], "--set controller.kp = -1.0 is below its limit 0.0"),
+    (["step", "--set", "controller.target_speed=0.1"], "--set controller.target_speed: the runs set it themselves (--speed)"),
+    (["demo", "--set", "estimator.method=fused"], "--set estimator.method: the runs set it themselves (--estimator)"),
+    (["tune", "--controller", "pi", "--set", "controller.runout_feedforward=2"], "runout_feedforward must be true or false"),
     (["robust", "--estimator", "fusion"], "--estimator: invalid choice: 'fusion'"),
 ])  # fmt: skip
 def test_an_experiment_verb_refuses_a_bad_argument_with_exit_2(

@@ -112,25 +112,35 @@ def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("profile", "method"), [("ideal", "kalman"), ("testbed", "counting"), ("testbed", "fused")]
+    ("profile", "method", "runout"),
+    [
+        ("ideal", "kalman", False),
+        ("testbed", "counting", False),
+        ("testbed", "fused", False),
+        ("testbed", "fused", True),
+    ],
 )
 def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
-    tmp_path: Path, profile: str, method: str
+    tmp_path: Path, profile: str, method: str, runout: bool
 ) -> None:
     """The same scenario (fuzzy4, 0.7 N, 60 mm/s, seed 0, the shipped look-up table) run in
     one process through the core alone and through the full graph in lockstep, on each plant
     profile (the test-bed's graph runs the counting estimator; and the fused one, which reads
-    the encoder reader's rollers/joint_states besides the edges). Stated tolerance: the true
+    the driven shaft's angle besides the edges; and with the run-out feed-forward, which reads
+    both shafts' angles). Stated tolerance: the true
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
     from mts_bringup.graph.files import config_dir
     from mts_core.estimation.lut import load_lut
     from mts_core.simulation.closed_loop import run_closed_loop
 
-    seconds = 2.0
+    # the whole sheet for the fused estimate: an edge on a sample instant went one way in the
+    # graph (integer ns) and the other in the core (floats) from 2.0 s on, 7e-5 m/s apart
+    seconds = 4.5 if method == "fused" else 2.0
     res = run_recorded(
         tmp_path,
         {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0", "profile": profile, "estimator": method},
+        overrides={"fuzzy_controller": {"runout_feedforward": runout}},
         max_sim_time=seconds,
         settle_after=0.0,
     )
@@ -145,6 +155,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
         config_file=str(CORE_DATA / "plant.yaml"),
         profile=profile,
         estimator=method,
+        controller_overrides={"runout_feedforward": runout},
     )
     t_core = np.round(np.array(core.estimated_t) * 1e9).astype(np.int64)
     t_graph = np.round(graph.t * 1e9).astype(np.int64)

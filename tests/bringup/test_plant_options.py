@@ -118,3 +118,23 @@ def test_robust_draws_the_plants_uncertain_parameters(tmp_path: Path) -> None:
     creep = [float(x["contact.creep_coefficient"]) for x in rows]
     assert len(set(creep)) == 3 and all(0.50 < c < 0.66 for c in creep), creep
     assert (tmp_path / "out" / "plant.yaml").read_text() == twin.read_text()
+
+
+def test_set_estimator_and_controller_settings_change_a_core_run_and_are_recorded(tmp_path: Path) -> None:
+    """--set estimator.count_window=0.1 (the paper's window is 0.5 s) makes fuzzy2 converge on
+    the test-bed's counted lines (about 10 % -> 0.34 % steady RMS); the settings are written
+    into the run directory and every sample's run_hash changes with them."""
+    base = ["robust", "--controller", "fuzzy2", "--samples", "1", "--profile", "testbed", "--workers", "1"]
+    outs = {k: tmp_path / k for k in ("paper", "short")}
+    r = mts(*base, "--out", str(outs["paper"]))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = mts(*base, "--set", "estimator.count_window=0.1", "--set", "controller.runout_feedforward=false",
+            "--out", str(outs["short"]))  # fmt: skip
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    paper, short = row(outs["paper"]), row(outs["short"])
+    assert float(paper["true_steady_rms_pct"]) > 2.0
+    assert float(short["true_steady_rms_pct"]) < 1.0
+    assert paper["run_hash"] != short["run_hash"]
+    assert not (outs["paper"] / "settings.yaml").exists()
+    text = (outs["short"] / "settings.yaml").read_text()
+    assert "count_window: 0.1" in text and "runout_feedforward: false" in text

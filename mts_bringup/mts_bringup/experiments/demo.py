@@ -23,8 +23,10 @@ from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
     add_run_arguments,
+    law_overrides,
     parse_args,
     print_plant_notes,
+    record_settings,
     run_arguments,
 )
 from mts_bringup.outputs import run_dir
@@ -61,6 +63,7 @@ def _demo(ns: argparse.Namespace) -> int:
     t_verb = time.monotonic()
     out = run_dir("demo", ns.out, ns.overwrite)
     plant_file = None if ns.rig else ns.plant.record(out)
+    record_settings(ns, out)
     args = run_arguments(ns, ns.controller, plant_file)
     print(
         f"mts demo: {'rig' if ns.rig else f'simulated rig ({ns.profile} profile)'}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s target, "
@@ -75,6 +78,7 @@ def _demo(ns: argparse.Namespace) -> int:
             progress=Progress("feeding one sheet"),
             quiet=not ns.verbose,
             domain=domain,
+            overrides=law_overrides(ns),
         )
     if not result.completed:
         print(

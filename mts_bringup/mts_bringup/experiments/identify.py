@@ -319,7 +319,7 @@ def record_parser() -> argparse.ArgumentParser:
 
 def record(argv: list[str]) -> int:
     p = record_parser()
-    ns = parse_args(p, argv)
+    ns = parse_args(p, argv, laws=False)
     return guarded("identify record", lambda: _record(ns))
 
 

@@ -128,7 +128,9 @@ def add_plant_options(
         dest="plant_set",
         help="repeatable: one plant parameter by its dotted SI name (SECTION one of "
         f"{', '.join(SECTIONS)}; or profile=ideal|testbed), over --plant's value, e.g. "
-        "--set contact.creep_coefficient=0.5 (not " + ", ".join(sorted(conditions)) + ": the runs set them)",
+        "--set contact.creep_coefficient=0.5 (not " + ", ".join(sorted(conditions)) + ": the runs set them); "
+        "or an estimator or controller setting by its node parameter's name, e.g. --set estimator.count_window=0.1, "
+        "--set controller.runout_feedforward=true",
     )
     p.set_defaults(plant_default_profile=default, plant_conditions=dict(conditions))
 
@@ -214,8 +216,10 @@ def plant_input(ns: argparse.Namespace) -> PlantInput:
     given = ns.plant_file is not None
     if given and getattr(ns, "rig", False):
         raise ValueError("--plant is sim only: on --rig the plant is the rig")
-    if ns.plant_set and getattr(ns, "rig", False):
-        raise ValueError("--set is sim only: on --rig the plant is the rig")
+    if any(not k.startswith(LAW_SECTIONS) for k in parse_plant_set(ns.plant_set)) and getattr(
+        ns, "rig", False
+    ):
+        raise ValueError("--set of a plant parameter is sim only: on --rig the plant is the rig")
     source = Path(ns.plant_file).expanduser().absolute() if given else data_file("plant.yaml")
     base = load_plant_config(source)
     uncertainty = load_uncertainty(source)
@@ -223,7 +227,7 @@ def plant_input(ns: argparse.Namespace) -> PlantInput:
         text = source.read_text(encoding="utf-8")
     except OSError as e:  # gone since it loaded
         raise ValueError(f"{source}: cannot read plant config: {e}") from None
-    sets = parse_plant_set(ns.plant_set)
+    sets = {k: v for k, v in parse_plant_set(ns.plant_set).items() if not k.startswith(LAW_SECTIONS)}
     for key in sets:
         if key in ns.plant_conditions:
             raise ValueError(
@@ -240,13 +244,103 @@ def plant_input(ns: argparse.Namespace) -> PlantInput:
     return PlantInput(source, text, given, tuple(sets.items()), config, uncertainty)
 
 
-def parse_args(p: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+# --set sections that are not the plant's: the estimator's and the controller's settings, by
+# the names of the line_velocity_estimator's and fuzzy_controller's parameters
+LAW_SECTIONS = ("estimator.", "controller.")
+# controller settings each run sets itself, with what sets them
+CONTROLLER_CONDITIONS = {"controller": "--controller", "target_speed": "--speed", "normal_force": "--force"}
+ESTIMATOR_CONDITIONS = {"method": "--estimator"}
+
+
+def law_settings(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The estimator's and the controller's settings among --set's items, by their node
+    parameters' names, checked as those parameters check them (an unknown name lists the
+    known ones; a bad value names its limit) and as the core configs do: (estimator,
+    controller), name -> value. ValueError with the reason."""
+    from mts_core.control import ControllerConfig
+    from mts_core.control.config import NODE_SETTINGS
+    from mts_core.estimation.counting import estimator_from_params, estimator_settings
+    from mts_core.estimation.estimator import EstimatorConfig
+    from mts_core.estimation.lut import LineTable
+    from mts_core.fields import described
+    from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
+
+    sets = parse_plant_set(items)
+    out: dict[str, dict[str, Any]] = {"estimator": {}, "controller": {}}
+    known = {
+        "estimator": estimator_settings(),
+        "controller": {
+            d.name: d
+            for d in described(ControllerConfig, NODE_SETTINGS)
+            if d.name not in CONTROLLER_CONDITIONS
+        },
+    }
+    for key, value in sets.items():
+        section, _, name = key.partition(".")
+        if section not in out:
+            continue
+        conditions = CONTROLLER_CONDITIONS if section == "controller" else ESTIMATOR_CONDITIONS
+        if name in conditions:
+            raise ValueError(f"--set {key}: the runs set it themselves ({conditions[name]})")
+        d = known[section].get(name)
+        if d is None:
+            raise ValueError(
+                f"--set {key}: unknown {section} setting (known: {', '.join(sorted(known[section]))})"
+            )
+        try:
+            out[section][name] = d.check(value)
+        except ValueError as e:
+            raise ValueError(f"--set {section}.{e}") from None
+    table = LineTable.uniform(N_LINES, NOMINAL_PITCH, FIRST_LINE, LINE_THICKNESS)
+    try:  # the model's own limits (one setting against another)
+        estimator_from_params(EstimatorConfig(table=table), "kalman", out["estimator"])
+        reason = ControllerConfig(**out["controller"]).check()
+    except ValueError as e:
+        reason = str(e)
+    if reason is not None:
+        raise ValueError(f"--set: {reason}")
+    return out["estimator"], out["controller"]
+
+
+def law_overrides(ns: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """The node parameters a graph run of ``ns`` sets from --set estimator.* / controller.*."""
+    out: dict[str, dict[str, Any]] = {}
+    if ns.estimator_params:
+        out["line_velocity_estimator"] = dict(ns.estimator_params)
+    if ns.controller_params:
+        out["fuzzy_controller"] = dict(ns.controller_params)
+    return out
+
+
+def record_settings(ns: argparse.Namespace, out: Path) -> Path | None:
+    """Write ``out/settings.yaml``, the estimator and controller settings --set gave the
+    runs (beside plant.yaml: every input of a run in its directory); None when none were."""
+    if not (ns.estimator_params or ns.controller_params):
+        return None
+    import yaml
+
+    path = out / "settings.yaml"
+    doc = {"estimator": dict(ns.estimator_params), "controller": dict(ns.controller_params)}
+    path.write_text("# --set estimator.* / controller.* of this run (node parameter names)\n"
+                    + yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")  # fmt: skip
+    return path
+
+
+def parse_args(p: argparse.ArgumentParser, argv: list[str], laws: bool = True) -> argparse.Namespace:
     """``p.parse_args(argv)``, then the plant options resolved (plant_input): ``ns.plant``
-    and ``ns.profile`` set; a bad plant file or --set value ends the verb here with
-    ``PROG: reason`` on stderr and exit status 2, before anything is written."""
+    and ``ns.profile`` set, and --set's estimator and controller settings
+    (``ns.estimator_params``, ``ns.controller_params``); a bad plant file or --set value ends
+    the verb here with ``PROG: reason`` on stderr and exit status 2, before anything is
+    written. ``laws`` False: the verb runs no estimator or controller of its own settings
+    (a sweep, the paper's fixed set, the identification protocol), and --set of one is refused
+    rather than ignored."""
     ns = p.parse_args(argv)
     try:
         ns.plant = plant_input(ns)
+        ns.estimator_params, ns.controller_params = law_settings(ns.plant_set)
+        if not laws and (ns.estimator_params or ns.controller_params):
+            given = sorted(k for k in parse_plant_set(ns.plant_set) if k.startswith(LAW_SECTIONS))
+            raise ValueError(f"--set {given[0]}: {p.prog} runs its own estimator and controller settings")
     except ValueError as e:
         p.exit(2, f"{p.prog}: {e}\n")
     ns.profile = ns.plant.config.profile

@@ -144,7 +144,7 @@ def main(argv: list[str]) -> int:
             "profile": "each figure's own: ideal and testbed",
         },
     )
-    ns = parse_args(p, argv)
+    ns = parse_args(p, argv, laws=False)
     return guarded("paper", lambda: _paper(ns))
 
 

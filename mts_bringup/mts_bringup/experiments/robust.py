@@ -38,6 +38,7 @@ from mts_bringup.experiments.options import (
     add_plant_options,
     number,
     parse_args,
+    record_settings,
 )
 
 # (column, label, scale to the plotted unit, unit)
@@ -149,7 +150,8 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
         profile=ns.profile,
         estimator=ns.estimator,
         seconds=ns.seconds,
-        controller_params=params,
+        controller_params=tuple({**ns.controller_params, **dict(params)}.items()),
+        estimator_params=tuple(ns.estimator_params.items()),
     )
     return monte_carlo_set(ns.samples, ns.seed, base, uncertain=uncertain_of(ns))
 
@@ -168,6 +170,7 @@ def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> tuple[Path, Pa
     if ns.engine == "graph" and ns.cluster:
         raise UsageError("--cluster runs the core engine; the graph engine runs here, one run after another")
     out = batch_dir(kind, ns.out, ns.overwrite, ns.resume, argv)
+    record_settings(ns, out)
     return out, ns.plant.record(out)
 
 

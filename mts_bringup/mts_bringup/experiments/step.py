@@ -24,8 +24,10 @@ from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
     add_run_arguments,
+    law_overrides,
     parse_args,
     print_plant_notes,
+    record_settings,
     run_arguments,
 )
 from mts_bringup.outputs import run_dir
@@ -186,6 +188,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
 
     out = run_dir("step", ns.out, ns.overwrite)
     plant_file = None if ns.rig else ns.plant.record(out)  # every run's plant
+    record_settings(ns, out)
     print_plant_notes("step", ns)
     bar = Progress(f"step ({len(names)} runs)")
     results: dict[str, dict[str, Any]] = {}
@@ -204,6 +207,7 @@ def _step(ns: argparse.Namespace, names: list[str]) -> int:
                 rig=ns.rig,
                 domain=domain,
                 sim_seconds=sc.seconds_at(ns.speed) if timed else None,
+                overrides=law_overrides(ns),
             )
             title = f"{name}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s, {ns.profile} profile"
             runs[name] = load_run(res.bag)

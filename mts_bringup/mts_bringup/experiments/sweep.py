@@ -196,7 +196,7 @@ def main(argv: list[str]) -> int:
     )
     add_overwrite_option(p)
     add_batch_options(p)
-    ns = parse_args(p, argv)
+    ns = parse_args(p, argv, laws=False)
     forces, speeds = ns.forces, ns.speeds
     return guarded("sweep", lambda: _sweep(ns, forces, speeds, argv))
 

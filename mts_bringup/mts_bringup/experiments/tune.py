@@ -306,7 +306,7 @@ def _verify(
 
     from mts_core.analysis.report import summarize
     from mts_core.analysis.series import load_run
-    from mts_core.experiment import Experiment, run_experiment
+    from mts_core.experiment import Experiment, closed_loop_run, run_experiment
 
     from mts_bringup.experiments.batch.graph_check import plant_file_for
     from mts_bringup.experiments.common import run_recorded
@@ -341,15 +341,18 @@ def _verify(
                     }.items()
                 )
             ),
-            controller_params=params,
+            controller_params=tuple({**ns.controller_params, **dict(params)}.items()),
+            estimator=ns.estimator,
+            estimator_params=tuple(ns.estimator_params.items()),
         )
         exp = replace(exp, seed=0)
         core = run_experiment(exp, str(plant_file))
-        trace = _core_trace(exp, plant_file)
+        trace = closed_loop_run(exp, str(plant_file))
         run_out = out / "verify" / f"sample{r['sample']:05d}"
         fresh_output(run_out, overwrite=True)  # an earlier --verify of this batch
         run_out.mkdir(parents=True, exist_ok=True)
-        node_params = {k: v for k, v in node.items() if k != "controller"}
+        node_params = {**ns.controller_params, **{k: v for k, v in node.items() if k != "controller"}}
+        graph_args = {"estimator": ns.estimator} if ns.estimator else {}
         res = run_recorded(
             run_out,
             {
@@ -359,10 +362,12 @@ def _verify(
                 "seed": "0",
                 "profile": ns.profile,
                 "plant_file": str(plant_file_for(exp, str(plant_file), run_out)),
+                **graph_args,
             },
             overrides={
                 "sim_plant": {"mu_roller": mu, "mu_guide": mu_g, "grammage": 1e3 * g},
                 "fuzzy_controller": node_params,
+                **({"line_velocity_estimator": dict(ns.estimator_params)} if ns.estimator_params else {}),
             },
             sim_seconds=ns.seconds,
             settle_after=0.0,
@@ -398,26 +403,3 @@ def _verify(
         f"({out / 'verify.csv'}; the summary figures differ by where each run's measured window ends)"
     )
     return 0 if all(math.isfinite(r["max_sheet_speed_diff_mps"]) for r in report) else 1
-
-
-def _core_trace(exp: Any, plant_file: Path) -> Any:
-    """The core run of ``exp`` with its samples (what run_experiment reduces to metrics)."""
-    from mts_core.estimation.lut import load_lut
-    from mts_core.experiment import PROFILE_ESTIMATOR
-    from mts_core.simulation.closed_loop import run_closed_loop
-
-    return run_closed_loop(
-        exp.controller,
-        normal_force=exp.normal_force,
-        target=exp.target,
-        seconds=exp.seconds,
-        seed=exp.seed,
-        period=exp.period,
-        table=load_lut(exp.table),
-        config_file=str(plant_file),
-        profile=exp.profile,
-        estimator=PROFILE_ESTIMATOR[exp.profile],
-        plant_overrides={"sheet.model": exp.sheet_model, **dict(exp.plant)},
-        controller_overrides=dict(exp.controller_params),
-        scenario=exp.scenario,
-    )

@@ -12,6 +12,7 @@ ROS parameters). The range is the one a user may set; the dataclass's own checks
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any
@@ -51,6 +52,33 @@ class Described:
     lo: float | None
     hi: float | None
     choices: tuple[str, ...] | None
+
+    def check(self, value: Any) -> Any:
+        """``value`` as this setting takes it (of the default's type; an integer for a real
+        setting becomes a float), or ValueError naming the setting and its limit."""
+        kind = type(self.default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ValueError(f"{self.name} must be true or false, got {value!r}")
+            return value
+        if kind in (int, float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{self.name} must be a number, got {value!r}")
+            if kind is int and not isinstance(value, int):
+                raise ValueError(f"{self.name} must be an integer, got {value!r}")
+            value = kind(value)
+            if not math.isfinite(value):
+                raise ValueError(f"{self.name} must be finite, got {value}")
+            if self.lo is not None and value < self.lo:
+                raise ValueError(f"{self.name} = {value} is below its limit {self.lo}")
+            if self.hi is not None and value > self.hi:
+                raise ValueError(f"{self.name} = {value} is above its limit {self.hi}")
+            return value
+        if not isinstance(value, str):
+            value = str(value)
+        if self.choices is not None and value not in self.choices:
+            raise ValueError(f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}")
+        return value
 
 
 def described(cls: type, names: Sequence[str]) -> list[Described]:

@@ -30,6 +30,7 @@ import math
 from typing import Any
 
 from mts_core.control import Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
+from mts_core.control.config import NODE_SETTINGS
 from mts_core.control.stage import ControllerStage
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
 from rclpy.node import Node
@@ -57,11 +58,7 @@ from mts_nodes.framework import (
 
 # the ControllerConfig settings the node exposes, default, unit, range and meaning from the
 # config's fields; the safety limits only tighten at runtime (Param.safer)
-CONFIG_PARAMS = (
-    "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
-    "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
-    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "runout_feedforward", "runout_limit",
-)  # fmt: skip
+CONFIG_PARAMS = NODE_SETTINGS  # mts_core.control.config: the settings exposed, one list
 SAFER = {"stale_timeout": "lower", "max_speed": "lower", "min_quality": "higher"}
 
 PARAMS = [

@@ -41,7 +41,14 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from mts_core.estimation.counting import METHODS, CountingConfig, make_estimator
+from mts_core.estimation.counting import (
+    COUNTING_SETTINGS,
+    FILTER_FIELDS,
+    FUSED_FIELDS,
+    METHODS,
+    CountingConfig,
+    make_estimator,
+)
 from mts_core.estimation.estimator import Estimate, EstimatorConfig, uncalibrated
 from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable, LutError, load_lut
@@ -70,19 +77,10 @@ from mts_nodes.framework import (
 )
 
 BACKENDS = ("sim", "gpio")
+# the estimator's settings the node exposes as parameters (FILTER_FIELDS, COUNTING_SETTINGS,
+# FUSED_FIELDS) are the core's (mts_core.estimation.counting.estimator_settings), their
+# defaults, units, ranges and meanings from its fields (changeable while running)
 
-# the EstimatorConfig settings the node exposes as parameters of the same names, their
-# defaults, units, ranges and meanings from the config's fields (changeable while running)
-FILTER_FIELDS = (
-    "sensor_spacing", "spot_size", "pulse_fraction", "filter", "jerk_psd", "position_noise", "timing_noise",
-    "alpha", "gate_sigma", "gate_min", "leave_periods", "lost_timeout", "v_max",
-)  # fmt: skip
-
-# the FusedConfig settings (method fused), likewise
-FUSED_FIELDS = (
-    "slow_channel", "roller_radius", "scale_prior", "runout_prior", "edge_noise", "scale_walk", "offset_walk",
-    "learn_runout", "accel_filter", "encoder_stale",
-)  # fmt: skip
 # a method or fused setting changed: a new core (it reads the next sheet from its first edge)
 CORE_PARAMS = frozenset({"method", "count_window", "count_filter", *FUSED_FIELDS})
 
@@ -100,9 +98,7 @@ PARAMS = [
     Param("method", "kalman", "velocity computation: kalman (edge timestamps into a Kalman filter), counting "
           "(the paper's: lines counted over count_window, low-passed) or fused (the driven roller's encoder, "
           "rollers/surface_speeds' driven_angle, fitted to the line edges; docs/estimator.md)", choices=METHODS),
-    Param("count_window", 0.5, "s, counting: window the lines are counted over", lo=1e-3, hi=10.0),
-    Param("count_filter", 0.05, "s, counting: low-pass time constant on velocity and acceleration",
-          lo=1e-4, hi=10.0),
+    *[Param(d.name, d.default, d.description, lo=d.lo, hi=d.hi) for d in COUNTING_SETTINGS],
     *params_of(EstimatorConfig, FILTER_FIELDS),
     *params_of(FusedConfig, FUSED_FIELDS),
     Param("direction_from_rollers", True, "the driving roller's direction (rollers/surface_speeds) decides "
@@ -119,6 +115,10 @@ class LineVelocityEstimator(SensorDriver):
         self._joined_seen = 0  # the current core's joined_sheets already reported
         self._joined_total = 0  # those of the cores replaced (time reset, method change)
         self._joined_open = False
+        # the sim path's pairing of a sample's edges with the encoders before it (method fused)
+        self._edges_t = -float("inf")  # s, the last sample answered
+        self._encoder_t = -float("inf")  # s, the latest encoder sample read
+        self._pending: tuple[float, list[tuple[float, int, bool]], Any] | None = None
         self._last_header = -float("inf")
         self._clock_gate = InputGate(self.diag, "nonfinite_edge_stamp", "backwards_edge_array",
                                      far="far_edge_array_stamp", clock=self.get_clock())  # fmt: skip
@@ -233,11 +233,15 @@ class LineVelocityEstimator(SensorDriver):
         if not math.isfinite(angle):
             self.diag.count("nonfinite_driven_angle")
             return
-        stage.on_encoder(
-            stamp_to_sec(msg.header.stamp), angle, float(msg.driven) / self.params["roller_radius"]
-        )
+        t = stamp_to_sec(msg.header.stamp)
+        stage.on_encoder(t, angle, float(msg.driven) / self.params["roller_radius"])
+        self._encoder_t = max(self._encoder_t, t)
+        if self._pending is not None and self._encoder_t >= self._edges_t:
+            pending, self._pending = self._pending, None
+            self._answer(*pending)
 
     def _replace_core(self, est: Any) -> None:
+        self._edges_t = self._encoder_t = -float("inf")  # a new core pairs from its first sample
         self._joined_total += self._joined_seen
         self._joined_seen = 0
         self.est = est
@@ -285,7 +289,24 @@ class LineVelocityEstimator(SensorDriver):
             edges.append((te, int(e.sensor), bool(e.rising)))
         if self.estimator_stage is None:  # cleaned up under a message in flight
             return
-        self.pub.publish(self._msg(self.estimator_stage.on_sample(t_k, edges), msg.header.stamp))
+        if self._pending is not None:  # the encoder sample it waited for never came
+            self.diag.count("encoder_sample_late")
+            self._answer(*self._pending)
+        self._pending = None
+        if self.params["method"] == "fused" and self._encoder_t < self._edges_t:
+            # the fused estimate of sample k reads the encoders of sample k - 1, in the graph as
+            # in the core loop: held until their message (it comes after the plant's edges of
+            # k - 1, on another topic, so it may come after these) has been read
+            self._pending = (t_k, edges, msg.header.stamp)
+            return
+        self._answer(t_k, edges, msg.header.stamp)
+
+    def _answer(self, t_k: float, edges: list[tuple[float, int, bool]], stamp: Any) -> None:
+        """One sample's edges through the stage, and its sheet/state."""
+        if self.estimator_stage is None:
+            return
+        self._edges_t = t_k
+        self.pub.publish(self._msg(self.estimator_stage.on_sample(t_k, edges), stamp))
         self._count_drops()
 
     def _on_poll(self) -> None:

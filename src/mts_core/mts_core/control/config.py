@@ -156,6 +156,15 @@ class ControllerConfig:
         return None
 
 
+# the settings the fuzzy_controller node exposes as parameters of the same names (generated
+# from the fields), and a user may set (--set controller.NAME=VALUE)
+NODE_SETTINGS = (
+    "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
+    "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
+    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "runout_feedforward", "runout_limit",
+)  # fmt: skip
+
+
 @dataclass
 class ControlStep:
     """One step's result: the fields of mts_interfaces/ControllerState (SI), plus why the

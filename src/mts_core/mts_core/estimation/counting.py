@@ -39,6 +39,7 @@ from typing import Any
 
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate, Estimator, EstimatorConfig, _features
 from mts_core.estimation.fused import FusedConfig, FusedEstimator
+from mts_core.fields import Described, described
 
 METHODS = ("kalman", "counting", "fused")
 TIME_EPS = 1e-9  # s, two instants this close are the same DAQ sample
@@ -257,8 +258,30 @@ def make_estimator(
 
 
 # the estimator's settings by the names the line_velocity_estimator node's parameters give
-# them: EstimatorConfig's fields, the counting window and filter, FusedConfig's fields
+# them (its parameters are generated from these): EstimatorConfig's settings, the counting
+# window and filter, FusedConfig's settings
+FILTER_FIELDS = (
+    "sensor_spacing", "spot_size", "pulse_fraction", "filter", "jerk_psd", "position_noise", "timing_noise",
+    "alpha", "gate_sigma", "gate_min", "leave_periods", "lost_timeout", "v_max",
+)  # fmt: skip
+FUSED_FIELDS = (
+    "slow_channel", "roller_radius", "scale_prior", "runout_prior", "edge_noise", "scale_walk", "offset_walk",
+    "learn_runout", "rate_angle", "accel_filter", "encoder_stale",
+)  # fmt: skip
 COUNTING_PARAMS = {"count_window": "window", "count_filter": "filter_time"}
+COUNTING_SETTINGS = (
+    Described("count_window", 0.5, "s, counting: window the lines are counted over", "s", 1e-3, 10.0, None),
+    Described("count_filter", 0.05, "s, counting: low-pass time constant on velocity and acceleration", "s",
+              1e-4, 10.0, None),
+)  # fmt: skip
+
+
+def estimator_settings() -> dict[str, Described]:
+    """Every setting of the estimator a user may set, by its node parameter's name."""
+    out = {d.name: d for d in described(EstimatorConfig, FILTER_FIELDS)}
+    out.update({d.name: d for d in COUNTING_SETTINGS})
+    out.update({d.name: d for d in described(FusedConfig, FUSED_FIELDS)})
+    return out
 
 
 def estimator_from_params(

@@ -53,6 +53,10 @@ LINE_METHODS = ("counting", "kalman")
 # the scale's standard deviation, relative, below which the estimate is a measurement (the
 # Kalman line filter's rule for its speed: 1 %)
 SCALE_CONFIDENCE = 0.01
+# s: an edge this close to an encoder sample is at it (an edge on the DAQ's 1 kHz grid falls on
+# the 500 Hz sample instants; the graph carries times as integer nanoseconds, the core as
+# floats, and a tie must not go one way in one and the other in the other)
+TIME_EPS = 1e-9
 MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encoder's max_window)
 
 
@@ -220,13 +224,14 @@ class FusedEstimator:
         """The shaft angle at ``t`` between two encoder samples (None: no sample after it yet,
         or ``t`` older than those kept)."""
         enc = self._enc
-        if len(enc) < 2 or t > enc[-1][0]:
+        if len(enc) < 2 or t > enc[-1][0] + TIME_EPS:
             return None
         for i in range(len(enc) - 1, 0, -1):  # the edge is one of the newest
             t0, a0, _ = enc[i - 1]
             t1, a1, _ = enc[i]
-            if t0 <= t <= t1:
-                return a0 + (a1 - a0) * (t - t0) / (t1 - t0)
+            if t0 - TIME_EPS <= t <= t1 + TIME_EPS:
+                w = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
+                return a0 + (a1 - a0) * w
             if t0 < t:
                 break
         return None
@@ -262,7 +267,7 @@ class FusedEstimator:
     def _fit_ready(self) -> None:
         while self._queue:
             t, sensor, x = self._queue[0]
-            if self._enc and t > self._enc[-1][0]:
+            if self._enc and t > self._enc[-1][0] + TIME_EPS:
                 return  # its angle is not known yet
             self._queue.popleft()
             theta = self._angle_at(t)
