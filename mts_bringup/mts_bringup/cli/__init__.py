@@ -46,6 +46,10 @@ VERBS: dict[str, tuple[str, str]] = {
         "mts_bringup.experiments.tune",
         "optuna tunes a controller's gains or rule base against a robust Monte Carlo objective",
     ),
+    "envelope": (
+        "mts_bringup.experiments.envelope",
+        "controllers and estimators over force x speed: steady, whole-sheet and registration heat maps",
+    ),
     "identify": (
         "mts_bringup.experiments.identify",
         "record the identification protocol and fit the test-bed plant to a rig's bags",

@@ -103,6 +103,10 @@ class ControllerConfig:
         0.7, "slipmap: the normal force the position adjuster is set to", "N", 0.0, 100.0
     )
     ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
+    slip_feedforward: bool = setting(
+        False, "every law starts from the slip map's roller speed for the target at normal_force (the "
+        "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
+    )  # fmt: skip
     # off by default: its phase is that of the fused estimate's lag (0.06 rad of shaft angle); on
     # the counted lines' 0.3 s it makes fuzzy4 worse (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
     runout_feedforward: bool = setting(
@@ -161,7 +165,8 @@ class ControllerConfig:
 NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
-    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "runout_feedforward", "runout_limit",
+    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "slip_feedforward", "runout_feedforward",
+    "runout_limit",
 )  # fmt: skip
 
 

@@ -7,8 +7,9 @@ import math
 from pathlib import Path
 
 from mts_core.control.config import ControllerConfig, ControlStep, RollersLike, SheetLike
-from mts_core.control.laws import Law, LawInputs, LawState, make_law
+from mts_core.control.laws import Law, LawInputs, LawState, make_law, slip_map_files
 from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
+from mts_core.control.slipmap import SlipMap
 from mts_core.data import data_dir
 from mts_core.values import finite
 
@@ -27,6 +28,7 @@ class Controller:
         if reason is not None:
             raise ValueError(reason)
         self.law: Law = make_law(self.config, self._rule_base_dir(self.config))
+        self.slip_map = self._slip_map(self.config)
         # the driving roller's run-out, learned by shaft angle: the roller's, kept across
         # resets and law changes
         self.runout = RunoutFeedforward(self.config.runout_limit)
@@ -35,6 +37,13 @@ class Controller:
     @staticmethod
     def _rule_base_dir(cfg: ControllerConfig) -> Path:
         return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
+
+    @classmethod
+    def _slip_map(cls, cfg: ControllerConfig) -> SlipMap | None:
+        """The slip map of ``slip_feedforward`` (None when off); ValueError naming the file."""
+        if not cfg.slip_feedforward:
+            return None
+        return SlipMap.load(slip_map_files(cfg, cls._rule_base_dir(cfg))[0])
 
     # ------------------------------------------------------------------ configuration
     def reconfigure(self, config: ControllerConfig) -> None:
@@ -46,7 +55,8 @@ class Controller:
         if reason is not None:
             raise ValueError(reason)
         law = make_law(config, self._rule_base_dir(config))  # its files read afresh
-        self.config, self.law = config, law
+        slip_map = self._slip_map(config)
+        self.config, self.law, self.slip_map = config, law, slip_map
         self.runout.limit = config.runout_limit
         if not law.holds_trim:  # the open loop starts without a trim
             self.state.trim = 0.0
@@ -129,6 +139,8 @@ class Controller:
         law = self.law
         target = cfg.target_speed
         ff = law.feedforward(cfg, target)
+        if self.slip_map is not None:  # the map's roller speed for the target at the adjuster's force
+            ff = self.slip_map.roller_speed(cfg.normal_force, target)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
             self.invalid_inputs += 1

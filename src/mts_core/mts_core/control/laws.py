@@ -78,7 +78,7 @@ class Law:
     def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
         """The files :meth:`from_config` reads for ``cfg``: a result computed with the law is
         valid while none of them changed (mts_core.experiment.Experiment.key hashes them)."""
-        return []
+        return slip_map_files(cfg, rule_base_dir) if cfg.slip_feedforward else []
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         """m/s, the roller speed before the trim."""
@@ -156,7 +156,7 @@ class Fuzzy2(Fuzzy):
 
     @classmethod
     def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-        return [rule_base_dir / cfg.fuzzy2_file]
+        return [rule_base_dir / cfg.fuzzy2_file, *super().input_files(cfg, rule_base_dir)]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel]
@@ -173,10 +173,15 @@ class Fuzzy4(Fuzzy):
 
     @classmethod
     def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-        return [rule_base_dir / cfg.fuzzy4_file]
+        return [rule_base_dir / cfg.fuzzy4_file, *super().input_files(cfg, rule_base_dir)]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel, x.driven_error, x.driven_accel]
+
+
+def slip_map_files(cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+    """The slip map ``cfg`` names (slip_map_file, else the shipped one in rule_base_dir)."""
+    return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
 
 
 class SlipMapLaw(Law):
@@ -191,7 +196,7 @@ class SlipMapLaw(Law):
 
     @classmethod
     def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-        return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
+        return slip_map_files(cfg, rule_base_dir)
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
         return self.slip_map.roller_speed(cfg.normal_force, target)

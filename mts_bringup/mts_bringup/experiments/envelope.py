@@ -1,0 +1,268 @@
+"""``mts envelope``: controllers and estimators over the operating envelope (core engine).
+
+Every combination of --controllers and --estimators runs one sheet at each point of
+--forces x --speeds (normal force N x target sheet speed m/s), at each of --seeds (the plant's
+seed: the sheet's printed pattern and the rig's noise), through the core-only,
+graph-equivalent loop as a batch (every core, or --cluster; --resume continues one). The
+figures are the TRUE sheet speed's: steady RMS (the last 40 % of the measured window),
+whole-sheet RMS (from 0.5 s after the first line is read until the tail leaves the nip) and
+the registration error (the sheet's position against one moving at the target, peak, over
+the whole sheet). A point meets when every seed's steady RMS <= --steady-bar and whole-sheet
+RMS <= --whole-bar.
+
+Writes DIR/envelope.csv and .parquet (one row per run), DIR/points.csv (per combination and
+point: the worst over the seeds, and whether it meets), DIR/envelope_CONTROLLER_ESTIMATOR.png
+(heat maps of the three figures over force x speed, the worst seed's, each cell's value
+written, a cell that meets framed) and DIR/worst.csv (each combination's worst points).
+--verify N runs N of the results again as recorded lockstep graph runs (best and worst in
+turn) and reports the difference (verify.csv). --set applies estimator and controller
+settings (by their node parameters' names) to every run; --plant the plant file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from mts_bringup.errors import UsageError, guarded
+from mts_bringup.experiments.batch.graph_check import verify_on_graph
+from mts_bringup.experiments.batch.options import add_batch_options
+from mts_bringup.experiments.batch.tables import write_table
+from mts_bringup.experiments.options import (
+    FORCE_RANGE,
+    TARGET_SPEED_RANGE,
+    add_overwrite_option,
+    add_plant_options,
+    number,
+    number_list,
+    parse_args,
+)
+from mts_bringup.experiments.robust import add_verify_option, controller_list, mc_dir, run_mc
+
+FORCES = "0.1,0.3,0.5,0.7,1.0"  # N
+SPEEDS = "0.03,0.06,0.09,0.12,0.15"  # m/s
+# (column, label, scale to the plotted unit, unit): the heat maps' figures
+FIGURES = (
+    ("true_steady_rms_pct", "steady RMS", 1.0, "%"),
+    ("true_whole_rms_pct", "whole-sheet RMS", 1.0, "%"),
+    ("true_whole_position_error_m", "registration error (whole sheet)", 1e3, "mm"),
+)
+LABELS = ("controller", "estimator", "normal_force_n", "target_speed_mps", "seed")
+METRICS = (
+    "true_steady_rms_pct",
+    "true_steady_mean_pct",
+    "true_whole_rms_pct",
+    "true_whole_mean_pct",
+    "true_whole_position_error_m",
+    "true_slip_pct",
+    "completed",
+)
+COLUMNS = LABELS + METRICS + ("run_hash",)
+
+
+def estimator_list(text: str) -> list[str]:
+    """An argparse ``type``: comma-separated estimator methods, at least one, no repeats."""
+    from mts_core.estimation.counting import METHODS
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in METHODS]
+    if not names or bad or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"--estimators {text!r}: each once, of {', '.join(METHODS)}")
+    return names
+
+
+def seed_list(text: str) -> list[int]:
+    one = number("seed", 0, 2**31 - 1, integer=True)
+    seeds = [int(one(x.strip())) for x in text.split(",") if x.strip()]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"--seeds {text!r}: at least one, each once")
+    return seeds
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(
+        prog="mts envelope", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--controllers", type=controller_list, default="fuzzy2,fuzzy4",
+                   help="controllers, comma-separated (default fuzzy2,fuzzy4)")  # fmt: skip
+    p.add_argument("--estimators", type=estimator_list, default="fused,counting",
+                   help="estimator methods, comma-separated: kalman, counting, fused (default fused,counting)")  # fmt: skip
+    p.add_argument("--forces", type=number_list("forces (N)", *FORCE_RANGE), default=FORCES,
+                   help=f"normal forces, N (default {FORCES})")  # fmt: skip
+    p.add_argument("--speeds", type=number_list("speeds (m/s)", *TARGET_SPEED_RANGE), default=SPEEDS,
+                   help=f"target sheet speeds, m/s (default {SPEEDS})")  # fmt: skip
+    p.add_argument("--seeds", type=seed_list, default="0", help="plant seeds, comma-separated (default 0)")
+    p.add_argument("--steady-bar", type=number("steady bar (%)", 0.0, 100.0), default=0.3,
+                   help="a point meets with steady RMS at or below this, %% (default 0.3)")  # fmt: skip
+    p.add_argument("--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5,
+                   help="... and whole-sheet RMS at or below this, %% (default 0.5)")  # fmt: skip
+    p.add_argument("--worst", type=number("worst", 0, 1000, integer=True), default=5,
+                   help="worst points listed per combination (default 5)")  # fmt: skip
+    add_plant_options(
+        p,
+        "plant profile: testbed (the paper's rig: its sensing chain, run-out, adjuster, drag; default) or ideal",
+        default="testbed",
+        conditions={"contact.normal_force": "--forces", "sheet.model": "rigid in an envelope"},
+    )
+    add_batch_options(p)
+    add_verify_option(p, "re-run this many results (best and worst steady RMS in turn) as recorded "
+                         "lockstep graph runs and report the difference (verify.csv; default 0)")  # fmt: skip
+    p.add_argument(
+        "--out", type=Path, default=None, help="batch directory (default runs/<timestamp>-envelope)"
+    )
+    add_overwrite_option(p)
+    ns = parse_args(p, argv)
+    return guarded("envelope", lambda: _envelope(ns, argv))
+
+
+def experiments_of(ns: argparse.Namespace) -> list[Any]:
+    """One experiment per controller, estimator, force, speed and seed, in that order."""
+    from mts_core.experiment import Experiment
+
+    out = []
+    for c in ns.controllers:
+        for e in ns.estimators:
+            for f in ns.forces:
+                for v in ns.speeds:
+                    for seed in ns.seeds:
+                        labels = {"controller": c, "estimator": e, "normal_force_n": f,
+                                  "target_speed_mps": v, "seed": seed}  # fmt: skip
+                        out.append(
+                            Experiment(
+                                controller=c,
+                                estimator=e,
+                                normal_force=f,
+                                target=v,
+                                seed=seed,
+                                profile=ns.profile,
+                                controller_params=tuple(sorted(ns.controller_params.items())),
+                                estimator_params=tuple(sorted(ns.estimator_params.items())),
+                                extra=labels,
+                            )  # fmt: skip
+                        )
+    return out
+
+
+def _num(r: dict[str, Any], key: str) -> float:
+    v = r.get(key)
+    return math.nan if v is None else float(v)
+
+
+def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) -> list[dict[str, Any]]:
+    """Per combination and point: the worst over its seeds of each figure, and whether every
+    seed meets both bars (a run that did not complete never does)."""
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in LABELS[:4]), []).append(r)
+    out = []
+    for key, runs in groups.items():
+        row: dict[str, Any] = dict(zip(LABELS[:4], key, strict=True))
+        row["seeds"] = len(runs)
+        for col, *_ in FIGURES:
+            vals = [abs(_num(r, col)) for r in runs]
+            row[col] = max(vals) if all(math.isfinite(v) for v in vals) else math.nan
+        row["meets"] = all(
+            bool(r.get("completed"))
+            and _num(r, "true_steady_rms_pct") <= steady_bar
+            and _num(r, "true_whole_rms_pct") <= whole_bar
+            for r in runs
+        )
+        out.append(row)
+    return out
+
+
+def plot_envelope(
+    points: list[dict[str, Any]], controller: str, estimator: str, out: Path, title: str
+) -> Path:
+    """Heat maps of the three figures over force x speed for one combination."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Rectangle
+
+    sel = [p for p in points if p["controller"] == controller and p["estimator"] == estimator]
+    forces = sorted({p["normal_force_n"] for p in sel})
+    speeds = sorted({p["target_speed_mps"] for p in sel})
+    at = {(p["normal_force_n"], p["target_speed_mps"]): p for p in sel}
+    met = sum(p["meets"] for p in sel)
+    fig, axes = plt.subplots(1, len(FIGURES), figsize=(5.2 * len(FIGURES), 4.4), constrained_layout=True)
+    for ax, (col, label, scale, unit) in zip(axes, FIGURES, strict=True):
+        grid = np.array(
+            [[scale * at[(f, v)][col] if (f, v) in at else np.nan for v in speeds] for f in forces]
+        )
+        finite = grid[np.isfinite(grid) & (grid > 0)]
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (1e-3, 1.0)
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis_r",
+                       norm=LogNorm(vmin=max(lo, 1e-4), vmax=max(hi, lo * 1.01, 1e-4)))  # fmt: skip
+        for i, f in enumerate(forces):
+            for j, v in enumerate(speeds):
+                val = grid[i, j]
+                ax.text(j, i, "n/a" if not np.isfinite(val) else f"{val:.2g}", ha="center", va="center",
+                        fontsize=8, color="white" if np.isfinite(val) and val > np.sqrt(lo * hi) else "black")  # fmt: skip
+                if (f, v) in at and at[(f, v)]["meets"]:
+                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="red", lw=2))
+        ax.set_xticks(range(len(speeds)), [f"{1e3 * v:.0f}" for v in speeds])
+        ax.set_yticks(range(len(forces)), [f"{f:g}" for f in forces])
+        ax.set_xlabel("target sheet speed (mm/s)")
+        ax.set_ylabel("normal force (N)")
+        ax.set_title(f"{label} ({unit}), worst seed")
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    fig.suptitle(
+        f"{controller}, estimator {estimator}: {title}; {met} of {len(sel)} points meet (red frames)"
+    )
+    path = out / f"envelope_{controller}_{estimator}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _envelope(ns: argparse.Namespace, argv: list[str]) -> int:
+    out, plant_file = mc_dir("envelope", ns, argv)
+    exps = experiments_of(ns)
+    t0 = time.monotonic()
+    rows = run_mc(ns, exps, out, plant_file, f"envelope ({len(exps)} runs, {ns.engine} engine)")
+    wall = time.monotonic() - t0
+    if not rows:
+        raise UsageError("no runs")
+    write_table(rows, COLUMNS, out / "envelope")
+    points = point_rows(rows, ns.steady_bar, ns.whole_bar)
+    write_table(points, list(points[0]), out / "points")
+    bars = f"steady <= {ns.steady_bar:g} %, whole sheet <= {ns.whole_bar:g} %"
+    title = f"{ns.profile} profile, seeds {','.join(map(str, ns.seeds))}, {bars}"
+    print(f"{len(rows)} runs in {wall:.1f} s; a point meets when every seed has {bars}")
+    worst: list[dict[str, Any]] = []
+    figures = []
+    for c in ns.controllers:
+        for e in ns.estimators:
+            sel = [p for p in points if p["controller"] == c and p["estimator"] == e]
+            met = sum(p["meets"] for p in sel)
+            bad = sorted(
+                sel,
+                key=lambda p: (
+                    -(p["true_whole_rms_pct"] if math.isfinite(p["true_whole_rms_pct"]) else math.inf)
+                ),
+            )
+            worst += bad[: ns.worst]
+            print(f"{c:<9} {e:<9} {met:3d} of {len(sel)} points meet; worst: " + "; ".join(
+                f"{p['normal_force_n']:g} N {1e3 * p['target_speed_mps']:.0f} mm/s "
+                f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} %"
+                for p in bad[: min(ns.worst, 3)] if not p["meets"]
+            ))  # fmt: skip
+            figures.append(plot_envelope(points, c, e, out, title))
+    if worst:
+        write_table(worst, list(worst[0]), out / "worst")
+    print(f"results: {out / 'envelope.csv'} (and .parquet), {out / 'points.csv'}, {out / 'worst.csv'}")
+    print("figures: " + ", ".join(str(f) for f in figures))
+    if ns.verify and ns.engine == "core":
+        report = verify_on_graph(exps, rows, ns.verify, out, str(plant_file))
+        largest = max((abs(float(point["true_steady_rms_pct_diff"])) for point in report), default=0.0)
+        print(
+            f"verify: {len(report)} graph runs, max |steady RMS core - graph| {largest:.1e} % ({out / 'verify.csv'})"
+        )
+    return 0
