@@ -152,6 +152,24 @@ def test_paper_reproduces_its_claims_in_one_report(tmp_path: Path) -> None:
     claims = list(csv.DictReader(open(tmp_path / "claims.csv")))
     assert {c["figure"] for c in claims} == {"5", "7", "9", "10", "11", "12", "13"}
     assert all(c["holds"] in ("yes", "n/a") for c in claims), [c for c in claims if c["holds"] == "no"]
+    # each tested claim says what it is: the seven trend and open-loop claims hold for any
+    # positive creep law (model-consistency checks); each reproduction names where it fails
+    tested = [c for c in claims if c["holds"] != "n/a"]
+    consistency = [c for c in tested if c["kind"] == "model-consistency check"]
+    assert len(consistency) == 7 and {c["figure"] for c in consistency} == {"5", "7", "9"}
+    for c in tested:
+        assert c["kind"] and c["fails_when"], c
+    att = {(r["row"], r["controller"]): r for r in csv.DictReader(open(tmp_path / "attribution.csv"))}
+    # Fig. 11 comes from the counting window: W = 0.1 s converges, W = 0.5 s does not, with
+    # every rig effect off too
+    assert float(att[("W = 0.1 s", "fuzzy2")]["true_steady_rms_pct"]) < 1.0
+    assert float(att[("W = 0.5 s", "fuzzy2")]["true_steady_rms_pct"]) > 3.0
+    everything_off = next(k for k in att if k[0].startswith("all of those off") and k[1] == "fuzzy2")
+    assert float(att[everything_off]["true_steady_rms_pct"]) > 3.0
+    # run-out is most of fuzzy4's residual on the paper's rig
+    base = float(att[("all test-bed effects on (the paper's rig)", "fuzzy4")]["true_steady_rms_pct"])
+    assert float(att[("run-out off", "fuzzy4")]["true_steady_rms_pct"]) < 0.5 * base
+    assert len(list(csv.DictReader(open(tmp_path / "envelope.csv")))) == 75
     rows = list(csv.DictReader(open(tmp_path / "controllers.csv")))
     assert len(rows) == 15 and {r["controller"] for r in rows} == {
         "open_loop",
@@ -161,6 +179,7 @@ def test_paper_reproduces_its_claims_in_one_report(tmp_path: Path) -> None:
         "slipmap",
     }
     page = (tmp_path / "report.html").read_text()
+    assert "Attribution: which mechanism produces Figs. 11 and 13" in page and "Beside Fig. 13" in page
     for img in (
         "fig5.png",
         "fig7.png",

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import html
+import math
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,8 @@ from typing import Any
 from mts_core.control import CONTROLLERS
 
 from mts_bringup.errors import UsageError, guarded
+from mts_bringup.experiments import paper_attribution as attribution
+from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import Progress, write_json
 from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
 from mts_bringup.outputs import run_dir
@@ -167,6 +170,7 @@ def _paper(ns: argparse.Namespace) -> int:
     table = str(config_dir() / "line_lut.csv")
     t_wall = time.monotonic()
     groups = _experiments(1.0, 3.0, table)
+    groups.update(attribution.experiments(table, out / "attribution", groups["fig7"]))
     total = sum(len(g) for g in groups.values())
     bar = Progress(f"mts paper ({total} runs, core engine)")
     done_before = 0
@@ -182,11 +186,20 @@ def _paper(ns: argparse.Namespace) -> int:
 
     claims: list[dict[str, Any]] = []
 
-    def claim(fig: str, text: str, measured: str, holds: bool | None) -> None:
+    def claim(
+        fig: str, text: str, measured: str, holds: bool | None, kind: str = "", fails: str = ""
+    ) -> None:
+        """``kind``: a reproduction (it could have failed on this plant: ``fails`` says where
+        it does) or a model-consistency check (it holds by construction of the model)."""
         claims.append(
-            {"figure": fig, "claim": text, "paper": PAPER[fig], "measured": measured,
-             "holds": "n/a" if holds is None else ("yes" if holds else "no")}
+            {"figure": fig, "claim": text, "kind": kind, "paper": PAPER[fig], "measured": measured,
+             "holds": "n/a" if holds is None else ("yes" if holds else "no"), "fails_when": fails}
         )  # fmt: skip
+
+    att = {name: attribution.by_row(results[name]) for name in ("effects", "window", "rules")}
+    creep = ("model-consistency check", "cannot fail under the creep law: slip falls with the normal force and "
+             "rises with speed for any positive creep coefficient and exponent; it checks the plant's "
+             "implementation, not the rig")  # fmt: skip
 
     # Fig. 5: both sheet models, the plant's true slip
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
@@ -194,8 +207,8 @@ def _paper(ns: argparse.Namespace) -> int:
         rows = results[f"fig5_{model}"]
         _plot_sweep(ax, rows, "true_slip_mps", f"simulated slip, {model} sheet (ideal profile)")
         falls, rises, text = _trend(rows, "true_slip_mps")
-        claim("5", f"slip falls with normal force ({model} sheet)", text, falls)
-        claim("5", f"slip rises with roller speed ({model} sheet)", text, rises)
+        claim("5", f"slip falls with normal force ({model} sheet)", text, falls, *creep)
+        claim("5", f"slip rises with roller speed ({model} sheet)", text, rises, *creep)
     fig.savefig(out / "fig5.png", dpi=110)
     plt.close(fig)
 
@@ -208,8 +221,8 @@ def _paper(ns: argparse.Namespace) -> int:
     fig.savefig(out / "fig7.png", dpi=110)
     plt.close(fig)
     falls, rises, text = _trend(tb, "slip_mps")
-    claim("7", "measured slip on the test-bed falls with normal force", text, falls)
-    claim("7", "measured slip on the test-bed rises with roller speed", text, rises)
+    claim("7", "measured slip on the test-bed falls with normal force", text, falls, *creep)
+    claim("7", "measured slip on the test-bed rises with roller speed", text, rises, *creep)
     larger = sum(
         r["slip_mps"] > ideal[(r["normal_force_n"], r["roller_speed_mps"])]["true_slip_mps"] for r in tb
     )
@@ -217,6 +230,14 @@ def _paper(ns: argparse.Namespace) -> int:
     drag = sum(
         r["true_slip_mps"] > ideal[(r["normal_force_n"], r["roller_speed_mps"])]["true_slip_mps"] for r in tb
     )
+    without = {
+        label: sum(
+            r["slip_mps"] > ideal[(r["normal_force_n"], r["roller_speed_mps"])]["true_slip_mps"]
+            for r in results["fig7_ablation"]
+            if r["ablation"] == label
+        )
+        for label, _ in attribution.FIG7_ABLATIONS
+    }
     claim(
         "7",
         "measured slip on the test-bed is larger than the simulated slip",
@@ -225,6 +246,15 @@ def _paper(ns: argparse.Namespace) -> int:
         f"test-bed differs by a median {100 * sorted(err)[len(err) // 2]:.0f} % (the counted lines' "
         "resolution over a 3 s run)",
         larger > len(tb) // 2,
+        "reproduction, through what loads the nip",
+        "measured slip larger, in conditions of "
+        + str(len(tb))
+        + ", with "
+        + "; ".join(f"{label}: {n}" for label, n in without.items())
+        + f". Pass mark: more than {len(tb) // 2}, the paper's 'show larger magnitudes' read as a majority "
+        "of the conditions, its weakest reading. The claim rests on what loads the nip (the encoders' "
+        "drag, the adjuster making the force follow the run-out), not on the sensors' resolution the "
+        "paper blames: with every effect off and the counted lines kept it fails",
     )
 
     # Figs. 9, 10, 11, 13: time series (graph-equivalent core runs)
@@ -246,21 +276,31 @@ def _paper(ns: argparse.Namespace) -> int:
     r9 = ctl[("ideal", "open_loop")]
     claim("9", "open loop at 0.7 N, 60 mm/s the sheet runs slower than the rollers",
           f"true slip {100 * r9['true_slip_mps'] / r9['roller_speed_mean_mps']:.2f} % of roller speed; "
-          f"sheet {1e3 * r9['true_sheet_speed_mean_mps']:.2f} mm/s", r9["true_slip_mps"] > 0)  # fmt: skip
+          f"sheet {1e3 * r9['true_sheet_speed_mean_mps']:.2f} mm/s", r9["true_slip_mps"] > 0,
+          "model-consistency check", "cannot fail: any positive creep coefficient makes the sheet slower "
+          "than the rollers under a driving torque")  # fmt: skip
     r10 = ctl[("ideal", "fuzzy2")]
     claim("10", "fuzzy2 converges on the ideal plant (RMS <= 0.3 % over the steady window)",
           f"true sheet speed RMS {r10['true_steady_rms_pct']:.3f} %, mean {r10['true_steady_mean_pct']:+.3f} %",
-          r10["true_steady_rms_pct"] <= 0.3)  # fmt: skip
+          r10["true_steady_rms_pct"] <= 0.3, "reproduction",
+          f"fails on the test-bed's counted lines (Fig. 11: RMS {ctl[('testbed (paper' + chr(39) + 's sensing)', 'fuzzy2')]['true_steady_rms_pct']:.2f} %)")  # fmt: skip
     r11 = ctl[("testbed (paper's sensing)", "fuzzy2")]
     claim("11", "fuzzy2 does not converge on the test-bed (RMS >= 1 % or p-p >= 3 %)",
           f"RMS {r11['true_steady_rms_pct']:.2f} %, p-p {r11['true_steady_pp_pct']:.2f} %",
-          r11["true_steady_rms_pct"] >= 1.0 or r11["true_steady_pp_pct"] >= 3.0)  # fmt: skip
+          r11["true_steady_rms_pct"] >= 1.0 or r11["true_steady_pp_pct"] >= 3.0,
+          "reproduction, through the counting window",
+          "the window alone produces it: " + ", ".join(
+              f"W = {w:g} s {att['window'][(f'W = {w:g} s', 'fuzzy2')]['true_steady_rms_pct']:.2f} %"
+              for w in attribution.WINDOWS) + "; with every rig effect off and W = 0.5 s "
+          f"{att['effects'][(attribution.EFFECTS[-1][0], 'fuzzy2')]['true_steady_rms_pct']:.2f} %. The paper "
+          "does not state its window; 0.5 s is argued from resolution (docs/estimator.md)")  # fmt: skip
     r13 = ctl[("testbed (paper's sensing)", "fuzzy4")]
     claim("13", "fuzzy4 converges on the test-bed (RMS <= 0.5 %, |mean| <= 0.2 %, with the tail RMS <= 0.5 %)",
           f"RMS {r13['true_steady_rms_pct']:.3f} %, mean {r13['true_steady_mean_pct']:+.3f} %, "
           f"with the tail {r13['true_sheet_rms_pct']:.3f} %",
           r13["true_steady_rms_pct"] <= 0.5 and abs(r13["true_steady_mean_pct"]) <= 0.2
-          and r13["true_sheet_rms_pct"] <= 0.5)  # fmt: skip
+          and r13["true_sheet_rms_pct"] <= 0.5, "reproduction, mostly through the gain", _fig13_fails(
+              att, r13, attribution.envelope_counts(results["envelope"])))  # fmt: skip
 
     # Fig. 12: the output surfaces
     from mts_core.fuzzy import evaluator, load_rule_base
@@ -281,7 +321,9 @@ def _paper(ns: argparse.Namespace) -> int:
     )
 
     with open(out / "claims.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=["figure", "claim", "paper", "measured", "holds"])
+        w = csv.DictWriter(
+            f, fieldnames=["figure", "claim", "kind", "paper", "measured", "holds", "fails_when"]
+        )
         w.writeheader()
         w.writerows(claims)
     cols = ["true_steady_mean_pct", "true_steady_rms_pct", "true_steady_pp_pct", "true_steady_position_error_m",
@@ -301,7 +343,11 @@ def _paper(ns: argparse.Namespace) -> int:
         out / "summary.json",
         {"claims": claims, "plant_file": str(ns.plant.source), "wall_time_s": time.monotonic() - t_wall},
     )
-    _html(out, claims, results["controllers"])
+    att_rows = [r for name in ("effects", "window", "rules") for r in results[name]]
+    write_table(att_rows, ["row", "controller", *ATT_COLS], out / "attribution")
+    write_table(results["envelope"], ["controller", "estimator", "normal_force_n", "target_speed_mps", *ATT_COLS],
+                out / "envelope")  # fmt: skip
+    _html(out, claims, results["controllers"], att, results["envelope"])
     held = sum(c["holds"] == "yes" for c in claims)
     tested = sum(c["holds"] != "n/a" for c in claims)
     for entry in claims:
@@ -312,7 +358,40 @@ def _paper(ns: argparse.Namespace) -> int:
     return 0 if held == tested else 1
 
 
-def _html(out: Path, claims: list[dict[str, Any]], controllers: list[dict[str, Any]]) -> None:
+# the figures of the attribution tables (true sheet speed)
+ATT_COLS = ("true_steady_rms_pct", "true_steady_mean_pct", "true_steady_pp_pct", "true_whole_rms_pct")
+
+
+def _fig13_fails(att: dict[str, Any], r13: dict[str, Any], counts: dict[tuple[str, str], int]) -> str:
+    """Where Fig. 13's claim fails, and what produces its pass."""
+    rules = {row: r["true_steady_rms_pct"] for (row, _), r in att["rules"].items()}
+    eq = next(v for k, v in rules.items() if k.startswith("fuzzy2 at fuzzy4"))
+    no_acc = next(v for k, v in rules.items() if "acceleration rules" in k)
+    no_vel = next(v for k, v in rules.items() if "velocity rules" in k)
+    fuzzy2 = att["effects"][(attribution.EFFECTS[0][0], "fuzzy2")]["true_steady_rms_pct"]
+    off = att["effects"][("run-out off", "fuzzy4")]["true_steady_rms_pct"]
+    base = r13["true_steady_rms_pct"]
+    share = 100.0 * (1.0 - (off / base) ** 2) if base > 0 else float("nan")
+    return (
+        f"most of the step from fuzzy2's {fuzzy2:.2f} % is the lower error gain (fuzzy2 at fuzzy4's gain "
+        f"{eq:.2f} %); the driven roller's acceleration rules take it the rest of the way (fuzzy4 without "
+        f"them {no_acc:.2f} %: fails), its velocity rules do nothing here (without them {no_vel:.3f} %). "
+        f"Run-out is {share:.0f} % of the residual's variance (run-out off: {off:.3f} %). It fails over the "
+        f"whole sheet ({r13['true_whole_rms_pct']:.2f} % from 0.5 s after the first line: blind while the "
+        f"window fills) and off this point: over the 25-point envelope fuzzy4 on the counted lines meets "
+        f"steady <= 0.3 % and whole sheet <= 0.5 % at {counts.get(('fuzzy4', 'counting'), 0)} points; on "
+        f"the fused estimate fuzzy2 at {counts.get(('fuzzy2', 'fused'), 0)}, fuzzy4 at "
+        f"{counts.get(('fuzzy4', 'fused'), 0)} (docs/estimator.md)"
+    )
+
+
+def _html(
+    out: Path,
+    claims: list[dict[str, Any]],
+    controllers: list[dict[str, Any]],
+    att: dict[str, Any],
+    envelope: list[dict[str, Any]],
+) -> None:
     e = html.escape
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>mts paper</title><style>"
@@ -331,12 +410,13 @@ def _html(out: Path, claims: list[dict[str, Any]], controllers: list[dict[str, A
     for fig_no, images in figs.items():
         parts.append(f"<h2>Fig. {fig_no}</h2><blockquote>{e(PAPER[fig_no])}</blockquote>")
         parts += [f"<p><img src='{img}'></p>" for img in images]
-        parts.append("<table><tr><th>claim</th><th>measured</th><th>holds</th></tr>")
+        parts.append("<table><tr><th>claim</th><th>kind</th><th>measured</th><th>holds</th>"
+                     "<th>where it would fail</th></tr>")  # fmt: skip
         for c in claims:
             if c["figure"] == fig_no:
                 parts.append(
-                    f"<tr><td>{e(c['claim'])}</td><td>{e(c['measured'])}</td>"
-                    f"<td class='{c['holds']}'>{c['holds']}</td></tr>"
+                    f"<tr><td>{e(c['claim'])}</td><td>{e(c['kind'])}</td><td>{e(c['measured'])}</td>"
+                    f"<td class='{c['holds']}'>{c['holds']}</td><td>{e(c['fails_when'])}</td></tr>"
                 )
         parts.append("</table>")
     parts.append(
@@ -351,8 +431,57 @@ def _html(out: Path, claims: list[dict[str, Any]], controllers: list[dict[str, A
             f"<td>{r['true_steady_rms_pct']:.3f}</td><td>{r['true_steady_pp_pct']:.3f}</td>"
             f"<td>{1e6 * r['true_steady_position_error_m']:.0f}</td><td>{r['true_sheet_rms_pct']:.3f}</td></tr>"
         )
-    parts.append("</table></body></html>")
+    parts.append("</table>")
+    parts += _attribution_html(att, envelope)
+    parts.append("</body></html>")
     (out / "report.html").write_text("\n".join(parts), encoding="utf-8")
+
+
+def _attribution_html(att: dict[str, Any], envelope: list[dict[str, Any]]) -> list[str]:
+    """The attribution tables and the envelope beside Fig. 13."""
+    e = html.escape
+    parts = [
+        "<h2>Attribution: which mechanism produces Figs. 11 and 13</h2><p>True sheet speed, 0.7 N, 60 mm/s, "
+        "test-bed profile, the counted lines (W = 0.5 s) unless the row says otherwise. steady: RMS over the "
+        "steady window; whole: RMS from 0.5 s after the first line until the tail leaves the nip.</p>"
+    ]
+    for name, title in (("effects", "each test-bed effect off in turn"), ("window", "the counting window"),
+                        ("rules", "equal-gain rule bases and fuzzy4's rule groups")):  # fmt: skip
+        rows = att[name]
+        labels = list(dict.fromkeys(row for row, _ in rows))
+        ctls = list(dict.fromkeys(c for _, c in rows))
+        parts.append(f"<h3>{e(title)}</h3><table><tr><th></th>"
+                     + "".join(f"<th>{c} steady %</th><th>{c} whole %</th>" for c in ctls) + "</tr>")  # fmt: skip
+        for label in labels:
+            cells = "".join(
+                f"<td>{rows[(label, c)]['true_steady_rms_pct']:.3f}</td><td>{rows[(label, c)]['true_whole_rms_pct']:.3f}</td>"
+                if (label, c) in rows
+                else "<td></td><td></td>"
+                for c in ctls
+            )
+            parts.append(f"<tr><td>{e(label)}</td>{cells}</tr>")
+        parts.append("</table>")
+    parts.append("<h2>Beside Fig. 13: the envelope (0.1-1.0 N x 30-150 mm/s, seed 0)</h2><p>steady RMS % / "
+                 "whole-sheet RMS %; green: both bars met (0.3 %, 0.5 %). Fig. 13 is one point of it (0.7 N, "
+                 "60 mm/s). <code>mts envelope</code> runs any grid with heat maps.</p>")  # fmt: skip
+    combos = list(dict.fromkeys((r["controller"], r["estimator"]) for r in envelope))
+    for c, est in combos:
+        sel = {(r["normal_force_n"], r["target_speed_mps"]): r for r in envelope
+               if r["controller"] == c and r["estimator"] == est}  # fmt: skip
+        forces = sorted({k[0] for k in sel})
+        speeds = sorted({k[1] for k in sel})
+        parts.append(f"<h3>{e(c)}, {e(est)}</h3><table><tr><th>N \\ mm/s</th>"
+                     + "".join(f"<th>{1e3 * v:.0f}</th>" for v in speeds) + "</tr>")  # fmt: skip
+        for f in forces:
+            tds = []
+            for v in speeds:
+                r = sel[(f, v)]
+                st, wh = (float(r.get(k, math.nan)) for k in ("true_steady_rms_pct", "true_whole_rms_pct"))
+                ok = bool(r.get("completed")) and st <= 0.3 and wh <= 0.5
+                tds.append(f"<td class='{'yes' if ok else 'no'}'>{st:.2f} / {wh:.2f}</td>")
+            parts.append(f"<tr><td>{f:g}</td>{''.join(tds)}</tr>")
+        parts.append("</table>")
+    return parts
 
 
 if __name__ == "__main__":
