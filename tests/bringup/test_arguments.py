@@ -34,6 +34,8 @@ WS = Path(__file__).resolve().parents[2]
     (["step", "--set", "controller.target_speed=0.1"], "--set controller.target_speed: the runs set it themselves (--speed)"),
     (["demo", "--set", "estimator.method=fused"], "--set estimator.method: the runs set it themselves (--estimator)"),
     (["tune", "--controller", "pi", "--set", "controller.runout_feedforward=2"], "runout_feedforward must be true or false"),
+    (["sweep", "--set", "controller.kp=1"], "--set controller.kp: mts sweep runs its own controller settings"),
+    (["paper", "--set", "estimator.count_window=0.1"], "--set estimator.count_window: mts paper runs its own estimator"),
     (["robust", "--estimator", "fusion"], "--estimator: invalid choice: 'fusion'"),
 ])  # fmt: skip
 def test_an_experiment_verb_refuses_a_bad_argument_with_exit_2(

@@ -326,21 +326,25 @@ def record_settings(ns: argparse.Namespace, out: Path) -> Path | None:
     return path
 
 
-def parse_args(p: argparse.ArgumentParser, argv: list[str], laws: bool = True) -> argparse.Namespace:
+def parse_args(
+    p: argparse.ArgumentParser, argv: list[str], laws: bool = True, controller: bool = True
+) -> argparse.Namespace:
     """``p.parse_args(argv)``, then the plant options resolved (plant_input): ``ns.plant``
     and ``ns.profile`` set, and --set's estimator and controller settings
     (``ns.estimator_params``, ``ns.controller_params``); a bad plant file or --set value ends
     the verb here with ``PROG: reason`` on stderr and exit status 2, before anything is
     written. ``laws`` False: the verb runs no estimator or controller of its own settings
-    (a sweep, the paper's fixed set, the identification protocol), and --set of one is refused
-    rather than ignored."""
+    (the paper's fixed set, the identification protocol), and --set of one is refused rather
+    than ignored; ``controller`` False: the same for the controller's alone (a sweep runs the
+    open loop, its estimator the user's)."""
     ns = p.parse_args(argv)
     try:
         ns.plant = plant_input(ns)
         ns.estimator_params, ns.controller_params = law_settings(ns.plant_set)
-        if not laws and (ns.estimator_params or ns.controller_params):
-            given = sorted(k for k in parse_plant_set(ns.plant_set) if k.startswith(LAW_SECTIONS))
-            raise ValueError(f"--set {given[0]}: {p.prog} runs its own estimator and controller settings")
+        refused = LAW_SECTIONS if not laws else ("controller.",) if not controller else ()
+        given = sorted(k for k in parse_plant_set(ns.plant_set) if refused and k.startswith(refused))
+        if given:
+            raise ValueError(f"--set {given[0]}: {p.prog} runs its own {given[0].partition('.')[0]} settings")
     except ValueError as e:
         p.exit(2, f"{p.prog}: {e}\n")
     ns.profile = ns.plant.config.profile

@@ -26,8 +26,10 @@ from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import Progress, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
     SEED_RANGE,
+    add_estimator_option,
     add_overwrite_option,
     add_plant_options,
+    law_overrides,
     number,
     number_list,
     parse_args,
@@ -79,6 +81,8 @@ def core_rows(
             seconds=ns.sim_seconds,
             period=ns.period,
             table=str(config_dir() / "line_lut.csv"),
+            estimator=ns.estimator,
+            estimator_params=tuple(sorted(ns.estimator_params.items())),
         )
         for f, v in conditions
     ]
@@ -194,9 +198,10 @@ def main(argv: list[str]) -> int:
         default=0.05,
         help="rig: accepted force error, N",
     )
+    add_estimator_option(p)
     add_overwrite_option(p)
     add_batch_options(p)
-    ns = parse_args(p, argv, laws=False)
+    ns = parse_args(p, argv, controller=False)
     forces, speeds = ns.forces, ns.speeds
     return guarded("sweep", lambda: _sweep(ns, forces, speeds, argv))
 
@@ -248,6 +253,8 @@ def _sweep_runs(
         run_out = out / "runs" / f"f{force:g}_v{speed * 1e3:g}"
         run_out.mkdir(parents=True, exist_ok=True)
         args = {"controller": "open_loop", "target_speed": str(speed)}
+        if ns.estimator:
+            args["estimator"] = ns.estimator
         if not ns.rig:
             args.update(
                 normal_force=str(force),
@@ -265,6 +272,7 @@ def _sweep_runs(
             before_run=before,
             settle_after=0.0,
             domain=domain,
+            overrides=law_overrides(ns),
         )
         run = load_run(res.bag)
         s = summarize(run, res.bag, target=speed)
