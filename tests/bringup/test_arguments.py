@@ -35,6 +35,8 @@ WS = Path(__file__).resolve().parents[2]
     (["demo", "--set", "estimator.method=fused"], "--set estimator.method: the runs set it themselves (--estimator)"),
     (["tune", "--controller", "pi", "--set", "controller.runout_feedforward=2"], "runout_feedforward must be true or false"),
     (["sweep", "--set", "controller.kp=1"], "--set controller.kp: mts sweep runs its own controller settings"),
+    (["robust", "--set", "controller.control_period=0.004"], "--set controller.control_period: the runs set it themselves (the plant's sample period)"),
+    (["tune", "--controller", "pi", "--set", "controller.kp=1"], "--set controller.kp: mts tune tunes it"),
     (["paper", "--set", "estimator.count_window=0.1"], "--set estimator.count_window: mts paper runs its own estimator"),
     (["robust", "--estimator", "fusion"], "--estimator: invalid choice: 'fusion'"),
 ])  # fmt: skip

@@ -35,9 +35,13 @@ def test_envelope_writes_the_grid_its_points_and_heat_maps_and_resumes(tmp_path:
     png = out / "envelope_fuzzy2_fused.png"
     assert png.stat().st_size > 10_000
     first = (out / "envelope.csv").read_text()
+    stored = {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")}
+    assert len(stored) == 2
     r = mts(*GRID, "--out", str(out), "--resume", timeout=300, cwd=WS)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert (out / "envelope.csv").read_text() == first
+    # nothing ran again: every stored result is the one the first batch wrote
+    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")} == stored
 
 
 @pytest.mark.graph

@@ -152,11 +152,11 @@ def test_paper_reproduces_its_claims_in_one_report(tmp_path: Path) -> None:
     claims = list(csv.DictReader(open(tmp_path / "claims.csv")))
     assert {c["figure"] for c in claims} == {"5", "7", "9", "10", "11", "12", "13"}
     assert all(c["holds"] in ("yes", "n/a") for c in claims), [c for c in claims if c["holds"] == "no"]
-    # each tested claim says what it is: the seven trend and open-loop claims hold for any
+    # each tested claim says what it is: the simulated trends and the open loop hold for any
     # positive creep law (model-consistency checks); each reproduction names where it fails
     tested = [c for c in claims if c["holds"] != "n/a"]
     consistency = [c for c in tested if c["kind"] == "model-consistency check"]
-    assert len(consistency) == 7 and {c["figure"] for c in consistency} == {"5", "7", "9"}
+    assert len(consistency) == 5 and {c["figure"] for c in consistency} == {"5", "9"}
     for c in tested:
         assert c["kind"] and c["fails_when"], c
     att = {(r["row"], r["controller"]): r for r in csv.DictReader(open(tmp_path / "attribution.csv"))}
@@ -170,6 +170,7 @@ def test_paper_reproduces_its_claims_in_one_report(tmp_path: Path) -> None:
     base = float(att[("all test-bed effects on (the paper's rig)", "fuzzy4")]["true_steady_rms_pct"])
     assert float(att[("run-out off", "fuzzy4")]["true_steady_rms_pct"]) < 0.5 * base
     assert len(list(csv.DictReader(open(tmp_path / "envelope.csv")))) == 75
+    assert len(list(csv.DictReader(open(tmp_path / "fig7_ablation.csv")))) == 64
     rows = list(csv.DictReader(open(tmp_path / "controllers.csv")))
     assert len(rows) == 15 and {r["controller"] for r in rows} == {
         "open_loop",

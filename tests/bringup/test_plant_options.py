@@ -138,3 +138,18 @@ def test_set_estimator_and_controller_settings_change_a_core_run_and_are_recorde
     assert not (outs["paper"] / "settings.yaml").exists()
     text = (outs["short"] / "settings.yaml").read_text()
     assert "count_window: 0.1" in text and "runout_feedforward: false" in text
+
+
+def test_an_estimator_setting_no_method_of_the_run_reads_is_said(capsys: pytest.CaptureFixture[str]) -> None:
+    from mts_bringup.experiments.options import add_estimator_option
+
+    p = argparse.ArgumentParser(prog="mts x")
+    add_plant_options(p, "profile")
+    add_estimator_option(p)
+    parse_args(p, ["--profile", "testbed", "--set", "estimator.rate_angle=0.2"])
+    assert (
+        "--set estimator.rate_angle is the fused method's; the runs use counting" in capsys.readouterr().out
+    )
+    parse_args(p, ["--profile", "testbed", "--estimator", "fused", "--set", "estimator.rate_angle=0.2",
+                   "--set", "estimator.count_window=0.2"])  # fmt: skip
+    assert "note" not in capsys.readouterr().out  # fused reads both (its slow channel counts lines)

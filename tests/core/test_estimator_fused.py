@@ -15,7 +15,7 @@ from mts_core.estimation.fused import FusedConfig, FusedEstimator
 from mts_core.estimation.lut import LineTable
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.lines import generate
-from mts_core.simulation.edges import constant_speed, edges
+from mts_core.simulation.edges import add_specks, constant_speed, edges
 
 R = 0.010  # m, the driven roller's nominal radius
 T = 0.002  # s, the sample period
@@ -46,6 +46,9 @@ def _run(
     fused: FusedConfig | None = None,
     encoder_until: float = math.inf,
     est: FusedEstimator | None = None,
+    specks: tuple[float, ...] = (),
+    t0: float = 0.0,
+    theta0: float = 0.0,
 ) -> tuple[FusedEstimator, np.ndarray, np.ndarray, np.ndarray]:
     """One sheet at ``speed`` through the stage, as the core loop wires it; returns the
     estimator and, per sample, t, the estimated velocity and quality."""
@@ -56,20 +59,23 @@ def _run(
     stage = EstimatorStage(est)
     u_start = -2e-3  # m: the sheet's leading edge 2 mm before sensor 0
     stream = edges(table, constant_speed(speed, seconds, u0=u_start))
+    if specks:
+        stream = add_specks(stream, np.array(specks), 1e-4)
+    stream.t += t0
     enc = EncoderChannel()
     n = int(round(seconds / T))
     out_t, out_v, out_q = np.zeros(n), np.zeros(n), np.zeros(n)
     j = 0
     for k in range(n):
-        t = (k + 1) * T
+        t = t0 + (k + 1) * T
         batch = []
         while j < len(stream) and stream.t[j] <= t:
             batch.append((float(stream.t[j]), int(stream.sensor[j]), bool(stream.rising[j])))
             j += 1
         e = stage.on_sample(t, batch)
         out_t[k], out_v[k], out_q[k] = t, e.velocity, e.quality
-        if t <= encoder_until:
-            theta = float(_roller_angle(np.array([speed * t]), creep, ecc, phase)[0])
+        if t - t0 <= encoder_until:
+            theta = theta0 + float(_roller_angle(np.array([speed * (t - t0)]), creep, ecc, phase)[0])
             s = enc.update(int(round(theta / (2 * math.pi) * COUNTS_PER_REV)) % 2**32, t)
             assert s is not None
             stage.on_encoder(t, s.position, s.velocity)
@@ -193,3 +199,32 @@ def test_the_fused_estimate_at_the_operating_point_needs_its_slow_channel() -> N
     edges cannot move it) the sheet runs 1 % off target."""
     m = _point("fuzzy2", "fused", roller_radius=0.0101, scale_prior=1e-5, scale_walk=0.0)
     assert abs(m["true_steady_mean_pct"]) > 0.5
+
+
+def test_a_second_sheet_keeps_the_rollers_scale_and_run_out_and_takes_its_own_offsets() -> None:
+    """The fit's scale and run-out are the roller's: a second sheet, its leading edge at
+    another place on the roller, is a measurement from its first edge (the first sheet's
+    scale), its position its own; the acceleration does not carry the first sheet's speed."""
+    est, t, v, q = _run(seconds=6.0)
+    creep, (amp, _) = est.slip, est.runout
+    # the same roller: its high point at the same absolute shaft angle
+    est2, t2, v2, q2 = _run(seconds=3.0, est=est, t0=20.0, theta0=123.4, phase=2.0 + 123.4)
+    assert est2 is est and est.line.sheets == 2
+    first = np.nonzero(q2 > 0.0)[0][0]
+    assert q2[first + 5] >= MEASUREMENT_QUALITY
+    assert abs(v2[first + 5] - 0.06) / 0.06 < 0.003  # the carried scale: right at once
+    assert est.slip == pytest.approx(creep, abs=1e-4) and est.runout[0] == pytest.approx(amp, rel=0.2)
+    assert _rms_pct(v2[t2 > 21.0], 0.06, smooth=25) < 0.05
+
+
+def test_a_count_that_slipped_is_taken_again_and_does_not_bend_the_rollers_scale() -> None:
+    """A speck in a gap is two switches the counting channel takes as a line: every later
+    edge sits a line and a gap off. The fit rejects those edges (fit_outlier) and, after
+    OUTLIER_RUN in a row, takes its offsets again (fit_reanchored): the speed stays right
+    and the scale the roller's."""
+    _, t, v, _ = _run(seconds=4.0)
+    clean = _rms_pct(v[t > 2.5], 0.06, smooth=25)
+    est, t, v, q = _run(seconds=4.0, specks=(2.0053,))
+    assert est.counts.get("fit_reanchored", 0) == 1, est.counts
+    assert est.slip == pytest.approx(0.002, abs=3e-4)
+    assert _rms_pct(v[t > 2.5], 0.06, smooth=25) < clean + 0.02

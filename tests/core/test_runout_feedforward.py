@@ -46,8 +46,11 @@ def test_the_weights_stay_within_the_limit_and_bad_samples_are_ignored() -> None
     w = list(ff.w)
     for bad in ((math.nan, 1.0, 0.1), (1.0, math.inf, 0.1), (101.0, 101.0, math.nan)):
         ff.observe(*bad)
-    ff.observe(50.0, 50.0, 0.1)  # a jump of the angle (a gap): no step
+    ff.observe(50.0, 50.0, 0.1)  # the angle went back (a new run): no step
+    ff.observe(50.6, 50.6, 0.1)  # ... and forward by more than 0.5 rad (a gap): no step either
     assert ff.w == w
+    ff.observe(50.7, 50.7, 0.1)  # the next 0.1 rad is a step again
+    assert ff.w != w
     assert ff.factor(math.nan, 0.0) == 1.0
 
 

@@ -223,6 +223,10 @@ def plot_envelope(
 
 
 def _envelope(ns: argparse.Namespace, argv: list[str]) -> int:
+    if ns.verify and ns.engine == "graph":
+        raise UsageError(
+            "--verify re-runs core results on the graph; with --engine graph every run is one already"
+        )
     out, plant_file = mc_dir("envelope", ns, argv)
     exps = experiments_of(ns)
     t0 = time.monotonic()
@@ -249,11 +253,14 @@ def _envelope(ns: argparse.Namespace, argv: list[str]) -> int:
                 ),
             )
             worst += bad[: ns.worst]
-            print(f"{c:<9} {e:<9} {met:3d} of {len(sel)} points meet; worst: " + "; ".join(
+            failing = [p for p in bad if not p["meets"]]
+            listed = "; ".join(
                 f"{p['normal_force_n']:g} N {1e3 * p['target_speed_mps']:.0f} mm/s "
                 f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} %"
-                for p in bad[: min(ns.worst, 3)] if not p["meets"]
-            ))  # fmt: skip
+                for p in failing[:3]
+            )
+            print(f"{c:<9} {e:<9} {met:3d} of {len(sel)} points meet"
+                  + (f"; worst: {listed}" if failing else ""))  # fmt: skip
             figures.append(plot_envelope(points, c, e, out, title))
     if worst:
         write_table(worst, list(worst[0]), out / "worst")

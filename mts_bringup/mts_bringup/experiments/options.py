@@ -248,7 +248,12 @@ def plant_input(ns: argparse.Namespace) -> PlantInput:
 # the names of the line_velocity_estimator's and fuzzy_controller's parameters
 LAW_SECTIONS = ("estimator.", "controller.")
 # controller settings each run sets itself, with what sets them
-CONTROLLER_CONDITIONS = {"controller": "--controller", "target_speed": "--speed", "normal_force": "--force"}
+CONTROLLER_CONDITIONS = {
+    "controller": "--controller",
+    "target_speed": "--speed",
+    "normal_force": "--force",
+    "control_period": "the plant's sample period",
+}
 ESTIMATOR_CONDITIONS = {"method": "--estimator"}
 
 
@@ -348,7 +353,34 @@ def parse_args(
     except ValueError as e:
         p.exit(2, f"{p.prog}: {e}\n")
     ns.profile = ns.plant.config.profile
+    for note in law_notes(ns):
+        print(f"{p.prog}: note: {note}")
     return ns
+
+
+def law_notes(ns: argparse.Namespace) -> list[str]:
+    """The --set estimator settings no method the runs use reads (the fused method's settings
+    with none fused; the counting window with neither counting nor fused on the counted lines):
+    said, not refused, as a verb may run several methods."""
+    from mts_core.estimation.counting import COUNTING_PARAMS, FUSED_FIELDS
+    from mts_core.experiment import PROFILE_ESTIMATOR
+
+    methods = set(
+        getattr(ns, "estimators", None) or [getattr(ns, "estimator", "") or PROFILE_ESTIMATOR[ns.profile]]
+    )
+    slow = ns.estimator_params.get("slow_channel", "counting")
+    counted = "counting" in methods or ("fused" in methods and slow == "counting")
+    out = []
+    for name in ns.estimator_params:
+        if name in FUSED_FIELDS and "fused" not in methods:
+            out.append(
+                f"--set estimator.{name} is the fused method's; the runs use {', '.join(sorted(methods))}"
+            )
+        elif name in COUNTING_PARAMS and not counted:
+            out.append(
+                f"--set estimator.{name} is the counting method's; the runs use {', '.join(sorted(methods))}"
+            )
+    return out
 
 
 def add_overwrite_option(parser: argparse.ArgumentParser) -> None:

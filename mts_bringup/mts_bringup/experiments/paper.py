@@ -197,7 +197,7 @@ def _paper(ns: argparse.Namespace) -> int:
         )  # fmt: skip
 
     att = {name: attribution.by_row(results[name]) for name in ("effects", "window", "rules")}
-    creep = ("model-consistency check", "cannot fail under the creep law: slip falls with the normal force and "
+    creep = ("model-consistency check", "cannot fail under the creep law: the plant's true slip falls with the normal force and "
              "rises with speed for any positive creep coefficient and exponent; it checks the plant's "
              "implementation, not the rig")  # fmt: skip
 
@@ -221,12 +221,18 @@ def _paper(ns: argparse.Namespace) -> int:
     fig.savefig(out / "fig7.png", dpi=110)
     plt.close(fig)
     falls, rises, text = _trend(tb, "slip_mps")
-    claim("7", "measured slip on the test-bed falls with normal force", text, falls, *creep)
-    claim("7", "measured slip on the test-bed rises with roller speed", text, rises, *creep)
+    err = [abs(r["slip_mps"] - r["true_slip_mps"]) / max(abs(r["true_slip_mps"]), 1e-9) for r in tb]
+    step = _smallest_step(tb, "true_slip_mps")
+    measured = ("reproduction, through the counted lines",
+                f"the trend is the creep law's (the test-bed's true slip has it by construction); the "
+                f"measured one fails where the counted lines' error (median {100 * sorted(err)[len(err) // 2]:.1f} %, "
+                f"largest {100 * max(err):.1f} % over 3 s runs) exceeds the grid's smallest step "
+                f"({100 * step:.1f} % of the slip)")  # fmt: skip
+    claim("7", "measured slip on the test-bed falls with normal force", text, falls, *measured)
+    claim("7", "measured slip on the test-bed rises with roller speed", text, rises, *measured)
     larger = sum(
         r["slip_mps"] > ideal[(r["normal_force_n"], r["roller_speed_mps"])]["true_slip_mps"] for r in tb
     )
-    err = [abs(r["slip_mps"] - r["true_slip_mps"]) / max(abs(r["true_slip_mps"]), 1e-9) for r in tb]
     drag = sum(
         r["true_slip_mps"] > ideal[(r["normal_force_n"], r["roller_speed_mps"])]["true_slip_mps"] for r in tb
     )
@@ -254,7 +260,8 @@ def _paper(ns: argparse.Namespace) -> int:
         + f". Pass mark: more than {len(tb) // 2}, the paper's 'show larger magnitudes' read as a majority "
         "of the conditions, its weakest reading. The claim rests on what loads the nip (the encoders' "
         "drag, the adjuster making the force follow the run-out), not on the sensors' resolution the "
-        "paper blames: with every effect off and the counted lines kept it fails",
+        "paper blames: with every effect off and the counted lines kept it "
+        + ("fails" if without[attribution.FIG7_ABLATIONS[-1][0]] <= len(tb) // 2 else "still holds"),
     )
 
     # Figs. 9, 10, 11, 13: time series (graph-equivalent core runs)
@@ -280,16 +287,17 @@ def _paper(ns: argparse.Namespace) -> int:
           "model-consistency check", "cannot fail: any positive creep coefficient makes the sheet slower "
           "than the rollers under a driving torque")  # fmt: skip
     r10 = ctl[("ideal", "fuzzy2")]
+    r11_rms = ctl[("testbed (paper's sensing)", "fuzzy2")]["true_steady_rms_pct"]
     claim("10", "fuzzy2 converges on the ideal plant (RMS <= 0.3 % over the steady window)",
           f"true sheet speed RMS {r10['true_steady_rms_pct']:.3f} %, mean {r10['true_steady_mean_pct']:+.3f} %",
           r10["true_steady_rms_pct"] <= 0.3, "reproduction",
-          f"fails on the test-bed's counted lines (Fig. 11: RMS {ctl[('testbed (paper' + chr(39) + 's sensing)', 'fuzzy2')]['true_steady_rms_pct']:.2f} %)")  # fmt: skip
+          f"{'fails' if r11_rms > 0.3 else 'holds too'} on the test-bed's counted lines (Fig. 11: RMS {r11_rms:.2f} %)")  # fmt: skip
     r11 = ctl[("testbed (paper's sensing)", "fuzzy2")]
     claim("11", "fuzzy2 does not converge on the test-bed (RMS >= 1 % or p-p >= 3 %)",
           f"RMS {r11['true_steady_rms_pct']:.2f} %, p-p {r11['true_steady_pp_pct']:.2f} %",
           r11["true_steady_rms_pct"] >= 1.0 or r11["true_steady_pp_pct"] >= 3.0,
           "reproduction, through the counting window",
-          "the window alone produces it: " + ", ".join(
+          _window_verdict(att) + ": " + ", ".join(
               f"W = {w:g} s {att['window'][(f'W = {w:g} s', 'fuzzy2')]['true_steady_rms_pct']:.2f} %"
               for w in attribution.WINDOWS) + "; with every rig effect off and W = 0.5 s "
           f"{att['effects'][(attribution.EFFECTS[-1][0], 'fuzzy2')]['true_steady_rms_pct']:.2f} %. The paper "
@@ -344,6 +352,9 @@ def _paper(ns: argparse.Namespace) -> int:
         {"claims": claims, "plant_file": str(ns.plant.source), "wall_time_s": time.monotonic() - t_wall},
     )
     att_rows = [r for name in ("effects", "window", "rules") for r in results[name]]
+    write_table(results["fig7_ablation"],
+                ["ablation", "normal_force_n", "roller_speed_mps", "slip_mps", "true_slip_mps"],
+                out / "fig7_ablation")  # fmt: skip
     write_table(att_rows, ["row", "controller", *ATT_COLS], out / "attribution")
     write_table(results["envelope"], ["controller", "estimator", "normal_force_n", "target_speed_mps", *ATT_COLS],
                 out / "envelope")  # fmt: skip
@@ -362,6 +373,25 @@ def _paper(ns: argparse.Namespace) -> int:
 ATT_COLS = ("true_steady_rms_pct", "true_steady_mean_pct", "true_steady_pp_pct", "true_whole_rms_pct")
 
 
+def _smallest_step(rows: list[dict[str, Any]], key: str) -> float:
+    """The smallest relative difference between neighbouring points of the force x speed grid."""
+    grid = {(r["normal_force_n"], r["roller_speed_mps"]): r[key] for r in rows}
+    steps = [abs(grid[(FORCES[i + 1], v)] - grid[(FORCES[i], v)]) / abs(grid[(FORCES[i], v)])
+             for v in SPEEDS for i in range(len(FORCES) - 1)]  # fmt: skip
+    steps += [abs(grid[(f, SPEEDS[j + 1])] - grid[(f, SPEEDS[j])]) / abs(grid[(f, SPEEDS[j])])
+              for f in FORCES for j in range(len(SPEEDS) - 1)]  # fmt: skip
+    return min(steps)
+
+
+def _window_verdict(att: dict[str, Any]) -> str:
+    """What the window sweep and the all-effects-off row say about Fig. 11's cause."""
+    short = att["window"][(f"W = {attribution.WINDOWS[1]:g} s", "fuzzy2")]["true_steady_rms_pct"]
+    off = att["effects"][(attribution.EFFECTS[-1][0], "fuzzy2")]["true_steady_rms_pct"]
+    if short < 1.0 and off >= 1.0:
+        return "the window alone produces it (a short one converges; every rig effect off, it does not)"
+    return "the window does not explain it alone"
+
+
 def _fig13_fails(att: dict[str, Any], r13: dict[str, Any], counts: dict[tuple[str, str], int]) -> str:
     """Where Fig. 13's claim fails, and what produces its pass."""
     rules = {row: r["true_steady_rms_pct"] for (row, _), r in att["rules"].items()}
@@ -375,7 +405,8 @@ def _fig13_fails(att: dict[str, Any], r13: dict[str, Any], counts: dict[tuple[st
     return (
         f"most of the step from fuzzy2's {fuzzy2:.2f} % is the lower error gain (fuzzy2 at fuzzy4's gain "
         f"{eq:.2f} %); the driven roller's acceleration rules take it the rest of the way (fuzzy4 without "
-        f"them {no_acc:.2f} %: fails), its velocity rules do nothing here (without them {no_vel:.3f} %). "
+        f"them {no_acc:.2f} %: {'fails' if no_acc > 0.5 else 'holds'}), its velocity rules "
+        f"{'do nothing here' if abs(no_vel - base) <= 0.05 * base else 'matter'} (without them {no_vel:.3f} %). "
         f"Run-out is {share:.0f} % of the residual's variance (run-out off: {off:.3f} %). It fails over the "
         f"whole sheet ({r13['true_whole_rms_pct']:.2f} % from 0.5 s after the first line: blind while the "
         f"window fills) and off this point: over the 25-point envelope fuzzy4 on the counted lines meets "
@@ -454,11 +485,10 @@ def _attribution_html(att: dict[str, Any], envelope: list[dict[str, Any]]) -> li
                      + "".join(f"<th>{c} steady %</th><th>{c} whole %</th>" for c in ctls) + "</tr>")  # fmt: skip
         for label in labels:
             cells = "".join(
-                f"<td>{rows[(label, c)]['true_steady_rms_pct']:.3f}</td><td>{rows[(label, c)]['true_whole_rms_pct']:.3f}</td>"
-                if (label, c) in rows
-                else "<td></td><td></td>"
-                for c in ctls
-            )
+                "".join(f"<td>{float(rows[(label, c)].get(k, math.nan)):.3f}</td>"
+                        for k in ("true_steady_rms_pct", "true_whole_rms_pct"))
+                if (label, c) in rows else "<td></td><td></td>" for c in ctls
+            )  # fmt: skip
             parts.append(f"<tr><td>{e(label)}</td>{cells}</tr>")
         parts.append("</table>")
     parts.append("<h2>Beside Fig. 13: the envelope (0.1-1.0 N x 30-150 mm/s, seed 0)</h2><p>steady RMS % / "

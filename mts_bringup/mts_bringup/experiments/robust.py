@@ -150,8 +150,8 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
         profile=ns.profile,
         estimator=ns.estimator,
         seconds=ns.seconds,
-        controller_params=tuple({**ns.controller_params, **dict(params)}.items()),
-        estimator_params=tuple(ns.estimator_params.items()),
+        controller_params=tuple(sorted({**ns.controller_params, **dict(params)}.items())),
+        estimator_params=tuple(sorted(ns.estimator_params.items())),
     )
     return monte_carlo_set(ns.samples, ns.seed, base, uncertain=uncertain_of(ns))
 

@@ -34,6 +34,7 @@ from mts_bringup.experiments.options import (
     number_list,
     parse_args,
     print_plant_notes,
+    record_settings,
 )
 from mts_bringup.isolation import Domain
 from mts_bringup.outputs import run_dir
@@ -216,6 +217,7 @@ def _sweep(ns: argparse.Namespace, forces: list[float], speeds: list[float], arg
         else run_dir("sweep", ns.out, ns.overwrite)
     )
     plant_file = None if ns.rig else ns.plant.record(out)  # every run's plant
+    record_settings(ns, out)
     print_plant_notes("sweep", ns)
     if core:
         return _sweep_runs(ns, forces, speeds, out, None, plant_file)

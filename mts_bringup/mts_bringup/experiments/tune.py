@@ -170,6 +170,10 @@ def main(argv: list[str]) -> int:
     add_verify_option(p, "re-run this many points of the tuned law as recorded graph runs (default 0)")
     add_set_options(p, samples=20)
     ns = parse_args(p, argv)
+    tuned = {"kp", "ki"} if ns.controller == "pi" else {"rule_base_dir", f"{ns.controller}_file"}
+    clash = sorted(tuned & set(ns.controller_params))
+    if clash:
+        p.exit(2, f"mts tune: --set controller.{clash[0]}: mts tune tunes it\n")
     return guarded("tune", lambda: _tune(ns, argv))
 
 
@@ -208,7 +212,7 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     )
 
     # the tuned law as the node loads it
-    node: dict[str, Any] = {"controller": ns.controller}
+    node: dict[str, Any] = {"controller": ns.controller, **ns.controller_params}  # what the runs used
     if ns.controller == "pi":
         node.update(kp=point["kp"], ki=point["ki"])
     else:
@@ -341,9 +345,9 @@ def _verify(
                     }.items()
                 )
             ),
-            controller_params=tuple({**ns.controller_params, **dict(params)}.items()),
+            controller_params=tuple(sorted({**ns.controller_params, **dict(params)}.items())),
             estimator=ns.estimator,
-            estimator_params=tuple(ns.estimator_params.items()),
+            estimator_params=tuple(sorted(ns.estimator_params.items())),
         )
         exp = replace(exp, seed=0)
         core = run_experiment(exp, str(plant_file))

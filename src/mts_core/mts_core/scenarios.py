@@ -86,7 +86,8 @@ class Scenario:
 REFERENCE_SPEED = 0.06
 
 # Sheet at 60 mm/s: 294 mm take about 4.9 s through the nip; the line sensors read it for
-# about 4.5 s. Events mid-sheet are at 2.5 s, inside the steady part of the first sheet.
+# about 4.5 s. Events mid-sheet are at 2.5 s, inside the steady part of the first sheet at
+# 60 mm/s (a slower run lasts longer, Scenario.seconds_at, but its events keep their times).
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (

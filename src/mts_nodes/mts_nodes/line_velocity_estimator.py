@@ -81,6 +81,7 @@ BACKENDS = ("sim", "gpio")
 # FUSED_FIELDS) are the core's (mts_core.estimation.counting.estimator_settings), their
 # defaults, units, ranges and meanings from its fields (changeable while running)
 
+HELD_MAX = 50  # roller samples held for their edges at most (then edges are not coming)
 # a method or fused setting changed: a new core (it reads the next sheet from its first edge)
 CORE_PARAMS = frozenset({"method", "count_window", "count_filter", *FUSED_FIELDS})
 
@@ -119,6 +120,7 @@ class LineVelocityEstimator(SensorDriver):
         self._edges_t = -float("inf")  # s, the last sample answered
         self._encoder_t = -float("inf")  # s, the latest encoder sample read
         self._pending: tuple[float, list[tuple[float, int, bool]], Any] | None = None
+        self._held: list[RollerSpeeds] = []  # roller samples waiting for their sample's edges
         self._last_header = -float("inf")
         self._clock_gate = InputGate(self.diag, "nonfinite_edge_stamp", "backwards_edge_array",
                                      far="far_edge_array_stamp", clock=self.get_clock())  # fmt: skip
@@ -134,6 +136,7 @@ class LineVelocityEstimator(SensorDriver):
 
     def _open(self) -> str:
         p = self.params
+        self._reset_pairing()
         table, source = self._load_table(p["lut_file"], p["line_thickness"])
         self._nominal = not p["lut_file"]
         self.est = self._make(self._config(table, p.values), p.values)
@@ -166,6 +169,7 @@ class LineVelocityEstimator(SensorDriver):
             self._rollers = None
 
     def _close_devices(self) -> None:
+        self._reset_pairing()
         self.safe_stop()
         self.est = None
 
@@ -221,6 +225,18 @@ class LineVelocityEstimator(SensorDriver):
         self.estimator_stage = None if value is None else EstimatorStage(value)
 
     def _on_rollers(self, msg: RollerSpeeds) -> None:
+        """On the sim backend a roller sample newer than the last sample answered waits for
+        that sample's edges (the core loop reads a sample's edges, then its encoders; on two
+        topics they may come the other way round); then :meth:`_take_rollers`."""
+        if self.params["backend"] == "sim" and stamp_to_sec(msg.header.stamp) > self._edges_t:
+            self._held.append(msg)
+            if len(self._held) > HELD_MAX:  # no edges are coming: do not wait for them
+                self.diag.count("roller_sample_unpaired")
+                self._take_rollers(self._held.pop(0))
+            return
+        self._take_rollers(msg)
+
+    def _take_rollers(self, msg: RollerSpeeds) -> None:
         """The direction hint (the stage's on_rollers) and the driven shaft's angle, the fused
         method's fast channel (on_encoder; the line-only methods ignore it). An angle that is
         not finite is dropped and counted."""
@@ -240,8 +256,15 @@ class LineVelocityEstimator(SensorDriver):
             pending, self._pending = self._pending, None
             self._answer(*pending)
 
+    def _reset_pairing(self) -> None:
+        """Forget the sim path's pairing: nothing held, no sample answered (a new core, a
+        cleanup: an old run's held sample must not reach the next run's core)."""
+        self._edges_t = self._encoder_t = -float("inf")
+        self._pending = None
+        self._held = []
+
     def _replace_core(self, est: Any) -> None:
-        self._edges_t = self._encoder_t = -float("inf")  # a new core pairs from its first sample
+        self._reset_pairing()
         self._joined_total += self._joined_seen
         self._joined_seen = 0
         self.est = est
@@ -308,6 +331,8 @@ class LineVelocityEstimator(SensorDriver):
         self._edges_t = t_k
         self.pub.publish(self._msg(self.estimator_stage.on_sample(t_k, edges), stamp))
         self._count_drops()
+        while self._held and stamp_to_sec(self._held[0].header.stamp) <= t_k:
+            self._take_rollers(self._held.pop(0))
 
     def _on_poll(self) -> None:
         if self.gpio.error is not None:

@@ -55,7 +55,7 @@ class AngleFit:
         self.theta_r = 0.0
         self.updates = 0
 
-    def new_offsets(self, scale_loosen: float = 0.0) -> None:
+    def new_offsets(self, scale_loosen: float = 0.0) -> None:  # noqa: D401
         """Forget the offsets (a new sheet: its position on the roller is unknown); the scale
         and the harmonics carry over, the scale's variance widened by ``scale_loosen`` (m/rad,
         a standard deviation: another sheet may creep differently)."""
@@ -89,16 +89,29 @@ class AngleFit:
         self.P = F @ self.P @ F.T + Q
         self.theta_r = theta
 
-    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
-        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``
-        (and, with ``second``, the other shaft at ``phi``)."""
-        self.rebase(theta)
+    def _h(self, theta: float, channel: int, phi: float) -> np.ndarray:
         h = np.zeros(self.x.size)
         h[channel] = 1.0
         if self.harmonic:
             h[self.P_], h[self.Q_] = math.sin(theta), math.cos(theta)
             if self.second:
                 h[self.P2], h[self.Q2] = math.sin(phi), math.cos(phi)
+        return h
+
+    def innovation(self, theta: float, channel: int, z: float, phi: float = 0.0) -> tuple[float, float]:
+        """(z - the fit's prediction at ``theta``, that difference's variance), the fit unchanged."""
+        dth = theta - self.theta_r
+        h = self._h(theta, channel, phi)
+        h[self.A] = dth  # the prediction from the present reference angle
+        var = float(h @ self.P @ h) + self.noise**2 + (self.scale_walk**2) * abs(dth) ** 3 / 3.0
+        var += (self.offset_walk**2) * abs(dth)
+        return z - float(h @ self.x), var
+
+    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
+        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``
+        (and, with ``second``, the other shaft at ``phi``)."""
+        self.rebase(theta)
+        h = self._h(theta, channel, phi)
         P = self.P
         Ph = P @ h
         S = float(h @ Ph) + self.noise**2

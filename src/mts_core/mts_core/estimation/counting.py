@@ -82,6 +82,7 @@ class CountingEstimator:
         self._feats = _features(config.table)
         self._sensors = (_Counter(), _Counter())
         self.present = False
+        self.sheets = 0  # sheets started (a new one resets what belongs to a sheet)
         self.edges_accepted = 0
         self.edges_rejected = 0
         self.counts: dict[str, int] = {}
@@ -135,6 +136,7 @@ class CountingEstimator:
             for s in self._sensors:
                 s.reset()
             self.present = True
+            self.sheets += 1
             self._v, self._a, self._t = None, 0.0, None
             self._quiet, self._joined = (0.0 if self._suspect_next else t - seen), None
             self._suspect_next = False

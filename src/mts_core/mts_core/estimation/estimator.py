@@ -292,6 +292,7 @@ class Estimator:
         self._pitch = config.table.pitch
         self._trackers = [_Tracker(self._feats), _Tracker(self._feats)]
         self.present = False
+        self.sheets = 0  # sheets started (a new one resets what belongs to a sheet)
         self.edges_accepted = 0
         self.edges_rejected = 0
         self.counts: dict[str, int] = {}
@@ -436,6 +437,7 @@ class Estimator:
             return False
         if not self.present:
             self.present = True
+            self.sheets += 1
             self.edges_accepted = 0
             self._suspect, self._suspect_next = self._suspect_next, False
         c = self.config

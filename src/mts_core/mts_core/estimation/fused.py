@@ -57,6 +57,14 @@ SCALE_CONFIDENCE = 0.01
 # the 500 Hz sample instants; the graph carries times as integer nanoseconds, the core as
 # floats, and a tie must not go one way in one and the other in the other)
 TIME_EPS = 1e-9
+# an edge further than this many standard deviations of its innovation from the fit is not the
+# edge the count says
+OUTLIER_SIGMA = 6.0
+# m: and never nearer than this: a slipped count moves an edge by a line or a gap (0.27 mm at
+# the least), where the DAQ's 1 ms puts a true edge up to 0.15 mm off at 150 mm/s
+OUTLIER_MIN = 0.2e-3
+OUTLIER_RUN = 3  # outliers in a row: the count slipped, the offsets are taken again
+TIME_RESET = 1.0  # s: an encoder sample this much older than the last is a new run's
 MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encoder's max_window)
 
 
@@ -145,6 +153,9 @@ class FusedEstimator:
         self._v_prev: tuple[float, float] | None = None
         self._acc = 0.0
         self.fitted = 0  # edges fitted since start
+        self._sheet_no = -1  # the line channel's sheet count when this sheet's fit began
+        self._outliers = 0  # edges in a row too far from the fit
+        self._counts: dict[str, int] = {}
 
     # --- the line channel's interface -----------------------------------------------------
     @property
@@ -162,8 +173,10 @@ class FusedEstimator:
 
     @property
     def counts(self) -> dict[str, int]:
-        c: dict[str, int] = self.line.counts
-        return c
+        """The line channel's drop counts and the fit's own (``fit_outlier``: an edge too far
+        from the fit to be the line the count says, ``fit_reanchored``: the fit's offsets taken
+        again after OUTLIER_RUN of those in a row: the count slipped)."""
+        return {**self.line.counts, **self._counts}
 
     @property
     def edges_accepted(self) -> int:
@@ -183,11 +196,11 @@ class FusedEstimator:
     def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
         """One line edge into the line channel; an accepted one waits for the encoder sample
         after it (its shaft angle is interpolated), then enters the fit."""
-        was = self.line.present
         e: Estimate | None = self.line.on_edge(t, sensor, rising)
         if e is None:
             return None
-        if not was or not self._sheet:
+        if not self._sheet or self.line.sheets != self._sheet_no:
+            # a new sheet (the line channel may end one and start the next in this one edge)
             self._new_sheet()
         self._queue.append((t, int(sensor), self.line.edge_position(sensor)))
         self._fit_ready()
@@ -199,7 +212,10 @@ class FusedEstimator:
         if not (math.isfinite(t) and math.isfinite(angle) and math.isfinite(rate)):
             return
         if self._enc and t <= self._enc[-1][0]:
-            return
+            if t >= self._enc[-1][0] - TIME_RESET:
+                return
+            self._enc.clear()  # time went back a long way (a new run, a looped bag): start over
+            self._rate = None
         self._enc.append((t, angle, rate))
         self._fit_ready()
 
@@ -218,7 +234,10 @@ class FusedEstimator:
         self._queue.clear()
         self.fit.new_offsets(0.1 * cfg.scale_prior * cfg.roller_radius)
         self._sheet = True
+        self._sheet_no = self.line.sheets
         self._edges = 0
+        self._outliers = 0
+        self._v_prev, self._acc = None, 0.0  # the last sheet's speed is not this one's
 
     def _angle_at(self, t: float) -> float | None:
         """The shaft angle at ``t`` between two encoder samples (None: no sample after it yet,
@@ -258,9 +277,9 @@ class FusedEstimator:
             stt += dt * dt
             sta += dt * da
             if abs(da) >= span and n >= 3.0:
-                break
+                break  # (two samples: their difference, at the very start)
         den = n * stt - st * st
-        rate = (n * sta - st * sa) / den if n >= 3.0 and den > 0.0 else omega
+        rate = (n * sta - st * sa) / den if n >= 2.0 and den > 0.0 else omega
         self._rate = (t_last, rate)
         return rate
 
@@ -272,17 +291,32 @@ class FusedEstimator:
             self._queue.popleft()
             theta = self._angle_at(t)
             if theta is not None:
-                self.fit.update(theta, sensor, x)
-                self._edges += 1
-                self.fitted += 1
+                self._fit_edge(theta, sensor, x)
+
+    def _fit_edge(self, theta: float, sensor: int, x: float) -> None:
+        """One edge into the fit, unless it is OUTLIER_SIGMA from it (a flicker the count took
+        as a line, a count that slipped); OUTLIER_RUN of those in a row: the count slipped for
+        good, and the offsets are taken again from this edge on (the scale and run-out kept)."""
+        y, var = self.fit.innovation(theta, sensor, x)
+        if self._edges > 0 and abs(y) > max(OUTLIER_SIGMA * math.sqrt(var), OUTLIER_MIN):
+            self._counts["fit_outlier"] = self._counts.get("fit_outlier", 0) + 1
+            self._outliers += 1
+            if self._outliers < OUTLIER_RUN:
+                return
+            self._counts["fit_reanchored"] = self._counts.get("fit_reanchored", 0) + 1
+            self.fit.new_offsets()
+        self._outliers = 0
+        self.fit.update(theta, sensor, x)
+        self._edges += 1
+        self.fitted += 1
 
     # --- the estimate ---------------------------------------------------------------------
     def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
         if not line.sheet_present or not self._sheet or not self._enc or self._edges == 0:
             return line
         te, theta, _ = self._enc[-1]
-        if t - te > self.fused.encoder_stale:
-            return line  # the encoder is silent: the line channel's own estimate
+        if abs(t - te) > self.fused.encoder_stale:
+            return line  # the encoder is silent (or from another time): the line channel's own estimate
         omega = self._shaft_rate()
         theta += omega * (t - te)
         v = self.fit.slope(theta) * omega
