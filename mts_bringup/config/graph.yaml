@@ -162,7 +162,7 @@ nodes:
       controller: $(controller)
       target_speed: $(target_speed)
       scenario: $(scenario)
-      normal_force: $(normal_force)   # the slip map's feedforward needs the adjuster's setting
+      slip_map_force: $(normal_force)   # the slip map is read at the adjuster's setting (sim: the plant's force)
   bag_recorder:
     package: mts_nodes
     executable: bag_recorder

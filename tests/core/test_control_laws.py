@@ -155,7 +155,7 @@ def test_slip_map_inverts_the_measured_runs_by_interpolation(tmp_path) -> None:
 def test_slipmap_law_starts_from_the_maps_roller_speed_and_integrates_the_rest(tmp_path) -> None:
     path = tmp_path / "map.csv"
     path.write_text("normal_force_n,roller_speed_mps,sheet_speed_mps\n0.7,0.05,0.0485\n0.7,0.10,0.097\n")
-    c, v = _run("slipmap", slip=0.04, slip_map_file=str(path), normal_force=0.7)
+    c, v = _run("slipmap", slip=0.04, slip_map_file=str(path), slip_map_force=0.7)
     assert c.step(10.0, SheetSample(10.0, 0.06), None)[1].feedforward == pytest.approx(0.06 / 0.97, rel=1e-9)
     assert v[-1] == pytest.approx(
         0.06, rel=2e-3

@@ -88,7 +88,7 @@ def test_on_the_counted_lines_it_is_worse_which_is_why_it_is_off_by_default() ->
 def test_slip_feedforward_starts_every_law_from_the_slip_maps_roller_speed() -> None:
     """slip_feedforward: the feed-forward is the map's roller speed for the target at the
     adjuster's force (the slipmap law's), for fuzzy2 too; the core loop gives the controller
-    the run's force (as the graph's normal_force launch argument does): at 0.3 N the map asks
+    the run's force (as the graph's normal_force launch argument does, as slip_map_force): at 0.3 N the map asks
     about 9 % more than the target."""
     from mts_core.control import Controller, ControllerConfig, SheetSample
     from mts_core.control.slipmap import SlipMap
@@ -96,7 +96,7 @@ def test_slip_feedforward_starts_every_law_from_the_slip_maps_roller_speed() -> 
     from mts_core.simulation.closed_loop import run_closed_loop
 
     slip_map = SlipMap.load(data_file("slip_map.csv"))
-    ctl = Controller(ControllerConfig(controller="fuzzy2", slip_feedforward=True, normal_force=0.3))
+    ctl = Controller(ControllerConfig(controller="fuzzy2", slip_feedforward=True, slip_map_force=0.3))
     _, st = ctl.step(0.0, SheetSample(0.0, 0.06), None)
     assert st.feedforward == pytest.approx(slip_map.roller_speed(0.3, 0.06), abs=1e-12)
     assert st.feedforward > 1.05 * 0.06

@@ -251,7 +251,7 @@ LAW_SECTIONS = ("estimator.", "controller.")
 CONTROLLER_CONDITIONS = {
     "controller": "--controller",
     "target_speed": "--speed",
-    "normal_force": "--force",
+    "slip_map_force": "--force",
     "control_period": "the plant's sample period",
 }
 ESTIMATOR_CONDITIONS = {"method": "--estimator"}

@@ -99,12 +99,15 @@ class ControllerConfig:
         "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as mts sweep "
         "writes it); '' = slip_map.csv in rule_base_dir",
     )  # fmt: skip
-    normal_force: float = setting(
-        0.7, "slipmap: the normal force the position adjuster is set to", "N", 0.0, 100.0
-    )
+    # the slip map's own force input (the position adjuster's setting, which the rig's operator
+    # makes and the load cells read): not the plant's normal force, which only the plant owns
+    slip_map_force: float = setting(
+        0.7, "the normal force the slip map is read at (slipmap law, slip_feedforward): the position "
+        "adjuster's setting", "N", 0.0, 100.0,
+    )  # fmt: skip
     ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
     slip_feedforward: bool = setting(
-        False, "every law starts from the slip map's roller speed for the target at normal_force (the "
+        False, "every law starts from the slip map's roller speed for the target at slip_map_force (the "
         "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
     )  # fmt: skip
     # off by default: its phase is that of the fused estimate's lag (0.06 rad of shaft angle); on
@@ -136,7 +139,7 @@ class ControllerConfig:
             "hold_time",
             "min_quality",
             "tracking_tolerance",
-            "normal_force",
+            "slip_map_force",
             "ki_map",
             "runout_limit",
         ):
@@ -165,7 +168,7 @@ class ControllerConfig:
 NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
-    "tracking_tolerance", "slip_map_file", "normal_force", "ki_map", "slip_feedforward", "runout_feedforward",
+    "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
     "runout_limit",
 )  # fmt: skip
 

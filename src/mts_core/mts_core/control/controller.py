@@ -140,7 +140,7 @@ class Controller:
         target = cfg.target_speed
         ff = law.feedforward(cfg, target)
         if self.slip_map is not None:  # the map's roller speed for the target at the adjuster's force
-            ff = self.slip_map.roller_speed(cfg.normal_force, target)
+            ff = self.slip_map.roller_speed(cfg.slip_map_force, target)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
             self.invalid_inputs += 1

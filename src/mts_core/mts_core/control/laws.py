@@ -199,7 +199,7 @@ class SlipMapLaw(Law):
         return slip_map_files(cfg, rule_base_dir)
 
     def feedforward(self, cfg: ControllerConfig, target: float) -> float:
-        return self.slip_map.roller_speed(cfg.normal_force, target)
+        return self.slip_map.roller_speed(cfg.slip_map_force, target)
 
     def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
         return Proposal(state.trim + cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])

@@ -105,14 +105,14 @@ def run_closed_loop(
     logic = StepperLogic(geom)  # the driver's idle output (enabled, rate 0) for the first period
     logic.reset(0.0)
     rate = 0.0
-    # the slip map's feed-forward reads the adjuster's setting: the run's force, as the graph's
-    # normal_force launch argument sets it on the controller too
+    # the slip map is read at the adjuster's setting: the run's force, as the graph's
+    # normal_force launch argument sets the controller's slip_map_force
     ctl = Controller(
         ControllerConfig(
             controller=controller,
             target_speed=target,
             control_period=T,
-            **{"normal_force": normal_force, **(controller_overrides or {})},
+            **{"slip_map_force": normal_force, **(controller_overrides or {})},
         ),
         last_command=0.0,  # the rollers start at rest: the first command is rate-limited from 0
     )
