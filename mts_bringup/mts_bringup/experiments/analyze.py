@@ -63,7 +63,14 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
         f"steady-state error {f('steady_state_error_pct', fmt='+.3f')} %\n"
         f"  slip {f('slip_mps', 1e3, '.3f')} mm/s = {f('slip_pct', fmt='.2f')} % of roller speed, "
         f"rise {f('rise_time_s', fmt='.3f')} s, overshoot {f('overshoot_pct', fmt='.2f')} %, IAE {f('iae_m', 1e3, '.4f')} mm\n"
-        f"  files: {out}/summary.json, {out}/report.png, bag {summary['bag']}"
+        + (
+            f"  true sheet speed (the simulator's truth): steady RMS {f('true_steady_rms_pct')} %, mean "
+            f"{f('true_steady_mean_pct', fmt='+.3f')} %; whole sheet (0.5 s after the first line until the "
+            f"tail leaves the nip) RMS {f('true_whole_rms_pct')} %\n"
+            if summary.get("true_steady_rms_pct") is not None
+            else ""
+        )
+        + f"  files: {out}/summary.json, {out}/report.png, bag {summary['bag']}"
     )
     stalls = summary.get("lockstep_stalls")
     if stalls:
