@@ -628,8 +628,12 @@ def test_bag_play_selects_topics_as_rosbag2_and_stops_at_the_playback_duration(t
     cmd = [
         sys.executable, "-m", "mts_bringup.cli", "bag", "play", str(bag), "--disable-keyboard-controls",
         "--topics", "/c/listed", "-e", "/a/.*", "-x", ".*skip", "--exclude-topics", "/a/two",
-        "--playback-duration", "0.5", "-d", "0.2", "-r", "4",
+        "--playback-duration", "0.5", "-d", "1.5", "-r", "4",
     ]  # fmt: skip
+    # -d 1.5: the player's new participant must have matched the probe before it publishes
+    # (volatile topics: what goes out before the match is lost). With 0.2 s the test needed
+    # its rerun in 3 of 6 clean-clone CI runs on 2 loaded cores; the rerun summary keeps no
+    # failure text, so this is the likely cause, not a proven one
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     probe.settle(0.5)
     probe.close()
