@@ -67,6 +67,7 @@ from mts_nodes.framework.params import (
 )
 from mts_nodes.framework.process import (
     SCHED_ENV,
+    SafeStop,
     apply_realtime_scheduling,
     default_executor,
     exit_process,
@@ -84,6 +85,7 @@ from mts_nodes.framework.qos import (
 )
 
 __all__ = [
+    "SafeStop",
     "COMMAND_QOS",
     "Diagnostics",
     "ERROR",

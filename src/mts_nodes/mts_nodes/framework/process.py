@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError  # a failed rcl call: rclpy exports it from nowhere else
@@ -207,6 +207,18 @@ def wait_until_delivered(nodes: Sequence[Node], budget: float = 5.0) -> bool:
     return done
 
 
+@runtime_checkable
+class SafeStop(Protocol):
+    """A node whose stop must leave its outside world safe before the context ends: the one
+    declared hook run_nodes calls on a stop signal (and launch_ros' shutdown through it). It
+    does one thing, whatever the node: bring what the node drives or holds to its safe state
+    and say so while the context can still carry it: a driver disables its output and
+    publishes that, the recorder closes its bag, a reader closes its device. It must be quick
+    (before STOP_DEADLINE), idempotent, and must not raise."""
+
+    def safe_stop(self) -> None: ...
+
+
 def run_nodes(
     node_factories: Sequence[Callable[[], Node]],
     args: list[str] | None = None,
@@ -214,7 +226,7 @@ def run_nodes(
 ) -> int:
     """Run nodes in this process, on one executor, until SIGINT/SIGTERM or shutdown.
 
-    On a stop signal each node's ``safe_stop()`` (if it has one) runs while the context is
+    On a stop signal each node's ``safe_stop()`` (the nodes that are :class:`SafeStop`) runs while the context is
     still alive (a driver disables its output and publishes that), then the nodes are
     destroyed in reverse order and the context shut down. A stop signal during start-up
     ends it at once (``_Stop``) and stops the nodes built so far; a stop that has not ended
@@ -270,9 +282,8 @@ def run_nodes(
                 print(f"error: lifecycle request refused: {e}", file=sys.stderr)
         stopped = False
         for node in nodes:
-            safe_stop = getattr(node, "safe_stop", None)
-            if callable(safe_stop) and rclpy.ok():
-                safe_stop()
+            if isinstance(node, SafeStop) and rclpy.ok():
+                node.safe_stop()
                 stopped = True
         if stopped and executor is not None:
             # give the last messages a moment on the wire
