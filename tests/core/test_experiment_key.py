@@ -34,9 +34,12 @@ def test_the_key_changes_with_the_file_the_law_reads(
 
 
 def test_every_law_names_the_files_it_reads() -> None:
-    from mts_core.control import Controller, ControllerConfig
+    from mts_core.control import ControllerConfig
+    from mts_core.control.config import law_files
 
-    for name, law in LAWS.items():
-        cfg = ControllerConfig(controller=name)
-        for f in law.input_files(cfg, Controller._rule_base_dir(cfg)):
-            assert f.is_file(), f"{name}: {f} is not a file"
+    for name in LAWS:
+        for slip_feedforward in (False, True):
+            cfg = ControllerConfig(controller=name, slip_feedforward=slip_feedforward)
+            files = law_files(cfg)
+            assert all(f.is_file() for f in files), f"{name}: {files}"
+            assert any(f.name == "slip_map.csv" for f in files) == (slip_feedforward or name == "slipmap")

@@ -65,15 +65,14 @@ class Experiment:
         """sha256 of the inputs and of the content of every file they read (plant config,
         the law's rule base or slip map, look-up table): a result stored under it is valid
         while none changed."""
-        from mts_core.control import Controller, ControllerConfig
+        from mts_core.control import ControllerConfig
+        from mts_core.control.config import law_files
         from mts_core.control.laws import LAWS
 
         h = hashlib.sha256(json.dumps(self.inputs(), sort_keys=True).encode())
         files: list[str | Path | None] = [config_file, self.table or None]
-        law = LAWS.get(self.controller)
-        if law is not None:  # the files the law reads, as the Controller finds them
-            cfg = ControllerConfig(controller=self.controller, **dict(self.controller_params))
-            files += law.input_files(cfg, Controller._rule_base_dir(cfg))
+        if self.controller in LAWS:  # the files the controller reads, as it finds them
+            files += law_files(ControllerConfig(controller=self.controller, **dict(self.controller_params)))
         for f in files:
             if f:
                 h.update(Path(f).read_bytes())

@@ -6,10 +6,11 @@ result (:class:`ControlStep`)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Protocol
 
-from mts_core.control.laws import CONTROLLERS
+from mts_core.control.laws import CONTROLLERS, LAWS, FuzzyConfig, Law, PIConfig, SlipMapConfig, slip_map_files
 from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.fields import setting
 
@@ -52,9 +53,12 @@ class RollerSample:
 
 
 @dataclass
-class ControllerConfig:
+class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     """The controller's settings (SI), each described by its field (mts_core.fields.setting):
-    the fuzzy_controller node's parameters of the same names are generated from them."""
+    the fuzzy_controller node's parameters of the same names are generated from them. The
+    laws' own settings are their configs' (:class:`PIConfig`, :class:`FuzzyConfig`,
+    :class:`SlipMapConfig`, defined beside the laws): this flat configuration is made of them,
+    as the node's flat parameters are, and each law gets its own (:func:`law_config`)."""
 
     controller: str = setting("fuzzy4", "control law", choices=CONTROLLERS)
     target_speed: float = setting(0.060, "target sheet speed (the feedforward roller speed)", "m/s", 0.0, 1.0)
@@ -65,8 +69,6 @@ class ControllerConfig:
     max_speed: float = setting(0.200, "command upper limit", "m/s", 1e-3, 1.0)
     min_speed: float = setting(0.0, "command lower limit", "m/s", 0.0, 1.0)
     max_rate: float = setting(2.0, "command rate limit", "m/s^2", 1e-4, 100.0)
-    kp: float = setting(0.5, "pi: proportional gain", "(m/s)/(m/s)", 0.0, 100.0)
-    ki: float = setting(10.0, "pi: integral gain", "1/s", 0.0, 1000.0)
     trim_limit: float = setting(0.030, "bound on |trim|", "m/s", 0.0, 1.0)
     accel_filter: float = 0.02  # s, time constant of the driven-roller acceleration filter
     hold_time: float = setting(
@@ -87,25 +89,6 @@ class ControllerConfig:
         "or paused): the trim does not grow toward the gap (anti-windup)",
         "m/s", 1e-4, 1.0,
     )  # fmt: skip
-    rule_base_dir: str = setting("", "directory of the rule-base files ('' = mts_core's data directory)")
-    fuzzy2_file: str = setting(
-        "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"
-    )
-    fuzzy4_file: str = setting(
-        "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"
-    )
-    semantics: str = setting("skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab"))
-    slip_map_file: str = setting(
-        "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as mts sweep "
-        "writes it); '' = slip_map.csv in rule_base_dir",
-    )  # fmt: skip
-    # the slip map's own force input (the position adjuster's setting, which the rig's operator
-    # makes and the load cells read): not the plant's normal force, which only the plant owns
-    slip_map_force: float = setting(
-        0.7, "the normal force the slip map is read at (slipmap law, slip_feedforward): the position "
-        "adjuster's setting", "N", 0.0, 100.0,
-    )  # fmt: skip
-    ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
     slip_feedforward: bool = setting(
         False, "every law starts from the slip map's roller speed for the target at slip_map_force (the "
         "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
@@ -171,6 +154,45 @@ NODE_SETTINGS = (
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
     "runout_limit",
 )  # fmt: skip
+
+
+def law_class(cfg: ControllerConfig) -> type[Law]:
+    """The law ``cfg.controller`` names (ValueError naming it when unknown)."""
+    law = LAWS.get(cfg.controller)
+    if law is None:
+        raise ValueError(f"controller {cfg.controller!r} is unknown")
+    return law
+
+
+def law_config(cfg: ControllerConfig, law: type[Law]) -> Any:
+    """``law``'s own settings, taken from the flat ``cfg`` (None for a law that reads none)."""
+    if law.config is None:
+        return None
+    return law.config(**{f.name: getattr(cfg, f.name) for f in fields(law.config)})
+
+
+def rule_base_dir(cfg: ControllerConfig) -> Path:
+    """The directory the rule bases and the shipped slip map are read from."""
+    from mts_core.data import data_dir
+
+    return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
+
+
+def make_law(cfg: ControllerConfig) -> Law:
+    """The law ``cfg.controller`` names, with its settings, its rule base or slip map loaded
+    (ValueError naming the file and the problem)."""
+    law = law_class(cfg)
+    return law.from_config(law_config(cfg, law), rule_base_dir(cfg))
+
+
+def law_files(cfg: ControllerConfig) -> list[Path]:
+    """Every file a controller of ``cfg`` reads (its law's, and the slip map of
+    slip_feedforward): a result computed with it is valid while none of them changed."""
+    law = law_class(cfg)
+    files = law.input_files(law_config(cfg, law), rule_base_dir(cfg))
+    if cfg.slip_feedforward:
+        files += slip_map_files(cfg, rule_base_dir(cfg))
+    return files
 
 
 @dataclass

@@ -4,13 +4,18 @@ limit, anti-windup and the stale-input hold (see :mod:`mts_core.control`)."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
-from mts_core.control.config import ControllerConfig, ControlStep, RollersLike, SheetLike
-from mts_core.control.laws import Law, LawInputs, LawState, make_law, slip_map_files
+from mts_core.control.config import (
+    ControllerConfig,
+    ControlStep,
+    RollersLike,
+    SheetLike,
+    make_law,
+    rule_base_dir,
+)
+from mts_core.control.laws import Law, LawInputs, LawState, slip_map_files
 from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
 from mts_core.control.slipmap import SlipMap
-from mts_core.data import data_dir
 from mts_core.values import finite
 
 
@@ -27,7 +32,7 @@ class Controller:
         reason = self.config.check()
         if reason is not None:
             raise ValueError(reason)
-        self.law: Law = make_law(self.config, self._rule_base_dir(self.config))
+        self.law: Law = make_law(self.config)
         self.slip_map = self._slip_map(self.config)
         # the driving roller's run-out, learned by shaft angle: the roller's, kept across
         # resets and law changes
@@ -35,15 +40,11 @@ class Controller:
         self.reset(last_command)
 
     @staticmethod
-    def _rule_base_dir(cfg: ControllerConfig) -> Path:
-        return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
-
-    @classmethod
-    def _slip_map(cls, cfg: ControllerConfig) -> SlipMap | None:
+    def _slip_map(cfg: ControllerConfig) -> SlipMap | None:
         """The slip map of ``slip_feedforward`` (None when off); ValueError naming the file."""
         if not cfg.slip_feedforward:
             return None
-        return SlipMap.load(slip_map_files(cfg, cls._rule_base_dir(cfg))[0])
+        return SlipMap.load(slip_map_files(cfg, rule_base_dir(cfg))[0])
 
     # ------------------------------------------------------------------ configuration
     def reconfigure(self, config: ControllerConfig) -> None:
@@ -54,7 +55,7 @@ class Controller:
         reason = config.check()
         if reason is not None:
             raise ValueError(reason)
-        law = make_law(config, self._rule_base_dir(config))  # its files read afresh
+        law = make_law(config)  # its files read afresh
         slip_map = self._slip_map(config)
         self.config, self.law, self.slip_map = config, law, slip_map
         self.runout.limit = config.runout_limit
@@ -138,7 +139,7 @@ class Controller:
         cfg = self.config
         law = self.law
         target = cfg.target_speed
-        ff = law.feedforward(cfg, target)
+        ff = law.feedforward(target)
         if self.slip_map is not None:  # the map's roller speed for the target at the adjuster's force
             ff = self.slip_map.roller_speed(cfg.slip_map_force, target)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
@@ -186,7 +187,7 @@ class Controller:
             e = target - sheet.velocity
             out.error, out.sheet_acceleration = e, sheet.acceleration
             driven_error = target - rollers.driven if rollers is not None else 0.0
-            p = law.propose(cfg, st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
+            p = law.propose(st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
             if p.no_rule_fired:
                 self.no_fire_count += 1
                 out.no_rule_fired = True
@@ -204,7 +205,7 @@ class Controller:
             )
             if lagging and not clipped:
                 self.tracking_holds += 1
-            law.accept(cfg, st, p, trim, clipped or lagging)
+            law.accept(st, p, trim, clipped or lagging, cfg.trim_limit)
             if cfg.runout_feedforward and rollers is not None and target > 0.0:
                 self.runout.observe(rollers.driving_angle, rollers.driven_angle, -e / target)
         law_cmd = cmd_raw

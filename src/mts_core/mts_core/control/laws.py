@@ -11,22 +11,67 @@ hands it back (:meth:`Law.accept`) so the law keeps what it learned. The laws:
   acceleration;
 * :class:`SlipMapLaw`: feedforward from a slip map, trim = ki_map * integral(e).
 
-Each law class carries its name; :data:`LAWS` registers them by name (:data:`CONTROLLERS`,
-the names in order) and :func:`make_law` builds the one a configuration names with the law's
-``from_config``.
+Each law class carries its name and the settings class it reads (``config``: one per law,
+:class:`PIConfig`, :class:`FuzzyConfig`, :class:`SlipMapConfig`; the controller's flat
+configuration is made of them, :class:`mts_core.control.config.ControllerConfig`, and hands
+each law its own); :data:`LAWS` registers them by name (:data:`CONTROLLERS`, the names in
+order). This module reads no controller configuration.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar
+from typing import Any, ClassVar
 
 from mts_core.control.slipmap import SlipMap
+from mts_core.fields import setting
 from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
 
-if TYPE_CHECKING:  # annotations only: config imports CONTROLLERS from here
-    from mts_core.control.config import ControllerConfig
+
+# --- each law's settings (the fuzzy_controller node's parameters of the same names) ---------
+@dataclass
+class PIConfig:
+    """pi's gains."""
+
+    kp: float = setting(0.5, "pi: proportional gain", "(m/s)/(m/s)", 0.0, 100.0)
+    ki: float = setting(10.0, "pi: integral gain", "1/s", 0.0, 1000.0)
+
+
+@dataclass
+class FuzzyConfig:
+    """The fuzzy laws' rule bases and inference."""
+
+    rule_base_dir: str = setting("", "directory of the rule-base files ('' = mts_core's data directory)")
+    fuzzy2_file: str = setting(
+        "fuzzy2.yaml", "fuzzy2 rule base (project YAML or MATLAB .fis) in rule_base_dir"
+    )
+    fuzzy4_file: str = setting(
+        "fuzzy4.yaml", "fuzzy4 rule base (project YAML or MATLAB .fis) in rule_base_dir"
+    )
+    semantics: str = setting("skfuzzy", "fuzzy inference semantics", choices=("skfuzzy", "matlab"))
+
+
+@dataclass
+class SlipMapConfig:
+    """The slip map: the slipmap law's feed-forward (and every law's, ``slip_feedforward``)."""
+
+    slip_map_file: str = setting(
+        "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as mts sweep "
+        "writes it); '' = slip_map.csv in rule_base_dir",
+    )  # fmt: skip
+    # the slip map's own force input (the position adjuster's setting, which the rig's operator
+    # makes and the load cells read): not the plant's normal force, which only the plant owns
+    slip_map_force: float = setting(
+        0.7, "the normal force the slip map is read at (slipmap law, slip_feedforward): the position "
+        "adjuster's setting", "N", 0.0, 100.0,
+    )  # fmt: skip
+    ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
+
+
+def slip_map_files(cfg: SlipMapConfig, rule_base_dir: Path) -> list[Path]:
+    """The slip map ``cfg`` names (slip_map_file, else the shipped one in rule_base_dir)."""
+    return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
 
 
 @dataclass
@@ -67,29 +112,34 @@ class Law:
     name: ClassVar[str]
     holds_trim: ClassVar[bool] = True  # False: the trim is dropped while the input is stale
     needs_rollers: ClassVar[bool] = False  # True: stale without fresh roller speeds
+    config: ClassVar[type | None] = None  # the settings class the law reads (None: none)
+
+    def __init__(self, cfg: Any = None) -> None:
+        self.cfg = cfg  # an instance of ``config``
 
     @classmethod
-    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-        """The law for ``cfg``, its files (``rule_base_dir``: the rule bases' directory)
-        loaded; ValueError naming the file and the problem."""
-        return cls()
+    def from_config(cls, cfg: Any, rule_base_dir: Path) -> Law:
+        """The law for its settings ``cfg`` (a ``config``), its files (``rule_base_dir``: the
+        rule bases' directory) loaded; ValueError naming the file and the problem."""
+        return cls(cfg)
 
     @classmethod
-    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+    def input_files(cls, cfg: Any, rule_base_dir: Path) -> list[Path]:
         """The files :meth:`from_config` reads for ``cfg``: a result computed with the law is
         valid while none of them changed (mts_core.experiment.Experiment.key hashes them)."""
-        return slip_map_files(cfg, rule_base_dir) if cfg.slip_feedforward else []
+        return []
 
-    def feedforward(self, cfg: ControllerConfig, target: float) -> float:
+    def feedforward(self, target: float) -> float:
         """m/s, the roller speed before the trim."""
         return target
 
-    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+    def propose(self, state: LawState, x: LawInputs) -> Proposal:
         raise NotImplementedError
 
-    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
-        """Keep what the step learned: ``trim`` is the proposal within the trim limit;
-        ``clipped`` says the saturation clips the command in the direction it would grow."""
+    def accept(self, state: LawState, p: Proposal, trim: float, clipped: bool, trim_limit: float) -> None:
+        """Keep what the step learned: ``trim`` is the proposal within the trim limit
+        (``trim_limit``, m/s, the controller's bound); ``clipped`` says the saturation clips
+        the command in the direction it would grow."""
         if not clipped:
             state.trim = trim
 
@@ -98,24 +148,25 @@ class OpenLoop(Law):
     name = "open_loop"
     holds_trim = False
 
-    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+    def propose(self, state: LawState, x: LawInputs) -> Proposal:
         return Proposal(0.0, 0.0, ["error", "sheet_acceleration"], [x.e, x.accel])
 
-    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
+    def accept(self, state: LawState, p: Proposal, trim: float, clipped: bool, trim_limit: float) -> None:
         if not clipped:
             state.trim = 0.0
 
 
 class PI(Law):
     name = "pi"
+    config = PIConfig
 
-    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
-        integral = state.integral + cfg.ki * x.e * x.dt
-        return Proposal(cfg.kp * x.e + integral, x.e, ["error"], [x.e], integral=integral)
+    def propose(self, state: LawState, x: LawInputs) -> Proposal:
+        integral = state.integral + self.cfg.ki * x.e * x.dt
+        return Proposal(self.cfg.kp * x.e + integral, x.e, ["error"], [x.e], integral=integral)
 
-    def accept(self, cfg: ControllerConfig, state: LawState, p: Proposal, trim: float, clipped: bool) -> None:
+    def accept(self, state: LawState, p: Proposal, trim: float, clipped: bool, trim_limit: float) -> None:
         if not clipped:
-            state.integral = max(-cfg.trim_limit, min(cfg.trim_limit, p.integral))
+            state.integral = max(-trim_limit, min(trim_limit, p.integral))
         state.trim = trim  # the proportional part follows the error, clipped or not
 
 
@@ -124,8 +175,10 @@ class Fuzzy(Law):
     acceleration), :class:`Fuzzy4` adds the driven roller's error and acceleration."""
 
     n_inputs: ClassVar[int]
+    config = FuzzyConfig
 
     def __init__(self, rule_base: Path, semantics: str) -> None:
+        super().__init__()
         model = load_rule_base(rule_base)
         if len(model.inputs) != self.n_inputs or len(model.outputs) != 1:
             raise ValueError(
@@ -139,7 +192,7 @@ class Fuzzy(Law):
         """The rule base's inputs, in its order."""
         raise NotImplementedError
 
-    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
+    def propose(self, state: LawState, x: LawInputs) -> Proposal:
         v = self.values(x)
         out, nf = self.evaluator.evaluate(v)
         rate = out[0]
@@ -151,12 +204,12 @@ class Fuzzy2(Fuzzy):
     n_inputs = 2
 
     @classmethod
-    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+    def from_config(cls, cfg: Any, rule_base_dir: Path) -> Law:
         return cls(cls.input_files(cfg, rule_base_dir)[0], cfg.semantics)
 
     @classmethod
-    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-        return [rule_base_dir / cfg.fuzzy2_file, *super().input_files(cfg, rule_base_dir)]
+    def input_files(cls, cfg: Any, rule_base_dir: Path) -> list[Path]:
+        return [rule_base_dir / cfg.fuzzy2_file]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel]
@@ -168,41 +221,38 @@ class Fuzzy4(Fuzzy):
     needs_rollers = True
 
     @classmethod
-    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
+    def from_config(cls, cfg: Any, rule_base_dir: Path) -> Law:
         return cls(cls.input_files(cfg, rule_base_dir)[0], cfg.semantics)
 
     @classmethod
-    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-        return [rule_base_dir / cfg.fuzzy4_file, *super().input_files(cfg, rule_base_dir)]
+    def input_files(cls, cfg: Any, rule_base_dir: Path) -> list[Path]:
+        return [rule_base_dir / cfg.fuzzy4_file]
 
     def values(self, x: LawInputs) -> list[float]:
         return [x.e, x.accel, x.driven_error, x.driven_accel]
 
 
-def slip_map_files(cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
-    """The slip map ``cfg`` names (slip_map_file, else the shipped one in rule_base_dir)."""
-    return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
-
-
 class SlipMapLaw(Law):
     name = "slipmap"
+    config = SlipMapConfig
 
-    def __init__(self, slip_map: SlipMap) -> None:
+    def __init__(self, slip_map: SlipMap, cfg: SlipMapConfig) -> None:
+        super().__init__(cfg)
         self.slip_map = slip_map
 
     @classmethod
-    def from_config(cls, cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-        return cls(SlipMap.load(cls.input_files(cfg, rule_base_dir)[0]))
+    def from_config(cls, cfg: Any, rule_base_dir: Path) -> Law:
+        return cls(SlipMap.load(cls.input_files(cfg, rule_base_dir)[0]), cfg)
 
     @classmethod
-    def input_files(cls, cfg: ControllerConfig, rule_base_dir: Path) -> list[Path]:
+    def input_files(cls, cfg: Any, rule_base_dir: Path) -> list[Path]:
         return slip_map_files(cfg, rule_base_dir)
 
-    def feedforward(self, cfg: ControllerConfig, target: float) -> float:
-        return self.slip_map.roller_speed(cfg.slip_map_force, target)
+    def feedforward(self, target: float) -> float:
+        return self.slip_map.roller_speed(self.cfg.slip_map_force, target)
 
-    def propose(self, cfg: ControllerConfig, state: LawState, x: LawInputs) -> Proposal:
-        return Proposal(state.trim + cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
+    def propose(self, state: LawState, x: LawInputs) -> Proposal:
+        return Proposal(state.trim + self.cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
 
 
 # the laws by name, in the order the CLI and the docs list them: the one registry (every list
@@ -210,12 +260,3 @@ class SlipMapLaw(Law):
 LAWS: dict[str, type[Law]] = {law.name: law for law in (OpenLoop, PI, Fuzzy2, Fuzzy4, SlipMapLaw)}
 CONTROLLERS: tuple[str, ...] = tuple(LAWS)
 FUZZY_LAWS: tuple[str, ...] = tuple(n for n, law in LAWS.items() if issubclass(law, Fuzzy))
-
-
-def make_law(cfg: ControllerConfig, rule_base_dir: Path) -> Law:
-    """The law ``cfg.controller`` names, its rule base or slip map loaded (ValueError naming
-    the file and the problem)."""
-    law = LAWS.get(cfg.controller)
-    if law is None:
-        raise ValueError(f"controller {cfg.controller!r} is unknown")
-    return law.from_config(cfg, rule_base_dir)
