@@ -12,7 +12,7 @@ arguments:
   compose: {default: auto, description: "true: the nodes of each container below share one process (ROS 2 composition); false: a process per node; auto: true in lockstep"}
   realtime: {default: auto, description: "true: the control loop's processes (and the recorder, lower) run under SCHED_FIFO where the OS permits (else the normal scheduler, with a warning); false: never; auto: true on the rig profile, false otherwise; never in lockstep"}
   controller: {default: fuzzy4, description: "fuzzy2 | fuzzy4 | pi | open_loop | slipmap"}
-  normal_force: {default: "0.7", description: "sim only: total nip normal force, N"}
+  normal_force: {default: "0.7", description: "total nip normal force, N: the simulated plant's (sim only) and, on every profile, the force the controller reads its slip map at (slip_map_force: on the rig give the adjuster's setting)"}
   target_speed: {default: "0.06", description: "target sheet speed, m/s"}
   record: {default: "false", description: "start bag_recorder on all topics"}
   live_view: {default: "false", description: "start foxglove_bridge (Foxglove WebSocket live view on port 8765)"}

@@ -47,6 +47,7 @@ def _run(
     encoder_until: float = math.inf,
     est: FusedEstimator | None = None,
     specks: tuple[float, ...] = (),
+    speck_sensor: int = 0,
     t0: float = 0.0,
     theta0: float = 0.0,
 ) -> tuple[FusedEstimator, np.ndarray, np.ndarray, np.ndarray]:
@@ -60,7 +61,7 @@ def _run(
     u_start = -2e-3  # m: the sheet's leading edge 2 mm before sensor 0
     stream = edges(table, constant_speed(speed, seconds, u0=u_start))
     if specks:
-        stream = add_specks(stream, np.array(specks), 1e-4)
+        stream = add_specks(stream, np.array(specks), 1e-4, sensor=speck_sensor)
     stream.t += t0
     enc = EncoderChannel()
     n = int(round(seconds / T))
@@ -217,14 +218,16 @@ def test_a_second_sheet_keeps_the_rollers_scale_and_run_out_and_takes_its_own_of
     assert _rms_pct(v2[t2 > 21.0], 0.06, smooth=25) < 0.05
 
 
-def test_a_count_that_slipped_is_taken_again_and_does_not_bend_the_rollers_scale() -> None:
+@pytest.mark.parametrize("sensor", [0, 1])
+def test_a_count_that_slipped_is_taken_again_and_does_not_bend_the_rollers_scale(sensor: int) -> None:
     """A speck in a gap is two switches the counting channel takes as a line: every later
     edge sits a line and a gap off. The fit rejects those edges (fit_outlier) and, after
-    OUTLIER_RUN in a row, takes its offsets again (fit_reanchored): the speed stays right
-    and the scale the roller's."""
+    OUTLIER_RUN in a row on that sensor (the other's good edges come between), takes that
+    sensor's offset again (fit_reanchored): the speed stays right and the scale the roller's."""
     _, t, v, _ = _run(seconds=4.0)
     clean = _rms_pct(v[t > 2.5], 0.06, smooth=25)
-    est, t, v, q = _run(seconds=4.0, specks=(2.0053,))
+    est, t, v, q = _run(seconds=4.0, specks=(2.0053,), speck_sensor=sensor)
     assert est.counts.get("fit_reanchored", 0) == 1, est.counts
+    assert est.counts.get("fit_outlier", 0) <= 5, est.counts
     assert est.slip == pytest.approx(0.002, abs=3e-4)
     assert _rms_pct(v[t > 2.5], 0.06, smooth=25) < clean + 0.02

@@ -266,3 +266,72 @@ def test_a_lifecycle_node_that_answers_edges_only_while_active(tmp_path) -> None
     finally:
         node.destroy_node()
         rclpy.shutdown()
+
+
+def test_fused_answers_each_sample_once_though_an_encoder_angle_is_not_finite(tmp_path) -> None:
+    """method fused: a sample's edges wait for the encoder sample before them, and a roller
+    sample newer than the last answered edges waits for its own edges (the core loop's order
+    on two topics). An encoder sample whose angle is not finite still counts as read: every
+    sample is answered exactly once, in order, none stalled (the review found one held sample
+    and the waiting edges waiting on each other, then a sample answered twice)."""
+    import rclpy
+    from mts_nodes.framework import SAMPLE_QOS
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    from mts_interfaces.msg import LineEdge, LineEdgeArray, RollerSpeeds, SheetState
+
+    deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    lut = tmp_path / "lut.csv"
+    save_lut(TRUE, lut)
+    stream = syn.edges(TRUE, syn.constant_speed(0.06, 0.4), jitter=10e-6, seed=1)
+    period = 2e-3
+    k_of = np.floor(stream.t / period).astype(int)
+    n = int(k_of.max()) + 1
+    bad = {60, 61, 130}  # samples whose encoder angle is NaN
+    rclpy.init()
+    node = Node("test_fused_driver", namespace="/rig")
+    got: list[float] = []
+    sub = node.create_subscription(
+        SheetState,
+        "sheet/state",
+        lambda m: got.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec),
+        deep,
+    )
+    pub = node.create_publisher(LineEdgeArray, "sim/line_edges", SAMPLE_QOS)
+    rpub = node.create_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
+    cpub = node.create_publisher(Clock, "/clock", SAMPLE_QOS)
+    spin = lambda: rclpy.spin_once(node, timeout_sec=0.01)  # noqa: E731
+    try:
+        with processes(
+            start_node(
+                "line_velocity_estimator",
+                {"lut_file": str(lut), "use_sim_time": True, "method": "fused"},
+                log=tmp_path / "est.log",
+            ),  # fmt: skip
+        ):
+            wait_for(lambda: pub.get_subscription_count() > 0 and rpub.get_subscription_count() > 0
+                     and sub.get_publisher_count() > 0, 20, spin, "the estimator")  # fmt: skip
+            for k in range(n):
+                t_k = (k + 1) * period
+                cpub.publish(Clock(clock=stamp(t_k)))
+                msg = LineEdgeArray()
+                msg.header.stamp = stamp(t_k)
+                for i in np.flatnonzero(k_of == k):
+                    msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
+                                              rising=bool(stream.rising[i])))  # fmt: skip
+                pub.publish(msg)
+                r = RollerSpeeds(driving=0.0618, driven=0.06)  # after the edges, as in lockstep
+                r.driven_angle = float("nan") if k in bad else 6.0 * t_k
+                r.header.stamp = stamp(t_k)
+                rpub.publish(r)
+                wait_for(lambda t=t_k: any(abs(x - t) < 1e-9 for x in got[-3:]), 10, spin, f"state {t_k}")
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                spin()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    assert len(got) == n, f"{len(got)} states for {n} samples"
+    assert got == pytest.approx([(k + 1) * period for k in range(n)], abs=1e-9)  # each once, in order

@@ -169,3 +169,34 @@ def test_a_paused_estimators_backlog_never_stamps_a_command_before_the_last_one(
     )
     fresh = [s for s in got["state"][n_resume:] if not s.stale_input]
     assert fresh, "control never resumed on the fresh samples"
+
+
+def test_a_parameter_change_keeps_the_target_in_force(probe) -> None:
+    """A scenario's target change (target_step: 60 -> 90 mm/s at 2.5 s) sets the target in
+    force; a later change of another parameter (kp) reconfigures the law and keeps that
+    target, not the target_speed parameter's start-up value (it put the target back before)."""
+    import time
+
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    node, got, sheet, rollers = probe
+    with processes(start_node("fuzzy_controller", {"controller": "pi", "target_speed": 0.06,
+                                                   "scenario": "target_step"})):  # fmt: skip
+        wait_for(lambda: len(got["state"]) >= 2, 20.0, _spin(node), "watchdog commands")
+        end = time.monotonic() + 2.8  # the timeline counts from the first sample (real time)
+        while time.monotonic() < end:
+            sheet.publish(_sheet(node.get_clock().now().to_msg(), 0.06))
+            _spin(node)()
+        wait_for(
+            lambda: got["state"][-1].target_speed == pytest.approx(0.09), 10.0, _spin(node), "target 0.09"
+        )
+        params = node.create_client(SetParameters, "fuzzy_controller/set_parameters")
+        assert params.wait_for_service(timeout_sec=10.0)
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.7)
+        fut = params.call_async(SetParameters.Request(parameters=[Parameter(name="kp", value=value)]))
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+        assert fut.result().results[0].successful, fut.result().results[0].reason
+        n = len(got["state"])
+        wait_for(lambda: len(got["state"]) >= n + 5, 10.0, _spin(node), "states after the change")
+        assert got["state"][-1].target_speed == pytest.approx(0.09)

@@ -182,6 +182,13 @@ def _paper(ns: argparse.Namespace) -> int:
 
         results[name] = run_batch(exps, cfg, workers=ns.workers, progress=prog)
         done_before += len(exps)
+    # a run that did not complete has no figures: nan in each (its claims and tables say so),
+    # not a KeyError that loses the whole report
+    for rows in results.values():
+        figures = {k for r in rows if r.get("completed") for k in r}
+        for r in rows:
+            for k in figures:
+                r.setdefault(k, math.nan)
     bar.done(f"{total} runs in {time.monotonic() - t_wall:.0f} s")
 
     claims: list[dict[str, Any]] = []
@@ -295,7 +302,7 @@ def _paper(ns: argparse.Namespace) -> int:
     r11 = ctl[("testbed (paper's sensing)", "fuzzy2")]
     claim("11", "fuzzy2 does not converge on the test-bed (RMS >= 1 % or p-p >= 3 %)",
           f"RMS {r11['true_steady_rms_pct']:.2f} %, p-p {r11['true_steady_pp_pct']:.2f} %",
-          r11["true_steady_rms_pct"] >= 1.0 or r11["true_steady_pp_pct"] >= 3.0,
+          _fails_to_converge(r11),
           "reproduction, through the counting window",
           _window_verdict(att) + ": " + ", ".join(
               f"W = {w:g} s {att['window'][(f'W = {w:g} s', 'fuzzy2')]['true_steady_rms_pct']:.2f} %"
@@ -306,8 +313,7 @@ def _paper(ns: argparse.Namespace) -> int:
     claim("13", "fuzzy4 converges on the test-bed (RMS <= 0.5 %, |mean| <= 0.2 %, with the tail RMS <= 0.5 %)",
           f"RMS {r13['true_steady_rms_pct']:.3f} %, mean {r13['true_steady_mean_pct']:+.3f} %, "
           f"with the tail {r13['true_sheet_rms_pct']:.3f} %",
-          r13["true_steady_rms_pct"] <= 0.5 and abs(r13["true_steady_mean_pct"]) <= 0.2
-          and r13["true_sheet_rms_pct"] <= 0.5, "reproduction, mostly through the gain", _fig13_fails(
+          _converges_as_fig13(r13), "reproduction, mostly through the gain", _fig13_fails(
               att, r13, attribution.envelope_counts(results["envelope"])))  # fmt: skip
 
     # Fig. 12: the output surfaces
@@ -383,11 +389,24 @@ def _smallest_step(rows: list[dict[str, Any]], key: str) -> float:
     return min(steps)
 
 
+def _fails_to_converge(r: dict[str, Any]) -> bool:
+    """Fig. 11's test: RMS >= 1 % or peak-to-peak >= 3 % (nan, a run that did not complete: it
+    did not converge)."""
+    rms, pp = r["true_steady_rms_pct"], r["true_steady_pp_pct"]
+    return not (rms < 1.0 and pp < 3.0)
+
+
+def _converges_as_fig13(r: dict[str, Any]) -> bool:
+    """Fig. 13's test: RMS <= 0.5 %, |mean| <= 0.2 %, with the tail RMS <= 0.5 %."""
+    return bool(r["true_steady_rms_pct"] <= 0.5 and abs(r["true_steady_mean_pct"]) <= 0.2
+                and r["true_sheet_rms_pct"] <= 0.5)  # fmt: skip
+
+
 def _window_verdict(att: dict[str, Any]) -> str:
     """What the window sweep and the all-effects-off row say about Fig. 11's cause."""
-    short = att["window"][(f"W = {attribution.WINDOWS[1]:g} s", "fuzzy2")]["true_steady_rms_pct"]
-    off = att["effects"][(attribution.EFFECTS[-1][0], "fuzzy2")]["true_steady_rms_pct"]
-    if short < 1.0 and off >= 1.0:
+    short = att["window"][(f"W = {attribution.WINDOWS[1]:g} s", "fuzzy2")]
+    off = att["effects"][(attribution.EFFECTS[-1][0], "fuzzy2")]
+    if not _fails_to_converge(short) and _fails_to_converge(off):
         return "the window alone produces it (a short one converges; every rig effect off, it does not)"
     return "the window does not explain it alone"
 
@@ -397,6 +416,7 @@ def _fig13_fails(att: dict[str, Any], r13: dict[str, Any], counts: dict[tuple[st
     rules = {row: r["true_steady_rms_pct"] for (row, _), r in att["rules"].items()}
     eq = next(v for k, v in rules.items() if k.startswith("fuzzy2 at fuzzy4"))
     no_acc = next(v for k, v in rules.items() if "acceleration rules" in k)
+    no_acc_row = next(r for (row, _), r in att["rules"].items() if "acceleration rules" in row)
     no_vel = next(v for k, v in rules.items() if "velocity rules" in k)
     fuzzy2 = att["effects"][(attribution.EFFECTS[0][0], "fuzzy2")]["true_steady_rms_pct"]
     off = att["effects"][("run-out off", "fuzzy4")]["true_steady_rms_pct"]
@@ -405,7 +425,7 @@ def _fig13_fails(att: dict[str, Any], r13: dict[str, Any], counts: dict[tuple[st
     return (
         f"most of the step from fuzzy2's {fuzzy2:.2f} % is the lower error gain (fuzzy2 at fuzzy4's gain "
         f"{eq:.2f} %); the driven roller's acceleration rules take it the rest of the way (fuzzy4 without "
-        f"them {no_acc:.2f} %: {'fails' if no_acc > 0.5 else 'holds'}), its velocity rules "
+        f"them {no_acc:.2f} %: {'holds' if _converges_as_fig13(no_acc_row) else 'fails'}), its velocity rules "
         f"{'do nothing here' if abs(no_vel - base) <= 0.05 * base else 'matter'} (without them {no_vel:.3f} %). "
         f"Run-out is {share:.0f} % of the residual's variance (run-out off: {off:.3f} %). It fails over the "
         f"whole sheet ({r13['true_whole_rms_pct']:.2f} % from 0.5 s after the first line: blind while the "

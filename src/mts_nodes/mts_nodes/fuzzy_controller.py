@@ -90,10 +90,12 @@ STATE = Mirror(ControllerState)
 class FuzzyController(Node):
     def __init__(self) -> None:
         super().__init__("fuzzy_controller")
+        self._built = False  # the controller exists (a parameter change before it is taken as given)
         self.params = Parameters(self, PARAMS, on_change=self._on_change)
         self.diag = Diagnostics(self)
         try:
             self.ctl = Controller(self._config(self.params.values))
+            self._built = True
         except (ValueError, OSError) as e:
             raise ParameterError(f"fuzzy_controller: {e}") from None
         self.lockstep = bool(self.get_parameter("use_sim_time").value)
@@ -133,6 +135,8 @@ class FuzzyController(Node):
 
     def _on_change(self, changes: dict[str, Any]) -> str | None:
         merged = dict(self.params.values)
+        if self._built:  # the target in force (a scenario's or set_target_speed's) stays
+            merged["target_speed"] = float(self.ctl.config.target_speed)
         merged.update(changes)
         cfg = self._config(merged)
         reason = cfg.check()

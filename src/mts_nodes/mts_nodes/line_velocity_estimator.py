@@ -228,7 +228,14 @@ class LineVelocityEstimator(SensorDriver):
         """On the sim backend a roller sample newer than the last sample answered waits for
         that sample's edges (the core loop reads a sample's edges, then its encoders; on two
         topics they may come the other way round); then :meth:`_take_rollers`."""
-        if self.params["backend"] == "sim" and stamp_to_sec(msg.header.stamp) > self._edges_t:
+        t = stamp_to_sec(msg.header.stamp)
+        if self._pending is not None and t > self._edges_t:
+            # the encoder sample the pending edges waited for was skipped (this one is newer):
+            # answer them with what has come, then this sample in its turn
+            self.diag.count("encoder_sample_late")
+            pending, self._pending = self._pending, None
+            self._answer(*pending)
+        if self.params["backend"] == "sim" and t > self._edges_t:
             self._held.append(msg)
             if len(self._held) > HELD_MAX:  # no edges are coming: do not wait for them
                 self.diag.count("roller_sample_unpaired")
@@ -246,12 +253,12 @@ class LineVelocityEstimator(SensorDriver):
         stage.direction_from_rollers = bool(self.params["direction_from_rollers"])
         stage.on_rollers(msg.driving)
         angle = float(msg.driven_angle)
+        t = stamp_to_sec(msg.header.stamp)
+        self._encoder_t = max(self._encoder_t, t)  # read, even when its angle is not usable
         if not math.isfinite(angle):
             self.diag.count("nonfinite_driven_angle")
-            return
-        t = stamp_to_sec(msg.header.stamp)
-        stage.on_encoder(t, angle, float(msg.driven) / self.params["roller_radius"])
-        self._encoder_t = max(self._encoder_t, t)
+        else:
+            stage.on_encoder(t, angle, float(msg.driven) / self.params["roller_radius"])
         if self._pending is not None and self._encoder_t >= self._edges_t:
             pending, self._pending = self._pending, None
             self._answer(*pending)
@@ -314,8 +321,8 @@ class LineVelocityEstimator(SensorDriver):
             return
         if self._pending is not None:  # the encoder sample it waited for never came
             self.diag.count("encoder_sample_late")
-            self._answer(*self._pending)
-        self._pending = None
+            pending, self._pending = self._pending, None
+            self._answer(*pending)
         if self.params["method"] == "fused" and self._encoder_t < self._edges_t:
             # the fused estimate of sample k reads the encoders of sample k - 1, in the graph as
             # in the core loop: held until their message (it comes after the plant's edges of

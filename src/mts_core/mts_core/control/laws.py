@@ -58,7 +58,7 @@ class SlipMapConfig:
 
     slip_map_file: str = setting(
         "", "slipmap: the slip map CSV (normal_force_n, roller_speed_mps, sheet_speed_mps, as mts sweep "
-        "writes it); '' = slip_map.csv in rule_base_dir",
+        "writes it); '' = the shipped test-bed map (mts_core's data directory)",
     )  # fmt: skip
     # the slip map's own force input (the position adjuster's setting, which the rig's operator
     # makes and the load cells read): not the plant's normal force, which only the plant owns
@@ -69,9 +69,13 @@ class SlipMapConfig:
     ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
 
 
-def slip_map_files(cfg: SlipMapConfig, rule_base_dir: Path) -> list[Path]:
-    """The slip map ``cfg`` names (slip_map_file, else the shipped one in rule_base_dir)."""
-    return [Path(cfg.slip_map_file) if cfg.slip_map_file else rule_base_dir / "slip_map.csv"]
+def slip_map_files(cfg: SlipMapConfig, rule_base_dir: Path | None = None) -> list[Path]:
+    """The slip map ``cfg`` names (slip_map_file, else the shipped one: a rule-base directory
+    of tuned rule bases holds no slip map). ``rule_base_dir`` is not read (the laws' shared
+    signature)."""
+    from mts_core.data import data_file
+
+    return [Path(cfg.slip_map_file) if cfg.slip_map_file else data_file("slip_map.csv")]
 
 
 @dataclass

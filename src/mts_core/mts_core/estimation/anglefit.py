@@ -67,6 +67,13 @@ class AngleFit:
         self.P[self.A, self.A] += scale_loosen**2
         self.x[:n] = 0.0
 
+    def new_offset(self, channel: int) -> None:
+        """Forget one channel's offset (its count slipped), the others and the rest kept."""
+        self.P[channel, :] = 0.0
+        self.P[:, channel] = 0.0
+        self.P[channel, channel] = 1.0
+        self.x[channel] = 0.0
+
     def rebase(self, theta: float) -> None:
         """The offsets to the reference angle ``theta``, with the random walks over the angle
         turned since the last."""

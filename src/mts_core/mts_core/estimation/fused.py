@@ -154,7 +154,7 @@ class FusedEstimator:
         self._acc = 0.0
         self.fitted = 0  # edges fitted since start
         self._sheet_no = -1  # the line channel's sheet count when this sheet's fit began
-        self._outliers = 0  # edges in a row too far from the fit
+        self._outliers = [0, 0]  # per sensor: its edges in a row too far from the fit
         self._counts: dict[str, int] = {}
 
     # --- the line channel's interface -----------------------------------------------------
@@ -236,7 +236,7 @@ class FusedEstimator:
         self._sheet = True
         self._sheet_no = self.line.sheets
         self._edges = 0
-        self._outliers = 0
+        self._outliers = [0, 0]
         self._v_prev, self._acc = None, 0.0  # the last sheet's speed is not this one's
 
     def _angle_at(self, t: float) -> float | None:
@@ -295,17 +295,18 @@ class FusedEstimator:
 
     def _fit_edge(self, theta: float, sensor: int, x: float) -> None:
         """One edge into the fit, unless it is OUTLIER_SIGMA from it (a flicker the count took
-        as a line, a count that slipped); OUTLIER_RUN of those in a row: the count slipped for
-        good, and the offsets are taken again from this edge on (the scale and run-out kept)."""
+        as a line, a count that slipped); OUTLIER_RUN of those in a row on one sensor: its
+        count slipped for good, and its offset is taken again from this edge on (the other
+        sensor's, the scale and the run-out kept)."""
         y, var = self.fit.innovation(theta, sensor, x)
         if self._edges > 0 and abs(y) > max(OUTLIER_SIGMA * math.sqrt(var), OUTLIER_MIN):
             self._counts["fit_outlier"] = self._counts.get("fit_outlier", 0) + 1
-            self._outliers += 1
-            if self._outliers < OUTLIER_RUN:
+            self._outliers[sensor] += 1
+            if self._outliers[sensor] < OUTLIER_RUN:
                 return
             self._counts["fit_reanchored"] = self._counts.get("fit_reanchored", 0) + 1
-            self.fit.new_offsets()
-        self._outliers = 0
+            self.fit.new_offset(sensor)  # that sensor's count slipped; the other's is good
+        self._outliers[sensor] = 0
         self.fit.update(theta, sensor, x)
         self._edges += 1
         self.fitted += 1
