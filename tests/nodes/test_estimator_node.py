@@ -25,6 +25,18 @@ def stamp(t: float):  # noqa: ANN201
     return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
 
 
+def edge_array(stream: syn.EdgeStream, which: np.ndarray, t_k: float):  # noqa: ANN201
+    """The LineEdgeArray of one plant sample at ``t_k`` (s): the edges of ``stream`` it holds."""
+    from mts_interfaces.msg import LineEdge, LineEdgeArray
+
+    msg = LineEdgeArray()
+    msg.header.stamp = stamp(t_k)
+    for i in np.flatnonzero(which):
+        msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
+                                  rising=bool(stream.rising[i])))  # fmt: skip
+    return msg
+
+
 def test_bad_lut_file_stops_the_node_naming_file_and_line(tmp_path) -> None:
     bad = tmp_path / "lut.csv"
     bad.write_text("line_index,position_m\n0,0.009\n1,oops\n")
@@ -41,7 +53,7 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from mts_interfaces.msg import LineEdge, LineEdgeArray, RollerSpeeds, SheetState, Slip
+    from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState, Slip
 
     deep = QoSProfile(
         depth=5000, reliability=ReliabilityPolicy.RELIABLE
@@ -110,12 +122,7 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
                 r = RollerSpeeds(driving=0.0618, driven=0.06)
                 r.header.stamp = stamp(t_k)
                 rpub.publish(r)
-                msg = LineEdgeArray()
-                msg.header.stamp = stamp(t_k)
-                for i in np.flatnonzero(k_of == k):
-                    msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
-                                              rising=bool(stream.rising[i])))  # fmt: skip
-                pub.publish(msg)
+                pub.publish(edge_array(stream, k_of == k, t_k))
                 # as in lockstep: the next sample only after the answer to this one
                 wait_for(
                     lambda t=t_k: any(abs(x - t) < 1e-9 for x in list(states)[-3:]), 10, spin, f"state {t_k}"
@@ -280,7 +287,7 @@ def test_fused_answers_each_sample_once_though_an_encoder_angle_is_not_finite(tm
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
-    from mts_interfaces.msg import LineEdge, LineEdgeArray, RollerSpeeds, SheetState
+    from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     lut = tmp_path / "lut.csv"
@@ -316,12 +323,7 @@ def test_fused_answers_each_sample_once_though_an_encoder_angle_is_not_finite(tm
             for k in range(n):
                 t_k = (k + 1) * period
                 cpub.publish(Clock(clock=stamp(t_k)))
-                msg = LineEdgeArray()
-                msg.header.stamp = stamp(t_k)
-                for i in np.flatnonzero(k_of == k):
-                    msg.edges.append(LineEdge(stamp=stamp(float(stream.t[i])), sensor=int(stream.sensor[i]),
-                                              rising=bool(stream.rising[i])))  # fmt: skip
-                pub.publish(msg)
+                pub.publish(edge_array(stream, k_of == k, t_k))
                 r = RollerSpeeds(driving=0.0618, driven=0.06)  # after the edges, as in lockstep
                 r.driven_angle = float("nan") if k in bad else 6.0 * t_k
                 r.header.stamp = stamp(t_k)

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from mts_core.analysis.metrics import ripple_metrics
-from mts_core.analysis.report import WHOLE_SHEET_DELAY
+from mts_core.analysis.report import whole_window
 
 PROFILE_ESTIMATOR = {"ideal": "kalman", "testbed": "counting"}  # as config/graph.yaml plant_profiles
 
@@ -157,11 +157,8 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
     out.update(ripple_metrics(t[sel], v[sel], x[sel], r[sel]).as_dict("true_steady"))
     sheet = (t >= ts) & nip
     out.update(ripple_metrics(t[sheet], v[sheet], x[sheet], r[sheet]).as_dict("true_sheet"))
-    present = np.asarray(run.present_all, dtype=bool)
-    if present.any():  # as analysis.report.ripple_windows' "whole"
-        tw = float(t[present][0]) + WHOLE_SHEET_DELAY
-        last = np.nonzero(nip & (t >= tw))[0]
-        if last.size:
-            whole = (t >= tw) & (t <= t[last[-1]]) & nip
-            out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_whole"))
+    window = whole_window(t, np.asarray(run.present_all, dtype=bool), t, nip)
+    if window is not None:
+        whole = (t >= window[0]) & (t <= window[1]) & nip
+        out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_whole"))
     return out

@@ -117,13 +117,28 @@ def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[fl
         nip = _in_nip(tr) & (tr.t >= ts)
         if nip.any():
             out["sheet"] = (ts, float(tr.t[nip][-1]))
-        present = s["sheet_present"] > 0.5
-        if present.any():
-            tw = float(s.t[present][0]) + WHOLE_SHEET_DELAY
-            nip = _in_nip(tr) & (tr.t >= tw)
-            if nip.any():
-                out["whole"] = (tw, float(tr.t[nip][-1]))
+        whole = whole_window(s.t, s["sheet_present"] > 0.5, tr.t, _in_nip(tr))
+        if whole is not None:
+            out["whole"] = whole
     return out
+
+
+def whole_window(
+    t_sheet: NDArray[np.float64],
+    present: NDArray[np.bool_],
+    t_truth: NDArray[np.float64],
+    in_nip: NDArray[np.bool_],
+) -> tuple[float, float] | None:
+    """(start, end), s, of the whole-sheet figures: WHOLE_SHEET_DELAY after the first sample
+    with the sheet reported present, until the last truth sample with it in the nip from
+    then on (the recorded run's and the core loop's, alike); None without either."""
+    if not present.any():
+        return None
+    tw = float(t_sheet[present][0]) + WHOLE_SHEET_DELAY
+    nip = in_nip & (t_truth >= tw)
+    if not nip.any():
+        return None
+    return tw, float(t_truth[nip][-1])
 
 
 def truth_ripple(run: Run, target: float, window: tuple[float, float]) -> RippleMetrics:

@@ -172,7 +172,7 @@ def law_config(cfg: ControllerConfig, law: type[Law]) -> Any:
 
 
 def rule_base_dir(cfg: ControllerConfig) -> Path:
-    """The directory the rule bases and the shipped slip map are read from."""
+    """The directory the rule bases are read from."""
     from mts_core.data import data_dir
 
     return Path(cfg.rule_base_dir) if cfg.rule_base_dir else data_dir()
@@ -191,7 +191,7 @@ def law_files(cfg: ControllerConfig) -> list[Path]:
     law = law_class(cfg)
     files = law.input_files(law_config(cfg, law), rule_base_dir(cfg))
     if cfg.slip_feedforward:
-        files += slip_map_files(cfg, rule_base_dir(cfg))
+        files += slip_map_files(cfg)
     return files
 
 

@@ -11,7 +11,6 @@ from mts_core.control.config import (
     RollersLike,
     SheetLike,
     make_law,
-    rule_base_dir,
 )
 from mts_core.control.laws import Law, LawInputs, LawState, slip_map_files
 from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
@@ -44,7 +43,7 @@ class Controller:
         """The slip map of ``slip_feedforward`` (None when off); ValueError naming the file."""
         if not cfg.slip_feedforward:
             return None
-        return SlipMap.load(slip_map_files(cfg, rule_base_dir(cfg))[0])
+        return SlipMap.load(slip_map_files(cfg)[0])
 
     # ------------------------------------------------------------------ configuration
     def reconfigure(self, config: ControllerConfig) -> None:

@@ -69,10 +69,9 @@ class SlipMapConfig:
     ki_map: float = setting(2.0, "slipmap: integral gain on the sheet-speed error", "1/s", 0.0, 1000.0)
 
 
-def slip_map_files(cfg: SlipMapConfig, rule_base_dir: Path | None = None) -> list[Path]:
+def slip_map_files(cfg: SlipMapConfig) -> list[Path]:
     """The slip map ``cfg`` names (slip_map_file, else the shipped one: a rule-base directory
-    of tuned rule bases holds no slip map). ``rule_base_dir`` is not read (the laws' shared
-    signature)."""
+    of tuned rule bases holds no slip map)."""
     from mts_core.data import data_file
 
     return [Path(cfg.slip_map_file) if cfg.slip_map_file else data_file("slip_map.csv")]
@@ -250,7 +249,7 @@ class SlipMapLaw(Law):
 
     @classmethod
     def input_files(cls, cfg: Any, rule_base_dir: Path) -> list[Path]:
-        return slip_map_files(cfg, rule_base_dir)
+        return slip_map_files(cfg)
 
     def feedforward(self, target: float) -> float:
         return self.slip_map.roller_speed(self.cfg.slip_map_force, target)

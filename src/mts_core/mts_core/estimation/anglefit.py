@@ -1,6 +1,5 @@
-"""A position fitted as a function of a shaft's angle: the one filter behind the fused
-estimator (the sheet on the driven roller) and the run-out feed-forward (the sheet on the
-driving roller).
+"""A position fitted as a function of a shaft's angle: the filter behind the fused estimator
+(the sheet's coordinate on the driven roller).
 
     X(theta) = c_j + a (theta - theta_r) + p sin(theta) + q cos(theta)
 
@@ -9,8 +8,7 @@ with the shaft (its eccentric radius, and the nip force the adjuster makes follo
 the offset of measurement channel j (a sensor, or a sheet). A linear Kalman filter in the angle
 domain: ``a`` and the offsets drift as random walks per radian turned (``scale_walk``,
 ``offset_walk``; every channel's offset alike), so the creep is followed as force and speed
-change; (p, q) do not drift
-(they are the roller's). The reference angle ``theta_r`` moves to each measurement's, so the
+change; (p, q) do not drift (they are the roller's). The reference angle ``theta_r`` moves to each measurement's, so the
 offsets stay near the present position.
 """
 
@@ -19,8 +17,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-_C = 0  # first channel's offset; the scale and harmonics follow the offsets
 
 
 class AngleFit:
@@ -36,26 +32,22 @@ class AngleFit:
         offset_walk: float,
         channels: int = 1,
         harmonic: bool = True,
-        second: bool = False,
     ) -> None:
         self.n = channels
         self.A, self.P_, self.Q_ = channels, channels + 1, channels + 2  # state indices
-        self.P2, self.Q2 = channels + 3, channels + 4  # the second shaft's harmonic (``second``)
-        self.second = second
         self.radius = radius
         self.noise = noise
         self.scale_walk = scale_walk
         self.offset_walk = offset_walk
         self.harmonic = harmonic
-        size = channels + (5 if second else 3)
-        self.x = np.zeros(size)
+        self.x = np.zeros(channels + 3)
         self.x[self.A] = radius
-        diag = [1.0] * channels + [(scale_prior * radius) ** 2] + [harmonic_prior**2] * (size - channels - 1)
-        self.P = np.diag(diag)
+        self.P = np.diag(
+            [1.0] * channels + [(scale_prior * radius) ** 2, harmonic_prior**2, harmonic_prior**2]
+        )
         self.theta_r = 0.0
-        self.updates = 0
 
-    def new_offsets(self, scale_loosen: float = 0.0) -> None:  # noqa: D401
+    def new_offsets(self, scale_loosen: float = 0.0) -> None:
         """Forget the offsets (a new sheet: its position on the roller is unknown); the scale
         and the harmonics carry over, the scale's variance widened by ``scale_loosen`` (m/rad,
         a standard deviation: another sheet may creep differently)."""
@@ -84,41 +76,42 @@ class AngleFit:
         F = np.eye(self.x.size)
         F[:n, A] = dth
         self.x = F @ self.x
+        self.P = F @ self.P @ F.T + self._walk(dth)
+        self.theta_r = theta
+
+    def _walk(self, dth: float) -> np.ndarray:
+        """The random walks' covariance over ``dth`` rad turned."""
+        n, A = self.n, self.A
         s = abs(dth)
         qa = self.scale_walk**2
         Q = np.zeros_like(self.P)
         Q[A, A] = qa * s
-        cross = qa * s * s / 2.0 * math.copysign(1.0, dth)
-        Q[:n, A] = Q[A, :n] = cross
+        Q[:n, A] = Q[A, :n] = qa * s * s / 2.0 * math.copysign(1.0, dth)
         # the scale's walk and the offset's (the sheet slipping on the roller) move every
         # channel's offset alike: their differences (the sensors' skew) do not drift
         Q[:n, :n] = qa * s**3 / 3.0 + self.offset_walk**2 * s
-        self.P = F @ self.P @ F.T + Q
-        self.theta_r = theta
+        return Q
 
-    def _h(self, theta: float, channel: int, phi: float) -> np.ndarray:
+    def _h(self, theta: float, channel: int) -> np.ndarray:
         h = np.zeros(self.x.size)
         h[channel] = 1.0
         if self.harmonic:
             h[self.P_], h[self.Q_] = math.sin(theta), math.cos(theta)
-            if self.second:
-                h[self.P2], h[self.Q2] = math.sin(phi), math.cos(phi)
         return h
 
-    def innovation(self, theta: float, channel: int, z: float, phi: float = 0.0) -> tuple[float, float]:
-        """(z - the fit's prediction at ``theta``, that difference's variance), the fit unchanged."""
+    def innovation(self, theta: float, channel: int, z: float) -> tuple[float, float]:
+        """(z - the fit's prediction at ``theta``, that difference's variance), the fit unchanged
+        (what :meth:`update` would see after its rebase)."""
         dth = theta - self.theta_r
-        h = self._h(theta, channel, phi)
+        h = self._h(theta, channel)
         h[self.A] = dth  # the prediction from the present reference angle
-        var = float(h @ self.P @ h) + self.noise**2 + (self.scale_walk**2) * abs(dth) ** 3 / 3.0
-        var += (self.offset_walk**2) * abs(dth)
+        var = float(h @ self.P @ h) + float(self._walk(dth)[channel, channel]) + self.noise**2
         return z - float(h @ self.x), var
 
-    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
-        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``
-        (and, with ``second``, the other shaft at ``phi``)."""
+    def update(self, theta: float, channel: int, z: float) -> None:
+        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``."""
         self.rebase(theta)
-        h = self._h(theta, channel, phi)
+        h = self._h(theta, channel)
         P = self.P
         Ph = P @ h
         S = float(h @ Ph) + self.noise**2
@@ -126,7 +119,6 @@ class AngleFit:
         self.x = self.x + k * (z - float(h @ self.x))
         self.P = P - np.outer(k, Ph)
         self.P = 0.5 * (self.P + self.P.T)
-        self.updates += 1
 
     # --- what the fit says -----------------------------------------------------------------
     @property
@@ -144,12 +136,6 @@ class AngleFit:
         """m/rad, dX/dtheta at ``theta``: a + p cos(theta) - q sin(theta)."""
         p, q = self.harmonics()
         return self.scale + p * math.cos(theta) - q * math.sin(theta)
-
-    def second_slope(self, phi: float) -> float:
-        """m/rad, dX/dphi: the second shaft's share (0 without ``second``)."""
-        if not (self.harmonic and self.second):
-            return 0.0
-        return float(self.x[self.P2]) * math.cos(phi) - float(self.x[self.Q2]) * math.sin(phi)
 
     def position(self, theta: float, channel: int = 0) -> float:
         """m, X(theta) of ``channel``."""

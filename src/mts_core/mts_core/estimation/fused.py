@@ -188,7 +188,7 @@ class FusedEstimator:
 
     @property
     def joined_sheets(self) -> int:
-        return int(getattr(self.line, "joined_sheets", 0))
+        return int(self.line.joined_sheets)
 
     def set_direction(self, direction: int | None) -> None:
         self.line.set_direction(direction)
