@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         (
             "share/" + package_name + "/config",
-            glob("config/*.yaml") + glob("config/*.csv") + glob("config/*.json"),
+            glob("config/*.yaml") + glob("config/*.csv") + glob("config/*.json") + glob("config/*.xml"),
         ),
     ],
     install_requires=["setuptools"],

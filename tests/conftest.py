@@ -1,13 +1,14 @@
 """Shared test set-up: every test session gets a DDS domain of its own, on localhost only, so
 parallel sessions (and experiments or `mts launch` graphs on this machine) never see each
 other's topics. The same claim as every run's (mts_bringup.isolation: a free domain id,
-locked for the session's life)."""
+locked for the session's life), and the DDS profile every graph's processes get
+(config/fastdds.xml)."""
 
 from __future__ import annotations
 
 import os
 
-from mts_bringup.isolation import claim
+from mts_bringup.isolation import claim, dds_profile_env
 
 # each pytest-xdist worker is a session of its own (its processes inherit its claim)
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
@@ -16,6 +17,8 @@ if os.environ.get("MTS_TEST_DOMAIN_FIXED") != _WORKER:
     SESSION_DOMAIN.apply()
     os.environ["MTS_TEST_DOMAIN_FIXED"] = _WORKER
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# the processes the tests start get the graph's DDS profile, as mts launch gives its own
+os.environ.update(dds_profile_env())
 
 MARKERS = (
     "graph: starts real ROS 2 processes and talks DDS",

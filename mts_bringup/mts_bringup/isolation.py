@@ -255,3 +255,21 @@ def choose(
         domain_id, source = parse_domain(configured, "ROS_DOMAIN_ID"), "ROS_DOMAIN_ID from the environment"
     fd = _try_lock(_lock_dir(), domain_id) if DOMAIN_MIN <= domain_id <= DOMAIN_MAX else None
     return Domain(domain_id, localhost, source, fd)
+
+
+# the variables Fast DDS reads its XML profiles from (2.x, as Jazzy ships it; 3.x)
+DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+DDS_PROFILE_FILE = "fastdds.xml"  # in mts_bringup's config/
+
+
+def dds_profile_env(environ: MutableMapping[str, str] | None = None) -> dict[str, str]:
+    """The DDS profile a graph's processes get: ``config/fastdds.xml`` (reliable writers
+    heartbeat every 100 ms, so a stopping process learns in 0.1 s, not Fast DDS's 3 s, that
+    its last samples arrived), unless the environment names a profile file of its own, which
+    is then the user's choice and kept (empty result)."""
+    env = os.environ if environ is None else environ
+    if any(env.get(name, "").strip() for name in DDS_PROFILE_VARIABLES):
+        return {}
+    from mts_bringup.graph.files import config_dir
+
+    return {DDS_PROFILE_VARIABLES[0]: str(config_dir() / DDS_PROFILE_FILE)}

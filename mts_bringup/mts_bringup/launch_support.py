@@ -90,9 +90,11 @@ def launch_arguments(
 def generate(profile: str) -> Any:
     """The LaunchDescription of a profile, its arguments declared from graph.yaml."""
     from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import LifecycleNode, Node
+
+    from mts_bringup.isolation import dds_profile_env
 
     defaults = argument_defaults()
 
@@ -117,6 +119,8 @@ def generate(profile: str) -> Any:
             actions.append(LifecycleNode(**kw) if lifecycle else Node(**kw))
         return actions
 
+    # the graph's DDS profile (config/fastdds.xml) unless the environment names its own
+    profile_env = [SetEnvironmentVariable(k, v) for k, v in dds_profile_env().items()]
     declared = [
         DeclareLaunchArgument(
             name,
@@ -125,4 +129,4 @@ def generate(profile: str) -> Any:
         )
         for name, (default, desc) in defaults.items()
     ]
-    return LaunchDescription([*declared, OpaqueFunction(function=build)])
+    return LaunchDescription([*profile_env, *declared, OpaqueFunction(function=build)])

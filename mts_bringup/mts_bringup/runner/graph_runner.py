@@ -17,7 +17,7 @@ from typing import IO, Any
 from mts_nodes.framework import STATE_DIR_ENV
 
 from mts_bringup.graph.model import Graph
-from mts_bringup.isolation import Domain, choose
+from mts_bringup.isolation import Domain, choose, dds_profile_env
 from mts_bringup.runner.lifecycle import (
     TRANSITION_ACTIVATE,
     TRANSITION_CONFIGURE,
@@ -97,6 +97,7 @@ class Runner:
                 self._owns_domain = True
         self._env.clear()
         self._env.update(self.domain.env())
+        self._env.update(dds_profile_env())  # config/fastdds.xml: a stop waits 0.1 s for its acks, not 3
         # this launch's own state, which outlives a process it respawns (the drive's e-stop
         # latch and its running mark: stepper_driver's latch_file) and no later launch sees
         self._env[STATE_DIR_ENV] = self._tmp.name
