@@ -335,3 +335,84 @@ def test_non_finite_input_of_a_four_input_engine_is_refused_naming_it() -> None:
         eng.evaluate([0.1, 0.0, float("inf"), 0.0])
     with pytest.raises(ValueError, match=r"expected 4 inputs \['e', 'a', 'ed', 'ad'\], got 3"):
         eng.evaluate([0.1, 0.0, 0.0])
+
+
+def _synthetic_model():
+    """Two inputs, two outputs (centroid, mom), prod/probor, a negation and rule weights."""
+    from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
+
+    tri = [Term("n", "trimf", [-1.0, -1.0, 0.0]), Term("z", "trimf", [-1.0, 0.0, 1.0]),
+           Term("p", "trimf", [0.0, 1.0, 1.0])]  # fmt: skip
+    x = Variable("x", -1.0, 1.0, list(tri), points=101)
+    y = Variable(
+        "y", -1.0, 1.0, [Term("lo", "gaussmf", [-0.5, 0.4]), Term("hi", "gaussmf", [0.5, 0.4])], points=81
+    )
+    z1 = Variable("z1", -1.0, 1.0, list(tri), points=111)
+    z2 = Variable("z2", 0.0, 5.0, [Term("a", "trapmf", [0.0, 0.0, 1.0, 2.5]), Term("b", "trapmf", [1.5, 3.0, 5.0, 5.0])],
+                  points=91, defuzzify="mom")  # fmt: skip
+    rules = [
+        Rule(("and", ("term", 0, 0), ("term", 1, 0)), [Consequence(0, 0), Consequence(1, 1)]),
+        Rule(("or", ("term", 0, 1), ("not", ("term", 1, 1))), [Consequence(0, 1)], weight=0.5),
+        Rule(("term", 0, 2), [Consequence(0, 2), Consequence(1, 0)], weight=0.8, label="third"),
+        Rule(("term", 1, 1), [Consequence(0, 2)]),
+    ]
+    return FuzzyModel("synthetic", [x, y], [z1, z2], rules, and_method="prod", or_method="probor")
+
+
+@pytest.mark.parametrize("which", ["fuzzy2", "fuzzy4", "tipper", "synthetic"])
+def test_the_model_compiles_to_the_engine_its_control_system_compiles_to(which: str) -> None:
+    """evaluator() compiles straight from the model (no scikit-fuzzy ControlSystem, 0.6 s of
+    a node's start); the engine is the ControlSystem's: the same generated source, the same
+    kernel tables, the same outputs."""
+    from mts_core.fuzzy.compile import compile_system, system_of_model
+
+    points = None
+    if which == "tipper":
+        model, points = read_fis(DATA / "tipper.fis"), 77
+    elif which == "synthetic":
+        model = _synthetic_model()
+    else:
+        model = load_rule_base(CONFIG / f"{which}.yaml")
+    ref = compile_control_system(model.control_system(points), model.input_names)
+    got = compile_system(system_of_model(model, points))
+    assert got.source == ref.source
+    assert got.backend == ref.backend and np.array_equal(got._B, ref._B)
+    assert (got.output_names, got.input_ranges) == (ref.output_names, ref.input_ranges)
+    X = _random_inputs(model, 300, seed=3)
+    a, fa = got.evaluate_many(X)
+    b, fb = ref.evaluate_many(X)
+    assert np.array_equal(a, b) and np.array_equal(fa, fb)
+
+
+def test_a_model_scikit_fuzzy_cannot_express_is_refused_on_the_direct_path_too() -> None:
+    from mts_core.fuzzy.compile import system_of_model
+    from mts_core.fuzzy.model import ModelError
+
+    model = _synthetic_model()
+    model.rules[0].consequents[0].negated = True
+    with pytest.raises(ModelError, match="rule 1: negated consequents"):
+        system_of_model(model)
+    model = _synthetic_model()
+    model.imp_method = "prod"
+    with pytest.raises(ModelError, match="ImpMethod min"):
+        system_of_model(model)
+
+
+def test_a_shared_evaluator_is_one_per_model_content_and_thread() -> None:
+    import threading
+
+    from mts_core.fuzzy import shared_evaluator
+
+    a = shared_evaluator(load_rule_base(CONFIG / "fuzzy2.yaml"))
+    assert shared_evaluator(load_rule_base(CONFIG / "fuzzy2.yaml")) is a  # re-read: equal content
+    changed = load_rule_base(CONFIG / "fuzzy2.yaml")
+    changed.inputs[0].gain *= 2.0
+    b = shared_evaluator(changed)
+    assert b is not a and b.evaluate([0.001, 0.0])[0] != a.evaluate([0.001, 0.0])[0]
+    other: list[object] = []
+    t = threading.Thread(
+        target=lambda: other.append(shared_evaluator(load_rule_base(CONFIG / "fuzzy2.yaml")))
+    )
+    t.start()
+    t.join()
+    assert other[0] is not a  # an engine writes its buffers: never two threads on one

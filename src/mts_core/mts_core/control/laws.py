@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 from mts_core.control.slipmap import SlipMap
 from mts_core.fields import setting
-from mts_core.fuzzy import ScaledEvaluator, evaluator, load_rule_base
+from mts_core.fuzzy import ScaledEvaluator, load_rule_base, shared_evaluator
 
 
 # --- each law's settings (the fuzzy_controller node's parameters of the same names) ---------
@@ -188,7 +188,7 @@ class Fuzzy(Law):
                 f"{rule_base}: {self.name} needs {self.n_inputs} inputs and 1 output, "
                 f"got {model.input_names} -> {model.output_names}"
             )
-        self.evaluator: ScaledEvaluator = evaluator(model, semantics)
+        self.evaluator: ScaledEvaluator = shared_evaluator(model, semantics)
         self.input_names = model.input_names
 
     def values(self, x: LawInputs) -> list[float]:

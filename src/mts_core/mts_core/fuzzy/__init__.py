@@ -3,7 +3,7 @@ project YAML rule bases and MATLAB .fis import. See docs/fuzzy.md."""
 
 from .compile import compile_control_system
 from .engine import EngineError, Evaluation, FuzzyEngine, probor
-from .evaluators import ScaledEvaluator, evaluator
+from .evaluators import ScaledEvaluator, evaluator, shared_evaluator
 from .fis import FisError, read_fis
 from .model import FuzzyModel, ModelError
 from .rulebase import RuleBaseError, load_rule_base
@@ -22,4 +22,5 @@ __all__ = [
     "load_rule_base",
     "probor",
     "read_fis",
+    "shared_evaluator",
 ]

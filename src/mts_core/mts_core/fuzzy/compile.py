@@ -9,6 +9,7 @@ import bisect
 import os
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -49,6 +50,145 @@ class _NoKernel(Exception):
     """The rule base uses something the numba kernel does not implement (a custom function)."""
 
 
+@dataclass
+class SystemVariable:
+    """An input or output as the compiler reads it: its universe and sampled terms (label,
+    membership on the universe, in the variable's term order). Outputs also carry their
+    defuzzification and accumulation (kind: ``max`` | ``probor`` | None for a custom
+    ``function``)."""
+
+    label: str
+    universe: FloatArray
+    terms: list[tuple[str, FloatArray]]
+    defuzzify: str = "centroid"
+    accumulation: str | None = "max"
+    accumulation_function: Callable[..., Any] | None = None
+
+
+@dataclass
+class SystemRule:
+    """One rule: the antecedent as ``("term", input, term)`` | ``("not", node)`` |
+    ``("and" | "or", a, b)`` by indices into :class:`System`'s inputs, its and/or functions
+    (kind ``min`` | ``prod`` / ``max`` | ``probor``, or None and the custom function), and its
+    consequents ``(output, term, weight)``."""
+
+    label: str
+    antecedent: Any
+    and_kind: str | None
+    or_kind: str | None
+    consequents: list[tuple[int, int, float]]
+    and_function: Callable[..., Any] | None = None
+    or_function: Callable[..., Any] | None = None
+
+
+@dataclass
+class System:
+    """A Mamdani system as the compiler reads it, whichever it came from: a
+    ``skfuzzy.control.ControlSystem`` (:func:`system_of_control_system`) or a
+    :class:`~mts_core.fuzzy.model.FuzzyModel` (:func:`system_of_model`, which needs no
+    scikit-fuzzy control module: a node compiles its rule base without importing it and
+    matplotlib, 0.6 s of its start). Inputs in :meth:`FuzzyEngine.evaluate`'s order."""
+
+    inputs: list[SystemVariable]
+    outputs: list[SystemVariable]
+    rules: list[SystemRule]
+
+
+def system_of_control_system(ctrl: Any, input_order: Sequence[str] | None = None) -> System:
+    """The :class:`System` of a ``skfuzzy.control.ControlSystem``; ``input_order`` as in
+    :func:`compile_control_system`."""
+    from skfuzzy.control import Antecedent, Consequent
+    from skfuzzy.control.term import Term, TermAggregate
+
+    rules = list(ctrl.rules)
+    if not rules:
+        raise EngineError("the control system has no rules")
+    antecedents = {a.label: a for a in ctrl.antecedents}
+    consequents = list(ctrl.consequents)
+    names = list(input_order) if input_order is not None else sorted(antecedents)
+    if sorted(names) != sorted(antecedents):
+        raise EngineError(f"input_order {names} does not match the antecedents {sorted(antecedents)}")
+    where: dict[int, tuple[int, int]] = {}  # id(term) -> (variable, term)
+    inputs = []
+    for i, name in enumerate(names):
+        var = antecedents[name]
+        terms = list(var.terms.values())
+        for k, term in enumerate(terms):
+            where[id(term)] = (i, k)
+        inputs.append(SystemVariable(name, np.asarray(var.universe, dtype=np.float64).ravel(),
+                                     [(t.label, np.asarray(t.mf, dtype=np.float64).ravel()) for t in terms]))  # fmt: skip
+    outputs = []
+    for o, cons in enumerate(consequents):
+        terms = list(cons.terms.values())
+        for k, term in enumerate(terms):
+            where[id(term)] = (o, k)
+        accu = cons.accumulation_method
+        outputs.append(SystemVariable(cons.label, np.asarray(cons.universe, dtype=np.float64).ravel(),
+                                      [(t.label, np.asarray(t.mf, dtype=np.float64).ravel()) for t in terms],
+                                      str(cons.defuzzify_method), _func_kind(accu, _OR), accu))  # fmt: skip
+    out_index = {id(c): o for o, c in enumerate(consequents)}
+
+    def tree(node: Any, rlabel: str) -> Any:
+        if isinstance(node, Term):
+            if not isinstance(node.parent, Antecedent):
+                raise EngineError(
+                    f"rule {rlabel}: {node.full_label} is not an antecedent term "
+                    "(intermediate variables are not supported)"
+                )
+            return ("term", *where[id(node)])
+        if isinstance(node, TermAggregate):
+            if node.kind == "not":
+                return ("not", tree(node.term1, rlabel))
+            return (node.kind, tree(node.term1, rlabel), tree(node.term2, rlabel))
+        raise EngineError(f"rule {rlabel}: unsupported antecedent {node!r}")
+
+    out_rules = []
+    for rule in rules:
+        label = str(rule.label)
+        ante = tree(rule.antecedent, label)
+        cq = []
+        for wt in rule.consequent:
+            term = wt.term
+            if not isinstance(term.parent, Consequent):
+                raise EngineError(f"rule {label}: consequent {term.full_label} is not a Consequent term")
+            cq.append((out_index[id(term.parent)], where[id(term)][1], float(wt.weight)))
+        out_rules.append(SystemRule(label, ante, _func_kind(rule.and_func, _AND), _func_kind(rule.or_func, _OR),
+                                    cq, rule.and_func, rule.or_func))  # fmt: skip
+    return System(inputs, outputs, out_rules)
+
+
+def system_of_model(model: Any, points: int | None = None) -> System:
+    """The :class:`System` of a :class:`~mts_core.fuzzy.model.FuzzyModel`: what
+    ``compile_control_system(model.control_system(points), model.input_names)`` reads, the
+    same universes, sampled memberships (scikit-fuzzy's generators), rule labels, weights
+    and functions (a test compares the two engines' source and tables), without building
+    the scikit-fuzzy ControlSystem."""
+    from .membership import sample_skfuzzy
+
+    model.check_skfuzzy()
+
+    def var(v: Any, output: bool) -> SystemVariable:
+        x = v.universe(points)
+        terms = [(t.name, sample_skfuzzy(t.kind, t.params, x)) for t in v.terms]
+        return SystemVariable(v.name, x, terms, v.defuzzify) if output else SystemVariable(v.name, x, terms)
+
+    and_kind = "min" if model.and_method == "min" else "prod"
+    or_kind = "max" if model.or_method == "max" else "probor"
+    rules = [
+        SystemRule(
+            r.label or f"rule{i + 1}",
+            r.antecedent,
+            and_kind,
+            or_kind,
+            [(q.output, q.term, float(r.weight)) for q in r.consequents],
+        )  # fmt: skip
+        for i, r in enumerate(model.rules)
+    ]
+    if not rules:
+        raise EngineError("the control system has no rules")
+    return System([var(v, False) for v in model.inputs], [var(v, True) for v in model.outputs], rules)
+
+
 def compile_control_system(
     ctrl: Any,
     input_order: Sequence[str] | None = None,
@@ -65,32 +205,30 @@ def compile_control_system(
     variable ``MTS_FUZZY_BACKEND``, else ``auto``. :attr:`FuzzyEngine.backend` tells which
     one runs and :attr:`FuzzyEngine.backend_reason` why python was chosen.
     """
+    return compile_system(system_of_control_system(ctrl, input_order), defaults, backend)
+
+
+def compile_system(
+    system: System, defaults: dict[str, float] | None = None, backend: str | None = None
+) -> FuzzyEngine:
+    """Compile a :class:`System` into a :class:`FuzzyEngine` (``defaults``, ``backend``: as
+    :func:`compile_control_system`)."""
     if backend is None:
         backend = os.environ.get("MTS_FUZZY_BACKEND", "") or "auto"
     if backend not in BACKENDS:
         raise EngineError(f"backend {backend!r} must be one of {', '.join(BACKENDS)}")
-    from skfuzzy.control import Antecedent, Consequent
-    from skfuzzy.control.term import Term, TermAggregate
-
-    rules = list(ctrl.rules)
-    if not rules:
-        raise EngineError("the control system has no rules")
-    antecedents = {a.label: a for a in ctrl.antecedents}
-    consequents = list(ctrl.consequents)
-    names = list(input_order) if input_order is not None else sorted(antecedents)
-    if sorted(names) != sorted(antecedents):
-        raise EngineError(f"input_order {names} does not match the antecedents {sorted(antecedents)}")
+    names = [v.label for v in system.inputs]
     eng = FuzzyEngine()
     eng.input_names = names
-    eng.output_names = [c.label for c in consequents]
+    eng.output_names = [c.label for c in system.outputs]
     consts: dict[str, Any] = {"_bisect_right": bisect.bisect_right}
     src: list[str] = [f"def _cuts({', '.join(f'v{i}' for i in range(len(names)))}):"]
-    mu_name: dict[int, str] = {}  # id(term) -> local variable
-    mu_index: dict[int, int] = {}  # id(term) -> index in the kernel's membership values
+    mu_name: dict[tuple[int, int], str] = {}  # (input, term) -> local variable
+    mu_index: dict[tuple[int, int], int] = {}  # (input, term) -> index in the kernel's membership values
     kin: list[tuple[FloatArray, list[FloatArray]]] = []  # kernel: universe, sampled MFs
-    for i, name in enumerate(names):
-        var = antecedents[name]
-        x = np.asarray(var.universe, dtype=np.float64).ravel()
+    for i, var in enumerate(system.inputs):
+        name = var.label
+        x = var.universe
         if not is_increasing(x):
             raise EngineError(f"antecedent {name}: universe must be strictly increasing with >= 2 points")
         lo, hi = float(x.min()), float(x.max())
@@ -100,20 +238,18 @@ def compile_control_system(
         src.append(f"    if v{i} < {lo!r}: v{i} = {lo!r}")
         src.append(f"    elif v{i} > {hi!r}: v{i} = {hi!r}")
         src.append(f"    j = _bisect_right(X{i}, v{i}) - 1")
-        terms = list(var.terms.values())
         last: list[str] = []
         mid: list[str] = []
         kin.append((x, []))
-        for k, term in enumerate(terms):
-            m = np.asarray(term.mf, dtype=np.float64).ravel()
+        for k, (term_label, m) in enumerate(var.terms):
             if m.size != n:
-                raise EngineError(f"antecedent {name}[{term.label}]: MF has {m.size} samples, universe {n}")
+                raise EngineError(f"antecedent {name}[{term_label}]: MF has {m.size} samples, universe {n}")
             s = (np.diff(m) / np.diff(x)).tolist() + [0.0]
             consts[f"M{i}_{k}"] = m.tolist()
             consts[f"S{i}_{k}"] = s
             mv = f"m{i}_{k}"
-            mu_name[id(term)] = mv
-            mu_index[id(term)] = len(mu_index)
+            mu_name[(i, k)] = mv
+            mu_index[(i, k)] = len(mu_index)
             kin[-1][1].append(m)
             last.append(f"{mv} = {float(m[-1])!r}")
             mid.append(f"{mv} = S{i}_{k}[j] * d + M{i}_{k}[j]")
@@ -141,106 +277,98 @@ def compile_control_system(
         generic.append(f)
         return f"float(_G{len(generic) - 1}({a}, {b}))"
 
-    def expr(node: Any, and_f: Callable[..., Any], or_f: Callable[..., Any], rlabel: str) -> str:
-        if isinstance(node, Term):
-            if not isinstance(node.parent, Antecedent):
-                raise EngineError(
-                    f"rule {rlabel}: {node.full_label} is not an antecedent term "
-                    "(intermediate variables are not supported)"
-                )
-            return mu_name[id(node)]
-        if isinstance(node, TermAggregate):
-            if node.kind == "not":
-                return f"(1.0 - {expr(node.term1, and_f, or_f, rlabel)})"
-            a = expr(node.term1, and_f, or_f, rlabel)
-            b = expr(node.term2, and_f, or_f, rlabel)
-            if node.kind == "and":
-                return fn(_func_kind(and_f, _AND), and_f, a, b)
-            return fn(_func_kind(or_f, _OR), or_f, a, b)
-        raise EngineError(f"rule {rlabel}: unsupported antecedent {node!r}")
+    def expr(node: Any, rule: SystemRule) -> str:
+        if node[0] == "term":
+            return mu_name[(node[1], node[2])]
+        if node[0] == "not":
+            return f"(1.0 - {expr(node[1], rule)})"
+        a = expr(node[1], rule)
+        b = expr(node[2], rule)
+        if node[0] == "and":
+            return fn(rule.and_kind, rule.and_function, a, b)  # type: ignore[arg-type]
+        return fn(rule.or_kind, rule.or_function, a, b)  # type: ignore[arg-type]
 
     from . import _kernels as K
 
     op_of = {"min": K.AND_MIN, "prod": K.AND_PROD, "max": K.OR_MAX, "probor": K.OR_PROBOR}
 
-    def post(node: Any, and_f: Callable[..., Any], or_f: Callable[..., Any], rlabel: str) -> list[float]:
+    def post(node: Any, rule: SystemRule, rlabel: str) -> list[float]:
         """The antecedent as postfix kernel ops (flattened code, a, b, c)."""
-        if isinstance(node, Term):
-            return [K.PUSH, mu_index[id(node)], 0.0, 0.0]
-        if node.kind == "not":
-            return [*post(node.term1, and_f, or_f, rlabel), K.NOT, 0.0, 0.0, 0.0]
-        f = and_f if node.kind == "and" else or_f
-        kind = _func_kind(f, _AND if node.kind == "and" else _OR)
+        if node[0] == "term":
+            return [K.PUSH, mu_index[(node[1], node[2])], 0.0, 0.0]
+        if node[0] == "not":
+            return [*post(node[1], rule, rlabel), K.NOT, 0.0, 0.0, 0.0]
+        kind = rule.and_kind if node[0] == "and" else rule.or_kind
         if kind is None:
+            f = rule.and_function if node[0] == "and" else rule.or_function
             raise _NoKernel(
-                f"rule {rlabel} uses a custom {node.kind} function {getattr(f, '__qualname__', repr(f))}"
+                f"rule {rlabel} uses a custom {node[0]} function {getattr(f, '__qualname__', repr(f))}"
             )
-        a = post(node.term1, and_f, or_f, rlabel)
-        b = post(node.term2, and_f, or_f, rlabel)
+        a = post(node[1], rule, rlabel)
+        b = post(node[2], rule, rlabel)
         return [*a, *b, float(op_of[kind]), 0.0, 0.0, 0.0]
 
-    prog: list[float] = []  # flat ops; CONS ops hold id(term) until the cut layout is known
-    cons_at: list[tuple[int, int]] = []  # (position in prog, id(term))
+    prog: list[float] = []  # flat ops; CONS ops hold the term's index until the cut layout is known
+    cons_at: list[tuple[int, tuple[int, int]]] = []  # (position in prog, (output, term))
     no_kernel = ""
 
     # cuts: one local per rule-named consequent term
-    cut_var: dict[int, str] = {}
+    cut_var: dict[tuple[int, int], str] = {}
 
-    for r_i, rule in enumerate(rules):
+    for r_i, rule in enumerate(system.rules):
         label = str(rule.label)
-        src.append(f"    r{r_i} = {expr(rule.antecedent, rule.and_func, rule.or_func, label)}")
+        src.append(f"    r{r_i} = {expr(rule.antecedent, rule)}")
         if not no_kernel:
             try:
-                prog += post(rule.antecedent, rule.and_func, rule.or_func, f"{r_i + 1} ({label})")
+                prog += post(rule.antecedent, rule, f"{r_i + 1} ({label})")
                 prog += [K.RULE, 0.0, 0.0, 0.0]
             except _NoKernel as why:
                 no_kernel = str(why)
-        for wt in rule.consequent:
-            term = wt.term
-            if not isinstance(term.parent, Consequent):
-                raise EngineError(f"rule {label}: consequent {term.full_label} is not a Consequent term")
-            act = f"r{r_i} * {float(wt.weight)!r}"
+        for out_i, term_i, weight in rule.consequents:
+            term = (out_i, term_i)
+            act = f"r{r_i} * {float(weight)!r}"
             acc = K.ACC_SET
-            if id(term) not in cut_var:
+            if term not in cut_var:
                 cv = f"c{len(cut_var)}"
-                cut_var[id(term)] = cv
+                cut_var[term] = cv
                 src.append(f"    {cv} = {act}")
             else:
-                cv = cut_var[id(term)]
-                accu = term.parent.accumulation_method
-                kind = _func_kind(accu, _OR)
+                cv = cut_var[term]
+                out_var = system.outputs[out_i]
+                kind = out_var.accumulation
                 src.append(f"    a_ = {act}")
-                src.append(f"    {cv} = {fn(kind, accu, 'a_', cv)}")
+                src.append(f"    {cv} = {fn(kind, out_var.accumulation_function, 'a_', cv)}")  # type: ignore[arg-type]
                 if kind == "max":
                     acc = K.ACC_MAX
                 elif kind == "probor":
                     acc = K.ACC_PROBOR
                 elif not no_kernel:
+                    accu = out_var.accumulation_function
                     no_kernel = (
-                        f"consequent {term.parent.label} uses a custom accumulation "
+                        f"consequent {out_var.label} uses a custom accumulation "
                         f"{getattr(accu, '__qualname__', repr(accu))}"
                     )
-            cons_at.append((len(prog), id(term)))
-            prog += [K.CONS, 0.0, float(wt.weight), float(acc)]
+            cons_at.append((len(prog), term))
+            prog += [K.CONS, 0.0, float(weight), float(acc)]
     ret: list[str] = []
     start = 0
     kout: list[tuple[int, FloatArray, FloatArray, FloatArray, float]] = []
-    cut_index: dict[int, int] = {}
-    for cons in consequents:
-        x = np.asarray(cons.universe, dtype=np.float64).ravel()
+    cut_index: dict[tuple[int, int], int] = {}
+    for o_i, cons in enumerate(system.outputs):
+        x = cons.universe
         if not is_increasing(x):
             raise EngineError(
                 f"consequent {cons.label}: universe must be strictly increasing with >= 2 points"
             )
-        method = str(cons.defuzzify_method).lower()
+        method = str(cons.defuzzify).lower()
         if method not in DEFUZZ_METHODS:
             raise EngineError(
                 f"consequent {cons.label}: defuzzify method {method!r} not one of {DEFUZZ_METHODS}"
             )
-        used = [t for t in cons.terms.values() if id(t) in cut_var]
-        M = np.array([np.asarray(t.mf, dtype=np.float64).ravel() for t in used]).reshape(len(used), x.size)
+        used = [k for k in range(len(cons.terms)) if (o_i, k) in cut_var]
+        M = np.array([cons.terms[k][1] for k in used]).reshape(len(used), x.size)
         default = (defaults or {}).get(cons.label, 0.5 * (float(x.min()) + float(x.max())))
-        o = _Output(cons.label, method, x, x.tolist(), float(default), [t.label for t in used], M)
+        o = _Output(cons.label, method, x, x.tolist(), float(default), [cons.terms[k][0] for k in used], M)
         o.rows = [np.ascontiguousarray(r) for r in M]
         o.tmp = np.zeros(x.size)
         for row in M:
@@ -262,8 +390,8 @@ def compile_control_system(
         method_code = K.METHOD_CENTROID if method == "centroid" else K.METHOD_PYTHON
         kout.append((method_code, x, M, o.W, o.default))
         for k_, t in enumerate(used):
-            cut_index[id(t)] = start + k_
-        ret += [cut_var[id(t)] for t in used]
+            cut_index[(o_i, t)] = start + k_
+        ret += [cut_var[(o_i, t)] for t in used]
         eng._cut_slices.append((start, start + len(used)))
         start += len(used)
     src.append(f"    return ({', '.join(ret)}{',' if len(ret) == 1 else ''})")

@@ -9,6 +9,9 @@ The model itself knows no engine, so model, engines and this module import one w
 from __future__ import annotations
 
 import math
+import os
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,13 +28,15 @@ def evaluator(model: FuzzyModel, semantics: str = "skfuzzy", points: int | None 
     """
     model.validate()
     if semantics == "skfuzzy":
-        from .compile import compile_control_system
+        from .compile import compile_system, system_of_model
 
         defaults = {}
         for v in model.outputs:
             if v.no_fire is not None:
                 defaults[v.name] = v.no_fire
-        eng = compile_control_system(model.control_system(points), model.input_names, defaults)
+        # what compile_control_system(model.control_system(points)) builds, without the
+        # scikit-fuzzy ControlSystem (its import alone is 0.6 s of a node's start)
+        eng = compile_system(system_of_model(model, points), defaults)
         return ScaledEvaluator(model, eng.evaluate, eng)
     if semantics == "matlab":
         from .matlab import MatlabEngine
@@ -39,6 +44,32 @@ def evaluator(model: FuzzyModel, semantics: str = "skfuzzy", points: int | None 
         m = MatlabEngine(model, points if points is not None else 101)
         return ScaledEvaluator(model, m.evaluate, m)
     raise ModelError(f"semantics {semantics!r} must be skfuzzy or matlab")
+
+
+_SHARED = threading.local()  # per thread: an engine's buffers are its scratch space
+SHARED_MAX = 16  # engines kept per thread (a tuning run compiles one per candidate)
+
+
+def shared_evaluator(
+    model: FuzzyModel, semantics: str = "skfuzzy", points: int | None = None
+) -> ScaledEvaluator:
+    """:func:`evaluator`, compiled once per process and thread for models of equal content
+    (the key is the model's full repr, with ``semantics``, ``points`` and the backend the
+    environment asks for), the ``SHARED_MAX`` most recent kept. An evaluator is stateless
+    between calls, so controllers built one after another (a batch's runs: 42 ms each for
+    fuzzy4) share one; two threads never share one, as an engine writes its buffers."""
+    key = (repr(model), semantics, points, os.environ.get("MTS_FUZZY_BACKEND", ""))
+    cache: OrderedDict[tuple[Any, ...], ScaledEvaluator] | None = getattr(_SHARED, "engines", None)
+    if cache is None:
+        cache = _SHARED.engines = OrderedDict()
+    ev = cache.get(key)
+    if ev is None:
+        ev = cache[key] = evaluator(model, semantics, points)
+        while len(cache) > SHARED_MAX:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(key)
+    return ev
 
 
 _BIG = 1e300  # a scaled input beyond the float range is held here (same memberships as inf)

@@ -7,8 +7,10 @@ value is ``gain * normalised``. A .fis has gains of 1.
 From the model:
 
 * :meth:`FuzzyModel.control_system` builds the ``skfuzzy.control.ControlSystem``;
-* :func:`mts_core.fuzzy.evaluators.evaluator` compiles it (``semantics="skfuzzy"``) or builds
-  the MATLAB ``evalfis`` evaluator (``semantics="matlab"``), wrapped with the gains.
+* :func:`mts_core.fuzzy.evaluators.evaluator` compiles the same system straight from the
+  model (``semantics="skfuzzy"``, :func:`mts_core.fuzzy.compile.system_of_model`: the engine
+  the ControlSystem compiles to, without building it) or builds the MATLAB ``evalfis``
+  evaluator (``semantics="matlab"``), wrapped with the gains.
 """
 
 from __future__ import annotations
@@ -132,6 +134,20 @@ class FuzzyModel:
             raise ModelError(f"{self.source}: no rules")
 
     # ------------------------------------------------------------------ scikit-fuzzy
+    def check_skfuzzy(self) -> None:
+        """ModelError unless scikit-fuzzy's semantics can express the model: min implication,
+        max aggregation, no negated consequent."""
+        if self.imp_method != "min" or self.agg_method != "max":
+            raise ModelError(
+                f"{self.source}: scikit-fuzzy semantics needs ImpMethod min and AggMethod max "
+                f"(got {self.imp_method}, {self.agg_method}); use --semantics matlab"
+            )
+        for i, r in enumerate(self.rules):
+            if any(q.negated for q in r.consequents):
+                raise ModelError(
+                    f"{self.source}: rule {i + 1}: negated consequents exist only in MATLAB semantics"
+                )
+
     def control_system(self, points: int | None = None) -> Any:
         """The equivalent ``skfuzzy.control.ControlSystem`` (normalised units).
 
@@ -142,11 +158,7 @@ class FuzzyModel:
 
         from .engine import probor
 
-        if self.imp_method != "min" or self.agg_method != "max":
-            raise ModelError(
-                f"{self.source}: scikit-fuzzy semantics needs ImpMethod min and AggMethod max "
-                f"(got {self.imp_method}, {self.agg_method}); use --semantics matlab"
-            )
+        self.check_skfuzzy()
         ants = []
         for v in self.inputs:
             a = ctrl.Antecedent(v.universe(points), v.name)
@@ -176,10 +188,6 @@ class FuzzyModel:
         for i, r in enumerate(self.rules):
             out = []
             for q in r.consequents:
-                if q.negated:
-                    raise ModelError(
-                        f"{self.source}: rule {i + 1}: negated consequents exist only in MATLAB semantics"
-                    )
                 term = cons[q.output][self.outputs[q.output].terms[q.term].name]
                 out.append(term % float(r.weight) if r.weight != 1.0 else term)
             rules.append(
