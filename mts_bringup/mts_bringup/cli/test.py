@@ -105,13 +105,16 @@ def main(argv: list[str]) -> int:
         packages = ["src/mts_core/mts_core", "src/mts_nodes/mts_nodes", "mts_bringup/mts_bringup"]
         if _run("mypy", [py, "-m", "mypy", *packages], ws) != 0:
             return 1
-    # compile (or load from numba's cache) the fuzzy kernels once, so that no node started by
-    # a test pays the first-compile cost against its start-up timeout
+    # compile (or load from numba's cache) the fuzzy kernels and the plant's step once, so
+    # that no node started by a test pays the first-compile cost against its start-up
+    # timeout, and parallel workers do not compile them side by side
     warm = (
         "from mts_core.control import Controller, ControllerConfig\n"
-        "for c in ('fuzzy2', 'fuzzy4'): Controller(ControllerConfig(controller=c))"
+        "from mts_core.plant import Plant, load_plant_config\n"
+        "for c in ('fuzzy2', 'fuzzy4'): Controller(ControllerConfig(controller=c))\n"
+        "Plant(load_plant_config(None), backend='auto')"
     )
-    _run("fuzzy kernels", [py, "-c", warm], ws)
+    _run("numba kernels", [py, "-c", warm], ws)
     if pytest_args:
         return _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     workers = ["-n", str(args.workers), "--dist", "loadfile"] if args.workers > 1 else []

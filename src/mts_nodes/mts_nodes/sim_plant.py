@@ -111,6 +111,10 @@ PARAMS = [
           choices=("creep", "coulomb"), read_only=True),
     Param("sheet_skew", 0.0, "rad, sheet yaw seen by the two line sensors", lo=-0.5, hi=0.5, read_only=True),
     Param("seed", 0, "1, random seed: line pattern and device noise", lo=0, hi=2**31 - 1, read_only=True),
+    Param("plant_backend", "python", "the plant step's build (mts_core.plant.kernel): python, the reference "
+          "run by the interpreter (no start-up cost; a graph's sample costs DDS's ~1 ms, the step 25 us), "
+          "numba (compiled, 5 us a step, ~0.3 s to load at start) or auto (numba when it imports)",
+          choices=("auto", "numba", "python"), read_only=True),
     Param("sample_period", 0.002, "s, device sample period (= control period)", lo=1e-4, hi=0.1, read_only=True),
     Param("lockstep", False, "true: advance one period per answered sample, publish /clock", read_only=True),
     Param("clock_period", 0.0, "s of sim time between /clock messages (0 = every sample); the nodes' "
@@ -195,7 +199,7 @@ class SimPlant(Node):
             cfg = base.with_overrides(overrides)
         except ValueError as e:
             raise ParameterError(f"sim_plant: {e}") from e
-        self.plant = Plant(cfg, seed=p["seed"])
+        self.plant = Plant(cfg, seed=p["seed"], backend=p["plant_backend"])
         self.events = PlantEvents(sc)
         self.dt = float(p["sample_period"])
         self.lockstep = bool(p["lockstep"])

@@ -23,7 +23,7 @@ its bag to the same metrics (:func:`graph_metrics`): the check that what the cor
 holds on the graph. Its results are stored under their own keys (``<run_hash>-graph``).
 
 Every process of a batch uses one numba cache (NUMBA_CACHE_DIR, default the workspace's
-.cache/numba), so a worker loads the fuzzy kernels compiled by the first instead of
+.cache/numba), so a worker loads the fuzzy kernels and the plant step compiled by the first instead of
 compiling them again.
 
 The package, by job: :mod:`.store` (the result files), :mod:`.executors` (process pool,

@@ -28,6 +28,8 @@ the pull-out torque T_po(f) = T_hold / sqrt(1 + (f / f_c)^2) falling with the fu
 a load angle beyond +-pi loses one electrical cycle (4 full steps). Integration: linearly
 implicit backward Euler on (omega1, v, omega2) with the nip, guide and motor slopes (the nip
 creep is stiff: its time constant is microseconds), substeps of at most ``max_substep``.
+The sample step's sub-steps are :mod:`mts_core.plant.kernel` (compiled by numba; the same
+source run by the interpreter is the reference, ``backend="python"``).
 """
 
 from __future__ import annotations
@@ -36,47 +38,30 @@ import math
 import random
 from bisect import bisect_right
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
 
 from mts_core import lines
-from mts_core.plant import contact
+from mts_core.plant import kernel as K
 from mts_core.plant.config import G, PlantConfig
 from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor
 
 TWO_PI = 2.0 * math.pi
-MAX_ELECTRICAL_ADVANCE = 1.0  # rad (electrical) of field or rotor travel per substep
-DETENT_SUBSTEPS = 8  # substeps per detent period (a full step) when detent torque is on
-MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
 
 
-class _Constants:
-    """Flat copies of the parameters the inner loop reads (attribute look-ups are costly)."""
+class _Slot:
+    """A float of the plant's state array, read and written as an attribute."""
 
-    def __init__(self, cfg: PlantConfig) -> None:
-        mo, ro, co = cfg.motor, cfg.rollers, cfg.contact
-        self.max_substep = cfg.integration.max_substep
-        self.microsteps = mo.microsteps
-        self.holding_torque = mo.holding_torque
-        self.pullout_corner = mo.pullout_corner
-        self.em_damping = mo.em_damping
-        tb = cfg.testbed if cfg.profile == "testbed" else None
-        enc_torque = tb.encoder_torque if tb is not None else 0.0
-        # T_b1, T_b2 of eqs. (3) and (5); sgn() regularised over the shaft speed at which the
-        # roller surface moves at coulomb_velocity
-        self.bearing1 = contact.make_bearing(
-            ro.bearing_torque_driving + enc_torque,
-            ro.bearing_viscous_driving,
-            co.coulomb_velocity / ro.radius_driving,
-        )
-        self.bearing2 = contact.make_bearing(
-            ro.bearing_torque_driven + enc_torque,
-            ro.bearing_viscous_driven,
-            co.coulomb_velocity / ro.radius_driven,
-        )
-        self.v_eps = co.coulomb_velocity
-        self.v_min = co.creep_speed_min
-        self.mu3 = cfg.guide.mu
-        self.length = cfg.sheet.length
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+    def __get__(self, plant: Any, owner: Any = None) -> float:
+        return float(plant._st[self.index])
+
+    def __set__(self, plant: Any, value: float) -> None:
+        plant._st[self.index] = value
 
 
 @dataclass(slots=True)
@@ -130,10 +115,25 @@ class Plant:
         config: validated parameters (:func:`mts_core.plant.config.load_plant_config`).
         seed: seeds the printed line pattern (``plant.lines``, the same for every sheet) and
             the device noise (load-cell noise, edge-time jitter).
+        backend: the sample step's build (:func:`mts_core.plant.kernel.backend_of`): ``auto``
+            (numba when it imports), ``numba`` or ``python`` (the reference: the same source
+            run by the interpreter); None: ``MTS_PLANT_BACKEND``, else ``auto``.
     """
 
-    def __init__(self, config: PlantConfig, seed: int = 0) -> None:
+    # the state the integrator carries, an attribute each over one float64 array
+    theta1 = _Slot(K.S_TH1)  # rad, driving shaft
+    omega1 = _Slot(K.S_OM1)  # rad/s
+    theta2 = _Slot(K.S_TH2)  # rad, driven shaft
+    omega2 = _Slot(K.S_OM2)  # rad/s
+    s = _Slot(K.S_S)  # m, the sheet's leading edge past the nip line
+    v = _Slot(K.S_V)  # m/s, the sheet's speed
+
+    def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()
+        self._kernel, self.backend = K.backend_of(backend)
+        self._st = K.new_state()
+        self._p = np.zeros(K.N_PARAMS)
+        self._hist = np.zeros(64)  # the sheet's position at each substep boundary of a sample
         self.seed = int(seed)
         cfg = self.config
         mo, ro, co, sh = cfg.motor, cfg.rollers, cfg.contact, cfg.sheet
@@ -171,8 +171,8 @@ class Plant:
         self.counts_per_rev = 4 * cfg.encoders.pulses_per_rev
         self._counts_per_rad = self.counts_per_rev / TWO_PI
         self.normal_force = co.normal_force
-        self._n_eff = co.normal_force  # N, the force the nip carries now (adjuster, run-out, sheet)
-        self._set_contact()
+        self._set_constants()
+        self._set_nip(co.normal_force)
         # flexible sheet
         fx = cfg.flexible
         self.chain: SegmentChain | None = None
@@ -180,65 +180,70 @@ class Plant:
             self.chain = SegmentChain(
                 fx, sh.ei, sh.mass_per_length, feed_floor(self.R2, cfg.guide.drop, cfg.guide.start)
             )
-        # state
+        # state (the integrator's in self._st, at rest)
         self.t = 0.0
-        self.theta1 = 0.0
-        self.omega1 = 0.0
-        self.theta2 = 0.0
-        self.omega2 = 0.0
-        self.s = 0.0
-        self.v = 0.0
         self.a = 0.0
         self.sheet_present = False
         self.sheet_id = 0
-        self._micro = 0  # field position, microsteps
-        self._acc = 0.0  # fractional microsteps not yet issued
-        self._k_wrap = 0
-        self.lost_steps = 0
-        self._F1 = self._F2 = self._F3 = 0.0
-        self._F12 = 0.0  # N, roller-on-roller nip force (no sheet), warm start
-        # (slip1, slip2, F1, F2, dF1, dF2) of the nip at the end of the last substep
-        self._nip_prev: tuple[float, float, float, float, float, float] | None = None
-        self._T_em = 0.0
-        self._load_angle = 0.0
         self._next_conv = 1.0 / cfg.load_cells.rate
-        self._k = _Constants(cfg)
+        # the first call compiles the step (or loads it from numba's cache) now, at
+        # construction, not at the first sample of a run: on a scratch copy of the state
+        self._kernel.advance(
+            self._st.copy(), self._p.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0, self._hist.copy()
+        )
         self._x_sensor = ls.x_sensor
         self._edge_cursor = [0, 0]  # per sensor: number of edges at or behind the spot
+        self._gate = (-math.inf, math.inf)  # no sheet yet (_set_gate)
         self._jitter = ls.jitter
 
-    def _set_contact(self) -> None:
-        co = self.config.contact
-        n = self._n_eff
-        self._coulomb = co.law == "coulomb"
-        self._mu1n = co.mu_driving * n
-        self._mu2n = co.mu_driven * n
-        self._murrn = co.mu_roller_roller * n
-        self._c_creep = contact.creep_coefficient(
-            n, co.creep_coefficient, co.normal_force_ref, co.creep_exponent
-        )
-        # roller on roller: the same creep limit xi_c (C scales with mu)
-        ratio = co.mu_roller_roller / co.mu_driving if co.mu_driving > 0.0 else 1.0
-        self._c_creep_rr = self._c_creep * ratio
-        self._laws = (
-            contact.make_law(
-                self._mu1n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity
-            ),
-            contact.make_law(
-                self._mu2n, self._coulomb, self._c_creep, co.creep_speed_min, co.coulomb_velocity
-            ),
-            contact.make_law(
-                self._murrn, self._coulomb, self._c_creep_rr, co.creep_speed_min, co.coulomb_velocity
-            ),
-        )
+    def _set_constants(self) -> None:
+        """The kernel's constants that do not follow the nip force (``self._p``)."""
+        cfg = self.config
+        mo, ro, co = cfg.motor, cfg.rollers, cfg.contact
+        tb = self.testbed
+        enc_torque = tb.encoder_torque if tb is not None else 0.0
+        p = self._p
+        p[K.P_R1], p[K.P_R2], p[K.P_J1], p[K.P_J2], p[K.P_M] = self.R1, self.R2, self.J1, self.J2, self.m
+        p[K.P_E1], p[K.P_E2], p[K.P_PH1], p[K.P_PH2] = self._e1, self._e2, self._ph1, self._ph2
+        p[K.P_DETENT] = self._detent
+        p[K.P_SA], p[K.P_NR], p[K.P_MICROSTEPS] = self.step_angle, self.n_r, mo.microsteps
+        p[K.P_HOLD], p[K.P_CORNER], p[K.P_EMD] = mo.holding_torque, mo.pullout_corner, mo.em_damping
+        p[K.P_MAXSUB] = cfg.integration.max_substep
+        # T_b1, T_b2 of eqs. (3) and (5); sgn() regularised over the shaft speed at which the
+        # roller surface moves at coulomb_velocity
+        for (t_c, c_v, w_eps), (i_t, i_v, i_w, i_s) in (
+            ((ro.bearing_torque_driving + enc_torque, ro.bearing_viscous_driving,
+              co.coulomb_velocity / ro.radius_driving), (K.P_BT1, K.P_BV1, K.P_BW1, K.P_BS1)),
+            ((ro.bearing_torque_driven + enc_torque, ro.bearing_viscous_driven,
+              co.coulomb_velocity / ro.radius_driven), (K.P_BT2, K.P_BV2, K.P_BW2, K.P_BS2)),
+        ):  # fmt: skip
+            p[i_t], p[i_v], p[i_w], p[i_s] = t_c, c_v, w_eps, t_c / w_eps + c_v
+        p[K.P_VEPS], p[K.P_VMIN] = co.coulomb_velocity, co.creep_speed_min
+        p[K.P_MU3], p[K.P_LENGTH] = cfg.guide.mu, cfg.sheet.length
+        p[K.P_MUN3] = cfg.guide.mu * self.m * G  # the rigid sheet's mu N3 (wholly on the guide)
+        p[K.P_COULOMB] = 1.0 if co.law == "coulomb" else 0.0
+        p[K.P_NSET], p[K.P_KADJ], p[K.P_THICK] = self.normal_force, self._k_adj, cfg.sheet.thickness
+        p[K.P_MUD], p[K.P_MUV], p[K.P_MURR] = co.mu_driving, co.mu_driven, co.mu_roller_roller
+        p[K.P_RRRATIO] = co.mu_roller_roller / co.mu_driving if co.mu_driving > 0.0 else 1.0
+        p[K.P_CREF], p[K.P_NREF], p[K.P_CEXP] = co.creep_coefficient, co.normal_force_ref, co.creep_exponent
 
     def set_normal_force(self, normal_force: float) -> None:
         """Change N (N, >= 0), e.g. the position adjuster moved."""
         if not (math.isfinite(normal_force) and normal_force >= 0.0):
             raise ValueError(f"normal_force = {normal_force} N is below its limit 0 (or not finite)")
         self.normal_force = float(normal_force)
-        self._n_eff = self.nip_force(self.theta1, self.theta2, self.sheet_in_nip)
-        self._set_contact()
+        self._p[K.P_NSET] = self.normal_force
+        self._set_nip(self.nip_force(self.theta1, self.theta2, self.sheet_in_nip))
+
+    def _set_nip(self, n: float) -> None:
+        """The nip carries ``n`` N now: its contacts' constants follow."""
+        self._st[K.S_NEFF] = n
+        K.REFERENCE.set_contact(self._p, n)  # (interpreted: a compiled one would cost a cache load)
+
+    @property
+    def _n_eff(self) -> float:
+        """N, the force the nip carries now (adjuster, run-out, sheet)."""
+        return float(self._st[K.S_NEFF])
 
     def nip_force(self, theta1: float, theta2: float, sheet_in_nip: bool) -> float:
         """N, the normal force the nip carries at these shaft angles.
@@ -249,13 +254,9 @@ class Plant:
         no sheet (thickness t) is in the nip. ``normal_force`` is the force with a sheet in the
         nip at mean radius (what the experiments set and the load cells read while feeding).
         """
-        k = self._k_adj
-        if k <= 0.0:
+        if self._k_adj <= 0.0:
             return self.normal_force
-        d = self._e1 * math.cos(theta1 + self._ph1) + self._e2 * math.cos(theta2 + self._ph2)
-        if not sheet_in_nip:
-            d -= self.config.sheet.thickness
-        return max(0.0, self.normal_force + k * d)
+        return float(K.REFERENCE.nip_force(self._p, float(theta1), float(theta2), bool(sheet_in_nip)))
 
     def surface_radii(self, theta1: float, theta2: float) -> tuple[float, float]:
         """m, contact radii (R1, R2) of the two rollers at these shaft angles (run-out)."""
@@ -276,7 +277,26 @@ class Plant:
             self.chain.reset()
         u = self.s - self._x_sensor
         self._edge_cursor = [bisect_right(sens.positions, u) for sens in self._sensors]
+        self._set_gate()
         return self.sheet_id
+
+    def _set_gate(self) -> None:
+        """The span of sheet coordinates at the spot over which neither sensor crosses an
+        edge from its cursor: the edge behind (or -inf) up to, not including, the next
+        ahead (or inf). Most samples end inside it and look no further."""
+        lo, hi = -math.inf, math.inf
+        for sens, c in zip(self._sensors, self._edge_cursor, strict=True):
+            pos = sens.positions
+            if c < len(pos):
+                hi = min(hi, pos[c])
+            if c > 0:
+                lo = max(lo, pos[c - 1])
+        self._gate = (lo, hi)
+
+    @property
+    def lost_steps(self) -> int:
+        """Full steps lost since start (a load angle beyond +-pi loses 4)."""
+        return int(self._st[K.S_LOST])
 
     @property
     def sheet_in_nip(self) -> bool:
@@ -316,210 +336,31 @@ class Plant:
             raise ValueError(f"sheet_force must be finite, got {sheet_force}")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
-        k = self._k
-        if self._k_adj > 0.0:
-            n_now = self.nip_force(self.theta1, self.theta2, self.sheet_in_nip)
-            if n_now != self._n_eff:
-                self._n_eff = n_now
-                self._set_contact()
-        R1, R2, J1, J2, m = self.R1, self.R2, self.J1, self.J2, self.m
-        ecc1, ecc2, ph1, ph2 = self._e1, self._e2, self._ph1, self._ph2
-        runout = ecc1 > 0.0 or ecc2 > 0.0
-        detent = self._detent
-        sa, n_r = self.step_angle, self.n_r
-        w_c = step_rate * sa
-        # substeps: at most max_substep, and at most MAX_ELECTRICAL_ADVANCE rad of field or rotor
-        # travel (electrical) per substep, so a slipping rotor cannot alias onto the field
-        w_max = max(abs(w_c), abs(self.omega1))
-        n_sub = max(
-            1, math.ceil(dt / k.max_substep - 1e-9), math.ceil(n_r * w_max * dt / MAX_ELECTRICAL_ADVANCE)
-        )
-        if self._detent > 0.0:  # resolve the detent's full-step period with DETENT_SUBSTEPS substeps
-            n_sub = max(n_sub, math.ceil(4.0 * n_r * w_max * dt * DETENT_SUBSTEPS / TWO_PI))
-        h = dt / n_sub
-        f_full = abs(step_rate) / k.microsteps
-        T_po = k.holding_torque / math.sqrt(1.0 + (f_full / k.pullout_corner) ** 2)
-        c_d = k.em_damping if enabled else 0.0
-        bearing1, bearing2, v_eps = k.bearing1, k.bearing2, k.v_eps
-        mu3, length = k.mu3, k.length
-        mu1n, mu2n, murrn = self._mu1n, self._mu2n, self._murrn
-        law1, law2, law_rr = self._laws
+        st = self._st
         chain = self.chain
-        mu_n3_rigid = mu3 * m * G
-        t0 = self.t
-        s_hist = [self.s]
         present = self.sheet_present
-        v_start = self.v
-        micro, acc = self._micro, self._acc
-        fast = abs(step_rate) * h > 1.0
-        th1, om1, th2, om2, s, v = self.theta1, self.omega1, self.theta2, self.omega2, self.s, self.v
-        F1, F2 = self._F1, self._F2  # warm start of the nip forces
-        F3 = T_em = 0.0
-        for _ in range(n_sub):
-            if runout:  # contact radii at the substep's start (the run-out turns once per rev)
-                R1 = self.R1 + ecc1 * math.cos(th1 + ph1)
-                R2 = self.R2 + ecc2 * math.cos(th2 + ph2)
-            # --- field and motor torque (linearised in omega1')
-            if enabled:
-                acc += step_rate * h
-                whole = int(acc)
-                micro += whole
-                acc -= whole
-                # the field stands on whole microsteps; when several are issued per substep the
-                # staircase is not resolved and the field is taken as the ideal ramp
-                # linearised about the rotor coasting at its present speed (exact in steady
-                # running, however many microsteps pass per substep)
-                e = n_r * ((micro + acc if fast else micro) * sa - th1 - h * om1)
-                T0 = T_po * math.sin(e)
-                k_m = T_po * n_r * math.cos(e)
-                if k_m < 0.0:
-                    k_m = 0.0
-                T0 += k_m * h * om1
-                if detent > 0.0:  # detent torque: a full-step period (4 per electrical cycle)
-                    T0 -= detent * math.sin(4.0 * n_r * th1)
-            else:
-                micro = round(th1 / sa)
-                acc = 0.0
-                self._k_wrap = 0
-                T0 = k_m = 0.0
-            # bearings: Coulomb (regularised) + viscous, linearised
-            Tb1, dTb1 = bearing1(om1)
-            Tb2, dTb2 = bearing2(om2)
-            a1 = J1 / h + k_m * h + c_d + dTb1
-            r1 = J1 / h * om1 + T0 + c_d * w_c - Tb1 + dTb1 * om1 + load_torque
-            a3 = J2 / h + dTb2
-            r3 = J2 / h * om2 - Tb2 + dTb2 * om2
-            if present and 0.0 <= s < length:
-                # rolling speeds of the two contacts, frozen over the step
-                vroll1 = 0.5 * (abs(R1 * om1) + abs(v))
-                vroll2 = 0.5 * (abs(R2 * om2) + abs(v))
-                mu_n3 = mu_n3_rigid if chain is None else mu3 * self._guide_normal()
-                if v > v_eps:
-                    F30, D3 = mu_n3, 0.0
-                elif v < -v_eps:
-                    F30, D3 = -mu_n3, 0.0
-                else:
-                    D3 = mu_n3 / v_eps
-                    F30 = D3 * v
-                # With the nip forces F1, F2 as inputs the step is linear:
-                #   a1 om1' = r1 - R1 F1,  a2 v' = r2 + F1 - F2,  a3 om2' = r3 + R2 F2,
-                # so the new slips are n = c - W F (W: the nip's compliance). Solve
-                # F = law(c - W F) by Newton in F (bounded by mu N), warm-started.
-                a2 = m / h + D3
-                r2 = m / h * v - F30 + D3 * v + sheet_force
-                u1 = R1 * R1 / a1
-                u2 = 1.0 / a2
-                u3 = R2 * R2 / a3
-                W11, W12, W22 = u1 + u2, -u2, u2 + u3
-                cc1 = R1 * r1 / a1 - r2 * u2
-                cc2 = r2 * u2 - R2 * r3 / a3
-                pv = self._nip_prev
-                if pv is not None:
-                    # predictor: the laws linearised at the previous step's slips
-                    p1, p2, P1, P2, Q1, Q2 = pv
-                    j11 = 1.0 + Q1 * W11
-                    j12 = Q1 * W12
-                    j21 = Q2 * W12
-                    j22 = 1.0 + Q2 * W22
-                    b1 = P1 + Q1 * (cc1 - p1)
-                    b2 = P2 + Q2 * (cc2 - p2)
-                    det = j11 * j22 - j12 * j21
-                    F1 = min(max((j22 * b1 - j12 * b2) / det, -mu1n), mu1n)
-                    F2 = min(max((j11 * b2 - j21 * b1) / det, -mu2n), mu2n)
-                n1 = cc1 - W11 * F1 - W12 * F2
-                n2 = cc2 - W12 * F1 - W22 * F2
-                G1, E1, _ = law1(n1, vroll1)
-                G2, E2, _ = law2(n2, vroll2)
-                q1, q2 = F1 - G1, F2 - G2
-                res = abs(q1) + abs(q2)
-                tol = 1e-12 + 1e-8 * (mu1n + mu2n)
-                for _newton in range(MAX_NEWTON):
-                    if res <= tol:
-                        break
-                    # Jacobian I + diag(E) W
-                    j11 = 1.0 + E1 * W11
-                    j12 = E1 * W12
-                    j21 = E2 * W12
-                    j22 = 1.0 + E2 * W22
-                    det = j11 * j22 - j12 * j21
-                    d1 = -(j22 * q1 - j12 * q2) / det
-                    d2 = -(j11 * q2 - j21 * q1) / det
-                    lam = 1.0
-                    for _ls in range(8):  # backtracking: the residual must fall
-                        f1 = min(max(F1 + lam * d1, -mu1n), mu1n)
-                        f2 = min(max(F2 + lam * d2, -mu2n), mu2n)
-                        m1 = cc1 - W11 * f1 - W12 * f2
-                        m2 = cc2 - W12 * f1 - W22 * f2
-                        g1, e1, _ = law1(m1, vroll1)
-                        g2, e2, _ = law2(m2, vroll2)
-                        nres = abs(f1 - g1) + abs(f2 - g2)
-                        if nres < res:
-                            break
-                        lam *= 0.5
-                    F1, F2, E1, E2, q1, q2, res = f1, f2, e1, e2, f1 - g1, f2 - g2, nres
-                    G1, G2, n1, n2 = g1, g2, m1, m2
-                self._nip_prev = (n1, n2, G1, G2, E1, E2)
-                v_n = (r2 + F1 - F2) / a2
-                om1_n = (r1 - R1 * F1) / a1
-                om2_n = (r3 + R2 * F2) / a3
-                F3 = F30 + D3 * (v_n - v)
-            else:
-                # rollers touch each other: F12 = law(R1 omega1 - R2 omega2) drives the lower one;
-                # slip n = c - w F12, solved for F12 by safeguarded Newton (g(F) increasing)
-                vroll = 0.5 * (abs(R1 * om1) + abs(R2 * om2))
-                w = R1 * R1 / a1 + R2 * R2 / a3
-                c0 = R1 * r1 / a1 - R2 * r3 / a3
-                lo, hi = -murrn, murrn
-                F0 = min(max(self._F12, lo), hi)
-                for _newton in range(MAX_NEWTON + 20):
-                    G0, E0, _ = law_rr(c0 - w * F0, vroll)
-                    q0 = F0 - G0
-                    if abs(q0) <= 1e-12 + 1e-8 * murrn:
-                        break
-                    if q0 > 0.0:
-                        hi = F0
-                    else:
-                        lo = F0
-                    Fn = F0 - q0 / (1.0 + E0 * w)
-                    F0 = Fn if lo < Fn < hi else 0.5 * (lo + hi)
-                self._F12 = F0
-                self._nip_prev = None
-                om1_n = (r1 - R1 * F0) / a1
-                om2_n = (r3 + R2 * F0) / a3
-                F1 = F2 = 0.0
-                if present and s < 0.0:
-                    v_n = R1 * om1_n  # the upstream feeder pushes at the roller surface speed
-                    F3 = 0.0
-                elif present:
-                    # coasting on the guide: set-valued Coulomb friction, it stops and sticks
-                    F3 = mu_n3_rigid if v > 0.0 else -mu_n3_rigid
-                    v_n = v - h * F3 / m
-                    if v == 0.0 or v_n * v < 0.0:
-                        v_n = 0.0
-                        F3 = m * v / h
-                else:
-                    v_n = 0.0
-                    F3 = 0.0
-            T_em = T0 - k_m * h * om1_n
-            # positions: backward Euler for the rotor (consistent with the motor's implicit
-            # spring), trapezoidal for the driven shaft and the sheet (exact under constant
-            # acceleration; nothing stiff depends on them)
-            th1 += h * om1_n
-            th2 += 0.5 * h * (om2 + om2_n)
-            if present:
-                s += 0.5 * h * (v + v_n)
-                s_hist.append(s)
-            om1, om2, v = om1_n, om2_n, v_n
-            if enabled:
-                e = n_r * ((micro + acc if fast else micro) * sa - th1)
-                kw = round(e / TWO_PI)
-                if kw != self._k_wrap:
-                    self.lost_steps += 4 * abs(kw - self._k_wrap)
-                    self._k_wrap = kw
-                self._load_angle = e - TWO_PI * kw
-            else:
-                self._load_angle = 0.0
-        self.theta1, self.omega1, self.theta2, self.omega2, self.s, self.v = th1, om1, th2, om2, s, v
+        # the guide's mu N3 over the period: the rigid sheet wholly on it; the flexible one
+        # from its overhang's floor reaction of the last sample
+        mu_n3 = self._p[K.P_MUN3] if chain is None else self.config.guide.mu * self._guide_normal()
+        t0 = self.t
+        s0 = float(st[K.S_S])
+        v_start = float(st[K.S_V])
+        args = (
+            float(step_rate),
+            bool(enabled),
+            float(dt),
+            float(load_torque),
+            float(sheet_force),
+            present,
+            mu_n3,
+        )
+        n_hist = self._kernel.advance(st, self._p, *args, self._hist)
+        if n_hist < 0:  # more substeps than the buffer holds (a racing rotor): grow it, once
+            self._hist = np.zeros(2 * -n_hist)
+            n_hist = self._kernel.advance(st, self._p, *args, self._hist)
+        x = st.tolist()
+        th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
+        length = self.config.sheet.length
         if chain is not None and present:
             # the overhang is stepped once per sample (its modes are slow next to the
             # motor's); it feeds N3 back to the next sample's substeps
@@ -528,14 +369,12 @@ class Plant:
                 n_free = min(int(s / L_seg), chain.n_segments - 1)
                 chain.set_free(n_free)
                 chain.base_x = s - n_free * L_seg
-                n_ch = max(1, math.ceil(dt / k.max_substep - 1e-9))
+                n_ch = max(1, math.ceil(dt / self.config.integration.max_substep - 1e-9))
                 for _ in range(n_ch):
                     chain.step(dt / n_ch, (v - v_start) / dt)
             elif chain.n:
                 chain.reset()
-        self._micro, self._acc = micro, acc
         self.a = (v - v_start) / dt if present else 0.0
-        self._F1, self._F2, self._F3, self._T_em = F1, F2, F3, T_em
         t1 = t0 + dt
         self.t = t1
         cpr = self._counts_per_rad
@@ -549,9 +388,16 @@ class Plant:
             (math.floor(th1 * cpr) & U32, math.floor(th2 * cpr) & U32),  # devices.encoder_count
             cells,
             t_conv,
-            self._edges(t0, h, s_hist) if present else [],
-            self._truth(th1, om1, om2, s, v, present, length),
+            self._edges(t0, dt / (n_hist - 1), s0, n_hist) if present and self._may_edge(s) else [],
+            self._truth(x, present, length),
         )
+
+    def _may_edge(self, s: float) -> bool:
+        """False when the sample ends with both spots inside the gate, the test _edges
+        makes per sensor (a sample's end against the next edge ahead and the one behind),
+        and no acquired edge waits to be reported (the DAQ's pending ones)."""
+        lo, hi = self._gate
+        return not lo <= s - self._x_sensor < hi or bool(self._pending_edges)
 
     _last_conv_t: float | None = None
 
@@ -572,12 +418,16 @@ class Plant:
             hx711_counts(half, lc.offset_right, lc.scale, lc.noise, self._rng),
         )
 
-    def _edges(self, t0: float, h: float, s_hist: list[float]) -> list[tuple[float, int, bool]]:
+    def _edges(self, t0: float, h: float, s0: float, n_hist: int) -> list[tuple[float, int, bool]]:
+        """The line edges the sensors saw while the sheet went through the positions of
+        ``self._hist[:n_hist]`` (``s0`` the first), in substeps of ``h`` s from ``t0``."""
         x0 = self._x_sensor
-        u_a, u_b = s_hist[0] - x0, s_hist[-1] - x0
+        hist = self._hist
+        u_a, u_b = s0 - x0, float(hist[n_hist - 1]) - x0
         out: list[tuple[float, int, bool]] = []
         cur = self._edge_cursor
-        for idx, sens in enumerate(self._sensors):
+        lo, hi = self._gate
+        for idx, sens in enumerate(self._sensors if not lo <= u_b < hi else ()):
             pos = sens.positions
             c = cur[idx]  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
             if u_b >= u_a:
@@ -586,10 +436,12 @@ class Plant:
             elif c == 0 or pos[c - 1] <= u_b:
                 continue  # moving back, the edge behind is not reached
             cur[idx] = bisect_right(pos, u_b)
-            for k in range(len(s_hist) - 1):
+            s_hist = hist[:n_hist].tolist()
+            for k in range(n_hist - 1):
                 for frac, rising in sens.crossings(s_hist[k] - x0, s_hist[k + 1] - x0):
                     out.append((t0 + h * (k + frac), idx, rising))
-        t_end = t0 + h * (len(s_hist) - 1)
+            self._set_gate()
+        t_end = t0 + h * (n_hist - 1)
         if out:
             jit = self._jitter
             if jit > 0.0:
@@ -608,6 +460,8 @@ class Plant:
         Edges acquired after this sample period's end are reported with the next one."""
         T = self._daq_period
         pending = self._pending_edges
+        if not edges and (not pending or pending[0][0] > t_end + 1e-12):
+            return []  # nothing new, nothing due (most samples)
         for te, i, r in edges:
             ta = te + self._sensor_delay
             if T > 0.0:
@@ -626,23 +480,12 @@ class Plant:
 
     def truth(self) -> PlantTruth:
         """The true state now."""
-        return self._truth(
-            self.theta1,
-            self.omega1,
-            self.omega2,
-            self.s,
-            self.v,
-            self.sheet_present,
-            self.config.sheet.length,
-        )
+        return self._truth(self._st.tolist(), self.sheet_present, self.config.sheet.length)
 
-    def _truth(
-        self, th1: float, om1: float, om2: float, s: float, v: float, present: bool, length: float
-    ) -> PlantTruth:
-        r1, r2 = self.surface_radii(th1, self.theta2)
-        vr1 = r1 * om1
-        if not present:
-            v = s = 0.0
+    def _truth(self, x: list[float], present: bool, length: float) -> PlantTruth:
+        """The truth from the state's values ``x`` (``self._st.tolist()``)."""
+        s, v = (x[K.S_S], x[K.S_V]) if present else (0.0, 0.0)
+        vr1 = x[K.S_VR1]
         slip = vr1 - v
         return PlantTruth(
             self.sheet_id,
@@ -651,14 +494,14 @@ class Plant:
             v,
             self.a,
             vr1,
-            r2 * om2,
+            x[K.S_VR2],
             slip,
             100.0 * slip / vr1 if abs(vr1) > 1e-9 else 0.0,
-            self._n_eff,
-            self._F1,
-            self._F2,
-            self._F3,
-            self._T_em,
-            self._load_angle,
-            self.lost_steps,
+            x[K.S_NEFF],
+            x[K.S_F1],
+            x[K.S_F2],
+            x[K.S_F3],
+            x[K.S_TEM],
+            x[K.S_LOAD],
+            int(x[K.S_LOST]),
         )

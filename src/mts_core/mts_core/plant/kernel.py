@@ -1,0 +1,450 @@
+"""The plant's sample step as named sub-steps, compiled by numba, with the same source run by
+the interpreter as the reference.
+
+:class:`~mts_core.plant.plant.Plant` keeps its state in one float64 array (``S_*`` slots) and
+its constants in another (``P_*``); :func:`advance` integrates one sample period over its
+substeps and writes the sheet positions of every substep boundary into ``hist`` (the line
+sensors' edges are found from them). The physics is the module docstring of
+:mod:`mts_core.plant.plant`; the sub-steps are:
+
+* :func:`nip_force`, :func:`set_contact`: the normal force the adjuster's spring gives at
+  the shafts' angles, and the contacts' constants at it;
+* :func:`substeps`: how many, so that no substep is longer than ``max_substep`` nor turns the
+  field or the rotor more than ``MAX_ELECTRICAL_ADVANCE`` rad (electrical), and a detent
+  period gets ``DETENT_SUBSTEPS``;
+* :func:`field_torque`: the stepper's field on its microstep and the rotor's torque,
+  linearised in omega1' (the implicit motor spring);
+* :func:`bearing`: a shaft's bearing friction and its slope;
+* :func:`nip_law`: a contact's friction (creep or regularised Coulomb) and its slope;
+* :func:`guide_friction`: the guide's regularised Coulomb friction under the sheet;
+* :func:`solve_nip`: the two nip forces with a sheet in the nip (predictor + damped Newton);
+* :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
+* :func:`load_angle`: the rotor's electrical lag and the steps lost.
+
+Two builds of one source (:func:`compiled` and ``REFERENCE``): with numba every function is
+compiled (``cache=True``: a new process loads the machine code from numba's cache) and calls
+the compiled others; the reference is the same code objects bound to a namespace of the plain
+functions, run by the interpreter (``Plant(..., backend="python")``, what the oracle tests
+compare the compiled one with). Without numba both are the reference. The arithmetic is
+Python's float arithmetic in both (no fastmath): the two agree to the last bits, and the tests
+hold them within 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import types
+from typing import Any
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+MAX_ELECTRICAL_ADVANCE = 1.0  # rad (electrical) of field or rotor travel per substep
+DETENT_SUBSTEPS = 8  # substeps per detent period (a full step) when detent torque is on
+MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
+
+# --- state slots (one float64 array; integers are exact below 2**53) ----------------------
+S_TH1, S_OM1, S_TH2, S_OM2, S_S, S_V = 0, 1, 2, 3, 4, 5  # rad, rad/s, rad, rad/s, m, m/s
+S_MICRO, S_ACC = 6, 7  # field position (whole microsteps), fractional microsteps not issued
+S_F1, S_F2, S_F3, S_F12, S_TEM = 8, 9, 10, 11, 12  # N (nip, guide, roller-on-roller), N m
+S_LOAD, S_KWRAP, S_LOST = 13, 14, 15  # rad load angle, electrical cycles slipped, full steps lost
+S_PREV = 16  # 1: the nip's last solution (the next 6 slots) is valid
+S_P1, S_P2, S_PF1, S_PF2, S_PE1, S_PE2 = 17, 18, 19, 20, 21, 22  # slips, forces, slopes
+S_NEFF = 23  # N, the normal force the nip carries now (adjuster, run-out, sheet)
+S_VR1, S_VR2 = 24, 25  # m/s, the rollers' surface speeds at their contact radii (the truth's)
+N_STATE = 26
+
+# --- constants ------------------------------------------------------------------------------
+P_R1, P_R2, P_J1, P_J2, P_M = 0, 1, 2, 3, 4  # m, m, kg m^2, kg m^2, kg
+P_E1, P_E2, P_PH1, P_PH2, P_DETENT = 5, 6, 7, 8, 9  # run-out m, rad; detent N m
+P_SA, P_NR, P_MICROSTEPS, P_HOLD, P_CORNER, P_EMD = 10, 11, 12, 13, 14, 15
+P_MAXSUB = 16  # s
+P_BT1, P_BV1, P_BW1, P_BS1 = 17, 18, 19, 20  # bearing: Coulomb N m, viscous N m s, band rad/s, stick slope
+P_BT2, P_BV2, P_BW2, P_BS2 = 21, 22, 23, 24
+P_VEPS, P_VMIN, P_MU3, P_LENGTH, P_COULOMB = 25, 26, 27, 28, 29
+P_MU1N, P_MU2N, P_MURRN, P_XI1, P_XI2, P_XIRR = 30, 31, 32, 33, 34, 35  # mu N (N), creep limits
+P_MUN3 = 36  # N, mu3 m g: the guide's friction limit under the whole (rigid) sheet
+P_NSET, P_KADJ, P_THICK = 37, 38, 39  # N set force, N/m adjuster stiffness, m sheet thickness
+P_MUD, P_MUV, P_MURR, P_RRRATIO = 40, 41, 42, 43  # friction coefficients, mu_rr / mu_driving
+P_CREF, P_NREF, P_CEXP = 44, 45, 46  # creep coefficient C_ref (N), N_ref (N), exponent
+N_PARAMS = 47
+
+
+def creep_coefficient(normal_force: float, c_ref: float, n_ref: float, exponent: float) -> float:
+    """C(N) = C_ref (N / N_ref)^exponent, N per unit slip ratio."""
+    return c_ref * math.pow(max(normal_force, 0.0) / n_ref, exponent) if normal_force > 0 else 0.0
+
+
+def nip_force(p: Any, theta1: float, theta2: float, sheet_in_nip: bool) -> float:
+    """N the nip carries at these shaft angles with the adjuster's spring (P_KADJ > 0):
+    N_set + k (e1 cos(theta1 + phi1) + e2 cos(theta2 + phi2)), less k t without a sheet."""
+    d = p[P_E1] * math.cos(theta1 + p[P_PH1]) + p[P_E2] * math.cos(theta2 + p[P_PH2])
+    if not sheet_in_nip:
+        d -= p[P_THICK]
+    return max(0.0, p[P_NSET] + p[P_KADJ] * d)
+
+
+def set_contact(p: Any, n: float) -> None:
+    """The contacts' mu N and creep limits xi_c = 2 mu N / C(N) at normal force ``n``; the
+    roller-on-roller contact has the same creep limit (C scales with mu)."""
+    c_creep = creep_coefficient(n, p[P_CREF], p[P_NREF], p[P_CEXP])
+    coulomb = p[P_COULOMB] > 0.0
+    mu1, mu2, murr = p[P_MUD] * n, p[P_MUV] * n, p[P_MURR] * n
+    c_rr = c_creep * p[P_RRRATIO]
+    p[P_MU1N], p[P_MU2N], p[P_MURRN] = mu1, mu2, murr
+    p[P_XI1] = 2.0 * mu1 / c_creep if not coulomb and mu1 > 0.0 else 0.0
+    p[P_XI2] = 2.0 * mu2 / c_creep if not coulomb and mu2 > 0.0 else 0.0
+    p[P_XIRR] = 2.0 * murr / c_rr if not coulomb and murr > 0.0 else 0.0
+
+
+def substeps(p: Any, step_rate: float, omega1: float, dt: float) -> int:
+    sa, n_r = p[P_SA], p[P_NR]
+    w_max = max(abs(step_rate * sa), abs(omega1))
+    n_sub = max(1, math.ceil(dt / p[P_MAXSUB] - 1e-9), math.ceil(n_r * w_max * dt / MAX_ELECTRICAL_ADVANCE))
+    if p[P_DETENT] > 0.0:
+        n_sub = max(n_sub, math.ceil(4.0 * n_r * w_max * dt * DETENT_SUBSTEPS / TWO_PI))
+    return n_sub
+
+
+def bearing(omega: float, t_c: float, c_v: float, w_eps: float, stick: float) -> tuple[float, float]:
+    """T_b (N m) resisting ``omega`` and its slope: Coulomb ``t_c`` regularised over
+    ``|omega| < w_eps`` (slope ``stick`` = t_c / w_eps + c_v there) plus viscous ``c_v``."""
+    if omega > w_eps:
+        return t_c + c_v * omega, c_v
+    if omega < -w_eps:
+        return -t_c + c_v * omega, c_v
+    return stick * omega, stick
+
+
+def nip_law(
+    dv: float, v_roll: float, mu_n: float, xi_c: float, coulomb: bool, v_min: float, v_eps: float
+) -> tuple[float, float]:
+    """(F, dF/d(dv)) of one contact (mts_core.plant.contact): Carter's creep law with creep
+    limit ``xi_c``, or the regularised Coulomb law (the paper's, and any contact without
+    normal force)."""
+    if coulomb or mu_n <= 0.0:
+        if dv > v_eps:
+            return mu_n, 0.0
+        if dv < -v_eps:
+            return -mu_n, 0.0
+        k = mu_n / v_eps
+        return k * dv, k
+    vr = v_roll if v_roll > v_min else v_min
+    xa = (dv if dv >= 0.0 else -dv) / vr
+    if xa >= xi_c:
+        return (mu_n, 0.0) if dv > 0.0 else (-mu_n, 0.0)
+    r = 1.0 - xa / xi_c
+    f = mu_n * (1.0 - r * r)
+    return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr)
+
+
+def guide_friction(v: float, mu_n3: float, v_eps: float) -> tuple[float, float]:
+    """F3 at the start of a substep and its slope D3 (regularised Coulomb on the guide)."""
+    if v > v_eps:
+        return mu_n3, 0.0
+    if v < -v_eps:
+        return -mu_n3, 0.0
+    d3 = mu_n3 / v_eps
+    return d3 * v, d3
+
+
+def field_torque(
+    p: Any, th1: float, om1: float, micro: float, acc: float, fast: bool, h: float, t_po: float
+) -> tuple[float, float]:
+    """(T0, k_m): the motor torque linearised about the rotor coasting at its present speed,
+    T_em = T0 - k_m h omega1' (exact in steady running, however many microsteps pass per
+    substep); the field stands on whole microsteps, or on the ideal ramp when several are
+    issued per substep (the staircase is not resolved)."""
+    n_r = p[P_NR]
+    e = n_r * ((micro + acc if fast else micro) * p[P_SA] - th1 - h * om1)
+    t0 = t_po * math.sin(e)
+    k_m = t_po * n_r * math.cos(e)
+    if k_m < 0.0:
+        k_m = 0.0
+    t0 += k_m * h * om1
+    if p[P_DETENT] > 0.0:  # detent torque: a full-step period (4 per electrical cycle)
+        t0 -= p[P_DETENT] * math.sin(4.0 * n_r * th1)
+    return t0, k_m
+
+
+def solve_nip(
+    st: Any, p: Any, cc1: float, cc2: float, w11: float, w12: float, w22: float,
+    vroll1: float, vroll2: float, f1: float, f2: float,
+) -> tuple[float, float]:  # fmt: skip
+    """The nip forces (F1, F2) with a sheet in the nip: the step is linear in them, so the
+    new slips are n = c - W F (W the nip's compliance) and F = law(c - W F) is solved by
+    Newton in F (bounded by mu N) from the previous step's linearisation, with backtracking;
+    the solution is kept in ``st`` for the next substep's predictor."""
+    mu1n, mu2n = p[P_MU1N], p[P_MU2N]
+    xi1, xi2, coul, vmin, veps = p[P_XI1], p[P_XI2], p[P_COULOMB] > 0.0, p[P_VMIN], p[P_VEPS]
+    if st[S_PREV] > 0.0:
+        # predictor: the laws linearised at the previous step's slips
+        q1_, q2_ = st[S_PE1], st[S_PE2]
+        j11 = 1.0 + q1_ * w11
+        j12 = q1_ * w12
+        j21 = q2_ * w12
+        j22 = 1.0 + q2_ * w22
+        b1 = st[S_PF1] + q1_ * (cc1 - st[S_P1])
+        b2 = st[S_PF2] + q2_ * (cc2 - st[S_P2])
+        det = j11 * j22 - j12 * j21
+        f1 = min(max((j22 * b1 - j12 * b2) / det, -mu1n), mu1n)
+        f2 = min(max((j11 * b2 - j21 * b1) / det, -mu2n), mu2n)
+    n1 = cc1 - w11 * f1 - w12 * f2
+    n2 = cc2 - w12 * f1 - w22 * f2
+    g1, e1 = nip_law(n1, vroll1, mu1n, xi1, coul, vmin, veps)
+    g2, e2 = nip_law(n2, vroll2, mu2n, xi2, coul, vmin, veps)
+    q1, q2 = f1 - g1, f2 - g2
+    res = abs(q1) + abs(q2)
+    tol = 1e-12 + 1e-8 * (mu1n + mu2n)
+    for _newton in range(MAX_NEWTON):
+        if res <= tol:
+            break
+        # Jacobian I + diag(E) W
+        j11 = 1.0 + e1 * w11
+        j12 = e1 * w12
+        j21 = e2 * w12
+        j22 = 1.0 + e2 * w22
+        det = j11 * j22 - j12 * j21
+        d1 = -(j22 * q1 - j12 * q2) / det
+        d2 = -(j11 * q2 - j21 * q1) / det
+        lam = 1.0
+        a1 = a2 = m1 = m2 = h1 = h2 = s1 = s2 = nres = 0.0
+        for _ls in range(8):  # backtracking: the residual must fall
+            a1 = min(max(f1 + lam * d1, -mu1n), mu1n)
+            a2 = min(max(f2 + lam * d2, -mu2n), mu2n)
+            m1 = cc1 - w11 * a1 - w12 * a2
+            m2 = cc2 - w12 * a1 - w22 * a2
+            h1, s1 = nip_law(m1, vroll1, mu1n, xi1, coul, vmin, veps)
+            h2, s2 = nip_law(m2, vroll2, mu2n, xi2, coul, vmin, veps)
+            nres = abs(a1 - h1) + abs(a2 - h2)
+            if nres < res:
+                break
+            lam *= 0.5
+        f1, f2, e1, e2, q1, q2, res = a1, a2, s1, s2, a1 - h1, a2 - h2, nres
+        g1, g2, n1, n2 = h1, h2, m1, m2
+    st[S_PREV] = 1.0
+    st[S_P1], st[S_P2], st[S_PF1], st[S_PF2], st[S_PE1], st[S_PE2] = n1, n2, g1, g2, e1, e2
+    return f1, f2
+
+
+def solve_rollers(st: Any, p: Any, c0: float, w: float, vroll: float) -> float:
+    """The roller-on-roller force F12 without a sheet: slip n = c0 - w F12, F12 = law(n)
+    solved by safeguarded Newton (the residual is increasing in F12), warm-started."""
+    murrn = p[P_MURRN]
+    xi, coul, vmin, veps = p[P_XIRR], p[P_COULOMB] > 0.0, p[P_VMIN], p[P_VEPS]
+    lo, hi = -murrn, murrn
+    f0 = min(max(st[S_F12], lo), hi)
+    for _newton in range(MAX_NEWTON + 20):
+        g0, e0 = nip_law(c0 - w * f0, vroll, murrn, xi, coul, vmin, veps)
+        q0 = f0 - g0
+        if abs(q0) <= 1e-12 + 1e-8 * murrn:
+            break
+        if q0 > 0.0:
+            hi = f0
+        else:
+            lo = f0
+        fn = f0 - q0 / (1.0 + e0 * w)
+        f0 = fn if lo < fn < hi else 0.5 * (lo + hi)
+    st[S_F12] = f0
+    st[S_PREV] = 0.0
+    return f0
+
+
+def load_angle(st: Any, p: Any, th1: float, micro: float, acc: float, fast: bool) -> None:
+    """The rotor's electrical lag behind the field, wrapped to (-pi, pi]; a lag beyond +-pi
+    loses an electrical cycle (4 full steps)."""
+    e = p[P_NR] * ((micro + acc if fast else micro) * p[P_SA] - th1)
+    kw = round(e / TWO_PI)
+    if kw != st[S_KWRAP]:
+        st[S_LOST] += 4.0 * abs(kw - st[S_KWRAP])
+        st[S_KWRAP] = kw
+    st[S_LOAD] = e - TWO_PI * kw
+
+
+def advance(
+    st: Any, p: Any, step_rate: float, enabled: bool, dt: float, load_torque: float,
+    sheet_force: float, present: bool, mu_n3: float, hist: Any,
+) -> int:  # fmt: skip
+    """One sample period: the substeps of eqs. (3)-(5), linearly implicit in (omega1, v,
+    omega2), updating ``st``. ``hist[0..n]`` gets the sheet position at every substep
+    boundary (while a sheet is present); returns n + 1, the count written, or minus the size
+    ``hist`` needs (nothing is changed then). ``mu_n3``: N, the guide's mu N3 over the period."""
+    n_sub = substeps(p, step_rate, st[S_OM1], dt)
+    if n_sub + 1 > hist.shape[0]:
+        return -(n_sub + 1)
+    if p[P_KADJ] > 0.0:  # the adjuster's spring: the force follows the run-out and the sheet
+        s0 = st[S_S]
+        n_now = nip_force(p, st[S_TH1], st[S_TH2], present and 0.0 <= s0 < p[P_LENGTH])
+        if n_now != st[S_NEFF]:
+            st[S_NEFF] = n_now
+            set_contact(p, n_now)
+    h = dt / n_sub
+    R1, R2, J1, J2, m = p[P_R1], p[P_R2], p[P_J1], p[P_J2], p[P_M]
+    ecc1, ecc2, ph1, ph2 = p[P_E1], p[P_E2], p[P_PH1], p[P_PH2]
+    runout = ecc1 > 0.0 or ecc2 > 0.0
+    sa = p[P_SA]
+    w_c = step_rate * sa
+    f_full = abs(step_rate) / p[P_MICROSTEPS]
+    t_po = p[P_HOLD] / math.sqrt(1.0 + (f_full / p[P_CORNER]) ** 2)
+    c_d = p[P_EMD] if enabled else 0.0
+    veps, length = p[P_VEPS], p[P_LENGTH]
+    mu_n3_rigid = p[P_MUN3]
+    micro, acc = st[S_MICRO], st[S_ACC]
+    fast = abs(step_rate) * h > 1.0
+    th1, om1, th2, om2, s, v = st[S_TH1], st[S_OM1], st[S_TH2], st[S_OM2], st[S_S], st[S_V]
+    f1, f2 = st[S_F1], st[S_F2]  # warm start of the nip forces
+    f3 = t_em = 0.0
+    n_hist = 0
+    hist[0] = s
+    if present:
+        n_hist = 1
+    for _ in range(n_sub):
+        if runout:  # contact radii at the substep's start (the run-out turns once per rev)
+            r1 = R1 + ecc1 * math.cos(th1 + ph1)
+            r2 = R2 + ecc2 * math.cos(th2 + ph2)
+        else:
+            r1, r2 = R1, R2
+        if enabled:
+            acc += step_rate * h
+            whole = float(int(acc))
+            micro += whole
+            acc -= whole
+            t0, k_m = field_torque(p, th1, om1, micro, acc, fast, h, t_po)
+        else:
+            micro = float(round(th1 / sa))
+            acc = 0.0
+            st[S_KWRAP] = 0.0
+            t0 = k_m = 0.0
+        tb1, dtb1 = bearing(om1, p[P_BT1], p[P_BV1], p[P_BW1], p[P_BS1])
+        tb2, dtb2 = bearing(om2, p[P_BT2], p[P_BV2], p[P_BW2], p[P_BS2])
+        a1 = J1 / h + k_m * h + c_d + dtb1
+        b1 = J1 / h * om1 + t0 + c_d * w_c - tb1 + dtb1 * om1 + load_torque
+        a3 = J2 / h + dtb2
+        b3 = J2 / h * om2 - tb2 + dtb2 * om2
+        if present and 0.0 <= s < length:
+            # rolling speeds of the two contacts, frozen over the step
+            vroll1 = 0.5 * (abs(r1 * om1) + abs(v))
+            vroll2 = 0.5 * (abs(r2 * om2) + abs(v))
+            f30, d3 = guide_friction(v, mu_n3, veps)
+            # with the nip forces as inputs the step is linear:
+            #   a1 om1' = b1 - R1 F1,  a2 v' = b2 + F1 - F2,  a3 om2' = b3 + R2 F2
+            a2 = m / h + d3
+            b2 = m / h * v - f30 + d3 * v + sheet_force
+            u1 = r1 * r1 / a1
+            u2 = 1.0 / a2
+            u3 = r2 * r2 / a3
+            w11, w12, w22 = u1 + u2, -u2, u2 + u3
+            cc1 = r1 * b1 / a1 - b2 * u2
+            cc2 = b2 * u2 - r2 * b3 / a3
+            f1, f2 = solve_nip(st, p, cc1, cc2, w11, w12, w22, vroll1, vroll2, f1, f2)
+            v_n = (b2 + f1 - f2) / a2
+            om1_n = (b1 - r1 * f1) / a1
+            om2_n = (b3 + r2 * f2) / a3
+            f3 = f30 + d3 * (v_n - v)
+        else:
+            # rollers touch each other: F12 = law(R1 omega1 - R2 omega2) drives the lower one
+            vroll = 0.5 * (abs(r1 * om1) + abs(r2 * om2))
+            w = r1 * r1 / a1 + r2 * r2 / a3
+            c0 = r1 * b1 / a1 - r2 * b3 / a3
+            f0 = solve_rollers(st, p, c0, w, vroll)
+            om1_n = (b1 - r1 * f0) / a1
+            om2_n = (b3 + r2 * f0) / a3
+            f1 = f2 = 0.0
+            if present and s < 0.0:
+                v_n = r1 * om1_n  # the upstream feeder pushes at the roller surface speed
+                f3 = 0.0
+            elif present:
+                # coasting on the guide: set-valued Coulomb friction, it stops and sticks
+                f3 = mu_n3_rigid if v > 0.0 else -mu_n3_rigid
+                v_n = v - h * f3 / m
+                if v == 0.0 or v_n * v < 0.0:
+                    v_n = 0.0
+                    f3 = m * v / h
+            else:
+                v_n = 0.0
+                f3 = 0.0
+        t_em = t0 - k_m * h * om1_n
+        # positions: backward Euler for the rotor (consistent with the motor's implicit
+        # spring), trapezoidal for the driven shaft and the sheet (exact under constant
+        # acceleration; nothing stiff depends on them)
+        th1 += h * om1_n
+        th2 += 0.5 * h * (om2 + om2_n)
+        if present:
+            s += 0.5 * h * (v + v_n)
+            hist[n_hist] = s
+            n_hist += 1
+        om1, om2, v = om1_n, om2_n, v_n
+        if enabled:
+            load_angle(st, p, th1, micro, acc, fast)
+        else:
+            st[S_LOAD] = 0.0
+    st[S_TH1], st[S_OM1], st[S_TH2], st[S_OM2], st[S_S], st[S_V] = th1, om1, th2, om2, s, v
+    st[S_MICRO], st[S_ACC] = micro, acc
+    st[S_VR1] = (R1 + ecc1 * math.cos(th1 + ph1)) * om1
+    st[S_VR2] = (R2 + ecc2 * math.cos(th2 + ph2)) * om2
+    st[S_F1], st[S_F2], st[S_F3], st[S_TEM] = f1, f2, f3, t_em
+    return n_hist
+
+
+_SUBSTEPS = (creep_coefficient, nip_force, set_contact, substeps, bearing, nip_law, guide_friction, field_torque, solve_nip, solve_rollers,
+             load_angle, advance)  # fmt: skip
+
+
+def _reference() -> types.SimpleNamespace:
+    """The plain functions, each calling the plain others (a namespace of their own)."""
+    env = dict(globals())
+    plain = {f.__name__: types.FunctionType(f.__code__, env, f.__name__, f.__defaults__) for f in _SUBSTEPS}
+    env.update(plain)
+    return types.SimpleNamespace(**plain)
+
+
+REFERENCE = _reference()
+NUMBA_ERROR = ""
+BACKENDS = ("auto", "numba", "python")
+
+
+_BUILT: list[types.SimpleNamespace] = []  # numba's build, made on first use
+
+
+def compiled() -> types.SimpleNamespace:
+    """numba's build (``REFERENCE`` when numba does not import, ``NUMBA_ERROR`` saying why):
+    every sub-step compiled, this module's names rebound to the compiled functions so that
+    they call each other compiled (the reference keeps its own names). Made on first use:
+    a process that runs the reference never imports numba (0.3 s)."""
+    global NUMBA_ERROR
+    if _BUILT:
+        return _BUILT[0]
+    try:
+        import numba
+    except Exception as err:  # ImportError, or a broken llvmlite/numpy pairing
+        NUMBA_ERROR = f"{type(err).__name__}: {err}"
+        _BUILT.append(REFERENCE)
+        return REFERENCE
+    g = globals()
+    out = {}
+    for f in _SUBSTEPS:
+        out[f.__name__] = g[f.__name__] = numba.njit(cache=True)(f)
+    _BUILT.append(types.SimpleNamespace(**out))
+    return _BUILT[0]
+
+
+def backend_of(requested: str | None) -> tuple[types.SimpleNamespace, str]:
+    """The build to run and its name: ``requested`` (``auto`` | ``numba`` | ``python``, None:
+    the environment's ``MTS_PLANT_BACKEND``, else ``auto``); ``numba`` when numba is not
+    there is refused, naming why."""
+    choice = requested if requested is not None else (os.environ.get("MTS_PLANT_BACKEND", "") or "auto")
+    if choice not in BACKENDS:
+        raise ValueError(f"plant backend {choice!r} must be one of {', '.join(BACKENDS)}")
+    if choice == "python":
+        return REFERENCE, "python"
+    build = compiled()
+    if build is REFERENCE:
+        if choice == "numba":
+            raise ValueError(f"plant backend 'numba' unavailable: {NUMBA_ERROR}")
+        return REFERENCE, "python"
+    return build, "numba"
+
+
+def new_state() -> Any:
+    return np.zeros(N_STATE)
