@@ -31,6 +31,34 @@ SHEET_LENGTH = 0.294  # m, paper section 2.2
 WALL_TIMEOUT = 180.0
 
 
+def preload(modules: tuple[str, ...], plotting: bool = False) -> threading.Thread:
+    """Import ``modules`` (and matplotlib on its Agg backend, with ``plotting``) on a daemon
+    thread: a verb's later work (the analysis, the figures) is imported while the graph
+    runs, which is other processes' work, instead of after the last sample. Not while the
+    graph starts: preloaded then, 3 demos' graphs took 4.7-5.0 s to come up instead of 1.5
+    (measured; the cause is not pinned down: the start is CPU-bound on both cores). A
+    later import of the same module waits for this one (Python's import lock) and an error
+    here is raised again there, so nothing is lost if it fails."""
+
+    def load() -> None:
+        import importlib
+
+        try:
+            if plotting:
+                import matplotlib
+
+                matplotlib.use("Agg")
+                import matplotlib.pyplot  # noqa: F401
+            for name in modules:
+                importlib.import_module(name)
+        except Exception:  # the verb's own import meets it again, in its own words
+            pass
+
+    thread = threading.Thread(target=load, name="mts-preload", daemon=True)
+    thread.start()
+    return thread
+
+
 @contextmanager
 def verb_domain(verb: str, rig: bool, out: Path) -> Iterator[Domain]:
     """The graph every run of a verb goes on (isolation.choose), held while the verb runs,

@@ -13,12 +13,10 @@ import sys
 import time
 from pathlib import Path
 
-from mts_core.bag.reader import BagError
 from mts_core.control import CONTROLLERS
 
 from mts_bringup.errors import guarded
-from mts_bringup.experiments.analyze import analyze, print_summary
-from mts_bringup.experiments.common import Progress, run_recorded, verb_domain, write_timing
+from mts_bringup.experiments.common import Progress, preload, run_recorded, verb_domain, write_timing
 from mts_bringup.experiments.options import (
     add_overwrite_option,
     add_plant_options,
@@ -30,6 +28,12 @@ from mts_bringup.experiments.options import (
     run_arguments,
 )
 from mts_bringup.outputs import run_dir
+
+ANALYSIS_MODULES = ("mts_bringup.experiments.analyze", "mts_core.analysis.series", "mts_core.analysis.report")
+
+
+def _preload_analysis(_runner: object) -> None:
+    preload(ANALYSIS_MODULES, plotting=True)
 
 
 def main(argv: list[str]) -> int:
@@ -79,12 +83,19 @@ def _demo(ns: argparse.Namespace) -> int:
             quiet=not ns.verbose,
             domain=domain,
             overrides=law_overrides(ns),
+            # once the graph is up (not before: common.preload), the analysis and its figure
+            # are imported while the lockstep run goes on
+            before_run=_preload_analysis,
         )
     if not result.completed:
         print(
             f"mts demo: the sheet did not get through within the time limit (see {out}/logs)", file=sys.stderr
         )
     t_analysis = time.monotonic()
+    from mts_core.bag.reader import BagError
+
+    from mts_bringup.experiments.analyze import analyze, print_summary
+
     try:
         summary = analyze(
             result.bag, out, title=f"mts demo: {ns.controller}, {ns.force} N, {ns.speed * 1e3:.0f} mm/s"
