@@ -101,3 +101,59 @@ def test_standstill_reads_zero():
     for k in range(100):
         s = ch.update(777, 0.002 * k)
     assert s.velocity == 0.0 and s.surface_speed == 0.0
+
+
+class _ScanReference:
+    """The M-method window as first written: a deque of (t, count), the window's start found
+    by scanning back from the newest sample (the definition the channel's bisection must
+    reproduce)."""
+
+    def __init__(self, ch: EncoderChannel) -> None:
+        from collections import deque
+
+        self.ch = ch
+        self.hist: deque[tuple[float, int]] = deque()
+
+    def velocity(self, t: float, count: int) -> tuple[float, float]:
+        hist, ch = self.hist, self.ch
+        hist.append((t, count))
+        while len(hist) > 2 and t - hist[1][0] >= ch.max_window:
+            hist.popleft()
+        if len(hist) < 2:
+            return 0.0, 0.0
+        t_k, n_k = hist[-1]
+        j = len(hist) - 2
+        while j > 0:
+            t_j, n_j = hist[j]
+            if abs(n_k - n_j) >= ch.min_counts or t_k - hist[j - 1][0] > ch.max_window:
+                break
+            j -= 1
+        t_j, n_j = hist[j]
+        return (n_k - n_j) * ch.rad_per_count / (t_k - t_j), t_k - t_j
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_window_is_the_scan_backs_bit_for_bit_through_stalls_reversals_and_gaps(seed: int) -> None:
+    """The channel finds its window by bisection while the counts have not fallen (the
+    usual case) and by the scan otherwise: the same window and speed as the scan, sample for
+    sample, through ramps, stalls, reversals, dither, jumps, irregular sampling and gaps
+    longer than the window, near the register's wrap."""
+    rng = np.random.default_rng(seed)
+    ch = EncoderChannel(
+        CPR, R, min_counts=int(rng.choice([1, 7, 400])), max_window=float(rng.choice([0.01, 0.1]))
+    )
+    ref = _ScanReference(ch)
+    t, count = 0.0, int(rng.integers(0, 2**32))
+    unwrapped = count - 2**32 if count >= 2**31 else count
+    for k in range(6000):
+        phase = (k // 500) % 6
+        step = {0: 19, 1: 0, 2: -15, 3: int(rng.integers(-2, 3)), 4: int(rng.integers(0, 60)), 5: 3}[phase]
+        if k % 997 == 0:
+            step += int(rng.integers(-3000, 3000))  # a jump
+        t += float(rng.choice([0.002, 0.002, 0.0013, 0.0051])) + (0.25 if k % 1409 == 0 else 0.0)
+        count = (count + step) % 2**32
+        unwrapped += step
+        got = ch.update(count, t)
+        assert got is not None
+        want_v, want_w = ref.velocity(t, unwrapped)
+        assert (got.velocity, got.window) == (want_v, want_w), (seed, k, phase)

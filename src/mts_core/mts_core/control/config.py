@@ -30,7 +30,7 @@ class RollersLike(Protocol):
     driven_angle: float
 
 
-@dataclass
+@dataclass(slots=True)
 class SheetSample:
     """A plain sheet state (what SheetState carries that the controller uses)."""
 
@@ -41,7 +41,7 @@ class SheetSample:
     quality: float = 1.0  # 0..1, the estimator's confidence (SheetState.quality)
 
 
-@dataclass
+@dataclass(slots=True)
 class RollerSample:
     """Plain roller surface speeds (what RollerSpeeds carries)."""
 
@@ -195,7 +195,7 @@ def law_files(cfg: ControllerConfig) -> list[Path]:
     return files
 
 
-@dataclass
+@dataclass(slots=True)
 class ControlStep:
     """One step's result: the fields of mts_interfaces/ControllerState (SI), plus why the
     input was stale."""

@@ -77,7 +77,7 @@ def slip_map_files(cfg: SlipMapConfig) -> list[Path]:
     return [Path(cfg.slip_map_file) if cfg.slip_map_file else data_file("slip_map.csv")]
 
 
-@dataclass
+@dataclass(slots=True)
 class Proposal:
     """What a law asks for this step."""
 
@@ -97,7 +97,7 @@ class LawState:
     integral: float = 0.0  # m/s, PI's integrator
 
 
-@dataclass
+@dataclass(slots=True)
 class LawInputs:
     """What a law may read at one step (SI)."""
 

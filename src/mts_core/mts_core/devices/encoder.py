@@ -20,8 +20,8 @@ the window, and the window (the estimate's lag is half of it) shrinks as speed g
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass
+from bisect import bisect_left, bisect_right
+from typing import NamedTuple
 
 COUNTS_PER_REV = 10_000  # 2500 pulses/rev, x4 quadrature
 ROLLER_RADIUS = 0.010  # m
@@ -41,8 +41,7 @@ def wrap_delta(new: int, old: int, modulus: int = COUNT_MODULUS) -> int:
     return d
 
 
-@dataclass(frozen=True)
-class EncoderSample:
+class EncoderSample(NamedTuple):
     """One shaft at one instant.
 
     Attributes:
@@ -103,7 +102,14 @@ class EncoderChannel:
     def reset(self) -> None:
         self._raw: int | None = None
         self._count = 0  # unwrapped, in counting direction
-        self._history: deque[tuple[float, int]] = deque()
+        # the samples of the window, oldest first, from index _first (the lists are
+        # compacted now and then instead of popped from the front)
+        self._times: list[float] = []
+        self._counts: list[int] = []
+        self._first = 0
+        # from this index on the counts never decrease (index > len: they did, lately)
+        self._rising_from = 0
+        self._rpc = 2.0 * math.pi / self.counts_per_rev
 
     @property
     def rad_per_count(self) -> float:
@@ -120,7 +126,8 @@ class EncoderChannel:
         if not math.isfinite(t):
             self.last_rejection = "bad_time"
             return None
-        if self._history and t <= self._history[-1][0]:
+        times, counts = self._times, self._counts
+        if len(times) > self._first and t <= times[-1]:
             self.last_rejection = "time_backwards"
             return None
         if self._raw is None:
@@ -129,32 +136,60 @@ class EncoderChannel:
         else:
             self._count += wrap_delta(raw, self._raw, self.modulus)
         self._raw = raw
-        hist = self._history
-        hist.append((t, self._count))
-        while len(hist) > 2 and t - hist[1][0] >= self.max_window:
-            hist.popleft()
+        if len(times) > self._first and self._count < counts[-1]:
+            self._rising_from = len(times)  # a fall: the rising run starts with this sample
+        times.append(t)
+        counts.append(self._count)
+        first = self._first
+        while len(times) - first > 2 and t - times[first + 1] >= self.max_window:
+            first += 1
+        if first > 256 and first * 2 > len(times):  # compact: drop what left the window
+            del times[:first], counts[:first]
+            self._rising_from = max(0, self._rising_from - first)
+            first = 0
+        self._first = first
         omega, window = self._velocity()
         sign = self.direction
         return EncoderSample(
-            t=t,
-            position=sign * self._count * self.rad_per_count,
-            velocity=sign * omega,
-            surface_speed=sign * omega * self.radius,
-            window=window,
+            t,
+            sign * self._count * self._rpc,
+            sign * omega,
+            sign * omega * self.radius,
+            window,
         )
 
     def _velocity(self) -> tuple[float, float]:
-        """(rad/s in counting direction, window s): M method over the adaptive window."""
-        hist = self._history
-        if len(hist) < 2:
+        """(rad/s in counting direction, window s): M method over the adaptive window.
+
+        The window starts at the newest sample j (j < k, k the newest) that is at least
+        ``min_counts`` away from k, or whose predecessor is more than ``max_window`` before
+        k, else at the oldest: the scan back from k. While the counts have not fallen over
+        the window both tests are monotone in j, and bisection finds the same j."""
+        times, counts, first = self._times, self._counts, self._first
+        n = len(times)
+        if n - first < 2:
             return 0.0, 0.0
-        t_k, n_k = hist[-1]
-        j = len(hist) - 2
-        while j > 0:
-            t_j, n_j = hist[j]
-            if abs(n_k - n_j) >= self.min_counts or t_k - hist[j - 1][0] > self.max_window:
-                break
-            j -= 1
-        t_j, n_j = hist[j]
+        t_k, n_k = times[-1], counts[-1]
+        if self._rising_from <= first:
+            # counts[first:] never decrease. A(j): n_k - n_j >= min_counts holds for j <= ja;
+            # B(j): t_k - t_{j-1} > max_window for j <= jb; the scan stops at max(ja, jb)
+            ja = bisect_right(counts, n_k - self.min_counts, first, n - 1) - 1
+            w = self.max_window
+            i = bisect_left(times, t_k - w, first, n - 2) - 1  # about the last t_i < t_k - W
+            while i >= first and not t_k - times[i] > w:
+                i -= 1  # the test is t_k - t_i > W: settle bisect's rounding both ways
+            while i + 1 <= n - 3 and t_k - times[i + 1] > w:
+                i += 1
+            j = max(ja, i + 1 if i >= first else first)
+            if j <= first:
+                j = first
+        else:
+            j = n - 2
+            while j > first:
+                n_j = counts[j]
+                if abs(n_k - n_j) >= self.min_counts or t_k - times[j - 1] > self.max_window:
+                    break
+                j -= 1
+        t_j, n_j = times[j], counts[j]
         dt = t_k - t_j
-        return (n_k - n_j) * self.rad_per_count / dt, dt
+        return (n_k - n_j) * self._rpc / dt, dt

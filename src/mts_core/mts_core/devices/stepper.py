@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 # Rig defaults: the test-bed's stepper (200 full steps, 16 microsteps) on a 10 mm roller.
 ROLLER_RADIUS = 0.010  # m, R1
@@ -82,8 +83,7 @@ def ramp(current: float, target: float, accel_limit: float, dt: float) -> float:
     return max(target, current - step)
 
 
-@dataclass(frozen=True)
-class StepperState:
+class StepperState(NamedTuple):
     """The drive output at one instant.
 
     Attributes:

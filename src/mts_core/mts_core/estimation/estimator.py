@@ -196,7 +196,7 @@ def _features(table: LineTable) -> NDArray[np.float64]:
     return f
 
 
-@dataclass
+@dataclass(slots=True)
 class Estimate:
     """The sheet state at time t (the fields of mts_interfaces/SheetState)."""
 

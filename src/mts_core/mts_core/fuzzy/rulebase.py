@@ -56,7 +56,12 @@ class _LList(list[Any]):
     lines: list[int]
 
 
-class _Loader(yaml.SafeLoader):
+# libyaml's parser when PyYAML has it (5 ms -> under 1 ms for fuzzy4.yaml: a batch loads the
+# rule base for every run); the same safe constructors and line marks either way
+_SafeBase: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_SafeBase):
     pass
 
 
