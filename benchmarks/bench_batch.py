@@ -13,8 +13,9 @@ the median of 3 CPU and wall times per run, and the largest difference of any me
 sweep: `mts sweep` with --engine core and --engine graph as subprocesses (wall, including
 start-up), per condition the difference of the plant's true slip, and the core sweep again
 with --resume (every result reused) as a fraction of its first run. mc: fuzzy4 over the
-Monte Carlo set (mts_core.montecarlo) with --runs samples, 5 s each, rigid sheet, on the
-local pool (one worker per core). scaling: the same N runs on a Dask LocalCluster of 1 and
+Monte Carlo set (mts_core.montecarlo) with --runs samples, test-bed profile, a whole sheet
+each, rigid sheet, on the local pool (one worker per core), and the wall 10,000 runs take
+at that rate (issue 29: at most 5 min). scaling: the same N runs on a Dask LocalCluster of 1 and
 of 2 worker processes (cluster start-up excluded), throughput ratio (ideal 2).
 """
 
@@ -115,7 +116,9 @@ def _mc_set(n: int, root: int = 0) -> list:
     from mts_core.experiment import Experiment
     from mts_core.montecarlo import monte_carlo_set
 
-    return monte_carlo_set(n, root, Experiment(controller="fuzzy4", seconds=5.0, sheet_model="rigid"))
+    # issue 29's set: fuzzy4 on the test-bed profile, a whole sheet each (seconds 0: until the
+    # tail leaves the nip), rigid sheet
+    return monte_carlo_set(n, root, Experiment(controller="fuzzy4", profile="testbed", sheet_model="rigid"))
 
 
 def mc(runs: int) -> list[tuple[str, str, str]]:
@@ -127,9 +130,10 @@ def mc(runs: int) -> list[tuple[str, str, str]]:
     rows = run_batch(exps, cfg, label=f"mc {runs}")
     wall = time.monotonic() - t
     ok = sum(bool(r.get("completed")) for r in rows)
-    return [(f"{runs}-run closed-loop Monte Carlo (fuzzy4, 5 s, rigid)",
-             f"local pool, {os.cpu_count()} workers: {wall:.1f} s wall (target <= 180 s)",
-             f"{runs / wall:.2f} runs/s, {ok}/{runs} completed")]  # fmt: skip
+    return [(f"{runs}-run closed-loop Monte Carlo (fuzzy4, test-bed, a whole sheet each, rigid)",
+             f"local pool, {os.cpu_count()} workers: {wall:.1f} s wall, {runs / wall:.2f} runs/s",
+             f"10,000 runs at that rate: {10000 * wall / runs:.0f} s (issue 29's target <= 300 s); "
+             f"{ok}/{runs} completed")]  # fmt: skip
 
 
 def scaling(runs: int) -> list[tuple[str, str, str]]:
