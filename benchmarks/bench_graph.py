@@ -48,8 +48,8 @@ LAYOUTS: dict[str, dict[str, str]] = {
 }
 
 
-def latency(seconds: float, record: bool, layout: dict[str, str]) -> dict[str, float]:
-    """Real time at 500 Hz: the plant's own loop latency over ``seconds`` (its diagnostics:
+def latency(seconds: float, record: bool, layout: dict[str, str], rate: float = 500.0) -> dict[str, float]:
+    """Real time at ``rate`` Hz: the plant's own loop latency over ``seconds`` (its diagnostics:
     for each sample, the wall time from the sample's stamp to the first StepperOutput that
     answers it), and the cores the graph used meanwhile."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -57,7 +57,7 @@ def latency(seconds: float, record: bool, layout: dict[str, str]) -> dict[str, f
     with tempfile.TemporaryDirectory() as tmp:
         args = {
             "lockstep": "false",
-            "sample_period": "0.002",
+            "sample_period": repr(1.0 / rate),
             "record": "true" if record else "false",
             "bag": str(Path(tmp) / "bag"),
             "controller": "fuzzy4",
@@ -156,6 +156,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seconds", type=float, default=10.0, help="measurement time of each run, s")
     p.add_argument("--runs", type=int, default=5, help="runs of the default layout (the worst is reported)")
+    p.add_argument("--rate", type=float, default=500.0,
+                   help="real-time loop rate, Hz (default 500; issue 29 asks 1000 with p99 <= 1 ms)")  # fmt: skip
     p.add_argument(
         "--layout",
         choices=["default", "all", *[k for k in LAYOUTS if k != "default"]],
@@ -166,29 +168,30 @@ def main() -> None:
     worst: dict[str, Any] = {}
     if ns.layout in ("default", "all"):
         for k in range(ns.runs):
-            lat = latency(ns.seconds, record=True, layout=LAYOUTS["default"])
+            lat = latency(ns.seconds, record=True, layout=LAYOUTS["default"], rate=ns.rate)
             if not lat:
                 print(f"rig default layout, run {k + 1}: the plant reported no loop latency", flush=True)
                 worst = {"p99": float("inf")}
                 continue
             print(
-                f"rig default layout, run {k + 1}/{ns.runs}, real time 500 Hz, recorder on: {describe(lat)}",
+                f"rig default layout, run {k + 1}/{ns.runs}, real time {ns.rate:g} Hz, recorder on: {describe(lat)}",
                 flush=True,
             )
             if not worst or lat["p99"] > worst["p99"]:
                 worst = lat
+        goal = 3.0 if ns.rate <= 500.0 else 1.0  # ms: 500 Hz's budget; issue 29's at 1 kHz
         print(
-            f"the rig's default real-time layout: worst p99 of {ns.runs} runs {worst['p99']:.2f} ms "
-            f"(goal <= 3 ms: {worst['p99'] / 3.0:.2f} of the budget)",
+            f"the rig's default real-time layout at {ns.rate:g} Hz: worst p99 of {ns.runs} runs "
+            f"{worst['p99']:.2f} ms (goal <= {goal:g} ms: {worst['p99'] / goal:.2f} of the budget)",
             flush=True,
         )
     others = [k for k in LAYOUTS if k != "default"] if ns.layout == "all" else []
     if ns.layout in LAYOUTS and ns.layout != "default":
         others = [ns.layout]
     for name in others:
-        lat = latency(ns.seconds, record=True, layout=LAYOUTS[name])
+        lat = latency(ns.seconds, record=True, layout=LAYOUTS[name], rate=ns.rate)
         print(
-            f"{name}: real time 500 Hz, recorder on: {describe(lat) if lat else 'no loop latency'}",
+            f"{name}: real time {ns.rate:g} Hz, recorder on: {describe(lat) if lat else 'no loop latency'}",
             flush=True,
         )
     if ns.layout == "all":
