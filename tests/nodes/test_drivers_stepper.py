@@ -478,6 +478,7 @@ def test_an_event_queued_before_a_deactivate_cannot_re_enable_the_drive(tmp_path
                          "-p", "backend:=pwm_sysfs", "-p", "pwm_root:={tmp_path / "pwm"}",
                          "-p", "gpio_root:={tmp_path / "gpio"}", "-p", "direction_gpio:=12"])
         d = StepperDriver()
+        d.autostart()  # as run_nodes does once the process's nodes are built
         enable = lambda: open("{ch / "enable"}").read().strip()
         for _ in range(100):  # 0.2 s at 500 Hz: up to speed
             m = SpeedCommand()

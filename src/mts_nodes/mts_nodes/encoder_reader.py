@@ -89,7 +89,6 @@ class EncoderReader(SensorDriver):
         self._joint_pub = self.create_lifecycle_publisher(JointState, "rollers/joint_states", SAMPLE_QOS)
         self._speed_pub = self.create_lifecycle_publisher(RollerSpeeds, "rollers/surface_speeds", SAMPLE_QOS)
         self.diag.set(OK, "unconfigured")
-        self.autostart()
 
     # -- lifecycle ---------------------------------------------------------------------
     sim_input = (EncoderCounts, "sim/encoders")

@@ -128,7 +128,6 @@ class LineVelocityEstimator(SensorDriver):
         self.gpio: Any = None
         self._rollers: Any = None  # the rollers/surface_speeds subscription while active
         self.diag.set(OK, "unconfigured")
-        self.autostart()
 
     # --- lifecycle -------------------------------------------------------------------------
     sim_input = (LineEdgeArray, "sim/line_edges")

@@ -181,7 +181,6 @@ class LoadCellReader(SensorDriver):
         self._waiting.create_service(Trigger, "~/tare", self._on_tare)
         self._waiting.create_service(CalibrateSpan, "~/calibrate_span", self._on_span)
         self.diag.set(OK, "unconfigured")
-        self.autostart()
 
     def static_transforms(self) -> TFMessage:
         """nip -> left_load_cell (+y) and nip -> right_load_cell (-y), ``cell_offset`` m each."""

@@ -300,15 +300,10 @@ class StepperDriver(DeviceNode):
             self.get_logger().warning(
                 f"{restart_reason}: output latched off until stepper_driver/enable true"
             )
+        # a start-up that fails after this (a configure refused at autostart: exit 2) still
+        # reaches destroy_node, which stops the e-stop path's thread (run_nodes destroys
+        # every node it built)
         self._estop_path = _EstopPath(self)
-        try:
-            self.autostart()
-        except BaseException:
-            # a start-up that fails (a configure refused: exit 2) never reaches destroy_node:
-            # stop the e-stop path's thread here, or the interpreter's exit kills it inside
-            # the executor and the process aborts (-6) instead of exiting 2
-            self._estop_path.close()
-            raise
 
     def destroy_node(self) -> Any:
         self._estop_path.close()

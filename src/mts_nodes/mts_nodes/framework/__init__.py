@@ -67,6 +67,7 @@ from mts_nodes.framework.params import (
 )
 from mts_nodes.framework.process import (
     SCHED_ENV,
+    AutoStart,
     SafeStop,
     apply_realtime_scheduling,
     default_executor,
@@ -85,6 +86,7 @@ from mts_nodes.framework.qos import (
 )
 
 __all__ = [
+    "AutoStart",
     "SafeStop",
     "COMMAND_QOS",
     "Diagnostics",

@@ -88,7 +88,8 @@ _LEADS_TO = {
 
 def autostart_param(default: bool = False) -> Param:
     """The ``autostart`` parameter that ``DeviceNode.autostart()`` reads, for a device
-    node's table. Fixed at start-up: it acts once, in the constructor."""
+    node's table. Fixed at start-up: it acts once, when run_nodes has built the process's
+    nodes (framework.process.AutoStart), never from the node's constructor."""
     return Param("autostart", default, "configure and activate at start (false: wait for lifecycle transitions)",
                  read_only=True)  # fmt: skip
 
@@ -104,7 +105,8 @@ class DeviceNode(LifecycleNode):
 
     Invalid transitions are answered (success=false, logged). Parameters in
     ``device_params`` change only while unconfigured (``_on_change``). ``autostart()``
-    configures and activates, or stops start-up with the reason. The transitions are
+    configures and activates, or stops start-up with the reason: run_nodes calls it once
+    the process's nodes are built (the node's constructor never drives its own transitions). The transitions are
     template methods over the hooks ``_open``, ``_start``, ``_stop`` and ``_close_devices``
     (a sensor driver fills them and never overrides ``on_*``); ``_read`` polls a device,
     counting, throttling the log of and reporting a failed read until one succeeds. ``stage`` is the lifecycle state,

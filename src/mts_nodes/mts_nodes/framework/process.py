@@ -219,6 +219,18 @@ class SafeStop(Protocol):
     def safe_stop(self) -> None: ...
 
 
+@runtime_checkable
+class AutoStart(Protocol):
+    """A lifecycle node that may bring itself up when its process starts (its ``autostart``
+    parameter: a node run alone, ``mts run`` or ``ros2 run``, without a launcher to drive
+    it). run_nodes calls it once every node of the process is built, never the node's own
+    constructor: the transitions come from outside the node, as a launcher's would. It
+    configures and activates when the parameter says so, and raises ParameterError with the
+    reason when configure fails (the process then exits with 2)."""
+
+    def autostart(self) -> None: ...
+
+
 def run_nodes(
     node_factories: Sequence[Callable[[], Node]],
     args: list[str] | None = None,
@@ -226,7 +238,8 @@ def run_nodes(
 ) -> int:
     """Run nodes in this process, on one executor, until SIGINT/SIGTERM or shutdown.
 
-    On a stop signal each node's ``safe_stop()`` (the nodes that are :class:`SafeStop`) runs while the context is
+    Once every node is built, those that are :class:`AutoStart` bring themselves up when their
+    ``autostart`` parameter says so. On a stop signal each node's ``safe_stop()`` (the nodes that are :class:`SafeStop`) runs while the context is
     still alive (a driver disables its output and publishes that), then the nodes are
     destroyed in reverse order and the context shut down. A stop signal during start-up
     ends it at once (``_Stop``) and stops the nodes built so far; a stop that has not ended
@@ -254,6 +267,12 @@ def run_nodes(
                 nodes.append(factory())
                 if stop.requested:
                     break  # a signal during an uninterruptible step: build nothing more
+            # the nodes that bring themselves up (autostart): now that all are built
+            for node in nodes:
+                if stop.requested:
+                    break
+                if isinstance(node, AutoStart):
+                    node.autostart()
             stop.starting = False
         except ParameterError as e:
             stop.starting = False
