@@ -79,7 +79,8 @@ class CountingEstimator:
     def __init__(self, config: EstimatorConfig, counting: CountingConfig | None = None) -> None:
         self.config = config
         self.counting = counting or CountingConfig()
-        self._feats = _features(config.table)
+        self._featl: list[float] = _features(config.table).tolist()  # read per edge and sample
+        self._last_feat = len(self._featl) - 1
         self._sensors = (_Counter(), _Counter())
         self.present = False
         self.sheets = 0  # sheets started (a new one resets what belongs to a sheet)
@@ -106,7 +107,7 @@ class CountingEstimator:
     def edge_position(self, sensor: int) -> float:
         """m, the table position of the last edge ``sensor`` counted (nan: none yet)."""
         k = self._sensors[sensor].k
-        return float(self._feats[k]) if k >= 0 else math.nan
+        return self._featl[k] if k >= 0 else math.nan
 
     def _drop(self, reason: str) -> None:
         self.counts[reason] = self.counts.get(reason, 0) + 1
@@ -149,13 +150,13 @@ class CountingEstimator:
             k = c.k + 1
             if (k % 2 == 0) != bool(rising):
                 k += 1  # the polarity says one switch was missed
-        if k >= self._feats.size:
+        if k > self._last_feat:
             self._drop("beyond_pattern")
             return None
         if c.t_last > -math.inf:
             c.interval = t - c.t_last
         c.k, c.t_last = k, t
-        c.hist.append((t, float(self._feats[k])))
+        c.hist.append((t, self._featl[k]))
         self.edges_accepted += 1
         return self._estimate(t, extrapolated=False)
 
@@ -163,13 +164,14 @@ class CountingEstimator:
         if not self.present:
             return
         c = self.config
-        last = max(s.t_last for s in self._sensors)
-        interval = min(s.interval for s in self._sensors)
+        s0, s1 = self._sensors
+        last = max(s0.t_last, s1.t_last)
+        interval = min(s0.interval, s1.interval)
         # past its last line (or joined, its end unknown) the sheet has gone once no switch has
         # come for leave_periods edge intervals; part-way through the pattern a pause is the
         # sheet slowing or stopping (stick-slip at a light nip): only lost_timeout ends it
-        counted = [s for s in self._sensors if s.k >= 0]
-        at_end = bool(counted) and all(s.k >= self._feats.size - 1 for s in counted)
+        end = self._last_feat  # every sensor that has counted is at the pattern's end
+        at_end = (s0.k >= 0 or s1.k >= 0) and (s0.k < 0 or s0.k >= end) and (s1.k < 0 or s1.k >= end)
         limit = c.lost_timeout
         if (at_end or self._joined) and math.isfinite(interval):
             limit = min(c.leave_periods * interval, c.lost_timeout)
@@ -219,13 +221,15 @@ class CountingEstimator:
         if not self.present:
             return Estimate(t, 0.0, 0.0, 0.0, self._skew, False, 0.0, extrapolated, line_index,
                             self.edges_accepted, self.edges_rejected)  # fmt: skip
+        feats = self._featl
         if s0.k >= 0 and s1.k >= 0:
-            self._skew = math.atan((self._feats[s0.k] - self._feats[s1.k]) / self.config.sensor_spacing)
+            self._skew = math.atan((feats[s0.k] - feats[s1.k]) / self.config.sensor_spacing)
         ref = s0 if s0.k >= 0 else s1
-        x = float(self._feats[ref.k]) if ref.k >= 0 else 0.0
+        x = feats[ref.k] if ref.k >= 0 else 0.0
         # full quality once both sensors fill a whole window
         t_w = t - self.counting.window + TIME_EPS
-        full = all(len(s.hist) >= 2 and s.hist[0][0] <= t_w for s in self._sensors)
+        h0, h1 = s0.hist, s1.hist
+        full = len(h0) >= 2 and h0[0][0] <= t_w and len(h1) >= 2 and h1[0][0] <= t_w
         q = 1.0 if full else (0.5 if self._v is not None else 0.1)
         if self._joined is None and self._v is not None:
             self._joined = (
