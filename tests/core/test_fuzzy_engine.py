@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -416,3 +417,38 @@ def test_a_shared_evaluator_is_one_per_model_content_and_thread() -> None:
     t.start()
     t.join()
     assert other[0] is not a  # an engine writes its buffers: never two threads on one
+
+
+def _one_rule_model():
+    """One output, one rule on a term that is 0 at both ends of its universe (so inputs at
+    or beyond them fire nothing), gains on both sides."""
+    from mts_core.fuzzy.model import Consequence, FuzzyModel, Rule, Term, Variable
+
+    tri = [Term("n", "trimf", [-1.0, -1.0, 0.0]), Term("z", "trimf", [-1.0, 0.0, 1.0]),
+           Term("p", "trimf", [0.0, 1.0, 1.0])]  # fmt: skip
+    x = Variable("x", -1.0, 1.0, list(tri), points=101, gain=2.0)
+    z = Variable("z", -1.0, 1.0, list(tri), points=111, gain=0.5, no_fire=0.25)
+    return FuzzyModel("one rule", [x], [z], [Rule(("term", 0, 1), [Consequence(0, 1)])])
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["fuzzy2", "fuzzy4", "one rule"])
+def test_the_straight_line_evaluate_is_the_generic_one(name: str) -> None:
+    """ScaledEvaluator's generated evaluate (one centroid output on the arity kernel) gives
+    the generic steps' outputs and no-fire flags, and refuses what they refuse, in the same
+    words: over random inputs, far out of range, where no rule fires, and bad ones."""
+    model = _one_rule_model() if name == "one rule" else load_rule_base(CONFIG / f"{name}.yaml")
+    ev = evaluator(model)
+    assert ev.evaluate.__qualname__ == "evaluate"  # the generated one, not the method
+    X = _random_inputs(model, 3000, seed=5) * np.array([1.0 / v.gain for v in model.inputs]) * 4.0
+    for x in X.tolist():
+        assert ev.evaluate(x) == ev._evaluate_generic(x)
+    if name == "one rule":
+        assert ev.evaluate([0.9]) == ([0.125], [True]), "beyond the term's support: the no-fire value"
+    good = X[0].tolist()
+    for bad in ([math.nan, *good[1:]], [*good[:-1], -math.inf], [*good, 0.0]):
+        with pytest.raises(ValueError) as a:
+            ev.evaluate(bad)
+        with pytest.raises(ValueError) as b:
+            ev._evaluate_generic(bad)
+        assert str(a.value) == str(b.value)

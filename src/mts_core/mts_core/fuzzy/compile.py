@@ -454,7 +454,7 @@ def _attach_kernel(eng: FuzzyEngine, B: FloatArray) -> None:
     ns: dict[str, Any] = {"_B": B, "_E": Evaluation, "_bad": eng._bad_length, "_slow": eng._finish_numba}
     lines = ["def _fast(values):", f"    if len(values) != {n}:", "        _bad(values)"]
     if n <= K.MAX_ARITY:
-        ns["_k"] = K.kernel(n)
+        ns["_k"] = eng._kernel = K.kernel(n)
         lines.append(f"    y = _k(_B, {args})")
     else:
         ns["_k"] = K.kernel_buffer()

@@ -123,6 +123,9 @@ class FuzzyEngine:
         #: load, and the first call); 0 when the process had it already
         self.kernel_seconds = 0.0
         self._fast: Callable[[Sequence[float]], Evaluation] | None = None
+        #: the arity kernel ``k(B, x0, .., x{n-1}) -> float`` behind ``_fast`` (None: none, or
+        #: the buffer kernel of more inputs)
+        self._kernel: Callable[..., float] | None = None
         self._B: FloatArray = np.zeros(0)
 
     # ------------------------------------------------------------------ evaluation

@@ -87,9 +87,14 @@ class ScaledEvaluator:
         self._gin = [v.gain for v in model.inputs]
         self._gout = [v.gain for v in model.outputs]
         self._unity = all(g == 1.0 for g in self._gin + self._gout)
+        fast = _straight_line(self)
+        if fast is not None:
+            self.evaluate = fast  # type: ignore[method-assign]
 
     def evaluate(self, values: Sequence[float]) -> tuple[list[float], list[bool]]:
-        """Physical inputs -> (physical outputs, no-fire flags)."""
+        """Physical inputs -> (physical outputs, no-fire flags). (An engine with one centroid
+        output on its numba arity kernel gets the same steps as generated straight-line code,
+        :func:`_straight_line`.)"""
         if self._unity:
             r = self._fn(values)
             return r.outputs, r.no_fire
@@ -102,6 +107,9 @@ class ScaledEvaluator:
             scaled.append(s if math.isfinite(s) else math.copysign(_BIG, s))
         r = self._fn(scaled)
         return [g * v for g, v in zip(self._gout, r.outputs, strict=True)], r.no_fire
+
+    def _evaluate_generic(self, values: Sequence[float]) -> tuple[list[float], list[bool]]:
+        return ScaledEvaluator.evaluate(self, values)
 
     def evaluate_many(self, X: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         A = np.asarray(X, dtype=np.float64)
@@ -116,3 +124,46 @@ class ScaledEvaluator:
             Y[i] = y
             F[i] = f
         return Y, F
+
+
+def _straight_line(ev: ScaledEvaluator) -> Any:
+    """``evaluate`` for the common case, one centroid output on the numba arity kernel, as
+    straight-line code generated for the model's arity and gains: the generic steps (each
+    input checked finite and scaled, a scaled overflow held at +-1e300, the kernel, the
+    engine's own finish when it answers NaN, the output scaled) without the loops, lists and
+    the engine's wrapper between them (2.8 -> 1 us a call: a batch run makes 2000). None
+    when the engine is not that case."""
+    eng = ev.engine
+    kernel = getattr(eng, "_kernel", None)
+    if kernel is None or getattr(eng, "_fast", None) is None or len(ev.output_names) != 1:
+        return None
+    n = len(ev.input_names)
+    ns: dict[str, Any] = {"_k": kernel, "_B": eng._B, "_slow": eng._finish_numba, "_generic": ev._evaluate_generic,
+                          "_isfinite": math.isfinite, "_copysign": math.copysign, "_BIG": _BIG,
+                          "_names": ev.input_names, "_gin": ev._gin, "_gout": ev._gout[0]}  # fmt: skip
+    lines = ["def evaluate(values):", f"    if len(values) != {n}:", "        return _generic(values)"]
+    names = []
+    for i in range(n):
+        if ev._unity:
+            lines.append(f"    s{i} = values[{i}]")
+        else:
+            lines += [
+                f"    v{i} = values[{i}]",
+                f"    if not _isfinite(v{i}):",
+                f"        raise ValueError(f'input {{_names[{i}]}} = {{v{i}}} is not finite')",
+                f"    s{i} = _gin[{i}] * v{i}",
+                f"    if not _isfinite(s{i}):",
+                f"        s{i} = _copysign(_BIG, s{i})",
+            ]
+        names.append(f"s{i}")
+    args = ", ".join(names)
+    out = "y" if ev._unity else "_gout * y"
+    lines += [
+        f"    y = _k(_B, {args})",
+        "    if y == y:",
+        f"        return [{out}], [False]",
+        f"    r = _slow([{args}])",
+        "    return r.outputs, r.no_fire" if ev._unity else "    return [_gout * r.outputs[0]], r.no_fire",
+    ]
+    exec(compile("\n".join(lines), "<mts_core.fuzzy scaled evaluator>", "exec"), ns)  # noqa: S102 - generated from the model's arity
+    return ns["evaluate"]
