@@ -427,6 +427,8 @@ class Plant:
         out: list[tuple[float, int, bool]] = []
         cur = self._edge_cursor
         lo, hi = self._gate
+        moved = False
+        s_hist: list[float] | None = None
         for idx, sens in enumerate(self._sensors if not lo <= u_b < hi else ()):
             pos = sens.positions
             c = cur[idx]  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
@@ -436,10 +438,17 @@ class Plant:
             elif c == 0 or pos[c - 1] <= u_b:
                 continue  # moving back, the edge behind is not reached
             cur[idx] = bisect_right(pos, u_b)
-            s_hist = hist[:n_hist].tolist()
+            moved = True
+            if n_hist == 2:  # one substep: its ends are the sample's
+                for frac, rising in sens.crossings(u_a, u_b):
+                    out.append((t0 + h * frac, idx, rising))
+                continue
+            if s_hist is None:
+                s_hist = hist[:n_hist].tolist()
             for k in range(n_hist - 1):
                 for frac, rising in sens.crossings(s_hist[k] - x0, s_hist[k + 1] - x0):
                     out.append((t0 + h * (k + frac), idx, rising))
+        if moved:
             self._set_gate()
         t_end = t0 + h * (n_hist - 1)
         if out:
