@@ -26,16 +26,37 @@ highest, unresolved modes).
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mts_core.plant import kernel as K
 from mts_core.plant.config import FlexibleConfig, G
 
 FloatArray = NDArray[np.float64]
-Floor = Callable[[FloatArray], FloatArray]
+
+
+@dataclass(frozen=True)
+class FeedFloor:
+    """The floor under the overhang past the nip: the lower roller's surface near the nip
+    line (y = -(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (y = -guide_drop for
+    x >= guide_start); m in, m out; -inf where there is nothing. Called on node positions
+    (arrays) by the chain's inspection methods; the step reads its numbers
+    (:func:`mts_core.plant.kernel.floor_height`)."""
+
+    roller_radius: float
+    guide_drop: float
+    guide_start: float
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        f = K.REFERENCE.floor_height
+        return np.array(
+            [f(float(v), self.roller_radius, self.guide_drop, self.guide_start) for v in np.ravel(x)]
+        )
+
+
+Floor = FeedFloor
 
 
 class SegmentChain:
@@ -48,9 +69,10 @@ class SegmentChain:
             the floor; theta, 1, the implicit weight in [0.5, 1]).
         ei: N m^2, bending stiffness of the whole width; joint spring k = EI / L.
         mass_per_length: kg/m, of the whole width; segment mass m = mass_per_length * L.
-        floor: maps node x positions (m) to the floor height (m, -inf where there is none),
-            or None for no contact.
+        floor: the floor under the overhang (:class:`FeedFloor`), or None for no contact.
         gravity: m/s^2, downward.
+        backend: the step's build (:func:`mts_core.plant.kernel.backend_of`: auto, numba,
+            python; None: ``MTS_PLANT_BACKEND``, else auto).
     """
 
     def __init__(
@@ -60,6 +82,7 @@ class SegmentChain:
         mass_per_length: float,
         floor: Floor | None = None,
         gravity: float = G,
+        backend: str | None = None,
     ) -> None:
         c = chain
         for name, value, lo in (
@@ -88,10 +111,17 @@ class SegmentChain:
         p = np.arange(n_segments, dtype=np.float64)
         self._A = 0.5 + np.minimum.outer(p, p)
         np.fill_diagonal(self._A, 1.0 / 3.0 + p)
-        self._pw = p + 0.5  # segments distal of p, counting p as one half
-        self._min = np.minimum.outer(np.arange(n_segments), np.arange(n_segments))
         self.theta = np.zeros(n_segments)
         self.omega = np.zeros(n_segments)
+        self._kernel, self.backend = K.backend_of(backend)
+        q = self._q = np.zeros(K.N_CHAIN)
+        q[K.Q_L], q[K.Q_M], q[K.Q_K], q[K.Q_C] = self.L, self.m, self.k, self.c
+        q[K.Q_KC], q[K.Q_CC], q[K.Q_ALPHA], q[K.Q_G] = self.kc, self.cc, self.alpha, self.g
+        if floor is not None:
+            q[K.Q_FLOOR], q[K.Q_FR] = 1.0, floor.roller_radius
+            q[K.Q_FDROP], q[K.Q_FSTART] = floor.guide_drop, floor.guide_start
+        self._lhs = np.zeros((n_segments, n_segments))  # the step's tangent matrix
+        self._work = np.zeros((9, n_segments))  # and its scratch rows
         self.n = 0  # free segments
         self.base_x = 0.0
         self.contact_force = 0.0  # N, total floor reaction on the free chain (last step)
@@ -158,87 +188,20 @@ class SegmentChain:
     # --- dynamics ----------------------------------------------------------------------
     def step(self, h: float, base_accel: float = 0.0) -> float:
         """Advance the free chain by ``h`` s with the base accelerating at ``base_accel``
-        m/s^2 along the feed. Returns the total floor reaction in N (>= 0)."""
+        m/s^2 along the feed (:func:`mts_core.plant.kernel.chain_step`). Returns the total
+        floor reaction in N (>= 0)."""
         n = self.n
         if n == 0:
             self.contact_force = 0.0
             return 0.0
-        L, m, a = self.L, self.m, self.alpha
-        th = self.theta[:n]
-        om = self.omega[:n]
-        c = np.cos(th)
-        s = np.sin(th)
-        A = self._A[:n, :n]
-        mL2 = m * L * L
-        M = mL2 * (A * (np.outer(c, c) + np.outer(s, s)))
-        om2 = om * om
-        pw = self._pw[:n]
-        # gravity + base pseudo-force, centrifugal terms
-        Q = m * L * pw * (base_accel * s - self.g * c)
-        Q -= mL2 * (s * (A @ (c * om2)) - c * (A @ (s * om2)))
-        # springs and dampers: phi_p = theta_p - theta_{p+1}, root phi = theta_{n-1}
-        kh, ch = self._spring_vectors(n)
-        phi = th.copy()
-        phi[: n - 1] -= th[1:n]
-        dphi = om.copy()
-        dphi[: n - 1] -= om[1:n]
-        tq = kh * phi + ch * dphi
-        Q -= tq
-        Q[1:] += tq[: n - 1]
-        # tangent matrix: LHS = M + h a C + h^2 a^2 K
-        w_k = h * h * a * a
-        w_c = h * a
-        lhs = M
-        di = np.arange(n)
-        diag = w_k * kh + w_c * ch
-        diag[1:] += w_k * kh[: n - 1] + w_c * ch[: n - 1]
-        diag += w_k * (-m * L * pw * (base_accel * c + self.g * s))  # gravity stiffness
-        lhs[di, di] += diag
-        off = -(w_k * kh[: n - 1] + w_c * ch[: n - 1])
-        lhs[di[:-1], di[1:]] += off
-        lhs[di[1:], di[:-1]] += off
-        # K omega for the theta-method right-hand side (springs + gravity)
-        k_om = kh * (om - np.concatenate((om[1:], [0.0])))
-        k_om[1:] -= kh[: n - 1] * (om[: n - 1] - om[1:n])
-        k_om += -m * L * pw * (base_accel * c + self.g * s) * om
-        # contact with the floor at the nodes (leading-side hinge of each segment)
-        fn_total = 0.0
-        if self.floor is not None and (self.kc > 0.0 or self.cc > 0.0):
-            dx = L * c
-            dy = L * s
-            x = self.base_x + np.cumsum(dx[::-1])[::-1]
-            y = np.cumsum(dy[::-1])[::-1]
-            yf = self.floor(x)
-            pen = yf - y
-            act = pen > 0.0
-            if np.any(act):
-                vy = np.cumsum((dx * om)[::-1])[::-1]
-                fn = np.where(act, self.kc * pen - self.cc * vy, 0.0)
-                fn = np.maximum(fn, 0.0)
-                fn_total = float(np.sum(fn))
-                Q += L * c * np.cumsum(fn)
-                d = np.cumsum(np.where(act, 1.0, 0.0))[self._min[:n, :n]]
-                cc_ = L * L * np.outer(c, c) * d
-                lhs += (w_k * self.kc + w_c * self.cc) * cc_
-                k_om += self.kc * (cc_ @ om)
-        rhs = h * (Q - a * h * k_om)
-        d_om = np.linalg.solve(lhs, rhs)
-        self.theta[:n] = th + h * (om + a * d_om)
-        self.omega[:n] = om + d_om
+        fn_total = float(
+            self._kernel.chain_step(self.theta, self.omega, n, self._q, self._A, float(self.base_x),
+                                    float(base_accel), float(h), self._lhs, self._work)
+        )  # fmt: skip
         self.contact_force = fn_total
         return fn_total
 
 
-def feed_floor(roller_radius: float, guide_drop: float, guide_start: float) -> Floor:
-    """Floor under the overhang past the nip: the lower roller's surface near the nip line
-    (y = -(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (y = -guide_drop for
-    x >= guide_start). m in, m out; -inf where there is nothing."""
-    r2 = roller_radius * roller_radius
-
-    def floor(x: FloatArray) -> FloatArray:
-        roller = np.where(
-            x < roller_radius, -(roller_radius - np.sqrt(np.maximum(r2 - x * x, 0.0))), -math.inf
-        )
-        return np.where(x >= guide_start, np.maximum(roller, -guide_drop), roller)
-
-    return floor
+def feed_floor(roller_radius: float, guide_drop: float, guide_start: float) -> FeedFloor:
+    """The floor under the overhang past the nip (:class:`FeedFloor`)."""
+    return FeedFloor(roller_radius, guide_drop, guide_start)

@@ -19,7 +19,8 @@ sensors' edges are found from them). The physics is the module docstring of
 * :func:`guide_friction`: the guide's regularised Coulomb friction under the sheet;
 * :func:`solve_nip`: the two nip forces with a sheet in the nip (predictor + damped Newton);
 * :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
-* :func:`load_angle`: the rotor's electrical lag and the steps lost.
+* :func:`load_angle`: the rotor's electrical lag and the steps lost;
+* :func:`chain_step`, :func:`floor_height`: the flexible sheet's overhang, once per sample.
 
 Two builds of one source (:func:`compiled` and ``REFERENCE``): with numba every function is
 compiled (``cache=True``: a new process loads the machine code from numba's cache) and calls
@@ -69,6 +70,20 @@ P_NSET, P_KADJ, P_THICK = 37, 38, 39  # N set force, N/m adjuster stiffness, m s
 P_MUD, P_MUV, P_MURR, P_RRRATIO = 40, 41, 42, 43  # friction coefficients, mu_rr / mu_driving
 P_CREF, P_NREF, P_CEXP = 44, 45, 46  # creep coefficient C_ref (N), N_ref (N), exponent
 N_PARAMS = 47
+
+# --- the flexible sheet's chain constants (mts_core.plant.flexible.SegmentChain) ------------
+Q_L, Q_M, Q_K, Q_C, Q_KC, Q_CC, Q_ALPHA, Q_G = (
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+)  # m, kg, N m, N m s, N/m, N s/m, 1, m/s^2
+Q_FLOOR, Q_FR, Q_FDROP, Q_FSTART = 8, 9, 10, 11  # 1: a feed floor; its roller radius, guide drop, start (m)
+N_CHAIN = 12
 
 
 def creep_coefficient(normal_force: float, c_ref: float, n_ref: float, exponent: float) -> float:
@@ -387,7 +402,159 @@ def advance(
     return n_hist
 
 
-_SUBSTEPS = (creep_coefficient, nip_force, set_contact, substeps, bearing, nip_law, guide_friction, field_torque, solve_nip, solve_rollers,
+def floor_height(x: float, radius: float, drop: float, start: float) -> float:
+    """m, the floor under the overhang at ``x`` m past the nip line: the lower roller's surface
+    near the nip (-(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (-drop for
+    x >= start); -inf where there is nothing (mts_core.plant.flexible.feed_floor)."""
+    roller = -(radius - math.sqrt(max(radius * radius - x * x, 0.0))) if x < radius else -math.inf
+    if x >= start:
+        return max(roller, -drop)
+    return roller
+
+
+def spd_solve(a: Any, b: Any, n: int) -> Any:
+    """x with a[:n, :n] x = b[:n]: by Cholesky (LAPACK's, then the two triangular solves),
+    as the chain's tangent matrix is symmetric positive definite (mass, springs, dampers and
+    the contact's penalty; gravity's stiffness is 1 % of the mass diagonal at a 2 ms step);
+    by LU should it not be. Half of LU's time at 99 segments (23 against 40 us)."""
+    try:
+        lc = np.linalg.cholesky(a[:n, :n])
+    except Exception:  # not positive definite
+        return np.linalg.solve(a[:n, :n], b[:n])
+    y = np.empty(n)
+    for i in range(n):
+        acc = b[i]
+        for j in range(i):
+            acc -= lc[i, j] * y[j]
+        y[i] = acc / lc[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for j in range(i + 1, n):
+            acc -= lc[j, i] * x[j]
+        x[i] = acc / lc[i, i]
+    return x
+
+
+def chain_step(
+    theta: Any, omega: Any, n: int, q: Any, A: Any, base_x: float, base_accel: float, h: float,
+    lhs: Any, work: Any,
+) -> float:  # fmt: skip
+    """One linearly implicit theta-method step of the free overhang's ``n`` segments
+    (mts_core.plant.flexible: absolute angles ``theta``, rates ``omega``, updated in place);
+    ``q`` the chain's constants (Q_* slots), ``A`` the n_segments-square table of the mass
+    matrix, ``lhs`` an n_segments-square and ``work`` a (9, n_segments) scratch array.
+    Returns the floor's total reaction (N). The mass matrix M_pq = m L^2 A_pq
+    cos(theta_p - theta_q), the springs (root 2k), dampers, gravity, the base's pseudo-force,
+    the centrifugal terms and the penalty contact with the floor at the nodes; the tangent
+    system is solved by :func:`spd_solve`."""
+    L, m, k, cdmp, kc, cc, alpha, g = q[Q_L], q[Q_M], q[Q_K], q[Q_C], q[Q_KC], q[Q_CC], q[Q_ALPHA], q[Q_G]
+    mL = m * L
+    mL2 = mL * L
+    c = work[0]
+    s = work[1]
+    kh = work[2]
+    ch = work[3]
+    Q = work[4]
+    kom = work[5]
+    cw = work[6]
+    sw = work[7]
+    fnc = work[8]
+    ratio = cdmp / k if k > 0 else 0.0
+    for p in range(n):
+        c[p] = math.cos(theta[p])
+        s[p] = math.sin(theta[p])
+        kh[p] = 2.0 * k if p == n - 1 else k
+        ch[p] = kh[p] * ratio
+        w2 = omega[p] * omega[p]
+        cw[p] = c[p] * w2
+        sw[p] = s[p] * w2
+    # mass matrix, gravity + base pseudo-force, centrifugal terms (A @ (c om^2), A @ (s om^2))
+    for p in range(n):
+        acw = 0.0
+        asw = 0.0
+        for r in range(n):
+            a_pr = A[p, r]
+            lhs[p, r] = mL2 * (a_pr * (c[p] * c[r] + s[p] * s[r]))
+            acw += a_pr * cw[r]
+            asw += a_pr * sw[r]
+        pw = p + 0.5  # segments distal of p, counting p as one half
+        Q[p] = mL * pw * (base_accel * s[p] - g * c[p]) - mL2 * (s[p] * acw - c[p] * asw)
+    # springs and dampers: phi_p = theta_p - theta_{p+1}, the root's phi = theta_{n-1}
+    for p in range(n):
+        phi = theta[p] - theta[p + 1] if p < n - 1 else theta[p]
+        dphi = omega[p] - omega[p + 1] if p < n - 1 else omega[p]
+        tq = kh[p] * phi + ch[p] * dphi
+        Q[p] -= tq
+        if p + 1 < n:
+            Q[p + 1] += tq
+    # tangent matrix: M + h a C + h^2 a^2 K, and K omega for the right-hand side
+    w_k = h * h * alpha * alpha
+    w_c = h * alpha
+    for p in range(n):
+        gstiff = -mL * (p + 0.5) * (base_accel * c[p] + g * s[p])  # gravity's stiffness
+        diag = w_k * kh[p] + w_c * ch[p]
+        if p >= 1:
+            diag += w_k * kh[p - 1] + w_c * ch[p - 1]
+        diag += w_k * gstiff
+        lhs[p, p] += diag
+        if p + 1 < n:
+            off = -(w_k * kh[p] + w_c * ch[p])
+            lhs[p, p + 1] += off
+            lhs[p + 1, p] += off
+        nxt = omega[p + 1] if p + 1 < n else 0.0
+        kom[p] = kh[p] * (omega[p] - nxt)
+        if p >= 1:
+            kom[p] -= kh[p - 1] * (omega[p - 1] - omega[p])
+        kom[p] += gstiff * omega[p]
+    # contact with the floor at the nodes (each segment's leading-side hinge)
+    fn_total = 0.0
+    if q[Q_FLOOR] > 0.0 and (kc > 0.0 or cc > 0.0):
+        x = base_x
+        y = 0.0
+        vy = 0.0
+        act_any = False
+        for p in range(n - 1, -1, -1):  # from the root outwards: node p = sum over q >= p
+            x += L * c[p]
+            y += L * s[p]
+            vy += L * c[p] * omega[p]
+            pen = floor_height(x, q[Q_FR], q[Q_FDROP], q[Q_FSTART]) - y
+            if pen > 0.0:
+                f = kc * pen - cc * vy
+                fnc[p] = f if f > 0.0 else 0.0
+                act_any = True
+            else:
+                fnc[p] = -1.0  # not in contact
+        if act_any:
+            wkc = w_k * kc + w_c * cc
+            cum = 0.0
+            nact = 0.0
+            for p in range(n):  # from the tip: cumsum(fn), and the active count d_p
+                if fnc[p] >= 0.0:
+                    cum += fnc[p]
+                    fn_total += fnc[p]
+                    nact += 1.0
+                Q[p] += L * c[p] * cum
+                work[2, p] = nact  # kh is done with: d_p = active nodes at or distal of p
+            L2 = L * L
+            for p in range(n):
+                acc = 0.0
+                for r in range(n):
+                    d = work[2, p] if p < r else work[2, r]  # d at min(p, r)
+                    cc_pr = L2 * c[p] * c[r] * d
+                    lhs[p, r] += wkc * cc_pr
+                    acc += cc_pr * omega[r]
+                kom[p] += kc * acc
+    for p in range(n):
+        Q[p] = h * (Q[p] - alpha * h * kom[p])
+    d_om = spd_solve(lhs, Q, n)
+    for p in range(n):
+        theta[p] = theta[p] + h * (omega[p] + alpha * d_om[p])
+        omega[p] = omega[p] + d_om[p]
+    return fn_total
+
+
+_SUBSTEPS = (floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps, bearing, nip_law, guide_friction, field_torque, solve_nip, solve_rollers,
              load_angle, advance)  # fmt: skip
 
 

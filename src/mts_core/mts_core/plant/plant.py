@@ -178,7 +178,11 @@ class Plant:
         self.chain: SegmentChain | None = None
         if sh.model == "flexible":
             self.chain = SegmentChain(
-                fx, sh.ei, sh.mass_per_length, feed_floor(self.R2, cfg.guide.drop, cfg.guide.start)
+                fx,
+                sh.ei,
+                sh.mass_per_length,
+                feed_floor(self.R2, cfg.guide.drop, cfg.guide.start),
+                backend=self.backend,
             )
         # state (the integrator's in self._st, at rest)
         self.t = 0.0
