@@ -20,7 +20,10 @@ Not a CI test: a script that prints figures.
 The graph is the rig's default real-time layout (a process per node, the loop and the
 recorder under SCHED_FIFO where the OS permits) on the simulated plant.
 
-    python benchmarks/soak.py [--minutes 10] [--controller fuzzy4] [--bag DIR]
+    python benchmarks/soak.py [--minutes 10] [--controller fuzzy4] [--bag DIR] [--rate 500] [--compose]
+
+``--rate`` sets the loop's rate (the plant's sample period; issue 29 asks 1000 Hz) and
+``--compose`` runs the loop composed in one process (the lockstep default) instead.
 """
 
 from __future__ import annotations
@@ -69,7 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--warmup", type=float, default=20.0, help="s before the first memory sample (default 20)"
     )
+    ap.add_argument("--rate", type=float, default=500.0, help="loop rate, Hz (default 500)")
+    ap.add_argument("--compose", action="store_true", help="the loop composed in one process")
     ns = ap.parse_args(argv)
+    global NOMINAL
+    NOMINAL = 1.0 / ns.rate
 
     import rclpy  # noqa: F401  (the runner initialises it)
     from diagnostic_msgs.msg import DiagnosticArray  # noqa: F401
@@ -89,8 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         "sim",
         {
             "lockstep": "false",
-            "compose": "false",
+            "compose": "true" if ns.compose else "false",
             "realtime": "true",
+            "sample_period": repr(NOMINAL),
             "record": "true",
             "bag": str(bag),
             "controller": ns.controller,
@@ -127,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + 60.0 * ns.minutes
         next_rss = time.monotonic() + ns.warmup
         next_note = time.monotonic() + 60.0
-        print(f"soak: {ns.minutes:g} min real time, controller {ns.controller}, bag {bag}", flush=True)
+        print(f"soak: {ns.minutes:g} min real time at {ns.rate:g} Hz ({'composed' if ns.compose else 'a process per node'}), "
+              f"controller {ns.controller}, bag {bag}", flush=True)  # fmt: skip
         while time.monotonic() < end:
             slice_end = time.monotonic() + 0.1
             runner.run(lambda: time.monotonic() > slice_end, period=0.01)  # noqa: B023
@@ -229,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
               f"({100.0 * misses / gaps.size:.3f} %), largest gap {gaps.max() * 1e3:.1f} ms, "
               f"p99 {np.percentile(gaps, 99) * 1e3:.2f} ms")  # fmt: skip
         print(f"  arrival period at this script's subscriber: p99 {np.percentile(arr, 99) * 1e3:.2f} ms, "
-              f"max {arr.max() * 1e3:.1f} ms, > 4 ms: {int(np.sum(arr > 2 * NOMINAL))}")  # fmt: skip
+              f"max {arr.max() * 1e3:.1f} ms, > {2 * NOMINAL * 1e3:g} ms: {int(np.sum(arr > 2 * NOMINAL))}")  # fmt: skip
     # the loop, from the recorded controller states in the counting window (every one: the
     # script's own subscriber may lag on a loaded machine and see only some)
     rec_target = [0, 0, 0]

@@ -224,3 +224,115 @@ def test_the_cli_and_the_experiments_do_not_import_each_other() -> None:
     edges = subpackage_imports(BRINGUP)
     assert ("cli", "experiments") not in edges and ("experiments", "cli") not in edges, sorted(edges)
     assert ("experiments", "runner") in edges  # the check sees real imports
+
+
+def self_transitions(tree: ast.Module) -> list[int]:
+    """Lines where a node drives its own lifecycle: ``self.autostart()`` or
+    ``self.trigger_<transition>(...)``."""
+    return [
+        n.lineno
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call)
+        and isinstance(n.func, ast.Attribute)
+        and isinstance(n.func.value, ast.Name)
+        and n.func.value.id == "self"
+        and (n.func.attr == "autostart" or n.func.attr.startswith("trigger_"))
+    ]
+
+
+def test_no_node_drives_its_own_transitions() -> None:
+    """Transitions come from outside a node: the runner's lifecycle requests, or run_nodes
+    calling ``autostart()`` once the process's nodes are built (framework.process.AutoStart);
+    the only self-call is DeviceNode.autostart's own configure and activate."""
+    found = {
+        str(f.relative_to(WS)): lines
+        for f, tree in _modules()
+        if f != LIFECYCLE_BASE and (lines := self_transitions(tree))
+    }
+    assert not found, f"nodes driving their own transitions: {found}"
+    assert self_transitions(ast.parse("class N:\n    def __init__(self):\n        self.autostart()\n")) == [3]
+
+
+def module_level_imports(root: Path, package: str) -> dict[str, set[str]]:
+    """module -> the modules of ``package`` it imports when it is imported (the statements at
+    module level, ``if TYPE_CHECKING`` blocks left out; a function's own imports run later)."""
+    graph: dict[str, set[str]] = {}
+    for f in root.rglob("*.py"):
+        parts = f.relative_to(root.parent).with_suffix("").parts
+        mod = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        pkg = mod if f.name == "__init__.py" else mod.rpartition(".")[0]
+        deps: set[object] = set()
+        tree = ast.parse(f.read_text(), filename=str(f))
+        for n in tree.body:
+            if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test):
+                continue
+            for m in ast.walk(n) if isinstance(n, (ast.If, ast.Try)) else [n]:
+                if isinstance(m, ast.Import):
+                    deps |= {a.name for a in m.names if a.name.startswith(package)}
+                elif isinstance(m, ast.ImportFrom):
+                    base = m.module or ""
+                    if m.level:
+                        base = ".".join(
+                            pkg.split(".")[: len(pkg.split(".")) - m.level + 1] + ([base] if base else [])
+                        )
+                    if base.startswith(package):
+                        # `from pkg import mod` needs pkg.mod (Python imports it even while
+                        # pkg's __init__ is running); `from pkg import name` needs pkg
+                        deps |= {(base, f"{base}.{a.name}") for a in m.names}  # type: ignore[arg-type]
+        graph[mod] = deps
+    modules = set(graph)
+
+    def resolve(d: object) -> str:
+        if isinstance(d, tuple):
+            base, sub = d
+            return sub if sub in modules else base
+        return str(d)
+
+    return {m: {r for d in deps if (r := resolve(d)) in modules and r != m} for m, deps in graph.items()}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycle_inside_a_package() -> None:
+    """Each package's modules import one another one way at import time."""
+    for root in SOURCES:
+        graph = module_level_imports(root, root.name)
+        cycles = import_cycles(graph)
+        assert not cycles, f"{root.name}: import cycles {cycles}"
+    assert import_cycles({"a": {"b"}, "b": {"a"}, "c": set()}) == [["a", "b"]]
+    core = module_level_imports(SOURCES[0], "mts_core")  # the graph sees real imports
+    assert "mts_core.plant.kernel" in core["mts_core.plant.plant"]
+    assert "mts_core.plant.plant" in core["mts_core.plant"]
