@@ -22,19 +22,24 @@ def test_bench_lists_the_benchmarks_with_their_first_sentence(tmp_path: Path) ->
     assert r.returncode == 0, r.stderr
     names = {line.split()[0] for line in r.stdout.splitlines()[1:]}
     assert names == {p.stem for p in (WS / "benchmarks").glob("*.py")}
-    assert "Real-time factor of the simulated plant, per sheet model, on one core" in r.stdout
+    assert (
+        "Real-time factor of the simulated plant, per sheet model, profile and step build, on one core"
+        in r.stdout
+    )
 
 
 def test_bench_runs_a_benchmark_that_imports_the_workspace_packages_from_elsewhere(tmp_path: Path) -> None:
     graph = mts("bench", "graph", "--help", cwd=tmp_path)  # imports mts_bringup and tests.graph first
     assert graph.returncode == 0 and "--layout" in graph.stdout, graph.stderr
-    plant = mts("bench", "plant", "--repeat", "1", cwd=tmp_path)
+    plant = mts("bench", "plant", "--repeat", "1", "--sheets", "1", "--segments", "", cwd=tmp_path)
     assert "ModuleNotFoundError" not in plant.stderr, plant.stderr
     lines = plant.stdout.splitlines()
-    i = next((k for k, line in enumerate(lines) if line.split()[:3] == ["model", "sim", "s"]), None)
-    assert i is not None and lines[i + 1].startswith("rigid") and lines[i + 2].startswith("flexible"), (
-        plant.stdout
-    )
+    i = next((k for k, line in enumerate(lines) if line.split()[:3] == ["model", "profile", "step"]), None)
+    assert i is not None, plant.stdout
+    rows = [line.split()[:3] for line in lines[i + 1 : i + 9]]
+    assert rows == [
+        [m, p, b] for m in ("rigid", "flexible") for p in ("ideal", "testbed") for b in ("python", "numba")
+    ], plant.stdout
     assert mts("bench", "nope", cwd=tmp_path).returncode == 2
 
 
