@@ -1,6 +1,6 @@
 """Friction laws of the nip, the guide and the bearings, with their slopes for the implicit
 integrator: the laws as the plant's kernel computes them (:func:`mts_core.plant.kernel.nip_law`,
-:func:`~mts_core.plant.kernel.bearing`, :func:`~mts_core.plant.kernel.guide_friction`), and
+:func:`~mts_core.plant.kernel.bearing`, :func:`~mts_core.plant.kernel.coulomb_law`), and
 helpers of their steady state.
 
 Each contact law returns ``(F, dF/d(dv))``: the tangential force in N that a surface moving

@@ -16,7 +16,7 @@ sensors' edges are found from them). The physics is the module docstring of
   linearised in omega1' (the implicit motor spring);
 * :func:`bearing`: a shaft's bearing friction and its slope;
 * :func:`nip_law`: a contact's friction (creep or regularised Coulomb) and its slope;
-* :func:`guide_friction`: the guide's regularised Coulomb friction under the sheet;
+* :func:`coulomb_law`: regularised Coulomb friction (the paper's nip law, the guide's);
 * :func:`solve_nip`: the two nip forces with a sheet in the nip (predictor + damped Newton);
 * :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
 * :func:`load_angle`: the rotor's electrical lag and the steps lost;
@@ -139,12 +139,7 @@ def nip_law(
     limit ``xi_c``, or the regularised Coulomb law (the paper's, and any contact without
     normal force)."""
     if coulomb or mu_n <= 0.0:
-        if dv > v_eps:
-            return mu_n, 0.0
-        if dv < -v_eps:
-            return -mu_n, 0.0
-        k = mu_n / v_eps
-        return k * dv, k
+        return coulomb_law(dv, mu_n, v_eps)
     vr = v_roll if v_roll > v_min else v_min
     xa = (dv if dv >= 0.0 else -dv) / vr
     if xa >= xi_c:
@@ -154,14 +149,16 @@ def nip_law(
     return (f if dv >= 0.0 else -f), 2.0 * mu_n * r / (xi_c * vr)
 
 
-def guide_friction(v: float, mu_n3: float, v_eps: float) -> tuple[float, float]:
-    """F3 at the start of a substep and its slope D3 (regularised Coulomb on the guide)."""
-    if v > v_eps:
-        return mu_n3, 0.0
-    if v < -v_eps:
-        return -mu_n3, 0.0
-    d3 = mu_n3 / v_eps
-    return d3 * v, d3
+def coulomb_law(dv: float, limit: float, v_eps: float) -> tuple[float, float]:
+    """(F, dF/d(dv)) of Coulomb friction ``limit`` sgn(dv), sgn() regularised linearly over
+    ``|dv| < v_eps`` so that an implicit step can stick: the paper's nip law, and the guide's
+    (F3 at the start of a substep and its slope D3)."""
+    if dv > v_eps:
+        return limit, 0.0
+    if dv < -v_eps:
+        return -limit, 0.0
+    k = limit / v_eps
+    return k * dv, k
 
 
 def field_torque(
@@ -341,7 +338,7 @@ def advance(
             # rolling speeds of the two contacts, frozen over the step
             vroll1 = 0.5 * (abs(r1 * om1) + abs(v))
             vroll2 = 0.5 * (abs(r2 * om2) + abs(v))
-            f30, d3 = guide_friction(v, mu_n3, veps)
+            f30, d3 = coulomb_law(v, mu_n3, veps)
             # with the nip forces as inputs the step is linear:
             #   a1 om1' = b1 - R1 F1,  a2 v' = b2 + F1 - F2,  a3 om2' = b3 + R2 F2
             a2 = m / h + d3
@@ -554,7 +551,7 @@ def chain_step(
     return fn_total
 
 
-_SUBSTEPS = (floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps, bearing, nip_law, guide_friction, field_torque, solve_nip, solve_rollers,
+_SUBSTEPS = (floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip, solve_rollers,
              load_angle, advance)  # fmt: skip
 
 
