@@ -258,11 +258,14 @@ def serve(timeout: float) -> int:
             op = req.get("op")
             if op == "stop":
                 reply: dict[str, Any] = {"stopping": True, "pid": os.getpid()}
-                stop.set()
             else:
                 reply = keeper.answer()
             with contextlib.suppress(OSError):
                 conn.sendall(json.dumps(reply).encode() + b"\n")
+            if op == "stop":
+                # only once the answer is out: the main thread exits the process at once,
+                # and this thread with it (a stop answered by nothing read as "not running")
+                stop.set()
 
     def accept() -> None:
         while not stop.is_set():
