@@ -41,22 +41,12 @@ FloatArray = NDArray[np.float64]
 class FeedFloor:
     """The floor under the overhang past the nip: the lower roller's surface near the nip
     line (y = -(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (y = -guide_drop for
-    x >= guide_start); m in, m out; -inf where there is nothing. Called on node positions
-    (arrays) by the chain's inspection methods; the step reads its numbers
-    (:func:`mts_core.plant.kernel.floor_height`)."""
+    x >= guide_start); the chain's step reads it through
+    :func:`mts_core.plant.kernel.floor_height`."""
 
     roller_radius: float
     guide_drop: float
     guide_start: float
-
-    def __call__(self, x: FloatArray) -> FloatArray:
-        f = K.REFERENCE.floor_height
-        return np.array(
-            [f(float(v), self.roller_radius, self.guide_drop, self.guide_start) for v in np.ravel(x)]
-        )
-
-
-Floor = FeedFloor
 
 
 class SegmentChain:
@@ -80,7 +70,7 @@ class SegmentChain:
         chain: FlexibleConfig,
         ei: float,
         mass_per_length: float,
-        floor: Floor | None = None,
+        floor: FeedFloor | None = None,
         gravity: float = G,
         backend: str | None = None,
     ) -> None:

@@ -63,25 +63,17 @@ P_SA, P_NR, P_MICROSTEPS, P_HOLD, P_CORNER, P_EMD = 10, 11, 12, 13, 14, 15
 P_MAXSUB = 16  # s
 P_BT1, P_BV1, P_BW1, P_BS1 = 17, 18, 19, 20  # bearing: Coulomb N m, viscous N m s, band rad/s, stick slope
 P_BT2, P_BV2, P_BW2, P_BS2 = 21, 22, 23, 24
-P_VEPS, P_VMIN, P_MU3, P_LENGTH, P_COULOMB = 25, 26, 27, 28, 29
-P_MU1N, P_MU2N, P_MURRN, P_XI1, P_XI2, P_XIRR = 30, 31, 32, 33, 34, 35  # mu N (N), creep limits
-P_MUN3 = 36  # N, mu3 m g: the guide's friction limit under the whole (rigid) sheet
-P_NSET, P_KADJ, P_THICK = 37, 38, 39  # N set force, N/m adjuster stiffness, m sheet thickness
-P_MUD, P_MUV, P_MURR, P_RRRATIO = 40, 41, 42, 43  # friction coefficients, mu_rr / mu_driving
-P_CREF, P_NREF, P_CEXP = 44, 45, 46  # creep coefficient C_ref (N), N_ref (N), exponent
-N_PARAMS = 47
+P_VEPS, P_VMIN, P_LENGTH, P_COULOMB = 25, 26, 27, 28
+P_MU1N, P_MU2N, P_MURRN, P_XI1, P_XI2, P_XIRR = 29, 30, 31, 32, 33, 34  # mu N (N), creep limits
+P_MUN3 = 35  # N, mu3 m g: the guide's friction limit under the whole (rigid) sheet
+P_NSET, P_KADJ, P_THICK = 36, 37, 38  # N set force, N/m adjuster stiffness, m sheet thickness
+P_MUD, P_MUV, P_MURR, P_RRRATIO = 39, 40, 41, 42  # friction coefficients, mu_rr / mu_driving
+P_CREF, P_NREF, P_CEXP = 43, 44, 45  # creep coefficient C_ref (N), N_ref (N), exponent
+N_PARAMS = 46
 
 # --- the flexible sheet's chain constants (mts_core.plant.flexible.SegmentChain) ------------
-Q_L, Q_M, Q_K, Q_C, Q_KC, Q_CC, Q_ALPHA, Q_G = (
-    0,
-    1,
-    2,
-    3,
-    4,
-    5,
-    6,
-    7,
-)  # m, kg, N m, N m s, N/m, N s/m, 1, m/s^2
+# m, kg, N m, N m s, N/m, N s/m, 1, m/s^2
+Q_L, Q_M, Q_K, Q_C, Q_KC, Q_CC, Q_ALPHA, Q_G = 0, 1, 2, 3, 4, 5, 6, 7
 Q_FLOOR, Q_FR, Q_FDROP, Q_FSTART = 8, 9, 10, 11  # 1: a feed floor; its roller radius, guide drop, start (m)
 N_CHAIN = 12
 
@@ -551,8 +543,10 @@ def chain_step(
     return fn_total
 
 
-_SUBSTEPS = (floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip, solve_rollers,
-             load_angle, advance)  # fmt: skip
+_SUBSTEPS = (
+    floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps,
+    bearing, coulomb_law, nip_law, field_torque, solve_nip, solve_rollers, load_angle, advance,
+)  # fmt: skip
 
 
 def _reference() -> types.SimpleNamespace:

@@ -223,7 +223,7 @@ class Plant:
         ):  # fmt: skip
             p[i_t], p[i_v], p[i_w], p[i_s] = t_c, c_v, w_eps, t_c / w_eps + c_v
         p[K.P_VEPS], p[K.P_VMIN] = co.coulomb_velocity, co.creep_speed_min
-        p[K.P_MU3], p[K.P_LENGTH] = cfg.guide.mu, cfg.sheet.length
+        p[K.P_LENGTH] = cfg.sheet.length
         p[K.P_MUN3] = cfg.guide.mu * self.m * G  # the rigid sheet's mu N3 (wholly on the guide)
         p[K.P_COULOMB] = 1.0 if co.law == "coulomb" else 0.0
         p[K.P_NSET], p[K.P_KADJ], p[K.P_THICK] = self.normal_force, self._k_adj, cfg.sheet.thickness
@@ -261,13 +261,6 @@ class Plant:
         if self._k_adj <= 0.0:
             return self.normal_force
         return float(K.REFERENCE.nip_force(self._p, float(theta1), float(theta2), bool(sheet_in_nip)))
-
-    def surface_radii(self, theta1: float, theta2: float) -> tuple[float, float]:
-        """m, contact radii (R1, R2) of the two rollers at these shaft angles (run-out)."""
-        return (
-            self.R1 + self._e1 * math.cos(theta1 + self._ph1),
-            self.R2 + self._e2 * math.cos(theta2 + self._ph2),
-        )
 
     def feed_sheet(self) -> int:
         """Place a new sheet ``start_gap`` upstream of the nip, pushed by the feeder at the
@@ -443,10 +436,6 @@ class Plant:
                 continue  # moving back, the edge behind is not reached
             cur[idx] = bisect_right(pos, u_b)
             moved = True
-            if n_hist == 2:  # one substep: its ends are the sample's
-                for frac, rising in sens.crossings(u_a, u_b):
-                    out.append((t0 + h * frac, idx, rising))
-                continue
             if s_hist is None:
                 s_hist = hist[:n_hist].tolist()
             for k in range(n_hist - 1):
