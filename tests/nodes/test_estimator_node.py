@@ -37,6 +37,19 @@ def edge_array(stream: syn.EdgeStream, which: np.ndarray, t_k: float):  # noqa: 
     return msg
 
 
+PERIOD = 2e-3  # s, the simulated sample period
+
+
+def sheet_run(tmp_path, seconds: float):  # noqa: ANN201
+    """The true table written to ``tmp_path/lut.csv`` and one sheet's edges at 60 mm/s for
+    ``seconds``: (lut path, stream, the sample index of each edge, the sample count)."""
+    lut = tmp_path / "lut.csv"
+    save_lut(TRUE, lut)
+    stream = syn.edges(TRUE, syn.constant_speed(0.06, seconds), jitter=10e-6, seed=1)
+    k_of = np.floor(stream.t / PERIOD).astype(int)
+    return lut, stream, k_of, int(k_of.max()) + 1
+
+
 def test_bad_lut_file_stops_the_node_naming_file_and_line(tmp_path) -> None:
     bad = tmp_path / "lut.csv"
     bad.write_text("line_index,position_m\n0,0.009\n1,oops\n")
@@ -59,12 +72,8 @@ def test_one_sheet_state_per_edge_array_and_slip(tmp_path) -> None:
         depth=5000, reliability=ReliabilityPolicy.RELIABLE
     )  # the test reads slower than it sends
 
-    lut = tmp_path / "lut.csv"
-    save_lut(TRUE, lut)
-    stream = syn.edges(TRUE, syn.constant_speed(0.06, 1.0), jitter=10e-6, seed=1)
-    period = 2e-3
-    k_of = np.floor(stream.t / period).astype(int)
-    n = int(k_of.max()) + 1
+    lut, stream, k_of, n = sheet_run(tmp_path, 1.0)
+    period = PERIOD
     rclpy.init()
     node = Node("test_estimator_driver", namespace="/rig")
     states: dict[float, SheetState] = {}
@@ -290,12 +299,8 @@ def test_fused_answers_each_sample_once_though_an_encoder_angle_is_not_finite(tm
     from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
 
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-    lut = tmp_path / "lut.csv"
-    save_lut(TRUE, lut)
-    stream = syn.edges(TRUE, syn.constant_speed(0.06, 0.4), jitter=10e-6, seed=1)
-    period = 2e-3
-    k_of = np.floor(stream.t / period).astype(int)
-    n = int(k_of.max()) + 1
+    lut, stream, k_of, n = sheet_run(tmp_path, 0.4)
+    period = PERIOD
     bad = {60, 61, 130}  # samples whose encoder angle is NaN
     rclpy.init()
     node = Node("test_fused_driver", namespace="/rig")

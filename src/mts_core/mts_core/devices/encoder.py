@@ -109,11 +109,11 @@ class EncoderChannel:
         self._first = 0
         # from this index on the counts never decrease (index > len: they did, lately)
         self._rising_from = 0
-        self._rpc = 2.0 * math.pi / self.counts_per_rev
+        self._rpc = 2.0 * math.pi / self.counts_per_rev  # rad per count
 
     @property
     def rad_per_count(self) -> float:
-        return 2.0 * math.pi / self.counts_per_rev
+        return self._rpc
 
     def update(self, raw: int, t: float) -> EncoderSample | None:
         """Take register value ``raw`` latched at time ``t`` (s)."""

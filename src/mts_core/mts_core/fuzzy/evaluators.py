@@ -131,12 +131,20 @@ def _straight_line(ev: ScaledEvaluator) -> Any:
     straight-line code generated for the model's arity and gains: the generic steps (each
     input checked finite and scaled, a scaled overflow held at +-1e300, the kernel, the
     engine's own finish when it answers NaN, the output scaled) without the loops, lists and
-    the engine's wrapper between them (2.8 -> 1 us a call: a batch run makes 2000). None
-    when the engine is not that case."""
+    the engine's wrapper between them (fuzzy4 2.9 -> 1.85 us a call: a batch run makes
+    2000). None when the engine is not that case (the MATLAB evaluator, the python backend,
+    more inputs than the arity kernels take, several outputs)."""
+    from .engine import FuzzyEngine
+
     eng = ev.engine
-    kernel = getattr(eng, "_kernel", None)
-    if kernel is None or getattr(eng, "_fast", None) is None or len(ev.output_names) != 1:
+    if (
+        not isinstance(eng, FuzzyEngine)
+        or eng._kernel is None
+        or eng._fast is None
+        or len(ev.output_names) != 1
+    ):
         return None
+    kernel = eng._kernel
     n = len(ev.input_names)
     ns: dict[str, Any] = {"_k": kernel, "_B": eng._B, "_slow": eng._finish_numba, "_generic": ev._evaluate_generic,
                           "_isfinite": math.isfinite, "_copysign": math.copysign, "_BIG": _BIG,

@@ -239,8 +239,9 @@ def run_nodes(
     """Run nodes in this process, on one executor, until SIGINT/SIGTERM or shutdown.
 
     Once every node is built, those that are :class:`AutoStart` bring themselves up when their
-    ``autostart`` parameter says so. On a stop signal each node's ``safe_stop()`` (the nodes that are :class:`SafeStop`) runs while the context is
-    still alive (a driver disables its output and publishes that), then the nodes are
+    ``autostart`` parameter says so. On a stop signal the ``safe_stop()`` of each node that is
+    :class:`SafeStop` runs while the context is still alive (a driver disables its output
+    and publishes that), then the nodes are
     destroyed in reverse order and the context shut down. A stop signal during start-up
     ends it at once (``_Stop``) and stops the nodes built so far; a stop that has not ended
     the process ``STOP_DEADLINE`` s after the signal prints every thread's stack and exits
