@@ -117,3 +117,22 @@ def test_bag_export_of_a_topic_not_in_the_bag_exits_2_naming_it(tmp_path) -> Non
         and "Traceback" not in r.stderr
     )
     assert not (tmp_path / "csv").exists()
+
+
+@pytest.mark.parametrize(
+    ("line", "offered"),
+    [
+        ("mts step --contr", "--controller"),
+        ("mts envelope --esti", "--estimators"),
+        ("mts launch --dry", "--dry-run"),
+        ("mts demo --profile ", "testbed"),
+    ],
+)
+def test_tab_completion_reads_each_verbs_own_parser(tmp_path: Path, line: str, offered: str) -> None:
+    """Every verb's options come from its parser in cli/ (build_parser), so completion offers
+    an experiment verb's options as it does the ros2cli stand-ins'."""
+    out = tmp_path / "completions"
+    env = {**os.environ, "_ARGCOMPLETE": "1", "COMP_LINE": line, "COMP_POINT": str(len(line)),
+           "_ARGCOMPLETE_STDOUT_FILENAME": str(out)}  # fmt: skip
+    subprocess.run([sys.executable, "-m", "mts_bringup.cli"], env=env, timeout=60, capture_output=True)
+    assert offered in out.read_text().replace("\v", " ").split()

@@ -8,7 +8,7 @@ import csv
 from pathlib import Path
 
 import pytest
-from mts_bringup.experiments.options import add_plant_options, parse_args
+from mts_bringup.cli.options import add_plant_options, parse_args
 from mts_core.plant import load_plant_config
 
 from tests.graph import CORE_DATA
@@ -50,7 +50,8 @@ def test_the_profile_is_the_options_then_the_plants_then_the_verbs(tmp_path: Pat
 
 
 def test_a_plant_files_force_and_model_are_the_runs_to_set_and_said_so(tmp_path: Path, capsys) -> None:
-    from mts_bringup.experiments.options import add_run_arguments, print_plant_notes
+    from mts_bringup.cli.options import add_run_arguments
+    from mts_bringup.experiments.options import print_plant_notes
 
     twin = tmp_path / "twin.yaml"
     twin.write_text("contact:\n  normal_force: 0.5\nsheet:\n  grammage: 0.1\n")
@@ -141,7 +142,7 @@ def test_set_estimator_and_controller_settings_change_a_core_run_and_are_recorde
 
 
 def test_an_estimator_setting_no_method_of_the_run_reads_is_said(capsys: pytest.CaptureFixture[str]) -> None:
-    from mts_bringup.experiments.options import add_estimator_option
+    from mts_bringup.cli.options import add_estimator_option
 
     p = argparse.ArgumentParser(prog="mts x")
     add_plant_options(p, "profile")

@@ -142,7 +142,7 @@ def test_the_container_and_graph_yaml_name_only_registered_nodes() -> None:
 # a `return 2` left where a verb decides its own usage status: the dispatcher (an unknown verb,
 # Ctrl-C in a ros2cli stand-in) and launch's nodes that refused their start-up (one line per
 # node, their own status passed on)
-OWN_STATUS = {("mts_bringup/mts_bringup/cli/__init__.py", 1), ("mts_bringup/mts_bringup/runner/cli.py", 1)}
+OWN_STATUS = {("mts_bringup/mts_bringup/cli/__init__.py", 1), ("mts_bringup/mts_bringup/runner/launch.py", 1)}
 
 
 def verb_status_literals(tree: ast.Module) -> list[int]:
@@ -217,13 +217,37 @@ def subpackage_imports(root: Path) -> set[tuple[str, str]]:
     return edges
 
 
-def test_the_cli_and_the_experiments_do_not_import_each_other() -> None:
-    """The verbs of cli/ and the library code of experiments/ share what they both need
-    through leaf modules (errors, outputs, graph), never through each other; the dispatcher
-    starts a verb by its module's name (cli.VERBS)."""
+def test_the_library_never_imports_the_command_line() -> None:
+    """cli/ owns every verb's command line and calls the library (experiments/, runner/);
+    the library never imports cli/ back: what both need (errors, outputs, the graph) is in
+    leaf modules."""
     edges = subpackage_imports(BRINGUP)
-    assert ("cli", "experiments") not in edges and ("experiments", "cli") not in edges, sorted(edges)
-    assert ("experiments", "runner") in edges  # the check sees real imports
+    into_cli = sorted(a for a, b in edges if b == "cli" and a != "__main__")
+    assert not into_cli, f"library modules importing the command line: {into_cli}"
+    assert ("cli", "experiments") in edges and ("cli", "runner") in edges  # the check sees real imports
+
+
+def argparse_users(root: Path) -> list[str]:
+    """The modules under ``root`` that import argparse."""
+    return sorted(
+        str(f.relative_to(root))
+        for f in root.rglob("*.py")
+        for n in ast.walk(ast.parse(f.read_text(), filename=str(f)))
+        if (isinstance(n, ast.Import) and any(a.name == "argparse" for a in n.names))
+        or (isinstance(n, ast.ImportFrom) and n.module == "argparse")
+    )
+
+
+def test_every_verb_is_parsed_in_cli_and_the_experiments_are_library_code() -> None:
+    from mts_bringup.cli import VERBS
+
+    outside = {v: m for v, (m, _) in VERBS.items() if not m.startswith("mts_bringup.cli.")}
+    assert not outside, f"verbs whose entry point is not in cli/: {outside}"
+    for sub in ("experiments", "runner"):
+        assert not argparse_users(BRINGUP / sub), (
+            f"{sub}/ parses a command line: {argparse_users(BRINGUP / sub)}"
+        )
+    assert "cli/options.py" in argparse_users(BRINGUP)  # the check sees real imports
 
 
 def self_transitions(tree: ast.Module) -> list[int]:

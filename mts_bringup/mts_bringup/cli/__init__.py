@@ -1,15 +1,15 @@
 """The ``mts`` command line: one verb per job, each in its own module.
 
 ``./mts VERB ...`` (or ``mts VERB ...`` inside the venv) dispatches here. Tab completion:
-``eval "$(register-python-argcomplete mts)"`` in the venv. Every verb module
-exposes ``main(argv: list[str]) -> int`` and parses its own options, so ``mts VERB --help``
-explains that verb's options (with units).
-
-The verbs of the command line itself live in this package (``cli/bag.py``, ``cli/topic.py``,
-...); the experiments' verbs are the ``main`` of their modules in ``experiments/`` and
-``mts launch`` is the runner's (``runner/cli.py``), beside the code they drive. Exit status
-(README, "Everything else"): 0 done, 2 the request is wrong (nothing done), 1 it failed
-while running; the ros2cli stand-ins answer as ros2cli does.
+``eval "$(register-python-argcomplete mts)"`` in the venv. Every verb is a module of this
+package (``cli/step.py``, ``cli/bag.py``, ``cli/launch.py``, ...) that exposes
+``main(argv: list[str]) -> int`` and parses its own options (``build_parser()``, which tab
+completion reads too), so ``mts VERB --help`` explains that verb's options (with units).
+What a verb does is library code: the experiments' in ``experiments/`` (no argparse there:
+a run takes its options as one object), ``mts launch``'s in ``runner/launch.py``; cli/
+imports them, never the other way round. Errors: one mechanism, ``mts_bringup.errors``
+(``guarded``). Exit status (README, "Everything else"): 0 done, 2 the request is wrong
+(nothing done), 1 it failed while running; the ros2cli stand-ins answer as ros2cli does.
 """
 
 from __future__ import annotations
@@ -23,39 +23,39 @@ import sys
 # so `mts --help` and the fast verbs do not pay for rclpy or matplotlib.
 VERBS: dict[str, tuple[str, str]] = {
     "demo": (
-        "mts_bringup.experiments.demo",
+        "mts_bringup.cli.demo",
         "the main job: one sheet fed at 60 mm/s, 0.7 N, fuzzy4, recorded and reported",
     ),
     "sweep": (
-        "mts_bringup.experiments.sweep",
+        "mts_bringup.cli.sweep",
         "open-loop slip over a grid of normal forces and roller speeds (Fig. 5)",
     ),
     "step": (
-        "mts_bringup.experiments.step",
+        "mts_bringup.cli.step",
         "closed-loop runs of one or more controllers, plots and metrics (Figs. 9-13)",
     ),
     "paper": (
-        "mts_bringup.experiments.paper",
+        "mts_bringup.cli.paper",
         "the paper's Figs. 5-13 and claims reproduced, one HTML report and claims.csv",
     ),
     "robust": (
-        "mts_bringup.experiments.robust",
+        "mts_bringup.cli.robust",
         "controllers over a Monte Carlo set of papers and rigs: distributions, worst cases",
     ),
     "tune": (
-        "mts_bringup.experiments.tune",
+        "mts_bringup.cli.tune",
         "optuna tunes a controller's gains or rule base against a robust Monte Carlo objective",
     ),
     "envelope": (
-        "mts_bringup.experiments.envelope",
+        "mts_bringup.cli.envelope",
         "controllers and estimators over force x speed: steady, whole-sheet and registration heat maps",
     ),
     "identify": (
-        "mts_bringup.experiments.identify",
+        "mts_bringup.cli.identify",
         "record the identification protocol and fit the test-bed plant to a rig's bags",
     ),
-    "analyze": ("mts_bringup.experiments.analyze", "summary, metrics and plots from any recorded bag"),
-    "launch": ("mts_bringup.runner", "start a graph (sim | rig | replay), each node its own process"),
+    "analyze": ("mts_bringup.cli.analyze", "summary, metrics and plots from any recorded bag"),
+    "launch": ("mts_bringup.cli.launch", "start a graph (sim | rig | replay), each node its own process"),
     "run": ("mts_bringup.cli.run", "run one node executable, as `ros2 run PKG EXE` does"),
     "bag": ("mts_bringup.cli.bag", "record, play, info, filter, convert, recover, export rosbag2 MCAP bags"),
     "fuzzy": ("mts_bringup.cli.fuzzy", "evaluate, benchmark and plot fuzzy rule bases"),

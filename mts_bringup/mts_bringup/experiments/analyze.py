@@ -7,16 +7,14 @@ sim/truth when present). Writes summary.json and report.png next to the bag (or 
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mts_core.bag.reader import BagError
-
-from mts_bringup.errors import UsageError, guarded
+from mts_bringup.errors import UsageError
 from mts_bringup.experiments.common import write_json
+from mts_bringup.experiments.options import Options
 
 if TYPE_CHECKING:
     from mts_core.analysis.series import Run
@@ -82,21 +80,7 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
         )
 
 
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts analyze", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("bag", type=Path, help="a rosbag2 MCAP bag directory or .mcap file")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default: the bag's parent)")
-    p.add_argument(
-        "--target", type=float, default=None, help="target sheet speed, m/s (default: from controller/state)"
-    )
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    ns = p.parse_args(argv)
-    return guarded("analyze", lambda: _analyze(ns), usage=(ValueError, FileNotFoundError, BagError))
-
-
-def _analyze(ns: argparse.Namespace) -> int:
+def run(ns: Options) -> int:
     if not ns.bag.exists():
         raise UsageError(f"{ns.bag}: no such bag")
     out = ns.out or (ns.bag.parent if ns.bag.is_dir() else ns.bag.parent)

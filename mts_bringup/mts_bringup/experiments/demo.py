@@ -8,21 +8,13 @@ Fig. 13) and summary.json; prints a short summary. With --rig it runs on the har
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from pathlib import Path
 
-from mts_core.control import CONTROLLERS
-
-from mts_bringup.errors import guarded
 from mts_bringup.experiments.common import Progress, preload, run_recorded, verb_domain, write_timing
 from mts_bringup.experiments.options import (
-    add_overwrite_option,
-    add_plant_options,
-    add_run_arguments,
+    Options,
     law_overrides,
-    parse_args,
     print_plant_notes,
     record_settings,
     run_arguments,
@@ -36,34 +28,7 @@ def _preload_analysis(_runner: object) -> None:
     preload(ANALYSIS_MODULES, plotting=True)
 
 
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-demo)")
-    p.add_argument(
-        "--controller",
-        default="fuzzy4",
-        choices=CONTROLLERS,
-        help="controller (default fuzzy4)",
-    )
-    add_run_arguments(p)
-    add_plant_options(
-        p,
-        "plant profile (sim only): testbed (the paper's rig, its sensing and disturbances; "
-        "docs/plant.md) or ideal (clean physics)",
-        default="testbed",
-    )
-    p.add_argument(
-        "--rig", action="store_true", help="run on the hardware (backends hw); feed the sheet by hand"
-    )
-    p.add_argument("--verbose", action="store_true", help="show every node's log lines")
-    add_overwrite_option(p)
-    ns = parse_args(p, argv)
-    return guarded("demo", lambda: _demo(ns))
-
-
-def _demo(ns: argparse.Namespace) -> int:
+def run(ns: Options) -> int:
     t_verb = time.monotonic()
     out = run_dir("demo", ns.out, ns.overwrite)
     plant_file = None if ns.rig else ns.plant.record(out)

@@ -21,26 +21,18 @@ settings (by their node parameters' names) to every run; --plant the plant file.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.errors import UsageError, guarded
+from mts_bringup.errors import UsageError
 from mts_bringup.experiments.batch.graph_check import verify_on_graph
-from mts_bringup.experiments.batch.options import add_batch_options
 from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.options import (
-    FORCE_RANGE,
-    TARGET_SPEED_RANGE,
-    add_overwrite_option,
-    add_plant_options,
-    number,
-    number_list,
-    parse_args,
+    Options,
 )
-from mts_bringup.experiments.robust import add_verify_option, controller_list, mc_dir, run_mc
+from mts_bringup.experiments.robust import mc_dir, run_mc
 
 FORCES = "0.1,0.3,0.5,0.7,1.0"  # N
 SPEEDS = "0.03,0.06,0.09,0.12,0.15"  # m/s
@@ -63,62 +55,7 @@ METRICS = (
 COLUMNS = LABELS + METRICS + ("run_hash",)
 
 
-def estimator_list(text: str) -> list[str]:
-    """An argparse ``type``: comma-separated estimator methods, at least one, no repeats."""
-    from mts_core.estimation.counting import METHODS
-
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in METHODS]
-    if not names or bad or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"--estimators {text!r}: each once, of {', '.join(METHODS)}")
-    return names
-
-
-def seed_list(text: str) -> list[int]:
-    one = number("seed", 0, 2**31 - 1, integer=True)
-    seeds = [int(one(x.strip())) for x in text.split(",") if x.strip()]
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"--seeds {text!r}: at least one, each once")
-    return seeds
-
-
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts envelope", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--controllers", type=controller_list, default="fuzzy2,fuzzy4",
-                   help="controllers, comma-separated (default fuzzy2,fuzzy4)")  # fmt: skip
-    p.add_argument("--estimators", type=estimator_list, default="fused,counting",
-                   help="estimator methods, comma-separated: kalman, counting, fused (default fused,counting)")  # fmt: skip
-    p.add_argument("--forces", type=number_list("forces (N)", *FORCE_RANGE), default=FORCES,
-                   help=f"normal forces, N (default {FORCES})")  # fmt: skip
-    p.add_argument("--speeds", type=number_list("speeds (m/s)", *TARGET_SPEED_RANGE), default=SPEEDS,
-                   help=f"target sheet speeds, m/s (default {SPEEDS})")  # fmt: skip
-    p.add_argument("--seeds", type=seed_list, default="0", help="plant seeds, comma-separated (default 0)")
-    p.add_argument("--steady-bar", type=number("steady bar (%)", 0.0, 100.0), default=0.3,
-                   help="a point meets with steady RMS at or below this, %% (default 0.3)")  # fmt: skip
-    p.add_argument("--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5,
-                   help="... and whole-sheet RMS at or below this, %% (default 0.5)")  # fmt: skip
-    p.add_argument("--worst", type=number("worst", 0, 1000, integer=True), default=5,
-                   help="worst points listed per combination (default 5)")  # fmt: skip
-    add_plant_options(
-        p,
-        "plant profile: testbed (the paper's rig: its sensing chain, run-out, adjuster, drag; default) or ideal",
-        default="testbed",
-        conditions={"contact.normal_force": "--forces", "sheet.model": "rigid in an envelope"},
-    )
-    add_batch_options(p)
-    add_verify_option(p, "re-run this many results (best and worst steady RMS in turn) as recorded "
-                         "lockstep graph runs and report the difference (verify.csv; default 0)")  # fmt: skip
-    p.add_argument(
-        "--out", type=Path, default=None, help="batch directory (default runs/<timestamp>-envelope)"
-    )
-    add_overwrite_option(p)
-    ns = parse_args(p, argv)
-    return guarded("envelope", lambda: _envelope(ns, argv))
-
-
-def experiments_of(ns: argparse.Namespace) -> list[Any]:
+def experiments_of(ns: Options) -> list[Any]:
     """One experiment per controller, estimator, force, speed and seed, in that order."""
     from mts_core.experiment import Experiment
 
@@ -222,7 +159,7 @@ def plot_envelope(
     return path
 
 
-def _envelope(ns: argparse.Namespace, argv: list[str]) -> int:
+def run(ns: Options, argv: list[str]) -> int:
     if ns.verify and ns.engine == "graph":
         raise UsageError(
             "--verify re-runs core results on the graph; with --engine graph every run is one already"

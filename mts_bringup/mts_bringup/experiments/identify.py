@@ -16,7 +16,6 @@ also in its ``uncertainty:`` section), DIR/fit.csv, DIR/report.html and DIR/vali
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -24,15 +23,10 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.errors import RunFailed, UsageError, guarded, refused
+from mts_bringup.errors import RunFailed, UsageError
 from mts_bringup.experiments.common import Progress, sheet_table, started_graph, verb_domain
 from mts_bringup.experiments.options import (
-    SEED_RANGE,
-    add_overwrite_option,
-    add_plant_options,
-    number,
-    number_list,
-    parse_args,
+    Options,
 )
 from mts_bringup.outputs import run_dir
 
@@ -280,50 +274,7 @@ def run_protocol(out: Path, protocol: list[Any], graph: Any, rig: bool, domain: 
     return orch
 
 
-def record_parser() -> argparse.ArgumentParser:
-    from mts_core.identification.protocol import DEFAULT_FORCES, DEFAULT_SPEEDS
-
-    p = argparse.ArgumentParser(prog="mts identify record", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument(
-        "--out", type=Path, default=None, help="output directory (default runs/<timestamp>-identify)"
-    )
-    p.add_argument(
-        "--forces",
-        type=number_list("forces (N)", *FORCE_LIMITS),
-        default=list(DEFAULT_FORCES),
-        help="normal force levels, N (default " + ",".join(map(str, DEFAULT_FORCES)) + ")",
-    )
-    p.add_argument(
-        "--speeds",
-        type=number_list("speeds (m/s)", *SPEED_LIMITS),
-        default=list(DEFAULT_SPEEDS),
-        help="roller speeds, m/s (default " + ",".join(map(str, DEFAULT_SPEEDS)) + ")",
-    )
-    p.add_argument(
-        "--rig", action="store_true", help="on the hardware: set each force by hand, feed each sheet"
-    )
-    p.add_argument(
-        "--force-tolerance",
-        type=number("force-tolerance (N)", 1e-4, 10.0),
-        default=0.02,
-        help="rig: how close the load cells must read each force, N (default 0.02)",
-    )
-    p.add_argument("--seed", type=number("seed", *SEED_RANGE, integer=True), default=0,
-                   help="plant random seed (sim only)")  # fmt: skip
-    add_plant_options(p, "plant profile (sim only)", default="testbed")
-    add_overwrite_option(p)
-    p.add_argument("--verbose", action="store_true", help="the nodes' output on the terminal")
-    return p
-
-
-def record(argv: list[str]) -> int:
-    p = record_parser()
-    ns = parse_args(p, argv, laws=False)
-    return guarded("identify record", lambda: _record(ns))
-
-
-def _record(ns: argparse.Namespace) -> int:
+def run(ns: Options) -> int:
     from mts_core.identification.protocol import default_protocol, protocol_seconds
 
     from mts_bringup.graph import load_graph
@@ -371,20 +322,3 @@ def _record(ns: argparse.Namespace) -> int:
     )
     print(f"next: mts identify fit {out} --out DIR")
     return 0
-
-
-# -- dispatch ------------------------------------------------------------------------------
-def main(argv: list[str]) -> int:
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: mts identify record|fit [options]   (mts identify VERB --help)\n\n"
-              "  record  run the identification protocol, recorded (simulated rig, or --rig)\n"
-              "  fit     fit the test-bed plant to identification bags: plant.yaml, fit.csv, report.html")  # fmt: skip
-        return 0 if argv else 2
-    verb, rest = argv[0], argv[1:]
-    if verb == "record":
-        return record(rest)
-    if verb == "fit":
-        from mts_bringup.experiments.identify_fit import fit_main
-
-        return fit_main(rest)
-    return refused("identify", f"unknown verb {verb!r} (record, fit)")

@@ -9,7 +9,6 @@ converge, a value outside its physical range) exits 1.
 
 from __future__ import annotations
 
-import argparse
 import base64
 import csv
 import io
@@ -19,38 +18,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mts_bringup.errors import RunFailed, UsageError, guarded
-from mts_bringup.experiments.options import add_overwrite_option, number
+from mts_bringup.errors import RunFailed, UsageError
+from mts_bringup.experiments.options import Options
 from mts_bringup.outputs import fresh_output
 
 FIT_ENTRIES = ("plant.yaml", "fit.csv", "report.html", "validation.csv")
-
-
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mts identify fit", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    p.add_argument(
-        "inputs",
-        nargs="+",
-        type=Path,
-        metavar="DIR_OR_BAG",
-        help="an `mts identify record` directory, or its bag (directory or .mcap)",
-    )
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--plant", type=Path, default=None, metavar="FILE",
-                   help="the config the unfitted parameters come from (geometry, inertias, friction "
-                        "coefficients, the sheet; default: the shipped plant.yaml)")  # fmt: skip
-    p.add_argument("--holdout", type=number("holdout", 0, 100, integer=True), default=4,
-                   help="every Nth sheet segment (with the rollers segment before it) is kept out of the fit "
-                        "and scored: the validation (default 4; 0: fit on everything, no validation)")  # fmt: skip
-    p.add_argument(
-        "--seed",
-        type=number("seed", 0, 2**31 - 1, integer=True),
-        default=0,
-        help="the twin's device-noise seed for the replay (default 0)",
-    )
-    add_overwrite_option(p)
-    return p
 
 
 def bag_of(path: Path) -> Path:
@@ -61,12 +33,7 @@ def bag_of(path: Path) -> Path:
     return path
 
 
-def fit_main(argv: list[str]) -> int:
-    ns = parser().parse_args(argv)
-    return guarded("identify fit", lambda: _fit(ns))
-
-
-def _fit(ns: argparse.Namespace) -> int:
+def run(ns: Options) -> int:
     from mts_core.identification.fit import FitError, fit
     from mts_core.identification.recording import RecordingError, from_bag, holdout_indices, merge
     from mts_core.identification.twin_config import (

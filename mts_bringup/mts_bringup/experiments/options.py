@@ -1,16 +1,18 @@
-"""The command-line options the experiment verbs share, and what they mean for a run.
+"""What the experiment verbs' shared options mean for a run: the plant a run simulates
+(``--plant``, ``--set SECTION.NAME=VALUE``, ``--profile``: :class:`PlantInput`), the
+estimator's and controller's settings (``--set estimator.*|controller.*``), the launch
+arguments of a recorded run, and the limits the command line checks values against.
 
-Every value is checked while the command line is read (argparse, then :func:`parse_args` for
-the plant: ``--plant`` loaded, ``--set`` applied to it): a bad one is refused with the reason
-on stderr and exit status 2 before a graph, a batch or an output directory exists. The runs
-these options drive are :mod:`mts_bringup.experiments.common`'s.
+The command line itself (argparse, the option groups) is :mod:`mts_bringup.cli.options`'s;
+it calls :func:`resolve_options` once the options are read. ``ns`` here is the verb's
+options as one object with an attribute per option (an argparse Namespace from the command
+line; any such object from a caller). The runs these options drive are
+:mod:`mts_bringup.experiments.common`'s.
 """
 
 from __future__ import annotations
 
-import argparse
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,114 +27,16 @@ FORCE_RANGE = (0.01, 20.0)  # N, total nip normal force of a closed-loop run
 TARGET_SPEED_RANGE = (0.001, 0.2)  # m/s
 SEED_RANGE = (0, 2**31 - 1)
 
+# the options of a verb: one attribute per option (cli/ gives an argparse Namespace)
+Options = Any
+
 # the simulated plant's profiles: config/graph.yaml plant_profiles, mts_core.plant.config.PROFILES
 PLANT_PROFILES = ("ideal", "testbed")
-
-
-def number(what: str, lo: float, hi: float, integer: bool = False) -> Callable[[str], Any]:
-    """An argparse ``type``: a finite number (an integer if ``integer``) in [lo, hi]. A bad
-    value is refused by argparse before anything starts: the reason on stderr, exit 2."""
-
-    def parse(text: str) -> float | int:
-        try:
-            v: float | int = int(text) if integer else float(text)
-        except ValueError:
-            kind = "an integer" if integer else "a number"
-            raise argparse.ArgumentTypeError(f"{what} must be {kind}, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{what} must be finite, got {text}")
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"{what} = {text} is outside [{lo}, {hi}]")
-        return v
-
-    return parse
-
-
-def number_list(what: str, lo: float, hi: float) -> Callable[[str], list[float]]:
-    """An argparse ``type``: comma-separated finite numbers, each in [lo, hi], at least one."""
-    one = number(what, lo, hi)
-
-    def parse(text: str) -> list[float]:
-        vals = [one(x.strip()) for x in text.split(",") if x.strip()]
-        if not vals:
-            raise argparse.ArgumentTypeError(f"{what} is empty")
-        return vals
-
-    return parse
-
-
-def add_run_arguments(p: Any) -> None:
-    """--force, --speed, --model, --seed of a closed-loop run (demo, step), checked by argparse."""
-    p.add_argument("--force", type=number("force (N)", *FORCE_RANGE), default=0.7,
-                   help="total nip normal force, N (sim only; default 0.7)")  # fmt: skip
-    p.add_argument("--speed", type=number("speed (m/s)", *TARGET_SPEED_RANGE), default=0.06,
-                   help="target sheet speed, m/s (default 0.06)")  # fmt: skip
-    p.add_argument("--model", default="rigid", choices=["rigid", "flexible"], help="sheet model (sim only)")
-    p.add_argument("--seed", type=number("seed", *SEED_RANGE, integer=True), default=0,
-                   help="plant random seed (sim only)")  # fmt: skip
-    add_estimator_option(p)
-
-
-def add_estimator_option(p: Any) -> None:
-    """--estimator: the sheet-state method (the line_velocity_estimator's ``method``; in the
-    core loop the same estimator); '' = the profile's own."""
-    from mts_core.estimation.counting import METHODS
-
-    p.add_argument("--estimator", default="", choices=METHODS, metavar="{" + ",".join(METHODS) + "}",
-                   help="sheet-state method: kalman, counting (the paper's counted lines) or fused (the "
-                        "driven roller's encoder fitted to the line edges; docs/estimator.md); default: the "
-                        "profile's own (ideal kalman, testbed counting, the rig kalman)")  # fmt: skip
 
 
 # Plant parameters each run of a verb sets itself (its conditions), with what sets them: a
 # plant file's value of these is not used, and --set refuses them
 RUN_CONDITIONS = {"contact.normal_force": "--force", "sheet.model": "--model"}
-
-
-def add_plant_options(
-    p: argparse.ArgumentParser,
-    profile_help: str | None,
-    default: str = "ideal",
-    conditions: Mapping[str, str] = RUN_CONDITIONS,
-) -> None:
-    """The simulated plant's options: --plant FILE, --set SECTION.NAME=VALUE (repeatable) and,
-    with ``profile_help`` (what the profile changes for the verb: a graph run's plant, or
-    every sample of a Monte Carlo set), --profile. :func:`parse_args` resolves them into
-    ``ns.plant`` (a :class:`PlantInput`) and ``ns.profile``: --profile when given, else a
-    --set profile=, else the --plant file's own profile, else ``default``. ``conditions``:
-    the plant parameters the verb's runs set themselves (name -> what sets them), which
-    --set refuses."""
-    from mts_core.plant.config import SECTIONS
-
-    if profile_help is not None:
-        p.add_argument(
-            "--profile",
-            default=None,
-            choices=PLANT_PROFILES,
-            help=f"{profile_help}; default: --plant's own profile, else {default}",
-        )
-    p.add_argument(
-        "--plant",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        dest="plant_file",
-        help="the plant.yaml to simulate (default: the one mts_core ships; docs/plant.md), "
-        "copied into the output directory as plant.yaml",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.NAME=VALUE",
-        dest="plant_set",
-        help="repeatable: one plant parameter by its dotted SI name (SECTION one of "
-        f"{', '.join(SECTIONS)}; or profile=ideal|testbed), over --plant's value, e.g. "
-        "--set contact.creep_coefficient=0.5 (not " + ", ".join(sorted(conditions)) + ": the runs set them); "
-        "or an estimator or controller setting by its node parameter's name, e.g. --set estimator.count_window=0.1, "
-        "--set controller.runout_feedforward=true",
-    )
-    p.set_defaults(plant_default_profile=default, plant_conditions=dict(conditions))
 
 
 @dataclass(frozen=True)
@@ -206,7 +110,7 @@ def parse_plant_set(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def plant_input(ns: argparse.Namespace) -> PlantInput:
+def plant_input(ns: Options) -> PlantInput:
     """--plant and --set of ``ns`` (add_plant_options) checked and resolved: the file loaded
     (a bad one named with its line), the values set (a bad one named with its limit), the
     profile chosen (add_plant_options says how). ValueError with the reason."""
@@ -307,7 +211,7 @@ def law_settings(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     return out["estimator"], out["controller"]
 
 
-def law_overrides(ns: argparse.Namespace) -> dict[str, dict[str, Any]]:
+def law_overrides(ns: Options) -> dict[str, dict[str, Any]]:
     """The node parameters a graph run of ``ns`` sets from --set estimator.* / controller.*."""
     out: dict[str, dict[str, Any]] = {}
     if ns.estimator_params:
@@ -317,7 +221,7 @@ def law_overrides(ns: argparse.Namespace) -> dict[str, dict[str, Any]]:
     return out
 
 
-def record_settings(ns: argparse.Namespace, out: Path) -> Path | None:
+def record_settings(ns: Options, out: Path) -> Path | None:
     """Write ``out/settings.yaml``, the estimator and controller settings --set gave the
     runs (beside plant.yaml: every input of a run in its directory); None when none were."""
     if not (ns.estimator_params or ns.controller_params):
@@ -331,34 +235,24 @@ def record_settings(ns: argparse.Namespace, out: Path) -> Path | None:
     return path
 
 
-def parse_args(
-    p: argparse.ArgumentParser, argv: list[str], laws: bool = True, controller: bool = True
-) -> argparse.Namespace:
-    """``p.parse_args(argv)``, then the plant options resolved (plant_input): ``ns.plant``
-    and ``ns.profile`` set, and --set's estimator and controller settings
-    (``ns.estimator_params``, ``ns.controller_params``); a bad plant file or --set value ends
-    the verb here with ``PROG: reason`` on stderr and exit status 2, before anything is
-    written. ``laws`` False: the verb runs no estimator or controller of its own settings
-    (the paper's fixed set, the identification protocol), and --set of one is refused rather
-    than ignored; ``controller`` False: the same for the controller's alone (a sweep runs the
-    open loop, its estimator the user's)."""
-    ns = p.parse_args(argv)
-    try:
-        ns.plant = plant_input(ns)
-        ns.estimator_params, ns.controller_params = law_settings(ns.plant_set)
-        refused = LAW_SECTIONS if not laws else ("controller.",) if not controller else ()
-        given = sorted(k for k in parse_plant_set(ns.plant_set) if refused and k.startswith(refused))
-        if given:
-            raise ValueError(f"--set {given[0]}: {p.prog} runs its own {given[0].partition('.')[0]} settings")
-    except ValueError as e:
-        p.exit(2, f"{p.prog}: {e}\n")
+def resolve_options(ns: Options, prog: str, laws: bool = True, controller: bool = True) -> list[str]:
+    """The plant, estimator and controller options of ``ns`` resolved in place: ``ns.plant``
+    (plant_input), ``ns.profile`` (its profile), ``ns.estimator_params`` and
+    ``ns.controller_params`` (law_settings); returns the notes on settings no run reads
+    (law_notes). ``laws`` False: the verb (``prog``) runs no estimator or controller of its
+    own settings, and a --set of one is refused rather than ignored; ``controller`` False:
+    the same for the controller's alone. ValueError with the reason."""
+    ns.plant = plant_input(ns)
+    ns.estimator_params, ns.controller_params = law_settings(ns.plant_set)
+    refused = LAW_SECTIONS if not laws else ("controller.",) if not controller else ()
+    given = sorted(k for k in parse_plant_set(ns.plant_set) if refused and k.startswith(refused))
+    if given:
+        raise ValueError(f"--set {given[0]}: {prog} runs its own {given[0].partition('.')[0]} settings")
     ns.profile = ns.plant.config.profile
-    for note in law_notes(ns):
-        print(f"{p.prog}: note: {note}")
-    return ns
+    return law_notes(ns)
 
 
-def law_notes(ns: argparse.Namespace) -> list[str]:
+def law_notes(ns: Options) -> list[str]:
     """The --set estimator settings no method the runs use reads (the fused method's settings
     with none fused; the counting window with neither counting nor fused on the counted lines):
     said, not refused, as a verb may run several methods."""
@@ -383,16 +277,7 @@ def law_notes(ns: argparse.Namespace) -> list[str]:
     return out
 
 
-def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
-    """--overwrite: the consent ``mts_bringup.outputs.fresh_output`` needs to replace an earlier run."""
-    parser.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace what an earlier run left in --out (without it an --out that holds a run is refused)",
-    )
-
-
-def print_plant_notes(verb: str, ns: argparse.Namespace) -> None:
+def print_plant_notes(verb: str, ns: Options) -> None:
     """Say which of the --plant file's values the runs of ``ns`` (add_run_arguments' or a
     sweep's --model) replace by their own conditions (PlantInput.notes)."""
     conditions: dict[str, tuple[Any, str]] = {}
@@ -404,9 +289,7 @@ def print_plant_notes(verb: str, ns: argparse.Namespace) -> None:
         print(f"mts {verb}: note: {note}")
 
 
-def run_arguments(
-    ns: argparse.Namespace, controller: str, plant_file: Path | None, **sim_only: str
-) -> dict[str, str]:
+def run_arguments(ns: Options, controller: str, plant_file: Path | None, **sim_only: str) -> dict[str, str]:
     """The launch arguments of one recorded closed-loop run of ``controller``, from the options
     of add_run_arguments, add_plant_options and --rig: the target speed and the estimator
     (when given) always; in simulation

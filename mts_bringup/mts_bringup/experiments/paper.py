@@ -12,22 +12,20 @@ the figures under DIR/fig*.png, and every run's metrics under DIR/runs_*.csv. Pr
 
 from __future__ import annotations
 
-import argparse
 import csv
 import html
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from mts_core.control import CONTROLLERS
 
-from mts_bringup.errors import UsageError, guarded
+from mts_bringup.errors import UsageError
 from mts_bringup.experiments import paper_attribution as attribution
 from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import Progress, write_json
-from mts_bringup.experiments.options import add_overwrite_option, add_plant_options, parse_args
+from mts_bringup.experiments.options import Options
 from mts_bringup.outputs import run_dir
 
 FORCES = (0.1, 0.3, 0.7, 1.0)  # N (paper, sec. 3.3 and 4.2)
@@ -131,27 +129,7 @@ def _plot_run(path: Path, run: Any, title: str, roller: bool = False) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts paper", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-paper)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
-    add_overwrite_option(p)
-    add_plant_options(
-        p,
-        None,
-        conditions={
-            "contact.normal_force": "the paper's forces",
-            "sheet.model": "the paper's figures, rigid and flexible",
-            "profile": "each figure's own: ideal and testbed",
-        },
-    )
-    ns = parse_args(p, argv, laws=False)
-    return guarded("paper", lambda: _paper(ns))
-
-
-def _paper(ns: argparse.Namespace) -> int:
+def run(ns: Options) -> int:
     if ns.workers is not None and ns.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {ns.workers}")
     import matplotlib
@@ -532,7 +510,3 @@ def _attribution_html(att: dict[str, Any], envelope: list[dict[str, Any]]) -> li
             parts.append(f"<tr><td>{f:g}</td>{''.join(tds)}</tr>")
         parts.append("</table>")
     return parts
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

@@ -17,27 +17,18 @@ results.csv).
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
 from typing import Any
 
-from mts_core.control import CONTROLLERS
-
-from mts_bringup.errors import UsageError, guarded
+from mts_bringup.errors import UsageError
 from mts_bringup.experiments.batch import run_batch
 from mts_bringup.experiments.batch.graph_check import verify_on_graph
-from mts_bringup.experiments.batch.options import add_batch_options, batch_dir
+from mts_bringup.experiments.batch.store import batch_dir
 from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.options import (
-    FORCE_RANGE,
-    SEED_RANGE,
-    add_estimator_option,
-    add_overwrite_option,
-    add_plant_options,
-    number,
-    parse_args,
+    Options,
     record_settings,
 )
 
@@ -65,69 +56,7 @@ METRICS = tuple(f[0] for f in FIGURES) + ("true_sheet_rms_pct", "slip_mps", "com
 COLUMNS = LABELS + METRICS + ("run_hash",)
 
 
-def controller_list(text: str) -> list[str]:
-    """An argparse ``type``: comma-separated controller names, at least one, no repeats."""
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in CONTROLLERS]
-    if not names or bad:
-        raise argparse.ArgumentTypeError(
-            f"--controller {text!r}: each must be one of {', '.join(CONTROLLERS)}"
-        )
-    if len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"--controller {text!r} names a controller twice")
-    return names
-
-
-def add_set_options(p: argparse.ArgumentParser, samples: int) -> None:
-    """The Monte Carlo set's options (shared with mts tune)."""
-    add_estimator_option(p)
-    p.add_argument(
-        "--samples",
-        type=number("samples", 1, 100000, integer=True),
-        default=samples,
-        help=f"Monte Carlo samples per controller (default {samples})",
-    )
-    from mts_core.montecarlo import DRAWN
-
-    add_plant_options(
-        p,
-        "plant profile: ideal, or testbed (the paper's rig, its run-out used; docs/plant.md)",
-        conditions={
-            "contact.normal_force": "--force, each sample +-20 %",
-            "sheet.model": "rigid in a Monte Carlo set",
-            **{k: "each sample's draw, docs/batch.md" for k in DRAWN},
-        },
-    )
-    p.add_argument(
-        "--seed",
-        type=number("seed", *SEED_RANGE, integer=True),
-        default=0,
-        help="root of the set's random streams (numpy SeedSequence; default 0)",
-    )
-    p.add_argument(
-        "--force",
-        type=number("force (N)", *FORCE_RANGE),
-        default=0.7,
-        help="nominal normal force, N (each sample +-20 %%; default 0.7)",
-    )
-    p.add_argument(
-        "--seconds",
-        type=number("seconds (s)", 1.0, 20.0),
-        default=5.0,
-        help="simulated time per run, s (default 5.0: one sheet through the nip)",
-    )
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-KIND)")
-    add_overwrite_option(p)
-    add_batch_options(p)
-
-
-def add_verify_option(p: argparse.ArgumentParser, help_text: str) -> None:
-    """--verify N of a Monte Carlo verb (shared with mts tune): how many of the core engine's
-    results to run again as recorded lockstep graph runs, to compare the two (at most 50)."""
-    p.add_argument("--verify", type=number("verify", 0, 50, integer=True), default=0, help=help_text)
-
-
-def uncertain_of(ns: argparse.Namespace) -> dict[str, Any]:
+def uncertain_of(ns: Options) -> dict[str, Any]:
     """The --plant file's uncertain parameters (its uncertainty section) around the values
     the runs use: the plant's, and --force for the normal force."""
     from mts_core.montecarlo import uncertain_parameters
@@ -136,7 +65,7 @@ def uncertain_of(ns: argparse.Namespace) -> dict[str, Any]:
     return uncertain_parameters(config, ns.plant.uncertainty)
 
 
-def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any], ...] = ()) -> list[Any]:
+def mc_set(ns: Options, controller: str, params: tuple[tuple[str, Any], ...] = ()) -> list[Any]:
     """The Monte Carlo set of ``ns`` for one controller (the same samples for every one),
     with the --plant file's uncertain parameters drawn too (uncertain_of). The estimator
     reads the sheet's own printed line positions (each sheet calibrated: the plant seed also
@@ -156,13 +85,13 @@ def mc_set(ns: argparse.Namespace, controller: str, params: tuple[tuple[str, Any
     return monte_carlo_set(ns.samples, ns.seed, base, uncertain=uncertain_of(ns))
 
 
-def columns_of(ns: argparse.Namespace) -> tuple[str, ...]:
+def columns_of(ns: Options) -> tuple[str, ...]:
     """results.csv's columns: COLUMNS, then each uncertain parameter's draw (by its dotted
     name; the normal force's is normal_force_n)."""
     return COLUMNS + tuple(k for k in sorted(ns.plant.uncertainty) if k != "contact.normal_force")
 
 
-def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> tuple[Path, Path]:
+def mc_dir(kind: str, ns: Options, argv: list[str]) -> tuple[Path, Path]:
     """The batch directory of a Monte Carlo verb (batch_dir, under --out), once the set's
     options are known to agree (a Dask cluster runs core runs only, the graph engine's
     recorded runs go one after another here), and the plant every run reads, recorded in it
@@ -175,7 +104,7 @@ def mc_dir(kind: str, ns: argparse.Namespace, argv: list[str]) -> tuple[Path, Pa
 
 
 def run_mc(
-    ns: argparse.Namespace, experiments: list[Any], out: Path, plant_file: Path, label: str
+    ns: Options, experiments: list[Any], out: Path, plant_file: Path, label: str
 ) -> list[dict[str, Any]]:
     """Metrics of ``experiments`` (of mc_set) on the plant of ``plant_file``, run as the
     set's options ask (--workers, --cluster, --engine); every result is stored under
@@ -296,33 +225,7 @@ def worst_rows(
     return out
 
 
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts robust", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument(
-        "--controller",
-        type=controller_list,
-        default="pi,fuzzy2,fuzzy4",
-        help=f"controllers, comma-separated, of {', '.join(CONTROLLERS)} (default pi,fuzzy2,fuzzy4)",
-    )
-    p.add_argument(
-        "--worst",
-        type=number("worst", 0, 1000, integer=True),
-        default=5,
-        help="worst samples listed per controller (default 5)",
-    )
-    add_set_options(p, samples=100)
-    add_verify_option(
-        p,
-        "re-run this many of the results (best and worst RMS in turn) as recorded graph runs "
-        "and report the difference (verify.csv; default 0)",
-    )
-    ns = parse_args(p, argv)
-    return guarded("robust", lambda: _robust(ns, argv))
-
-
-def _robust(ns: argparse.Namespace, argv: list[str]) -> int:
+def run(ns: Options, argv: list[str]) -> int:
     out, plant_file = mc_dir("robust", ns, argv)
     if ns.plant.uncertainty:
         print(

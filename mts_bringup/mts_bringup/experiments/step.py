@@ -9,23 +9,17 @@ overshoot, settling time, IAE).
 
 from __future__ import annotations
 
-import argparse
 import csv
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mts_core.control import CONTROLLERS
 from mts_core.scenarios import SCENARIOS
 
-from mts_bringup.errors import guarded
 from mts_bringup.experiments.analyze import analyze
 from mts_bringup.experiments.common import Progress, run_recorded, verb_domain
 from mts_bringup.experiments.options import (
-    add_overwrite_option,
-    add_plant_options,
-    add_run_arguments,
+    Options,
     law_overrides,
-    parse_args,
     print_plant_notes,
     record_settings,
     run_arguments,
@@ -151,39 +145,7 @@ def plot_table(results: dict[str, dict[str, Any]], out: Path, title: str) -> Non
     plt.close(fig)
 
 
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts step", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument(
-        "--controller", default="fuzzy4", choices=CONTROLLERS, help="one controller (default fuzzy4)"
-    )
-    p.add_argument(
-        "--compare",
-        default=None,
-        help=f"comma-separated controllers to run side by side ({','.join(CONTROLLERS)})",
-    )
-    add_run_arguments(p)
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-step)")
-    add_plant_options(p, "plant profile (sim only): ideal, or testbed (the paper's rig; docs/plant.md)")
-    p.add_argument(
-        "--scenario",
-        default="constant",
-        choices=list(SCENARIOS),
-        help="the run's timeline (sim only; docs/scenarios.md): "
-        + "; ".join(f"{n}: {s.description}" for n, s in SCENARIOS.items()),
-    )
-    p.add_argument("--rig", action="store_true", help="on the hardware; feed each sheet by hand")
-    add_overwrite_option(p)
-    ns = parse_args(p, argv)
-    names = [c.strip() for c in ns.compare.split(",")] if ns.compare else [ns.controller]
-    for n in names:
-        if n not in CONTROLLERS:
-            p.error(f"--compare: unknown controller {n!r} (one of {', '.join(CONTROLLERS)})")
-    return guarded("step", lambda: _step(ns, names))
-
-
-def _step(ns: argparse.Namespace, names: list[str]) -> int:
+def run(ns: Options, names: list[str]) -> int:
     from mts_core.analysis.series import load_run
 
     out = run_dir("step", ns.out, ns.overwrite)

@@ -23,7 +23,7 @@ core vs graph.
 
 from __future__ import annotations
 
-import argparse
+import copy
 import math
 import time
 from pathlib import Path
@@ -32,13 +32,10 @@ from typing import Any, cast
 import numpy as np
 from mts_core.control.laws import FUZZY_LAWS
 
-from mts_bringup.errors import guarded
 from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import write_json
-from mts_bringup.experiments.options import number, parse_args
+from mts_bringup.experiments.options import Options
 from mts_bringup.experiments.robust import (
-    add_set_options,
-    add_verify_option,
     columns_of,
     mc_dir,
     mc_set,
@@ -152,32 +149,7 @@ def controller_params(controller: str, point: dict[str, float], files: Path) -> 
     return (("rule_base_dir", str(files)), (f"{controller}_file", name))
 
 
-# ------------------------------------------------------------------------------- the verb
-def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="mts tune", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--controller", required=True, choices=TUNABLE, help="the law to tune")
-    p.add_argument(
-        "--objective", default="p95_rms", choices=list(OBJECTIVES), help="what is minimised (default p95_rms)"
-    )
-    p.add_argument(
-        "--trials",
-        type=number("trials", 1, 10000, integer=True),
-        default=20,
-        help="optuna trials (the hand design is the first; default 20)",
-    )
-    add_verify_option(p, "re-run this many points of the tuned law as recorded graph runs (default 0)")
-    add_set_options(p, samples=20)
-    ns = parse_args(p, argv)
-    tuned = {"kp", "ki"} if ns.controller == "pi" else {"rule_base_dir", f"{ns.controller}_file"}
-    clash = sorted(tuned & set(ns.controller_params))
-    if clash:
-        p.exit(2, f"mts tune: --set controller.{clash[0]}: mts tune tunes it\n")
-    return guarded("tune", lambda: _tune(ns, argv))
-
-
-def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
+def run(ns: Options, argv: list[str]) -> int:
     import optuna
 
     out, plant_file = mc_dir("tune", ns, argv)
@@ -233,7 +205,8 @@ def _tune(ns: argparse.Namespace, argv: list[str]) -> int:
     # hand vs tuned, the tuning set and a fresh one
     tuned_params = controller_params(ns.controller, point, out)
     rows: list[dict[str, Any]] = []
-    val = argparse.Namespace(**{**vars(ns), "seed": ns.seed + 1})
+    val = copy.copy(ns)  # the validation set: the same options, the next root seed
+    val.seed = ns.seed + 1
     for set_name, set_ns in (("tuning", ns), ("validation", val)):
         for variant, params in (("hand", ()), ("tuned", tuned_params)):
             exps = mc_set(set_ns, ns.controller, params)
@@ -295,7 +268,7 @@ def _history(trials: list[Any], objective: str, out: Path) -> None:
 
 
 def _verify(
-    ns: argparse.Namespace,
+    ns: Options,
     out: Path,
     plant_file: Path,
     rows: list[dict[str, Any]],

@@ -1,5 +1,6 @@
 """The result store of a batch: one ``<run_hash>.json`` per finished run, written atomically
-the moment it arrives and read back instead of running it again (``--resume``)."""
+the moment it arrives and read back instead of running it again (``--resume``); and the
+batch directory that holds it (:func:`batch_dir`: new, or the one to resume)."""
 
 from __future__ import annotations
 
@@ -46,3 +47,29 @@ def save_result(store: Path, exp: Experiment, key: str, metrics: dict[str, Any])
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, final)
+
+
+def batch_dir(kind: str, out: Path | None, overwrite: bool, resume: bool, argv: list[str]) -> Path:
+    """The batch directory: new (as run_dir: an existing one is refused unless --overwrite),
+    or with ``resume`` the one an earlier batch of this verb left (its batch.json)."""
+    import datetime as _dt
+
+    from mts_bringup.errors import UsageError
+    from mts_bringup.outputs import run_dir
+
+    if resume:
+        if out is None:
+            raise UsageError("--resume needs --out DIR: the batch directory to continue")
+        if overwrite:
+            raise UsageError("--resume and --overwrite exclude each other")
+        try:
+            meta = json.loads((out / "batch.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise UsageError(f"--out {out}: holds no batch to resume (no readable batch.json)") from None
+        if meta.get("verb") != kind:
+            raise UsageError(f"--out {out}: holds an mts {meta.get('verb')} batch, not mts {kind}")
+        return out
+    path = run_dir(kind, out, overwrite)
+    meta = {"verb": kind, "argv": argv, "started": _dt.datetime.now().isoformat(timespec="seconds")}
+    (path / "batch.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return path

@@ -12,7 +12,6 @@ shutdown.
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import signal
@@ -24,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from mts_bringup.ament import NotFound, executable, package_share
-from mts_bringup.errors import guarded
 from mts_bringup.graph import argument_defaults, load_graph
 from mts_bringup.graph.model import Graph, GraphError
 from mts_bringup.graph.params import check_node_parameters, parse_param_override, read_params_file
@@ -119,76 +117,7 @@ def died(runner: Runner) -> dict[str, str]:
     }
 
 
-def main(argv: list[str]) -> int:
-    args_help = "\n".join(f"  {k} (default {d!r}): {desc}" for k, (d, desc) in argument_defaults().items())
-    parser = argparse.ArgumentParser(
-        prog="mts launch",
-        description=__doc__,
-        epilog="launch arguments (NAME:=VALUE):\n" + args_help,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument(
-        "profile",
-        metavar="PROFILE|PACKAGE|FILE",
-        help="which graph to start: sim, rig or replay; or as ros2 launch takes it, a package and one of "
-        "its launch files (mts_bringup sim.launch.py) or a launch file's path",
-    )
-    parser.add_argument(
-        "arguments", nargs="*", metavar="NAME:=VALUE", help="launch arguments, e.g. controller:=pi"
-    )
-    parser.add_argument(
-        "-p",
-        "--param",
-        action="append",
-        default=[],
-        metavar="NODE.PARAM:=VALUE",
-        help="override one node parameter (SI units), e.g. -p sim_plant.normal_force:=0.3",
-    )
-    parser.add_argument(
-        "--params-file",
-        action="append",
-        default=[],
-        metavar="FILE",
-        help="a ROS 2 parameter YAML file (node: {ros__parameters: ...}); applied before -p",
-    )
-    parser.add_argument(
-        "--duration",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="stop by itself after S wall-clock seconds (0 = until Ctrl-C)",
-    )
-    parser.add_argument(
-        "--log-dir", type=Path, default=None, help="also write each node's output to DIR/<node>.log"
-    )
-    parser.add_argument(
-        "--domain",
-        default=None,
-        metavar="N",
-        help="ROS domain id to run the graph on (to join another graph); default: ROS_DOMAIN_ID when "
-        "set, else (sim, replay) a free domain of its own, localhost only; rig: the network settings",
-    )
-    parser.add_argument(
-        "--dry-run", action="store_true", help="print the processes and their parameters, start nothing"
-    )
-    parser.add_argument(
-        "-s", "--show-args", "--show-arguments", action="store_true",
-        help="show the arguments that may be given (as ros2 launch --show-args), start nothing",
-    )  # fmt: skip
-    ns = parser.parse_args(argv)
-    try:
-        ns.profile, ns.arguments = resolve_target(ns.profile, ns.arguments)
-    except RuntimeError as e:
-        print(e, file=sys.stderr)  # ros2cli: a RuntimeError's text, exit 1
-        return 1
-    if ns.show_args:
-        print(show_arguments())
-        return 0
-    # a graph, argument, parameter or domain refused: 2, before anything starts
-    return guarded("launch", lambda: _launch(ns), usage=(GraphError, NotFound, DomainError))
-
-
-def _launch(ns: argparse.Namespace) -> int:
+def launch(ns: Any) -> int:
     domain_id = parse_domain(ns.domain, "--domain") if ns.domain is not None else None
     graph = build_graph_from_cli(ns.profile, ns.arguments, ns.param, ns.params_file)
     check_node_parameters(graph)
