@@ -68,8 +68,11 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
             if summary.get("true_steady_rms_pct") is not None
             else ""
         )
+        + (f"  line table: {summary['line_table']}\n" if summary.get("line_table") else "")
         + f"  files: {out}/summary.json, {out}/report.png, bag {summary['bag']}"
     )
+    if str(summary.get("line_table", "")).startswith("does not match"):
+        print(f"  WARNING: the line table {summary['line_table']}", file=sys.stderr)
     stalls = summary.get("lockstep_stalls")
     if stalls:
         print(

@@ -148,6 +148,8 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
         measured_to_s=t1,
         completed=True,
     )
+    table = run.line_table  # the line table's check (mts_core.estimation.tablecheck)
+    out.update(line_table=table.verdict, line_table_r=table.r, line_table_expected=table.expected)
     out["slip_pct"] = 100.0 * out["slip_mps"] / out["roller_speed_mean_mps"]
     x_est = np.asarray(run.estimated_pos)
     out.update(

@@ -28,6 +28,12 @@ stops answering; cleanup closes the lines. ``autostart`` (default true: the node
 as it starts, as it always has; a failed configure stops start-up with exit status 2 and the
 reason) does the first two.
 
+The line table is checked against the sheet it reads (mts_core.estimation.tablecheck: the
+spacing irregularity of the lines read, a fingerprint, against the table's): /diagnostics
+``line_table`` says whether it matches; a table that does not match the sheet is a WARN and a
+logged warning naming the table (a sheet read through another sheet's table is off by a few
+tenths of a per cent of speed, which nothing else would show).
+
 An estimator started (or respawned) with a sheet already under the sensors cannot know which
 line it sees: it reports the sheet present at quality 0.1 (no measurement for the
 controller, which holds its command) until the next sheet, and says so on /diagnostics (WARN,
@@ -53,6 +59,7 @@ from mts_core.estimation.estimator import Estimate, EstimatorConfig, uncalibrate
 from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable, LutError, load_lut
 from mts_core.estimation.stage import EstimatorStage
+from mts_core.estimation.tablecheck import MATCH, MISMATCH
 from mts_core.lines import FIRST_LINE, LINE_THICKNESS, N_LINES, NOMINAL_PITCH
 
 from mts_interfaces.msg import LineEdgeArray, RollerSpeeds, SheetState
@@ -116,6 +123,8 @@ class LineVelocityEstimator(SensorDriver):
         self._joined_seen = 0  # the current core's joined_sheets already reported
         self._joined_total = 0  # those of the cores replaced (time reset, method change)
         self._joined_open = False
+        self._table_seen: Any = None  # the table check's verdict last reported
+        self._table_warned = False  # a mismatch is reported (WARN) until a sheet matches
         # the sim path's pairing of a sample's edges with the encoders before it (method fused)
         self._edges_t = -float("inf")  # s, the last sample answered
         self._encoder_t = -float("inf")  # s, the latest encoder sample read
@@ -295,6 +304,28 @@ class LineVelocityEstimator(SensorDriver):
             self._joined_open = False
         self._joined_seen = joined
         self.diag.kv["joined_sheets"] = self._joined_total + joined
+        self._report_table()
+
+    def _report_table(self) -> None:
+        """The line table's check (the stage's table_check) on /diagnostics: ``line_table``;
+        a mismatch once as a WARN and a logged warning, cleared by a sheet that matches."""
+        stage = self.estimator_stage
+        if stage is None:
+            return
+        v = stage.table_check.verdict
+        if v is self._table_seen:
+            return
+        self._table_seen = v
+        self.diag.kv["line_table"] = v.describe()
+        self.diag.kv["line_table_mismatches"] = stage.table_check.mismatches + (v.verdict == MISMATCH)
+        if v.verdict == MISMATCH and not self._table_warned:
+            self._table_warned = True
+            text = f"line table {self.diag.kv.get('lut', '')} {v.describe()}"
+            self.get_logger().warning(text)
+            self.diag.set(WARN, text)
+        elif v.verdict == MATCH and self._table_warned:
+            self._table_warned = False
+            self.diag.set(OK, "ok")
 
     def _on_sim(self, msg: LineEdgeArray) -> None:
         t_k = stamp_to_sec(msg.header.stamp)

@@ -11,7 +11,9 @@ from typing import Any
 
 from mts_core.experiment import Experiment
 
-STORE_VERSION = 2  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics
+STORE_VERSION = (
+    3  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics; 3: line_table*
+)
 
 
 def _result_path(store: Path, key: str) -> Path:

@@ -195,6 +195,7 @@ def summarize(
     out: dict[str, Any] = {
         "controller": run.controller,
         "lockstep_stalls": run.lockstep_stalls,
+        "line_table": run.line_table,
         "normal_force_n": normal_force(run, *((t0, t1) if mask.any() else ())),
         "target_speed_mps": r,
         "sheet_speed_mean_mps": met.sheet_speed_mean_mps,

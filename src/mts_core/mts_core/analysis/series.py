@@ -85,6 +85,9 @@ class Run:
     # lockstep steps the plant took without the loop's answer (its last /diagnostics report;
     # None: the bag holds none). A run with stalls is not the deterministic run it claims.
     lockstep_stalls: int | None = None
+    # the estimator's check of its line table against the sheet (its last /diagnostics
+    # report of ``line_table``; None: the bag holds none)
+    line_table: str | None = None
 
     def __getitem__(self, key: str) -> Series:
         return self.series[key]
@@ -99,7 +102,7 @@ class Run:
         for k, ser in self.series.items():
             keep = ser.t <= t_end + 1e-9
             cut[k] = Series(ser.t[keep], {c: v[keep] for c, v in ser.cols.items()})
-        return Run(cut, self.namespace, self.controller, self.lockstep_stalls)
+        return Run(cut, self.namespace, self.controller, self.lockstep_stalls, self.line_table)
 
 
 def load_run(bag: Path, namespace: str | None = None) -> Run:
@@ -108,6 +111,7 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
     rows: dict[str, list[tuple[float, list[float]]]] = {k: [] for k in FIELDS}
     controller = ""
     stalls: int | None = None
+    line_table: str | None = None
     ns = namespace
     by_topic: dict[str, str] = {}
     for topic, msg, _log in iter_decoded(bag):
@@ -117,6 +121,10 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
                     value = next((kv.value for kv in st.values if kv.key == "lockstep_stalls"), None)
                     if value is not None and value.isdigit():
                         stalls = int(value)
+                elif st.name.endswith("/line_velocity_estimator") and (
+                    ns is None or st.name == f"{ns}/line_velocity_estimator"
+                ):
+                    line_table = next((kv.value for kv in st.values if kv.key == "line_table"), line_table)
             continue
         if ns is None:
             for _key, rel in TOPICS.items():
@@ -144,4 +152,5 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
         t = np.array([r[0] for r in data], dtype=float)
         vals = np.array([r[1] for r in data], dtype=float).reshape(len(data), len(FIELDS[key]))
         series[key] = Series(t=t, cols={f: vals[:, i] for i, f in enumerate(FIELDS[key])})
-    return Run(series=series, namespace=ns or "", controller=controller or "unknown", lockstep_stalls=stalls)
+    return Run(series=series, namespace=ns or "", controller=controller or "unknown", lockstep_stalls=stalls,
+               line_table=line_table)  # fmt: skip

@@ -190,6 +190,11 @@ class FusedEstimator:
     def joined_sheets(self) -> int:
         return int(self.line.joined_sheets)
 
+    @property
+    def sheets(self) -> int:
+        """Sheets started, as the line channel counts them."""
+        return int(self.line.sheets)
+
     def set_direction(self, direction: int | None) -> None:
         self.line.set_direction(direction)
 

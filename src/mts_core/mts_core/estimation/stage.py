@@ -13,6 +13,10 @@ The fused method's fast channel, the driven roller's encoder (``on_encoder``), c
 direction hint does, after the sample's edges: a sample's edges enter the fit once the encoder
 sample after them has come (their shaft angles interpolated), in both wirings.
 
+Every edge of a sheet (those the method drops too) also goes to the line table's check
+(:mod:`mts_core.estimation.tablecheck`: does the table's spacing fingerprint match the sheet's
+edges?), whatever the method: ``table_check.verdict``.
+
 On the rig's real-time path (the node's gpio backend) there are no samples: each edge is
 estimated as it comes (:meth:`EstimatorStage.on_edge`) and the state is predicted at the
 node's fixed output rate (:meth:`EstimatorStage.predict`), through the same stage.
@@ -24,6 +28,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from mts_core.estimation.estimator import Estimate, direction_hint
+from mts_core.estimation.tablecheck import TableCheck
 
 
 class EstimatorStage:
@@ -34,6 +39,9 @@ class EstimatorStage:
     def __init__(self, est: Any, direction_from_rollers: bool = True) -> None:
         self.est = est
         self.direction_from_rollers = direction_from_rollers
+        self.table_check = TableCheck(est.config.table)
+        self._joined_before = 0  # the estimator's joined sheets before the current sheet
+        self._sheet = 0
 
     def on_sample(self, t: float, edges: Iterable[tuple[float, int, bool]]) -> Estimate:
         """One sample: its edges (time s, sensor, rising), then the state at ``t`` (s)."""
@@ -48,8 +56,17 @@ class EstimatorStage:
     def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
         """One edge (time s, sensor 0|1, rising) as it comes: the estimate it gives, or None
         when the estimator does not accept it."""
-        e: Estimate | None = self.est.on_edge(t, int(sensor), bool(rising))
+        est = self.est
+        e: Estimate | None = est.on_edge(t, int(sensor), bool(rising))
+        if e is not None or est.present:  # every edge of a sheet, the ones a method drops too
+            if est.sheets != self._sheet:
+                self._sheet = est.sheets
+                self._joined_before = self._joined_seen
+            self._joined_seen = est.joined_sheets
+            self.table_check.on_edge(t, sensor, rising, est.sheets, est.joined_sheets > self._joined_before)
         return e
+
+    _joined_seen = 0  # the estimator's joined sheets at the last edge
 
     def predict(self, t: float) -> Estimate:
         """The state at ``t`` (s) from what the estimator holds."""

@@ -19,6 +19,7 @@ from typing import Any
 
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
 from mts_core.estimation.lut import LineTable
+from mts_core.estimation.tablecheck import TableVerdict
 
 
 @dataclass
@@ -41,6 +42,7 @@ class ClosedLoopRun:
     roller_all: list[float] = field(default_factory=list)  # m/s, driving roller (encoder), every sample
     true_slip_all: list[float] = field(default_factory=list)  # m/s, true slip, every sample
     true_slip_pct_all: list[float] = field(default_factory=list)  # %, true slip, every sample
+    line_table: TableVerdict = field(default_factory=TableVerdict)  # the table's check (tablecheck)
 
 
 def run_closed_loop(
@@ -166,4 +168,5 @@ def run_closed_loop(
         run.sheet_speed.append(s.truth.sheet_velocity)
         run.estimated_speed.append(st.velocity)
         run.command.append(cmd)
+    run.line_table = stage.table_check.result()
     return run
