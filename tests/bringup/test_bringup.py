@@ -112,22 +112,24 @@ def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("profile", "method", "runout"),
+    ("profile", "method", "runout", "creep_time"),
     [
-        ("ideal", "kalman", False),
-        ("testbed", "counting", False),
-        ("testbed", "fused", False),
-        ("testbed", "fused", True),
+        ("ideal", "kalman", False, 0.0),
+        ("testbed", "counting", False, 0.0),
+        ("testbed", "fused", False, 0.0),
+        ("testbed", "fused", True, 0.0),
+        ("testbed", "fused", True, 1.0),
     ],
 )
 def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
-    tmp_path: Path, profile: str, method: str, runout: bool
+    tmp_path: Path, profile: str, method: str, runout: bool, creep_time: float
 ) -> None:
     """The same scenario (fuzzy4, 0.7 N, 60 mm/s, seed 0, the shipped look-up table) run in
     one process through the core alone and through the full graph in lockstep, on each plant
     profile (the test-bed's graph runs the counting estimator; and the fused one, which reads
     the driven shaft's angle besides the edges; and with the run-out feed-forward, which reads
-    both shafts' angles). Stated tolerance: the true
+    both shafts' angles; and with the driven roller's error read against its learned creep,
+    ``driven_creep_time``). Stated tolerance: the true
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
     from mts_bringup.graph.files import config_dir
@@ -140,7 +142,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     res = run_recorded(
         tmp_path,
         {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0", "profile": profile, "estimator": method},
-        overrides={"fuzzy_controller": {"runout_feedforward": runout}},
+        overrides={"fuzzy_controller": {"runout_feedforward": runout, "driven_creep_time": creep_time}},
         max_sim_time=seconds,
         settle_after=0.0,
     )
@@ -155,7 +157,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
         config_file=str(CORE_DATA / "plant.yaml"),
         profile=profile,
         estimator=method,
-        controller_overrides={"runout_feedforward": runout},
+        controller_overrides={"runout_feedforward": runout, "driven_creep_time": creep_time},
     )
     t_core = np.round(np.array(core.estimated_t) * 1e9).astype(np.int64)
     t_graph = np.round(graph.t * 1e9).astype(np.int64)

@@ -103,6 +103,15 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     runout_limit: float = setting(
         0.02, "run-out feed-forward: largest relative change of the command", lo=0.0, hi=0.1
     )
+    # off by default (the paper's fuzzy4 reads target - v_driven): the driven roller creeps
+    # behind the sheet by its drag's slip (3.9 % at 0.7 N, 8 % at 0.3 N on the test-bed), which
+    # an absolute error reads as the sheet running slow (docs/fuzzy.md)
+    driven_creep_time: float = setting(
+        0.0, "the driven roller's error a law reads is taken against its creep behind the sheet, "
+        "learned while the sheet is measured as a low-pass (this time constant) of "
+        "1 - v_driven / v_sheet: target - v_driven / (1 - creep); 0 = off (target - v_driven)",
+        "s", 0.0, 100.0,
+    )  # fmt: skip
 
     def check(self) -> str | None:
         """Reason the configuration is refused, or None."""
@@ -125,6 +134,7 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             "slip_map_force",
             "ki_map",
             "runout_limit",
+            "driven_creep_time",
         ):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -137,6 +147,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             return f"tracking_tolerance must be > 0 m/s, got {self.tracking_tolerance}"
         if not 0.0 <= self.runout_limit <= 0.1:
             return f"runout_limit must be in [0, 0.1], got {self.runout_limit}"
+        if self.driven_creep_time < 0:
+            return f"driven_creep_time must be >= 0 s, got {self.driven_creep_time}"
         if self.hold_time < 0:
             return f"hold_time must be >= 0 s, got {self.hold_time}"
         if not 0.0 <= self.min_speed < self.max_speed:
@@ -152,7 +164,7 @@ NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
-    "runout_limit",
+    "runout_limit", "driven_creep_time",
 )  # fmt: skip
 
 

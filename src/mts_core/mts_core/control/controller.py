@@ -81,6 +81,7 @@ class Controller:
         self.last_command: float | None = last_command
         self._driven_prev: tuple[float, float] | None = None
         self.driven_accel = 0.0
+        self.driven_creep = 0.0  # the driven roller's creep behind the sheet (driven_creep_time)
         self.invalid_inputs = 0
         self.backwards = 0
         self.no_fire_count = 0
@@ -102,6 +103,24 @@ class Controller:
                 else:
                     self.invalid_inputs += 1
         self._driven_prev = (rollers.t, rollers.driven)
+
+    # the creep learned is bounded: a stalled or slipping driven roller is not its creep
+    MAX_DRIVEN_CREEP = 0.3
+
+    def _driven_error(self, target: float, v_sheet: float, rollers: RollersLike | None, dt: float) -> float:
+        """m/s, the driven roller's error the law reads: target - v_driven, or with
+        ``driven_creep_time`` against the creep it is learned to run behind the sheet by
+        (1 - v_driven / v_sheet, low-passed while the sheet is measured), so its steady lag is
+        not read as the sheet running slow (0 without rollers)."""
+        if rollers is None:
+            return 0.0
+        tau = self.config.driven_creep_time
+        if tau <= 0.0:
+            return target - rollers.driven
+        if v_sheet > 0.0 and rollers.driven > 0.0:
+            c = max(-self.MAX_DRIVEN_CREEP, min(self.MAX_DRIVEN_CREEP, 1.0 - rollers.driven / v_sheet))
+            self.driven_creep += dt / (tau + dt) * (c - self.driven_creep)
+        return target - rollers.driven / (1.0 - self.driven_creep)
 
     def _tracking_gap(self, t: float, rollers: RollersLike | None) -> float:
         """m/s, the last command minus the driving roller's measured speed (0 without a
@@ -185,7 +204,7 @@ class Controller:
             self._absent_since = None
             e = target - sheet.velocity
             out.error, out.sheet_acceleration = e, sheet.acceleration
-            driven_error = target - rollers.driven if rollers is not None else 0.0
+            driven_error = self._driven_error(target, sheet.velocity, rollers, dt)
             p = law.propose(st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
             if p.no_rule_fired:
                 self.no_fire_count += 1

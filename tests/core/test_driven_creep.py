@@ -1,0 +1,82 @@
+"""``driven_creep_time``: the driven roller's error a law reads (fuzzy4's ed) taken against the
+creep the roller is learned to run behind the sheet by, instead of the target alone.
+
+The driven roller is turned by the sheet and lags it by its drag's creep (3.9 % at 0.7 N, about
+8 % at 0.3 N on the test-bed). Read as target - v_driven, that lag looks like a slow sheet: at
+0.3 N, 120 mm/s it is 9-10 mm/s, past fuzzy4's ed[Z] (5 mm/s), and ed[PB] holds the sheet
+fast by about 1.3 % (docs/fuzzy.md, "fuzzy4 on the fused estimate")."""
+
+from __future__ import annotations
+
+import pytest
+from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+
+
+def _driven_error(creep_time: float, steps: int, creep: float = 0.08, v: float = 0.12) -> float:
+    ctl = Controller(ControllerConfig(controller="fuzzy4", target_speed=v, driven_creep_time=creep_time))
+    ed = 0.0
+    for i in range(steps):
+        t = 0.002 * i
+        _, st = ctl.step(t, SheetSample(t, v), RollerSample(t, v, v * (1.0 - creep)))
+        ed = st.inputs[st.input_names.index("ed")]
+    return ed
+
+
+def test_off_by_default_the_law_reads_the_paper_s_target_minus_the_driven_speed() -> None:
+    assert ControllerConfig().driven_creep_time == 0.0
+    assert _driven_error(0.0, 2000) == pytest.approx(0.08 * 0.12, rel=1e-9)
+
+
+def test_on_the_steady_creep_is_learned_and_not_read_as_a_slow_sheet() -> None:
+    """A sheet on target whose driven roller creeps 8 %: after 5 time constants the law reads
+    the driven roller on target (the paper's input reads 9.6 mm/s)."""
+    assert abs(_driven_error(0.2, 500)) < 0.01 * 0.08 * 0.12
+    # it is learned over its time constant, from the paper's reading at the sheet's start
+    half = _driven_error(1.0, 347)  # about 0.69 s
+    assert 0.3 * 0.08 * 0.12 < half < 0.7 * 0.08 * 0.12
+
+
+def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:
+    """The creep learned is bounded (MAX_DRIVEN_CREEP): a driven roller at rest is far below
+    target, which the law must still see."""
+    ctl = Controller(ControllerConfig(controller="fuzzy4", target_speed=0.06, driven_creep_time=0.1))
+    for i in range(2000):
+        t = 0.002 * i
+        _, st = ctl.step(t, SheetSample(t, 0.06), RollerSample(t, 0.06, 0.0))
+    assert ctl.driven_creep == 0.0  # no speed, nothing learned
+    assert st.inputs[st.input_names.index("ed")] == pytest.approx(0.06)
+    assert ControllerConfig(driven_creep_time=-1.0).check() is not None
+
+
+def _point(force: float, speed: float, creep_time: float) -> tuple[float, float]:
+    from mts_core.experiment import Experiment, run_experiment
+
+    m = run_experiment(
+        Experiment(
+            controller="fuzzy4",
+            profile="testbed",
+            estimator="fused",
+            normal_force=force,
+            target=speed,
+            controller_params=(
+                ("driven_creep_time", creep_time),
+                ("runout_feedforward", True),
+                ("slip_feedforward", True),
+            ),
+        )
+    )
+    return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+
+
+@pytest.mark.parametrize(("force", "speed"), [(0.3, 0.12), (0.5, 0.15)])
+def test_fuzzy4_on_the_fused_estimate_meets_the_bars_where_the_absolute_error_held_it_off(
+    force: float, speed: float
+) -> None:
+    """fuzzy4, fused, run-out and slip-map feed-forward, seed 0: without it the driven
+    roller's creep holds the sheet off target (0.3 N, 120 mm/s: 1.83 / 1.74 %; 0.5 N, 150 mm/s:
+    1.56 / 1.50 % over seeds 0-2 when this test was written); with it (1 s) both meet steady
+    <= 0.3 % and whole sheet <= 0.5 % (0.25 / 0.43 %, 0.25 / 0.32 %)."""
+    off = _point(force, speed, 0.0)
+    on = _point(force, speed, 1.0)
+    assert off[0] > 0.3 or off[1] > 0.5, off
+    assert on[0] <= 0.3 and on[1] <= 0.5, on
