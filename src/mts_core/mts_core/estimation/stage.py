@@ -69,9 +69,15 @@ class EstimatorStage:
     _joined_seen = 0  # the estimator's joined sheets at the last edge
 
     def predict(self, t: float) -> Estimate:
-        """The state at ``t`` (s) from what the estimator holds."""
+        """The state at ``t`` (s) from what the estimator holds (a sheet that has gone: the
+        table check's verdict over all of it)."""
         e: Estimate = self.est.predict(t)
+        if self._present and not e.sheet_present:
+            self.table_check.finish()
+        self._present = e.sheet_present
         return e
+
+    _present = False  # the sheet present at the last prediction
 
     def on_rollers(self, driving: float) -> None:
         """The driving roller's surface speed (m/s) of the sample: the direction hint."""
