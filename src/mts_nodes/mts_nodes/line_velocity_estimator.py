@@ -310,7 +310,7 @@ class LineVelocityEstimator(SensorDriver):
         """The line table's check (the stage's table_check) on /diagnostics: ``line_table``;
         a mismatch once as a WARN and a logged warning, cleared by a sheet that matches."""
         stage = self.estimator_stage
-        if stage is None:
+        if stage is None or stage.table_check is None:
             return
         v = stage.table_check.verdict
         if v is self._table_seen:

@@ -34,12 +34,14 @@ from mts_core.estimation.tablecheck import TableCheck
 class EstimatorStage:
     """``est``: the estimator (kalman, counting or fused: mts_core.estimation.counting.make_estimator);
     ``direction_from_rollers``: take the direction hint from the driving roller (the node's
-    parameter of that name)."""
+    parameter of that name); ``check_table``: run the line table's check (off only where the
+    table is the simulated sheet's true one, which it cannot fail)."""
 
-    def __init__(self, est: Any, direction_from_rollers: bool = True) -> None:
+    def __init__(self, est: Any, direction_from_rollers: bool = True, check_table: bool = True) -> None:
         self.est = est
         self.direction_from_rollers = direction_from_rollers
-        self.table_check = TableCheck(est.config.table)
+        # None: not checked (the core loop on the plant's true line positions)
+        self.table_check = TableCheck(est.config.table) if check_table else None
         self._joined_before = 0  # the estimator's joined sheets before the current sheet
         self._sheet = 0
 
@@ -58,7 +60,7 @@ class EstimatorStage:
         when the estimator does not accept it."""
         est = self.est
         e: Estimate | None = est.on_edge(t, int(sensor), bool(rising))
-        if e is not None or est.present:  # every edge of a sheet, the ones a method drops too
+        if self.table_check is not None and (e is not None or est.present):  # every edge of a sheet
             if est.sheets != self._sheet:
                 self._sheet = est.sheets
                 self._joined_before = self._joined_seen
@@ -72,7 +74,7 @@ class EstimatorStage:
         """The state at ``t`` (s) from what the estimator holds (a sheet that has gone: the
         table check's verdict over all of it)."""
         e: Estimate = self.est.predict(t)
-        if self._present and not e.sheet_present:
+        if self._present and not e.sheet_present and self.table_check is not None:
             self.table_check.finish()
         self._present = e.sheet_present
         return e

@@ -39,6 +39,8 @@ from numpy.typing import NDArray
 from mts_core.estimation.lut import LineTable
 
 PENDING, MATCH, MISMATCH = "pending", "match", "mismatch"
+# the core loop given the plant's own line positions: nothing to check (it holds by construction)
+TRUE_TABLE = "true table"
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,8 @@ class TableVerdict:
     joined: bool = False
 
     def describe(self) -> str:
+        if self.verdict == TRUE_TABLE:
+            return "not checked: the estimator reads the simulated sheet's true line positions"
         if self.joined:
             return "not checked: the sheet was joined part-way (its line index unknown)"
         if self.lines == 0:

@@ -19,7 +19,7 @@ from typing import Any
 
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
 from mts_core.estimation.lut import LineTable
-from mts_core.estimation.tablecheck import TableVerdict
+from mts_core.estimation.tablecheck import TRUE_TABLE, TableVerdict
 
 
 @dataclass
@@ -102,7 +102,9 @@ def run_closed_loop(
             EstimatorConfig(table=table if table is not None else LineTable.from_pattern(plant.lines)),
             estimator,
             estimator_params,
-        )
+        ),
+        # the plant's own line positions cannot fail the table's check: it runs on a table given
+        check_table=table is not None,
     )
     logic = StepperLogic(geom)  # the driver's idle output (enabled, rate 0) for the first period
     logic.reset(0.0)
@@ -168,5 +170,5 @@ def run_closed_loop(
         run.sheet_speed.append(s.truth.sheet_velocity)
         run.estimated_speed.append(st.velocity)
         run.command.append(cmd)
-    run.line_table = stage.table_check.result()
+    run.line_table = stage.table_check.result() if stage.table_check else TableVerdict(TRUE_TABLE)
     return run
