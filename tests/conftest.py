@@ -47,6 +47,23 @@ def pytest_collection_modifyitems(config, items) -> None:
             item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=2))
 
 
+_RERUN_FAILURES: list[tuple[str, str]] = []  # (test, the end of its failure) of each first run that was rerun
+
+
+def pytest_runtest_logreport(report) -> None:
+    """Keep why a rerun test failed its first time (pytest-rerunfailures reports only its
+    name): the summary prints it, so a flake leaves its reason in CI's log."""
+    if getattr(report, "outcome", "") == "rerun":
+        text = getattr(report, "longreprtext", "") or str(report.longrepr)
+        _RERUN_FAILURES.append((report.nodeid, "\n".join(text.splitlines()[-25:])))
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    for nodeid, text in _RERUN_FAILURES:
+        terminalreporter.write_sep("-", f"first failure of the rerun {nodeid}")
+        terminalreporter.write_line(text)
+
+
 def pytest_sessionfinish(session, exitstatus) -> None:
     """This session's graph daemon (started by a listing of a test) ends with the session."""
     from mts_bringup.rostools import daemon
