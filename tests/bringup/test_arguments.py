@@ -126,6 +126,7 @@ def test_bag_export_of_a_topic_not_in_the_bag_exits_2_naming_it(tmp_path) -> Non
         ("mts envelope --esti", "--estimators"),
         ("mts launch --dry", "--dry-run"),
         ("mts demo --profile ", "testbed"),
+        ("mts identify record --for", "--forces"),
     ],
 )
 def test_tab_completion_reads_each_verbs_own_parser(tmp_path: Path, line: str, offered: str) -> None:

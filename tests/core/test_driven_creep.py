@@ -37,7 +37,7 @@ def test_on_the_steady_creep_is_learned_and_not_read_as_a_slow_sheet() -> None:
 
 
 def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:
-    """The creep learned is bounded (MAX_DRIVEN_CREEP): a driven roller at rest is far below
+    """A creep beyond MAX_DRIVEN_CREEP is not learned from: a driven roller at rest is far below
     target, which the law must still see."""
     ctl = Controller(ControllerConfig(controller="fuzzy4", target_speed=0.06, driven_creep_time=0.1))
     for i in range(2000):
@@ -45,6 +45,14 @@ def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:
         _, st = ctl.step(t, SheetSample(t, 0.06), RollerSample(t, 0.06, 0.0))
     assert ctl.driven_creep == 0.0  # no speed, nothing learned
     assert st.inputs[st.input_names.index("ed")] == pytest.approx(0.06)
+    # a driven roller slipping at half the sheet's speed (a creep of 50 %), or a sheet far below
+    # its target (stuck at a light nip): nothing learned, not even the bound
+    for sheet, driven in ((0.06, 0.03), (0.02, 0.019)):
+        ctl = Controller(ControllerConfig(controller="fuzzy4", target_speed=0.06, driven_creep_time=0.1))
+        for i in range(500):
+            t = 0.002 * i
+            ctl.step(t, SheetSample(t, sheet), RollerSample(t, 0.06, driven))
+        assert ctl.driven_creep == 0.0, (sheet, driven)
     assert ControllerConfig(driven_creep_time=-1.0).check() is not None
 
 

@@ -34,7 +34,7 @@ class _Est:
 
 def test_estimator_stage_feeds_the_edges_in_order_and_flags_a_sample_without_an_accepted_one() -> None:
     est = _Est()
-    stage = EstimatorStage(est)
+    stage = EstimatorStage(est, check_table=False)  # a stand-in without a line table
     e = stage.on_sample(1.0, [(0.9991, 0, True), (0.9995, 1, False)])
     assert est.edges == [0.9991, 0.9995] and e.t == 1.0 and e.extrapolated is False
     assert stage.on_sample(1.002, [(1.0011, 1, True)]).extrapolated is True  # only a refused edge

@@ -85,8 +85,9 @@ def test_a_uniform_table_does_not_match_an_irregular_sheet(tables: dict[int, Lin
     c = TableCheck(uniform)
     for te, sensor, rising in edges:
         c.on_edge(te, sensor, rising, sheet=1)
-    # the nominal table has no fingerprint to find: not a match, said as pending, not mismatch
-    assert c.finish().verdict != MATCH
+    # the nominal table has no fingerprint to find: neither match nor mismatch, and said so
+    v = c.finish()
+    assert c.uniform and v.verdict == PENDING and "uniform" in v.describe(), v
 
 
 def test_a_stick_slipping_sheet_is_left_pending_not_called_a_mismatch() -> None:
@@ -105,6 +106,8 @@ def test_a_slipped_count_shows_as_the_match_at_another_line_offset(tables: dict[
     dropped = [e for i, e in enumerate(edges) if i > first_fall[e[1]]]
     v = check(dropped, own).verdict
     assert abs(v.lag) == 1 and v.best_r > 0.9 > v.r, v
+    # the table is the sheet's: a match, the slipped count said, no advice to recalibrate
+    assert v.verdict == MATCH and "a count slipped" in v.describe() and "calibrate" not in v.describe()
 
 
 def test_the_stage_checks_the_table_of_every_method_and_forgets_a_joined_sheet(
@@ -138,4 +141,42 @@ def test_bad_edges_are_ignored() -> None:
     c.on_edge(0.1, 7, True, sheet=1)
     for te, sensor, rising in edges:
         c.on_edge(te, sensor, rising, sheet=1)
+    assert c.finish().verdict == MATCH
+
+
+@pytest.mark.parametrize("speed", [0.06, 0.15])
+def test_a_pause_in_the_middle_of_the_sheet_does_not_blind_the_check(
+    tables: dict[int, LineTable], speed: float
+) -> None:
+    """The sheet stops for 0.2 s half-way (stick-slip at a light nip, a paused drive): one
+    interval a hundred times its neighbours is left out, not read as the spread."""
+    edges, own = sheet_edges(0, speed, "testbed")
+    half = edges[len(edges) // 2][0]
+    paused = [(te + (0.2 if te > half else 0.0), s, r) for te, s, r in edges]
+    assert check(paused, own).verdict.verdict == MATCH
+    assert check(paused, tables[4]).verdict.verdict == MISMATCH
+
+
+def test_a_table_calibrated_from_a_run_matches_its_sheet() -> None:
+    """The table a lab makes (mts calibrate lut: a constant-speed run's edges,
+    table_from_edges) is the sheet's: it matches; another sheet's run does not."""
+    from mts_core.estimation.calibration import table_from_edges
+    from mts_core.simulation.calibration_run import simulate_run
+
+    tables = {}
+    for seed in (0, 4):
+        cal_edges, truth = simulate_run(0.06, seed)
+        tables[seed] = table_from_edges(cal_edges, float(truth.leading[-1] - truth.leading[0]), sensor=0)
+    edges, _ = sheet_edges(0, 0.09, "testbed")
+    assert check(edges, tables[0]).verdict.verdict == MATCH
+    assert check(edges, tables[4]).verdict.verdict == MISMATCH
+
+
+def test_an_edge_stamped_before_its_sensors_last_is_ignored(tables: dict[int, LineTable]) -> None:
+    edges, own = sheet_edges(0, 0.06, "testbed")
+    c = TableCheck(own)
+    for i, (te, sensor, rising) in enumerate(edges):
+        c.on_edge(te, sensor, rising, sheet=1)
+        if i % 50 == 25:
+            c.on_edge(te - 0.5, sensor, not rising, sheet=1)  # a backwards stamp: the estimator drops it
     assert c.finish().verdict == MATCH

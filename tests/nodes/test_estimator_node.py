@@ -342,3 +342,33 @@ def test_fused_answers_each_sample_once_though_an_encoder_angle_is_not_finite(tm
         rclpy.shutdown()
     assert len(got) == n, f"{len(got)} states for {n} samples"
     assert got == pytest.approx([(k + 1) * period for k in range(n)], abs=1e-9)  # each once, in order
+
+
+def test_the_nodes_level_comes_from_all_its_conditions_at_once() -> None:
+    """One condition's end does not clear another's report: a table that does not match the
+    sheet stays a WARN after a joined sheet has gone, and no table at all is a WARN once
+    everything else is fine (line_velocity_estimator._status)."""
+    import rclpy
+    from mts_nodes.framework import OK, WARN
+    from mts_nodes.line_velocity_estimator import LineVelocityEstimator
+
+    rclpy.init()
+    try:
+        n = LineVelocityEstimator()
+        n._nominal, n._joined_open, n._table_warned = False, True, True
+        n._table_text = "line table t.csv does not match the sheet"
+        n._status()
+        assert (n.diag.level, n.diag.message) == (WARN, n._table_text)
+        n._joined_open = False  # the joined sheet has gone: the mismatch is still reported
+        n._status()
+        assert (n.diag.level, n.diag.message) == (WARN, n._table_text)
+        n._table_warned = False
+        n._nominal = True
+        n._status()
+        assert (n.diag.level, n.diag.message) == (WARN, "no look-up table: nominal pitch")
+        n._nominal = False
+        n._status()
+        assert n.diag.level == OK
+        n.destroy_node()
+    finally:
+        rclpy.shutdown()

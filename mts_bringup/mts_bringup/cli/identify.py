@@ -88,6 +88,16 @@ def fit_main(argv: list[str]) -> int:
     return guarded("identify fit", lambda: identify_fit.run(ns))
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """Both subcommands' options under one parser (what tab completion reads; each
+    subcommand parses its own command line)."""
+    p = argparse.ArgumentParser(prog="mts identify")
+    sub = p.add_subparsers(dest="verb")
+    sub.add_parser("record", parents=[record_parser()], add_help=False)
+    sub.add_parser("fit", parents=[fit_parser()], add_help=False)
+    return p
+
+
 # -- dispatch ------------------------------------------------------------------------------
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):

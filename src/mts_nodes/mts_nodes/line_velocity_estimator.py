@@ -125,6 +125,8 @@ class LineVelocityEstimator(SensorDriver):
         self._joined_open = False
         self._table_seen: Any = None  # the table check's verdict last reported
         self._table_warned = False  # a mismatch is reported (WARN) until a sheet matches
+        self._table_text = ""
+        self._table_mismatches = 0  # those of the cores replaced
         # the sim path's pairing of a sample's edges with the encoders before it (method fused)
         self._edges_t = -float("inf")  # s, the last sample answered
         self._encoder_t = -float("inf")  # s, the latest encoder sample read
@@ -147,6 +149,8 @@ class LineVelocityEstimator(SensorDriver):
         self._reset_pairing()
         table, source = self._load_table(p["lut_file"], p["line_thickness"])
         self._nominal = not p["lut_file"]
+        # a table loaded again: its check starts over
+        self._table_warned, self._table_seen, self._table_mismatches = False, None, 0
         self.est = self._make(self._config(table, p.values), p.values)
         if p["backend"] == "gpio":
             from mts_core.estimation.gpio import GpioEdgeSource
@@ -165,7 +169,22 @@ class LineVelocityEstimator(SensorDriver):
         """sim/line_edges (sim) or the GPIO reader's timer at ``rate`` (gpio), and the rollers."""
         self._rollers = self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers,
                                                  SAMPLE_QOS)  # fmt: skip
-        if self._nominal:
+        self._status()
+
+    def _status(self) -> None:
+        """The node's level and message from its conditions, the worst first: the GPIO
+        reader stopped (ERROR); the table does not match the sheet, a sheet joined part-way,
+        no table (WARN); else OK. One place, so that one condition's end does not clear
+        another's report."""
+        gpio_error = self.gpio.error if self.gpio is not None else None
+        if gpio_error is not None:
+            self.diag.set(ERROR, f"GPIO reader stopped: {gpio_error}")
+        elif self._table_warned:
+            self.diag.set(WARN, self._table_text)
+        elif self._joined_open:
+            self.diag.set(WARN, "joined a sheet already under the sensors: line index unknown, "
+                                "quality 0.1 until the next sheet")  # fmt: skip
+        elif self._nominal:
             self.diag.set(WARN, "no look-up table: nominal pitch")
         else:
             self.diag.set(OK, "ok")
@@ -282,6 +301,10 @@ class LineVelocityEstimator(SensorDriver):
         self._reset_pairing()
         self._joined_total += self._joined_seen
         self._joined_seen = 0
+        check = self.estimator_stage.table_check if self.estimator_stage is not None else None
+        if check is not None:
+            self._table_mismatches += check.mismatches + (check.verdict.verdict == MISMATCH)
+        self._table_seen = None
         self.est = est
         self._reported = {}
 
@@ -296,12 +319,11 @@ class LineVelocityEstimator(SensorDriver):
         self.diag.kv["sheet_present"] = self.est.present
         joined = getattr(self.est, "joined_sheets", 0)
         if joined > self._joined_seen:
-            self.diag.set(WARN, "joined a sheet already under the sensors: line index unknown, "
-                                "quality 0.1 until the next sheet")  # fmt: skip
             self._joined_open = True
+            self._status()
         elif self._joined_open and not self.est.present:
-            self.diag.set(OK, "ok")
             self._joined_open = False
+            self._status()
         self._joined_seen = joined
         self.diag.kv["joined_sheets"] = self._joined_total + joined
         self._report_table()
@@ -312,20 +334,24 @@ class LineVelocityEstimator(SensorDriver):
         stage = self.estimator_stage
         if stage is None or stage.table_check is None:
             return
-        v = stage.table_check.verdict
+        check = stage.table_check
+        v = check.verdict
         if v is self._table_seen:
             return
         self._table_seen = v
-        self.diag.kv["line_table"] = v.describe()
-        self.diag.kv["line_table_mismatches"] = stage.table_check.mismatches + (v.verdict == MISMATCH)
+        self.diag.kv["line_table"] = v.describe()  # this sheet's
+        self.diag.kv["line_table_run"] = check.summary().describe()  # every sheet's: a mismatch stays
+        self.diag.kv["line_table_mismatches"] = (
+            self._table_mismatches + check.mismatches + (v.verdict == MISMATCH)
+        )
         if v.verdict == MISMATCH and not self._table_warned:
             self._table_warned = True
-            text = f"line table {self.diag.kv.get('lut', '')} {v.describe()}"
-            self.get_logger().warning(text)
-            self.diag.set(WARN, text)
+            self._table_text = f"line table {self.diag.kv.get('lut', '')} {v.describe()}"
+            self.get_logger().warning(self._table_text)
+            self._status()
         elif v.verdict == MATCH and self._table_warned:
             self._table_warned = False
-            self.diag.set(OK, "ok")
+            self._status()
 
     def _on_sim(self, msg: LineEdgeArray) -> None:
         t_k = stamp_to_sec(msg.header.stamp)
@@ -372,10 +398,8 @@ class LineVelocityEstimator(SensorDriver):
             self._take_rollers(self._held.pop(0))
 
     def _on_poll(self) -> None:
-        if self.gpio.error is not None:
-            self.diag.set(ERROR, f"GPIO reader stopped: {self.gpio.error}")
-        elif self.diag.level == ERROR:
-            self.diag.set(OK, "ok")
+        if self.gpio.error is not None or self.diag.level == ERROR:
+            self._status()
         lost = self.gpio.state.lost - self._reported.get("_gpio_lost", 0)
         if lost > 0:
             self.diag.count("kernel_buffer_overflow", lost)

@@ -85,8 +85,8 @@ class Run:
     # lockstep steps the plant took without the loop's answer (its last /diagnostics report;
     # None: the bag holds none). A run with stalls is not the deterministic run it claims.
     lockstep_stalls: int | None = None
-    # the estimator's check of its line table against the sheet (its last /diagnostics
-    # report of ``line_table``; None: the bag holds none)
+    # the estimator's check of its line table against the sheets of the run (its last
+    # /diagnostics report of ``line_table_run``; None: the bag holds none)
     line_table: str | None = None
 
     def __getitem__(self, key: str) -> Series:
@@ -124,7 +124,9 @@ def load_run(bag: Path, namespace: str | None = None) -> Run:
                 elif st.name.endswith("/line_velocity_estimator") and (
                     ns is None or st.name == f"{ns}/line_velocity_estimator"
                 ):
-                    line_table = next((kv.value for kv in st.values if kv.key == "line_table"), line_table)
+                    # every sheet's verdict (a mismatch stays), else this sheet's (older nodes)
+                    kvs = {kv.key: kv.value for kv in st.values}
+                    line_table = kvs.get("line_table_run", kvs.get("line_table", line_table))
             continue
         if ns is None:
             for _key, rel in TOPICS.items():

@@ -104,7 +104,8 @@ class Controller:
                     self.invalid_inputs += 1
         self._driven_prev = (rollers.t, rollers.driven)
 
-    # the creep learned is bounded: a stalled or slipping driven roller is not its creep
+    # a sample beyond this creep is not learned from: a stalled or slipping driven roller is
+    # not its creep (nor is a sheet below half its target: stuck, or starting)
     MAX_DRIVEN_CREEP = 0.3
 
     def _driven_error(self, target: float, v_sheet: float, rollers: RollersLike | None, dt: float) -> float:
@@ -117,9 +118,10 @@ class Controller:
         tau = self.config.driven_creep_time
         if tau <= 0.0:
             return target - rollers.driven
-        if v_sheet > 0.0 and rollers.driven > 0.0:
-            c = max(-self.MAX_DRIVEN_CREEP, min(self.MAX_DRIVEN_CREEP, 1.0 - rollers.driven / v_sheet))
-            self.driven_creep += dt / (tau + dt) * (c - self.driven_creep)
+        if v_sheet > 0.5 * target and rollers.driven > 0.0:  # not a sheet stuck or stopping
+            c = 1.0 - rollers.driven / v_sheet
+            if abs(c) <= self.MAX_DRIVEN_CREEP:  # beyond: a stall or a slip, not the creep
+                self.driven_creep += dt / (tau + dt) * (c - self.driven_creep)
         return target - rollers.driven / (1.0 - self.driven_creep)
 
     def _tracking_gap(self, t: float, rollers: RollersLike | None) -> float:

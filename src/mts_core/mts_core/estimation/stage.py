@@ -62,21 +62,21 @@ class EstimatorStage:
         e: Estimate | None = est.on_edge(t, int(sensor), bool(rising))
         if self.table_check is not None and (e is not None or est.present):  # every edge of a sheet
             if est.sheets != self._sheet:
+                # a new sheet (no method decides a join on a sheet's first edge: a join the
+                # estimator counted after the last sheet's last edge was that sheet's)
                 self._sheet = est.sheets
-                self._joined_before = self._joined_seen
-            self._joined_seen = est.joined_sheets
+                self._joined_before = est.joined_sheets
             self.table_check.on_edge(t, sensor, rising, est.sheets, est.joined_sheets > self._joined_before)
         return e
-
-    _joined_seen = 0  # the estimator's joined sheets at the last edge
 
     def predict(self, t: float) -> Estimate:
         """The state at ``t`` (s) from what the estimator holds (a sheet that has gone: the
         table check's verdict over all of it)."""
         e: Estimate = self.est.predict(t)
-        if self._present and not e.sheet_present and self.table_check is not None:
-            self.table_check.finish()
-        self._present = e.sheet_present
+        if self.table_check is not None:
+            if self._present and not e.sheet_present:
+                self.table_check.finish()
+            self._present = e.sheet_present
         return e
 
     _present = False  # the sheet present at the last prediction

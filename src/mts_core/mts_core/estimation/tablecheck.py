@@ -45,15 +45,20 @@ TRUE_TABLE = "true table"
 
 @dataclass(frozen=True)
 class TableCheckConfig:
-    """``min_lines``: intervals before any verdict; ``neighbours``: k, the half-width of the
-    local mean each interval is divided by; ``z``: the verdict's margin in standard errors;
+    """``min_lines``: intervals before any verdict, ``mismatch_lines`` before a mismatch (a
+    table noisier than the printing reads low at first); ``neighbours``: k, the half-width of
+    the local median each interval is divided by; ``outlier``: a normalised interval beyond
+    this (an interval twice its neighbours' or more: a pause, a stall; the 1 kHz DAQ's
+    quantisation at 200 mm/s is 0.33) is left out; ``z``: the verdict's margin in standard errors;
     ``z_zero``: a mismatch also needs ``r`` within this many standard errors of 0;
     ``max_lag``: the line offsets the match is also looked for at (a slipped count);
     ``every``: lines of sensor 0 between two evaluations until the verdict is decided (then
     once more at the sheet's end)."""
 
     min_lines: int = 40
+    mismatch_lines: int = 150
     neighbours: int = 4
+    outlier: float = 1.0
     z: float = 3.0
     z_zero: float = 2.0
     max_lag: int = 2
@@ -93,28 +98,37 @@ class TableVerdict:
         if self.expected == 0.0:
             return "not checked: the table's spacing is uniform (no fingerprint to compare)"
         fig = f"r {self.r:.2f} (the sheet's own table: {self.expected:.2f}) over {self.lines} lines"
-        if self.lag and self.best_r >= self.expected / 2.0 > self.r:
-            fig += f"; best at an offset of {self.lag:+d} lines, r {self.best_r:.2f} (a count slipped)"
+        slipped = self.lag != 0 and self.best_r >= self.expected / 2.0 > self.r
+        if slipped:
+            fig += f"; at an offset of {self.lag:+d} lines r {self.best_r:.2f}: a count slipped"
         if self.verdict == MATCH:
             return f"matches the sheet: {fig}"
         if self.verdict == MISMATCH:
             return (
-                f"does not match the sheet: its spacing correlates {fig}; velocities through it "
-                "carry the other sheet's printing error (calibrate this sheet's table: mts calibrate lut)"
+                f"does not match the sheet: its spacing does not carry this sheet's fingerprint, {fig}; "
+                "it is another sheet's table, or one noisier than the printing: velocities through it "
+                "are off by its position errors (a table of this sheet: mts calibrate lut)"
             )
         return f"pending: {fig}"
 
 
-def normalised(d: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-    """Each of ``d`` divided by the mean of its finite neighbours within k (2k + 1 of them
-    inside, fewer at the ends), minus 1; nan where ``d`` is."""
-    ker = np.ones(2 * k + 1)
-    ok = np.isfinite(d)
-    total = np.convolve(np.where(ok, d, 0.0), ker, mode="same")
-    count = np.convolve(ok.astype(np.float64), ker, mode="same")
+def normalised(d: NDArray[np.float64], k: int, limit: float = math.inf) -> NDArray[np.float64]:
+    """Each of ``d`` divided by the median of its finite neighbours within k (2k + 1 of them
+    inside, fewer at the ends), minus 1; nan where ``d`` is, and where the result is beyond
+    ``limit`` (a pause or a stall of the sheet: one such interval must neither set its
+    neighbours' reference, which the median keeps it from, nor the spread)."""
+    n = d.size
+    if n == 0:
+        return d.copy()
+    padded = np.concatenate([np.full(k, np.nan), d, np.full(k, np.nan)])
+    # the median of each window's finite values (the lower one of an even count): sorted, nan last
+    ranked = np.sort(np.lib.stride_tricks.sliding_window_view(padded, 2 * k + 1), axis=1)
+    count = np.isfinite(ranked).sum(axis=1)
+    ref = ranked[np.arange(n), np.maximum(count - 1, 0) // 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = d * count / total - 1.0
-    return np.where(ok, out, np.nan)
+        out = d / ref - 1.0
+    out[~np.isfinite(out) | (np.abs(out) > limit)] = np.nan
+    return out
 
 
 class TableCheck:
@@ -125,6 +139,8 @@ class TableCheck:
         self.config = config or TableCheckConfig()
         self.table = table
         self._spacing = normalised(np.diff(table.leading), self.config.neighbours)
+        # a table of uniform pitch has no fingerprint (its spacing varies in the 15th digit)
+        self.uniform = not float(np.nanstd(self._spacing)) > 1e-9
         self.verdict = TableVerdict()
         self.sheets_checked = 0  # sheets whose verdict was match or mismatch
         self.mismatches = 0  # sheets whose verdict was mismatch
@@ -137,6 +153,7 @@ class TableCheck:
         # per sensor: line index of the last rising edge (-1: none), the edge times per line
         self._line = [-1, -1]
         self._last_rising: list[bool | None] = [None, None]  # the polarity of the last edge, per sensor
+        self._last_t = [-math.inf, -math.inf]  # s, the last edge's time, per sensor
         self._times: list[list[list[float]]] = [[[], []], [[], []]]  # [sensor][falling?][line]
         self._next_eval = self.config.min_lines
         self._joined = False
@@ -156,6 +173,9 @@ class TableCheck:
             self.verdict = TableVerdict(sheet=sheet, joined=True)
         if self._joined or sensor not in (0, 1) or not math.isfinite(t) or sheet <= 0:
             return
+        if t < self._last_t[sensor]:
+            return  # a stamp before this sensor's last (the estimator drops it too)
+        self._last_t[sensor] = t
         # the line of this edge, counted as a counter on the output does: a switch of the
         # polarity it had last time was missed (an edge the estimator dropped, a pulse the
         # DAQ did not see), so two rising edges are two lines, and so are two falling ones
@@ -179,10 +199,16 @@ class TableCheck:
         return self.verdict
 
     def result(self) -> TableVerdict:
-        """The check over every sheet so far: the first mismatch if any sheet gave one, else
-        the current sheet's verdict once decided, else the last sheet that matched (else
-        pending)."""
-        current = self.finish()
+        """The check over every sheet so far, the current one evaluated to its last edge:
+        :meth:`summary`."""
+        self.finish()
+        return self.summary()
+
+    def summary(self) -> TableVerdict:
+        """The check over every sheet so far, as it stands: the first mismatch if any sheet
+        gave one, else the current sheet's verdict once decided, else the last sheet that
+        matched (else the current sheet's, pending)."""
+        current = self.verdict
         if self.first_mismatch is not None:
             return self.first_mismatch
         if current.verdict != PENDING or self.last_match is None:
@@ -217,17 +243,23 @@ class TableCheck:
         if 0 not in corr:
             return
         r, n = corr[0]
+        if self.uniform:
+            self.verdict = TableVerdict(PENDING, r, 0.0, n, 0, r, self._sheet)
+            return
         ok = np.isfinite(m)
         sd_meas = float(np.std(m[ok]))
         sd_table = float(np.nanstd(self._spacing[:n_all][ok]))
-        expected = min(1.0, sd_table / sd_meas) if sd_meas > 0.0 else math.nan
+        # what the sheet's own table would give: the smaller spread over the larger (the
+        # measured spacing is the printing plus timing noise; a measured table carries noise
+        # of its own)
+        expected = min(sd_table, sd_meas) / max(sd_table, sd_meas) if sd_meas > 0.0 else math.nan
         lag, (best, _) = max(corr.items(), key=lambda kv: kv[1][0])
         verdict = self.verdict.verdict
         if verdict == PENDING and math.isfinite(expected) and expected / 2.0 >= cfg.z / math.sqrt(n):
-            if r >= expected / 2.0:
-                verdict = MATCH
-            elif r < min(expected / 2.0, cfg.z_zero / math.sqrt(n)):
-                verdict = MISMATCH  # r indistinguishable from no correlation at all
+            if best >= expected / 2.0:
+                verdict = MATCH  # at lag 0, or at another: the count slipped, the table is right
+            elif n >= cfg.mismatch_lines and r < cfg.z_zero / math.sqrt(n):
+                verdict = MISMATCH  # no correlation at all, at no offset
         decided = verdict != self.verdict.verdict
         self.verdict = TableVerdict(verdict, r, expected, n, lag, best, self._sheet)
         if decided and verdict == MISMATCH and self.first_mismatch is None:
@@ -242,7 +274,8 @@ class TableCheck:
         for sensor in self._times:
             for times in sensor:
                 if len(times) > 2 * k + 2:
-                    rows.append(normalised(np.diff(np.asarray(times, dtype=np.float64)), k))
+                    d = np.diff(np.asarray(times, dtype=np.float64))
+                    rows.append(normalised(d, k, self.config.outlier))
         if not rows:
             return np.empty(0)
         n = max(r.size for r in rows)
