@@ -8,14 +8,13 @@ from pathlib import Path
 
 from mts_core.bag.reader import BagError
 
+from mts_bringup.cli.options import verb_parser
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import analyze
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts analyze", description=analyze.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts analyze", analyze.__doc__)
     p.add_argument("bag", type=Path, help="a rosbag2 MCAP bag directory or .mcap file")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: the bag's parent)")
     p.add_argument(

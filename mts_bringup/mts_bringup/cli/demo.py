@@ -8,15 +8,19 @@ from pathlib import Path
 
 from mts_core.control import CONTROLLERS
 
-from mts_bringup.cli.options import add_overwrite_option, add_plant_options, add_run_arguments, parse_args
+from mts_bringup.cli.options import (
+    add_overwrite_option,
+    add_plant_options,
+    add_run_arguments,
+    parse_args,
+    verb_parser,
+)
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import demo
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts demo", description=demo.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts demo", demo.__doc__)
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-demo)")
     p.add_argument(
         "--controller",

@@ -17,6 +17,7 @@ from mts_bringup.cli.options import (
     number_list,
     parse_args,
     seed_list,
+    verb_parser,
 )
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import envelope
@@ -25,11 +26,7 @@ from mts_bringup.experiments.options import FORCE_RANGE, TARGET_SPEED_RANGE
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts envelope",
-        description=envelope.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = verb_parser("mts envelope", envelope.__doc__)
     p.add_argument("--controllers", type=controller_list, default="fuzzy2,fuzzy4",
                    help="controllers, comma-separated (default fuzzy2,fuzzy4)")  # fmt: skip
     p.add_argument("--estimators", type=estimator_list, default="fused,counting",

@@ -7,7 +7,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mts_bringup.cli.options import add_overwrite_option, add_plant_options, number, number_list, parse_args
+from mts_bringup.cli.options import (
+    add_overwrite_option,
+    add_plant_options,
+    number,
+    number_list,
+    parse_args,
+    verb_parser,
+)
 from mts_bringup.errors import guarded, refused
 from mts_bringup.experiments import identify, identify_fit
 from mts_bringup.experiments.options import SEED_RANGE
@@ -16,8 +23,7 @@ from mts_bringup.experiments.options import SEED_RANGE
 def record_parser() -> argparse.ArgumentParser:
     from mts_core.identification.protocol import DEFAULT_FORCES, DEFAULT_SPEEDS
 
-    p = argparse.ArgumentParser(prog="mts identify record", description=identify.__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = verb_parser("mts identify record", identify.__doc__)
     p.add_argument(
         "--out", type=Path, default=None, help="output directory (default runs/<timestamp>-identify)"
     )
@@ -57,8 +63,7 @@ def record(argv: list[str]) -> int:
 
 
 def fit_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="mts identify fit", description=identify_fit.__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = verb_parser("mts identify fit", identify_fit.__doc__)
     p.add_argument(
         "inputs",
         nargs="+",

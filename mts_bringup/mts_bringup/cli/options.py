@@ -27,6 +27,14 @@ from mts_bringup.experiments.options import (
 )
 
 
+def verb_parser(prog: str, description: str | None) -> argparse.ArgumentParser:
+    """The parser of a verb: ``prog`` (``mts step``) and its description as written (the
+    docstring of the module that runs it), kept as laid out."""
+    return argparse.ArgumentParser(
+        prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+
+
 def number(what: str, lo: float, hi: float, integer: bool = False) -> Callable[[str], Any]:
     """An argparse ``type``: a finite number (an integer if ``integer``) in [lo, hi]. A bad
     value is refused by argparse before anything starts: the reason on stderr, exit 2."""

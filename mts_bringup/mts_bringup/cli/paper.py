@@ -6,15 +6,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mts_bringup.cli.options import add_overwrite_option, add_plant_options, parse_args
+from mts_bringup.cli.options import add_overwrite_option, add_plant_options, parse_args, verb_parser
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import paper
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts paper", description=paper.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts paper", paper.__doc__)
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<timestamp>-paper)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     add_overwrite_option(p)

@@ -7,15 +7,20 @@ import argparse
 
 from mts_core.control import CONTROLLERS
 
-from mts_bringup.cli.options import add_set_options, add_verify_option, controller_list, number, parse_args
+from mts_bringup.cli.options import (
+    add_set_options,
+    add_verify_option,
+    controller_list,
+    number,
+    parse_args,
+    verb_parser,
+)
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import robust
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts robust", description=robust.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts robust", robust.__doc__)
     p.add_argument(
         "--controller",
         type=controller_list,

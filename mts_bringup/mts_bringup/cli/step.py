@@ -9,15 +9,19 @@ from pathlib import Path
 from mts_core.control import CONTROLLERS
 from mts_core.scenarios import SCENARIOS
 
-from mts_bringup.cli.options import add_overwrite_option, add_plant_options, add_run_arguments, parse_args
+from mts_bringup.cli.options import (
+    add_overwrite_option,
+    add_plant_options,
+    add_run_arguments,
+    parse_args,
+    verb_parser,
+)
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import step
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts step", description=step.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts step", step.__doc__)
     p.add_argument(
         "--controller", default="fuzzy4", choices=CONTROLLERS, help="one controller (default fuzzy4)"
     )

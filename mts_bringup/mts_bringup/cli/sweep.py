@@ -14,6 +14,7 @@ from mts_bringup.cli.options import (
     number,
     number_list,
     parse_args,
+    verb_parser,
 )
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import sweep
@@ -21,9 +22,7 @@ from mts_bringup.experiments.options import SEED_RANGE
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts sweep", description=sweep.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts sweep", sweep.__doc__)
     p.add_argument(
         "--forces",
         type=number_list("forces (N)", 0.0, 20.0),

@@ -5,16 +5,14 @@ from __future__ import annotations
 
 import argparse
 
-from mts_bringup.cli.options import add_set_options, add_verify_option, number, parse_args
+from mts_bringup.cli.options import add_set_options, add_verify_option, number, parse_args, verb_parser
 from mts_bringup.errors import guarded
 from mts_bringup.experiments import tune
 from mts_bringup.experiments.tune import OBJECTIVES, TUNABLE
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="mts tune", description=tune.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = verb_parser("mts tune", tune.__doc__)
     p.add_argument("--controller", required=True, choices=TUNABLE, help="the law to tune")
     p.add_argument(
         "--objective", default="p95_rms", choices=list(OBJECTIVES), help="what is minimised (default p95_rms)"
