@@ -329,8 +329,9 @@ class LineVelocityEstimator(SensorDriver):
         self._report_table()
 
     def _report_table(self) -> None:
-        """The line table's check (the stage's table_check) on /diagnostics: ``line_table``;
-        a mismatch once as a WARN and a logged warning, cleared by a sheet that matches."""
+        """The line table's check (the stage's table_check) on /diagnostics, at once when its
+        verdict changes (a few times a sheet): ``line_table``; a mismatch once as a WARN and a
+        logged warning, cleared by a sheet that matches."""
         stage = self.estimator_stage
         if stage is None or stage.table_check is None:
             return
@@ -352,6 +353,9 @@ class LineVelocityEstimator(SensorDriver):
         elif v.verdict == MATCH and self._table_warned:
             self._table_warned = False
             self._status()
+        # published now, not at the next period: a lockstep run is over in a few wall seconds,
+        # and its bag (the run's summary) must hold the verdict the sheet gave
+        self.diag.publish()
 
     def _on_sim(self, msg: LineEdgeArray) -> None:
         t_k = stamp_to_sec(msg.header.stamp)
