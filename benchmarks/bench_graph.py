@@ -3,7 +3,9 @@ default real-time layout, what `mts launch rig` starts (a process per node, the 
 loop's processes and the recorder under SCHED_FIFO where the OS permits; `mts launch sim
 realtime:=true` on the simulated plant), five runs and the worst;
 ``--layout all`` adds the control loop composed (compose:=true) and a process per node under
-the normal scheduler (realtime:=false), and lockstep. The recorder is never composed.
+the normal scheduler (realtime:=false), and lockstep (``--layout lockstep`` alone: at 200 and
+500 Hz, composed and a process per node, with each process's CPU per sample and the node
+that takes the most). The recorder is never composed.
 
 1. Real time, 500 Hz control, recorder running: the latency from a plant device sample
    (its header stamp, taken when the plant publishes it) to the stepper output that answers
@@ -111,7 +113,10 @@ def latency(seconds: float, record: bool, layout: dict[str, str], rate: float = 
     }
 
 
-def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
+def lockstep_rtf(seconds: float, period: float, compose: bool) -> tuple[float, dict[str, float]]:
+    """Lockstep at ``period``: simulated seconds per wall second, and each process's CPU per
+    simulated sample (us) over the same window (a process per node: which node bounds the
+    loop; composed: the container's sum)."""
     from mts_nodes.framework import SAMPLE_QOS, stamp_to_sec
     from rosgraph_msgs.msg import Clock
 
@@ -135,14 +140,21 @@ def lockstep_rtf(seconds: float, period: float, compose: bool) -> float:
             runner.node.create_subscription(Clock, "/clock", on_clock, SAMPLE_QOS)
             end = time.monotonic() + 3.0
             runner.run(lambda: time.monotonic() > end or sim[0] > 0.05)
+            from tests.graph import cpu_seconds
+
+            procs = [p for p in runner.procs if p.pid]
+            c0 = {p.spec.name: cpu_seconds(p.pid) for p in procs}
             s0, w0 = sim[0], time.monotonic()
             end = w0 + seconds
             runner.run(lambda: time.monotonic() > end)
             s1, w1 = sim[0], time.monotonic()
+            c1 = {p.spec.name: cpu_seconds(p.pid) for p in procs}
         finally:
             runner.shutdown()
             log.close()
-    return (s1 - s0) / (w1 - w0)
+    samples = max((s1 - s0) / period, 1.0)
+    per_sample = {name: 1e6 * (c1[name] - c0[name]) / samples for name in c0}
+    return (s1 - s0) / (w1 - w0), per_sample
 
 
 def describe(lat: dict[str, Any]) -> str:
@@ -160,7 +172,7 @@ def main() -> None:
                    help="real-time loop rate, Hz (default 500; issue 29 asks 1000 with p99 <= 1 ms)")  # fmt: skip
     p.add_argument(
         "--layout",
-        choices=["default", "all", *[k for k in LAYOUTS if k != "default"]],
+        choices=["default", "all", "lockstep", *[k for k in LAYOUTS if k != "default"]],
         default="default",
         help="what to measure (default: the default real-time layout only)",
     )
@@ -194,11 +206,20 @@ def main() -> None:
             f"{name}: real time {ns.rate:g} Hz, recorder on: {describe(lat) if lat else 'no loop latency'}",
             flush=True,
         )
-    if ns.layout == "all":
-        for compose in (True, False):
-            rtf = lockstep_rtf(ns.seconds, 0.005, compose=compose)
-            name = "composed (the lockstep default)" if compose else "a process per node"
-            print(f"lockstep 200 Hz, {name}: real-time factor {rtf:.2f}x (goal >= 5x)", flush=True)
+    if ns.layout in ("all", "lockstep"):
+        # 200 Hz (the goal's rate) and 500 Hz (the demo's); a process per node says which
+        # node bounds the lockstep loop (the most CPU per sample), composed what it sums to
+        for period in (0.005, 0.002):
+            for compose in (True, False):
+                rtf, cpu = lockstep_rtf(ns.seconds, period, compose=compose)
+                name = "composed (the lockstep default)" if compose else "a process per node"
+                each = ", ".join(f"{k} {v:.0f}" for k, v in sorted(cpu.items(), key=lambda kv: -kv[1]))
+                print(f"lockstep {1.0 / period:.0f} Hz, {name}: real-time factor {rtf:.2f}x (goal >= 5x at "
+                      f"200 Hz); CPU per sample, us: {each}", flush=True)  # fmt: skip
+                if not compose:
+                    slow = max((k for k in cpu if k != "bag_recorder"), key=lambda k: cpu[k])
+                    print(f"  the slowest node: {slow}, {cpu[slow]:.0f} us of CPU a sample (the loop's "
+                          f"{sum(v for k, v in cpu.items() if k != 'bag_recorder'):.0f})", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
