@@ -32,8 +32,12 @@ channel's (counting or kalman, ``slow_channel``); without encoder samples (none 
 seconds) the estimate is the line channel's own.
 
 Why not the driving roller: it is the motor's, and the sheet slips on it by the very creep the
-controller must correct; the driven roller's creep is that of a bearing's drag only (about
-0.1 % here against 2-10 % on the driving side), and it is followed by ``a``.
+controller must correct; the driven roller's creep is that of its drag only (its bearing's, and
+on the test-bed its encoder's): open loop at 60 mm/s, 1.4 % at 0.7 N and 2.1 % at 0.3 N on the
+ideal plant, 3.8 % and 5.8 % on the test-bed, against 3.0-8.4 % on the driving side; it is
+followed by ``a``. (The scale's prior, ``scale_prior`` 1 %, is narrower than that creep: a
+first sheet's scale is its edges'. A wider prior was measured and did not help the envelope:
+docs/estimator.md.)
 
 The design's figures (fuzzy2 and fuzzy4 unchanged, test-bed profile) are in docs/estimator.md.
 """
