@@ -303,7 +303,7 @@ class LineVelocityEstimator(SensorDriver):
         self._joined_seen = 0
         check = self.estimator_stage.table_check if self.estimator_stage is not None else None
         if check is not None:
-            self._table_mismatches += check.mismatches + (check.verdict.verdict == MISMATCH)
+            self._table_mismatches += check.mismatches
         self._table_seen = None
         self.est = est
         self._reported = {}
@@ -342,9 +342,7 @@ class LineVelocityEstimator(SensorDriver):
         self._table_seen = v
         self.diag.kv["line_table"] = v.describe()  # this sheet's
         self.diag.kv["line_table_run"] = check.summary().describe()  # every sheet's: a mismatch stays
-        self.diag.kv["line_table_mismatches"] = (
-            self._table_mismatches + check.mismatches + (v.verdict == MISMATCH)
-        )
+        self.diag.kv["line_table_mismatches"] = self._table_mismatches + check.mismatches
         if v.verdict == MISMATCH and not self._table_warned:
             self._table_warned = True
             self._table_text = f"line table {self.diag.kv.get('lut', '')} {v.describe()}"

@@ -42,8 +42,6 @@ class EstimatorStage:
         self.direction_from_rollers = direction_from_rollers
         # None: not checked (the core loop on the plant's true line positions)
         self.table_check = TableCheck(est.config.table) if check_table else None
-        self._joined_before = 0  # the estimator's joined sheets before the current sheet
-        self._sheet = 0
 
     def on_sample(self, t: float, edges: Iterable[tuple[float, int, bool]]) -> Estimate:
         """One sample: its edges (time s, sensor, rising), then the state at ``t`` (s)."""
@@ -61,12 +59,7 @@ class EstimatorStage:
         est = self.est
         e: Estimate | None = est.on_edge(t, int(sensor), bool(rising))
         if self.table_check is not None and (e is not None or est.present):  # every edge of a sheet
-            if est.sheets != self._sheet:
-                # a new sheet (no method decides a join on a sheet's first edge: a join the
-                # estimator counted after the last sheet's last edge was that sheet's)
-                self._sheet = est.sheets
-                self._joined_before = est.joined_sheets
-            self.table_check.on_edge(t, sensor, rising, est.sheets, est.joined_sheets > self._joined_before)
+            self.table_check.on_edge(t, sensor, rising, est.sheets, est.joined_sheets)
         return e
 
     def predict(self, t: float) -> Estimate:

@@ -142,14 +142,12 @@ class TableCheck:
         # a table of uniform pitch has no fingerprint (its spacing varies in the 15th digit)
         self.uniform = not float(np.nanstd(self._spacing)) > 1e-9
         self.verdict = TableVerdict()
-        self.sheets_checked = 0  # sheets whose verdict was match or mismatch
-        self.mismatches = 0  # sheets whose verdict was mismatch
+        self.mismatches = 0  # sheets called a mismatch (the current one too: a verdict is kept)
         self.first_mismatch: TableVerdict | None = None
         self.last_match: TableVerdict | None = None
-        self._sheet = -1
-        self._reset(0)
+        self._reset(0, 0)
 
-    def _reset(self, sheet: int) -> None:
+    def _reset(self, sheet: int, joined_sheets: int) -> None:
         # per sensor: line index of the last rising edge (-1: none), the edge times per line
         self._line = [-1, -1]
         self._last_rising: list[bool | None] = [None, None]  # the polarity of the last edge, per sensor
@@ -157,18 +155,22 @@ class TableCheck:
         self._times: list[list[list[float]]] = [[[], []], [[], []]]  # [sensor][falling?][line]
         self._next_eval = self.config.min_lines
         self._joined = False
+        self._joined_before = joined_sheets  # the estimator's joined sheets when this sheet began
         self._sheet = sheet
         self.verdict = TableVerdict(sheet=sheet)
 
-    def on_edge(self, t: float, sensor: int, rising: bool, sheet: int, joined: bool = False) -> None:
-        """One edge (time s, sensor 0|1, rising) while the estimator reads sheet
-        ``sheet`` (its count of sheets started; ``joined``: that sheet was joined part-way,
-        its line index unknown, and is not checked): edges are placed by their own count of
-        the lines from the sheet's first edge."""
+    def on_edge(self, t: float, sensor: int, rising: bool, sheet: int, joined_sheets: int = 0) -> None:
+        """One edge (time s, sensor 0|1, rising) while the estimator reads sheet ``sheet``
+        (its count of sheets started), having joined ``joined_sheets`` part-way: a sheet
+        whose join the estimator counts (its line index unknown) is not checked. No method
+        decides a join on a sheet's first edge, so a join counted after the last sheet's last
+        edge is that sheet's. Edges are placed by their own count of the lines from the
+        sheet's first edge."""
         if sheet != self._sheet:
-            self._close()
-            self._reset(sheet)
-        if joined and not self._joined:
+            if self._sheet > 0:
+                self.finish()  # the sheet's figures to its last edge
+            self._reset(sheet, joined_sheets)
+        if joined_sheets > self._joined_before and not self._joined:
             self._joined = True
             self.verdict = TableVerdict(sheet=sheet, joined=True)
         if self._joined or sensor not in (0, 1) or not math.isfinite(t) or sheet <= 0:
@@ -215,13 +217,6 @@ class TableCheck:
             return current
         return self.last_match
 
-    def _close(self) -> None:
-        if self._sheet > 0:
-            v = self.finish()
-            if v.verdict != PENDING:
-                self.sheets_checked += 1
-                self.mismatches += v.verdict == MISMATCH
-
     def evaluate(self) -> None:
         """The verdict from the edges read so far on this sheet (kept once decided: a verdict
         is not taken back by the sheet's tail)."""
@@ -262,8 +257,10 @@ class TableCheck:
                 verdict = MISMATCH  # no correlation at all, at no offset
         decided = verdict != self.verdict.verdict
         self.verdict = TableVerdict(verdict, r, expected, n, lag, best, self._sheet)
-        if decided and verdict == MISMATCH and self.first_mismatch is None:
-            self.first_mismatch = self.verdict
+        if decided and verdict == MISMATCH:
+            self.mismatches += 1
+            if self.first_mismatch is None:
+                self.first_mismatch = self.verdict
         if verdict == MATCH:
             self.last_match = self.verdict
 
