@@ -80,7 +80,7 @@ def fit_parser() -> argparse.ArgumentParser:
                         "and scored: the validation (default 4; 0: fit on everything, no validation)")  # fmt: skip
     p.add_argument(
         "--seed",
-        type=number("seed", 0, 2**31 - 1, integer=True),
+        type=number("seed", *SEED_RANGE, integer=True),
         default=0,
         help="the twin's device-noise seed for the replay (default 0)",
     )

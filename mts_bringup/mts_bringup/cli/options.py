@@ -243,7 +243,7 @@ def estimator_list(text: str) -> list[str]:
 
 def seed_list(text: str) -> list[int]:
     """An argparse ``type``: comma-separated plant seeds, at least one, no repeats."""
-    one = number("seed", 0, 2**31 - 1, integer=True)
+    one = number("seed", *SEED_RANGE, integer=True)
     seeds = [int(one(x.strip())) for x in text.split(",") if x.strip()]
     if not seeds or len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"--seeds {text!r}: at least one, each once")
