@@ -17,8 +17,9 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from mts_nodes.framework import stamp_to_sec  # noqa: E402
+from mts_nodes.framework import LATCHED_QOS, stamp_to_sec  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from mts_interfaces.msg import PlantTruth, SpeedCommand  # noqa: E402
@@ -58,6 +59,11 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         node.create_subscription(
             PlantTruth, "sim/truth", lambda m: truth.append((stamp_to_sec(m.header.stamp), m)), every
         )
+        # what the supervisor told the plant's power stage, and when (this node's clock): a
+        # failure then says whether the cut was not sent or not obeyed
+        stage: list[tuple[float, bool]] = []
+        node.create_subscription(Bool, "sim/power_stage", lambda m: stage.append((now(), bool(m.data))),
+                                 LATCHED_QOS)  # fmt: skip
         feed = node.create_client(Trigger, "sim/feed_sheet")
 
         def now() -> float:
@@ -121,7 +127,8 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         )
         assert max(m.driving_roller_speed for m in paused) < 0.01, (
             f"the drive was not cut while paused: the driving roller at up to "
-            f"{max(m.driving_roller_speed for m in paused) * 1e3:.1f} mm/s 0.5-1 s into the pause"
+            f"{max(m.driving_roller_speed for m in paused) * 1e3:.1f} mm/s 0.5-1 s into the pause; "
+            f"sim/power_stage heard (s from the pause, on): {[(round(t - t_stop, 3), on) for t, on in stage]}"
         )
         assert jump < 0.05, f"the command jumped {jump * 100:+.1f} % after the pause"
         assert max(m.sheet_velocity for m in resumed) < 0.063

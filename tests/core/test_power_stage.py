@@ -35,6 +35,20 @@ def test_a_silent_driver_is_cut_after_the_timeout_and_a_live_one_brings_it_back(
     assert d.changed and d.on
 
 
+def test_a_heartbeat_older_than_the_timeout_when_it_arrives_does_not_switch_a_cut_stage_back_on():
+    lg = PowerStageLogic(timeout=0.15)
+    lg.heartbeat(0.0, ME, "active", age=0.001)
+    assert not lg.check(0.2).on  # silent: cut
+    # heartbeats the supervisor's process took from its queue only now (it was descheduled),
+    # sent before the driver went silent: no sign of life
+    for k in range(5):
+        d = lg.heartbeat(0.21 + k * 0.001, ME, "active", age=0.2 + k * 0.02)
+        assert not d.changed and not d.on
+    assert lg.stale == 5 and lg.cuts == 1
+    assert lg.heartbeat(0.4, ME, "active", age=0.149).on  # fresh enough: alive
+    assert lg.heartbeat(0.5, ME, "active", age=None).on  # another machine's: age not known
+
+
 def test_a_death_cuts_at_once_and_a_late_heartbeat_of_the_dead_process_does_not_revive_it():
     lg = PowerStageLogic()
     lg.heartbeat(0.0, ME, "active")

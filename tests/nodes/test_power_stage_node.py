@@ -85,6 +85,14 @@ def _heard(probe, who: str = "/rig/stepper_driver/heartbeat", timeout: float = 2
         probe.destroy_subscription(sub)
 
 
+def _watching(log: Path, pid: int, timeout: float = 20.0) -> None:
+    """Wait until the supervisor logs that it watches the driver ``pid``: before it has heard
+    the driver's heartbeat nothing is supervised (a supervisor still starting on a loaded
+    machine cut nothing: "the drive was cut None s after the SIGKILL")."""
+    wait_for(lambda: f"watching the driver: pid {pid}".encode() in log.read_bytes(), timeout,
+             what=f"the supervisor watching the driver (pid {pid})")  # fmt: skip
+
+
 @pytest.mark.parametrize("supervised", [True, False], ids=["supervised", "driver_alone"])
 def test_a_sigkilled_driver_on_the_pwm_backend_is_switched_off_within_200_ms(probe, tmp_path, supervised):
     ch, _ = _fake_pwm(tmp_path)
@@ -99,6 +107,8 @@ def test_a_sigkilled_driver_on_the_pwm_backend_is_switched_off_within_200_ms(pro
     try:
         beat = _heard(probe)
         assert beat.pid == driver.pid and beat.start_time > 0 and beat.boot_id
+        if supervised:
+            _watching(tmp_path / "power_stage.log", driver.pid)
         _drive_pwm(probe, pub, enable)
         if supervised:
             # (the supervisor has seen the driver's heartbeat: the output is still running)
@@ -125,9 +135,10 @@ def test_a_hung_driver_is_switched_off_within_200_ms_and_runs_again_once_it_is_b
     driver = start_node("stepper_driver", {
         **_pwm_params(tmp_path), "autostart": True, "gpio_root": str(tmp_path / "gpio"), "direction_gpio": 12,
         "command_timeout": 0.1})  # fmt: skip
-    supervisor = start_node("power_stage", _pwm_params(tmp_path))
+    supervisor = start_node("power_stage", _pwm_params(tmp_path), log=tmp_path / "power_stage.log")
     try:
         _heard(probe)
+        _watching(tmp_path / "power_stage.log", driver.pid)
         _drive_pwm(probe, pub, enable)
         driver.send_signal(signal.SIGSTOP)  # hung: alive, silent
         t_off = _time_to_off(enable, time.monotonic(), limit=1.0)
@@ -162,9 +173,11 @@ def test_the_simulated_power_stage_keeps_the_last_output_of_a_dead_driver_until_
     pub = probe.create_publisher(SpeedCommand, "feed/speed_command", SAMPLE_QOS)
     plant = start_node("sim_plant", {"autofeed": False})
     driver = start_node("stepper_driver", {"autostart": True})
-    supervisor = start_node("power_stage", {}) if supervised else None
+    supervisor = start_node("power_stage", {}, log=tmp_path / "power_stage.log") if supervised else None
     try:
         _heard(probe)
+        if supervised:
+            _watching(tmp_path / "power_stage.log", driver.pid)
         end = time.monotonic() + 30
         while time.monotonic() < end:
             command(pub, 0.06)

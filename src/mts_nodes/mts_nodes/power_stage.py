@@ -11,7 +11,9 @@ boot id the heartbeat names), and switches the power stage off
 * when no heartbeat came for ``heartbeat_timeout`` s (0.15) of steady wall time,
 
 within 200 ms in both cases (docs/drivers.md, "Power stage"). A heartbeat from a live driver
-process switches it back on; the drive's output is then the driver's again (a respawned
+process switches it back on, unless it is older than the timeout when it arrives (judged on
+this machine's wall clock, which stamped it; ``stale_heartbeats`` on /diagnostics counts them):
+one queued while this process was descheduled is no sign of life; the drive's output is then the driver's again (a respawned
 driver that died while active comes back latched off until enable).
 
 Backends (``backend``):
@@ -64,6 +66,7 @@ from mts_nodes.framework import (
     ParameterError,
     Parameters,
     run,
+    stamp_to_sec,
 )
 
 BACKENDS = ("sim", "pwm_sysfs")
@@ -132,7 +135,13 @@ class PowerStage(Node):
             if self._stop.is_set():
                 return
             stage = self.logic.last_stage
-            self._apply(self.logic.heartbeat(time.monotonic(), who, str(msg.stage)))
+            # its age on this machine's wall clock, the one it was stamped with (a step of that
+            # clock makes a heartbeat look stale: the stage is cut, the safe side)
+            age = time.time() - stamp_to_sec(msg.header.stamp) if who.boot_id == self._boot_id else None
+            stale = self.logic.stale
+            self._apply(self.logic.heartbeat(time.monotonic(), who, str(msg.stage), age))
+            if self.logic.stale != stale:
+                self.diag.kv["stale_heartbeats"] = str(self.logic.stale)
             if who != self._watched and self.logic.driver == who:
                 self._watch_process(who)
             if self.logic.on and (stage != self.logic.last_stage or self._published is None):

@@ -112,6 +112,7 @@ class PowerStageLogic:
         self.on = True
         self.reason = "waiting for the driver's heartbeat"
         self.cuts = 0  # off for a fault (death or silence), not a clean stop
+        self.stale = 0  # heartbeats older than the timeout when they arrived, ignored
         self.driver: ProcessIdentity | None = None
         self.last_heartbeat = -math.inf
         self.last_stage = ""
@@ -124,10 +125,19 @@ class PowerStageLogic:
             self.cuts += 1
         return Decision(on, reason, changed, clean)
 
-    def heartbeat(self, t: float, who: ProcessIdentity, stage: str) -> Decision:
-        """A heartbeat arrived at t from the process ``who``, in lifecycle state ``stage``."""
+    def heartbeat(self, t: float, who: ProcessIdentity, stage: str, age: float | None = None) -> Decision:
+        """A heartbeat arrived at t from the process ``who``, in lifecycle state ``stage``,
+        ``age`` s after it was sent (None: not known, a driver on another machine).
+
+        One older than the timeout is no sign of life: it was queued (the supervisor's
+        process descheduled, DDS retrying) while the driver may already have gone silent, and
+        taking it would switch a stage cut for that silence back on. It is ignored, and
+        counted in ``stale``."""
         if who in self._dead:
             return Decision(self.on, self.reason, False)  # sent before it died, read only now
+        if age is not None and age > self.timeout:
+            self.stale += 1
+            return Decision(self.on, self.reason, False)
         self.driver = who
         self.last_heartbeat = t
         self.last_stage = stage
