@@ -28,6 +28,7 @@ Two readings of the paper's numbers are fixed here (see docs/plant.md):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -466,6 +467,16 @@ def _load_file(path: Path) -> tuple[PlantConfig, dict[str, tuple[float, float]]]
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise ValueError(f"{path}: cannot read plant config: {e}") from e
+    cfg, uncertainty = _parse(path, text)
+    return cfg, dict(uncertainty)
+
+
+@functools.lru_cache(maxsize=16)
+def _parse(path: Path, text: str) -> tuple[PlantConfig, dict[str, tuple[float, float]]]:
+    """The file's config and uncertainty section, parsed and checked once per text: a batch
+    reads one plant.yaml for every run (12 ms of a 120 ms Monte Carlo run was this parse).
+    Keyed by the text read, so an edited file is parsed again; the config is frozen, and the
+    caller copies the dict."""
     try:
         root = yaml.compose(text)
     except yaml.YAMLError as e:
