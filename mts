@@ -134,4 +134,7 @@ install_console_script
 flock -u 9
 exec 9>&-
 workspace_env
+# the core loop's compiled modules (mts_core.compiled): built in the background when there is
+# none for this source; until then the same source runs interpreted
+"$VENV/bin/python" -m mts_core.compiled start >/dev/null 2>&1 || true
 exec "$VENV/bin/python" -m mts_bringup.cli "$@"

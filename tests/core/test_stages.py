@@ -8,8 +8,14 @@ import math
 import pytest
 from mts_core.control import Controller, ControllerConfig, SheetSample
 from mts_core.control.stage import ControllerStage
+from mts_core.estimation.estimator import Estimate
 from mts_core.estimation.stage import EstimatorStage
 from mts_core.scenarios import Timeline
+
+
+def _estimate(t: float) -> Estimate:
+    # a real Estimate: the stage is compiled (mts_core.compiled), which checks what it is given
+    return Estimate(t, 0.0, 0.0, 0.0, 0.0, True, 1.0, False, -1, 0, 0)
 
 
 class _Est:
@@ -19,14 +25,12 @@ class _Est:
         self.hints: list[int | None] = []
         self.edges: list[float] = []
 
-    def on_edge(self, t: float, sensor: int, rising: bool) -> object | None:
+    def on_edge(self, t: float, sensor: int, rising: bool) -> Estimate | None:
         self.edges.append(t)
-        return object() if sensor == 0 else None
+        return _estimate(t) if sensor == 0 else None
 
-    def predict(self, t: float) -> object:
-        from types import SimpleNamespace
-
-        return SimpleNamespace(t=t, extrapolated=None)
+    def predict(self, t: float) -> Estimate:
+        return _estimate(t)
 
     def set_direction(self, d: int | None) -> None:
         self.hints.append(d)

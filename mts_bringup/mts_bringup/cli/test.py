@@ -115,6 +115,11 @@ def main(argv: list[str]) -> int:
         "Plant(load_plant_config(None), backend='auto')"
     )
     _run("numba kernels", [py, "-c", warm], ws)
+    # the whole suite runs the core loop's modules compiled, as batches run them (built now
+    # when this source has no build: about a minute); --fast takes what is built
+    if not args.fast:
+        _run("compiled core (mypyc)", [py, "-m", "mts_core.compiled", "build"], ws)
+    _run("compiled core", [py, "-m", "mts_core.compiled", "status"], ws)
     if pytest_args:
         return _run("pytest", [py, "-m", "pytest", *pytest_args], ws)
     workers = ["-n", str(args.workers), "--dist", "loadfile"] if args.workers > 1 else []

@@ -115,8 +115,11 @@ class EncoderChannel:
     def rad_per_count(self) -> float:
         return self._rpc
 
-    def update(self, raw: int, t: float) -> EncoderSample | None:
-        """Take register value ``raw`` latched at time ``t`` (s)."""
+    def update(self, raw: object, t: float) -> EncoderSample | None:
+        """Take register value ``raw`` latched at time ``t`` (s). ``raw`` is typed ``object``:
+        what is not an integer count is refused here (``bad_count``), not at the call (the
+        module is compiled, mts_core.compiled, and would check an ``int`` annotation itself,
+        taking a bool for one)."""
         if isinstance(raw, bool) or not isinstance(raw, int):
             self.last_rejection = "bad_count"
             return None

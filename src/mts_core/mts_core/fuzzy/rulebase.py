@@ -30,6 +30,8 @@ A mistake stops the load with ``file:line: reason``.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import re
 from collections.abc import Callable
@@ -246,7 +248,13 @@ def load_rule_base(path: str | Path) -> FuzzyModel:
         text = p.read_text()
     except OSError as e:
         raise RuleBaseError(f"{p}: cannot read: {e.strerror}") from None
-    src = str(p)
+    # a batch builds a controller per run from one file: parsed once per text (an edited file
+    # is parsed again), each caller given its own copy
+    return copy.deepcopy(_parse_rule_base(str(p), p.stem, text))
+
+
+@functools.lru_cache(maxsize=32)
+def _parse_rule_base(src: str, stem: str, text: str) -> FuzzyModel:
     try:
         doc = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
@@ -258,7 +266,7 @@ def load_rule_base(path: str | Path) -> FuzzyModel:
     ins = [_variable(d, src, False) for d in _need(doc, "inputs", f"{src}:1", list)]
     outs = [_variable(d, src, True) for d in _need(doc, "outputs", f"{src}:1", list)]
     model = FuzzyModel(
-        name=str(doc.get("name", p.stem)),
+        name=str(doc.get("name", stem)),
         inputs=ins,
         outputs=outs,
         rules=[],

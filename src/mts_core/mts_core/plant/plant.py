@@ -38,7 +38,6 @@ import math
 import random
 from bisect import bisect_right
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -49,19 +48,6 @@ from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor
 
 TWO_PI = 2.0 * math.pi
-
-
-class _Slot:
-    """A float of the plant's state array, read and written as an attribute."""
-
-    def __init__(self, index: int) -> None:
-        self.index = index
-
-    def __get__(self, plant: Any, owner: Any = None) -> float:
-        return float(plant._st[self.index])
-
-    def __set__(self, plant: Any, value: float) -> None:
-        plant._st[self.index] = value
 
 
 @dataclass(slots=True)
@@ -120,13 +106,61 @@ class Plant:
             run by the interpreter); None: ``MTS_PLANT_BACKEND``, else ``auto``.
     """
 
-    # the state the integrator carries, an attribute each over one float64 array
-    theta1 = _Slot(K.S_TH1)  # rad, driving shaft
-    omega1 = _Slot(K.S_OM1)  # rad/s
-    theta2 = _Slot(K.S_TH2)  # rad, driven shaft
-    omega2 = _Slot(K.S_OM2)  # rad/s
-    s = _Slot(K.S_S)  # m, the sheet's leading edge past the nip line
-    v = _Slot(K.S_V)  # m/s, the sheet's speed
+    # the state the integrator carries, an attribute each over one float64 array (properties,
+    # not a descriptor class: mypyc compiles this module, mts_core.compiled)
+    @property
+    def theta1(self) -> float:
+        """rad, the driving shaft's angle."""
+        return float(self._st[K.S_TH1])
+
+    @theta1.setter
+    def theta1(self, value: float) -> None:
+        self._st[K.S_TH1] = value
+
+    @property
+    def omega1(self) -> float:
+        """rad/s, the driving shaft's rate."""
+        return float(self._st[K.S_OM1])
+
+    @omega1.setter
+    def omega1(self, value: float) -> None:
+        self._st[K.S_OM1] = value
+
+    @property
+    def theta2(self) -> float:
+        """rad, the driven shaft's angle."""
+        return float(self._st[K.S_TH2])
+
+    @theta2.setter
+    def theta2(self, value: float) -> None:
+        self._st[K.S_TH2] = value
+
+    @property
+    def omega2(self) -> float:
+        """rad/s, the driven shaft's rate."""
+        return float(self._st[K.S_OM2])
+
+    @omega2.setter
+    def omega2(self, value: float) -> None:
+        self._st[K.S_OM2] = value
+
+    @property
+    def s(self) -> float:
+        """m, the sheet's leading edge past the nip line."""
+        return float(self._st[K.S_S])
+
+    @s.setter
+    def s(self, value: float) -> None:
+        self._st[K.S_S] = value
+
+    @property
+    def v(self) -> float:
+        """m/s, the sheet's speed."""
+        return float(self._st[K.S_V])
+
+    @v.setter
+    def v(self, value: float) -> None:
+        self._st[K.S_V] = value
 
     def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()

@@ -1,0 +1,131 @@
+"""The core loop's modules compiled by mypyc (mts_core.compiled): the same source gives the
+same numbers to the last bit, refuses bad input as the interpreted source does, and a build
+of another source is never imported. Each side runs in a process of its own (which modules
+a process imports compiled is decided once, at its first import of mts_core)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mts_core import compiled
+
+CHILD = r"""
+import json, sys
+from mts_core import compiled
+from mts_core.devices.encoder import EncoderChannel
+from mts_core.estimation.lut import LineTable
+from mts_core.lines import generate
+from mts_core.simulation.closed_loop import run_closed_loop
+
+SERIES = ("t", "sheet_speed", "estimated_speed", "command", "estimated_all", "truth_all", "roller_all",
+          "target_all", "estimated_pos", "true_slip_pct_all", "meas", "present_all")
+cases = [
+    dict(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.3, target=0.12, seed=3,
+         controller_overrides={"runout_feedforward": True, "slip_feedforward": True, "driven_creep_time": 1.0}),
+    dict(controller="pi", profile="ideal", estimator="kalman", normal_force=0.7, target=0.06, seed=1),
+    # another sheet's table: the counting window and the table check's mismatch path
+    dict(controller="fuzzy2", profile="testbed", estimator="counting", normal_force=0.5, target=0.09, seed=4,
+         table=LineTable.from_pattern(generate(seed=0))),
+    dict(controller="fuzzy4", profile="testbed", estimator="counting", normal_force=0.7, target=0.06, seed=2,
+         scenario="force_step"),
+]
+runs = []
+for c in cases:
+    r = run_closed_loop(seconds=3.0, **c)
+    runs.append({k: list(getattr(r, k)) for k in SERIES} | {"tail": r.tail_on_feedforward,
+                "table": [r.line_table.verdict, r.line_table.r, r.line_table.expected]})
+ch = EncoderChannel()
+refused = []
+for raw in (True, 1.5, None, -1, "7"):
+    refused.append([repr(raw), ch.update(raw, 0.1) is None, ch.last_rejection])
+mods = {m: sys.modules[m].__file__ for m in compiled.MODULES if m in sys.modules}
+print(json.dumps({"status": compiled.status(), "runs": runs, "refused": refused, "files": mods}))
+"""
+
+
+def _child(env: dict[str, str], code: str = CHILD) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, **env}, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def built() -> Path:
+    if compiled.builds_dir() is None:
+        pytest.skip("no workspace to keep a build in")
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: the core runs interpreted")
+    return compiled.build()  # a failure names mypyc's log
+
+
+def test_the_compiled_modules_give_the_interpreted_sources_numbers_to_the_last_bit(built: Path) -> None:
+    fast = _child({"MTS_COMPILED": "1"})
+    ref = _child({"MTS_COMPILED": "0"})
+    assert fast["status"].startswith("compiled"), fast["status"]
+    assert ref["status"].startswith("interpreted"), ref["status"]
+    assert all(f.endswith(".so") for f in fast["files"].values()) and len(fast["files"]) >= 8
+    assert not any(f.endswith(".so") for f in ref["files"].values())
+    assert len(fast["runs"]) == len(ref["runs"]) == 4
+    for i, (a, b) in enumerate(zip(fast["runs"], ref["runs"], strict=True)):
+        for key in a:
+            assert a[key] == b[key], f"case {i}: {key} differs compiled vs interpreted"
+    # the cases reach what they are there for: a mismatched table, a run with a sheet in it
+    assert ref["runs"][2]["table"][0] == "mismatch"
+    assert max(ref["runs"][0]["truth_all"]) > 0.1
+
+
+def test_bad_encoder_counts_are_refused_compiled_as_interpreted(built: Path) -> None:
+    fast = _child({"MTS_COMPILED": "1"})
+    ref = _child({"MTS_COMPILED": "0"})
+    assert fast["refused"] == ref["refused"]
+    assert all(dropped for _, dropped, _ in ref["refused"])
+    assert [why for _, _, why in ref["refused"]] == [
+        "bad_count", "bad_count", "bad_count", "negative_count", "bad_count"
+    ]  # fmt: skip
+
+
+STATUS = "from mts_core import compiled; import mts_core.devices.encoder as e; print(compiled.status() + '|' + e.__file__)"
+
+
+def test_a_build_of_another_source_is_never_imported(built: Path, tmp_path: Path) -> None:
+    """A copy of the package: unchanged, it finds its build (the key is the source, not the
+    place); with one compiled module edited, it runs that module's source, interpreted."""
+    copy = tmp_path / "mts_core"
+    shutil.copytree(compiled.PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    env = {
+        "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+        "MTS_COMPILED_DIR": str(built.parent),
+    }
+
+    def status() -> tuple[str, str]:
+        out = subprocess.run([sys.executable, "-c", STATUS], env={**os.environ, **env}, capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        s, f = out.stdout.strip().rsplit("|", 1)
+        return s, f
+
+    s, f = status()
+    assert s.startswith("compiled") and f.startswith(str(built)), (s, f)
+    enc = copy / "devices" / "encoder.py"
+    enc.write_text(enc.read_text() + "\n# edited\n")
+    s, f = status()
+    assert s.startswith("interpreted (no build of this source") and f == str(enc), (s, f)
+    assert compiled.source_key(copy) != compiled.source_key()
+
+
+def test_no_build_is_used_when_asked_and_the_status_says_why(built: Path) -> None:
+    out = subprocess.run([sys.executable, "-m", "mts_core.compiled", "status"], capture_output=True, text=True,
+                         env={**os.environ, "MTS_COMPILED": "0"}, timeout=60)  # fmt: skip
+    assert out.returncode == 0 and out.stdout.startswith("interpreted (MTS_COMPILED=0)"), out
+    bad = subprocess.run([sys.executable, "-m", "mts_core.compiled", "frobnicate"], capture_output=True, text=True,
+                         timeout=60)  # fmt: skip
+    assert bad.returncode == 2 and "unknown command 'frobnicate'" in bad.stderr
