@@ -176,6 +176,9 @@ def main() -> int:
     print(
         f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (figures provisional when loaded)"
     )
+    from mts_core import compiled
+
+    print(f"core modules: {compiled.status()} (MTS_COMPILED=0: the interpreted source)")
     for a, b, c in rows:
         print(f"{a:<{w0}}  {b:<{w1}}  {c}")
     return 0

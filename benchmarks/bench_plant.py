@@ -85,6 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("RTF = simulated time / CPU time of this process (one core; wall-clock RTF beside it,")
     print("lower when other processes share the core)")
+    from mts_core import compiled
+
+    print(f"the plant's wrapper: {compiled.status()} (mts_core.compiled; MTS_COMPILED=0: interpreted)")
     head = (f"{'model':<10}{'profile':<9}{'step':<8}{'sim s':>7}{'cpu s':>8}{'us/sample':>11}{'RTF':>8}"
             f"{'RTF wall':>10}{'goal':>7}{'RTF/goal':>10}{'x python':>10}")  # fmt: skip
     print(head)
