@@ -1,6 +1,6 @@
 """The plant's compiled sample step (mts_core.plant.kernel, numba) against its reference, the
 same source run by the interpreter: every device sample and every field of the truth equal,
-bit for bit (the flexible sheet's truth within 1e-12: its Cholesky is LAPACK's), over runs
+bit for bit (the flexible sheet's too: its step no longer calls LAPACK), over runs
 that reach each sub-step (the nip with a sheet, the rollers without,
 the feeder, coasting to a stop on the guide, coils off, detent, run-out and the adjuster's
 spring, lost steps, a downstream force, a normal force change, the flexible sheet)."""
@@ -63,16 +63,6 @@ def test_the_compiled_step_is_the_reference(case: str) -> None:
     got = _run(CASES[case], "numba", samples)
     assert len(got) == len(ref)
     for i, (a, b) in enumerate(zip(got, ref, strict=True)):
-        if "flexible" in case:
-            # the chain's Cholesky is LAPACK's: numpy's build interpreted, scipy's compiled,
-            # which round differently in the last bits: every device sample the same, the
-            # truth within 1e-12 (SI; 5e-14 seen)
-            assert a[:5] == b[:5], f"{case}: sample {i}'s devices differ:\n compiled  {a}\n reference {b}"
-            for x, y in zip(a[5], b[5], strict=True):
-                assert x == y or abs(x - y) <= 1e-12, (
-                    f"{case}: sample {i} differs:\n compiled  {a}\n reference {b}"
-                )
-            continue
         assert a == b, f"{case}: sample {i} differs:\n compiled  {a}\n reference {b}"
     truth = [r[5] for r in ref]
     assert any(t[1] for t in truth), "the sheet was in the nip"

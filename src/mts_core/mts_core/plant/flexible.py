@@ -16,9 +16,12 @@ Equations of motion (Lagrange, uniform rods of mass m and length L, absolute ang
     M(theta) theta'' = Q_springs + Q_dampers + Q_gravity + Q_base + Q_centrifugal + Q_contact
 
 with ``M_pq = m L^2 A_pq cos(theta_p - theta_q)``, ``A_pp = 1/3 + p`` and
-``A_pq = 1/2 + min(p, q)``: independent of ``n`` in material order, so one 99 x 99 table
-serves every overhang length. The base (the nip) moves along the feed with the sheet, which
-appears as a pseudo-force -m a_base on every segment. Integration: a linearly implicit
+``A_pq = 1/2 + min(p, q)``: independent of ``n`` in material order (the step never writes
+it out: it is a sum of outer products of suffix indicators, which
+:func:`mts_core.plant.kernel.chain_step` and :func:`~mts_core.plant.kernel.chain_solve` use
+to step the chain in O(n); :meth:`SegmentChain.energy` keeps the table). The base (the
+nip) moves along the feed with the sheet, which appears as a pseudo-force -m a_base on every
+segment. Integration: a linearly implicit
 theta-method on the velocities (one Newton step per step; ``theta = 0.5`` is the trapezoid
 rule, which conserves energy for the linearised system; larger values damp the chain's
 highest, unresolved modes).
@@ -110,8 +113,7 @@ class SegmentChain:
         if floor is not None:
             q[K.Q_FLOOR], q[K.Q_FR] = 1.0, floor.roller_radius
             q[K.Q_FDROP], q[K.Q_FSTART] = floor.guide_drop, floor.guide_start
-        self._lhs = np.zeros((n_segments, n_segments))  # the step's tangent matrix
-        self._work = np.zeros((9, n_segments))  # and its scratch rows
+        self._work = np.zeros((K.N_CHAIN_WORK, n_segments))  # the step's scratch rows
         self.n = 0  # free segments
         self.base_x = 0.0
         self.contact_force = 0.0  # N, total floor reaction on the free chain (last step)
@@ -185,8 +187,8 @@ class SegmentChain:
             self.contact_force = 0.0
             return 0.0
         fn_total = float(
-            self._kernel.chain_step(self.theta, self.omega, n, self._q, self._A, float(self.base_x),
-                                    float(base_accel), float(h), self._lhs, self._work)
+            self._kernel.chain_step(self.theta, self.omega, n, self._q, float(self.base_x),
+                                    float(base_accel), float(h), self._work)
         )  # fmt: skip
         self.contact_force = fn_total
         return fn_total

@@ -20,15 +20,18 @@ sensors' edges are found from them). The physics is the module docstring of
 * :func:`solve_nip`: the two nip forces with a sheet in the nip (predictor + damped Newton);
 * :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
 * :func:`load_angle`: the rotor's electrical lag and the steps lost;
-* :func:`chain_step`, :func:`floor_height`: the flexible sheet's overhang, once per sample.
+* :func:`chain_step`, :func:`floor_height`: the flexible sheet's overhang, once per sample,
+  O(n) in its free segments; :func:`chain_solve`: its tangent system by a structured
+  L D L^T (:func:`chain_matrix`, :func:`chain_dense_solve`: the same matrix written out and
+  solved densely, the fallback should it not be positive definite, and the tests' check).
 
 Two builds of one source (:func:`compiled` and ``REFERENCE``): with numba every function is
 compiled (``cache=True``: a new process loads the machine code from numba's cache) and calls
 the compiled others; the reference is the same code objects bound to a namespace of the plain
 functions, run by the interpreter (``Plant(..., backend="python")``, what the oracle tests
 compare the compiled one with). Without numba both are the reference. The arithmetic is
-Python's float arithmetic in both (no fastmath): the two agree to the last bits, and the tests
-hold them within 1e-12.
+Python's float arithmetic in both (no fastmath): the two agree to the last bits (only the
+chain's dense fallback calls LAPACK, whose builds may round differently).
 """
 
 from __future__ import annotations
@@ -401,73 +404,212 @@ def floor_height(x: float, radius: float, drop: float, start: float) -> float:
     return roller
 
 
-def spd_solve(a: Any, b: Any, n: int) -> Any:
-    """x with a[:n, :n] x = b[:n]: by Cholesky (LAPACK's, then the two triangular solves),
-    as the chain's tangent matrix is symmetric positive definite (mass, springs, dampers and
-    the contact's penalty; gravity's stiffness is 1 % of the mass diagonal at a 2 ms step);
-    by LU should it not be. Half of LU's time at 99 segments (23 against 40 us)."""
-    try:
-        lc = np.linalg.cholesky(a[:n, :n])
-    except Exception:  # not positive definite
-        return np.linalg.solve(a[:n, :n], b[:n])
-    y = np.empty(n)
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= lc[i, j] * y[j]
-        y[i] = acc / lc[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for j in range(i + 1, n):
-            acc -= lc[j, i] * x[j]
-        x[i] = acc / lc[i, i]
-    return x
+# --- the chain's scratch rows (``work``, a (N_CHAIN_WORK, n_segments) array) ---------------
+W_C, W_S, W_KH, W_CH, W_Q, W_KOM, W_CW, W_SW, W_FN = 0, 1, 2, 3, 4, 5, 6, 7, 8
+W_TD, W_TO, W_GC, W_GS, W_FC, W_FS, W_IB, W_X = 9, 10, 11, 12, 13, 14, 15, 16
+N_CHAIN_WORK = 17
+
+
+def chain_solve(work: Any, n: int) -> bool:
+    """Solve the chain's tangent system H x = b in O(n) (``b`` = ``work[W_Q]``, x into
+    ``work[W_X]``), H given by its generators: for p, r < n
+
+        H_pr = c_p c_r Sc_min(p,r) + s_p s_r Ss_min(p,r) + T_pr,
+        Sc_j = sum_{k <= j} work[W_GC, k],  Ss_j = sum_{k <= j} work[W_GS, k],
+
+    (c, s = ``work[W_C]``, ``work[W_S]``; the weights are >= 0; T symmetric tridiagonal,
+    diagonal ``work[W_TD]``, T_{p,p+1} = ``work[W_TO, p]``). In matrix form
+    H = D_c U G_c U^T D_c + D_s U G_s U^T D_s + T, U the lower triangle of ones (column k the
+    indicator of p >= k, so (U G U^T)_pr = sum_{k <= min(p, r)} G_k). Returns False, x
+    unfinished, at a pivot that is not positive (H not positive definite).
+
+    The factorisation is H = L D L^T without pivoting, eliminating from the tip (p = 0). By
+    induction the Schur complement left after eliminating 0..k-1 is, for p, r >= k,
+
+        g_p^T (P_k + S_min(p,r) - S_k) g_r + T_pr - t_k (d_pk f_k^T g_r + d_rk f_k^T g_p)
+        - d_pk d_rk t_k^2 beta_k
+
+    with g_p = (c_p, s_p), S_j = diag(Sc_j, Ss_j), t_k = T_{k,k-1} and a symmetric 2 x 2
+    P_k, a 2-vector f_k and a scalar beta_k (P_0 = S_0, f_0 = 0, beta_0 = 0): H's form with the
+    tip-side chain folded into P_k (the eliminated segments' articulated inertia at node k,
+    with segment k's own weight). Eliminating x_k with the pivot
+    D_k = g_k^T a_k + T_kk - t_k f_k^T g_k - t_k^2 beta_k, a_k = P_k g_k - t_k f_k, leaves the
+    same form with
+
+        P_{k+1} = P_k - a_k a_k^T / D_k + diag(G_c, G_s)_{k+1},  f_{k+1} = a_k / D_k,
+        beta_{k+1} = 1 / D_k,
+
+    and L's column k is L_rk = f_{k+1}^T g_r (+ t_{k+1} beta_{k+1} at r = k + 1), so the two
+    triangular solves carry running sums: forward z_r = b_r - g_r^T sum_{k<r} f_{k+1} z_k
+    - t_r beta_r z_{r-1}, back x_k = z_k / D_k - f_{k+1}^T sum_{r>k} g_r x_r
+    - t_{k+1} beta_{k+1} x_{k+1}. About 40 flops a segment against dense Cholesky's n^2 / 3.
+
+    Stability, without pivoting: this is the root-free Cholesky factorisation of H, its
+    factors held as generators. H is symmetric positive definite (the mass matrix, plus the
+    positive semidefinite dampers, springs and contact penalty; gravity's stiffness is ~1 %
+    of the mass diagonal at a 2 ms step), so every pivot D_k is a positive Schur complement
+    diagonal, in any order, and no Schur complement entry exceeds H's largest diagonal: the
+    reason Cholesky needs no pivoting. What is carried does not grow either:
+    P_k = S_k - sum_{j<k} a_j a_j^T / D_j <= S_k (~ k m L^2), and P_k stays positive definite
+    in practice (>= m L^2 / 2 seen); the cancellation in P_k - a_k a_k^T / D_k
+    (where the tip-side chain turns about node k) is the one dense Cholesky makes in its
+    Schur complements. Against numpy's dense LU the difference is under 1e-13 relative at 400
+    segments (the dense solve's own error ~3e-14; backward error ~n eps, from the running
+    sums). A pivot that is not positive (H indefinite: a chain under a pseudo-force far
+    beyond any feed's) is refused, and the caller solves densely with partial pivoting
+    (:func:`chain_dense_solve`)."""
+    c = work[W_C]
+    s = work[W_S]
+    gcw = work[W_GC]
+    gsw = work[W_GS]
+    td = work[W_TD]
+    to = work[W_TO]
+    b = work[W_Q]
+    fc = work[W_FC]
+    fs = work[W_FS]
+    ib = work[W_IB]
+    x = work[W_X]
+    pcc = 0.0
+    pcs = 0.0
+    pss = 0.0
+    fcp = 0.0  # f_k
+    fsp = 0.0
+    beta = 0.0  # beta_k
+    zprev = 0.0  # z_{k-1}
+    sc = 0.0  # sum_{j<k} f_{j+1} z_j
+    ss = 0.0
+    for k in range(n):
+        pcc += gcw[k]
+        pss += gsw[k]
+        gc = c[k]
+        gs = s[k]
+        tk = to[k - 1] if k > 0 else 0.0
+        ac = pcc * gc + pcs * gs - tk * fcp
+        as_ = pcs * gc + pss * gs - tk * fsp
+        d = gc * ac + gs * as_ + td[k] - tk * (fcp * gc + fsp * gs) - tk * tk * beta
+        if not d > 0.0:
+            return False
+        z = b[k] - (gc * sc + gs * ss) - tk * beta * zprev
+        beta = 1.0 / d
+        fcp = ac * beta
+        fsp = as_ * beta
+        pcc -= ac * fcp
+        pcs -= ac * fsp
+        pss -= as_ * fsp
+        sc += fcp * z
+        ss += fsp * z
+        zprev = z
+        fc[k] = fcp
+        fs[k] = fsp
+        ib[k] = beta
+        x[k] = z
+    gx = 0.0  # sum_{r>k} g_r x_r
+    gy = 0.0
+    xnext = 0.0
+    for k in range(n - 1, -1, -1):
+        tn = to[k] if k + 1 < n else 0.0
+        xk = (x[k] - tn * xnext) * ib[k] - (fc[k] * gx + fs[k] * gy)
+        x[k] = xk
+        gx += c[k] * xk
+        gy += s[k] * xk
+        xnext = xk
+    return True
+
+
+def chain_matrix(work: Any, n: int) -> Any:
+    """The n x n tangent matrix H that :func:`chain_solve` solves, written out from its
+    generators (O(n^2)): for the fallback and the tests."""
+    c = work[W_C]
+    s = work[W_S]
+    h = np.zeros((n, n))
+    sc = 0.0
+    ss = 0.0
+    for k in range(n):  # the row's min(p, r) = k part: columns r >= k, and its mirror
+        sc += work[W_GC, k]
+        ss += work[W_GS, k]
+        for r in range(k, n):
+            v = c[k] * c[r] * sc + s[k] * s[r] * ss
+            h[k, r] = v
+            h[r, k] = v
+        h[k, k] += work[W_TD, k]
+        if k + 1 < n:
+            h[k, k + 1] += work[W_TO, k]
+            h[k + 1, k] += work[W_TO, k]
+    return h
+
+
+def chain_dense_solve(work: Any, n: int) -> None:
+    """x with H x = b (:func:`chain_solve`'s system) by LU with partial pivoting, into
+    ``work[W_X]``: the fallback for an H that is not positive definite (O(n^3); never in
+    steady running)."""
+    x = np.linalg.solve(chain_matrix(work, n), work[W_Q, :n].copy())
+    for p in range(n):
+        work[W_X, p] = x[p]
 
 
 def chain_step(
-    theta: Any, omega: Any, n: int, q: Any, A: Any, base_x: float, base_accel: float, h: float,
-    lhs: Any, work: Any,
+    theta: Any, omega: Any, n: int, q: Any, base_x: float, base_accel: float, h: float, work: Any,
 ) -> float:  # fmt: skip
     """One linearly implicit theta-method step of the free overhang's ``n`` segments
     (mts_core.plant.flexible: absolute angles ``theta``, rates ``omega``, updated in place);
-    ``q`` the chain's constants (Q_* slots), ``A`` the n_segments-square table of the mass
-    matrix, ``lhs`` an n_segments-square and ``work`` a (9, n_segments) scratch array.
-    Returns the floor's total reaction (N). The mass matrix M_pq = m L^2 A_pq
-    cos(theta_p - theta_q), the springs (root 2k), dampers, gravity, the base's pseudo-force,
-    the centrifugal terms and the penalty contact with the floor at the nodes; the tangent
-    system is solved by :func:`spd_solve`."""
+    ``q`` the chain's constants (Q_* slots), ``work`` an (N_CHAIN_WORK, n_segments) scratch
+    array (the step's right-hand side is left in ``work[W_Q]``, its increments of omega in
+    ``work[W_X]``). Returns the floor's total reaction (N). The mass matrix
+    M_pq = m L^2 A_pq cos(theta_p - theta_q), the springs (root 2k), dampers, gravity, the
+    base's pseudo-force, the centrifugal terms and the penalty contact with the floor at the
+    nodes.
+
+    Everything is O(n): A_pq = 1/2 + min(p, q) off the diagonal and A_pp = 1/3 + p, i.e.
+    A = U G U^T - I/6 with U the lower triangle of ones and G = diag(1/2, 1, 1, ...), and
+    cos(theta_p - theta_q) = c_p c_q + s_p s_q, so M = m L^2 (D_c U G U^T D_c
+    + D_s U G U^T D_s - I/6); A v = (sum over k <= p of G_k times the suffix sum
+    sum_{r >= k} v_r) - v/6 for the centrifugal terms. The contact's tangent
+    L^2 c_p c_r d_min(p,r) (d_p the active nodes at or distal of p) is D_c U diag(active)
+    U^T D_c the same way. With the springs, dampers, gravity's stiffness and -m L^2 / 6 as the
+    tridiagonal T, the tangent matrix is :func:`chain_solve`'s, solved by its O(n) L D L^T
+    (by :func:`chain_dense_solve` should it not be positive definite)."""
     L, m, k, cdmp, kc, cc, alpha, g = q[Q_L], q[Q_M], q[Q_K], q[Q_C], q[Q_KC], q[Q_CC], q[Q_ALPHA], q[Q_G]
     mL = m * L
     mL2 = mL * L
-    c = work[0]
-    s = work[1]
-    kh = work[2]
-    ch = work[3]
-    Q = work[4]
-    kom = work[5]
-    cw = work[6]
-    sw = work[7]
-    fnc = work[8]
+    c = work[W_C]
+    s = work[W_S]
+    kh = work[W_KH]
+    ch = work[W_CH]
+    Q = work[W_Q]
+    kom = work[W_KOM]
+    cw = work[W_CW]
+    sw = work[W_SW]
+    fnc = work[W_FN]
+    td = work[W_TD]
+    to = work[W_TO]
+    gcw = work[W_GC]
+    gsw = work[W_GS]
     ratio = cdmp / k if k > 0 else 0.0
     for p in range(n):
         c[p] = math.cos(theta[p])
         s[p] = math.sin(theta[p])
         kh[p] = 2.0 * k if p == n - 1 else k
         ch[p] = kh[p] * ratio
+        gsw[p] = mL2 * (0.5 if p == 0 else 1.0)  # the mass matrix's weights G_k
+        gcw[p] = gsw[p]
+    # centrifugal terms: A @ (c om^2), A @ (s om^2) by suffix sums (from the root) ...
+    rc = 0.0
+    rs = 0.0
+    for p in range(n - 1, -1, -1):
         w2 = omega[p] * omega[p]
-        cw[p] = c[p] * w2
-        sw[p] = s[p] * w2
-    # mass matrix, gravity + base pseudo-force, centrifugal terms (A @ (c om^2), A @ (s om^2))
+        rc += c[p] * w2
+        rs += s[p] * w2
+        cw[p] = rc  # sum_{r >= p} c_r om_r^2
+        sw[p] = rs
+    # ... then prefix sums (from the tip); gravity + base pseudo-force
+    acw = 0.0
+    asw = 0.0
     for p in range(n):
-        acw = 0.0
-        asw = 0.0
-        for r in range(n):
-            a_pr = A[p, r]
-            lhs[p, r] = mL2 * (a_pr * (c[p] * c[r] + s[p] * s[r]))
-            acw += a_pr * cw[r]
-            asw += a_pr * sw[r]
+        wt = 0.5 if p == 0 else 1.0
+        acw += wt * cw[p]
+        asw += wt * sw[p]
         pw = p + 0.5  # segments distal of p, counting p as one half
+        # (A's -1/6 on the diagonal drops out: s_p c_p om_p^2 - c_p s_p om_p^2 = 0)
         Q[p] = mL * pw * (base_accel * s[p] - g * c[p]) - mL2 * (s[p] * acw - c[p] * asw)
     # springs and dampers: phi_p = theta_p - theta_{p+1}, the root's phi = theta_{n-1}
     for p in range(n):
@@ -477,7 +619,7 @@ def chain_step(
         Q[p] -= tq
         if p + 1 < n:
             Q[p + 1] += tq
-    # tangent matrix: M + h a C + h^2 a^2 K, and K omega for the right-hand side
+    # the tridiagonal part of M + h a C + h^2 a^2 K, and K omega for the right-hand side
     w_k = h * h * alpha * alpha
     w_c = h * alpha
     for p in range(n):
@@ -486,11 +628,8 @@ def chain_step(
         if p >= 1:
             diag += w_k * kh[p - 1] + w_c * ch[p - 1]
         diag += w_k * gstiff
-        lhs[p, p] += diag
-        if p + 1 < n:
-            off = -(w_k * kh[p] + w_c * ch[p])
-            lhs[p, p + 1] += off
-            lhs[p + 1, p] += off
+        td[p] = diag - mL2 / 6.0
+        to[p] = -(w_k * kh[p] + w_c * ch[p]) if p + 1 < n else 0.0
         nxt = omega[p + 1] if p + 1 < n else 0.0
         kom[p] = kh[p] * (omega[p] - nxt)
         if p >= 1:
@@ -507,6 +646,7 @@ def chain_step(
             x += L * c[p]
             y += L * s[p]
             vy += L * c[p] * omega[p]
+            cw[p] = vy  # the centrifugal sums are done with: L sum_{r >= p} c_r om_r
             pen = floor_height(x, q[Q_FR], q[Q_FDROP], q[Q_FSTART]) - y
             if pen > 0.0:
                 f = kc * pen - cc * vy
@@ -517,26 +657,20 @@ def chain_step(
         if act_any:
             wkc = w_k * kc + w_c * cc
             cum = 0.0
-            nact = 0.0
-            for p in range(n):  # from the tip: cumsum(fn), and the active count d_p
+            cvy = 0.0
+            for p in range(n):  # from the tip: cumsum(fn), and the active nodes' velocities
                 if fnc[p] >= 0.0:
                     cum += fnc[p]
                     fn_total += fnc[p]
-                    nact += 1.0
+                    cvy += cw[p]
+                    gcw[p] += wkc * L * L  # the contact's weight G_k: d_k - d_{k-1} = 1
                 Q[p] += L * c[p] * cum
-                work[2, p] = nact  # kh is done with: d_p = active nodes at or distal of p
-            L2 = L * L
-            for p in range(n):
-                acc = 0.0
-                for r in range(n):
-                    d = work[2, p] if p < r else work[2, r]  # d at min(p, r)
-                    cc_pr = L2 * c[p] * c[r] * d
-                    lhs[p, r] += wkc * cc_pr
-                    acc += cc_pr * omega[r]
-                kom[p] += kc * acc
+                kom[p] += kc * L * c[p] * cvy  # L^2 c_p sum_r c_r d_min(p,r) om_r
     for p in range(n):
         Q[p] = h * (Q[p] - alpha * h * kom[p])
-    d_om = spd_solve(lhs, Q, n)
+    if not chain_solve(work, n):
+        chain_dense_solve(work, n)
+    d_om = work[W_X]
     for p in range(n):
         theta[p] = theta[p] + h * (omega[p] + alpha * d_om[p])
         omega[p] = omega[p] + d_om[p]
@@ -544,8 +678,9 @@ def chain_step(
 
 
 _SUBSTEPS = (
-    floor_height, spd_solve, chain_step, creep_coefficient, nip_force, set_contact, substeps,
-    bearing, coulomb_law, nip_law, field_torque, solve_nip, solve_rollers, load_angle, advance,
+    floor_height, chain_solve, chain_matrix, chain_dense_solve, chain_step, creep_coefficient,
+    nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip,
+    solve_rollers, load_angle, advance,
 )  # fmt: skip
 
 
