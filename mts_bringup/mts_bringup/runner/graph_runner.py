@@ -73,6 +73,7 @@ class Runner:
         self.failed: dict[str, str] = {}
         self.refused: dict[str, str] = {}  # name -> why, the nodes that refused their parameters
         self._pending_bringup: list[Proc] = []
+        self.release_wait: float | None = None  # s release_plant waited for the graph to settle
 
     # --- output ------------------------------------------------------------------------
     def say(self, text: str) -> None:
@@ -208,7 +209,8 @@ class Runner:
         from mts_nodes.framework import READERS, companion_name
 
         readers = {companion_name(r, READERS): r for r in recorders}
-        end = time.monotonic() + timeout
+        t0 = time.monotonic()
+        end = t0 + timeout
         stable_since = time.monotonic()
         last: set[tuple[str, str]] = set()
         while True:
@@ -253,7 +255,10 @@ class Runner:
             while not future.done():
                 self.spin_once(0.02)
             result = future.result()
-            self.say(f"plant released: {result.message if result else 'no answer'}")
+            self.release_wait = time.monotonic() - t0
+            self.say(
+                f"plant released after {self.release_wait:.2f} s: {result.message if result else 'no answer'}"
+            )
         finally:
             self.node.destroy_client(client)
 
