@@ -47,8 +47,10 @@ class Runner:
         lifecycle_timeout: float = 60.0,
         domain: Domain | None = None,
         requested_domain: int | None = None,
+        release_timeout: float = 15.0,
     ) -> None:
         self.graph = graph
+        self.release_timeout = release_timeout  # s a lockstep plant waits for the graph, at most
         self.domain = domain
         self._requested_domain = requested_domain
         self._owns_domain = False
@@ -138,12 +140,26 @@ class Runner:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.nodes_up: set[str] = set()
+        # node -> (monotonic s received, namespace, its latest matching report): the lockstep
+        # nodes' evidence that their endpoints have matched (framework.matching)
+        self.matching: dict[str, tuple[float, str, dict[tuple[str, str], tuple[int, int]]]] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
         self.lifecycle = LifecycleClient(self.node, self.spin_once)
 
     def _on_diagnostics(self, msg: Any) -> None:
+        from mts_nodes.framework import matching
+
+        now = time.monotonic()
         for status in msg.status:
-            self.nodes_up.add(status.name.rsplit("/", 1)[-1])
+            ns, _, name = status.name.rpartition("/")
+            self.nodes_up.add(name)
+            if self.release_wait is not None:
+                continue  # released: no report is read again
+            report = matching.from_values({kv.key: kv.value for kv in status.values})
+            if report is None:
+                self.matching.pop(name, None)  # it no longer reports (its clock has moved)
+            else:
+                self.matching[name] = (now, ns or "/", report)
 
     def spin_once(self, timeout: float = 0.05) -> None:
         import rclpy
@@ -190,61 +206,88 @@ class Runner:
                 self.bring_up(proc)
         self.release_plant()
 
-    def release_plant(self, timeout: float = 15.0, settle: float = 0.3) -> None:
+    def release_plant(self, timeout: float | None = None, settle: float = 0.3) -> None:
         """Lockstep: let the plant take its first step only once the graph is wired: every
         node has published its first status (it is constructed and spinning; a controller
         compiling its rule base is not), every topic has the recorder subscribed (when one
-        runs), and the set of subscriptions has
-        not changed for ``settle`` s (DDS matching follows discovery within milliseconds on
-        one host; a command published before its subscriber is matched would be lost and
-        stall the first step). So a run is deterministic and its bag holds it from t = 0."""
+        runs), the set of endpoints has not changed for ``settle`` s, and every node that
+        reports its matching (a lockstep node, until its clock moves: framework.matching) has
+        said, since the last change on its topics, that each of its publishers and
+        subscriptions has matched every peer it can match, as many as its own graph view and
+        this runner's show. A graph view is no evidence of matching: discovery of two other
+        participants can run ahead of their matching, and a sample a writer publishes before
+        it has matched its reader is lost for it (VOLATILE), which stalled the first step
+        for the plant's lockstep_timeout. So a run is deterministic and its bag holds it
+        from t = 0. Not so within ``timeout`` s: the runner says what was missing (which
+        node, which topic) and releases the plant anyway."""
         held = [p for p in self.procs if p.spec.holds_plant]
         if not held:
             return
         from std_srvs.srv import Trigger
 
+        if timeout is None:
+            timeout = self.release_timeout
         ns = f"/{self.graph.namespace}"
         recorders = [n.name for p in self.procs for n in p.spec.nodes if n.recorder]
         # a recorder subscribes from its polled-readers companion node: count those as its own
-        from mts_nodes.framework import READERS, companion_name
+        from mts_nodes.framework import READERS, companion_name, matching
 
         readers = {companion_name(r, READERS): r for r in recorders}
         t0 = time.monotonic()
         end = t0 + timeout
-        stable_since = time.monotonic()
-        last: set[tuple[str, str]] = set()
+        stable_since = t0
+        seen: dict[tuple[str, str], frozenset[tuple[Any, ...]]] = {}
+        changed_at: dict[tuple[str, str], float] = {}  # (topic, kind) -> when that set last changed
+        unmatched: list[str] = []
+        looked = False
         while True:
             self.spin_once(0.05)
             self.poll()
             if self.failed:
                 return  # the run has failed: nothing to release
+            now = time.monotonic()
             missing = []
-            endpoints: set[tuple[str, str]] = set()
+            view: dict[str, tuple[list[Any], list[Any]]] = {}
             for topic, _types in self.node.get_topic_names_and_types():
-                if not (topic.startswith(ns + "/") or topic == "/clock"):
+                if not matching.in_graph(topic, ns):
                     continue
-                subs = {
-                    readers.get(i.node_name, i.node_name)
-                    for i in self.node.get_subscriptions_info_by_topic(topic)
-                }
-                endpoints |= {(topic, n) for n in subs}
+                pubs = self.node.get_publishers_info_by_topic(topic)
+                subs = self.node.get_subscriptions_info_by_topic(topic)
+                view[topic] = (pubs, subs)
                 if not recorders:
                     continue
-                pubs = [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
-                if [n for n in pubs if n not in recorders and n != "mts_launch"] and not subs.intersection(
-                    recorders
+                sub_nodes = {readers.get(i.node_name, i.node_name) for i in subs}
+                if [i for i in pubs if i.node_name not in recorders and i.node_name != "mts_launch"] and (
+                    not sub_nodes.intersection(recorders)
                 ):
                     missing.append(topic)
+            # (topic, kind) -> its endpoints (GIDs: one replaced by another is a change)
+            endpoints = {
+                (topic, kind): frozenset((i.node_name, tuple(i.endpoint_gid)) for i in infos)
+                for topic, (pubs, subs) in view.items()
+                for kind, infos in ((matching.PUB, pubs), (matching.SUB, subs))
+            }
+            changed = {k for k in endpoints.keys() | seen.keys() if endpoints.get(k) != seen.get(k)}
+            for key in changed:
+                # what is there at the first look is as old as a report can be: reports
+                # older than it are checked against the counts (an endpoint added since is
+                # more than they say were matched, or one they do not cover)
+                changed_at[key] = now if looked else 0.0
+            seen = endpoints
+            looked = True
+            unmatched = self._unmatched(view, changed_at)
             not_up = [n.name for p in self.procs for n in p.spec.nodes if n.name not in self.nodes_up]
-            if endpoints != last or missing or not_up:
-                last = endpoints
-                stable_since = time.monotonic()
-            elif time.monotonic() - stable_since >= settle:
+            if changed or missing or not_up:
+                stable_since = now
+            elif now - stable_since >= settle and not unmatched:
                 break
-            if time.monotonic() > end:
-                self.say(
-                    f"graph not settled within {timeout} s (recorder missing {missing}): starting anyway"
-                )
+            if now > end:
+                what = [f"recorder missing {missing}"]
+                if not_up:
+                    what.append(f"no status from {', '.join(not_up)}")
+                if unmatched:
+                    what.append("unmatched: " + "; ".join(unmatched))
+                self.say(f"graph not settled within {timeout} s ({'; '.join(what)}): starting anyway")
                 break
         client = self.node.create_client(Trigger, f"{ns}/sim/start")
         try:
@@ -261,6 +304,67 @@ class Runner:
             )
         finally:
             self.node.destroy_client(client)
+
+    # a report counts once received this long after the runner saw the last change it has to
+    # cover: one published before the change and still on its way is not evidence
+    REPORT_MARGIN = 0.1  # s
+
+    def _unmatched(
+        self, view: dict[str, tuple[list[Any], list[Any]]], changed_at: dict[tuple[str, str], float]
+    ) -> list[str]:
+        """What the nodes reporting their matching have not matched yet, in words (empty:
+        all of it). ``view``: topic -> (publishers, subscriptions) as this runner sees them;
+        ``changed_at``: (topic, kind) -> when the runner saw that set of endpoints change.
+
+        A node's report has to be newer than the last change of the peers of each endpoint
+        it reports (a publisher's subscriptions, a subscription's publishers), and has to
+        cover every endpoint this runner sees the node own (one it lacks was created since:
+        a node reports all it has). Then each endpoint must have matched as many peers as
+        it can match in the node's own graph view and in the runner's (one rclpy holds no
+        object of, a lifecycle node's transition_event, says nothing of its matching and is
+        not waited for)."""
+        from mts_nodes.framework import matching
+
+        other = {matching.PUB: matching.SUB, matching.SUB: matching.PUB}
+        out = []
+        for name, (received, ns, report) in sorted(self.matching.items()):
+            owns = [
+                (kind, topic)
+                for topic, (pubs, subs) in view.items()
+                for kind, infos in ((matching.PUB, pubs), (matching.SUB, subs))
+                if any(matching.owned_by(i, name, ns) for i in infos)
+            ]
+            if not owns:
+                continue  # not in this runner's view (gone, or not discovered yet: a change to come)
+            uncovered = sorted(
+                f"{'publisher' if kind == matching.PUB else 'subscription'} {topic}"
+                for kind, topic in owns
+                if (kind, topic) not in report
+            )
+            if uncovered:
+                out.append(f"{name}: no report since its {uncovered[0]} appeared")
+                continue
+            due = {(t, other[k]) for k, t in report}
+            stale = sorted(k for k in due if received < changed_at.get(k, 0.0) + self.REPORT_MARGIN)
+            if stale:
+                topic, kind = stale[0]
+                what = "publishers" if kind == matching.PUB else "subscriptions"
+                out.append(f"{name}: no report since the {what} of {topic} changed")
+                continue
+            for (kind, topic), (m, can) in sorted(report.items()):
+                if topic not in view:
+                    continue  # gone since
+                pubs, subs = view[topic]
+                mine, theirs = (pubs, subs) if kind == matching.PUB else (subs, pubs)
+                ours, _seen = matching.matchable(
+                    [i for i in mine if matching.owned_by(i, name, ns)], theirs, kind
+                )
+                need = max(can, ours)
+                if m < need and m != matching.UNKNOWN:
+                    side = "publisher" if kind == matching.PUB else "subscription"
+                    peers = "subscriptions" if kind == matching.PUB else "publishers"
+                    out.append(f"{name}: {side} {topic} matched {m} of {need} {peers}")
+        return out
 
     def poll(self) -> None:
         """Respawn dead nodes whose policy says so; note the others."""

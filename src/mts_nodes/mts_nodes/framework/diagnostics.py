@@ -1,12 +1,15 @@
 """Diagnostic levels and the one DiagnosticStatus per node on /diagnostics."""
 
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+
+from mts_nodes.framework import matching
 
 OK = 0
 WARN = 1
@@ -27,7 +30,20 @@ class Diagnostics:
     sets the node's own condition (e.g. watchdog tripped); ``kv`` holds extra values.
     ``refresh``, when given, returns values computed only when a status is published
     (statistics a hot path should not recompute per sample); they update ``kv``.
+
+    While the node's clock is a simulated one that has not moved yet (lockstep, the plant
+    held), each status also carries the node's matching (:mod:`.matching`): what each of its
+    publishers and subscriptions on the graph's topics has matched, the runner's evidence
+    that no first sample will be lost. It is looked at every ``MATCH_POLL`` s and a status
+    goes out at once when it changed, and every poll while an endpoint is unmatched and for
+    ``MATCH_QUIET`` s after the last change; otherwise every ``MATCH_IDLE_POLL`` s it is
+    looked at, published with the ``period`` statuses. The first /clock (the run has
+    started) ends it for good: no cost in the run itself, and nothing outside lockstep.
     """
+
+    MATCH_POLL = 0.05  # s, between looks at the matching while it changes or is incomplete
+    MATCH_IDLE_POLL = 0.25  # s, between looks once it has been complete and unchanged a while
+    MATCH_QUIET = 1.0  # s after the last change during which every look is published
 
     def __init__(
         self,
@@ -53,6 +69,16 @@ class Diagnostics:
         self._first = node.create_timer(
             0.02, self._publish_first, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+        # lockstep: the matching, until the node's simulated clock first moves
+        self._match: matching.Report | None = None
+        self._match_changed = time.monotonic()  # s of its last change (the start is one)
+        self._match_looked = 0.0  # monotonic s of the last look
+        self._match_timer: Any = None
+        if getattr(node.get_clock(), "ros_time_is_active", False):
+            self._match = {}
+            self._match_timer = node.create_timer(
+                self.MATCH_POLL, self._poll_matching, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def set(self, level: int | bytes, message: str) -> None:
         with self._lock:
@@ -77,6 +103,9 @@ class Diagnostics:
             self._reported = dict(self.counts)
             values = [KeyValue(key=k, value=str(v)) for k, v in self.kv.items()]
             values += [KeyValue(key=f"dropped.{k}", value=str(v)) for k, v in self.counts.items()]
+            match = self._match
+        if match is not None:
+            values += [KeyValue(key=k, value=v) for k, v in matching.to_values(match).items()]
         return DiagnosticStatus(
             level=bytes([level]),
             name=f"{self._node.get_namespace().rstrip('/')}/{self._node.get_name()}",
@@ -90,7 +119,57 @@ class Diagnostics:
         self._node.destroy_timer(self._first)
         self.publish()
 
+    # --- matching (lockstep start-up) ----------------------------------------------------
+    @property
+    def reports_matching(self) -> bool:
+        return self._match is not None
+
+    def _started(self) -> bool:
+        """The node's simulated clock has moved: the plant was released."""
+        return bool(self._node.get_clock().now().nanoseconds > 0)
+
+    def _look(self) -> bool:
+        """Look at the matching again (None once the run has started); True when it changed."""
+        if self._match is None:
+            return False
+        if self._started():
+            with self._lock:
+                self._match = None  # for good; the poll's timer goes at its next tick
+            return False
+        now = time.monotonic()
+        self._match_looked = now
+        fresh = matching.report(self._node)
+        with self._lock:
+            changed = fresh != self._match
+            self._match = fresh
+        if changed:
+            self._match_changed = now
+        return changed
+
+    def _poll_matching(self) -> None:
+        now = time.monotonic()
+        match = self._match
+        busy = (
+            match is None or not matching.all_matched(match) or now - self._match_changed < self.MATCH_QUIET
+        )
+        if not busy and now - self._match_looked < self.MATCH_IDLE_POLL:
+            return
+        changed = self._look()
+        if self._match is None:
+            if self._match_timer is not None:
+                self._match_timer.cancel()
+                self._node.destroy_timer(self._match_timer)
+                self._match_timer = None
+            return
+        if changed or not matching.all_matched(self._match) or now - self._match_changed < self.MATCH_QUIET:
+            self._send()
+
     def publish(self) -> None:
+        if self._match is not None and time.monotonic() - self._match_looked > 0.5 * self.MATCH_POLL:
+            self._look()
+        self._send()
+
+    def _send(self) -> None:
         msg = DiagnosticArray()
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.status = [self.status()]
