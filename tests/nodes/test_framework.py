@@ -4,6 +4,7 @@ from the core dataclass that mirrors it, and devices opened all or none. No grap
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import numpy as np
 import pytest
@@ -40,7 +41,11 @@ def test_slip_message_carries_every_field_of_the_core_sample():
 
 def test_plant_truth_takes_numpy_scalars_in_the_message_types():
     truth = Plant(load_plant_config()).truth()
-    numpy_truth = dataclasses.replace(truth, sheet_velocity=np.float64(0.06), lost_steps=np.uint64(3))
+    # the truth's fields as numpy scalars (a plain object: PlantTruth itself is compiled,
+    # mts_core.compiled, and refuses a numpy integer for an int field where it is built)
+    numpy_truth = types.SimpleNamespace(
+        **{**dataclasses.asdict(truth), "sheet_velocity": np.float64(0.06), "lost_steps": np.uint64(3)}
+    )
     msg = Mirror(PlantTruth)(numpy_truth, ns_to_stamp(0))
     assert type(msg.sheet_velocity) is float and msg.sheet_velocity == 0.06
     assert type(msg.lost_steps) is int and msg.lost_steps == 3
