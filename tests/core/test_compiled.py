@@ -129,3 +129,25 @@ def test_no_build_is_used_when_asked_and_the_status_says_why(built: Path) -> Non
     bad = subprocess.run([sys.executable, "-m", "mts_core.compiled", "frobnicate"], capture_output=True, text=True,
                          timeout=60)  # fmt: skip
     assert bad.returncode == 2 and "unknown command 'frobnicate'" in bad.stderr
+
+
+def test_a_background_build_is_not_started_while_one_is_under_way_nor_when_built(tmp_path: Path) -> None:
+    """`./mts` asks for a build at every start: one at a time (a module edited five times
+    in a minute starts one build, not five), none when this source's exists."""
+    import fcntl
+
+    env = {**os.environ, "MTS_COMPILED_DIR": str(tmp_path)}
+
+    def start() -> str:
+        out = subprocess.run([sys.executable, "-m", "mts_core.compiled", "start"], env=env, capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    with open(tmp_path / "build.lock", "w") as held:  # another build holds the lock
+        fcntl.flock(held, fcntl.LOCK_EX)
+        assert start().startswith("not started: a build is under way")
+    key = compiled.source_key()
+    (tmp_path / key).mkdir()
+    (tmp_path / key / compiled.MANIFEST).write_text("{}")
+    assert start() == f"built: {tmp_path / key}"

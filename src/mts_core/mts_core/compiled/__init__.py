@@ -161,15 +161,16 @@ def is_compiled(module: str) -> bool:
 
 
 # --- building ---------------------------------------------------------------------------
-def _lock(key: str, blocking: bool) -> Any:
-    """The build lock of ``key`` (flock: released when its process ends, however), or None
-    when ``blocking`` is False and another process holds it."""
+def _lock(blocking: bool) -> Any:
+    """The builds' lock (flock: released when its process ends, however), or None when
+    ``blocking`` is False and another process holds it. One lock for every source: a module
+    edited five times in a minute starts one build at a time, not five side by side."""
     import fcntl
 
     d = builds_dir()
     assert d is not None
     d.mkdir(parents=True, exist_ok=True)
-    f = open(d / f"build-{key}.lock", "w")  # noqa: SIM115 - held until released
+    f = open(d / "build.lock", "w")  # noqa: SIM115 - held until released
     try:
         fcntl.flock(f, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
     except BlockingIOError:
@@ -190,7 +191,7 @@ def build(force: bool = False, log: Path | None = None) -> Path:
         raise RuntimeError("no workspace to keep a build in (set MTS_COMPILED_DIR)")
     if (dest / MANIFEST).is_file() and not force:
         return dest
-    held = _lock(key, blocking=True)
+    held = _lock(blocking=True)
     try:
         if (dest / MANIFEST).is_file() and not force:
             return dest  # built by the process this one waited for
@@ -269,8 +270,7 @@ def _prune(d: Path, keep: int) -> None:
     builds = sorted((p for p in d.iterdir() if (p / MANIFEST).is_file()), key=lambda p: p.stat().st_mtime)
     for old in builds[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
-        for extra in (d / f"build-{old.name}.log", d / f"build-{old.name}.lock"):
-            extra.unlink(missing_ok=True)
+        (d / f"build-{old.name}.log").unlink(missing_ok=True)
 
 
 def start_background() -> str:
@@ -287,9 +287,9 @@ def start_background() -> str:
         return "not built: no workspace"
     if (dest / MANIFEST).is_file():
         return f"built: {dest}"
-    held = _lock(key, blocking=False)
+    held = _lock(blocking=False)
     if held is None:
-        return f"being built: {dest}"
+        return f"not started: a build is under way (this source: {dest.name})"
     held.close()  # the build takes it again (and finds the build if another made it meanwhile)
     subprocess.Popen(
         [sys.executable, "-m", "mts_core.compiled", "build"],
