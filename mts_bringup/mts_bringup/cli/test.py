@@ -35,9 +35,9 @@ from mts_bringup.errors import refused
 from mts_bringup.graph.files import workspace_root
 
 
-def _run(title: str, cmd: list[str], cwd: Path) -> int:
+def _run(title: str, cmd: list[str], cwd: Path, env: dict[str, str] | None = None) -> int:
     print(f"== {title}: {' '.join(cmd)}", flush=True)
-    return subprocess.call(cmd, cwd=cwd)
+    return subprocess.call(cmd, cwd=cwd, env=None if env is None else {**os.environ, **env})
 
 
 # What ros:jazzy (Ubuntu noble) installs as python3-numpy, python3-scipy, python3-matplotlib
@@ -132,9 +132,12 @@ def main(argv: list[str]) -> int:
         image = str(image_python(ws))
         versions = "import numpy, scipy, matplotlib; print(numpy.__version__, scipy.__version__, matplotlib.__version__)"
         _run("the image's library versions", [image, "-c", versions], ws)
+        # interpreted, as the image runs the core (its install is no workspace to keep a
+        # build in): the one pass of the core's source itself, beside test_compiled's runs
         rc_image = _run(
-            "pytest (the image's numpy, scipy, matplotlib)",
+            "pytest (the image's numpy, scipy, matplotlib; the core interpreted)",
             [image, "-m", "pytest", *workers, *IMAGE_TESTS],
             ws,
+            env={"MTS_COMPILED": "0"},
         )
     return rc or rc_rt or rc_image

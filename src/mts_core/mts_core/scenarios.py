@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from mts_core.values import frozen_reduce
+
 EPS = 1e-9  # s: an event at t applies to the sample stamped t
 
 
@@ -80,6 +82,9 @@ class Scenario:
     def feeds_between(self, t0: float, t1: float) -> int:
         """Number of sheets fed in (t0, t1] (the sheet at 0 is fed by the run itself)."""
         return sum(1 for tf in self.feeds if tf > 0.0 and t0 + EPS < tf <= t1 + EPS)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 # m/s: the speed the scenarios' lengths are for (Scenario.seconds_at scales them to a run's)

@@ -3,7 +3,9 @@ input gates import it at start-up)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any
 
 
 def finite(*values: float) -> bool:
@@ -14,3 +16,11 @@ def finite(*values: float) -> bool:
         if not math.isfinite(v):
             return False
     return True
+
+
+def frozen_reduce(obj: Any) -> tuple[Any, tuple[Any, ...]]:
+    """``(class, field values)``: a frozen dataclass's ``__reduce__`` in a module
+    mts_core.compiled compiles. mypyc's own pickling and copying set the attributes one by one
+    afterwards, which a frozen class refuses (FrozenInstanceError); this builds it anew
+    from its fields, compiled or not."""
+    return type(obj), tuple(getattr(obj, f.name) for f in dataclasses.fields(obj))

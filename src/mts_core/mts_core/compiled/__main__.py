@@ -3,6 +3,7 @@ build it, or start a build in the background (mts_core.compiled)."""
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -17,9 +18,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{compiled.status()}; this source's build: {compiled.build_path()}")
         return 0
     if what == "build":
+        if "--background" in args:  # started by ./mts: behind whatever the user runs
+            os.nice(10)
         try:
             print(f"built: {compiled.build(force='--force' in args)}")
-        except RuntimeError as e:
+        except (RuntimeError, OSError) as e:
             print(f"mts_core.compiled: {e}", file=sys.stderr)
             return 1
         return 0

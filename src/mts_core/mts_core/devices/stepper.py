@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+from mts_core.values import frozen_reduce
 
 # Rig defaults: the test-bed's stepper (200 full steps, 16 microsteps) on a 10 mm roller.
 ROLLER_RADIUS = 0.010  # m, R1
@@ -73,6 +75,9 @@ class StepperGeometry:
     def speed(self, step_rate: float) -> float:
         """m/s (signed) for a microstep rate in microsteps/s."""
         return step_rate * self.metres_per_step
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 def ramp(current: float, target: float, accel_limit: float, dt: float) -> float:

@@ -40,6 +40,7 @@ from typing import Any
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate, Estimator, EstimatorConfig, _features
 from mts_core.estimation.fused import FusedConfig, FusedEstimator
 from mts_core.fields import Described, described
+from mts_core.values import frozen_reduce
 
 METHODS = ("kalman", "counting", "fused")
 TIME_EPS = 1e-9  # s, two instants this close are the same DAQ sample
@@ -57,6 +58,9 @@ class CountingConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 < v <= 10.0):
                 raise ValueError(f"CountingConfig.{name} = {v} s is outside (0, 10] s")
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 class _Counter:

@@ -61,12 +61,14 @@ from __future__ import annotations
 import math
 from bisect import bisect_left
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.estimation.lut import LineTable
 from mts_core.fields import setting
+from mts_core.values import frozen_reduce
 
 FILTERS = ("kalman", "alpha_beta")
 # quality of an estimate from a sheet joined part-way: its speed comes from table positions
@@ -177,6 +179,9 @@ class EstimatorConfig:
                 f"pulse_fraction * spot_size = {self.pulse_fraction * self.spot_size} m would reject real "
                 f"edges (shortest line or gap {_min_feature(self.table)} m)"
             )
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 def _min_feature(table: LineTable) -> float:

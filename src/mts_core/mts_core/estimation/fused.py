@@ -52,6 +52,7 @@ from typing import Any
 from mts_core.estimation.anglefit import AngleFit
 from mts_core.estimation.estimator import JOINED_QUALITY, Estimate
 from mts_core.fields import setting
+from mts_core.values import frozen_reduce
 
 LINE_METHODS = ("counting", "kalman")
 # the scale's standard deviation, relative, below which the estimate is a measurement (the
@@ -136,6 +137,9 @@ class FusedConfig:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and >= 0")
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 class FusedEstimator:

@@ -32,11 +32,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.estimation.lut import LineTable
+from mts_core.values import frozen_reduce
 
 PENDING, MATCH, MISMATCH = "pending", "match", "mismatch"
 # the core loop given the plant's own line positions: nothing to check (it holds by construction)
@@ -69,6 +71,9 @@ class TableCheckConfig:
             raise ValueError(f"TableCheckConfig out of range: {self}")
         if not (math.isfinite(self.z) and self.z > 0.0):
             raise ValueError(f"TableCheckConfig.z = {self.z}: must be positive")
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,9 @@ class TableVerdict:
                 "are off by its position errors (a table of this sheet: mts calibrate lut)"
             )
         return f"pending: {fig}"
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
 
 
 def normalised(d: NDArray[np.float64], k: int, limit: float = math.inf) -> NDArray[np.float64]:
