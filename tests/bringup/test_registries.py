@@ -99,7 +99,8 @@ def test_finite_is_defined_once() -> None:
         for n in ast.walk(tree)
         if isinstance(n, ast.FunctionDef) and n.name == "finite"
     ]
-    assert defs == ["src/mts_core/mts_core/values.py:9"], defs
+    # once, in values.py (where in it is no matter: an import added above moved it)
+    assert [d.rsplit(":", 1)[0] for d in defs] == ["src/mts_core/mts_core/values.py"], defs
 
 
 def test_the_checks_find_what_they_look_for() -> None:
