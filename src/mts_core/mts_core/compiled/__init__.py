@@ -115,6 +115,11 @@ class _Finder:
 OFF = ("0", "false", "no", "off")  # MTS_COMPILED values that run the interpreted source
 
 
+def _off() -> bool:
+    """MTS_COMPILED says to run the interpreted source (and to start no build)."""
+    return os.environ.get("MTS_COMPILED", "1").strip().lower() in OFF
+
+
 def _interpreted(why: str) -> str:
     _state["status"] = f"interpreted ({why})"
     return str(_state["status"])
@@ -129,7 +134,7 @@ def install() -> str:
     (shared), so no prune or rebuild removes it while the process runs."""
     if _state.get("finder") is not None:
         return str(_state["status"])
-    if os.environ.get("MTS_COMPILED", "1").strip().lower() in OFF:
+    if _off():
         return _interpreted("MTS_COMPILED=0")
     try:
         path = build_path()
@@ -137,22 +142,12 @@ def install() -> str:
         return _interpreted(f"source unreadable: {e}")
     if path is None:
         return _interpreted("no workspace to keep a build in")
-    try:
-        manifest = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
-        files = {str(name): path / str(rel) for name, rel in manifest["files"].items()}
-        sizes = {str(rel): int(n) for rel, n in manifest["sizes"].items()}
-        modules = set(manifest["modules"])
-        group = str(manifest["group"])
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    if not (path / MANIFEST).is_file():
         return _interpreted(f"no build of this source: {path.name}")
-    try:
-        whole = modules == set(MODULES) and all(
-            f.stat().st_size == sizes.get(f.relative_to(path).as_posix(), -1) for f in files.values()
-        )
-    except OSError:
-        whole = False
-    if not whole or group not in files:
+    build = _whole(path)
+    if build is None:
         return _interpreted(f"build {path.name} incomplete: python -m mts_core.compiled build --force")
+    files, group = build
     already = [m for m in MODULES if m in sys.modules]
     if already:  # imported interpreted before the build could be used: keep them all so
         return _interpreted(f"{', '.join(already)} imported first")
@@ -169,7 +164,7 @@ def install() -> str:
         in_use.close()
         return _interpreted(f"build {path.name} does not load ({type(e).__name__}: {e}): "
                             "python -m mts_core.compiled build --force")  # fmt: skip
-    _state.update(finder=finder, in_use=in_use, path=str(path), status=f"compiled (build {path.name})")
+    _state.update(finder=finder, in_use=in_use, status=f"compiled (build {path.name})")
     return str(_state["status"])
 
 
@@ -202,21 +197,24 @@ def status() -> str:
     return s
 
 
-def is_compiled(module: str) -> bool:
-    mod = sys.modules.get(module)
-    return mod is not None and str(getattr(mod, "__file__", "")).endswith(".so")
-
-
 # --- building ---------------------------------------------------------------------------
-def _whole(dest: Path) -> bool:
-    """The build at ``dest`` has its manifest and every file at the size it was built."""
+def _whole(dest: Path) -> tuple[dict[str, Path], str] | None:
+    """The build at ``dest`` if it is whole (its manifest is this list of modules, and every
+    file it lists is there at the size it was built): (module name -> extension file, the
+    group library's module name, itself a key of the map); None when not."""
     try:
         manifest = json.loads((dest / MANIFEST).read_text(encoding="utf-8"))
-        return set(manifest["modules"]) == set(MODULES) and all(
-            (dest / str(rel)).stat().st_size == int(n) for rel, n in manifest["sizes"].items()
+        files = {str(name): dest / str(rel) for name, rel in manifest["files"].items()}
+        group = str(manifest["group"])
+        sizes = {str(rel): int(n) for rel, n in manifest["sizes"].items()}
+        whole = (
+            set(manifest["modules"]) == set(MODULES)
+            and group in files
+            and all(f.stat().st_size == sizes.get(f.relative_to(dest).as_posix(), -1) for f in files.values())
         )
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return False
+        return None
+    return (files, group) if whole else None
 
 
 LOCK_WAIT = 900.0  # s a build waits for another one to finish, at most
@@ -266,11 +264,11 @@ def build(force: bool = False, log: Path | None = None) -> Path:
     dest = build_path(key)
     if dest is None:
         raise RuntimeError("no workspace to keep a build in (set MTS_COMPILED_DIR)")
-    if _whole(dest) and not force:
+    if _whole(dest) is not None and not force:
         return dest
     held = _lock(blocking=True)
     try:
-        if _whole(dest) and not force:
+        if _whole(dest) is not None and not force:
             return dest  # built by the process this one waited for
         failed = dest.parent / f"build-{key}.failed"
         failed.unlink(missing_ok=True)
@@ -391,14 +389,14 @@ def start_background() -> str:
     did. ``./mts`` calls this at every start."""
     import subprocess
 
-    if os.environ.get("MTS_COMPILED", "1").strip().lower() in OFF:
+    if _off():
         return "not started: MTS_COMPILED=0"
     try:
         key = source_key()
         dest = build_path(key)
         if dest is None:
             return "not built: no workspace"
-        if _whole(dest):
+        if _whole(dest) is not None:
             return f"built: {dest}"
         if (dest.parent / f"build-{key}.failed").exists():
             return f"not started: this source's build failed (see {dest.parent / f'build-{key}.log'}; retry: python -m mts_core.compiled build)"

@@ -146,13 +146,20 @@ class Diagnostics:
             self._match_changed = now
         return changed
 
+    def _unsettled(self, now: float) -> bool:
+        """An endpoint is unmatched, or the matching changed within MATCH_QUIET s."""
+        match = self._match
+        return match is not None and (
+            not matching.all_matched(match) or now - self._match_changed < self.MATCH_QUIET
+        )
+
     def _poll_matching(self) -> None:
         now = time.monotonic()
-        match = self._match
-        busy = (
-            match is None or not matching.all_matched(match) or now - self._match_changed < self.MATCH_QUIET
-        )
-        if not busy and now - self._match_looked < self.MATCH_IDLE_POLL:
+        if (
+            self._match is not None
+            and not self._unsettled(now)
+            and now - self._match_looked < self.MATCH_IDLE_POLL
+        ):
             return
         changed = self._look()
         if self._match is None:
@@ -161,7 +168,7 @@ class Diagnostics:
                 self._node.destroy_timer(self._match_timer)
                 self._match_timer = None
             return
-        if changed or not matching.all_matched(self._match) or now - self._match_changed < self.MATCH_QUIET:
+        if changed or self._unsettled(now):
             self._send()
 
     def publish(self) -> None:
