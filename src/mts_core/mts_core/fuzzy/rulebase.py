@@ -250,11 +250,11 @@ def load_rule_base(path: str | Path) -> FuzzyModel:
         raise RuleBaseError(f"{p}: cannot read: {e.strerror}") from None
     # a batch builds a controller per run from one file: parsed once per text (an edited file
     # is parsed again), each caller given its own copy
-    return copy.deepcopy(_parse_rule_base(str(p), p.stem, text))
+    return copy.deepcopy(_parse_rule_base(str(p), text))
 
 
 @functools.lru_cache(maxsize=32)
-def _parse_rule_base(src: str, stem: str, text: str) -> FuzzyModel:
+def _parse_rule_base(src: str, text: str) -> FuzzyModel:
     try:
         doc = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
@@ -266,7 +266,7 @@ def _parse_rule_base(src: str, stem: str, text: str) -> FuzzyModel:
     ins = [_variable(d, src, False) for d in _need(doc, "inputs", f"{src}:1", list)]
     outs = [_variable(d, src, True) for d in _need(doc, "outputs", f"{src}:1", list)]
     model = FuzzyModel(
-        name=str(doc.get("name", stem)),
+        name=str(doc.get("name", Path(src).stem)),
         inputs=ins,
         outputs=outs,
         rules=[],
