@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 import os
 import types
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -49,35 +49,115 @@ DETENT_SUBSTEPS = 8  # substeps per detent period (a full step) when detent torq
 MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
 
 # --- state slots (one float64 array; integers are exact below 2**53) ----------------------
-S_TH1, S_OM1, S_TH2, S_OM2, S_S, S_V = 0, 1, 2, 3, 4, 5  # rad, rad/s, rad, rad/s, m, m/s
-S_MICRO, S_ACC = 6, 7  # field position (whole microsteps), fractional microsteps not issued
-S_F1, S_F2, S_F3, S_F12, S_TEM = 8, 9, 10, 11, 12  # N (nip, guide, roller-on-roller), N m
-S_LOAD, S_KWRAP, S_LOST = 13, 14, 15  # rad load angle, electrical cycles slipped, full steps lost
-S_PREV = 16  # 1: the nip's last solution (the next 6 slots) is valid
-S_P1, S_P2, S_PF1, S_PF2, S_PE1, S_PE2 = 17, 18, 19, 20, 21, 22  # slips, forces, slopes
-S_NEFF = 23  # N, the normal force the nip carries now (adjuster, run-out, sheet)
-S_VR1, S_VR2 = 24, 25  # m/s, the rollers' surface speeds at their contact radii (the truth's)
-N_STATE = 26
+# rad, rad/s, rad, rad/s, m, m/s
+S_TH1: Final = 0
+S_OM1: Final = 1
+S_TH2: Final = 2
+S_OM2: Final = 3
+S_S: Final = 4
+S_V: Final = 5
+# field position (whole microsteps), fractional microsteps not issued
+S_MICRO: Final = 6
+S_ACC: Final = 7
+# N (nip, guide, roller-on-roller), N m
+S_F1: Final = 8
+S_F2: Final = 9
+S_F3: Final = 10
+S_F12: Final = 11
+S_TEM: Final = 12
+# rad load angle, electrical cycles slipped, full steps lost
+S_LOAD: Final = 13
+S_KWRAP: Final = 14
+S_LOST: Final = 15
+# 1: the nip's last solution (the next 6 slots) is valid
+S_PREV: Final = 16
+# slips, forces, slopes
+S_P1: Final = 17
+S_P2: Final = 18
+S_PF1: Final = 19
+S_PF2: Final = 20
+S_PE1: Final = 21
+S_PE2: Final = 22
+# N, the normal force the nip carries now (adjuster, run-out, sheet)
+S_NEFF: Final = 23
+# m/s, the rollers' surface speeds at their contact radii (the truth's)
+S_VR1: Final = 24
+S_VR2: Final = 25
+N_STATE: Final = 26
 
 # --- constants ------------------------------------------------------------------------------
-P_R1, P_R2, P_J1, P_J2, P_M = 0, 1, 2, 3, 4  # m, m, kg m^2, kg m^2, kg
-P_E1, P_E2, P_PH1, P_PH2, P_DETENT = 5, 6, 7, 8, 9  # run-out m, rad; detent N m
-P_SA, P_NR, P_MICROSTEPS, P_HOLD, P_CORNER, P_EMD = 10, 11, 12, 13, 14, 15
-P_MAXSUB = 16  # s
-P_BT1, P_BV1, P_BW1, P_BS1 = 17, 18, 19, 20  # bearing: Coulomb N m, viscous N m s, band rad/s, stick slope
-P_BT2, P_BV2, P_BW2, P_BS2 = 21, 22, 23, 24
-P_VEPS, P_VMIN, P_LENGTH, P_COULOMB = 25, 26, 27, 28
-P_MU1N, P_MU2N, P_MURRN, P_XI1, P_XI2, P_XIRR = 29, 30, 31, 32, 33, 34  # mu N (N), creep limits
-P_MUN3 = 35  # N, mu3 m g: the guide's friction limit under the whole (rigid) sheet
-P_NSET, P_KADJ, P_THICK = 36, 37, 38  # N set force, N/m adjuster stiffness, m sheet thickness
-P_MUD, P_MUV, P_MURR, P_RRRATIO = 39, 40, 41, 42  # friction coefficients, mu_rr / mu_driving
-P_CREF, P_NREF, P_CEXP = 43, 44, 45  # creep coefficient C_ref (N), N_ref (N), exponent
-N_PARAMS = 46
+# m, m, kg m^2, kg m^2, kg
+P_R1: Final = 0
+P_R2: Final = 1
+P_J1: Final = 2
+P_J2: Final = 3
+P_M: Final = 4
+# run-out m, rad; detent N m
+P_E1: Final = 5
+P_E2: Final = 6
+P_PH1: Final = 7
+P_PH2: Final = 8
+P_DETENT: Final = 9
+P_SA: Final = 10
+P_NR: Final = 11
+P_MICROSTEPS: Final = 12
+P_HOLD: Final = 13
+P_CORNER: Final = 14
+P_EMD: Final = 15
+# s
+P_MAXSUB: Final = 16
+# bearing: Coulomb N m, viscous N m s, band rad/s, stick slope
+P_BT1: Final = 17
+P_BV1: Final = 18
+P_BW1: Final = 19
+P_BS1: Final = 20
+P_BT2: Final = 21
+P_BV2: Final = 22
+P_BW2: Final = 23
+P_BS2: Final = 24
+P_VEPS: Final = 25
+P_VMIN: Final = 26
+P_LENGTH: Final = 27
+P_COULOMB: Final = 28
+# mu N (N), creep limits
+P_MU1N: Final = 29
+P_MU2N: Final = 30
+P_MURRN: Final = 31
+P_XI1: Final = 32
+P_XI2: Final = 33
+P_XIRR: Final = 34
+# N, mu3 m g: the guide's friction limit under the whole (rigid) sheet
+P_MUN3: Final = 35
+# N set force, N/m adjuster stiffness, m sheet thickness
+P_NSET: Final = 36
+P_KADJ: Final = 37
+P_THICK: Final = 38
+# friction coefficients, mu_rr / mu_driving
+P_MUD: Final = 39
+P_MUV: Final = 40
+P_MURR: Final = 41
+P_RRRATIO: Final = 42
+# creep coefficient C_ref (N), N_ref (N), exponent
+P_CREF: Final = 43
+P_NREF: Final = 44
+P_CEXP: Final = 45
+N_PARAMS: Final = 46
 
 # --- the flexible sheet's chain constants (mts_core.plant.flexible.SegmentChain) ------------
 # m, kg, N m, N m s, N/m, N s/m, 1, m/s^2
-Q_L, Q_M, Q_K, Q_C, Q_KC, Q_CC, Q_ALPHA, Q_G = 0, 1, 2, 3, 4, 5, 6, 7
-Q_FLOOR, Q_FR, Q_FDROP, Q_FSTART = 8, 9, 10, 11  # 1: a feed floor; its roller radius, guide drop, start (m)
+Q_L: Final = 0
+Q_M: Final = 1
+Q_K: Final = 2
+Q_C: Final = 3
+Q_KC: Final = 4
+Q_CC: Final = 5
+Q_ALPHA: Final = 6
+Q_G: Final = 7
+# 1: a feed floor; its roller radius, guide drop, start (m)
+Q_FLOOR: Final = 8
+Q_FR: Final = 9
+Q_FDROP: Final = 10
+Q_FSTART: Final = 11
 N_CHAIN = 12
 
 

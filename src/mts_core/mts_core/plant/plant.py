@@ -38,6 +38,7 @@ import math
 import random
 from bisect import bisect_right
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +47,16 @@ from mts_core.plant import kernel as K
 from mts_core.plant.config import G, PlantConfig
 from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor
+from mts_core.values import frozen_reduce
 
 TWO_PI = 2.0 * math.pi
 
 
-@dataclass(slots=True)
+# The two result classes of a sample write their __init__ out: mypyc compiles that one into
+# a native constructor (40 ns), where the one @dataclass generates at import runs as Python
+# (400 ns for the truth's 16 fields, a tenth of a sample). @dataclass still gives repr, ==,
+# fields() and replace().
+@dataclass(init=False)
 class PlantTruth:
     """Ground truth of one sample (SI). Mirrors mts_interfaces/PlantTruth."""
 
@@ -71,8 +77,34 @@ class PlantTruth:
     load_angle: float  # rad, electrical lag of the rotor behind the field, wrapped to (-pi, pi]
     lost_steps: int  # 1, full steps lost since start
 
+    def __init__(
+        self, sheet_id: int, sheet_in_nip: bool, sheet_position: float, sheet_velocity: float,
+        sheet_acceleration: float, driving_roller_speed: float, driven_roller_speed: float, slip: float,
+        slip_percent: float, normal_force: float, friction_driving: float, friction_driven: float,
+        friction_guide: float, motor_torque: float, load_angle: float, lost_steps: int,
+    ) -> None:  # fmt: skip
+        self.sheet_id = sheet_id
+        self.sheet_in_nip = sheet_in_nip
+        self.sheet_position = sheet_position
+        self.sheet_velocity = sheet_velocity
+        self.sheet_acceleration = sheet_acceleration
+        self.driving_roller_speed = driving_roller_speed
+        self.driven_roller_speed = driven_roller_speed
+        self.slip = slip
+        self.slip_percent = slip_percent
+        self.normal_force = normal_force
+        self.friction_driving = friction_driving
+        self.friction_driven = friction_driven
+        self.friction_guide = friction_guide
+        self.motor_torque = motor_torque
+        self.load_angle = load_angle
+        self.lost_steps = lost_steps
 
-@dataclass(slots=True)
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)  # pickled and copied compiled as interpreted
+
+
+@dataclass(init=False)
 class PlantSample:
     """What the devices report for one sample period, plus the truth at its end.
 
@@ -92,6 +124,20 @@ class PlantSample:
     load_cell_t: float | None
     line_edges: list[tuple[float, int, bool]]
     truth: PlantTruth = field(repr=False)
+
+    def __init__(
+        self, t: float, encoder_counts: tuple[int, int], load_cells: tuple[int, int] | None,
+        load_cell_t: float | None, line_edges: list[tuple[float, int, bool]], truth: PlantTruth,
+    ) -> None:  # fmt: skip
+        self.t = t
+        self.encoder_counts = encoder_counts
+        self.load_cells = load_cells
+        self.load_cell_t = load_cell_t
+        self.line_edges = line_edges
+        self.truth = truth
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return frozen_reduce(self)
 
 
 class Plant:
@@ -165,6 +211,7 @@ class Plant:
     def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()
         self._kernel, self.backend = K.backend_of(backend)
+        self._advance = self._kernel.advance
         self._st = K.new_state()
         self._p = np.zeros(K.N_PARAMS)
         self._hist = np.zeros(64)  # the sheet's position at each substep boundary of a sample
@@ -200,6 +247,7 @@ class Plant:
         self._pending_edges: list[tuple[float, int, bool]] = []  # acquired after this sample's end
         self._last_tick = [-1, -1]  # per sensor: DAQ sample index of the last reported edge
         self.m = sh.mass
+        self._length = sh.length  # m, the sheet's
         self.step_angle = TWO_PI / (mo.full_steps_per_rev * mo.microsteps)
         self.n_r = mo.full_steps_per_rev / 4.0
         self.counts_per_rev = 4 * cfg.encoders.pulses_per_rev
@@ -259,6 +307,7 @@ class Plant:
         p[K.P_VEPS], p[K.P_VMIN] = co.coulomb_velocity, co.creep_speed_min
         p[K.P_LENGTH] = cfg.sheet.length
         p[K.P_MUN3] = cfg.guide.mu * self.m * G  # the rigid sheet's mu N3 (wholly on the guide)
+        self._mu_n3_rigid = float(p[K.P_MUN3])
         p[K.P_COULOMB] = 1.0 if co.law == "coulomb" else 0.0
         p[K.P_NSET], p[K.P_KADJ], p[K.P_THICK] = self.normal_force, self._k_adj, cfg.sheet.thickness
         p[K.P_MUD], p[K.P_MUV], p[K.P_MURR] = co.mu_driving, co.mu_driven, co.mu_roller_roller
@@ -331,7 +380,7 @@ class Plant:
 
     @property
     def sheet_in_nip(self) -> bool:
-        return self.sheet_present and 0.0 <= self.s < self.config.sheet.length
+        return self.sheet_present and 0.0 <= self.s < self._length
 
     # --- contact helpers ----------------------------------------------------------------
     def _guide_normal(self) -> float:
@@ -372,26 +421,19 @@ class Plant:
         present = self.sheet_present
         # the guide's mu N3 over the period: the rigid sheet wholly on it; the flexible one
         # from its overhang's floor reaction of the last sample
-        mu_n3 = self._p[K.P_MUN3] if chain is None else self.config.guide.mu * self._guide_normal()
+        mu_n3 = self._mu_n3_rigid if chain is None else self.config.guide.mu * self._guide_normal()
         t0 = self.t
         s0 = float(st[K.S_S])
         v_start = float(st[K.S_V])
-        args = (
-            float(step_rate),
-            bool(enabled),
-            float(dt),
-            float(load_torque),
-            float(sheet_force),
-            present,
-            mu_n3,
-        )
-        n_hist = self._kernel.advance(st, self._p, *args, self._hist)
+        rate, on, h_dt = float(step_rate), bool(enabled), float(dt)
+        tl, fs = float(load_torque), float(sheet_force)
+        n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
         if n_hist < 0:  # more substeps than the buffer holds (a racing rotor): grow it, once
             self._hist = np.zeros(2 * -n_hist)
-            n_hist = self._kernel.advance(st, self._p, *args, self._hist)
+            n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
         x = st.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
-        length = self.config.sheet.length
+        length = self._length
         if chain is not None and present:
             # the overhang is stepped once per sample (its modes are slow next to the
             # motor's); it feeds N3 back to the next sample's substeps
@@ -516,7 +558,7 @@ class Plant:
 
     def truth(self) -> PlantTruth:
         """The true state now."""
-        return self._truth(self._st.tolist(), self.sheet_present, self.config.sheet.length)
+        return self._truth(self._st.tolist(), self.sheet_present, self._length)
 
     def _truth(self, x: list[float], present: bool, length: float) -> PlantTruth:
         """The truth from the state's values ``x`` (``self._st.tolist()``)."""
