@@ -14,6 +14,13 @@ from mts_core.control.laws import CONTROLLERS, LAWS, FuzzyConfig, Law, PIConfig,
 from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 from mts_core.fields import setting
 
+# N, m/s: where the paper's gains were tuned (its operating point, 0.7 N and 60 mm/s), the
+# point gain_schedule scales from
+GAIN_TUNED_FORCE = 0.7
+GAIN_TUNED_SPEED = 0.060
+# gain_schedule's choices: which factors scale the law's action (docs/fuzzy.md)
+GAIN_SCHEDULES = ("none", "slip_map", "speed", "slip_map_speed")
+
 
 class SheetLike(Protocol):
     t: float
@@ -113,10 +120,25 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "s", 0.0, 100.0,
     )  # fmt: skip
 
+    # off by default: the paper's laws act with the gains they were tuned with everywhere
+    gain_schedule: str = setting(
+        "none", "every law's action (fuzzy output, pi's kp and ki, slipmap's ki_map) is scaled from the "
+        "point its gains were tuned at (0.7 N, 60 mm/s) to the local one (slip_map_force, the target): "
+        "slip_map by the nip's loop gain d(sheet speed)/d(roller speed) there over the local one, both "
+        "read from the slip map; speed by the target over 60 mm/s (the same action per radian the "
+        "shafts turn); slip_map_speed by both; none = 1",
+        choices=GAIN_SCHEDULES,
+    )  # fmt: skip
+    gain_schedule_limit: float = setting(
+        4.0, "gain_schedule: the scale is kept within [1 / this, this]", lo=1.0, hi=10.0
+    )
+
     def check(self) -> str | None:
         """Reason the configuration is refused, or None."""
         if self.controller not in CONTROLLERS:
             return f"controller {self.controller!r} is not one of {', '.join(CONTROLLERS)}"
+        if self.gain_schedule not in GAIN_SCHEDULES:
+            return f"gain_schedule {self.gain_schedule!r} is not one of {', '.join(GAIN_SCHEDULES)}"
         for name in (
             "target_speed",
             "control_period",
@@ -135,6 +157,7 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             "ki_map",
             "runout_limit",
             "driven_creep_time",
+            "gain_schedule_limit",
         ):
             v = getattr(self, name)
             if not math.isfinite(v):
@@ -149,6 +172,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             return f"runout_limit must be in [0, 0.1], got {self.runout_limit}"
         if self.driven_creep_time < 0:
             return f"driven_creep_time must be >= 0 s, got {self.driven_creep_time}"
+        if not 1.0 <= self.gain_schedule_limit <= 10.0:
+            return f"gain_schedule_limit must be in [1, 10], got {self.gain_schedule_limit}"
         if self.hold_time < 0:
             return f"hold_time must be >= 0 s, got {self.hold_time}"
         if not 0.0 <= self.min_speed < self.max_speed:
@@ -164,8 +189,13 @@ NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
-    "runout_limit", "driven_creep_time",
+    "runout_limit", "driven_creep_time", "gain_schedule", "gain_schedule_limit",
 )  # fmt: skip
+
+
+def uses_slip_map_gain(cfg: ControllerConfig) -> bool:
+    """gain_schedule reads the slip map's loop gain."""
+    return cfg.gain_schedule in ("slip_map", "slip_map_speed")
 
 
 def law_class(cfg: ControllerConfig) -> type[Law]:
@@ -202,7 +232,7 @@ def law_files(cfg: ControllerConfig) -> list[Path]:
     slip_feedforward): a result computed with it is valid while none of them changed."""
     law = law_class(cfg)
     files = law.input_files(law_config(cfg, law), rule_base_dir(cfg))
-    if cfg.slip_feedforward:
+    if cfg.slip_feedforward or uses_slip_map_gain(cfg):
         files += slip_map_files(cfg)
     return files
 

@@ -6,11 +6,14 @@ from __future__ import annotations
 import math
 
 from mts_core.control.config import (
+    GAIN_TUNED_FORCE,
+    GAIN_TUNED_SPEED,
     ControllerConfig,
     ControlStep,
     RollersLike,
     SheetLike,
     make_law,
+    uses_slip_map_gain,
 )
 from mts_core.control.laws import Law, LawInputs, LawState, slip_map_files
 from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
@@ -36,12 +39,14 @@ class Controller:
         # the driving roller's run-out, learned by shaft angle: the roller's, kept across
         # resets and law changes
         self.runout = RunoutFeedforward(self.config.runout_limit)
+        self._gain_at: tuple[float, float, float] | None = None  # (force, target, scale) last computed
         self.reset(last_command)
 
     @staticmethod
     def _slip_map(cfg: ControllerConfig) -> SlipMap | None:
-        """The slip map of ``slip_feedforward`` (None when off); ValueError naming the file."""
-        if not cfg.slip_feedforward:
+        """The slip map of ``slip_feedforward`` and ``gain_schedule`` (None when both are off);
+        ValueError naming the file."""
+        if not (cfg.slip_feedforward or uses_slip_map_gain(cfg)):
             return None
         return SlipMap.load(slip_map_files(cfg)[0])
 
@@ -57,6 +62,7 @@ class Controller:
         law = make_law(config)  # its files read afresh
         slip_map = self._slip_map(config)
         self.config, self.law, self.slip_map = config, law, slip_map
+        self._gain_at = None
         self.runout.limit = config.runout_limit
         if not law.holds_trim:  # the open loop starts without a trim
             self.state.trim = 0.0
@@ -90,6 +96,29 @@ class Controller:
         self._absent_since: float | None = None
 
     # ------------------------------------------------------------------ the law
+    def gain_scale(self, target: float) -> float:
+        """The factor every law's action is multiplied by (``gain_schedule``, 1 when none), from
+        the point the gains were tuned at (GAIN_TUNED_FORCE, GAIN_TUNED_SPEED) to
+        (slip_map_force, ``target``): the slip map's loop gain d(sheet speed)/d(roller speed)
+        there over the local one (slip_map), ``target`` / GAIN_TUNED_SPEED (speed), or both;
+        within [1 / gain_schedule_limit, gain_schedule_limit]."""
+        cfg = self.config
+        if cfg.gain_schedule == "none" or target <= 0.0:
+            return 1.0
+        at = self._gain_at
+        if at is not None and at[0] == cfg.slip_map_force and at[1] == target:
+            return at[2]
+        k = 1.0
+        if uses_slip_map_gain(cfg) and self.slip_map is not None:
+            m = self.slip_map
+            k = m.plant_gain(GAIN_TUNED_FORCE, GAIN_TUNED_SPEED) / m.plant_gain(cfg.slip_map_force, target)
+        if cfg.gain_schedule in ("speed", "slip_map_speed"):
+            k *= target / GAIN_TUNED_SPEED
+        lim = cfg.gain_schedule_limit
+        scale = min(lim, max(1.0 / lim, k)) if math.isfinite(k) and k > 0.0 else 1.0
+        self._gain_at = (cfg.slip_map_force, target, scale)
+        return scale
+
     def _driven_acceleration(self, rollers: RollersLike) -> None:
         if self._driven_prev is not None:
             t0, v0 = self._driven_prev
@@ -160,7 +189,9 @@ class Controller:
         law = self.law
         target = cfg.target_speed
         ff = law.feedforward(target)
-        if self.slip_map is not None:  # the map's roller speed for the target at the adjuster's force
+        if (
+            cfg.slip_feedforward and self.slip_map is not None
+        ):  # the map's roller speed for the target at the adjuster's force
             ff = self.slip_map.roller_speed(cfg.slip_map_force, target)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
@@ -207,7 +238,8 @@ class Controller:
             e = target - sheet.velocity
             out.error, out.sheet_acceleration = e, sheet.acceleration
             driven_error = self._driven_error(target, sheet.velocity, rollers, dt)
-            p = law.propose(st, LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt))
+            x = LawInputs(e, sheet.acceleration, driven_error, self.driven_accel, dt, self.gain_scale(target))
+            p = law.propose(st, x)
             if p.no_rule_fired:
                 self.no_fire_count += 1
                 out.no_rule_fired = True

@@ -106,6 +106,9 @@ class LawInputs:
     driven_error: float  # m/s, target - driven-roller surface speed (0 without rollers)
     driven_accel: float  # m/s^2, the driven roller's filtered acceleration
     dt: float  # s, since the last step
+    # the law's action is multiplied by this: the plant's loop gain where its gains were tuned
+    # over the local one (gain_schedule), 1 = as tuned
+    gain: float = 1.0
 
 
 class Law:
@@ -164,8 +167,8 @@ class PI(Law):
     config = PIConfig
 
     def propose(self, state: LawState, x: LawInputs) -> Proposal:
-        integral = state.integral + self.cfg.ki * x.e * x.dt
-        return Proposal(self.cfg.kp * x.e + integral, x.e, ["error"], [x.e], integral=integral)
+        integral = state.integral + x.gain * self.cfg.ki * x.e * x.dt
+        return Proposal(x.gain * self.cfg.kp * x.e + integral, x.e, ["error"], [x.e], integral=integral)
 
     def accept(self, state: LawState, p: Proposal, trim: float, clipped: bool, trim_limit: float) -> None:
         if not clipped:
@@ -198,7 +201,7 @@ class Fuzzy(Law):
     def propose(self, state: LawState, x: LawInputs) -> Proposal:
         v = self.values(x)
         out, nf = self.evaluator.evaluate(v)
-        rate = out[0]
+        rate = x.gain * out[0]
         return Proposal(state.trim + x.dt * rate, rate, list(self.input_names), v, no_rule_fired=bool(nf[0]))
 
 
@@ -255,7 +258,7 @@ class SlipMapLaw(Law):
         return self.slip_map.roller_speed(self.cfg.slip_map_force, target)
 
     def propose(self, state: LawState, x: LawInputs) -> Proposal:
-        return Proposal(state.trim + self.cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
+        return Proposal(state.trim + x.gain * self.cfg.ki_map * x.e * x.dt, x.e, ["error"], [x.e])
 
 
 # the laws by name, in the order the CLI and the docs list them: the one registry (every list

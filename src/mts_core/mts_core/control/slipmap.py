@@ -72,3 +72,31 @@ class SlipMap:
         f0, f1 = fs[i - 1], fs[i]
         w = (normal_force - f0) / (f1 - f0)
         return (1 - w) * self._at_force(f0, sheet_speed) + w * self._at_force(f1, sheet_speed)
+
+    # m/s, half the span of the secant plant_gain takes: about one speed step of the shipped
+    # map (30 mm/s), so the slope is the map's between its rows, not one segment's
+    GAIN_SPAN = 0.015
+
+    def _gain_at_force(self, f: float, sheet_speed: float) -> float:
+        pts = self._curves[f]
+        if len(pts) == 1:  # one row: the ratio is all the map knows
+            return pts[0][0] / pts[0][1]
+        lo = max(pts[0][0], min(pts[-1][0] - 2 * self.GAIN_SPAN, sheet_speed - self.GAIN_SPAN))
+        hi = min(pts[-1][0], lo + 2 * self.GAIN_SPAN)
+        return (hi - lo) / (self._at_force(f, hi) - self._at_force(f, lo))
+
+    def plant_gain(self, normal_force: float, sheet_speed: float) -> float:
+        """d(sheet speed)/d(roller speed) at ``normal_force`` (N) and ``sheet_speed`` (m/s): the
+        nip's static loop gain, 1 - slip - roller speed x d(slip)/d(roller speed), the inverse
+        of the map's slope, a secant over +-GAIN_SPAN kept within the map's measured speeds;
+        between forces interpolated linearly in N (outside: the nearest force), as
+        :meth:`roller_speed`."""
+        fs = self.forces
+        if normal_force <= fs[0] or len(fs) == 1:
+            return self._gain_at_force(fs[0], sheet_speed)
+        if normal_force >= fs[-1]:
+            return self._gain_at_force(fs[-1], sheet_speed)
+        i = bisect_right(fs, normal_force)
+        f0, f1 = fs[i - 1], fs[i]
+        w = (normal_force - f0) / (f1 - f0)
+        return (1 - w) * self._gain_at_force(f0, sheet_speed) + w * self._gain_at_force(f1, sheet_speed)
