@@ -58,6 +58,12 @@ frozen = [StepperGeometry(), CountingConfig(), EstimatorConfig(table=LineTable.f
 copies = [repr(pickle.loads(pickle.dumps(x))) == repr(copy.deepcopy(x)) == repr(copy.copy(x)) == repr(x)
           and type(copy.deepcopy(x)) is type(x) for x in frozen]
 copies.append(copy.copy(scenario("force_step")) == scenario("force_step"))
+# a plant sample and its truth (written-out __init__): pickled, copied and compared by field
+from mts_core.plant import Plant, load_plant_config
+_plant = Plant(load_plant_config(None))
+_plant.feed_sheet()
+_smp = _plant.step(1000.0, True, 0.002)
+copies.append(pickle.loads(pickle.dumps(_smp)) == copy.deepcopy(_smp) == _smp and _smp.truth == copy.copy(_smp.truth))
 mods = {m: importlib.import_module(m).__file__ for m in compiled.MODULES}
 print(json.dumps({"status": compiled.status(), "runs": runs, "refused": refused, "files": mods, "copies": copies}))
 """
@@ -88,7 +94,7 @@ def test_the_compiled_modules_give_the_interpreted_sources_numbers_to_the_last_b
     assert set(fast["files"]) == set(compiled.MODULES)
     assert all(f.startswith(str(built)) and f.endswith(".so") for f in fast["files"].values()), fast["files"]
     assert not any(f.endswith(".so") for f in ref["files"].values())
-    assert fast["copies"] == ref["copies"] == [True] * 7  # pickled and copied alike
+    assert fast["copies"] == ref["copies"] == [True] * 8  # pickled and copied alike
     assert len(fast["runs"]) == len(ref["runs"]) == 4
     for i, (a, b) in enumerate(zip(fast["runs"], ref["runs"], strict=True)):
         for key in a:

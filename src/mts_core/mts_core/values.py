@@ -19,8 +19,9 @@ def finite(*values: float) -> bool:
 
 
 def frozen_reduce(obj: Any) -> tuple[Any, tuple[Any, ...]]:
-    """``(class, field values)``: a frozen dataclass's ``__reduce__`` in a module
-    mts_core.compiled compiles. mypyc's own pickling and copying set the attributes one by one
-    afterwards, which a frozen class refuses (FrozenInstanceError); this builds it anew
-    from its fields, compiled or not."""
+    """``(class, field values)``: the ``__reduce__`` of a dataclass built from its fields, in a
+    module mts_core.compiled compiles. mypyc's own pickling and copying set the attributes one
+    by one afterwards, which a frozen class refuses (FrozenInstanceError), and call a written-out
+    ``__init__`` without its arguments (the plant's sample); this builds it anew from its
+    fields, compiled or not."""
     return type(obj), tuple(getattr(obj, f.name) for f in dataclasses.fields(obj))

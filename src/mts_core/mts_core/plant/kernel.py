@@ -83,7 +83,11 @@ S_NEFF: Final = 23
 # m/s, the rollers' surface speeds at their contact radii (the truth's)
 S_VR1: Final = 24
 S_VR2: Final = 25
-N_STATE: Final = 26
+# m, m/s: the sheet's position and speed at the sample's start (the step's caller reads them
+# with the rest of the state, in one tolist)
+S_S0: Final = 26
+S_V0: Final = 27
+N_STATE: Final = 28
 
 # --- constants ------------------------------------------------------------------------------
 # m, m, kg m^2, kg m^2, kg
@@ -360,6 +364,7 @@ def advance(
     n_sub = substeps(p, step_rate, st[S_OM1], dt)
     if n_sub + 1 > hist.shape[0]:
         return -(n_sub + 1)
+    st[S_S0], st[S_V0] = st[S_S], st[S_V]
     if p[P_KADJ] > 0.0:  # the adjuster's spring: the force follows the run-out and the sheet
         s0 = st[S_S]
         n_now = nip_force(p, st[S_TH1], st[S_TH2], present and 0.0 <= s0 < p[P_LENGTH])
@@ -800,6 +805,20 @@ def compiled() -> types.SimpleNamespace:
         out[f.__name__] = g[f.__name__] = numba.njit(cache=True)(f)
     _BUILT.append(types.SimpleNamespace(**out))
     return _BUILT[0]
+
+
+def entry(build: types.SimpleNamespace) -> Any:
+    """The sample step of ``build`` to call: for numba's, the compiled entry of the one
+    signature the plant calls it with (its float64 arrays, floats and bools, made at the
+    plant's construction), which skips the dispatcher's typing of ten arguments on every
+    call (0.14 us of a 2-3 us sample); the dispatcher itself when there is no single compiled
+    signature (or this numba names it differently); the reference's function as it is."""
+    f = build.advance
+    overloads = getattr(f, "overloads", None)
+    if not overloads or len(overloads) != 1:
+        return f
+    (compiled_result,) = overloads.values()
+    return getattr(compiled_result, "entry_point", None) or f
 
 
 def backend_of(requested: str | None) -> tuple[types.SimpleNamespace, str]:

@@ -211,7 +211,6 @@ class Plant:
     def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()
         self._kernel, self.backend = K.backend_of(backend)
-        self._advance = self._kernel.advance
         self._st = K.new_state()
         self._p = np.zeros(K.N_PARAMS)
         self._hist = np.zeros(64)  # the sheet's position at each substep boundary of a sample
@@ -277,6 +276,7 @@ class Plant:
         self._kernel.advance(
             self._st.copy(), self._p.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0, self._hist.copy()
         )
+        self._advance = K.entry(self._kernel)
         self._x_sensor = ls.x_sensor
         self._edge_cursor = [0, 0]  # per sensor: number of edges at or behind the spot
         self._gate = (-math.inf, math.inf)  # no sheet yet (_set_gate)
@@ -365,8 +365,9 @@ class Plant:
         edge from its cursor: the edge behind (or -inf) up to, not including, the next
         ahead (or inf). Most samples end inside it and look no further."""
         lo, hi = -math.inf, math.inf
-        for sens, c in zip(self._sensors, self._edge_cursor, strict=True):
-            pos = sens.positions
+        for idx in range(2):  # (an index loop: mypyc compiles it, where zip goes through Python)
+            pos = self._sensors[idx].positions
+            c = self._edge_cursor[idx]
             if c < len(pos):
                 hi = min(hi, pos[c])
             if c > 0:
@@ -423,8 +424,6 @@ class Plant:
         # from its overhang's floor reaction of the last sample
         mu_n3 = self._mu_n3_rigid if chain is None else self.config.guide.mu * self._guide_normal()
         t0 = self.t
-        s0 = float(st[K.S_S])
-        v_start = float(st[K.S_V])
         rate, on, h_dt = float(step_rate), bool(enabled), float(dt)
         tl, fs = float(load_torque), float(sheet_force)
         n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
@@ -433,6 +432,7 @@ class Plant:
             n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
         x = st.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
+        s0, v_start = x[K.S_S0], x[K.S_V0]
         length = self._length
         if chain is not None and present:
             # the overhang is stepped once per sample (its modes are slow next to the
@@ -501,8 +501,9 @@ class Plant:
         cur = self._edge_cursor
         lo, hi = self._gate
         moved = False
-        s_hist: list[float] | None = None
-        for idx, sens in enumerate(self._sensors if not lo <= u_b < hi else ()):
+        u_hist: list[float] | None = None  # the spot's sheet coordinate at each substep boundary
+        for idx in range(2) if not lo <= u_b < hi else range(0):
+            sens = self._sensors[idx]
             pos = sens.positions
             c = cur[idx]  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
             if u_b >= u_a:
@@ -512,11 +513,9 @@ class Plant:
                 continue  # moving back, the edge behind is not reached
             cur[idx] = bisect_right(pos, u_b)
             moved = True
-            if s_hist is None:
-                s_hist = hist[:n_hist].tolist()
-            for k in range(n_hist - 1):
-                for frac, rising in sens.crossings(s_hist[k] - x0, s_hist[k + 1] - x0):
-                    out.append((t0 + h * (k + frac), idx, rising))
+            if u_hist is None:
+                u_hist = [x - x0 for x in hist[:n_hist].tolist()]
+            out += sens.crossings_path(u_hist, t0, h, idx)
         if moved:
             self._set_gate()
         t_end = t0 + h * (n_hist - 1)
