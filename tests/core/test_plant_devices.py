@@ -131,3 +131,23 @@ def test_line_pattern_and_noise_are_reproducible_by_seed() -> None:
     c = run_sheet(PlantConfig(), seed=6)[1]
     assert a == b
     assert a != c
+
+
+def test_the_plants_gauss_draws_the_librarys_stream_to_the_bit() -> None:
+    """devices.gauss (the line edges' jitter, the load cells' noise) is CPython's algorithm
+    compiled: the same draws, interleaved with the library's own gauss and random calls on
+    one generator (where it would not be, the check at import falls back to the library's
+    method, and this test says so)."""
+    import random
+
+    from mts_core.plant import devices
+
+    assert devices.gauss is devices._gauss  # this CPython: the compiled path is the one used
+    ours, lib = random.Random("mts-plant-noise-3"), random.Random("mts-plant-noise-3")
+    for k in range(5000):
+        if k % 7 == 3:
+            assert ours.gauss(0.0, 2.0) == lib.gauss(0.0, 2.0)
+        elif k % 11 == 5:
+            assert ours.random() == lib.random()
+        else:
+            assert devices.gauss(ours, 1e-4, 2e-5) == lib.gauss(1e-4, 2e-5)

@@ -26,9 +26,45 @@ def encoder_count(angle: float, counts_per_rev: int) -> int:
     return math.floor(angle * counts_per_rev / (2.0 * math.pi)) & U32
 
 
+def _gauss(rng: random.Random, mu: float, sigma: float) -> float:
+    """``rng.gauss(mu, sigma)``: the same draw from the same stream, by CPython's own
+    algorithm (Box-Muller with the second value kept in ``rng.gauss_next``, which the two
+    share), compiled (mts_core.compiled: 80 ns where the library's Python method takes 320;
+    the plant draws one per line edge). :data:`gauss` is this only when it gives the
+    library's draws exactly (checked at import), else the library's method."""
+    z = getattr(rng, "gauss_next")  # noqa: B009 (not in the library's stubs)
+    setattr(rng, "gauss_next", None)  # noqa: B010
+    if z is None:
+        x2pi = rng.random() * (2.0 * math.pi)
+        g2rad = math.sqrt(-2.0 * math.log(1.0 - rng.random()))
+        z = math.cos(x2pi) * g2rad
+        setattr(rng, "gauss_next", math.sin(x2pi) * g2rad)  # noqa: B010
+    return mu + float(z) * sigma
+
+
+def _library_gauss(rng: random.Random, mu: float, sigma: float) -> float:
+    return rng.gauss(mu, sigma)
+
+
+def _same_draws() -> bool:
+    """Does :func:`_gauss` give ``random.Random.gauss``'s draws, interleaved with the
+    library's own calls and ``random()``, to the bit?"""
+    ours, lib = random.Random(2027), random.Random(2027)
+    for k in range(64):
+        if k % 5 == 4:
+            if ours.gauss(0.0, 1.0) != lib.gauss(0.0, 1.0) or ours.random() != lib.random():
+                return False
+        elif _gauss(ours, 0.25, 1e-3 * (k + 1)) != lib.gauss(0.25, 1e-3 * (k + 1)):
+            return False
+    return True
+
+
+gauss = _gauss if _same_draws() else _library_gauss
+
+
 def hx711_counts(force: float, offset: int, scale: float, noise: float, rng: random.Random) -> int:
     """int24 ADC reading for ``force`` N: offset + scale * force + N(0, noise), clipped."""
-    v = offset + scale * force + (rng.gauss(0.0, noise) if noise > 0.0 else 0.0)
+    v = offset + scale * force + (gauss(rng, 0.0, noise) if noise > 0.0 else 0.0)
     return max(ADC_MIN, min(ADC_MAX, int(round(v))))
 
 

@@ -45,7 +45,7 @@ import numpy as np
 from mts_core import lines
 from mts_core.plant import kernel as K
 from mts_core.plant.config import G, PlantConfig
-from mts_core.plant.devices import U32, LineSensorModel, hx711_counts
+from mts_core.plant.devices import U32, LineSensorModel, gauss, hx711_counts
 from mts_core.plant.flexible import SegmentChain, feed_floor
 from mts_core.values import frozen_reduce
 
@@ -522,8 +522,8 @@ class Plant:
         if out:
             jit = self._jitter
             if jit > 0.0:
-                gauss = self._rng.gauss
-                out = [(min(max(te + gauss(0.0, jit), t0), t_end), i, r) for te, i, r in out]
+                rng = self._rng
+                out = [(min(max(te + gauss(rng, 0.0, jit), t0), t_end), i, r) for te, i, r in out]
             out.sort()
         if self._daq_period > 0.0 or self._sensor_delay > 0.0:
             return self._acquire(out, t_end)
