@@ -31,7 +31,7 @@ class Experiment:
     """The inputs of one run (SI). ``estimator`` '' = the profile's own (ideal: kalman,
     testbed: counting); ``seconds`` 0 = the scenario's length at the target; ``plant``,
     ``controller_params`` and ``estimator_params`` are (name, value) pairs (dotted plant names;
-    ControllerConfig fields; the line_velocity_estimator node's parameter names); ``table`` a look-up table CSV ('' = the plant's true line positions)."""
+    ControllerConfig fields, over the estimator's defaults; the line_velocity_estimator node's parameter names); ``table`` a look-up table CSV ('' = the plant's true line positions)."""
 
     controller: str = "open_loop"
     normal_force: float = 0.7  # N
@@ -50,6 +50,18 @@ class Experiment:
     steady_fraction: float = 0.4
     extra: dict[str, Any] = field(default_factory=dict, compare=False)  # labels carried to the row
 
+    def method(self) -> str:
+        """The sheet-state method the run's estimator uses: ``estimator``, else the profile's."""
+        return self.estimator or PROFILE_ESTIMATOR.get(self.profile, "")
+
+    def controller_defaults(self) -> dict[str, Any]:
+        """The controller settings the run takes from its estimator's defaults
+        (mts_core.control.config.estimator_defaults): those ``controller_params`` leave."""
+        from mts_core.control.config import estimator_defaults
+
+        given = {k for k, _ in self.controller_params}
+        return {k: v for k, v in estimator_defaults(self.method()).items() if k not in given}
+
     def inputs(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("extra")
@@ -59,20 +71,24 @@ class Experiment:
             d["estimator_params"] = [list(p) for p in self.estimator_params]
         else:
             d.pop("estimator_params")
+        defaults = self.controller_defaults()
+        if defaults:  # the values the run uses beside controller_params (and in its key)
+            d["controller_defaults"] = [[k, v] for k, v in sorted(defaults.items())]
         return d
 
     def key(self, config_file: str | None = None) -> str:
         """sha256 of the inputs and of the content of every file they read (plant config,
         the law's rule base or slip map, look-up table): a result stored under it is valid
         while none changed."""
-        from mts_core.control import ControllerConfig
-        from mts_core.control.config import law_files
+        from mts_core.control.config import config_for, law_files
         from mts_core.control.laws import LAWS
 
         h = hashlib.sha256(json.dumps(self.inputs(), sort_keys=True).encode())
         files: list[str | Path | None] = [config_file, self.table or None]
         if self.controller in LAWS:  # the files the controller reads, as it finds them
-            files += law_files(ControllerConfig(controller=self.controller, **dict(self.controller_params)))
+            files += law_files(
+                config_for(self.method(), controller=self.controller, **dict(self.controller_params))
+            )
         for f in files:
             if f:
                 h.update(Path(f).read_bytes())
@@ -103,7 +119,7 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
         table=load_lut(exp.table) if exp.table else None,
         config_file=config_file,
         profile=exp.profile,
-        estimator=exp.estimator or PROFILE_ESTIMATOR[exp.profile],
+        estimator=exp.method(),
         plant_overrides=plant,
         controller_overrides=dict(exp.controller_params),
         scenario=exp.scenario,

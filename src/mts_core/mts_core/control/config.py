@@ -193,6 +193,44 @@ NODE_SETTINGS = (
 )  # fmt: skip
 
 
+# The settings whose default depends on the estimate the controller is fed (the
+# line_velocity_estimator's method), by method: the one place they are decided. A method not
+# listed takes the paper's (the fields' defaults: every one off). Each is designed for the
+# fused estimate (docs/fuzzy.md, "Defaults by estimator"): the run-out feed-forward's phase is
+# that of its lag (on the counted lines' 0.3 s it makes fuzzy4 worse, 0.37 -> 0.52 % at 0.7 N,
+# 60 mm/s), and the creep, the slip map's start and the schedule were measured on it. Every
+# place that builds a controller for a known estimator applies them under the user's own
+# settings (estimator_defaults): the core loop, the experiments' keys, the graph.
+ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "fused": {
+        "runout_feedforward": True,
+        "slip_feedforward": True,
+        "driven_creep_time": 1.0,
+        "gain_schedule": "slip_map_speed",
+    },
+}
+
+
+def paper_settings() -> dict[str, Any]:
+    """The paper's values of every estimator-dependent setting (the fields' defaults): what a
+    run pins to reproduce the paper's controller on any estimate."""
+    names = {n for d in ESTIMATOR_DEFAULTS.values() for n in d}
+    return {f.name: f.default for f in fields(ControllerConfig) if f.name in names}
+
+
+def estimator_defaults(method: str) -> dict[str, Any]:
+    """The controller settings whose default differs from the field's for an estimator
+    ``method`` (kalman | counting | fused; '' or any other: none), name -> value: applied
+    under a run's explicit settings, which win."""
+    return dict(ESTIMATOR_DEFAULTS.get(method, {}))
+
+
+def config_for(method: str, **settings: Any) -> ControllerConfig:
+    """A ControllerConfig for a controller fed by estimator ``method``: ``settings`` over the
+    method's defaults (:func:`estimator_defaults`) over the fields'."""
+    return ControllerConfig(**{**estimator_defaults(method), **settings})
+
+
 def uses_slip_map_gain(cfg: ControllerConfig) -> bool:
     """gain_schedule reads the slip map's loop gain."""
     return cfg.gain_schedule in ("slip_map", "slip_map_speed")

@@ -17,7 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+from mts_core.control import Controller, RollerSample, SheetSample
+from mts_core.control.config import config_for
 from mts_core.estimation.lut import LineTable
 from mts_core.estimation.tablecheck import TRUE_TABLE, TableVerdict
 
@@ -74,7 +75,8 @@ def run_closed_loop(
     ``profile``: the plant's profile (ideal | testbed); ``estimator``: the sheet-state method
     (kalman | counting | fused), ``estimator_params`` its settings by the node's parameter
     names (mts_core.estimation.counting.estimator_from_params); ``plant_overrides`` / ``controller_overrides``: dotted plant
-    parameters and ControllerConfig fields; ``scenario``: a name of
+    parameters and ControllerConfig fields (over the estimator's defaults,
+    mts_core.control.config.estimator_defaults); ``scenario``: a name of
     :data:`mts_core.scenarios.SCENARIOS` (its plant parameters, feeds, force and target
     changes, downstream force), applied as the graph's nodes apply it.
     """
@@ -110,9 +112,12 @@ def run_closed_loop(
     logic.reset(0.0)
     rate = 0.0
     # the slip map is read at the adjuster's setting: the run's force, as the graph's
-    # normal_force launch argument sets the controller's slip_map_force
+    # normal_force launch argument sets the controller's slip_map_force; the settings that
+    # depend on the estimate take the estimator's defaults under the overrides, as the graph
+    # gives the fuzzy_controller node (mts_core.control.config.ESTIMATOR_DEFAULTS)
     ctl = Controller(
-        ControllerConfig(
+        config_for(
+            estimator,
             controller=controller,
             target_speed=target,
             control_period=T,
