@@ -81,6 +81,14 @@ plant_profiles:
 argument_parameters:
   estimator: {line_velocity_estimator: method}
 
+# Controller node -> the estimator node whose sheet/state it reads: the controller's settings
+# whose defaults depend on the estimate (run-out and slip-map feed-forward, the driven roller's
+# creep, the gain schedule) take those of the estimator's resolved `method`, decided in one
+# place (mts_core.control.config.ESTIMATOR_DEFAULTS: on for fused, the paper's otherwise), under
+# every parameter the controller is given here, by an argument or by -p / a parameter file.
+estimator_defaults:
+  fuzzy_controller: line_velocity_estimator
+
 # Per-backend choice of each driver's `backend` parameter.
 backends:
   sim: {power_stage: sim, stepper_driver: sim, encoder_reader: sim, load_cell_reader: sim, line_velocity_estimator: sim}

@@ -168,6 +168,7 @@ def load_graph(
                 sched_priority=_priority(body.get("sched_priority", 0), path, name),
             )
         )
+    _estimator_defaults(doc, path, nodes)
     key = "lockstep_containers" if lockstep and "lockstep_containers" in doc else "containers"
     processes = _compose(doc, path, nodes, namespace, _compose_choice(args, lockstep), key)
     # auto: on the rig, whose loop must hold its deadlines; a simulation on a desk keeps the
@@ -181,6 +182,44 @@ def load_graph(
         if realtime or (recorder_only and proc.recorder):
             proc.sched_priority = max(n.sched_priority for n in proc.nodes)
     return Graph(profile=profile, namespace=namespace, arguments=args, nodes=nodes, processes=processes)
+
+
+def _estimator_defaults(doc: dict[str, Any], path: Path, nodes: list[NodeSpec]) -> None:
+    """graph.yaml's ``estimator_defaults`` (controller node -> estimator node): the controller
+    takes the settings whose defaults depend on the estimate it reads
+    (mts_core.control.config.estimator_defaults) for the method its estimator resolved to (a
+    profile's, the estimator argument's, -p's or a parameter file's, else the node's declared
+    default), under every parameter it was given itself, which wins."""
+    from mts_core.control.config import estimator_defaults
+
+    wiring = doc.get("estimator_defaults") or {}
+    if not isinstance(wiring, dict):
+        raise GraphError(
+            f"{line_of(path, 'estimator_defaults')}: estimator_defaults maps a controller node to its estimator node"
+        )
+    by_name = {n.name: n for n in nodes}
+    for ctl_name, est_name in wiring.items():
+        for name in (ctl_name, est_name):
+            if name not in doc["nodes"]:
+                raise GraphError(
+                    f"{line_of(path, 'estimator_defaults')}: estimator_defaults names node {name!r}, not defined under nodes"
+                )
+        ctl, est = by_name.get(str(ctl_name)), by_name.get(str(est_name))
+        if ctl is None or est is None:
+            continue
+        method = est.parameters.get("method", _declared_default(est, "method"))
+        ctl.parameters = {**estimator_defaults(str(method)), **ctl.parameters}
+
+
+def _declared_default(spec: NodeSpec, name: str) -> Any:
+    """The default the node ``spec`` declares for parameter ``name`` ('' when not one of ours)."""
+    import importlib
+
+    try:
+        module = importlib.import_module(f"{spec.package}.{spec.executable}")
+    except ImportError:
+        return ""
+    return next((p.default for p in getattr(module, "PARAMS", []) if p.name == name), "")
 
 
 def _plant_file_argument(args: dict[str, str], profile_given: bool) -> None:
