@@ -223,16 +223,39 @@ def law_overrides(ns: Options) -> dict[str, dict[str, Any]]:
 
 def record_settings(ns: Options, out: Path) -> Path | None:
     """Write ``out/settings.yaml``, the estimator and controller settings --set gave the
-    runs (beside plant.yaml: every input of a run in its directory); None when none were."""
-    if not (ns.estimator_params or ns.controller_params):
+    runs (beside plant.yaml: every input of a run in its directory), and, per estimator method
+    whose runs take controller defaults of their own (mts_core.control.config.ESTIMATOR_DEFAULTS),
+    the controller settings those runs use: the defaults under --set; None when there is
+    neither."""
+    from mts_core.control.config import estimator_defaults
+
+    used = {
+        m: {**estimator_defaults(m), **ns.controller_params}
+        for m in sorted(run_methods(ns))
+        if estimator_defaults(m)
+    }
+    if not (ns.estimator_params or ns.controller_params or used):
         return None
     import yaml
 
     path = out / "settings.yaml"
-    doc = {"estimator": dict(ns.estimator_params), "controller": dict(ns.controller_params)}
-    path.write_text("# --set estimator.* / controller.* of this run (node parameter names)\n"
-                    + yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")  # fmt: skip
+    doc: dict[str, Any] = {"estimator": dict(ns.estimator_params), "controller": dict(ns.controller_params)}
+    head = "# --set estimator.* / controller.* of this run (node parameter names)\n"
+    if used:
+        doc["controller_by_estimator"] = used
+        head += "# controller_by_estimator: the controller settings the runs on that estimate use (its defaults, --set over them)\n"
+    path.write_text(head + yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")
     return path
+
+
+def run_methods(ns: Options) -> set[str]:
+    """The sheet-state methods the runs of ``ns`` use: --estimators, else --estimator, else
+    the profile's own."""
+    from mts_core.experiment import PROFILE_ESTIMATOR
+
+    return set(
+        getattr(ns, "estimators", None) or [getattr(ns, "estimator", "") or PROFILE_ESTIMATOR[ns.profile]]
+    )
 
 
 def resolve_options(ns: Options, prog: str, laws: bool = True, controller: bool = True) -> list[str]:
@@ -257,11 +280,8 @@ def law_notes(ns: Options) -> list[str]:
     with none fused; the counting window with neither counting nor fused on the counted lines):
     said, not refused, as a verb may run several methods."""
     from mts_core.estimation.counting import COUNTING_PARAMS, FUSED_FIELDS
-    from mts_core.experiment import PROFILE_ESTIMATOR
 
-    methods = set(
-        getattr(ns, "estimators", None) or [getattr(ns, "estimator", "") or PROFILE_ESTIMATOR[ns.profile]]
-    )
+    methods = run_methods(ns)
     slow = ns.estimator_params.get("slow_channel", "counting")
     counted = "counting" in methods or ("fused" in methods and slow == "counting")
     out = []
