@@ -14,7 +14,8 @@ Core runs, one sheet each, 0.7 N, 60 mm/s, the test-bed profile and the paper's 
   drag, the adjuster, the run-out), for the claim that the measured slip is larger than the
   simulated one;
 * ``envelope``: fuzzy4 on the paper's sensing, and fuzzy2 and fuzzy4 on the fused estimate,
-  over 0.1-1.0 N x 30-150 mm/s (seed 0), beside Fig. 13's single point.
+  over 0.1-1.0 N x 30-150 mm/s (seed 0), beside Fig. 13's single point: the paper's controller
+  on each (its settings pinned, not the fused estimate's defaults).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from mts_core.control.config import paper_settings
 from mts_core.control.laws import FUZZY_LAWS
 
 EFFECTS: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = (
@@ -135,8 +137,12 @@ def experiments(table: str, out: Path, fig7: list[Any]) -> dict[str, list[Any]]:
              for label, (c, name) in rule_bases(out).items()]  # fmt: skip
     fig7_ablation = [replace(e, plant=(*e.plant, *plant), extra={**e.extra, "ablation": label})
                      for label, plant in FIG7_ABLATIONS for e in fig7]  # fmt: skip
+    # the paper's controller on each estimate: its settings pinned, not the fused estimate's
+    # own defaults (mts_core.control.config.ESTIMATOR_DEFAULTS; `mts envelope` runs those)
+    paper = tuple(sorted(paper_settings().items()))
     envelope = [
         Experiment(controller=c, profile="testbed", estimator=est, normal_force=f, target=v, table=table,
+                   controller_params=paper,
                    extra={"controller": c, "estimator": est, "normal_force_n": f, "target_speed_mps": v})
         for c, est in (("fuzzy4", "counting"), ("fuzzy2", "fused"), ("fuzzy4", "fused"))
         for f in ENVELOPE_FORCES for v in ENVELOPE_SPEEDS
