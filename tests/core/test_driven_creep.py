@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import pytest
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+from mts_core.control.config import paper_settings
 
 
 def _driven_error(creep_time: float, steps: int, creep: float = 0.08, v: float = 0.12) -> float:
@@ -66,11 +67,17 @@ def _point(force: float, speed: float, creep_time: float) -> tuple[float, float]
             estimator="fused",
             normal_force=force,
             target=speed,
-            controller_params=(
-                ("driven_creep_time", creep_time),
-                ("runout_feedforward", True),
-                ("slip_feedforward", True),
-            ),
+            # unscheduled (gain_schedule none, the paper's), as when the figures were measured
+            controller_params=tuple(
+                sorted(
+                    {
+                        **paper_settings(),
+                        "driven_creep_time": creep_time,
+                        "runout_feedforward": True,
+                        "slip_feedforward": True,
+                    }.items()
+                )
+            ),  # fmt: skip
         )
     )
     return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from mts_core.control.config import paper_settings
 from mts_core.devices.encoder import COUNTS_PER_REV, EncoderChannel
 from mts_core.estimation.counting import CountingEstimator, make_estimator
 from mts_core.estimation.estimator import JOINED_QUALITY, MEASUREMENT_QUALITY, EstimatorConfig
@@ -173,6 +174,8 @@ def _point(controller: str, estimator: str, **kw: object) -> dict[str, float]:
             normal_force=0.7,
             target=0.06,
             estimator_params=params,
+            # the paper's controller, not the fused estimate's defaults (ESTIMATOR_DEFAULTS)
+            controller_params=tuple(sorted(paper_settings().items())),
         )  # fmt: skip
     )
 

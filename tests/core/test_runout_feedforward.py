@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from mts_core.control.config import paper_settings
 from mts_core.control.runout import RunoutFeedforward
 
 
@@ -64,7 +65,9 @@ def _rms(ff: bool, force: float, speed: float, estimator: str = "fused") -> floa
             estimator=estimator,
             normal_force=force,
             target=speed,
-            controller_params=(("runout_feedforward", ff),),
+            # the paper's controller with the feed-forward alone (not the fused estimate's
+            # other defaults: mts_core.control.config.ESTIMATOR_DEFAULTS)
+            controller_params=tuple(sorted({**paper_settings(), "runout_feedforward": ff}.items())),
         )  # fmt: skip
     )
     return float(m["true_steady_rms_pct"])
