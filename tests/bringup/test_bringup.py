@@ -119,17 +119,21 @@ def test_two_lockstep_runs_record_identical_sheet_state_composed_or_not(tmp_path
         ("testbed", "fused", False, 0.0),
         ("testbed", "fused", True, 0.0),
         ("testbed", "fused", True, 1.0),
+        # the fused estimate's defaults (ESTIMATOR_DEFAULTS): nothing given, each side applies
+        # them itself, the graph through load_graph and the core through run_closed_loop
+        ("testbed", "fused", None, None),
     ],
 )
 def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
-    tmp_path: Path, profile: str, method: str, runout: bool, creep_time: float
+    tmp_path: Path, profile: str, method: str, runout: bool | None, creep_time: float | None
 ) -> None:
     """The same scenario (fuzzy4, 0.7 N, 60 mm/s, seed 0, the shipped look-up table) run in
     one process through the core alone and through the full graph in lockstep, on each plant
     profile (the test-bed's graph runs the counting estimator; and the fused one, which reads
     the driven shaft's angle besides the edges; and with the run-out feed-forward, which reads
     both shafts' angles; and with the driven roller's error read against its learned creep,
-    ``driven_creep_time``). Stated tolerance: the true
+    ``driven_creep_time``; and with none of them given, the fused estimate's defaults:
+    run-out and slip-map feed-forward, the creep, the gain schedule). Stated tolerance: the true
     sheet speed agrees at every common sample within 1e-6 m/s (the graph carries times as
     integer nanoseconds, the core as floats; nothing else differs)."""
     from mts_bringup.graph.files import config_dir
@@ -139,10 +143,11 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
     # the whole sheet for the fused estimate: an edge on a sample instant went one way in the
     # graph (integer ns) and the other in the core (floats) from 2.0 s on, 7e-5 m/s apart
     seconds = 4.5 if method == "fused" else 2.0
+    given = {} if runout is None else {"runout_feedforward": runout, "driven_creep_time": creep_time}
     res = run_recorded(
         tmp_path,
         {"controller": "fuzzy4", "normal_force": "0.7", "seed": "0", "profile": profile, "estimator": method},
-        overrides={"fuzzy_controller": {"runout_feedforward": runout, "driven_creep_time": creep_time}},
+        overrides={"fuzzy_controller": given},
         max_sim_time=seconds,
         settle_after=0.0,
     )
@@ -157,7 +162,7 @@ def test_graph_in_lockstep_agrees_with_the_core_only_scenario(
         config_file=str(CORE_DATA / "plant.yaml"),
         profile=profile,
         estimator=method,
-        controller_overrides={"runout_feedforward": runout, "driven_creep_time": creep_time},
+        controller_overrides=given,
     )
     t_core = np.round(np.array(core.estimated_t) * 1e9).astype(np.int64)
     t_graph = np.round(graph.t * 1e9).astype(np.int64)

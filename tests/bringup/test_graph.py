@@ -131,6 +131,45 @@ def test_overrides_from_params_file_and_command_line(tmp_path: Path) -> None:
     assert graph.node("slip_monitor").parameters["seed_x"] == 3
 
 
+ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "driven_creep_time", "gain_schedule")
+
+
+def _estimate_settings(graph) -> dict:
+    params = graph.node("fuzzy_controller").parameters
+    return {k: params[k] for k in ESTIMATE_SETTINGS if k in params}
+
+
+def test_the_controller_takes_the_defaults_of_the_estimate_it_reads_under_explicit_settings(
+    tmp_path: Path,
+) -> None:
+    """estimator_defaults in graph.yaml: the fuzzy_controller's estimate-dependent settings are
+    the registry's for the method line_velocity_estimator resolves to (mts_core.control.config
+    .estimator_defaults), however it was chosen; none for the paper's counted lines or the
+    Kalman filter; and a parameter given (-p, a parameter file) wins."""
+    from mts_core.control.config import estimator_defaults
+
+    fused = estimator_defaults("fused")
+    assert fused and set(fused) == set(ESTIMATE_SETTINGS)
+    assert _estimate_settings(load_graph("sim", {"profile": "testbed", "estimator": "fused"})) == fused
+    assert _estimate_settings(load_graph("rig", {"estimator": "fused"})) == fused  # the rig's encoders too
+    by_p = load_graph("sim", {"profile": "testbed"}, {"line_velocity_estimator": {"method": "fused"}})
+    assert _estimate_settings(by_p) == fused
+    for args in (
+        {},
+        {"profile": "testbed"},
+        {"profile": "testbed", "estimator": "counting"},
+        {"estimator": "kalman"},
+    ):
+        assert _estimate_settings(load_graph("sim", args)) == {}, args  # the node's own (the paper's)
+    f = tmp_path / "p.yaml"
+    f.write_text("/rig/fuzzy_controller:\n  ros__parameters:\n    runout_feedforward: false\n")
+    overrides = read_params_file(f)
+    node, param, value = parse_param_override("fuzzy_controller.gain_schedule:=none")
+    overrides.setdefault(node, {})[param] = value
+    given = _estimate_settings(load_graph("sim", {"profile": "testbed", "estimator": "fused"}, overrides))
+    assert given == {**fused, "runout_feedforward": False, "gain_schedule": "none"}
+
+
 def test_unknown_argument_is_refused_by_name() -> None:
     with pytest.raises(GraphError, match="unknown launch argument 'normal_forc'"):
         load_graph("sim", {"normal_forc": "0.3"})

@@ -361,3 +361,19 @@ def test_no_import_cycle_inside_a_package() -> None:
     core = module_level_imports(SOURCES[0], "mts_core")  # the graph sees real imports
     assert "mts_core.plant.kernel" in core["mts_core.plant.plant"]
     assert "mts_core.plant.plant" in core["mts_core.plant"]
+
+
+def test_the_estimate_dependent_defaults_are_written_once() -> None:
+    """mts_core.control.config.ESTIMATOR_DEFAULTS is the one place the controller's settings
+    that depend on its estimate are decided: graph.yaml wires the controller to its estimator
+    (estimator_defaults) and sets none of them itself, nor does any profile."""
+    from mts_core.control.config import ESTIMATOR_DEFAULTS
+
+    names = {n for d in ESTIMATOR_DEFAULTS.values() for n in d}
+    doc = yaml.safe_load((WS / "mts_bringup/config/graph.yaml").read_text())
+    assert doc["estimator_defaults"] == {"fuzzy_controller": "line_velocity_estimator"}
+    for node, body in doc["nodes"].items():
+        assert not names & set(body.get("parameters") or {}), node
+    for profile, nodes in doc["plant_profiles"].items():
+        for node, params in (nodes or {}).items():
+            assert not names & set(params or {}), (profile, node)
