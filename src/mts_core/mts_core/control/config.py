@@ -96,12 +96,14 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "or paused): the trim does not grow toward the gap (anti-windup)",
         "m/s", 1e-4, 1.0,
     )  # fmt: skip
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS)
     slip_feedforward: bool = setting(
         False, "every law starts from the slip map's roller speed for the target at slip_map_force (the "
         "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
     )  # fmt: skip
-    # off by default: its phase is that of the fused estimate's lag (0.06 rad of shaft angle); on
-    # the counted lines' 0.3 s it makes fuzzy4 worse (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): its phase is that of the fused
+    # estimate's lag (0.06 rad of shaft angle); on the counted lines' 0.3 s it makes fuzzy4 worse
+    # (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
     runout_feedforward: bool = setting(
         False, "every law's command carries a correction of the rollers' run-out, learned by shaft angle "
         "from the measured sheet speed (mts_core.control.runout; for the fused estimate); needs the "
@@ -110,7 +112,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     runout_limit: float = setting(
         0.02, "run-out feed-forward: largest relative change of the command", lo=0.0, hi=0.1
     )
-    # off by default (the paper's fuzzy4 reads target - v_driven): the driven roller creeps
+    # off by default (the paper's fuzzy4 reads target - v_driven; 1 s for the fused estimate,
+    # ESTIMATOR_DEFAULTS): the driven roller creeps
     # behind the sheet by its drag's slip (3.9 % at 0.7 N, 8 % at 0.3 N on the test-bed), which
     # an absolute error reads as the sheet running slow (docs/fuzzy.md)
     driven_creep_time: float = setting(
@@ -120,7 +123,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "s", 0.0, 100.0,
     )  # fmt: skip
 
-    # off by default: the paper's laws act with the gains they were tuned with everywhere
+    # off by default (slip_map_speed for the fused estimate, ESTIMATOR_DEFAULTS): the paper's laws
+    # act with the gains they were tuned with everywhere
     gain_schedule: str = setting(
         "none", "every law's action (fuzzy output, pi's kp and ki, slipmap's ki_map) is scaled from the "
         "point its gains were tuned at (0.7 N, 60 mm/s) to the local one (slip_map_force, the target): "
