@@ -96,12 +96,14 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "or paused): the trim does not grow toward the gap (anti-windup)",
         "m/s", 1e-4, 1.0,
     )  # fmt: skip
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS)
     slip_feedforward: bool = setting(
         False, "every law starts from the slip map's roller speed for the target at slip_map_force (the "
         "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
     )  # fmt: skip
-    # off by default: its phase is that of the fused estimate's lag (0.06 rad of shaft angle); on
-    # the counted lines' 0.3 s it makes fuzzy4 worse (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): its phase is that of the fused
+    # estimate's lag (0.06 rad of shaft angle); on the counted lines' 0.3 s it makes fuzzy4 worse
+    # (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
     runout_feedforward: bool = setting(
         False, "every law's command carries a correction of the rollers' run-out, learned by shaft angle "
         "from the measured sheet speed (mts_core.control.runout; for the fused estimate); needs the "
@@ -110,7 +112,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     runout_limit: float = setting(
         0.02, "run-out feed-forward: largest relative change of the command", lo=0.0, hi=0.1
     )
-    # off by default (the paper's fuzzy4 reads target - v_driven): the driven roller creeps
+    # off by default (the paper's fuzzy4 reads target - v_driven; 1 s for the fused estimate,
+    # ESTIMATOR_DEFAULTS): the driven roller creeps
     # behind the sheet by its drag's slip (3.9 % at 0.7 N, 8 % at 0.3 N on the test-bed), which
     # an absolute error reads as the sheet running slow (docs/fuzzy.md)
     driven_creep_time: float = setting(
@@ -120,7 +123,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "s", 0.0, 100.0,
     )  # fmt: skip
 
-    # off by default: the paper's laws act with the gains they were tuned with everywhere
+    # off by default (slip_map_speed for the fused estimate, ESTIMATOR_DEFAULTS): the paper's laws
+    # act with the gains they were tuned with everywhere
     gain_schedule: str = setting(
         "none", "every law's action (fuzzy output, pi's kp and ki, slipmap's ki_map) is scaled from the "
         "point its gains were tuned at (0.7 N, 60 mm/s) to the local one (slip_map_force, the target): "
@@ -191,6 +195,44 @@ NODE_SETTINGS = (
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
     "runout_limit", "driven_creep_time", "gain_schedule", "gain_schedule_limit",
 )  # fmt: skip
+
+
+# The settings whose default depends on the estimate the controller is fed (the
+# line_velocity_estimator's method), by method: the one place they are decided. A method not
+# listed takes the paper's (the fields' defaults: every one off). Each is designed for the
+# fused estimate (docs/fuzzy.md, "Defaults by estimator"): the run-out feed-forward's phase is
+# that of its lag (on the counted lines' 0.3 s it makes fuzzy4 worse, 0.37 -> 0.52 % at 0.7 N,
+# 60 mm/s), and the creep, the slip map's start and the schedule were measured on it. Every
+# place that builds a controller for a known estimator applies them under the user's own
+# settings (estimator_defaults): the core loop, the experiments' keys, the graph.
+ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "fused": {
+        "runout_feedforward": True,
+        "slip_feedforward": True,
+        "driven_creep_time": 1.0,
+        "gain_schedule": "slip_map_speed",
+    },
+}
+
+
+def paper_settings() -> dict[str, Any]:
+    """The paper's values of every estimator-dependent setting (the fields' defaults): what a
+    run pins to reproduce the paper's controller on any estimate."""
+    names = {n for d in ESTIMATOR_DEFAULTS.values() for n in d}
+    return {f.name: f.default for f in fields(ControllerConfig) if f.name in names}
+
+
+def estimator_defaults(method: str) -> dict[str, Any]:
+    """The controller settings whose default differs from the field's for an estimator
+    ``method`` (kalman | counting | fused; '' or any other: none), name -> value: applied
+    under a run's explicit settings, which win."""
+    return dict(ESTIMATOR_DEFAULTS.get(method, {}))
+
+
+def config_for(method: str, **settings: Any) -> ControllerConfig:
+    """A ControllerConfig for a controller fed by estimator ``method``: ``settings`` over the
+    method's defaults (:func:`estimator_defaults`) over the fields'."""
+    return ControllerConfig(**{**estimator_defaults(method), **settings})
 
 
 def uses_slip_map_gain(cfg: ControllerConfig) -> bool:
