@@ -31,6 +31,10 @@ def test_envelope_writes_the_grid_its_points_and_heat_maps_and_resumes(tmp_path:
     points = {p["normal_force_n"]: p for p in rows(out / "points.csv")}
     assert points["0.7"]["meets"] == "True" and float(points["0.7"]["true_steady_rms_pct"]) <= 0.3
     assert points["0.1"]["meets"] == "False" and float(points["0.1"]["true_whole_rms_pct"]) > 2.0
+    # why it misses: the sheet stalls in the nip (the printed list and points.csv say so)
+    assert points["0.1"]["why"].startswith("stick-slip: the sheet stalls"), points["0.1"]["why"]
+    assert points["0.7"]["why"] == ""
+    assert "0.1 N 60 mm/s" in r.stdout and "stick-slip" in r.stdout
     assert "1 of 2 points meet" in r.stdout
     png = out / "envelope_fuzzy2_fused.png"
     assert png.stat().st_size > 10_000

@@ -13,7 +13,10 @@ RMS <= --whole-bar.
 Writes DIR/envelope.csv and .parquet (one row per run), DIR/points.csv (per combination and
 point: the worst over the seeds, and whether it meets), DIR/envelope_CONTROLLER_ESTIMATOR.png
 (heat maps of the three figures over force x speed, the worst seed's, each cell's value
-written, a cell that meets framed) and DIR/worst.csv (each combination's worst points).
+written, a cell that meets framed) and DIR/worst.csv (each combination's worst points). A point
+that misses says why (points.csv ``why``, and the printed list): stick-slip (the sheet
+stalls), the sheet's start, a ripple once per roller turn (run-out), a bias, or the loop,
+from what the worst seed's true error is made of (mts_core.analysis.metrics.error_mechanisms).
 --verify N runs N of the results again as recorded lockstep graph runs (best and worst in
 turn) and reports the difference (verify.csv). --set applies estimator and controller
 settings (by their node parameters' names) to every run; --plant the plant file.
@@ -50,9 +53,16 @@ METRICS = (
     "true_whole_mean_pct",
     "true_whole_position_error_m",
     "true_slip_pct",
+    "true_stall_fraction",
+    "true_start_share",
+    "true_turn_share",
+    "true_mean_share",
     "completed",
 )
 COLUMNS = LABELS + METRICS + ("run_hash",)
+# a share above this names its mechanism in a point's "why"
+SHARE = 0.5
+STALLED = 0.01  # 1: a sheet stalled this share of its time is stick-slip
 
 
 def experiments_of(ns: Options) -> list[Any]:
@@ -88,9 +98,44 @@ def _num(r: dict[str, Any], key: str) -> float:
     return math.nan if v is None else float(v)
 
 
+def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
+    """What makes ``run`` (an envelope row) miss its bars, from what its true error is made
+    of (mts_core.analysis.metrics.error_mechanisms); '' when it meets them."""
+    if not run.get("completed"):
+        return "did not complete: no sheet measured"
+    steady, whole = _num(run, "true_steady_rms_pct"), _num(run, "true_whole_rms_pct")
+    if steady <= steady_bar and whole <= whole_bar:
+        return ""
+    stall = _num(run, "true_stall_fraction")
+    if stall >= STALLED:
+        return (f"stick-slip: the sheet stalls (below half its target) {100 * stall:.0f} % of the sheet's "
+                "time: the nip's grip, not the law")  # fmt: skip
+    out = []
+    start = _num(run, "true_start_share")
+    if whole > whole_bar and start >= SHARE:
+        out.append(f"the sheet's start: its first 0.5 s carry {100 * start:.0f} % of the whole-sheet error")
+    elif whole > whole_bar and steady <= steady_bar:
+        out.append(
+            "the sheet before its steady window (the learned feed-forwards converging; its first 0.5 s "
+            f"carry {100 * start:.0f} % of the whole-sheet error)"
+        )
+    if steady > steady_bar:
+        turn, mean = _num(run, "true_turn_share"), _num(run, "true_mean_share")
+        if turn >= SHARE:
+            out.append(
+                f"a ripple once per roller turn (run-out): {100 * turn:.0f} % of the steady error's variance"
+            )
+        elif mean >= SHARE:
+            out.append(f"a bias: steady mean {_num(run, 'true_steady_mean_pct'):+.2f} %")
+        else:
+            out.append("the loop: no one component (start, run-out, bias) carries the steady error")
+    return "; ".join(out) or "the loop"
+
+
 def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) -> list[dict[str, Any]]:
-    """Per combination and point: the worst over its seeds of each figure, and whether every
-    seed meets both bars (a run that did not complete never does)."""
+    """Per combination and point: the worst over its seeds of each figure, whether every
+    seed meets both bars (a run that did not complete never does), and why it does not: the
+    mechanism of the seed furthest over its bars (:func:`why`; '' when the point meets)."""
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault(tuple(r[k] for k in LABELS[:4]), []).append(r)
@@ -107,6 +152,11 @@ def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) 
             and _num(r, "true_whole_rms_pct") <= whole_bar
             for r in runs
         )
+        worst = max(runs, key=lambda r: max(_num(r, "true_steady_rms_pct") / steady_bar,
+                                            _num(r, "true_whole_rms_pct") / whole_bar)
+                    if r.get("completed") else math.inf)  # fmt: skip
+        row["worst_seed"] = worst.get("seed")
+        row["why"] = "" if row["meets"] else why(worst, steady_bar, whole_bar)
         out.append(row)
     return out
 
@@ -143,7 +193,7 @@ def plot_envelope(
                 ax.text(j, i, "n/a" if not np.isfinite(val) else f"{val:.2g}", ha="center", va="center",
                         fontsize=8, color="white" if np.isfinite(val) and val > np.sqrt(lo * hi) else "black")  # fmt: skip
                 if (f, v) in at and at[(f, v)]["meets"]:
-                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="red", lw=2))
+                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="black", lw=2.5))
         ax.set_xticks(range(len(speeds)), [f"{1e3 * v:.0f}" for v in speeds])
         ax.set_yticks(range(len(forces)), [f"{f:g}" for f in forces])
         ax.set_xlabel("target sheet speed (mm/s)")
@@ -151,7 +201,7 @@ def plot_envelope(
         ax.set_title(f"{label} ({unit}), worst seed")
         fig.colorbar(im, ax=ax, shrink=0.85)
     fig.suptitle(
-        f"{controller}, estimator {estimator}: {title}; {met} of {len(sel)} points meet (red frames)"
+        f"{controller}, estimator {estimator}: {title}; {met} of {len(sel)} points meet (framed in black)"
     )
     path = out / f"envelope_{controller}_{estimator}.png"
     fig.savefig(path, dpi=110)
@@ -191,13 +241,13 @@ def run(ns: Options, argv: list[str]) -> int:
             )
             worst += bad[: ns.worst]
             failing = [p for p in bad if not p["meets"]]
-            listed = "; ".join(
-                f"{p['normal_force_n']:g} N {1e3 * p['target_speed_mps']:.0f} mm/s "
-                f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} %"
-                for p in failing[:3]
+            print(
+                f"{c:<9} {e:<9} {met:3d} of {len(sel)} points meet"
+                + ("; those that do not, and why:" if failing else "")
             )
-            print(f"{c:<9} {e:<9} {met:3d} of {len(sel)} points meet"
-                  + (f"; worst: {listed}" if failing else ""))  # fmt: skip
+            for p in failing:
+                print(f"  {p['normal_force_n']:g} N {1e3 * p['target_speed_mps']:.0f} mm/s "
+                      f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} % (seed {p['worst_seed']}): {p['why']}")  # fmt: skip
             figures.append(plot_envelope(points, c, e, out, title))
     if worst:
         write_table(worst, list(worst[0]), out / "worst")

@@ -25,6 +25,7 @@ from mts_bringup.errors import UsageError
 from mts_bringup.experiments import paper_attribution as attribution
 from mts_bringup.experiments.batch.tables import write_table
 from mts_bringup.experiments.common import Progress, write_json
+from mts_bringup.experiments.envelope import why
 from mts_bringup.experiments.options import Options
 from mts_bringup.outputs import run_dir
 
@@ -509,4 +510,10 @@ def _attribution_html(att: dict[str, Any], envelope: list[dict[str, Any]]) -> li
                 tds.append(f"<td class='{'yes' if ok else 'no'}'>{st:.2f} / {wh:.2f}</td>")
             parts.append(f"<tr><td>{f:g}</td>{''.join(tds)}</tr>")
         parts.append("</table>")
+        # why each point that misses does (mts envelope's attribution, on this run's true error)
+        misses = [(k, why(sel[k], 0.3, 0.5)) for k in sorted(sel)]
+        misses = [(k, w) for k, w in misses if w]
+        if misses:
+            parts.append("<p>Why the others miss:</p><ul>" + "".join(
+                f"<li>{f:g} N, {1e3 * v:.0f} mm/s: {e(w)}</li>" for (f, v), w in misses) + "</ul>")  # fmt: skip
     return parts

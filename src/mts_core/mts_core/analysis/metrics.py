@@ -160,3 +160,71 @@ def ripple_metrics(
         position_error_m=float(np.max(np.abs(x - x_ideal))),
         duration_s=float(t[-1] - t[0]),
     )
+
+
+# A point that misses its bars is told apart by what its error is made of (mts envelope's
+# "why"): the sheet stalling (stick-slip: the nip's grip, not a law), the sheet's first moments
+# (the estimate and the learned feed-forwards still converging), a ripple once per turn of the
+# rollers (their run-out), a bias, or none of these (the loop itself).
+STALL_FRACTION = 0.5  # 1: a sheet slower than this fraction of its target is stalled
+START_S = 0.5  # s: the whole-sheet window's first part whose share of its error is reported
+
+
+@dataclass(frozen=True)
+class ErrorMechanisms:
+    """What a run's TRUE sheet-speed error ``e = 100 (v - r) / r`` is made of:
+
+    - ``stall_fraction``: of the whole-sheet window's samples, the share with the sheet below
+      STALL_FRACTION of its target (stick-slip stalls it; a held loop never does);
+    - ``start_share``: of the whole-sheet window's sum of e^2, the share in its first START_S s;
+    - ``turn_share``: of the steady window's variance of e, the share in its component once
+      per turn of the driving shaft (the least-squares fit of cos and sin of the shaft's angle:
+      what the rollers' run-out makes);
+    - ``mean_share``: of the steady window's mean square of e, the share of its mean squared."""
+
+    stall_fraction: float
+    start_share: float
+    turn_share: float
+    mean_share: float
+
+    def as_dict(self, prefix: str) -> dict[str, float]:
+        return {f"{prefix}_{k}": float(v) for k, v in asdict(self).items()}
+
+
+def error_mechanisms(
+    t_in: ArrayLike, v_in: ArrayLike, r_in: ArrayLike, angle_in: ArrayLike, steady_in: ArrayLike,
+    whole_in: ArrayLike,
+) -> ErrorMechanisms:  # fmt: skip
+    """:class:`ErrorMechanisms` of the sheet speed ``v`` (m/s) against the target ``r`` (m/s,
+    > 0) at the samples ``t`` (s), the driving shaft at ``angle`` (rad), over the samples the
+    masks ``steady`` and ``whole`` select (NaN where a window holds fewer than 3 samples)."""
+    t = np.asarray(t_in, dtype=float)
+    v = np.asarray(v_in, dtype=float)
+    r = np.broadcast_to(np.asarray(r_in, dtype=float), t.shape)
+    angle = np.asarray(angle_in, dtype=float)
+    steady = np.asarray(steady_in, dtype=bool)
+    whole = np.asarray(whole_in, dtype=bool)
+    if not (t.shape == v.shape == angle.shape == steady.shape == whole.shape) or t.ndim != 1:
+        raise ValueError("t, v, angle and the two masks must be 1-D of equal length")
+    ok = np.isfinite(t) & np.isfinite(v) & np.isfinite(r) & np.isfinite(angle) & (r > 0)
+    e = np.where(ok, 100.0 * (v - r) / np.where(r > 0, r, 1.0), 0.0)
+    nan = math.nan
+    stall = start = turn = mean_share = nan
+    w = whole & ok
+    if np.count_nonzero(w) >= 3:
+        stall = float(np.mean(v[w] < STALL_FRACTION * r[w]))
+        total = float(np.sum(e[w] ** 2))
+        first = w & (t < float(t[w][0]) + START_S)
+        start = float(np.sum(e[first] ** 2)) / total if total > 0.0 else 0.0
+    s = steady & ok
+    if np.count_nonzero(s) >= 3:
+        es = e[s]
+        ms = float(np.mean(es * es))
+        mean_share = float(np.mean(es)) ** 2 / ms if ms > 0.0 else 0.0
+        dev = es - float(np.mean(es))
+        var = float(np.mean(dev * dev))
+        basis = np.column_stack((np.cos(angle[s]), np.sin(angle[s]), np.ones(es.size)))
+        coef, *_ = np.linalg.lstsq(basis, es, rcond=None)
+        fit = basis[:, :2] @ coef[:2]
+        turn = min(1.0, float(np.mean((fit - float(np.mean(fit))) ** 2)) / var) if var > 0.0 else 0.0
+    return ErrorMechanisms(stall, start, turn, mean_share)

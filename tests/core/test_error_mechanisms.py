@@ -1,0 +1,67 @@
+"""What a sheet-speed error is made of (mts_core.analysis.metrics.error_mechanisms), the
+attribution behind `mts envelope`'s "why": each share on a signal made of that mechanism alone,
+and on the closed loop, the once-per-turn share present with the rollers' run-out and gone
+without it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mts_core.analysis.metrics import error_mechanisms
+from mts_core.experiment import Experiment, run_experiment
+
+T = np.arange(0.0, 4.0, 0.002)
+R = 0.06
+ANGLE = R / 0.010 * T  # rad, a shaft turning with the sheet
+STEADY = T >= 2.4
+WHOLE = T >= 0.5
+
+
+def mech(v: np.ndarray) -> dict[str, float]:
+    return error_mechanisms(T, v, R, ANGLE, STEADY, WHOLE).as_dict("x")
+
+
+def test_each_share_finds_its_own_mechanism() -> None:
+    rng = np.random.default_rng(0)
+    noise = 1e-5 * rng.standard_normal(T.size)
+    turn = mech(R * (1 + 0.004 * np.cos(ANGLE + 0.7)) + noise)
+    assert turn["x_turn_share"] > 0.95 and turn["x_mean_share"] < 0.05 and turn["x_stall_fraction"] == 0.0
+    bias = mech(R * 1.004 + noise)
+    assert bias["x_mean_share"] > 0.95 and bias["x_turn_share"] < 0.05
+    broadband = mech(R * (1 + 0.004 * rng.standard_normal(T.size)))
+    assert broadband["x_turn_share"] < 0.05 and broadband["x_mean_share"] < 0.05
+    start = mech(R * (1 + 0.05 * np.exp(-(T - 0.5) / 0.1) * (T >= 0.5)) + noise)
+    assert start["x_start_share"] > 0.95
+    stalled = R * (1 + 0.001 * np.sin(T))
+    stalled[(T > 1.0) & (T < 1.4)] = 0.0  # the sheet stuck in the nip for 0.4 s of 3.5
+    got = mech(stalled)
+    assert got["x_stall_fraction"] == pytest.approx(0.4 / 3.5, abs=0.01)
+
+
+def test_a_window_too_short_gives_nan_and_bad_shapes_are_refused() -> None:
+    few = np.zeros(T.size, dtype=bool)
+    few[:2] = True
+    got = error_mechanisms(T, np.full(T.size, R), R, ANGLE, few, few)
+    assert all(math.isnan(v) for v in (got.stall_fraction, got.start_share, got.turn_share, got.mean_share))
+    with pytest.raises(ValueError, match="equal length"):
+        error_mechanisms(T, np.full(3, R), R, ANGLE, STEADY, WHOLE)
+
+
+def _turn_share(runout_mm: float) -> float:
+    m = run_experiment(
+        Experiment(
+            controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.7, target=0.06, seed=0,
+            plant=(("testbed.runout_driven", runout_mm * 1e-3), ("testbed.runout_driving", runout_mm * 1e-3)),
+        )
+    )  # fmt: skip
+    return float(m["true_turn_share"])
+
+
+def test_the_loops_once_per_turn_share_is_the_rollers_run_out() -> None:
+    """At 0.7 N / 60 mm/s (a point that meets) fuzzy4's residual is nearly all once per turn
+    with the test-bed's run-out, and is not without it: the share names the mechanism, not
+    the window."""
+    assert _turn_share(0.038) > 0.8
+    assert _turn_share(0.0) < 0.3
