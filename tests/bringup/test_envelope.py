@@ -70,3 +70,44 @@ def test_envelope_refuses_a_bad_argument_with_exit_2(argv: list[str], reason: st
     assert r.returncode == 2, r.stdout + r.stderr
     assert reason in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
+    """The shares of a run's steady error are compared on its mean square (a bias with a small
+    once-per-turn wobble is a bias); a run without the figures (stored before them) is
+    'unknown', not 'the loop'; a seed with no figure is the worst whatever the seeds' order."""
+    from mts_bringup.experiments.envelope import point_rows, why
+
+    base = {"completed": True, "true_steady_rms_pct": 2.0, "true_whole_rms_pct": 2.0, "true_stall_fraction": 0.0,
+            "true_start_share": 0.1, "true_steady_mean_pct": 1.96}  # fmt: skip
+    bias = why({**base, "true_turn_share": 1.0, "true_mean_share": 0.96}, 0.3, 0.5)
+    assert bias.startswith("a bias (steady mean +1.96 %): 96 %") and "ripple" not in bias, bias
+    ripple = why({**base, "true_turn_share": 0.9, "true_mean_share": 0.05}, 0.3, 0.5)
+    assert ripple.startswith("a ripple once per roller turn (run-out): 86 %"), ripple
+    assert why({**base, "true_turn_share": 0.2, "true_mean_share": 0.1}, 0.3, 0.5).startswith("the loop")
+    assert why({**base, "true_stall_fraction": 0.2, "true_turn_share": 0.2, "true_mean_share": 0.1},
+               0.3, 0.5).startswith("stick-slip")  # fmt: skip
+    stored = {k: v for k, v in base.items() if k != "true_stall_fraction"}
+    assert why(stored, 0.3, 0.5).startswith("unknown"), why(stored, 0.3, 0.5)
+    labels = {"controller": "fuzzy4", "estimator": "fused", "normal_force_n": 0.1, "target_speed_mps": 0.06}
+    nan_seed = {**labels, **base, "seed": 0, "true_steady_rms_pct": float("nan"), "true_whole_rms_pct": 0.4}
+    bad_seed = {**labels, **base, "seed": 1, "true_stall_fraction": 0.2, "true_turn_share": 0.0,
+                "true_mean_share": 0.0, "true_steady_rms_pct": 30.0, "true_whole_rms_pct": 40.0}  # fmt: skip
+    for order in ([nan_seed, bad_seed], [bad_seed, nan_seed]):
+        (p,) = point_rows(order, 0.3, 0.5)
+        assert p["worst_seed"] == 0 and not p["meets"] and p["why"].startswith("unknown"), p
+
+
+@pytest.mark.graph
+def test_the_graph_engine_files_a_point_under_the_force_it_was_run_at(tmp_path: Path) -> None:
+    """A recorded run's summary measures the normal force (the load cells: 0.69 N at 0.7 N);
+    the point stays filed under the 0.7 N it was run at (it was filed under 0.690541 N), and
+    its figures carry the error's mechanisms as the core's do."""
+    out = tmp_path / "env"
+    r = mts("envelope", "--engine", "graph", "--controllers", "fuzzy4", "--estimators", "fused", "--forces",
+            "0.7", "--speeds", "0.06", "--workers", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    (run,) = rows(out / "envelope.csv")
+    (point,) = rows(out / "points.csv")
+    assert run["normal_force_n"] == point["normal_force_n"] == "0.7"
+    assert float(run["true_turn_share"]) > 0.5 and float(run["true_stall_fraction"]) == 0.0

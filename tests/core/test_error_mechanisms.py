@@ -65,3 +65,16 @@ def test_the_loops_once_per_turn_share_is_the_rollers_run_out() -> None:
     the window."""
     assert _turn_share(0.038) > 0.8
     assert _turn_share(0.0) < 0.3
+
+
+def test_a_result_row_keeps_its_labels_and_the_measurement_beside_them() -> None:
+    from mts_core.experiment import labelled
+
+    row = labelled({"normal_force_n": 0.7, "seed": 2}, {"normal_force_n": 0.6905, "true_steady_rms_pct": 0.2})
+    assert row == {
+        "normal_force_n": 0.7,
+        "normal_force_n_measured": 0.6905,
+        "seed": 2,
+        "true_steady_rms_pct": 0.2,
+    }
+    assert labelled({"target_speed_mps": 0.06}, {"target_speed_mps": 0.06}) == {"target_speed_mps": 0.06}

@@ -60,8 +60,10 @@ METRICS = (
     "completed",
 )
 COLUMNS = LABELS + METRICS + ("run_hash",)
-# a share above this names its mechanism in a point's "why"
+# a share above this names its mechanism in a point's "why": of the whole-sheet error (the
+# start), of the steady error's mean square (a ripple once per turn, a bias)
 SHARE = 0.5
+MECHANISM = 0.3
 STALLED = 0.01  # 1: a sheet stalled this share of its time is stick-slip
 
 
@@ -106,12 +108,18 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
     steady, whole = _num(run, "true_steady_rms_pct"), _num(run, "true_whole_rms_pct")
     if steady <= steady_bar and whole <= whole_bar:
         return ""
-    stall = _num(run, "true_stall_fraction")
+    if not (math.isfinite(steady) and math.isfinite(whole)):
+        return "unknown: the run has no steady or whole-sheet figure (too short a window)"
+    stall, start = _num(run, "true_stall_fraction"), _num(run, "true_start_share")
+    turn, mean = _num(run, "true_turn_share"), _num(run, "true_mean_share")
+    if not all(math.isfinite(x) for x in (stall, start, turn, mean)):
+        return (
+            "unknown: the run has no mechanism figures (a result stored before them, or too short a window)"
+        )
     if stall >= STALLED:
         return (f"stick-slip: the sheet stalls (below half its target) {100 * stall:.0f} % of the sheet's "
                 "time: the nip's grip, not the law")  # fmt: skip
     out = []
-    start = _num(run, "true_start_share")
     if whole > whole_bar and start >= SHARE:
         out.append(f"the sheet's start: its first 0.5 s carry {100 * start:.0f} % of the whole-sheet error")
     elif whole > whole_bar and steady <= steady_bar:
@@ -120,16 +128,27 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
             f"carry {100 * start:.0f} % of the whole-sheet error)"
         )
     if steady > steady_bar:
-        turn, mean = _num(run, "true_turn_share"), _num(run, "true_mean_share")
-        if turn >= SHARE:
-            out.append(
-                f"a ripple once per roller turn (run-out): {100 * turn:.0f} % of the steady error's variance"
-            )
-        elif mean >= SHARE:
-            out.append(f"a bias: steady mean {_num(run, 'true_steady_mean_pct'):+.2f} %")
-        else:
-            out.append("the loop: no one component (start, run-out, bias) carries the steady error")
+        # both on the steady error's mean square: the ripple's share of the variance times the
+        # variance's share of the mean square, beside the mean's
+        ripple, bias = turn * (1.0 - mean), mean
+        found = [
+            (ripple, f"a ripple once per roller turn (run-out): {100 * ripple:.0f} % of the steady error"),
+            (
+                bias,
+                f"a bias (steady mean {_num(run, 'true_steady_mean_pct'):+.2f} %): {100 * bias:.0f} % of it",
+            ),
+        ]
+        found.sort(key=lambda p: -p[0])  # the larger share first
+        named = [text for share, text in found if share >= MECHANISM]
+        out += named or ["the loop: no one component (start, run-out, bias) carries the steady error"]
     return "; ".join(out) or "the loop"
+
+
+def _over(run: dict[str, Any], steady_bar: float, whole_bar: float) -> float:
+    """How far ``run`` is over its bars (the larger ratio); inf for a run that did not complete
+    or has no figure (it is the worst a point can have, whatever the order of its seeds)."""
+    ratio = max(_num(run, "true_steady_rms_pct") / steady_bar, _num(run, "true_whole_rms_pct") / whole_bar)
+    return ratio if run.get("completed") and math.isfinite(ratio) else math.inf
 
 
 def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) -> list[dict[str, Any]]:
@@ -152,9 +171,7 @@ def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) 
             and _num(r, "true_whole_rms_pct") <= whole_bar
             for r in runs
         )
-        worst = max(runs, key=lambda r: max(_num(r, "true_steady_rms_pct") / steady_bar,
-                                            _num(r, "true_whole_rms_pct") / whole_bar)
-                    if r.get("completed") else math.inf)  # fmt: skip
+        worst = max(runs, key=lambda r: _over(r, steady_bar, whole_bar))
         row["worst_seed"] = worst.get("seed")
         row["why"] = "" if row["meets"] else why(worst, steady_bar, whole_bar)
         out.append(row)

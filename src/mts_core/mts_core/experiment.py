@@ -98,7 +98,20 @@ class Experiment:
 
 def run_experiment(exp: Experiment, config_file: str | None = None) -> dict[str, Any]:
     """Run ``exp`` through the core loop; returns its metrics (a flat dict, SI, % in %)."""
-    return {**exp.extra, **metrics_of(closed_loop_run(exp, config_file), exp.steady_fraction)}
+    return labelled(exp.extra, metrics_of(closed_loop_run(exp, config_file), exp.steady_fraction))
+
+
+def labelled(labels: dict[str, Any], metrics: dict[str, Any]) -> dict[str, Any]:
+    """A result row: the run's ``labels`` (its inputs: force, speed, seed ...) with its
+    ``metrics``. A label always wins: a figure of the same name that differs (a recorded
+    run's measured normal force beside the force it was run at) is kept as NAME_measured,
+    so a point is never filed under what the run measured instead of what it was asked."""
+    row = dict(metrics)
+    for k, v in labels.items():
+        if k in row and row[k] != v:
+            row[f"{k}_measured"] = row[k]
+        row[k] = v
+    return row
 
 
 def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:

@@ -39,7 +39,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from mts_core.experiment import Experiment
+from mts_core.experiment import Experiment, labelled
 
 from mts_bringup.errors import BatchInterrupted  # defined with the verbs' other errors
 from mts_bringup.experiments.batch.executors import numba_cache_dir, on_dask, on_pool
@@ -80,7 +80,7 @@ def run_batch(
         for i, (exp, key) in enumerate(zip(experiments, keys, strict=True)):
             m = load_result(store, key)
             if m is not None:
-                rows[i] = {**exp.extra, **m, "run_hash": key}
+                rows[i] = {**labelled(exp.extra, m), "run_hash": key}
     todo = [i for i in range(n) if rows[i] is None]
     bar = _bar(label, n, n - len(todo)) if label else None
     done = n - len(todo)
@@ -103,7 +103,7 @@ def run_batch(
                 assert runs_dir is not None
                 for i in todo:
                     row = graph_metrics(experiments[i], config_file, runs_dir / keys[i])
-                    arrived(i, {**experiments[i].extra, **row, "run_hash": keys[i]})
+                    arrived(i, {**labelled(experiments[i].extra, row), "run_hash": keys[i]})
             elif cluster:
                 on_dask(cluster, experiments, todo, config_file, arrived)
             else:

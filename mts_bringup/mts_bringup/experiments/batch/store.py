@@ -11,9 +11,8 @@ from typing import Any
 
 from mts_core.experiment import Experiment
 
-STORE_VERSION = (
-    3  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics; 3: line_table*
-)
+STORE_VERSION = 4  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics;
+# 3: line_table*; 4: the error's mechanisms (true_stall_fraction, _start_share, _turn_share, _mean_share)
 
 
 def _result_path(store: Path, key: str) -> Path:

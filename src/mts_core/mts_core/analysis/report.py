@@ -9,7 +9,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from mts_core.analysis.metrics import RippleMetrics, StepMetrics, ripple_metrics, steady_slice, step_metrics
+from mts_core.analysis.metrics import (
+    ErrorMechanisms,
+    RippleMetrics,
+    StepMetrics,
+    error_mechanisms,
+    ripple_metrics,
+    steady_slice,
+    step_metrics,
+)
 from mts_core.analysis.series import Run, Series
 from mts_core.estimation.estimator import MEASUREMENT_QUALITY
 
@@ -149,6 +157,26 @@ def truth_ripple(run: Run, target: float, window: tuple[float, float]) -> Ripple
     return ripple_metrics(tr.t[sel], tr["sheet_velocity"][sel], tr["sheet_position"][sel], r)
 
 
+def truth_mechanisms(
+    run: Run, target: float, steady: tuple[float, float], whole: tuple[float, float]
+) -> ErrorMechanisms:
+    """What the TRUE sheet speed's error is made of over the steady and whole-sheet windows
+    (mts_core.analysis.metrics.error_mechanisms; the core loop's metrics_of computes the same):
+    the driving shaft's angle integrated from its encoder's surface speed (rollers/surface_speeds
+    at the truth's stamps) over its nominal radius."""
+    from mts_core.control.runout import ROLLER_RADIUS
+
+    tr = run["truth"]
+    t = tr.t
+    nip = _in_nip(tr)
+    rollers = run["rollers"]
+    speed = np.interp(t, rollers.t, rollers["driving"])
+    angle = np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t)))) / ROLLER_RADIUS
+    in_steady = (t >= steady[0]) & (t <= steady[1]) & nip
+    in_whole = (t >= whole[0]) & (t <= whole[1]) & nip
+    return error_mechanisms(t, tr["sheet_velocity"], target_at(run, t, target), angle, in_steady, in_whole)
+
+
 def target_at(run: Run, t: NDArray[np.float64], default: float) -> NDArray[np.float64]:
     """m/s, the controller's target at the stamps ``t`` (it may change during a run), from
     controller/state (the value in force at or before each stamp); ``default`` without it."""
@@ -192,6 +220,8 @@ def summarize(
         for name in ("steady", "sheet", "whole"):
             if name in windows:
                 ripple.update(truth_ripple(run, r, windows[name]).as_dict(f"true_{name}"))
+        if "steady" in windows and "whole" in windows and run.has("rollers") and len(run["rollers"]):
+            ripple.update(truth_mechanisms(run, r, windows["steady"], windows["whole"]).as_dict("true"))
     out: dict[str, Any] = {
         "controller": run.controller,
         "lockstep_stalls": run.lockstep_stalls,
