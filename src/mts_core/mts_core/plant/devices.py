@@ -111,7 +111,10 @@ class LineSensorModel:
         substep of ``h`` s apart from ``t0``: ``(t_edge, sensor, rising)`` in the order they are
         crossed. The same list :meth:`crossings` gives substep by substep, with the edges
         looked up once: only those between the path's lowest and highest point can be crossed
-        (in a sample, one or two), where the lookup per substep cost a bisection each."""
+        (in a sample, one or two), where the lookup per substep cost a bisection each. The
+        plant's step runs the same search compiled, for both sensors at once with their
+        cursors (:func:`mts_core.plant.kernel.line_edges`); this is its reference (the tests
+        compare the two)."""
         pos, starts = self.positions, self.starts
         lo = hi = u[0]
         for x in u:

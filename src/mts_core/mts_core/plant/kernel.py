@@ -3,8 +3,9 @@ the interpreter as the reference.
 
 :class:`~mts_core.plant.plant.Plant` keeps its state in one float64 array (``S_*`` slots) and
 its constants in another (``P_*``); :func:`advance` integrates one sample period over its
-substeps and writes the sheet positions of every substep boundary into ``hist`` (the line
-sensors' edges are found from them). The physics is the module docstring of
+substeps and writes the sheet positions of every substep boundary into ``hist``, along which
+:func:`line_edges` finds the line sensors' edges (called only in a sample that leaves the gate,
+``S_GLO``..``S_GHI``). The physics is the module docstring of
 :mod:`mts_core.plant.plant`; the sub-steps are:
 
 * :func:`nip_force`, :func:`set_contact`: the normal force the adjuster's spring gives at
@@ -20,6 +21,10 @@ sensors' edges are found from them). The physics is the module docstring of
 * :func:`solve_nip`: the two nip forces with a sheet in the nip (predictor + damped Newton);
 * :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
 * :func:`load_angle`: the rotor's electrical lag and the steps lost;
+* :func:`line_edges`: the edges both line sensors crossed along ``hist``, with their cursors
+  and the gate (:func:`line_cursors`, :func:`set_gate`, :func:`search_right`): the search
+  :meth:`mts_core.plant.devices.LineSensorModel.crossings_path` is the reference of, moved
+  here so that a sample with edges makes no Python objects but the edges' tuples;
 * :func:`chain_step`, :func:`floor_height`: the flexible sheet's overhang, once per sample,
   O(n) in its free segments; :func:`chain_solve`: its tangent system by a structured
   L D L^T (:func:`chain_matrix`, :func:`chain_dense_solve`: the same matrix written out and
@@ -87,7 +92,15 @@ S_VR2: Final = 25
 # with the rest of the state, in one tolist)
 S_S0: Final = 26
 S_V0: Final = 27
-N_STATE: Final = 28
+# the line sensors (line_edges): per sensor the number of its edges at or behind its spot
+# (the cursor), and the gate, the span of sheet coordinates at the spot (m) over which
+# neither sensor crosses an edge from its cursor (the step's caller tests a sample's end
+# against it in the same tolist, and calls line_edges only outside it)
+S_CUR0: Final = 28
+S_CUR1: Final = 29
+S_GLO: Final = 30
+S_GHI: Final = 31
+N_STATE: Final = 32
 
 # --- constants ------------------------------------------------------------------------------
 # m, m, kg m^2, kg m^2, kg
@@ -146,6 +159,17 @@ P_CREF: Final = 43
 P_NREF: Final = 44
 P_CEXP: Final = 45
 N_PARAMS: Final = 46
+
+# --- the line sensors' edges (line_edges' ``lines``, a (4, n) array: a row each) ------------
+# sensor 0's edge positions (m from the sheet's leading edge, ascending), 1.0 where the edge
+# starts a dark line in the sheet's direction; the same for sensor 1
+L_POS0: Final = 0
+L_START0: Final = 1
+L_POS1: Final = 2
+L_START1: Final = 3
+N_LINES: Final = 4
+# the edge buffer (line_edges' ``out``): three slots an edge, t_edge (s), sensor, rising (1.0)
+E_SLOTS: Final = 3
 
 # --- the flexible sheet's chain constants (mts_core.plant.flexible.SegmentChain) ------------
 # m, kg, N m, N m s, N/m, N s/m, 1, m/s^2
@@ -479,6 +503,132 @@ def advance(
     return n_hist
 
 
+def search_right(a: Any, x: float, n: int) -> int:
+    """``bisect.bisect_right(a[:n], x)``, by its algorithm (the same index for any input)."""
+    lo = 0
+    hi = n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < a[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+def set_gate(st: Any, lines: Any) -> None:
+    """The gate from the two cursors (``S_GLO``, ``S_GHI``): from the nearer of the edges
+    behind the spots (or -inf) up to, not including, the nearer of the next ahead (or inf).
+    Most samples end inside it and look no further."""
+    n = lines.shape[1]
+    lo = -math.inf
+    hi = math.inf
+    for idx in range(2):
+        pos = lines[L_POS0 + 2 * idx]
+        c = int(st[S_CUR0 + idx])
+        if c < n and pos[c] < hi:  # (min and max written out: Python's semantics in both builds)
+            hi = pos[c]
+        if c > 0 and pos[c - 1] > lo:
+            lo = pos[c - 1]
+    st[S_GLO] = lo
+    st[S_GHI] = hi
+
+
+def line_cursors(st: Any, lines: Any, u: float) -> None:
+    """Place both sensors' cursors for a spot at sheet coordinate ``u`` (m) and set the gate
+    (a new sheet)."""
+    n = lines.shape[1]
+    st[S_CUR0] = search_right(lines[L_POS0], u, n)
+    st[S_CUR1] = search_right(lines[L_POS1], u, n)
+    set_gate(st, lines)
+
+
+def line_edges(st: Any, lines: Any, hist: Any, n_hist: int, x0: float, t0: float, h: float, out: Any) -> int:
+    """The line edges both sensors crossed while the sheet went through ``hist[:n_hist]``
+    (its positions at the substep boundaries, ``h`` s apart from ``t0``; the spot's sheet
+    coordinate is the position less ``x0``). Writes them into ``out`` (``E_SLOTS`` an edge:
+    t_edge, sensor, rising), sensor 0's in the order crossed, then sensor 1's (the order the
+    step's caller draws their jitter in), moves the cursors of the sensors that reached an
+    edge and resets the gate; returns the count. A sample that ends inside the gate finds
+    nothing; a sensor whose next edge ahead (behind, moving back) is not reached is skipped.
+    When ``out`` is too small (a racing rotor) returns minus the number of edges, having
+    changed nothing (the caller grows it and calls again).
+
+    The search is :meth:`mts_core.plant.devices.LineSensorModel.crossings_path`'s (its
+    reference, what the tests compare this with): only the edges between the path's lowest
+    and highest point can be crossed, each substep takes those in (u0, u1] ascending, or in
+    (u1, u0] descending (falling where the edge starts a line) moving back. In the kernel it
+    costs no Python objects: the step's caller builds the (t, sensor, rising) tuples only for
+    the edges found."""
+    n = lines.shape[1]
+    cap = out.shape[0] // E_SLOTS
+    u_a = st[S_S0] - x0
+    u_b = hist[n_hist - 1] - x0
+    if st[S_GLO] <= u_b < st[S_GHI]:
+        return 0
+    lo = hist[0] - x0
+    hi = lo
+    for j in range(n_hist):
+        x = hist[j] - x0
+        if x < lo:
+            lo = x
+        elif x > hi:
+            hi = x
+    count = 0
+    moved = False
+    cur0 = int(st[S_CUR0])
+    cur1 = int(st[S_CUR1])
+    for idx in range(2):
+        pos = lines[L_POS0 + 2 * idx]
+        starts = lines[L_START0 + 2 * idx]
+        c = cur0 if idx == 0 else cur1  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
+        if u_b >= u_a:
+            if c >= n or pos[c] > u_b:
+                continue  # the next edge ahead is not reached
+        elif c == 0 or pos[c - 1] <= u_b:
+            continue  # moving back, the edge behind is not reached
+        c = search_right(pos, u_b, n)
+        if idx == 0:
+            cur0 = c
+        else:
+            cur1 = c
+        moved = True
+        a = search_right(pos, lo, n)
+        b = search_right(pos, hi, n)
+        if a == b:
+            continue
+        for k in range(n_hist - 1):
+            u0 = hist[k] - x0
+            u1 = hist[k + 1] - x0
+            if u1 > u0:  # the edges in (u0, u1], ascending
+                d = u1 - u0
+                for e in range(a, b):
+                    pe = pos[e]
+                    if u0 < pe <= u1:
+                        if count < cap:
+                            out[E_SLOTS * count] = t0 + h * (k + (pe - u0) / d)
+                            out[E_SLOTS * count + 1] = idx
+                            out[E_SLOTS * count + 2] = starts[e]
+                        count += 1
+            elif u1 < u0:  # the edges in (u1, u0], descending
+                d = u0 - u1
+                for e in range(b - 1, a - 1, -1):
+                    pe = pos[e]
+                    if u1 < pe <= u0:
+                        if count < cap:
+                            out[E_SLOTS * count] = t0 + h * (k + (u0 - pe) / d)
+                            out[E_SLOTS * count + 1] = idx
+                            out[E_SLOTS * count + 2] = 1.0 - starts[e]
+                        count += 1
+    if count > cap:
+        return -count
+    if moved:
+        st[S_CUR0] = cur0
+        st[S_CUR1] = cur1
+        set_gate(st, lines)
+    return count
+
+
 def floor_height(x: float, radius: float, drop: float, start: float) -> float:
     """m, the floor under the overhang at ``x`` m past the nip line: the lower roller's surface
     near the nip (-(R - sqrt(R^2 - x^2)) for x < R) and the downstream guide (-drop for
@@ -765,7 +915,7 @@ def chain_step(
 _SUBSTEPS = (
     floor_height, chain_solve, chain_matrix, chain_dense_solve, chain_step, creep_coefficient,
     nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip,
-    solve_rollers, load_angle, advance,
+    solve_rollers, load_angle, advance, search_right, set_gate, line_cursors, line_edges,
 )  # fmt: skip
 
 
@@ -807,13 +957,13 @@ def compiled() -> types.SimpleNamespace:
     return _BUILT[0]
 
 
-def entry(build: types.SimpleNamespace) -> Any:
-    """The sample step of ``build`` to call: for numba's, the compiled entry of the one
-    signature the plant calls it with (its float64 arrays, floats and bools, made at the
-    plant's construction), which skips the dispatcher's typing of ten arguments on every
+def entry(build: types.SimpleNamespace, name: str = "advance") -> Any:
+    """The sample step's function ``name`` of ``build`` to call (``advance``, ``line_edges``):
+    for numba's, the compiled entry of the one signature the plant calls it with (its float64
+    arrays, ints, floats and bools, made at the plant's construction), which skips the dispatcher's typing of ten arguments on every
     call (0.14 us of a 2-3 us sample); the dispatcher itself when there is no single compiled
     signature (or this numba names it differently); the reference's function as it is."""
-    f = build.advance
+    f = getattr(build, name)
     overloads = getattr(f, "overloads", None)
     if not overloads or len(overloads) != 1:
         return f

@@ -278,8 +278,17 @@ class Plant:
         )
         self._advance = K.entry(self._kernel)
         self._x_sensor = ls.x_sensor
-        self._edge_cursor = [0, 0]  # per sensor: number of edges at or behind the spot
-        self._gate = (-math.inf, math.inf)  # no sheet yet (_set_gate)
+        # the line sensors' search (kernel.line_edges): both sensors' edges as rows of one
+        # array, the cursors and the gate in the state (no sheet yet: the gate is everything),
+        # the edges found into a buffer (grown when a sample crosses more)
+        s0, s1 = self._sensors
+        self._lines = np.array([s0.positions, s0.starts, s1.positions, s1.starts], dtype=np.float64)
+        self._st[K.S_GLO], self._st[K.S_GHI] = -math.inf, math.inf
+        self._ebuf = np.zeros(K.E_SLOTS * 16)
+        self._kernel.line_edges(
+            self._st.copy(), self._lines, self._hist.copy(), 2, 0.0, 0.0, 0.001, self._ebuf.copy()
+        )  # compiled now too, with the step's argument types
+        self._line_edges = K.entry(self._kernel, "line_edges")
         self._jitter = ls.jitter
 
     def _set_constants(self) -> None:
@@ -355,24 +364,24 @@ class Plant:
         self.a = 0.0
         if self.chain is not None:
             self.chain.reset()
-        u = self.s - self._x_sensor
-        self._edge_cursor = [bisect_right(sens.positions, u) for sens in self._sensors]
-        self._set_gate()
+        # the cursors and the gate (interpreted: once a sheet)
+        K.REFERENCE.line_cursors(self._st, self._lines, self.s - self._x_sensor)
         return self.sheet_id
 
-    def _set_gate(self) -> None:
-        """The span of sheet coordinates at the spot over which neither sensor crosses an
-        edge from its cursor: the edge behind (or -inf) up to, not including, the next
-        ahead (or inf). Most samples end inside it and look no further."""
-        lo, hi = -math.inf, math.inf
-        for idx in range(2):  # (an index loop: mypyc compiles it, where zip goes through Python)
-            pos = self._sensors[idx].positions
-            c = self._edge_cursor[idx]
-            if c < len(pos):
-                hi = min(hi, pos[c])
-            if c > 0:
-                lo = max(lo, pos[c - 1])
-        self._gate = (lo, hi)
+    @property
+    def _gate(self) -> tuple[float, float]:
+        """The line sensors' gate (kernel.set_gate): m, the span of sheet coordinates at the
+        spot over which neither sensor crosses an edge from its cursor."""
+        return float(self._st[K.S_GLO]), float(self._st[K.S_GHI])
+
+    @_gate.setter
+    def _gate(self, value: tuple[float, float]) -> None:
+        self._st[K.S_GLO], self._st[K.S_GHI] = value
+
+    @property
+    def _edge_cursor(self) -> tuple[int, int]:
+        """Per sensor, the number of its edges at or behind its spot."""
+        return int(self._st[K.S_CUR0]), int(self._st[K.S_CUR1])
 
     @property
     def lost_steps(self) -> int:
@@ -432,7 +441,7 @@ class Plant:
             n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
         x = st.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
-        s0, v_start = x[K.S_S0], x[K.S_V0]
+        v_start = x[K.S_V0]
         length = self._length
         if chain is not None and present:
             # the overhang is stepped once per sample (its modes are slow next to the
@@ -451,6 +460,10 @@ class Plant:
         t1 = t0 + dt
         self.t = t1
         cpr = self._counts_per_rad
+        # the line edges: none to look for when the sample ends with both spots inside the
+        # gate (line_edges' own first test) and no acquired edge waits to be reported (the
+        # DAQ's pending ones), as in most samples
+        search = not x[K.S_GLO] <= s - self._x_sensor < x[K.S_GHI]
         if self._next_conv > t1 + 1e-12:
             cells, t_conv = None, None
         else:
@@ -461,16 +474,11 @@ class Plant:
             (math.floor(th1 * cpr) & U32, math.floor(th2 * cpr) & U32),  # devices.encoder_count
             cells,
             t_conv,
-            self._edges(t0, dt / (n_hist - 1), s0, n_hist) if present and self._may_edge(s) else [],
+            self._edges(t0, dt / (n_hist - 1), n_hist, search)
+            if present and (search or self._pending_edges)
+            else [],
             self._truth(x, present, length),
         )
-
-    def _may_edge(self, s: float) -> bool:
-        """False when the sample ends with both spots inside the gate, the test _edges
-        makes per sensor (a sample's end against the next edge ahead and the one behind),
-        and no acquired edge waits to be reported (the DAQ's pending ones)."""
-        lo, hi = self._gate
-        return not lo <= s - self._x_sensor < hi or bool(self._pending_edges)
 
     _last_conv_t: float | None = None
 
@@ -491,33 +499,24 @@ class Plant:
             hx711_counts(half, lc.offset_right, lc.scale, lc.noise, self._rng),
         )
 
-    def _edges(self, t0: float, h: float, s0: float, n_hist: int) -> list[tuple[float, int, bool]]:
+    def _edges(self, t0: float, h: float, n_hist: int, search: bool) -> list[tuple[float, int, bool]]:
         """The line edges the sensors saw while the sheet went through the positions of
-        ``self._hist[:n_hist]`` (``s0`` the first), in substeps of ``h`` s from ``t0``."""
-        x0 = self._x_sensor
-        hist = self._hist
-        u_a, u_b = s0 - x0, float(hist[n_hist - 1]) - x0
+        ``self._hist[:n_hist]``, in substeps of ``h`` s from ``t0`` (``search``: the sample
+        left the gate; else only the acquisition's pending edges can be due). The search is
+        the kernel's (line_edges: cursors, gate and crossings without a Python object); here
+        the tuples of the edges it found, their jitter, drawn in its order (sensor 0's, then
+        1's, each as crossed: the noise stream as it always was), and the acquisition."""
         out: list[tuple[float, int, bool]] = []
-        cur = self._edge_cursor
-        lo, hi = self._gate
-        moved = False
-        u_hist: list[float] | None = None  # the spot's sheet coordinate at each substep boundary
-        for idx in range(2) if not lo <= u_b < hi else range(0):
-            sens = self._sensors[idx]
-            pos = sens.positions
-            c = cur[idx]  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
-            if u_b >= u_a:
-                if c >= len(pos) or pos[c] > u_b:
-                    continue  # the next edge ahead is not reached
-            elif c == 0 or pos[c - 1] <= u_b:
-                continue  # moving back, the edge behind is not reached
-            cur[idx] = bisect_right(pos, u_b)
-            moved = True
-            if u_hist is None:
-                u_hist = [x - x0 for x in hist[:n_hist].tolist()]
-            out += sens.crossings_path(u_hist, t0, h, idx)
-        if moved:
-            self._set_gate()
+        if search:
+            st, lines, hist, x0 = self._st, self._lines, self._hist, self._x_sensor
+            n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
+            if n < 0:  # more edges than the buffer holds (a racing rotor): grow it, search again
+                self._ebuf = np.zeros(K.E_SLOTS * 2 * -n)
+                n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
+            if n:
+                e = self._ebuf.tolist()
+                for k in range(0, K.E_SLOTS * n, K.E_SLOTS):
+                    out.append((e[k], int(e[k + 1]), e[k + 2] > 0.0))
         t_end = t0 + h * (n_hist - 1)
         if out:
             jit = self._jitter
