@@ -280,11 +280,12 @@ class Plant:
         self._x_sensor = ls.x_sensor
         # the line sensors' search (kernel.line_edges): both sensors' edges as rows of one
         # array, the cursors and the gate in the state (no sheet yet: the gate is everything),
-        # the edges found into a buffer (grown when a sample crosses more)
+        # the edges found into a buffer read whole (tolist: 100 ns for 2 edges, 375 for 16),
+        # made for a sample's usual two (one a sensor) and grown when a sample crosses more
         s0, s1 = self._sensors
         self._lines = np.array([s0.positions, s0.starts, s1.positions, s1.starts], dtype=np.float64)
         self._st[K.S_GLO], self._st[K.S_GHI] = -math.inf, math.inf
-        self._ebuf = np.zeros(K.E_SLOTS * 16)
+        self._ebuf = np.zeros(K.E_SLOTS * 2)
         self._kernel.line_edges(
             self._st.copy(), self._lines, self._hist.copy(), 2, 0.0, 0.0, 0.001, self._ebuf.copy()
         )  # compiled now too, with the step's argument types
@@ -507,23 +508,23 @@ class Plant:
         the tuples of the edges it found, their jitter, drawn in its order (sensor 0's, then
         1's, each as crossed: the noise stream as it always was), and the acquisition."""
         out: list[tuple[float, int, bool]] = []
+        t_end = t0 + h * (n_hist - 1)
         if search:
             st, lines, hist, x0 = self._st, self._lines, self._hist, self._x_sensor
-            n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
+            n: int = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
             if n < 0:  # more edges than the buffer holds (a racing rotor): grow it, search again
                 self._ebuf = np.zeros(K.E_SLOTS * 2 * -n)
                 n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
             if n:
-                e = self._ebuf.tolist()
-                for k in range(0, K.E_SLOTS * n, K.E_SLOTS):
-                    out.append((e[k], int(e[k + 1]), e[k + 2] > 0.0))
-        t_end = t0 + h * (n_hist - 1)
-        if out:
-            jit = self._jitter
-            if jit > 0.0:
+                e: list[float] = self._ebuf.tolist()
+                jit = self._jitter
                 rng = self._rng
-                out = [(min(max(te + gauss(rng, 0.0, jit), t0), t_end), i, r) for te, i, r in out]
-            out.sort()
+                for k in range(0, K.E_SLOTS * n, K.E_SLOTS):
+                    te = e[k]
+                    if jit > 0.0:  # one draw an edge, in the order found, clamped to the period
+                        te = min(max(te + gauss(rng, 0.0, jit), t0), t_end)
+                    out.append((te, int(e[k + 1]), e[k + 2] > 0.0))
+                out.sort()
         if self._daq_period > 0.0 or self._sensor_delay > 0.0:
             return self._acquire(out, t_end)
         return out
