@@ -175,3 +175,19 @@ def test_a_sample_crossing_more_edges_than_the_buffer_holds_loses_none() -> None
             assert plant._ebuf.shape[0] > K.E_SLOTS  # it grew
     assert runs[0] == runs[1]
     assert max(len(r[1]) for r in runs[0]) >= 2
+
+
+@pytest.mark.parametrize("build", list(BUILDS))
+def test_the_cursor_walk_is_bisect_right_from_anywhere(build: str) -> None:
+    """kernel.walk_right (the cursors' search, by walking) and search_right give
+    bisect_right's index from any start, at an edge, between, beyond both ends, for NaN."""
+    kern = BUILDS[build]
+    rng = random.Random(7)
+    pos = sorted(rng.uniform(0.0, 0.3) for _ in range(200))
+    arr = np.array([[0.0] * 200, pos])
+    xs = [rng.uniform(-0.01, 0.31) for _ in range(200)] + [pos[0], pos[17], pos[-1], -1.0, 1.0, math.nan]
+    for x in xs:
+        want = bisect_right(pos, x)
+        assert kern.search_right(arr, 1, x, 200) == want
+        for c in (0, 199, 200, rng.randrange(201), max(0, want - 1), min(200, want + 1)):
+            assert kern.walk_right(arr, 1, x, 200, c) == want

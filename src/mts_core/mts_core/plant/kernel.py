@@ -503,17 +503,34 @@ def advance(
     return n_hist
 
 
-def search_right(a: Any, x: float, n: int) -> int:
-    """``bisect.bisect_right(a[:n], x)``, by its algorithm (the same index for any input)."""
+# (the line sensors' functions index their (4, n) array by row and column: a row taken as a
+# view of its own costs numba ~25 ns, a tenth of the search)
+def search_right(a: Any, row: int, x: float, n: int) -> int:
+    """``bisect.bisect_right(a[row, :n], x)``, by its algorithm (the same index for any
+    input)."""
     lo = 0
     hi = n
     while lo < hi:
         mid = (lo + hi) // 2
-        if x < a[mid]:
+        if x < a[row, mid]:
             hi = mid
         else:
             lo = mid + 1
     return lo
+
+
+def walk_right(a: Any, row: int, x: float, n: int, c: int) -> int:
+    """:func:`search_right`'s index (``bisect_right(a[:n], x)``, ``a`` ascending) found by
+    walking from ``c``: the line sensors' cursors move by an edge or two a sample, where a
+    bisection of the ~900 edges costs ten unpredictable branches. The same index from any
+    ``c`` (a NaN ``x`` too: ``n``, as the bisection gives)."""
+    if x != x:
+        return n
+    while c < n and a[row, c] <= x:
+        c += 1
+    while c > 0 and a[row, c - 1] > x:
+        c -= 1
+    return c
 
 
 def set_gate(st: Any, lines: Any) -> None:
@@ -524,12 +541,12 @@ def set_gate(st: Any, lines: Any) -> None:
     lo = -math.inf
     hi = math.inf
     for idx in range(2):
-        pos = lines[L_POS0 + 2 * idx]
+        r = L_POS0 + 2 * idx
         c = int(st[S_CUR0 + idx])
-        if c < n and pos[c] < hi:  # (min and max written out: Python's semantics in both builds)
-            hi = pos[c]
-        if c > 0 and pos[c - 1] > lo:
-            lo = pos[c - 1]
+        if c < n and lines[r, c] < hi:  # (min and max written out: Python's semantics in both builds)
+            hi = lines[r, c]
+        if c > 0 and lines[r, c - 1] > lo:
+            lo = lines[r, c - 1]
     st[S_GLO] = lo
     st[S_GHI] = hi
 
@@ -538,8 +555,8 @@ def line_cursors(st: Any, lines: Any, u: float) -> None:
     """Place both sensors' cursors for a spot at sheet coordinate ``u`` (m) and set the gate
     (a new sheet)."""
     n = lines.shape[1]
-    st[S_CUR0] = search_right(lines[L_POS0], u, n)
-    st[S_CUR1] = search_right(lines[L_POS1], u, n)
+    st[S_CUR0] = search_right(lines, L_POS0, u, n)
+    st[S_CUR1] = search_right(lines, L_POS1, u, n)
     set_gate(st, lines)
 
 
@@ -579,22 +596,23 @@ def line_edges(st: Any, lines: Any, hist: Any, n_hist: int, x0: float, t0: float
     cur0 = int(st[S_CUR0])
     cur1 = int(st[S_CUR1])
     for idx in range(2):
-        pos = lines[L_POS0 + 2 * idx]
-        starts = lines[L_START0 + 2 * idx]
+        r = L_POS0 + 2 * idx  # the sensor's positions; its starts are the next row
         c = cur0 if idx == 0 else cur1  # edges at or behind the spot: pos[:c] <= u_a < pos[c:]
         if u_b >= u_a:
-            if c >= n or pos[c] > u_b:
+            if c >= n or lines[r, c] > u_b:
                 continue  # the next edge ahead is not reached
-        elif c == 0 or pos[c - 1] <= u_b:
+        elif c == 0 or lines[r, c - 1] <= u_b:
             continue  # moving back, the edge behind is not reached
-        c = search_right(pos, u_b, n)
+        # the new cursor, and the edges the path's extremes enclose (lo <= u_a <= hi, so from
+        # the cursor down and up)
+        a = walk_right(lines, r, lo, n, c)
+        b = walk_right(lines, r, hi, n, c)
+        c = walk_right(lines, r, u_b, n, c)
         if idx == 0:
             cur0 = c
         else:
             cur1 = c
         moved = True
-        a = search_right(pos, lo, n)
-        b = search_right(pos, hi, n)
         if a == b:
             continue
         for k in range(n_hist - 1):
@@ -603,22 +621,22 @@ def line_edges(st: Any, lines: Any, hist: Any, n_hist: int, x0: float, t0: float
             if u1 > u0:  # the edges in (u0, u1], ascending
                 d = u1 - u0
                 for e in range(a, b):
-                    pe = pos[e]
+                    pe = lines[r, e]
                     if u0 < pe <= u1:
                         if count < cap:
                             out[E_SLOTS * count] = t0 + h * (k + (pe - u0) / d)
                             out[E_SLOTS * count + 1] = idx
-                            out[E_SLOTS * count + 2] = starts[e]
+                            out[E_SLOTS * count + 2] = lines[r + 1, e]
                         count += 1
             elif u1 < u0:  # the edges in (u1, u0], descending
                 d = u0 - u1
                 for e in range(b - 1, a - 1, -1):
-                    pe = pos[e]
+                    pe = lines[r, e]
                     if u1 < pe <= u0:
                         if count < cap:
                             out[E_SLOTS * count] = t0 + h * (k + (u0 - pe) / d)
                             out[E_SLOTS * count + 1] = idx
-                            out[E_SLOTS * count + 2] = 1.0 - starts[e]
+                            out[E_SLOTS * count + 2] = 1.0 - lines[r + 1, e]
                         count += 1
     if count > cap:
         return -count
@@ -915,7 +933,7 @@ def chain_step(
 _SUBSTEPS = (
     floor_height, chain_solve, chain_matrix, chain_dense_solve, chain_step, creep_coefficient,
     nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip,
-    solve_rollers, load_angle, advance, search_right, set_gate, line_cursors, line_edges,
+    solve_rollers, load_angle, advance, search_right, walk_right, set_gate, line_cursors, line_edges,
 )  # fmt: skip
 
 
