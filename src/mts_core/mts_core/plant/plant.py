@@ -551,7 +551,17 @@ class Plant:
                 ta = tick * T
             pending.append((ta, i, r))
         pending.sort()
-        n = bisect_right(pending, (t_end + 1e-12, 2, True))
+        # those acquired by the period's end: the sorted list's head. (ta, i, r) sorts before
+        # (due, 2, True) exactly when ta <= due (sensors are 0 and 1), so all of them are due
+        # when the last is (most samples with edges: no bisection, no slices) and none when
+        # the first is not
+        due = t_end + 1e-12
+        if not pending or pending[0][0] > due:
+            return []
+        if pending[-1][0] <= due:
+            self._pending_edges = []
+            return pending
+        n = bisect_right(pending, (due, 2, True))
         out, self._pending_edges = pending[:n], pending[n:]
         return out
 
