@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import pytest
 from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
-from mts_core.control.config import paper_settings
+
+from tests.core.points import fuzzy4_fused
 
 
 def _driven_error(creep_time: float, steps: int, creep: float = 0.08, v: float = 0.12) -> float:
@@ -58,29 +59,10 @@ def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:
 
 
 def _point(force: float, speed: float, creep_time: float) -> tuple[float, float]:
-    from mts_core.experiment import Experiment, run_experiment
-
-    m = run_experiment(
-        Experiment(
-            controller="fuzzy4",
-            profile="testbed",
-            estimator="fused",
-            normal_force=force,
-            target=speed,
-            # unscheduled (gain_schedule none, the paper's), as when the figures were measured
-            controller_params=tuple(
-                sorted(
-                    {
-                        **paper_settings(),
-                        "driven_creep_time": creep_time,
-                        "runout_feedforward": True,
-                        "slip_feedforward": True,
-                    }.items()
-                )
-            ),  # fmt: skip
-        )
+    # unscheduled (gain_schedule none, the paper's), as when the figures were measured
+    return fuzzy4_fused(
+        force, speed, driven_creep_time=creep_time, runout_feedforward=True, slip_feedforward=True
     )
-    return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
 
 
 @pytest.mark.parametrize(("force", "speed"), [(0.3, 0.12), (0.5, 0.15)])

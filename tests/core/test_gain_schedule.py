@@ -11,6 +11,8 @@ from mts_core.control.config import GAIN_SCHEDULES, GAIN_TUNED_FORCE, GAIN_TUNED
 from mts_core.control.slipmap import SlipMap
 from mts_core.data import data_file
 
+from tests.core.points import fuzzy4_fused
+
 
 def _map() -> SlipMap:
     return SlipMap.load(data_file("slip_map.csv"))
@@ -84,24 +86,8 @@ def test_bad_values_are_refused_naming_the_limit() -> None:
 
 
 def _point(force: float, speed: float, schedule: str) -> tuple[float, float]:
-    from mts_core.experiment import Experiment, run_experiment
-
-    m = run_experiment(
-        Experiment(
-            controller="fuzzy4",
-            profile="testbed",
-            estimator="fused",
-            normal_force=force,
-            target=speed,
-            controller_params=(
-                ("driven_creep_time", 1.0),
-                ("gain_schedule", schedule),
-                ("runout_feedforward", True),
-                ("slip_feedforward", True),
-            ),
-        )
-    )
-    return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+    return fuzzy4_fused(force, speed, driven_creep_time=1.0, gain_schedule=schedule, runout_feedforward=True,
+                        slip_feedforward=True)  # fmt: skip
 
 
 def test_fuzzy4_on_the_fused_estimate_meets_the_bars_at_0_3_n_150_mm_s_with_the_schedule() -> None:
