@@ -1,8 +1,7 @@
-"""The line sensor's crossings along a sample's path (LineSensorModel.crossings_path, what the
-plant's step called) against the per-substep reference (LineSensorModel.crossings): the same
-edges, times and order, forward, backward and turning within a sample; and the kernel's search
-(kernel.line_edges, what the step calls now) against crossings_path with the cursors and gate
-the step kept."""
+"""The plant's line-edge search (kernel.line_edges, compiled and interpreted) against its
+reference, LineSensorModel.crossings substep by substep with the cursors and gate the step
+keeps: the same edges, times and order, forward, backward and turning within a sample; the
+buffer that runs short; the cursors' walk."""
 
 from __future__ import annotations
 
@@ -28,43 +27,14 @@ def reference(
     return out
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_path_crossings_equal_the_substep_reference(seed: int) -> None:
-    rng = random.Random(seed)
-    pattern = lines.generate(seed=seed)
-    sens = LineSensorModel(pattern, 0.5e-3, 0.5, 0.2e-3 * seed)
-    found = 0
-    for _ in range(400):
-        n = rng.randint(2, 12)
-        u = [rng.uniform(-0.01, 0.3)]
-        step = rng.choice([1e-5, 1e-4, 1e-3])
-        for _ in range(n - 1):
-            # mostly forward, sometimes back (a sheet held back, a racing rotor's rebound)
-            u.append(u[-1] + rng.gauss(0.3 * step, step))
-        if rng.random() < 0.1:
-            u[rng.randrange(1, n)] = u[0]  # a substep that does not move
-        got = sens.crossings_path(u, 1.5, 2.5e-4, 1)
-        assert got == reference(sens, u, 1.5, 2.5e-4, 1)
-        found += len(got)
-    assert found > 50  # the trajectories do cross edges, both ways
-
-
-def test_an_edge_crossed_back_and_forth_is_reported_each_time() -> None:
-    sens = LineSensorModel(lines.generate(seed=0), 0.5e-3, 0.5)
-    e = sens.positions[10]
-    u = [e - 1e-5, e + 1e-5, e - 1e-5, e + 2e-5]
-    got = sens.crossings_path(u, 0.0, 1.0, 0)
-    assert [r for _, _, r in got] == [sens.starts[10], not sens.starts[10], sens.starts[10]]
-    assert got == reference(sens, u, 0.0, 1.0, 0)
-
-
 def plant_search(
     sensors: tuple[LineSensorModel, LineSensorModel], u: list[float], t0: float, h: float,
     cursors: list[int], gate: tuple[float, float],
 ) -> tuple[list[tuple[float, int, bool]], list[int], tuple[float, float]]:  # fmt: skip
     """What the plant's step searched before the kernel did (its Python, kept as the
-    reference): per sensor that reaches its next edge (or the one behind, moving back),
-    crossings_path, the cursor moved to the path's end, the gate from the cursors."""
+    reference): per sensor that reaches its next edge (or the one behind, moving back), the
+    crossings substep by substep, the cursor moved to the path's end, the gate from the
+    cursors."""
     lo, hi = gate
     u_a, u_b = u[0], u[-1]
     out: list[tuple[float, int, bool]] = []
@@ -82,7 +52,7 @@ def plant_search(
             continue
         cur[idx] = bisect_right(pos, u_b)
         moved = True
-        out += sensors[idx].crossings_path(u, t0, h, idx)
+        out += reference(sensors[idx], u, t0, h, idx)
     if moved:
         lo, hi = -math.inf, math.inf
         for idx in range(2):
@@ -99,8 +69,8 @@ BUILDS = {"reference": K.REFERENCE, "numba": K.compiled()}
 
 @pytest.mark.parametrize("build", list(BUILDS))
 @pytest.mark.parametrize("seed", range(4))
-def test_the_kernels_edge_search_is_crossings_path(build: str, seed: int) -> None:
-    """kernel.line_edges (both builds) against crossings_path along random paths forward and
+def test_the_kernels_edge_search_is_the_substep_reference(build: str, seed: int) -> None:
+    """kernel.line_edges (both builds) against the substep reference along random paths forward and
     back: the same edges in the same order (sensor 0's, then 1's), times to the bit, and the
     cursors and gate after; a buffer too small changes nothing and says how many."""
     kern = BUILDS[build]
@@ -191,3 +161,24 @@ def test_the_cursor_walk_is_bisect_right_from_anywhere(build: str) -> None:
         assert kern.search_right(arr, 1, x, 200) == want
         for c in (0, 199, 200, rng.randrange(201), max(0, want - 1), min(200, want + 1)):
             assert kern.walk_right(arr, 1, x, 200, c) == want
+
+
+@pytest.mark.parametrize("build", list(BUILDS))
+def test_an_edge_crossed_back_and_forth_is_reported_each_time(build: str) -> None:
+    kern = BUILDS[build]
+    pattern = lines.generate(seed=0)
+    sens = LineSensorModel(pattern, 0.5e-3, 0.5)
+    far = LineSensorModel(pattern, 0.5e-3, 0.5, 0.05)  # sensor 1, 50 mm across: elsewhere
+    arr = np.array([sens.positions, sens.starts, far.positions, far.starts])
+    e = sens.positions[10]
+    u = [e - 1e-5, e + 1e-5, e - 1e-5, e + 2e-5]
+    st = K.new_state()
+    kern.line_cursors(st, arr, u[0])
+    st[K.S_S0] = u[0]
+    hist = np.zeros(8)
+    hist[:4] = u
+    buf = np.zeros(K.E_SLOTS * 16)
+    n = kern.line_edges(st, arr, hist, 4, 0.0, 0.0, 1.0, buf)
+    got = [(t, int(i), r > 0.0) for t, i, r in buf[: K.E_SLOTS * n].reshape(-1, 3).tolist() if i == 0]
+    assert [r for _, _, r in got] == [sens.starts[10], not sens.starts[10], sens.starts[10]]
+    assert got == reference(sens, u, 0.0, 1.0, 0)

@@ -88,7 +88,9 @@ class LineSensorModel:
 
     def crossings(self, u0: float, u1: float) -> list[tuple[float, bool]]:
         """Edges crossed as the spot moves from sheet coordinate u0 to u1 (m): a list of
-        (fraction of the way from u0 to u1, rising), in the order they are crossed."""
+        (fraction of the way from u0 to u1, rising), in the order they are crossed. The
+        reference of the plant step's compiled search (:func:`mts_core.plant.kernel.line_edges`,
+        substep by substep along a sample; the tests compare the two)."""
         if u1 == u0:
             return []
         pos = self.positions
@@ -103,41 +105,3 @@ class LineSensorModel:
             return []
         d = u0 - u1
         return [((u0 - pos[k]) / d, not self.starts[k]) for k in range(j - 1, i - 1, -1)]
-
-    def crossings_path(
-        self, u: list[float], t0: float, h: float, sensor: int
-    ) -> list[tuple[float, int, bool]]:
-        """The edges crossed as the spot goes through the sheet coordinates ``u`` (m), one
-        substep of ``h`` s apart from ``t0``: ``(t_edge, sensor, rising)`` in the order they are
-        crossed. The same list :meth:`crossings` gives substep by substep, with the edges
-        looked up once: only those between the path's lowest and highest point can be crossed
-        (in a sample, one or two), where the lookup per substep cost a bisection each. The
-        plant's step runs the same search compiled, for both sensors at once with their
-        cursors (:func:`mts_core.plant.kernel.line_edges`); this is its reference (the tests
-        compare the two)."""
-        pos, starts = self.positions, self.starts
-        lo = hi = u[0]
-        for x in u:
-            if x < lo:
-                lo = x
-            elif x > hi:
-                hi = x
-        a, b = bisect_right(pos, lo), bisect_right(pos, hi)
-        out: list[tuple[float, int, bool]] = []
-        if a == b:
-            return out
-        for k in range(len(u) - 1):
-            u0, u1 = u[k], u[k + 1]
-            if u1 > u0:  # the edges in (u0, u1], ascending
-                d = u1 - u0
-                for e in range(a, b):
-                    pe = pos[e]
-                    if u0 < pe <= u1:
-                        out.append((t0 + h * (k + (pe - u0) / d), sensor, starts[e]))
-            elif u1 < u0:  # the edges in (u1, u0], descending
-                d = u0 - u1
-                for e in range(b - 1, a - 1, -1):
-                    pe = pos[e]
-                    if u1 < pe <= u0:
-                        out.append((t0 + h * (k + (u0 - pe) / d), sensor, not starts[e]))
-        return out

@@ -22,8 +22,8 @@ substeps and writes the sheet positions of every substep boundary into ``hist``,
 * :func:`solve_rollers`: the roller-on-roller force without a sheet (safeguarded Newton);
 * :func:`load_angle`: the rotor's electrical lag and the steps lost;
 * :func:`line_edges`: the edges both line sensors crossed along ``hist``, with their cursors
-  and the gate (:func:`line_cursors`, :func:`set_gate`, :func:`search_right`): the search
-  :meth:`mts_core.plant.devices.LineSensorModel.crossings_path` is the reference of, moved
+  and the gate (:func:`line_cursors`, :func:`set_gate`, :func:`search_right`), whose
+  reference is :meth:`mts_core.plant.devices.LineSensorModel.crossings` substep by substep,
   here so that a sample with edges makes no Python objects but the edges' tuples;
 * :func:`chain_step`, :func:`floor_height`: the flexible sheet's overhang, once per sample,
   O(n) in its free segments; :func:`chain_solve`: its tangent system by a structured
@@ -571,10 +571,11 @@ def line_edges(st: Any, lines: Any, hist: Any, n_hist: int, x0: float, t0: float
     When ``out`` is too small (a racing rotor) returns minus the number of edges, having
     changed nothing (the caller grows it and calls again).
 
-    The search is :meth:`mts_core.plant.devices.LineSensorModel.crossings_path`'s (its
-    reference, what the tests compare this with): only the edges between the path's lowest
-    and highest point can be crossed, each substep takes those in (u0, u1] ascending, or in
-    (u1, u0] descending (falling where the edge starts a line) moving back. In the kernel it
+    Its reference is :meth:`mts_core.plant.devices.LineSensorModel.crossings` substep by
+    substep (what the tests compare this with); here the edges are looked up once: only those
+    between the path's lowest and highest point can be crossed, each substep takes those in
+    (u0, u1] ascending, or in (u1, u0] descending (falling where the edge starts a line)
+    moving back. In the kernel it
     costs no Python objects: the step's caller builds the (t, sensor, rising) tuples only for
     the edges found."""
     n = lines.shape[1]

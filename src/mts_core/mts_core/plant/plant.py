@@ -370,21 +370,6 @@ class Plant:
         return self.sheet_id
 
     @property
-    def _gate(self) -> tuple[float, float]:
-        """The line sensors' gate (kernel.set_gate): m, the span of sheet coordinates at the
-        spot over which neither sensor crosses an edge from its cursor."""
-        return float(self._st[K.S_GLO]), float(self._st[K.S_GHI])
-
-    @_gate.setter
-    def _gate(self, value: tuple[float, float]) -> None:
-        self._st[K.S_GLO], self._st[K.S_GHI] = value
-
-    @property
-    def _edge_cursor(self) -> tuple[int, int]:
-        """Per sensor, the number of its edges at or behind its spot."""
-        return int(self._st[K.S_CUR0]), int(self._st[K.S_CUR1])
-
-    @property
     def lost_steps(self) -> int:
         """Full steps lost since start (a load angle beyond +-pi loses 4)."""
         return int(self._st[K.S_LOST])
@@ -537,8 +522,6 @@ class Plant:
         Edges acquired after this sample period's end are reported with the next one."""
         T = self._daq_period
         pending = self._pending_edges
-        if not edges and (not pending or pending[0][0] > t_end + 1e-12):
-            return []  # nothing new, nothing due (most samples)
         for te, i, r in edges:
             ta = te + self._sensor_delay
             if T > 0.0:
@@ -552,9 +535,9 @@ class Plant:
             pending.append((ta, i, r))
         pending.sort()
         # those acquired by the period's end: the sorted list's head. (ta, i, r) sorts before
-        # (due, 2, True) exactly when ta <= due (sensors are 0 and 1), so all of them are due
-        # when the last is (most samples with edges: no bisection, no slices) and none when
-        # the first is not
+        # (due, 2, True) exactly when ta <= due (sensors are 0 and 1), so none are due when the
+        # first is not (nothing new and nothing due: most samples that get here), and all are
+        # when the last is (most samples with edges: no bisection, no slices)
         due = t_end + 1e-12
         if not pending or pending[0][0] > due:
             return []
