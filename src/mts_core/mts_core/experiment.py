@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mts_core.analysis.metrics import error_mechanisms, ripple_metrics
+from mts_core.analysis.metrics import error_mechanisms, ripple_metrics, running_integral
 from mts_core.analysis.report import whole_window
 from mts_core.control.runout import ROLLER_RADIUS
 
@@ -194,8 +194,6 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
         whole = (t >= window[0]) & (t <= window[1]) & nip
         out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_whole"))
         # the driving shaft's angle, from its encoder's surface speed over its nominal radius
-        angle = (
-            np.concatenate(([0.0], np.cumsum(0.5 * (roller[1:] + roller[:-1]) * np.diff(t)))) / ROLLER_RADIUS
-        )
+        angle = running_integral(t, roller) / ROLLER_RADIUS
         out.update(error_mechanisms(t, v, r, angle, sel, whole).as_dict("true"))
     return out

@@ -114,8 +114,15 @@ def step_metrics(
     )
 
 
+class Figures:
+    """A window's figures as a summary's flat entries: ``PREFIX_name``, floats."""
+
+    def as_dict(self, prefix: str) -> dict[str, float]:
+        return {f"{prefix}_{k}": float(v) for k, v in asdict(self).items()}  # type: ignore[call-overload]
+
+
 @dataclass(frozen=True)
-class RippleMetrics:
+class RippleMetrics(Figures):
     """How the TRUE sheet speed holds the target over a window (DESIGN.md, "A controller is
     judged ... by ripple"): the signed mean, the RMS and the peak-to-peak of the speed error
     ``v - r`` in % of ``r``, and the registration error: how far the sheet is from an ideal
@@ -127,8 +134,11 @@ class RippleMetrics:
     position_error_m: float
     duration_s: float
 
-    def as_dict(self, prefix: str) -> dict[str, float]:
-        return {f"{prefix}_{k}": float(v) for k, v in asdict(self).items()}
+
+def running_integral(t: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The integral of ``y`` over ``t`` from ``t[0]`` to each sample (trapezoidal; 0 at the
+    first): the ideal sheet's travel at the target, a shaft's angle from its surface speed."""
+    return np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))))
 
 
 def ripple_metrics(
@@ -152,7 +162,7 @@ def ripple_metrics(
         nan = math.nan
         return RippleMetrics(nan, nan, nan, nan, 0.0)
     e = 100.0 * (v - r) / r
-    x_ideal = x[0] + np.concatenate(([0.0], np.cumsum(0.5 * (r[1:] + r[:-1]) * np.diff(t))))
+    x_ideal = x[0] + running_integral(t, r)
     return RippleMetrics(
         mean_pct=float(np.mean(e)),
         rms_pct=float(np.sqrt(np.mean(e * e))),
@@ -171,7 +181,7 @@ START_S = 0.5  # s: the whole-sheet window's first part whose share of its error
 
 
 @dataclass(frozen=True)
-class ErrorMechanisms:
+class ErrorMechanisms(Figures):
     """What a run's TRUE sheet-speed error ``e = 100 (v - r) / r`` is made of:
 
     - ``stall_fraction``: of the whole-sheet window's samples, the share with the sheet below
@@ -186,9 +196,6 @@ class ErrorMechanisms:
     start_share: float
     turn_share: float
     mean_share: float
-
-    def as_dict(self, prefix: str) -> dict[str, float]:
-        return {f"{prefix}_{k}": float(v) for k, v in asdict(self).items()}
 
 
 def error_mechanisms(

@@ -15,6 +15,7 @@ from mts_core.analysis.metrics import (
     StepMetrics,
     error_mechanisms,
     ripple_metrics,
+    running_integral,
     steady_slice,
     step_metrics,
 )
@@ -171,7 +172,7 @@ def truth_mechanisms(
     nip = _in_nip(tr)
     rollers = run["rollers"]
     speed = np.interp(t, rollers.t, rollers["driving"])
-    angle = np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t)))) / ROLLER_RADIUS
+    angle = running_integral(t, speed) / ROLLER_RADIUS
     in_steady = (t >= steady[0]) & (t <= steady[1]) & nip
     in_whole = (t >= whole[0]) & (t <= whole[1]) & nip
     return error_mechanisms(t, tr["sheet_velocity"], target_at(run, t, target), angle, in_steady, in_whole)
