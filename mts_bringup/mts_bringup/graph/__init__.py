@@ -20,7 +20,7 @@ from typing import Any
 
 from mts_bringup.graph.files import default_graph_file, line_of, read_yaml
 from mts_bringup.graph.model import CONTAINER_EXECUTABLE, Graph, GraphError, NodeSpec, ProcessSpec
-from mts_bringup.graph.params import parse_scalar
+from mts_bringup.graph.params import declared_params, parse_scalar
 
 ARG_RE = re.compile(r"\$\((\w+)\)")
 
@@ -207,19 +207,9 @@ def _estimator_defaults(doc: dict[str, Any], path: Path, nodes: list[NodeSpec]) 
         ctl, est = by_name.get(str(ctl_name)), by_name.get(str(est_name))
         if ctl is None or est is None:
             continue
-        method = est.parameters.get("method", _declared_default(est, "method"))
+        declared = declared_params(est).get("method")
+        method = est.parameters.get("method", declared.default if declared is not None else "")
         ctl.parameters = {**estimator_defaults(str(method)), **ctl.parameters}
-
-
-def _declared_default(spec: NodeSpec, name: str) -> Any:
-    """The default the node ``spec`` declares for parameter ``name`` ('' when not one of ours)."""
-    import importlib
-
-    try:
-        module = importlib.import_module(f"{spec.package}.{spec.executable}")
-    except ImportError:
-        return ""
-    return next((p.default for p in getattr(module, "PARAMS", []) if p.name == name), "")
 
 
 def _plant_file_argument(args: dict[str, str], profile_given: bool) -> None:

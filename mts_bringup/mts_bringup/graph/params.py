@@ -10,7 +10,7 @@ from typing import Any
 import yaml
 
 from mts_bringup.graph.files import line_of, read_yaml
-from mts_bringup.graph.model import Graph, GraphError
+from mts_bringup.graph.model import Graph, GraphError, NodeSpec
 
 
 def parse_scalar(text: str) -> Any:
@@ -24,20 +24,26 @@ def parse_scalar(text: str) -> Any:
     return value
 
 
+def declared_params(spec: NodeSpec) -> dict[str, Any]:
+    """name -> Param: what the node ``spec`` runs declares (its module's ``PARAMS``); empty for
+    a node that is not one of ours."""
+    import importlib
+
+    try:
+        module = importlib.import_module(f"{spec.package}.{spec.executable}")
+    except ImportError:
+        return {}
+    return {p.name: p for p in getattr(module, "PARAMS", [])}
+
+
 def check_node_parameters(graph: Graph) -> None:
     """Check every node's parameters against what the node itself declares (its module's
     ``PARAMS``: type, range, choices, checks), so that a launch argument or ``-p`` value the
     node would refuse stops the launch before anything starts, ``--dry-run`` included (a
     ``controller:=bogus`` used to pass it). GraphError listing each refusal."""
-    import importlib
-
     problems: list[str] = []
     for spec in graph.nodes:
-        try:
-            module = importlib.import_module(f"{spec.package}.{spec.executable}")
-        except ImportError:
-            continue  # not one of ours: the node checks its own parameters when it starts
-        declared = {p.name: p for p in getattr(module, "PARAMS", [])}
+        declared = declared_params(spec)  # none: not one of ours, it checks its own at start
         for name, value in spec.parameters.items():
             p = declared.get(name)
             if p is None:
