@@ -154,3 +154,21 @@ def test_an_estimator_setting_no_method_of_the_run_reads_is_said(capsys: pytest.
     parse_args(p, ["--profile", "testbed", "--estimator", "fused", "--set", "estimator.rate_angle=0.2",
                    "--set", "estimator.count_window=0.2"])  # fmt: skip
     assert "note" not in capsys.readouterr().out  # fused reads both (its slow channel counts lines)
+
+
+def test_a_number_yaml_1_1_reads_as_text_is_a_number_to_set() -> None:
+    """--set estimator.scale_walk=1e-5 (YAML 1.1 needs a dot for a float: '1e-5' is text to
+    it) is the number, for the laws' settings as for the plant's; a word is still refused,
+    naming the setting."""
+    from mts_bringup.experiments.options import law_settings, parse_plant_set
+
+    assert parse_plant_set(["estimator.scale_walk=1e-5", "contact.creep_coefficient=2.5e3"]) == {
+        "estimator.scale_walk": 1e-5,
+        "contact.creep_coefficient": 2500.0,
+    }
+    est, ctl = law_settings(["estimator.scale_walk=1e-5", "controller.runout_gain=2e-1"])
+    assert est == {"scale_walk": 1e-5} and ctl == {"runout_gain": 0.2}
+    with pytest.raises(ValueError, match="scale_walk must be a number, got 'fast'"):
+        law_settings(["estimator.scale_walk=fast"])
+    with pytest.raises(ValueError, match="scale_walk must be finite"):
+        law_settings(["estimator.scale_walk=nan"])

@@ -54,17 +54,21 @@ def _turn_share(runout_mm: float) -> float:
         Experiment(
             controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.7, target=0.06, seed=0,
             plant=(("testbed.runout_driven", runout_mm * 1e-3), ("testbed.runout_driving", runout_mm * 1e-3)),
+            controller_params=(("runout_feedforward", False),),
         )
     )  # fmt: skip
     return float(m["true_turn_share"])
 
 
 def test_the_loops_once_per_turn_share_is_the_rollers_run_out() -> None:
-    """At 0.7 N / 60 mm/s (a point that meets) fuzzy4's residual is nearly all once per turn
-    with the test-bed's run-out, and is not without it: the share names the mechanism, not
-    the window."""
+    """At 0.7 N / 60 mm/s (a point that meets) fuzzy4's residual, the run-out feed-forward off,
+    is nearly all once per turn with the test-bed's run-out (0.98 when this test was written),
+    and is not without it (0.42: what the fused estimate's harmonics learn from the edges' noise
+    turns with the shafts too): the share names the mechanism, not the window. (With the
+    feed-forward on, it cancels the run-out down to 0.06 %, the level of the residual without
+    any, 0.05 %, and the share of so small a residual names nothing.)"""
     assert _turn_share(0.038) > 0.8
-    assert _turn_share(0.0) < 0.3
+    assert _turn_share(0.0) < 0.5
 
 
 def test_a_result_row_keeps_its_labels_and_the_measurement_beside_them() -> None:

@@ -234,3 +234,62 @@ def test_a_count_that_slipped_is_taken_again_and_does_not_bend_the_rollers_scale
     assert est.counts.get("fit_outlier", 0) <= 5, est.counts
     assert est.slip == pytest.approx(0.002, abs=3e-4)
     assert _rms_pct(v[t > 2.5], 0.06, smooth=25) < clean + 0.02
+
+
+def test_the_fit_learns_the_driving_shafts_harmonic_beside_its_own() -> None:
+    """AngleFit with ``other``: positions made of both shafts' first harmonics (the driving
+    shaft 8 % ahead, as a creeping nip turns it) are fitted to the edges' noise, each harmonic
+    where it was put; without the second shaft's terms the fit cannot follow them and leaves
+    tens of micrometres."""
+    from mts_core.estimation.anglefit import AngleFit
+
+    rng = np.random.default_rng(3)
+    a, p, q, u, w = 0.0092, 30e-6, -20e-6, 90e-6, 40e-6
+    theta = np.linspace(0.0, 30.0, 3000)
+    phi = 1.08 * theta + 0.5
+    x = 1e-3 + a * theta + p * np.sin(theta) + q * np.cos(theta) + u * np.sin(phi) + w * np.cos(phi)
+    z = x + rng.normal(0.0, 2e-6, x.size)
+    both = AngleFit(R, 0.2, 100e-6, 2e-6, 0.0, 0.0, channels=1, other=True, other_prior=300e-6)
+    one = AngleFit(R, 0.2, 100e-6, 2e-6, 0.0, 0.0, channels=1)
+    res_both, res_one = [], []
+    for th, ph, zi, xi in zip(theta, phi, z, x, strict=True):
+        both.update(float(th), 0, float(zi), float(ph))
+        one.update(float(th), 0, float(zi))
+        res_both.append(both.position(float(th), 0, float(ph)) - xi)
+        res_one.append(one.position(float(th)) - xi)
+    assert both.harmonics() == pytest.approx((p, q), abs=2e-6)
+    assert both.other_harmonics() == pytest.approx((u, w), abs=2e-6)
+    assert both.scale == pytest.approx(a, rel=1e-5)
+    late = slice(2000, None)
+    assert np.sqrt(np.mean(np.square(res_both[late]))) < 2e-6
+    assert np.sqrt(np.mean(np.square(res_one[late]))) > 20e-6
+    # a sample without the driving shaft's angle: its terms left out, the rest unchanged
+    assert both.position(1.0, 0, math.nan) == pytest.approx(
+        both.position(1.0, 0, 0.3) - u * math.sin(0.3) - w * math.cos(0.3), abs=1e-7
+    )
+
+
+def _point_02(estimator_params: tuple = (), controller_params: tuple = ()) -> tuple[float, float]:
+    from mts_core.experiment import Experiment, run_experiment
+
+    m = run_experiment(
+        Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.2, target=0.06,
+                   estimator_params=estimator_params, controller_params=controller_params)
+    )  # fmt: skip
+    return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+
+
+def test_at_0_2_n_the_driving_shafts_harmonic_and_the_faster_run_out_learning_win_the_point() -> None:
+    """0.2 N / 60 mm/s, seed 0, fuzzy4 on the fused estimate with its defaults: the adjuster
+    makes the force ripple +-19 % once per turn of each roller, and the driven roller's creep
+    (10 % there) with it, so its encoder carries a ripple in the driving shaft's angle. With
+    that harmonic learned and the run-out feed-forward at its default step (0.2 per radian)
+    the point meets the bars (0.17 / 0.31 % when this test was written); without the harmonic
+    the steady window misses (0.48 / 0.45 %), and at the old step (0.03) the whole sheet does
+    (0.24 / 0.65 %): each mechanism is needed."""
+    steady, whole = _point_02()
+    assert steady <= 0.3 and whole <= 0.5, (steady, whole)
+    no_harmonic = _point_02(estimator_params=(("learn_driving_runout", False),))
+    assert no_harmonic[0] > 0.3, no_harmonic
+    slow = _point_02(controller_params=(("runout_gain", 0.03),))
+    assert slow[1] > 0.5, slow

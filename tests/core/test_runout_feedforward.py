@@ -11,11 +11,13 @@ from mts_core.control.config import paper_settings
 from mts_core.control.runout import RunoutFeedforward
 
 
-def _toy(turns: float, amp1: float = 0.004, amp2: float = 0.002, creep: float = 0.05) -> tuple[float, float]:
+def _toy(
+    turns: float, amp1: float = 0.004, amp2: float = 0.002, creep: float = 0.05, gain: float = 0.2
+) -> tuple[float, float]:
     """A sheet whose speed is the command times 1 + amp1 cos(theta1 + 0.7) + amp2 cos(theta2 - 1.1)
     (theta2 falls behind theta1 by the creep); returns the ripple's RMS (relative) over the
     first and the last turn."""
-    ff = RunoutFeedforward(limit=0.02)
+    ff = RunoutFeedforward(limit=0.02, gain=gain)
     d = 0.01  # rad per sample
     errs: list[float] = []
     n = int(turns * 2 * math.pi / d)
@@ -24,7 +26,7 @@ def _toy(turns: float, amp1: float = 0.004, amp2: float = 0.002, creep: float = 
         a2 = a1 * (1.0 - creep)
         k = ff.factor(a1, a2)
         e = k * (1.0 + amp1 * math.cos(a1 + 0.7) + amp2 * math.cos(a2 - 1.1)) - 1.0
-        ff.observe(a1, a2, e)
+        ff.observe(a1, a2, e, 6.0)  # (60 mm/s: the gain per radian, under max_rate)
         errs.append(e)
     per_turn = int(2 * math.pi / d)
     first, last = errs[:per_turn], errs[-per_turn:]
@@ -33,24 +35,26 @@ def _toy(turns: float, amp1: float = 0.004, amp2: float = 0.002, creep: float = 
 
 
 def test_the_ripple_of_both_shafts_is_cancelled_within_a_few_dozen_turns() -> None:
+    ripple, _ = _toy(1, gain=0.0)  # the ripple of both shafts, 0.45 % peak, not learned
+    assert ripple > 0.0025
     first, last = _toy(40)
-    assert first > 0.002  # the ripple of both shafts, 0.45 % peak
-    assert last < 0.1 * first
+    assert first < ripple  # the default step learns within the first turn
+    assert last < 0.1 * ripple
 
 
 def test_the_weights_stay_within_the_limit_and_bad_samples_are_ignored() -> None:
     ff = RunoutFeedforward(limit=0.01)
     for i in range(10000):
-        ff.observe(i * 0.01, i * 0.01, 0.5)  # a huge error: the weights saturate, no further
+        ff.observe(i * 0.01, i * 0.01, 0.5, 6.0)  # a huge error: the weights saturate, no further
     assert all(abs(w) <= 0.01 for w in ff.w)
     assert 0.99 - 1e-12 <= ff.factor(0.3, 0.2) <= 1.01 + 1e-12
     w = list(ff.w)
     for bad in ((math.nan, 1.0, 0.1), (1.0, math.inf, 0.1), (101.0, 101.0, math.nan)):
-        ff.observe(*bad)
-    ff.observe(50.0, 50.0, 0.1)  # the angle went back (a new run): no step
-    ff.observe(50.6, 50.6, 0.1)  # ... and forward by more than 0.5 rad (a gap): no step either
+        ff.observe(*bad, 6.0)
+    ff.observe(50.0, 50.0, 0.1, 6.0)  # the angle went back (a new run): no step
+    ff.observe(50.6, 50.6, 0.1, 6.0)  # ... and forward by more than 0.5 rad (a gap): no step either
     assert ff.w == w
-    ff.observe(50.7, 50.7, 0.1)  # the next 0.1 rad is a step again
+    ff.observe(50.7, 50.7, 0.1, 6.0)  # the next 0.1 rad is a step again
     assert ff.w != w
     assert ff.factor(math.nan, 0.0) == 1.0
 
@@ -73,13 +77,41 @@ def _rms(ff: bool, force: float, speed: float, estimator: str = "fused") -> floa
     return float(m["true_steady_rms_pct"])
 
 
-@pytest.mark.parametrize(("force", "speed"), [(0.7, 0.15), (1.0, 0.15), (0.3, 0.15)])
-def test_on_the_fused_estimate_it_removes_what_the_law_leaves_at_speed(force: float, speed: float) -> None:
-    """150 mm/s, where the run-out turns at 2.4 Hz, faster than fuzzy2's trim follows: the
-    feed-forward takes the steady RMS down by a third at least (0.31 -> 0.19 %, 0.35 -> 0.09 %,
-    0.50 -> 0.25 % when this test was written)."""
-    off, on = _rms(False, force, speed), _rms(True, force, speed)
-    assert on < 0.67 * off, (off, on)
+def test_the_step_per_radian_falls_as_one_over_the_speed_above_max_rate() -> None:
+    """g = min(gain, max_rate / omega1): the same error over the same angle moves the weights
+    alike at 30 and 60 mm/s (3 and 6 rad/s, under 1.8 / 0.2 = 9 rad/s) and half as far at
+    18 rad/s as at 9."""
+
+    def step(rate: float) -> float:
+        ff = RunoutFeedforward(limit=0.02, gain=0.2, max_rate=1.8)
+        ff.observe(0.0, 0.0, 0.01, rate)
+        ff.observe(0.1, 0.1, 0.01, rate)
+        return abs(ff.w[0])
+
+    assert step(3.0) == pytest.approx(step(6.0)) == pytest.approx(step(9.0))
+    assert step(18.0) == pytest.approx(0.5 * step(9.0))
+    assert step(0.0) == pytest.approx(step(3.0))  # no rate: the per-radian gain
+
+
+def test_on_the_fused_estimate_it_wins_fuzzy4_a_point_at_speed() -> None:
+    """0.3 N / 150 mm/s, where the run-out turns at 2.4 Hz, faster than the law's trim follows:
+    fuzzy4 on the fused estimate with its defaults meets the bars with the feed-forward and
+    misses the whole sheet's without it (0.16 / 0.35 % and 0.27 / 0.52 % when this test was
+    written; its claim was fuzzy2's on the paper's settings until the fused estimate learned
+    the driving shaft's harmonic, with which fuzzy2 at 150 mm/s no longer gains from it:
+    docs/estimator.md)."""
+    from mts_core.experiment import Experiment, run_experiment
+
+    def point(ff: bool) -> tuple[float, float]:
+        m = run_experiment(
+            Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.3, target=0.15,
+                       controller_params=(("runout_feedforward", ff),))
+        )  # fmt: skip
+        return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+
+    on, off = point(True), point(False)
+    assert on[0] <= 0.3 and on[1] <= 0.5, on
+    assert off[1] > 0.5, off
 
 
 def test_on_the_counted_lines_it_is_worse_which_is_why_it_is_off_by_default() -> None:

@@ -90,9 +90,12 @@ class PlantInput:
 
 
 def parse_plant_set(items: list[str]) -> dict[str, Any]:
-    """--set SECTION.NAME=VALUE items -> dotted name -> value (YAML-typed: 0.5, 1e3, rigid);
+    """--set SECTION.NAME=VALUE items -> dotted name -> value (YAML-typed: 0.5, true, rigid;
+    a number YAML 1.1 reads as text, 1e-5, is the number);
     a later item for the same name wins. ValueError naming an item that is not NAME=VALUE."""
     import yaml
+
+    from mts_bringup.graph.params import number_text
 
     out: dict[str, Any] = {}
     for item in items:
@@ -106,6 +109,8 @@ def parse_plant_set(items: list[str]) -> dict[str, Any]:
             value = yaml.safe_load(text)
         except yaml.YAMLError:
             value = text.strip()
+        if isinstance(value, str):  # YAML 1.1 leaves 1e-5 as text: a number, as the plant's own values
+            value = number_text(value)
         out[key] = value
     return out
 

@@ -24,6 +24,15 @@ def parse_scalar(text: str) -> Any:
     return value
 
 
+def number_text(text: str) -> float | str:
+    """A number YAML 1.1 left as text (``6e-2``, ``1e308``: its floats need a dot) as the
+    float float() reads; text float() cannot read stays text (for the caller to refuse)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def declared_params(spec: NodeSpec) -> dict[str, Any]:
     """name -> Param: what the node ``spec`` runs declares (its module's ``PARAMS``); empty for
     a node that is not one of ours."""

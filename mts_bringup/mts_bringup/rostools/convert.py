@@ -20,6 +20,8 @@ import numpy as np
 import yaml
 from rosidl_parser import definition as idl
 
+from mts_bringup.graph.params import number_text
+
 DEFAULT_TRUNCATE_LENGTH = 128
 
 
@@ -145,17 +147,6 @@ _INT_RANGES = {
 }  # fmt: skip
 
 
-def _number_text(text: str) -> float | str:
-    """A float field's value that YAML 1.1 left as text: ``6e-2`` and ``1e308`` (its floats
-    need a dot) are numbers to ros2topic pub and ros2service call, whose set_message_fields
-    (rosidl_runtime_py, Jazzy) gives a float field ``float(value)``. Text float() cannot read
-    stays text (and is refused by the caller)."""
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
 def _primitive(value: Any, t: Any, full: str) -> Any:
     """A YAML scalar checked against a primitive field type (and converted: int -> float)."""
     label = _type_label(t)
@@ -170,7 +161,7 @@ def _primitive(value: Any, t: Any, full: str) -> Any:
         return value
     if name in ("float", "double", "long double"):
         if isinstance(value, str):  # 6e-2, 1e308: YAML 1.1 text, a number as ros2cli reads it
-            value = _number_text(value)
+            value = number_text(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"field '{full}' ({label}): expected a number, got {value!r}")
         return float(value)
@@ -295,7 +286,7 @@ def parameter_value(text: str, declared: int | None = None) -> Any:
 
     value = get_parameter_value(text)
     if declared == ParameterType.PARAMETER_DOUBLE and value.type == ParameterType.PARAMETER_STRING:
-        number = _number_text(text.strip())
+        number = number_text(text.strip())
         if isinstance(number, float):
             value.type, value.string_value, value.double_value = ParameterType.PARAMETER_DOUBLE, "", number
     return value

@@ -285,7 +285,9 @@ class LineVelocityEstimator(SensorDriver):
         if not math.isfinite(angle):
             self.diag.count("nonfinite_driven_angle")
         else:
-            stage.on_encoder(t, angle, float(msg.driven) / self.params["roller_radius"])
+            stage.on_encoder(
+                t, angle, float(msg.driven) / self.params["roller_radius"], float(msg.driving_angle)
+            )
         if self._pending is not None and self._encoder_t >= self._edges_t:
             pending, self._pending = self._pending, None
             self._answer(*pending)

@@ -112,6 +112,17 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     runout_limit: float = setting(
         0.02, "run-out feed-forward: largest relative change of the command", lo=0.0, hi=0.1
     )
+    # with the fused estimate's driving-shaft harmonic (its estimate then carries the creep's
+    # ripple): on the test-bed's grid x 3 seeds 0.2 won 0.2 N at 30-90 mm/s for fuzzy4, where
+    # 0.03 won none; 0.2 without the cap made 150 mm/s worse (docs/estimator.md has the figures)
+    runout_gain: float = setting(
+        0.2, "run-out feed-forward: the weights' step per radian the driving shaft turns, per unit "
+        "relative error", "1/rad", 0.0, 10.0,
+    )  # fmt: skip
+    runout_max_rate: float = setting(
+        1.8, "run-out feed-forward: the learning at most this fast per second (above it, from 90 mm/s "
+        "at the default gain, the per-radian step falls as 1 / speed)", "1/s", 0.0, 100.0,
+    )  # fmt: skip
     # off by default (the paper's fuzzy4 reads target - v_driven; 1 s for the fused estimate,
     # ESTIMATOR_DEFAULTS): the driven roller creeps
     # behind the sheet by its drag's slip (3.9 % at 0.7 N, 8 % at 0.3 N on the test-bed), which
@@ -160,6 +171,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             "slip_map_force",
             "ki_map",
             "runout_limit",
+            "runout_gain",
+            "runout_max_rate",
             "driven_creep_time",
             "gain_schedule_limit",
         ):
@@ -193,7 +206,8 @@ NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
-    "runout_limit", "driven_creep_time", "gain_schedule", "gain_schedule_limit",
+    "runout_limit", "runout_gain", "runout_max_rate", "driven_creep_time", "gain_schedule",
+    "gain_schedule_limit",
 )  # fmt: skip
 
 

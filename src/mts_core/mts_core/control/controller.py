@@ -38,7 +38,9 @@ class Controller:
         self.slip_map = self._slip_map(self.config)
         # the driving roller's run-out, learned by shaft angle: the roller's, kept across
         # resets and law changes
-        self.runout = RunoutFeedforward(self.config.runout_limit)
+        self.runout = RunoutFeedforward(
+            self.config.runout_limit, self.config.runout_gain, self.config.runout_max_rate
+        )
         self._gain_at: tuple[float, float, float] | None = None  # (force, target, scale) last computed
         self.reset(last_command)
 
@@ -64,6 +66,7 @@ class Controller:
         self.config, self.law, self.slip_map = config, law, slip_map
         self._gain_at = None
         self.runout.limit = config.runout_limit
+        self.runout.gain, self.runout.max_rate = config.runout_gain, config.runout_max_rate
         if not law.holds_trim:  # the open loop starts without a trim
             self.state.trim = 0.0
 
@@ -259,7 +262,8 @@ class Controller:
                 self.tracking_holds += 1
             law.accept(st, p, trim, clipped or lagging, cfg.trim_limit)
             if cfg.runout_feedforward and rollers is not None and target > 0.0:
-                self.runout.observe(rollers.driving_angle, rollers.driven_angle, -e / target)
+                w1 = rollers.driving / ROLLER_RADIUS
+                self.runout.observe(rollers.driving_angle, rollers.driven_angle, -e / target, w1)
         law_cmd = cmd_raw
         if cfg.runout_feedforward and rollers is not None:
             # at the angles half a period ahead: where the command will act

@@ -13,9 +13,11 @@ Adaptive feed-forward cancellation, in the angle domain: the command is multipli
 weights descend the measured relative error of the sheet speed, e = v / target - 1, per radian
 the driving shaft turns:
 
-    w <- w - gain * e * phi(theta - lag) * dtheta1
+    w <- w - g * e * phi(theta - lag) * dtheta1,    g = min(gain, max_rate / omega1)
 
-(``lag``: the estimate's, in angle). It needs no model of how the creep answers the force (at
+(``lag``: the estimate's, in angle; ``omega1`` the driving shaft's rate: per radian ``gain``
+until the learning is ``max_rate`` per second, above which the per-radian gain falls with the
+speed, so the learning does not outrun the loop at speed). It needs no model of how the creep answers the force (at
 0.3 N a 13 % force ripple moves the creep far from any geometric prediction): what remains of
 the ripple in the measurement is what it removes. Its weights are the rollers', kept from
 sheet to sheet; it learns only while the sheet is measured, and each weight stays within
@@ -27,10 +29,6 @@ from __future__ import annotations
 import math
 
 ROLLER_RADIUS = 0.010  # m, the rollers' nominal radius (as the stepper driver's)
-# per rad turned. The closed loop's own response to the ripple (the law's trim answers it too)
-# bounds it: on the test-bed's 25-point grid x 3 seeds 0.02-0.03 improved every speed and
-# force; 0.1 made 60 mm/s worse than none (docs/estimator.md has the figures)
-GAIN = 0.03
 LAG = 0.06  # rad, the estimate's lag in shaft angle: half the fused estimate's rate window
 
 
@@ -38,8 +36,10 @@ class RunoutFeedforward:
     """The weights and the factor. ``observe`` each sample the sheet is measured; ``factor``
     for the command."""
 
-    def __init__(self, limit: float = 0.02) -> None:
+    def __init__(self, limit: float = 0.02, gain: float = 0.2, max_rate: float = 1.8) -> None:
         self.limit = limit
+        self.gain = gain  # per rad turned
+        self.max_rate = max_rate  # per s
         self.w = [0.0, 0.0, 0.0, 0.0]
         self._last: float | None = None  # the driving shaft's angle at the last observation
         self.turned = 0.0  # rad learned over
@@ -48,9 +48,9 @@ class RunoutFeedforward:
     def _phi(a1: float, a2: float) -> tuple[float, float, float, float]:
         return (math.cos(a1), math.sin(a1), math.cos(a2), math.sin(a2))
 
-    def observe(self, angle: float, driven_angle: float, error: float) -> None:
-        """The shafts' angles (rad, unwrapped) and the sheet speed's relative error at one
-        instant, the sheet measured."""
+    def observe(self, angle: float, driven_angle: float, error: float, rate: float) -> None:
+        """The shafts' angles (rad, unwrapped), the sheet speed's relative error at one
+        instant, the sheet measured, and the driving shaft's rate (rad/s)."""
         if not (math.isfinite(angle) and math.isfinite(driven_angle) and math.isfinite(error)):
             return
         last, self._last = self._last, angle
@@ -60,9 +60,10 @@ class RunoutFeedforward:
         if not 0.0 < d < 0.5:  # stopped, backwards, or a gap: no step
             return
         self.turned += d
+        g = min(self.gain, self.max_rate / rate) if rate > 0.0 else self.gain
         phi = self._phi(angle - LAG, driven_angle - LAG)
         for i in range(4):
-            self.w[i] = min(self.limit, max(-self.limit, self.w[i] - GAIN * error * phi[i] * d))
+            self.w[i] = min(self.limit, max(-self.limit, self.w[i] - g * error * phi[i] * d))
 
     def forget_sheet(self) -> None:
         """The sheet has gone: the next observation starts a new step."""

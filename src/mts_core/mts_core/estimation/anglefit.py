@@ -1,14 +1,16 @@
 """A position fitted as a function of a shaft's angle: the filter behind the fused estimator
 (the sheet's coordinate on the driven roller).
 
-    X(theta) = c_j + a (theta - theta_r) + p sin(theta) + q cos(theta)
+    X(theta) = c_j + a (theta - theta_r) + p sin(theta) + q cos(theta) + u sin(phi) + w cos(phi)
 
 ``a`` (m/rad) is the effective radius, R (1 - creep); (p, q) the first harmonic of what turns
-with the shaft (its eccentric radius, and the nip force the adjuster makes follow it); ``c_j``
-the offset of measurement channel j (a sensor, or a sheet). A linear Kalman filter in the angle
+with the shaft (its eccentric radius, and the nip force the adjuster makes follow it); (u, w)
+with ``other``, the first harmonic in the angle ``phi`` of a second shaft turning with it (the
+nip force follows that shaft's run-out too, and the creep the force); ``c_j`` the offset of
+measurement channel j (a sensor, or a sheet). A linear Kalman filter in the angle
 domain: ``a`` and the offsets drift as random walks per radian turned (``scale_walk``,
 ``offset_walk``; every channel's offset alike), so the creep is followed as force and speed
-change; (p, q) do not drift (they are the roller's). The reference angle ``theta_r`` moves to each measurement's, so the
+change; (p, q) and (u, w) do not drift (they are the rollers'). The reference angle ``theta_r`` moves to each measurement's, so the
 offsets stay near the present position.
 """
 
@@ -20,7 +22,8 @@ import numpy as np
 
 
 class AngleFit:
-    """``channels`` offsets, then the scale and the two harmonic coefficients."""
+    """``channels`` offsets, then the scale, the two harmonic coefficients and (``other``) the
+    second shaft's two."""
 
     def __init__(
         self,
@@ -32,19 +35,24 @@ class AngleFit:
         offset_walk: float,
         channels: int = 1,
         harmonic: bool = True,
+        other: bool = False,
+        other_prior: float = 0.0,
     ) -> None:
         self.n = channels
         self.A, self.P_, self.Q_ = channels, channels + 1, channels + 2  # state indices
+        self.U_, self.W_ = channels + 3, channels + 4  # the second shaft's (other)
         self.radius = radius
         self.noise = noise
         self.scale_walk = scale_walk
         self.offset_walk = offset_walk
         self.harmonic = harmonic
-        self.x = np.zeros(channels + 3)
+        self.other = other
+        prior = [1.0] * channels + [(scale_prior * radius) ** 2, harmonic_prior**2, harmonic_prior**2]
+        if other:
+            prior += [other_prior**2, other_prior**2]
+        self.x = np.zeros(len(prior))
         self.x[self.A] = radius
-        self.P = np.diag(
-            [1.0] * channels + [(scale_prior * radius) ** 2, harmonic_prior**2, harmonic_prior**2]
-        )
+        self.P = np.diag(prior)
         self.theta_r = 0.0
 
     def new_offsets(self, scale_loosen: float = 0.0) -> None:
@@ -92,26 +100,30 @@ class AngleFit:
         Q[:n, :n] = qa * s**3 / 3.0 + self.offset_walk**2 * s
         return Q
 
-    def _h(self, theta: float, channel: int) -> np.ndarray:
+    def _h(self, theta: float, channel: int, phi: float) -> np.ndarray:
         h = np.zeros(self.x.size)
         h[channel] = 1.0
         if self.harmonic:
             h[self.P_], h[self.Q_] = math.sin(theta), math.cos(theta)
+        if self.other and math.isfinite(phi):  # (not known: the term left out)
+            h[self.U_], h[self.W_] = math.sin(phi), math.cos(phi)
         return h
 
-    def innovation(self, theta: float, channel: int, z: float) -> tuple[float, float]:
-        """(z - the fit's prediction at ``theta``, that difference's variance), the fit unchanged
-        (what :meth:`update` would see after its rebase)."""
+    def innovation(self, theta: float, channel: int, z: float, phi: float = 0.0) -> tuple[float, float]:
+        """(z - the fit's prediction at ``theta`` (and the second shaft's ``phi``), that
+        difference's variance), the fit unchanged (what :meth:`update` would see after its
+        rebase)."""
         dth = theta - self.theta_r
-        h = self._h(theta, channel)
+        h = self._h(theta, channel, phi)
         h[self.A] = dth  # the prediction from the present reference angle
         var = float(h @ self.P @ h) + float(self._walk(dth)[channel, channel]) + self.noise**2
         return z - float(h @ self.x), var
 
-    def update(self, theta: float, channel: int, z: float) -> None:
-        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta``."""
+    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
+        """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta`` (the
+        second shaft's at ``phi``)."""
         self.rebase(theta)
-        h = self._h(theta, channel)
+        h = self._h(theta, channel, phi)
         P = self.P
         Ph = P @ h
         S = float(h @ Ph) + self.noise**2
@@ -132,20 +144,37 @@ class AngleFit:
             return 0.0, 0.0
         return float(self.x[self.P_]), float(self.x[self.Q_])
 
+    def other_harmonics(self) -> tuple[float, float]:
+        """(u, w), m: the second shaft's; 0 when it is not fitted."""
+        if not self.other:
+            return 0.0, 0.0
+        return float(self.x[self.U_]), float(self.x[self.W_])
+
     def slope(self, theta: float) -> float:
         """m/rad, dX/dtheta at ``theta``: a + p cos(theta) - q sin(theta)."""
         p, q = self.harmonics()
         return self.scale + p * math.cos(theta) - q * math.sin(theta)
 
-    def position(self, theta: float, channel: int = 0) -> float:
-        """m, X(theta) of ``channel``."""
+    def other_slope(self, phi: float) -> float:
+        """m/rad, dX/dphi at the second shaft's ``phi``: u cos(phi) - w sin(phi)."""
+        if not (self.other and math.isfinite(phi)):
+            return 0.0
+        u, w = self.other_harmonics()
+        return u * math.cos(phi) - w * math.sin(phi)
+
+    def position(self, theta: float, channel: int = 0, phi: float = 0.0) -> float:
+        """m, X(theta, phi) of ``channel`` (``phi`` nan: the second shaft's term left out)."""
         p, q = self.harmonics()
-        return (
+        x = (
             float(self.x[channel])
             + self.scale * (theta - self.theta_r)
             + p * math.sin(theta)
             + q * math.cos(theta)
         )
+        if self.other and math.isfinite(phi):
+            u, w = self.other_harmonics()
+            x += u * math.sin(phi) + w * math.cos(phi)
+        return x
 
     def scale_std(self) -> float:
         """m/rad, the standard deviation of the scale."""

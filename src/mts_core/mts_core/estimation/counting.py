@@ -105,7 +105,7 @@ class CountingEstimator:
         if direction not in (None, 1, -1):
             raise ValueError(f"direction must be +1, -1 or None, got {direction}")
 
-    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+    def on_encoder(self, t: float, angle: float, rate: float, driving_angle: float = math.nan) -> None:
         """The counting method reads the line sensors only."""
 
     def edge_position(self, sensor: int) -> float:
@@ -276,7 +276,7 @@ FILTER_FIELDS = (
 )  # fmt: skip
 FUSED_FIELDS = (
     "slow_channel", "roller_radius", "scale_prior", "runout_prior", "edge_noise", "scale_walk", "offset_walk",
-    "learn_runout", "rate_angle", "accel_filter", "encoder_stale",
+    "learn_runout", "learn_driving_runout", "driving_runout_prior", "rate_angle", "accel_filter", "encoder_stale",
 )  # fmt: skip
 COUNTING_PARAMS = {"count_window": "window", "count_filter": "filter_time"}
 COUNTING_SETTINGS = (

@@ -321,7 +321,7 @@ class Estimator:
             raise ValueError(f"direction must be +1, -1 or None, got {direction}")
         self._hint = direction
 
-    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+    def on_encoder(self, t: float, angle: float, rate: float, driving_angle: float = math.nan) -> None:
         """The line filter reads the line sensors only (the fused method adds the encoder)."""
 
     def edge_position(self, sensor: int) -> float:

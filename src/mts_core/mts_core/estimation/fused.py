@@ -105,6 +105,19 @@ class FusedConfig:
     learn_runout: bool = setting(
         True, "fused: learn the driven roller's run-out (first harmonic in its angle)"
     )
+    learn_driving_runout: bool = setting(
+        True,
+        "fused: learn the driven roller's creep ripple once per turn of the driving shaft (first "
+        "harmonic in its angle: the adjuster makes the nip force, and the creep, follow both rollers' "
+        "run-out); needs the driving shaft's angle",
+    )
+    driving_runout_prior: float = setting(
+        300e-6,
+        "fused: standard deviation of that harmonic before any edge",
+        "m",
+        0.0,
+        1e-3,
+    )
     rate_angle: float = setting(
         0.12,
         "fused: the shaft rate is the least-squares slope of the angles over this much turn",
@@ -133,7 +146,7 @@ class FusedConfig:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and > 0")
-        for name in ("runout_prior", "scale_walk", "offset_walk"):
+        for name in ("runout_prior", "driving_runout_prior", "scale_walk", "offset_walk"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and >= 0")
@@ -152,9 +165,13 @@ class FusedEstimator:
         self.fused = fused or FusedConfig()
         cfg = self.fused
         self.fit = AngleFit(cfg.roller_radius, cfg.scale_prior, cfg.runout_prior, cfg.edge_noise, cfg.scale_walk,
-                            cfg.offset_walk, channels=2, harmonic=cfg.learn_runout)  # fmt: skip
-        self._enc: deque[tuple[float, float, float]] = deque(maxlen=256)  # (t, theta, omega)
-        self._rate: tuple[float, float] | None = None  # (t, rad/s) of the last fitted rate
+                            cfg.offset_walk, channels=2, harmonic=cfg.learn_runout,
+                            other=cfg.learn_driving_runout, other_prior=cfg.driving_runout_prior)  # fmt: skip
+        # (t, theta, omega, phi): the driven shaft's angle and rate, the driving shaft's angle
+        # (nan: not known)
+        self._enc: deque[tuple[float, float, float, float]] = deque(maxlen=256)
+        # (t, rad/s, rad/s) of the last fitted rates, the driven shaft's and the driving's
+        self._rate: tuple[float, float, float] | None = None
         self._queue: deque[tuple[float, int, float]] = deque()  # edges (t, sensor, x) awaiting angles
         self._sheet = False  # a sheet is being fitted (its first edge has been fitted)
         self._edges = 0  # edges fitted on this sheet
@@ -219,9 +236,11 @@ class FusedEstimator:
         self._fit_ready()
         return self._estimate(t, e, extrapolated=False)
 
-    def on_encoder(self, t: float, angle: float, rate: float) -> None:
+    def on_encoder(self, t: float, angle: float, rate: float, driving_angle: float = math.nan) -> None:
         """The driven roller's sample: shaft angle (rad, unwrapped) and angular velocity
-        (rad/s, positive feeding) at ``t`` (s). Not finite or not after the last: ignored."""
+        (rad/s, positive feeding) at ``t`` (s), with the driving shaft's angle (rad, unwrapped;
+        nan: not known, the driving shaft's harmonic is left out). Not finite or not after the
+        last: ignored."""
         if not (math.isfinite(t) and math.isfinite(angle) and math.isfinite(rate)):
             return
         if self._enc and t <= self._enc[-1][0]:
@@ -229,7 +248,7 @@ class FusedEstimator:
                 return
             self._enc.clear()  # time went back a long way (a new run, a looped bag): start over
             self._rate = None
-        self._enc.append((t, angle, rate))
+        self._enc.append((t, angle, rate, driving_angle))
         self._fit_ready()
 
     def predict(self, t: float) -> Estimate:
@@ -252,35 +271,36 @@ class FusedEstimator:
         self._outliers = [0, 0]
         self._v_prev, self._acc = None, 0.0  # the last sheet's speed is not this one's
 
-    def _angle_at(self, t: float) -> float | None:
-        """The shaft angle at ``t`` between two encoder samples (None: no sample after it yet,
-        or ``t`` older than those kept)."""
+    def _angle_at(self, t: float) -> tuple[float, float] | None:
+        """The shafts' angles (driven, driving) at ``t`` between two encoder samples (None: no
+        sample after it yet, or ``t`` older than those kept)."""
         enc = self._enc
         if len(enc) < 2 or t > enc[-1][0] + TIME_EPS:
             return None
         for i in range(len(enc) - 1, 0, -1):  # the edge is one of the newest
-            t0, a0, _ = enc[i - 1]
-            t1, a1, _ = enc[i]
+            t0, a0, _, b0 = enc[i - 1]
+            t1, a1, _, b1 = enc[i]
             if t0 - TIME_EPS <= t <= t1 + TIME_EPS:
                 w = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
-                return a0 + (a1 - a0) * w
+                return a0 + (a1 - a0) * w, b0 + (b1 - b0) * w
             if t0 < t:
                 break
         return None
 
-    def _shaft_rate(self) -> float:
-        """rad/s: the least-squares slope of the angles over the last ``rate_angle`` turned
-        (20 ms at 60 mm/s, 8 ms at 150), at most MAX_RATE_WINDOW: the counts' quantisation
-        averaged (the M method's two points at 400 counts step by 0.25 %; this slope's
-        error is about 0.05 % at 60 mm/s), a lag of half the window. Fewer than 3 samples:
-        the encoder's own rate."""
-        t_last, a_last, omega = self._enc[-1]
+    def _shaft_rate(self) -> tuple[float, float]:
+        """rad/s, the driven shaft's and the driving shaft's: the least-squares slopes of the
+        angles over the last ``rate_angle`` the driven shaft turned (20 ms at 60 mm/s, 8 ms at
+        150), at most MAX_RATE_WINDOW: the counts' quantisation averaged (the M method's two
+        points at 400 counts step by 0.25 %; this slope's error is about 0.05 % at 60 mm/s), a
+        lag of half the window. Fewer than 3 samples: the encoder's own rate (the driving
+        shaft's: 0). The driving shaft's is nan when its angle is not known."""
+        t_last, a_last, omega, b_last = self._enc[-1]
         if self._rate is not None and self._rate[0] == t_last:
-            return self._rate[1]
+            return self._rate[1], self._rate[2]
         lo = t_last - MAX_RATE_WINDOW
         span = self.fused.rate_angle
-        n = st = sa = stt = sta = 0.0
-        for t, a, _ in reversed(self._enc):
+        n = st = sa = stt = sta = stb = sb = 0.0
+        for t, a, _, b in reversed(self._enc):
             if t < lo:
                 break
             dt, da = t - t_last, a - a_last
@@ -289,12 +309,17 @@ class FusedEstimator:
             sa += da
             stt += dt * dt
             sta += dt * da
+            db = b - b_last
+            sb += db
+            stb += dt * db
             if abs(da) >= span and n >= 3.0:
                 break  # (two samples: their difference, at the very start)
         den = n * stt - st * st
-        rate = (n * sta - st * sa) / den if n >= 2.0 and den > 0.0 else omega
-        self._rate = (t_last, rate)
-        return rate
+        ok = n >= 2.0 and den > 0.0
+        rate = (n * sta - st * sa) / den if ok else omega
+        rate1 = (n * stb - st * sb) / den if ok else 0.0  # nan in, nan out: the angle not known
+        self._rate = (t_last, rate, rate1)
+        return rate, rate1
 
     def _fit_ready(self) -> None:
         while self._queue:
@@ -302,16 +327,17 @@ class FusedEstimator:
             if self._enc and t > self._enc[-1][0] + TIME_EPS:
                 return  # its angle is not known yet
             self._queue.popleft()
-            theta = self._angle_at(t)
-            if theta is not None:
-                self._fit_edge(theta, sensor, x)
+            angles = self._angle_at(t)
+            if angles is not None:
+                self._fit_edge(angles[0], sensor, x, angles[1])
 
-    def _fit_edge(self, theta: float, sensor: int, x: float) -> None:
+    def _fit_edge(self, theta: float, sensor: int, x: float, phi: float = math.nan) -> None:
         """One edge into the fit, unless it is OUTLIER_SIGMA from it (a flicker the count took
         as a line, a count that slipped); OUTLIER_RUN of those in a row on one sensor: its
         count slipped for good, and its offset is taken again from this edge on (the other
-        sensor's, the scale and the run-out kept)."""
-        y, var = self.fit.innovation(theta, sensor, x)
+        sensor's, the scale and the run-out kept). ``phi``: the driving shaft's angle (nan: not
+        known, its harmonic left out of this edge)."""
+        y, var = self.fit.innovation(theta, sensor, x, phi)
         if self._edges > 0 and abs(y) > max(OUTLIER_SIGMA * math.sqrt(var), OUTLIER_MIN):
             self._counts["fit_outlier"] = self._counts.get("fit_outlier", 0) + 1
             self._outliers[sensor] += 1
@@ -320,7 +346,7 @@ class FusedEstimator:
             self._counts["fit_reanchored"] = self._counts.get("fit_reanchored", 0) + 1
             self.fit.new_offset(sensor)  # that sensor's count slipped; the other's is good
         self._outliers[sensor] = 0
-        self.fit.update(theta, sensor, x)
+        self.fit.update(theta, sensor, x, phi)
         self._edges += 1
         self.fitted += 1
 
@@ -328,13 +354,16 @@ class FusedEstimator:
     def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
         if not line.sheet_present or not self._sheet or not self._enc or self._edges == 0:
             return line
-        te, theta, _ = self._enc[-1]
+        te, theta, _, phi = self._enc[-1]
         if abs(t - te) > self.fused.encoder_stale:
             return line  # the encoder is silent (or from another time): the line channel's own estimate
-        omega = self._shaft_rate()
+        omega, omega1 = self._shaft_rate()
         theta += omega * (t - te)
         v = self.fit.slope(theta) * omega
-        position = self.fit.position(theta)
+        phi += omega1 * (t - te)
+        if self.fit.other and math.isfinite(phi):  # (not known: its harmonic left out)
+            v += self.fit.other_slope(phi) * omega1
+        position = self.fit.position(theta, 0, phi)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]
             g = T / (self.fused.accel_filter + T)

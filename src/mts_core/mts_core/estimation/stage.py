@@ -24,6 +24,7 @@ node's fixed output rate (:meth:`EstimatorStage.predict`), through the same stag
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -78,7 +79,10 @@ class EstimatorStage:
         """The driving roller's surface speed (m/s) of the sample: the direction hint."""
         self.est.set_direction(direction_hint(driving) if self.direction_from_rollers else None)
 
-    def on_encoder(self, t: float, driven_angle: float, driven_rate: float) -> None:
-        """The driven roller's shaft angle (rad) and rate (rad/s) latched at ``t`` (s): the
-        fused method's fast channel (the line-only methods ignore it)."""
-        self.est.on_encoder(t, driven_angle, driven_rate)
+    def on_encoder(
+        self, t: float, driven_angle: float, driven_rate: float, driving_angle: float = math.nan
+    ) -> None:
+        """The driven roller's shaft angle (rad) and rate (rad/s) latched at ``t`` (s), with the
+        driving shaft's angle (rad; nan: not known): the fused method's fast channel (the
+        line-only methods ignore it)."""
+        self.est.on_encoder(t, driven_angle, driven_rate, driving_angle)

@@ -139,7 +139,7 @@ def run_closed_loop(
             e0 is not None and e1 is not None
         ):  # the encoder reader's message reaches the estimator after the edges
             stage.on_rollers(e0.surface_speed)
-            stage.on_encoder(s.t, e1.position, e1.velocity)
+            stage.on_encoder(s.t, e1.position, e1.velocity, e0.position)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
         rollers = (
             None
