@@ -59,20 +59,23 @@ def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:
 
 
 def _point(force: float, speed: float, creep_time: float) -> tuple[float, float]:
-    # unscheduled (gain_schedule none, the paper's), as when the figures were measured
+    # scheduled, as the fused estimate's defaults are (unscheduled, as when the figures were
+    # first measured, 0.5 N / 150 mm/s reads 0.33 / 0.43 % since the run-out feed-forward
+    # learns at 0.12 per rad there: docs/estimator.md)
     return fuzzy4_fused(
-        force, speed, driven_creep_time=creep_time, runout_feedforward=True, slip_feedforward=True
-    )
+        force, speed, driven_creep_time=creep_time, runout_feedforward=True, slip_feedforward=True,
+        gain_schedule="slip_map_speed",
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize(("force", "speed"), [(0.3, 0.12), (0.5, 0.15)])
 def test_fuzzy4_on_the_fused_estimate_meets_the_bars_where_the_absolute_error_held_it_off(
     force: float, speed: float
 ) -> None:
-    """fuzzy4, fused, run-out and slip-map feed-forward, seed 0: without it the driven
-    roller's creep holds the sheet off target (0.3 N, 120 mm/s: 1.83 / 1.74 %; 0.5 N, 150 mm/s:
-    1.56 / 1.50 % over seeds 0-2 when this test was written); with it (1 s) both meet steady
-    <= 0.3 % and whole sheet <= 0.5 % (0.25 / 0.43 %, 0.25 / 0.32 %)."""
+    """fuzzy4, fused, run-out and slip-map feed-forward, the gain scheduled, seed 0: without it
+    the driven roller's creep holds the sheet off target (0.3 N, 120 mm/s: 1.74 / 1.74 %; 0.5 N,
+    150 mm/s: 1.59 / 1.52 %); with it (1 s) both meet steady <= 0.3 % and whole sheet <= 0.5 %
+    (0.11 / 0.20 %, 0.21 / 0.41 %; figures of this version of the test)."""
     off = _point(force, speed, 0.0)
     on = _point(force, speed, 1.0)
     assert off[0] > 0.3 or off[1] > 0.5, off
