@@ -293,3 +293,24 @@ def test_at_0_2_n_the_driving_shafts_harmonic_and_the_faster_run_out_learning_wi
     assert no_harmonic[0] > 0.3, no_harmonic
     slow = _point_02(controller_params=(("runout_gain", 0.03),))
     assert slow[1] > 0.5, slow
+
+
+def test_a_missing_or_jumping_driving_angle_leaves_its_harmonic_out_and_is_counted() -> None:
+    """The driving shaft's angle: a nan in the rate window costs only its own sample (the
+    rate is over the known angles), a jump faster than any shaft turns (a counter reset) is
+    not used, is counted, and forgets the harmonic learned in the old angle."""
+    est = make_estimator(EstimatorConfig(table=_table()), "fused")
+    assert isinstance(est, FusedEstimator)
+    for k in range(40):
+        t = k * T
+        est.on_encoder(t, 6.0 * t, 6.0, math.nan if k == 20 else 6.5 * t)
+        if k == 25:
+            rate, rate1 = est._shaft_rate()
+            assert rate == pytest.approx(6.0) and rate1 == pytest.approx(6.5)
+    est.fit.x[est.fit.U_] = 50e-6
+    est.on_encoder(40 * T, 6.0 * 40 * T, 6.0, 0.0)  # from 0.51 rad to 0 in 2 ms
+    assert est.counts["driving_angle_jump"] == 1
+    assert est.fit.other_harmonics() == (0.0, 0.0)
+    assert math.isnan(est._enc[-1][3])
+    est.on_encoder(41 * T, 6.0 * 41 * T, 6.0, 0.013)  # the new angle's steps are angles again
+    assert est.counts["driving_angle_jump"] == 1 and est._enc[-1][3] == 0.013

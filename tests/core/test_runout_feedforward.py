@@ -141,3 +141,13 @@ def test_slip_feedforward_starts_every_law_from_the_slip_maps_roller_speed() -> 
     assert run.command[-1] == pytest.approx(
         slip_map.roller_speed(0.3, 0.06), rel=0.01
     )  # not 0.7 N's, 3 % less
+
+
+def test_a_negative_or_huge_step_is_refused_by_the_controller_naming_the_limit() -> None:
+    """A negative step climbs the error instead of descending it: refused wherever a
+    configuration is checked (the core's Controller as the node's), naming the setting."""
+    from mts_core.control import Controller, ControllerConfig
+
+    for name, bad in (("runout_gain", -0.2), ("runout_gain", 11.0), ("runout_max_rate", -1.0)):
+        with pytest.raises(ValueError, match=rf"{name} must be in"):
+            Controller(ControllerConfig(**{name: bad}))

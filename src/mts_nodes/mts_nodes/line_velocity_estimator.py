@@ -285,9 +285,10 @@ class LineVelocityEstimator(SensorDriver):
         if not math.isfinite(angle):
             self.diag.count("nonfinite_driven_angle")
         else:
-            stage.on_encoder(
-                t, angle, float(msg.driven) / self.params["roller_radius"], float(msg.driving_angle)
-            )
+            driving = float(msg.driving_angle)
+            if not math.isfinite(driving):  # (the fused fit leaves its harmonic out)
+                self.diag.count("nonfinite_driving_angle")
+            stage.on_encoder(t, angle, float(msg.driven) / self.params["roller_radius"], driving)
         if self._pending is not None and self._encoder_t >= self._edges_t:
             pending, self._pending = self._pending, None
             self._answer(*pending)

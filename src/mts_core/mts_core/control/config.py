@@ -187,6 +187,10 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             return f"tracking_tolerance must be > 0 m/s, got {self.tracking_tolerance}"
         if not 0.0 <= self.runout_limit <= 0.1:
             return f"runout_limit must be in [0, 0.1], got {self.runout_limit}"
+        if not 0.0 <= self.runout_gain <= 10.0:
+            return f"runout_gain must be in [0, 10] per rad, got {self.runout_gain}"
+        if not 0.0 <= self.runout_max_rate <= 100.0:
+            return f"runout_max_rate must be in [0, 100] per s, got {self.runout_max_rate}"
         if self.driven_creep_time < 0:
             return f"driven_creep_time must be >= 0 s, got {self.driven_creep_time}"
         if not 1.0 <= self.gain_schedule_limit <= 10.0:

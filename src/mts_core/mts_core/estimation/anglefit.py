@@ -47,6 +47,7 @@ class AngleFit:
         self.offset_walk = offset_walk
         self.harmonic = harmonic
         self.other = other
+        self._other_prior = other_prior
         prior = [1.0] * channels + [(scale_prior * radius) ** 2, harmonic_prior**2, harmonic_prior**2]
         if other:
             prior += [other_prior**2, other_prior**2]
@@ -66,6 +67,17 @@ class AngleFit:
         self.P[n:, n:] = keep
         self.P[self.A, self.A] += scale_loosen**2
         self.x[:n] = 0.0
+
+    def forget_other(self) -> None:
+        """Forget the second shaft's harmonic (its angle jumped: what was learned is in another
+        angle), back to its prior; the rest kept."""
+        if not self.other:
+            return
+        for i in (self.U_, self.W_):
+            self.P[i, :] = 0.0
+            self.P[:, i] = 0.0
+            self.P[i, i] = self._other_prior**2
+            self.x[i] = 0.0
 
     def new_offset(self, channel: int) -> None:
         """Forget one channel's offset (its count slipped), the others and the rest kept."""
@@ -109,7 +121,7 @@ class AngleFit:
             h[self.U_], h[self.W_] = math.sin(phi), math.cos(phi)
         return h
 
-    def innovation(self, theta: float, channel: int, z: float, phi: float = 0.0) -> tuple[float, float]:
+    def innovation(self, theta: float, channel: int, z: float, phi: float = math.nan) -> tuple[float, float]:
         """(z - the fit's prediction at ``theta`` (and the second shaft's ``phi``), that
         difference's variance), the fit unchanged (what :meth:`update` would see after its
         rebase)."""
@@ -119,7 +131,7 @@ class AngleFit:
         var = float(h @ self.P @ h) + float(self._walk(dth)[channel, channel]) + self.noise**2
         return z - float(h @ self.x), var
 
-    def update(self, theta: float, channel: int, z: float, phi: float = 0.0) -> None:
+    def update(self, theta: float, channel: int, z: float, phi: float = math.nan) -> None:
         """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta`` (the
         second shaft's at ``phi``)."""
         self.rebase(theta)
@@ -162,7 +174,7 @@ class AngleFit:
         u, w = self.other_harmonics()
         return u * math.cos(phi) - w * math.sin(phi)
 
-    def position(self, theta: float, channel: int = 0, phi: float = 0.0) -> float:
+    def position(self, theta: float, channel: int = 0, phi: float = math.nan) -> float:
         """m, X(theta, phi) of ``channel`` (``phi`` nan: the second shaft's term left out)."""
         p, q = self.harmonics()
         x = (

@@ -13,16 +13,20 @@ Fusion, as a measuring wheel is calibrated against marks: the sheet coordinate i
 a function of the driven shaft's angle theta (rad, from the encoder),
 
     X(theta) = c + a (theta - theta_r) + p sin(theta) + q cos(theta)      (+ d on sensor 1)
+               + u sin(phi) + w cos(phi)                                (learn_driving_runout)
 
 ``a`` (m/rad) is the effective radius, R (1 - creep): the slip the fusion tracks; (p, q) the
 first harmonic of the run-out, learned once and kept from sheet to sheet (it is the roller's);
-``c`` the sheet's offset at the reference angle, ``d`` sensor 1's offset (the skew). Each
+``c`` the sheet's offset at the reference angle, ``d`` sensor 1's offset (the skew); (u, w)
+the first harmonic in the driving shaft's angle phi (the adjuster makes the nip force follow
+both rollers' run-out, and the driven roller's creep the force: docs/estimator.md). Each
 accepted line edge is a measurement of X at the shaft angle of its instant (interpolated
 between the encoder samples around it). A linear Kalman filter in the angle domain fits them:
 ``a`` and ``c`` drift as random walks per radian turned (``scale_walk``, ``offset_walk``),
 so the creep is followed as force and speed change; nothing else drifts. Then at any instant
 
-    position = X(theta(t)),   velocity = (a + p cos(theta) - q sin(theta)) omega(t)
+    position = X(theta(t), phi(t)),
+    velocity = (a + p cos(theta) - q sin(theta)) omega(t) + (u cos(phi) - w sin(phi)) omega1(t)
 
 omega the least-squares slope of the encoder's angles over the last ``rate_angle`` turned. The estimate is a measurement from the sheet's
 first accepted edge: the scale is known from the last sheet (or the prior on the first), so
@@ -71,6 +75,9 @@ OUTLIER_MIN = 0.2e-3
 OUTLIER_RUN = 3  # outliers in a row: the count slipped, the offsets are taken again
 TIME_RESET = 1.0  # s: an encoder sample this much older than the last is a new run's
 MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encoder's max_window)
+# rad/s: a driving shaft's angle that moves faster than this from one sample to the next (0.5 m/s
+# on a 10 mm roller, 2.5 times the controller's max_speed), plus 0.1 rad, is not its angle
+MAX_SHAFT_RATE = 50.0
 
 
 @dataclass(frozen=True)
@@ -248,6 +255,14 @@ class FusedEstimator:
                 return
             self._enc.clear()  # time went back a long way (a new run, a looped bag): start over
             self._rate = None
+        if self._enc and math.isfinite(driving_angle):
+            t_prev, _, _, b_prev = self._enc[-1]
+            if math.isfinite(b_prev) and abs(driving_angle - b_prev) > MAX_SHAFT_RATE * (t - t_prev) + 0.1:
+                # faster than any shaft turns: the counter was reset, or the field is not an
+                # angle. Not used, counted, and the harmonic learned in the old angle forgotten
+                self._counts["driving_angle_jump"] = self._counts.get("driving_angle_jump", 0) + 1
+                self.fit.forget_other()
+                driving_angle = math.nan
         self._enc.append((t, angle, rate, driving_angle))
         self._fit_ready()
 
@@ -282,7 +297,8 @@ class FusedEstimator:
             t1, a1, _, b1 = enc[i]
             if t0 - TIME_EPS <= t <= t1 + TIME_EPS:
                 w = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
-                return a0 + (a1 - a0) * w, b0 + (b1 - b0) * w
+                phi = b0 if w == 0.0 else b1 if w == 1.0 else b0 + (b1 - b0) * w  # (nan at one end)
+                return a0 + (a1 - a0) * w, phi
             if t0 < t:
                 break
         return None
@@ -292,14 +308,17 @@ class FusedEstimator:
         angles over the last ``rate_angle`` the driven shaft turned (20 ms at 60 mm/s, 8 ms at
         150), at most MAX_RATE_WINDOW: the counts' quantisation averaged (the M method's two
         points at 400 counts step by 0.25 %; this slope's error is about 0.05 % at 60 mm/s), a
-        lag of half the window. Fewer than 3 samples: the encoder's own rate (the driving
-        shaft's: 0). The driving shaft's is nan when its angle is not known."""
+        lag of half the window. Fewer than 3 samples: the encoder's own rate. The driving
+        shaft's is over the samples of the window whose angle is known, nan with fewer than
+        two of them (or the newest's not known)."""
         t_last, a_last, omega, b_last = self._enc[-1]
         if self._rate is not None and self._rate[0] == t_last:
             return self._rate[1], self._rate[2]
         lo = t_last - MAX_RATE_WINDOW
         span = self.fused.rate_angle
-        n = st = sa = stt = sta = stb = sb = 0.0
+        n = st = sa = stt = sta = 0.0
+        m = mt = mtt = mb = mtb = 0.0  # the driving shaft's: over its known angles only
+        last_known = math.isfinite(b_last)
         for t, a, _, b in reversed(self._enc):
             if t < lo:
                 break
@@ -309,15 +328,19 @@ class FusedEstimator:
             sa += da
             stt += dt * dt
             sta += dt * da
-            db = b - b_last
-            sb += db
-            stb += dt * db
+            if last_known and math.isfinite(b):
+                db = b - b_last
+                m += 1.0
+                mt += dt
+                mtt += dt * dt
+                mb += db
+                mtb += dt * db
             if abs(da) >= span and n >= 3.0:
                 break  # (two samples: their difference, at the very start)
         den = n * stt - st * st
-        ok = n >= 2.0 and den > 0.0
-        rate = (n * sta - st * sa) / den if ok else omega
-        rate1 = (n * stb - st * sb) / den if ok else 0.0  # nan in, nan out: the angle not known
+        rate = (n * sta - st * sa) / den if n >= 2.0 and den > 0.0 else omega
+        den1 = m * mtt - mt * mt
+        rate1 = (m * mtb - mt * mb) / den1 if m >= 2.0 and den1 > 0.0 else math.nan
         self._rate = (t_last, rate, rate1)
         return rate, rate1
 
@@ -360,9 +383,10 @@ class FusedEstimator:
         omega, omega1 = self._shaft_rate()
         theta += omega * (t - te)
         v = self.fit.slope(theta) * omega
-        phi += omega1 * (t - te)
-        if self.fit.other and math.isfinite(phi):  # (not known: its harmonic left out)
-            v += self.fit.other_slope(phi) * omega1
+        if math.isfinite(omega1):  # (its rate not known: phi held, its velocity term left out)
+            phi += omega1 * (t - te)
+            if self.fit.other and math.isfinite(phi):  # (its angle not known: its harmonic left out)
+                v += self.fit.other_slope(phi) * omega1
         position = self.fit.position(theta, 0, phi)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]
