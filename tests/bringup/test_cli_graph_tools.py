@@ -167,12 +167,18 @@ def test_topic_hz_reports_the_rate_the_sheet_state_arrives_at_500_hz_nominal(sim
     seen = [a for a in arrivals if t1 <= a[0] < t2]
     probe_rate = len(seen) / (t2 - t1)
     stamps = sorted(a[1] for a in seen)
-    # states are stamped at the 2 ms sample instants: the share of them that reached the probe
-    delivered = len(stamps) / ((stamps[-1] - stamps[0]) * 1e-9 / SAMPLE_PERIOD + 1)
+    # states are stamped at the 2 ms sample instants: the share of them that reached the probe,
+    # and the simulated seconds the stamps advanced per second of the interval (a graph that
+    # fell behind on a loaded host and caught up runs faster than real time for a while: its
+    # topic then arrives faster than 500 Hz, and hz must say so)
+    span = (stamps[-1] - stamps[0]) * 1e-9
+    delivered = len(stamps) / (span / SAMPLE_PERIOD + 1)
+    pace = span / (t2 - t1)
     print(f"mts topic hz /rig/sheet/state: average rate {r2} Hz (window {n2}); between its reports "
-          f"{hz_rate:.1f} Hz, probe {probe_rate:.1f} Hz; {100 * delivered:.0f} % of the samples delivered")  # fmt: skip
+          f"{hz_rate:.1f} Hz, probe {probe_rate:.1f} Hz; {100 * delivered:.0f} % of the samples delivered, "
+          f"{pace:.3f} s simulated a second")  # fmt: skip
     assert abs(hz_rate - probe_rate) <= 0.1 * probe_rate, (hz_rate, probe_rate)
-    if delivered >= 0.9:  # the graph kept up with real time and delivered: hz must show its 500 Hz
+    if delivered >= 0.9 and abs(pace - 1.0) <= 0.05:  # kept real time and delivered: its 500 Hz
         assert 450 <= hz_rate <= 550, f"hz reports {hz_rate} Hz of a 500 Hz topic"
 
 
