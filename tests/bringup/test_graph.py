@@ -292,3 +292,19 @@ def test_a_bad_plant_file_is_refused_naming_file_and_line(tmp_path: Path) -> Non
     bad.write_text("contact:\n  creep_coefficient: -1\n")
     with pytest.raises(GraphError, match=rf"plant_file: {bad}:2: contact.creep_coefficient = -1.0 is below"):
         load_graph("sim", {"plant_file": str(bad)})
+
+
+def test_a_command_line_number_yaml_1_1_reads_as_text_is_a_double_as_rcl_types_it() -> None:
+    """``-p fuzzy_controller.runout_gain:=2e-1``: rcl's parser types an unquoted value by strtol,
+    then strtod, so 2e-1 is a double to ros2 (YAML 1.1 needs a dot and reads it as text); our
+    override types it alike and the graph gives the node the double. Quoted, it stays text."""
+    from mts_bringup.graph.params import parse_scalar
+
+    assert parse_scalar("1e-5") == 1e-5 and parse_scalar("0.5") == 0.5 and parse_scalar("3") == 3
+    assert (
+        parse_scalar("'1e-5'") == "1e-5" and parse_scalar("fast") == "fast" and parse_scalar("true") is True
+    )
+    node, param, value = parse_param_override("fuzzy_controller.runout_gain:=2e-1")
+    graph = load_graph("sim", overrides={node: {param: value}})
+    assert graph.node("fuzzy_controller").parameters["runout_gain"] == 0.2
+    assert parse_param_override("fuzzy_controller.runout_gain:='2e-1'")[2] == "2e-1"

@@ -14,13 +14,18 @@ from mts_bringup.graph.model import Graph, GraphError, NodeSpec
 
 
 def parse_scalar(text: str) -> Any:
-    """A command-line value as ROS would type it: true/false, int, float, list, else string."""
+    """A command-line value as ROS would type it: true/false, int, float, list, else string.
+    An unquoted number YAML 1.1 leaves as text (``1e-5``: its floats need a dot) is the float,
+    as rcl's own parser of ``-p NAME:=VALUE`` (rcl_yaml_param_parser's get_value: strtol,
+    then strtod, over the whole text) makes it a double; quoted, it stays text."""
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError:
         return text
     if value is None:
         return ""
+    if isinstance(value, str) and text.strip()[:1] not in ("'", '"'):
+        return number_text(value)
     return value
 
 
