@@ -74,17 +74,18 @@ class AngleFit:
         if not self.other:
             return
         for i in (self.U_, self.W_):
-            self.P[i, :] = 0.0
-            self.P[:, i] = 0.0
-            self.P[i, i] = self._other_prior**2
-            self.x[i] = 0.0
+            self._forget(i, self._other_prior**2)
 
     def new_offset(self, channel: int) -> None:
         """Forget one channel's offset (its count slipped), the others and the rest kept."""
-        self.P[channel, :] = 0.0
-        self.P[:, channel] = 0.0
-        self.P[channel, channel] = 1.0
-        self.x[channel] = 0.0
+        self._forget(channel, 1.0)
+
+    def _forget(self, i: int, variance: float) -> None:
+        """State ``i`` back to 0 with ``variance``, uncorrelated with the rest."""
+        self.P[i, :] = 0.0
+        self.P[:, i] = 0.0
+        self.P[i, i] = variance
+        self.x[i] = 0.0
 
     def rebase(self, theta: float) -> None:
         """The offsets to the reference angle ``theta``, with the random walks over the angle

@@ -310,7 +310,7 @@ class FusedEstimator:
         points at 400 counts step by 0.25 %; this slope's error is about 0.05 % at 60 mm/s), a
         lag of half the window. Fewer than 3 samples: the encoder's own rate. The driving
         shaft's is over the samples of the window whose angle is known, nan with fewer than
-        two of them (or the newest's not known)."""
+        two of them (or the newest's not known, or its harmonic not fitted)."""
         t_last, a_last, omega, b_last = self._enc[-1]
         if self._rate is not None and self._rate[0] == t_last:
             return self._rate[1], self._rate[2]
@@ -318,7 +318,7 @@ class FusedEstimator:
         span = self.fused.rate_angle
         n = st = sa = stt = sta = 0.0
         m = mt = mtt = mb = mtb = 0.0  # the driving shaft's: over its known angles only
-        last_known = math.isfinite(b_last)
+        last_known = self.fit.other and math.isfinite(b_last)  # (not fitted: not needed)
         for t, a, _, b in reversed(self._enc):
             if t < lo:
                 break
@@ -385,8 +385,7 @@ class FusedEstimator:
         v = self.fit.slope(theta) * omega
         if math.isfinite(omega1):  # (its rate not known: phi held, its velocity term left out)
             phi += omega1 * (t - te)
-            if self.fit.other and math.isfinite(phi):  # (its angle not known: its harmonic left out)
-                v += self.fit.other_slope(phi) * omega1
+            v += self.fit.other_slope(phi) * omega1  # (0 when not fitted)
         position = self.fit.position(theta, 0, phi)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]
