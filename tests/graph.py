@@ -76,6 +76,25 @@ def ros_args(
     return args
 
 
+def thread_policy(pid: int, tid: int) -> tuple[int, int]:
+    """(scheduling policy, real-time priority) of thread ``tid`` of process ``pid``: fields
+    41 and 40 of /proc/<pid>/task/<tid>/stat."""
+    stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+    fields = stat[stat.rfind(")") + 2 :].split()  # from field 3 on
+    return int(fields[38]), int(fields[37])
+
+
+def skip_without_sched_fifo() -> None:
+    """Skip the test where this process may not take SCHED_FIFO (no CAP_SYS_NICE or rtprio)."""
+    import pytest
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError as e:
+        pytest.skip(f"SCHED_FIFO not permitted here: {e}")
+
+
 def start_node(
     exe: str,
     params: dict[str, Any] | None = None,
@@ -84,12 +103,14 @@ def start_node(
     remaps: dict[str, str] | None = None,
     name: str | None = None,
     log: Path | None = None,
+    env: dict[str, str] | None = None,
 ) -> subprocess.Popen[bytes]:
-    """Start one node as its own process (the installed executable, as ros2 run would)."""
+    """Start one node as its own process (the installed executable, as ros2 run would),
+    with ``env`` added to this process's environment."""
     cmd = [sys.executable, str(node_executable(pkg, exe)), *ros_args(params, ns, name, remaps)]
     out = open(log, "wb") if log else subprocess.DEVNULL
     return subprocess.Popen(
-        cmd, stdout=out, stderr=subprocess.STDOUT, env=os.environ.copy(), start_new_session=True
+        cmd, stdout=out, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}, start_new_session=True
     )
 
 

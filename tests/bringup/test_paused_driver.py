@@ -11,6 +11,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -30,6 +31,13 @@ pytestmark = [pytest.mark.graph, pytest.mark.realtime]
 EARLY = 0.12  # m past the nip: with 0.294 m of sheet, 2.9 s of feeding at 60 mm/s remain
 
 
+def _steal() -> float:
+    """CPU time the hypervisor took from this VM's cores since boot, s (/proc/stat, steal)."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
 def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "mts_bringup.cli", "launch", "sim", "controller:=fuzzy4"],
@@ -39,6 +47,12 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
     rclpy.init()
     try:
         read_until_graph_up(proc, lines, 60.0)
+        # and the rest, as it comes: the supervisor's own account of a late cut ("no heartbeat
+        # ... for N ms": about 150 if it cut in time and the cut came late, about the pause if
+        # it could not run), and a pipe nobody reads would block the graph once full
+        threading.Thread(target=lambda: lines.extend(
+            raw.decode("utf-8", "replace").rstrip() for raw in iter(proc.stdout.readline, b"")),  # type: ignore[union-attr]
+            daemon=True).start()  # fmt: skip
         driver = next(
             int(m.group(1))
             for line in lines
@@ -99,13 +113,13 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
             f"feed_sheet answers {answers[-3:]}, the last truth {last}"
         )
         spin(1.5)  # in control
-        t_stop = now()
+        t_stop, steal0 = now(), _steal()
         os.kill(driver, signal.SIGSTOP)
         try:
             spin(1.0)
         finally:
             os.kill(driver, signal.SIGCONT)
-        t_cont = now()
+        t_cont, stolen = now(), _steal() - steal0
         spin(2.0)
         t_end, give_up = now(), time.monotonic() + 10.0
         while (not truth or truth[-1][0] < t_end) and time.monotonic() < give_up:
@@ -128,7 +142,9 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         assert max(m.driving_roller_speed for m in paused) < 0.01, (
             f"the drive was not cut while paused: the driving roller at up to "
             f"{max(m.driving_roller_speed for m in paused) * 1e3:.1f} mm/s 0.5-1 s into the pause; "
-            f"sim/power_stage heard (s from the pause, on): {[(round(t - t_stop, 3), on) for t, on in stage]}"
+            f"sim/power_stage heard (s from the pause, on): {[(round(t - t_stop, 3), on) for t, on in stage]}; "
+            f"the supervisor said {[x for x in lines if '[power_stage]' in x][-4:]}; "
+            f"the host stole {stolen:.2f} s of CPU time during the pause"
         )
         assert jump < 0.05, f"the command jumped {jump * 100:+.1f} % after the pause"
         assert max(m.sheet_velocity for m in resumed) < 0.063

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from tests.graph import start_node, stop, wait_for
+from tests.graph import skip_without_sched_fifo, start_node, stop, thread_policy, wait_for
 
 pytestmark = pytest.mark.graph
 JS = Path(__file__).resolve().parents[1] / "js"
@@ -324,6 +324,39 @@ def _spin(node: Any, ctx: Any) -> None:
 
 
 @pytest.mark.realtime  # loss bounded by a flush interval of wall time
+def test_the_recorders_reading_and_writing_threads_run_at_its_real_time_priority(tmp_path: Path) -> None:
+    """graph.yaml runs the recorder at SCHED_FIFO 20 in real time, so that ordinary processes
+    cannot starve it into a full history. Its samples are taken by a poll thread and written
+    by a writer thread, both started before the executor's thread went real-time: they kept
+    the normal scheduler, and the priority held only the thread that takes nothing. All
+    three run at 20 (DDS's own threads stay normal: framework.apply_realtime_scheduling)."""
+    from std_msgs.msg import String
+
+    skip_without_sched_fifo()
+    rec = start_node("bag_recorder", {"output": str(tmp_path / "bag"), "topics": ["/rig/prio"]},
+                     log=tmp_path / "rec.log", env={"MTS_SCHED_FIFO": "20"})  # fmt: skip
+    pub = _Pub()
+    p = pub.node.create_publisher(String, "/rig/prio", 10)
+
+    def threads() -> dict[str, tuple[int, int]]:
+        """The recorder's own threads by their OS name (framework.name_os_thread): policy, priority."""
+        task = Path(f"/proc/{rec.pid}/task")
+        got = {
+            (task / t / "comm").read_text().strip(): thread_policy(rec.pid, int(t)) for t in os.listdir(task)
+        }
+        return {k: v for k, v in got.items() if k in ("bag_writer", "readers-poll")}
+
+    try:
+        wait_for(lambda: p.get_subscription_count() > 0, 20.0, what="recorder subscribed")
+        wait_for(lambda: thread_policy(rec.pid, rec.pid) == (os.SCHED_FIFO, 20), 10.0,
+                 what="the executor's thread at SCHED_FIFO 20")  # fmt: skip
+        wait_for(lambda: len(threads()) == 2, 10.0, what="the poll and writer threads named")
+        assert threads() == {"bag_writer": (os.SCHED_FIFO, 20), "readers-poll": (os.SCHED_FIFO, 20)}
+    finally:
+        stop(rec)
+        pub.close()
+
+
 def test_recorder_killed_with_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     from mts_core.bag.reader import decode_messages
     from std_msgs.msg import String

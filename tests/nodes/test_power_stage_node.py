@@ -16,7 +16,7 @@ from mts_core.devices.power_stage import OFF_BUDGET  # noqa: E402
 from mts_nodes.framework import SAMPLE_QOS  # noqa: E402
 
 from mts_interfaces.msg import DriveHeartbeat, PlantTruth, SpeedCommand  # noqa: E402
-from tests.graph import probe_node, start_node, stop, wait_for  # noqa: E402
+from tests.graph import probe_node, skip_without_sched_fifo, start_node, stop, thread_policy, wait_for  # noqa: E402
 from tests.nodes.test_drivers_stepper import _fake_pwm, command  # noqa: E402
 
 pytestmark = pytest.mark.graph
@@ -212,3 +212,27 @@ def test_the_simulated_power_stage_keeps_the_last_output_of_a_dead_driver_until_
         stop(plant)
         probe.destroy_subscription(truth.sub)
         probe.destroy_publisher(pub)
+
+
+def test_the_thread_that_cuts_runs_at_the_supervisors_real_time_priority(tmp_path):
+    """On the rig the loop runs under SCHED_FIFO (40-45) and the supervisor at 46, above the
+    driver it watches. The watch thread, which times the heartbeat out and cuts, started
+    before the executor's thread went real-time and kept the normal scheduler: the loop's
+    real-time threads could starve it (up to 0.95 s a second) exactly when the rig is
+    busiest. It must run at 46 too."""
+    import os
+
+    skip_without_sched_fifo()
+    log = tmp_path / "power_stage.log"
+    supervisor = start_node("power_stage", _pwm_params(tmp_path), log=log, env={"MTS_SCHED_FIFO": "46"})
+    try:
+        wait_for(lambda: b"watch thread: tid" in log.read_bytes(), 30, what="the watch thread's start")
+        line = next(x for x in log.read_text().splitlines() if "watch thread: tid" in x)
+        tid = int(line.split("watch thread: tid ")[1].split(",")[0])
+        assert "SCHED_FIFO 46" in line, line
+        assert thread_policy(supervisor.pid, tid) == (os.SCHED_FIFO, 46), line
+        # and the executor's thread (the main one), once it spins
+        wait_for(lambda: thread_policy(supervisor.pid, supervisor.pid)[0] == os.SCHED_FIFO, 30,
+                 what="the executor's thread under SCHED_FIFO")  # fmt: skip
+    finally:
+        stop(supervisor)

@@ -52,8 +52,10 @@ from mts_nodes.framework import (
     Parameters,
     PolledReaders,
     adapted_qos,
+    apply_realtime_scheduling,
     exit_process,
     interface_class,
+    name_os_thread,
     regex_check,
     run,
     uninterruptible,
@@ -266,6 +268,8 @@ class BagRecorder(Node):
 
     # -- writer thread ----------------------------------------------------------------------------
     def _write_loop(self) -> None:
+        name_os_thread("bag_writer")
+        apply_realtime_scheduling()  # the readers' priority (a starved writer's queue only grows)
         topics: dict[str, tuple[Any, ...]] = {}
         while self._running or self._queue:
             self._wake.wait(timeout=0.05)

@@ -26,7 +26,8 @@ Backends (``backend``):
 
 On either, ``enable_gpio`` >= 0 names a sysfs GPIO line wired to the drive's ENA (or STO)
 input, held at its enabling level only while the driver is alive. The watch runs on a thread
-of its own, so a busy executor delays neither the pidfd nor the timeout; a stop of this node
+of its own, so a busy executor delays neither the pidfd nor the timeout, at the process's
+real-time priority when it has one (``watch_thread`` on /diagnostics); a stop of this node
 leaves the stage off. Software cannot stand in for a hardware interlock: docs/drivers.md says
 what a rig adds (a heartbeat-fed enable, safe torque off) and why.
 """
@@ -65,6 +66,8 @@ from mts_nodes.framework import (
     Param,
     ParameterError,
     Parameters,
+    apply_realtime_scheduling,
+    name_os_thread,
     run,
     stamp_to_sec,
 )
@@ -161,6 +164,16 @@ class PowerStage(Node):
             self._apply(self.logic.died(who))
 
     def _watch(self) -> None:
+        # this thread is the one that cuts: it runs at the priority the executor's thread
+        # gets (MTS_SCHED_FIFO, graph.yaml's 46 on the rig), never below the loop it guards.
+        # It starts before run_nodes makes the executor's thread real-time, and a thread keeps
+        # the policy it started with: left so, it ran under the normal scheduler, where the
+        # loop's SCHED_FIFO threads on a busy rig could starve it for up to 0.95 s a second
+        # (the kernel's real-time throttling) while the driver it watches had gone silent
+        name_os_thread("power_stage_watch")
+        sched = apply_realtime_scheduling() or "normal scheduler"
+        self.diag.kv["watch_thread"] = f"tid {threading.get_native_id()}, {sched}"
+        self.get_logger().info(f"watch thread: {self.diag.kv['watch_thread']}")
         period = self.params["check_period"]
         poller = select.poll()
         polled: int | None = None

@@ -10,6 +10,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from mts_nodes.framework.process import apply_realtime_scheduling, name_os_thread
+
 # --- Companion nodes ------------------------------------------------------------------------
 READERS = "readers"  # suffix of a node's polled-readers companion (PolledReaders)
 
@@ -120,6 +122,12 @@ class PolledReaders:
             self.node.destroy_subscription(sub)
 
     def _loop(self) -> None:
+        # the thread that takes the samples, at the process's real-time priority when it has
+        # one (the recorder's 20): started before run_nodes makes the executor's thread
+        # real-time, it would keep the normal scheduler, which is what the recorder's priority
+        # is there to escape (ordinary processes starving it into a full history)
+        name_os_thread(threading.current_thread().name)
+        apply_realtime_scheduling()
         while not self._stop.is_set() and self.node.context.ok():
             t0 = time.monotonic()
             n = 0

@@ -130,11 +130,13 @@ def run(
 
 
 SCHED_ENV = "MTS_SCHED_FIFO"  # real-time priority (1-99) the launcher asks a process to run at
+_REFUSED = False  # the warning below was printed
 
 
 def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
     """Put the thread that runs the nodes' callbacks under SCHED_FIFO at the priority
-    ``MTS_SCHED_FIFO`` names.
+    ``MTS_SCHED_FIFO`` names. A thread a node starts itself before that (a watch or poll
+    loop) calls it too, first thing: a thread keeps the policy it started with.
 
     ``run_nodes`` calls it once start-up is over (imports, numba, the nodes built, rclpy's
     and DDS's threads started) and just before the executor spins. Linux schedules each
@@ -158,6 +160,7 @@ def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
     still leaves ordinary processes their share. Returns what was done, for the log."""
     import os
 
+    global _REFUSED
     value = (environ if environ is not None else os.environ).get(SCHED_ENV, "").strip()
     if not value:
         return ""
@@ -166,6 +169,9 @@ def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (ValueError, OSError, AttributeError) as e:
         reason = getattr(e, "strerror", None) or str(e)
+        if _REFUSED:  # said once a process: its other threads are refused alike
+            return "normal scheduler"
+        _REFUSED = True
         print(
             f"warning: SCHED_FIFO priority {value} refused ({reason}): running under the normal "
             "scheduler (grant CAP_SYS_NICE or an rtprio limit to get real-time scheduling)",
@@ -182,6 +188,19 @@ def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
     except (OSError, AttributeError):
         locked = False
     return f"SCHED_FIFO {priority}" + (", memory locked" if locked else "")
+
+
+def name_os_thread(name: str) -> None:
+    """Give the calling thread ``name`` (its first 15 bytes) as the OS sees it (prctl
+    PR_SET_NAME: /proc/<pid>/task/<tid>/comm, ``top -H``, ``ps -L``), so that a node's own
+    threads can be told from DDS's. CPython names its threads for Python only."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
 
 
 def wait_until_delivered(nodes: Sequence[Node], budget: float = 5.0) -> bool:
