@@ -14,12 +14,22 @@ from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSa
 from tests.core.points import fuzzy4_fused
 
 
-def _driven_error(creep_time: float, steps: int, creep: float = 0.08, v: float = 0.12) -> float:
+def _driven_error(
+    creep_time: float,
+    steps: int,
+    creep: float = 0.08,
+    v: float = 0.12,
+    then: float | None = None,
+    after: int = 0,
+) -> float:
+    """The ed fuzzy4 reads after ``steps`` samples of a driven roller creeping ``creep`` behind a
+    sheet on target, and (``then``) ``after`` more at that creep."""
     ctl = Controller(ControllerConfig(controller="fuzzy4", target_speed=v, driven_creep_time=creep_time))
     ed = 0.0
-    for i in range(steps):
+    for i in range(steps + after):
         t = 0.002 * i
-        _, st = ctl.step(t, SheetSample(t, v), RollerSample(t, v, v * (1.0 - creep)))
+        c = creep if i < steps or then is None else then
+        _, st = ctl.step(t, SheetSample(t, v), RollerSample(t, v, v * (1.0 - c)))
         ed = st.inputs[st.input_names.index("ed")]
     return ed
 
@@ -33,9 +43,13 @@ def test_on_the_steady_creep_is_learned_and_not_read_as_a_slow_sheet() -> None:
     """A sheet on target whose driven roller creeps 8 %: after 5 time constants the law reads
     the driven roller on target (the paper's input reads 9.6 mm/s)."""
     assert abs(_driven_error(0.2, 500)) < 0.01 * 0.08 * 0.12
-    # it is learned over its time constant, from the paper's reading at the sheet's start
-    half = _driven_error(1.0, 347)  # about 0.69 s
-    assert 0.3 * 0.08 * 0.12 < half < 0.7 * 0.08 * 0.12
+    # until a time constant's worth is seen the creep is the running mean of what was: a
+    # first sheet's creep is read from its first samples (started from 0, the law read a 10 %
+    # creep at 0.2 N as a slow sheet for a second, and drove it 1-2 % fast)
+    assert abs(_driven_error(1.0, 10)) < 0.01 * 0.08 * 0.12
+    # a change after that is followed over the time constant: 8 % for 2 s, then 4 % for 0.69 s
+    half = _driven_error(1.0, 1000, then=0.04, after=347)
+    assert 0.3 * 0.04 * 0.12 < -half < 0.7 * 0.04 * 0.12
 
 
 def test_a_stalled_driven_roller_is_not_learned_as_its_creep() -> None:

@@ -90,14 +90,16 @@ def _point(force: float, speed: float, schedule: str) -> tuple[float, float]:
                         slip_feedforward=True)  # fmt: skip
 
 
-def test_fuzzy4_on_the_fused_estimate_meets_the_bars_at_0_2_n_90_mm_s_with_the_schedule() -> None:
+def test_fuzzy4_on_the_fused_estimate_meets_the_bars_at_0_3_n_150_mm_s_with_the_schedule() -> None:
     """fuzzy4, fused, run-out and slip-map feed-forward, driven_creep_time 1 s, seed 0, a point
-    the best configuration misses unscheduled: 0.28 / 0.54 % (steady / whole sheet when this
-    test was written), with slip_map_speed (scale 1.6) 0.20 / 0.41 %: the law was too cold for
-    a disturbance and an estimate's lag that are fixed in shaft angle, not in time. (The test
-    was written at 0.3 N / 150 mm/s, 0.33 / 0.54 -> 0.18 / 0.40 %; since the fused estimate
-    learns the driving shaft's harmonic that point meets unscheduled too, 0.29 / 0.48 %.)"""
-    off = _point(0.2, 0.09, "none")
-    on = _point(0.2, 0.09, "slip_map_speed")
+    the best configuration misses unscheduled: 0.34 / 0.52 % (steady / whole sheet when this
+    test was written), with slip_map_speed 0.19 / 0.31 %: the law was too cold for a
+    disturbance and an estimate's lag that are fixed in shaft angle, not in time. (The test
+    was written here first, 0.33 / 0.54 -> 0.18 / 0.40 %; it moved to 0.2 N / 90 mm/s when
+    the fit's driving-shaft harmonic made this point meet unscheduled, 0.29 / 0.48 %, and came
+    back when the fit learned the driven roller's inertia, with which this point misses
+    unscheduled again and 0.2 N / 90 mm/s meets unscheduled: 0.24 / 0.43 %.)"""
+    off = _point(0.3, 0.15, "none")
+    on = _point(0.3, 0.15, "slip_map_speed")
     assert off[0] > 0.3 or off[1] > 0.5, off
     assert on[0] <= 0.3 and on[1] <= 0.5, on

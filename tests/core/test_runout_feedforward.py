@@ -94,17 +94,18 @@ def test_the_step_per_radian_falls_as_one_over_the_speed_above_max_rate() -> Non
 
 
 def test_on_the_fused_estimate_it_wins_fuzzy4_a_point_at_speed() -> None:
-    """0.3 N / 150 mm/s, where the run-out turns at 2.4 Hz, faster than the law's trim follows:
-    fuzzy4 on the fused estimate with its defaults meets the bars with the feed-forward and
-    misses the whole sheet's without it (0.16 / 0.35 % and 0.27 / 0.52 % when this test was
-    written; its claim was fuzzy2's on the paper's settings until the fused estimate learned
-    the driving shaft's harmonic, with which fuzzy2 at 150 mm/s no longer gains from it:
-    docs/estimator.md)."""
+    """0.2 N / 90 mm/s, where the adjuster makes the nip force ripple +-19 % once per turn of
+    each roller, faster than the law's trim follows: fuzzy4 on the fused estimate with its
+    defaults meets the bars with the feed-forward and misses the whole sheet's without it
+    (0.18 / 0.36 % and 0.25 / 0.97 % when this test was written). It was written at 0.3 N /
+    150 mm/s (0.16 / 0.35 % and 0.27 / 0.52 %), which meets without it since the fused fit
+    learns the driven roller's inertia (0.14 / 0.48 %); its first claim was fuzzy2's on the
+    paper's settings (docs/estimator.md)."""
     from mts_core.experiment import Experiment, run_experiment
 
     def point(ff: bool) -> tuple[float, float]:
         m = run_experiment(
-            Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.3, target=0.15,
+            Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.2, target=0.09,
                        controller_params=(("runout_feedforward", ff),))
         )  # fmt: skip
         return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])

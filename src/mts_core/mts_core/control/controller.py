@@ -91,6 +91,7 @@ class Controller:
         self._driven_prev: tuple[float, float] | None = None
         self.driven_accel = 0.0
         self.driven_creep = 0.0  # the driven roller's creep behind the sheet (driven_creep_time)
+        self.driven_creep_seen = 0.0  # s of samples it was learned from
         self.invalid_inputs = 0
         self.backwards = 0
         self.no_fire_count = 0
@@ -144,7 +145,10 @@ class Controller:
         """m/s, the driven roller's error the law reads: target - v_driven, or with
         ``driven_creep_time`` against the creep it is learned to run behind the sheet by
         (1 - v_driven / v_sheet, low-passed while the sheet is measured), so its steady lag is
-        not read as the sheet running slow (0 without rollers)."""
+        not read as the sheet running slow (0 without rollers). Until ``driven_creep_time``
+        of samples has been seen the low-pass is their running mean (its time constant the
+        time seen): started from 0, it read a first sheet's 10 % creep at 0.2 N as the sheet
+        running slow for a second."""
         if rollers is None:
             return 0.0
         tau = self.config.driven_creep_time
@@ -153,7 +157,8 @@ class Controller:
         if v_sheet > 0.5 * target and rollers.driven > 0.0:  # not a sheet stuck or stopping
             c = 1.0 - rollers.driven / v_sheet
             if abs(c) <= self.MAX_DRIVEN_CREEP:  # beyond: a stall or a slip, not the creep
-                self.driven_creep += dt / (tau + dt) * (c - self.driven_creep)
+                self.driven_creep += dt / (min(tau, self.driven_creep_seen) + dt) * (c - self.driven_creep)
+                self.driven_creep_seen += dt
         return target - rollers.driven / (1.0 - self.driven_creep)
 
     def _tracking_gap(self, t: float, rollers: RollersLike | None) -> float:

@@ -2,15 +2,21 @@
 (the sheet's coordinate on the driven roller).
 
     X(theta) = c_j + a (theta - theta_r) + p sin(theta) + q cos(theta) + u sin(phi) + w cos(phi)
+               + b omega^2 / 2
 
 ``a`` (m/rad) is the effective radius, R (1 - creep); (p, q) the first harmonic of what turns
 with the shaft (its eccentric radius, and the nip force the adjuster makes follow it); (u, w)
 with ``other``, the first harmonic in the angle ``phi`` of a second shaft turning with it (the
-nip force follows that shaft's run-out too, and the creep the force); ``c_j`` the offset of
+nip force follows that shaft's run-out too, and the creep the force); b with ``inertia``
+(m s^2), the creep of a shaft the sheet turns while it accelerates: the contact's force must
+also give the shaft's inertia J its angular acceleration alpha, so it creeps by
+J alpha / (R C) more (C the contact's creep coefficient) and the position gains
+R * J alpha / (R C) per radian, whose integral over the angle is (J / C) omega^2 / 2 (omega
+the shaft's rate: alpha dtheta = omega domega); ``c_j`` the offset of
 measurement channel j (a sensor, or a sheet). A linear Kalman filter in the angle
 domain: ``a`` and the offsets drift as random walks per radian turned (``scale_walk``,
 ``offset_walk``; every channel's offset alike), so the creep is followed as force and speed
-change; (p, q) and (u, w) do not drift (they are the rollers'). The reference angle ``theta_r`` moves to each measurement's, so the
+change; (p, q), (u, w) and b do not drift (they are the rollers'). The reference angle ``theta_r`` moves to each measurement's, so the
 offsets stay near the present position.
 """
 
@@ -22,8 +28,8 @@ import numpy as np
 
 
 class AngleFit:
-    """``channels`` offsets, then the scale, the two harmonic coefficients and (``other``) the
-    second shaft's two."""
+    """``channels`` offsets, then the scale, the two harmonic coefficients, (``other``) the
+    second shaft's two and (``inertia``) the inertia's coefficient."""
 
     def __init__(
         self,
@@ -37,10 +43,13 @@ class AngleFit:
         harmonic: bool = True,
         other: bool = False,
         other_prior: float = 0.0,
+        inertia: bool = False,
+        inertia_prior: float = 0.0,
     ) -> None:
         self.n = channels
         self.A, self.P_, self.Q_ = channels, channels + 1, channels + 2  # state indices
         self.U_, self.W_ = channels + 3, channels + 4  # the second shaft's (other)
+        self.I_ = channels + (5 if other else 3)  # the inertia's (inertia)
         self.radius = radius
         self.noise = noise
         self.scale_walk = scale_walk
@@ -48,9 +57,12 @@ class AngleFit:
         self.harmonic = harmonic
         self.other = other
         self._other_prior = other_prior
+        self.inertia = inertia
         prior = [1.0] * channels + [(scale_prior * radius) ** 2, harmonic_prior**2, harmonic_prior**2]
         if other:
             prior += [other_prior**2, other_prior**2]
+        if inertia:
+            prior += [inertia_prior**2]
         self.x = np.zeros(len(prior))
         self.x[self.A] = radius
         self.P = np.diag(prior)
@@ -113,30 +125,36 @@ class AngleFit:
         Q[:n, :n] = qa * s**3 / 3.0 + self.offset_walk**2 * s
         return Q
 
-    def _h(self, theta: float, channel: int, phi: float) -> np.ndarray:
+    def _h(self, theta: float, channel: int, phi: float, omega: float) -> np.ndarray:
         h = np.zeros(self.x.size)
         h[channel] = 1.0
         if self.harmonic:
             h[self.P_], h[self.Q_] = math.sin(theta), math.cos(theta)
         if self.other and math.isfinite(phi):  # (not known: the term left out)
             h[self.U_], h[self.W_] = math.sin(phi), math.cos(phi)
+        if self.inertia and math.isfinite(omega):  # (likewise)
+            h[self.I_] = 0.5 * omega * omega
         return h
 
-    def innovation(self, theta: float, channel: int, z: float, phi: float = math.nan) -> tuple[float, float]:
-        """(z - the fit's prediction at ``theta`` (and the second shaft's ``phi``), that
-        difference's variance), the fit unchanged (what :meth:`update` would see after its
-        rebase)."""
+    def innovation(
+        self, theta: float, channel: int, z: float, phi: float = math.nan, omega: float = math.nan
+    ) -> tuple[float, float]:
+        """(z - the fit's prediction at ``theta`` (the second shaft's ``phi``, the shaft's rate
+        ``omega``), that difference's variance), the fit unchanged (what :meth:`update` would
+        see after its rebase)."""
         dth = theta - self.theta_r
-        h = self._h(theta, channel, phi)
+        h = self._h(theta, channel, phi, omega)
         h[self.A] = dth  # the prediction from the present reference angle
         var = float(h @ self.P @ h) + float(self._walk(dth)[channel, channel]) + self.noise**2
         return z - float(h @ self.x), var
 
-    def update(self, theta: float, channel: int, z: float, phi: float = math.nan) -> None:
+    def update(
+        self, theta: float, channel: int, z: float, phi: float = math.nan, omega: float = math.nan
+    ) -> None:
         """One measurement: the position ``z`` (m) of ``channel`` at shaft angle ``theta`` (the
-        second shaft's at ``phi``)."""
+        second shaft's at ``phi``, the shaft turning at ``omega`` rad/s)."""
         self.rebase(theta)
-        h = self._h(theta, channel, phi)
+        h = self._h(theta, channel, phi, omega)
         P = self.P
         Ph = P @ h
         S = float(h @ Ph) + self.noise**2
@@ -163,6 +181,18 @@ class AngleFit:
             return 0.0, 0.0
         return float(self.x[self.U_]), float(self.x[self.W_])
 
+    @property
+    def inertia_coefficient(self) -> float:
+        """b, m s^2: J / C, the shaft's inertia over its contact's creep coefficient (0 when
+        not fitted)."""
+        return float(self.x[self.I_]) if self.inertia else 0.0
+
+    def inertia_velocity(self, omega: float, alpha: float) -> float:
+        """m/s, d/dt of b omega^2 / 2: b omega alpha (0 when not fitted or not known)."""
+        if not (self.inertia and math.isfinite(omega) and math.isfinite(alpha)):
+            return 0.0
+        return self.inertia_coefficient * omega * alpha
+
     def slope(self, theta: float) -> float:
         """m/rad, dX/dtheta at ``theta``: a + p cos(theta) - q sin(theta)."""
         p, q = self.harmonics()
@@ -175,8 +205,10 @@ class AngleFit:
         u, w = self.other_harmonics()
         return u * math.cos(phi) - w * math.sin(phi)
 
-    def position(self, theta: float, channel: int = 0, phi: float = math.nan) -> float:
-        """m, X(theta, phi) of ``channel`` (``phi`` nan: the second shaft's term left out)."""
+    def position(
+        self, theta: float, channel: int = 0, phi: float = math.nan, omega: float = math.nan
+    ) -> float:
+        """m, X(theta, phi, omega) of ``channel`` (``phi`` or ``omega`` nan: its term left out)."""
         p, q = self.harmonics()
         x = (
             float(self.x[channel])
@@ -187,6 +219,8 @@ class AngleFit:
         if self.other and math.isfinite(phi):
             u, w = self.other_harmonics()
             x += u * math.sin(phi) + w * math.cos(phi)
+        if self.inertia and math.isfinite(omega):
+            x += self.inertia_coefficient * 0.5 * omega * omega
         return x
 
     def scale_std(self) -> float:

@@ -276,7 +276,7 @@ FILTER_FIELDS = (
 )  # fmt: skip
 FUSED_FIELDS = (
     "slow_channel", "roller_radius", "scale_prior", "runout_prior", "edge_noise", "scale_walk", "offset_walk",
-    "learn_runout", "learn_driving_runout", "driving_runout_prior", "rate_angle", "accel_filter", "encoder_stale",
+    "learn_runout", "learn_driving_runout", "driving_runout_prior", "learn_inertia", "inertia_prior", "rate_angle", "accel_filter", "encoder_stale",
 )  # fmt: skip
 COUNTING_PARAMS = {"count_window": "window", "count_filter": "filter_time"}
 COUNTING_SETTINGS = (

@@ -14,12 +14,17 @@ a function of the driven shaft's angle theta (rad, from the encoder),
 
     X(theta) = c + a (theta - theta_r) + p sin(theta) + q cos(theta)      (+ d on sensor 1)
                + u sin(phi) + w cos(phi)                                (learn_driving_runout)
+               + b omega^2 / 2                                          (learn_inertia)
 
 ``a`` (m/rad) is the effective radius, R (1 - creep): the slip the fusion tracks; (p, q) the
 first harmonic of the run-out, learned once and kept from sheet to sheet (it is the roller's);
 ``c`` the sheet's offset at the reference angle, ``d`` sensor 1's offset (the skew); (u, w)
 the first harmonic in the driving shaft's angle phi (the adjuster makes the nip force follow
-both rollers' run-out, and the driven roller's creep the force: docs/estimator.md). Each
+both rollers' run-out, and the driven roller's creep the force: docs/estimator.md); b the
+driven roller's inertia over its creep coefficient, J / C (m s^2), with omega its rate: the
+sheet must also accelerate the roller (its shaft, three rollers and on the test-bed the
+encoder's rotor), so while it speeds up the roller creeps by J alpha / (R C) more, and the
+position gains (J / C) omega^2 / 2 (docs/estimator.md, "The driven roller's inertia"). Each
 accepted line edge is a measurement of X at the shaft angle of its instant (interpolated
 between the encoder samples around it). A linear Kalman filter in the angle domain fits them:
 ``a`` and ``c`` drift as random walks per radian turned (``scale_walk``, ``offset_walk``),
@@ -27,8 +32,10 @@ so the creep is followed as force and speed change; nothing else drifts. Then at
 
     position = X(theta(t), phi(t)),
     velocity = (a + p cos(theta) - q sin(theta)) omega(t) + (u cos(phi) - w sin(phi)) omega1(t)
+               + b omega alpha
 
-omega the least-squares slope of the encoder's angles over the last ``rate_angle`` turned. The estimate is a measurement from the sheet's
+omega the least-squares slope of the encoder's angles over the last ``rate_angle`` turned,
+alpha the change of the encoder's rates over the last ACCEL_WINDOW. The estimate is a measurement from the sheet's
 first accepted edge: the scale is known from the last sheet (or the prior on the first), so
 there is no window to fill (the counting method is blind for W after a sheet's first line).
 The sheet's presence, its line index, joins part-way and the drop counts are the line
@@ -78,6 +85,8 @@ MAX_RATE_WINDOW = 0.1  # s, the longest the shaft rate is fitted over (the encod
 # rad/s: a driving shaft's angle that moves faster than this from one sample to the next (0.5 m/s
 # on a 10 mm roller, 2.5 times the controller's max_speed), plus 0.1 rad, is not its angle
 MAX_SHAFT_RATE = 50.0
+ACCEL_WINDOW = 0.02  # s: the driven shaft's angular acceleration is its rate's change over this (10, 20,
+# 40 ms measured over the grid: fuzzy4 24, 24, 23 of 30 points, pi 17, 18, 21, fuzzy2 17 each)
 
 
 @dataclass(frozen=True)
@@ -125,6 +134,19 @@ class FusedConfig:
         0.0,
         1e-3,
     )
+    learn_inertia: bool = setting(
+        True,
+        "fused: learn the driven roller's inertia over its creep coefficient (J / C): while the sheet "
+        "speeds the roller up it creeps by J alpha / (R C) more, and the sheet's position gains "
+        "(J / C) omega^2 / 2 over the fit's line",
+    )
+    inertia_prior: float = setting(
+        2e-5,
+        "fused: standard deviation of J / C before any edge (the test-bed's at 0.2 N: 1.7e-5)",
+        "m s^2",
+        0.0,
+        1e-2,
+    )
     rate_angle: float = setting(
         0.12,
         "fused: the shaft rate is the least-squares slope of the angles over this much turn",
@@ -153,7 +175,7 @@ class FusedConfig:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and > 0")
-        for name in ("runout_prior", "driving_runout_prior", "scale_walk", "offset_walk"):
+        for name in ("runout_prior", "driving_runout_prior", "inertia_prior", "scale_walk", "offset_walk"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FusedConfig.{name} = {v} must be finite and >= 0")
@@ -173,7 +195,8 @@ class FusedEstimator:
         cfg = self.fused
         self.fit = AngleFit(cfg.roller_radius, cfg.scale_prior, cfg.runout_prior, cfg.edge_noise, cfg.scale_walk,
                             cfg.offset_walk, channels=2, harmonic=cfg.learn_runout,
-                            other=cfg.learn_driving_runout, other_prior=cfg.driving_runout_prior)  # fmt: skip
+                            other=cfg.learn_driving_runout, other_prior=cfg.driving_runout_prior,
+                            inertia=cfg.learn_inertia, inertia_prior=cfg.inertia_prior)  # fmt: skip
         # (t, theta, omega, phi): the driven shaft's angle and rate, the driving shaft's angle
         # (nan: not known)
         self._enc: deque[tuple[float, float, float, float]] = deque(maxlen=256)
@@ -286,19 +309,19 @@ class FusedEstimator:
         self._outliers = [0, 0]
         self._v_prev, self._acc = None, 0.0  # the last sheet's speed is not this one's
 
-    def _angle_at(self, t: float) -> tuple[float, float] | None:
-        """The shafts' angles (driven, driving) at ``t`` between two encoder samples (None: no
-        sample after it yet, or ``t`` older than those kept)."""
+    def _angle_at(self, t: float) -> tuple[float, float, float] | None:
+        """The shafts' angles (driven, driving) and the driven shaft's rate at ``t`` between two
+        encoder samples (None: no sample after it yet, or ``t`` older than those kept)."""
         enc = self._enc
         if len(enc) < 2 or t > enc[-1][0] + TIME_EPS:
             return None
         for i in range(len(enc) - 1, 0, -1):  # the edge is one of the newest
-            t0, a0, _, b0 = enc[i - 1]
-            t1, a1, _, b1 = enc[i]
+            t0, a0, r0, b0 = enc[i - 1]
+            t1, a1, r1, b1 = enc[i]
             if t0 - TIME_EPS <= t <= t1 + TIME_EPS:
                 w = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
                 phi = b0 if w == 0.0 else b1 if w == 1.0 else b0 + (b1 - b0) * w  # (nan at one end)
-                return a0 + (a1 - a0) * w, phi
+                return a0 + (a1 - a0) * w, phi, r0 + (r1 - r0) * w
             if t0 < t:
                 break
         return None
@@ -352,15 +375,28 @@ class FusedEstimator:
             self._queue.popleft()
             angles = self._angle_at(t)
             if angles is not None:
-                self._fit_edge(angles[0], sensor, x, angles[1])
+                self._fit_edge(angles[0], sensor, x, angles[1], angles[2])
 
-    def _fit_edge(self, theta: float, sensor: int, x: float, phi: float = math.nan) -> None:
+    def _shaft_accel(self) -> float:
+        """rad/s^2, the driven shaft's angular acceleration: its rate's change from the oldest
+        sample of the last ACCEL_WINDOW to the newest (0 with one sample)."""
+        t_last, _, r_last, _ = self._enc[-1]
+        t0, r0 = t_last, r_last
+        for t, _, r, _ in reversed(self._enc):
+            if t < t_last - ACCEL_WINDOW - TIME_EPS:
+                break
+            t0, r0 = t, r
+        return (r_last - r0) / (t_last - t0) if t_last > t0 else 0.0
+
+    def _fit_edge(
+        self, theta: float, sensor: int, x: float, phi: float = math.nan, omega: float = math.nan
+    ) -> None:
         """One edge into the fit, unless it is OUTLIER_SIGMA from it (a flicker the count took
         as a line, a count that slipped); OUTLIER_RUN of those in a row on one sensor: its
         count slipped for good, and its offset is taken again from this edge on (the other
         sensor's, the scale and the run-out kept). ``phi``: the driving shaft's angle (nan: not
-        known, its harmonic left out of this edge)."""
-        y, var = self.fit.innovation(theta, sensor, x, phi)
+        known, its harmonic left out of this edge); ``omega``: the driven shaft's rate then."""
+        y, var = self.fit.innovation(theta, sensor, x, phi, omega)
         if self._edges > 0 and abs(y) > max(OUTLIER_SIGMA * math.sqrt(var), OUTLIER_MIN):
             self._counts["fit_outlier"] = self._counts.get("fit_outlier", 0) + 1
             self._outliers[sensor] += 1
@@ -369,7 +405,7 @@ class FusedEstimator:
             self._counts["fit_reanchored"] = self._counts.get("fit_reanchored", 0) + 1
             self.fit.new_offset(sensor)  # that sensor's count slipped; the other's is good
         self._outliers[sensor] = 0
-        self.fit.update(theta, sensor, x, phi)
+        self.fit.update(theta, sensor, x, phi, omega)
         self._edges += 1
         self.fitted += 1
 
@@ -377,7 +413,7 @@ class FusedEstimator:
     def _estimate(self, t: float, line: Estimate, extrapolated: bool) -> Estimate:
         if not line.sheet_present or not self._sheet or not self._enc or self._edges == 0:
             return line
-        te, theta, _, phi = self._enc[-1]
+        te, theta, rate, phi = self._enc[-1]
         if abs(t - te) > self.fused.encoder_stale:
             return line  # the encoder is silent (or from another time): the line channel's own estimate
         omega, omega1 = self._shaft_rate()
@@ -386,7 +422,9 @@ class FusedEstimator:
         if math.isfinite(omega1):  # (its rate not known: phi held, its velocity term left out)
             phi += omega1 * (t - te)
             v += self.fit.other_slope(phi) * omega1  # (0 when not fitted)
-        position = self.fit.position(theta, 0, phi)
+        if self.fit.inertia:
+            v += self.fit.inertia_velocity(omega, self._shaft_accel())
+        position = self.fit.position(theta, 0, phi, rate)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]
             g = T / (self.fused.accel_filter + T)
