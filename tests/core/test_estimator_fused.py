@@ -269,6 +269,92 @@ def test_the_fit_learns_the_driving_shafts_harmonic_beside_its_own() -> None:
     )
 
 
+def test_the_fit_learns_the_driven_rollers_inertia_from_a_sheet_that_speeds_up() -> None:
+    """AngleFit with ``inertia``: a sheet whose roller speeds up from 20 to 150 mm/s and back
+    creeps by J alpha / (R C) more while it does, so the position carries (J / C) omega^2 / 2
+    over the line (b = J / C 1.7e-5 m s^2, the test-bed's at 0.2 N). The fit finds b and
+    follows the positions to the edges' noise; without the term its harmonics take the curve
+    up and leave tens of micrometres (the swing of a first sheet's start)."""
+    from mts_core.estimation.anglefit import AngleFit
+
+    rng = np.random.default_rng(5)
+    a, p, q, b = 0.0111, 30e-6, -20e-6, 1.7e-5
+    t = np.linspace(0.0, 4.0, 4000)
+    omega = 2.0 + 13.0 * np.sin(np.pi * t / 4.0) ** 2  # rad/s: 20 -> 150 -> 20 mm/s on 10 mm
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * (omega[1:] + omega[:-1]) * np.diff(t))])
+    x = 1e-3 + a * theta + p * np.sin(theta) + q * np.cos(theta) + b * 0.5 * omega**2
+    z = x + rng.normal(0.0, 2e-6, x.size)
+    with_term = AngleFit(R, 0.2, 100e-6, 2e-6, 0.0, 0.0, channels=1, inertia=True, inertia_prior=2e-5)
+    without = AngleFit(R, 0.2, 100e-6, 2e-6, 0.0, 0.0, channels=1)
+    res_with, res_without = [], []
+    for th, om, zi, xi in zip(theta, omega, z, x, strict=True):
+        with_term.update(float(th), 0, float(zi), omega=float(om))
+        without.update(float(th), 0, float(zi))
+        res_with.append(with_term.position(float(th), 0, omega=float(om)) - xi)
+        res_without.append(without.position(float(th)) - xi)
+    assert with_term.inertia_coefficient == pytest.approx(b, rel=0.02)
+    assert with_term.scale == pytest.approx(a, rel=1e-4)
+    late = slice(1000, None)
+    assert np.sqrt(np.mean(np.square(res_with[late]))) < 2e-6
+    assert np.sqrt(np.mean(np.square(res_without[late]))) > 20e-6
+    # its velocity, d/dt of b omega^2 / 2
+    assert with_term.inertia_velocity(10.0, 50.0) == pytest.approx(with_term.inertia_coefficient * 500.0)
+    assert without.inertia_coefficient == 0.0 and without.inertia_velocity(10.0, 50.0) == 0.0
+
+
+def test_the_fit_recovers_the_plants_inertia_over_its_creep_coefficient() -> None:
+    """Three sheets at 150 mm/s through the loop (fuzzy4, test-bed): the b the fit learns
+    from the edges is the plant's driven-side inertia (its rollers, the shaft and the
+    encoder's rotor) over the nip's creep coefficient at that force, which the estimator is
+    never told, within 35 % at 0.3 and 0.7 N (0.96-1.03 and 0.76-0.87 of it, seeds 0-1, when
+    this test was written). A model-consistency check with a physical reading, and where it
+    does not hold: at 0.2 N b reads 1.21-1.27 of J / C (the creep law's slope falls as the
+    creep nears its limit, so the local C is smaller); at 1.0 N 0.61-0.69, and at 120 mm/s
+    0.22-0.98 falling with the force (accelerations too small there to move b far from its
+    prior's 0)."""
+    from mts_core.plant import Plant, load_plant_config
+    from mts_core.simulation.closed_loop import run_closed_loop
+
+    cfg = load_plant_config(None, {"profile": "testbed"})
+    J = Plant(cfg).J2  # the driven shaft's: its rollers, the shaft and the encoder's rotor
+    for force in (0.3, 0.7):
+        run = run_closed_loop("fuzzy4", normal_force=force, target=0.15, seconds=16.0, profile="testbed",
+                              estimator="fused", scenario="sheet_train")  # fmt: skip
+        assert isinstance(run.estimator, FusedEstimator)
+        C = (
+            cfg.contact.creep_coefficient
+            * (force / cfg.contact.normal_force_ref) ** cfg.contact.creep_exponent
+        )
+        assert run.estimator.fit.inertia_coefficient == pytest.approx(J / C, rel=0.35), force
+
+
+def _inertia_point(controller: str, force: float, speed: float, inertia: bool) -> tuple[float, float]:
+    from mts_core.experiment import Experiment, run_experiment
+
+    m = run_experiment(
+        Experiment(controller=controller, profile="testbed", estimator="fused", normal_force=force, target=speed,
+                   estimator_params=(("learn_inertia", inertia),))
+    )  # fmt: skip
+    return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+
+
+@pytest.mark.parametrize(
+    ("controller", "force", "speed"), [("fuzzy4", 0.25, 0.135), ("fuzzy2", 0.5, 0.15), ("pi", 0.3, 0.12)]
+)
+def test_the_driven_rollers_inertia_wins_each_law_a_point_at_speed(
+    controller: str, force: float, speed: float
+) -> None:
+    """Seed 0, each law on the fused estimate with its defaults: with the inertia learned the
+    point meets the bars, without it the whole sheet misses (when this test was written,
+    steady / whole %: fuzzy4 0.20 / 0.31 against 0.12 / 0.60, fuzzy2 0.17 / 0.32 against
+    0.37 / 1.05, pi 0.22 / 0.30 against 0.14 / 0.58). The sheet's start is where it is won:
+    the harmonics no longer take up the roller's creep while it speeds up."""
+    on = _inertia_point(controller, force, speed, True)
+    off = _inertia_point(controller, force, speed, False)
+    assert on[0] <= 0.3 and on[1] <= 0.5, on
+    assert off[1] > 0.5, off
+
+
 def _point_02(estimator_params: tuple = (), controller_params: tuple = ()) -> tuple[float, float]:
     from mts_core.experiment import Experiment, run_experiment
 

@@ -19,6 +19,7 @@ from typing import Any
 
 from mts_core.control import Controller, RollerSample, SheetSample
 from mts_core.control.config import config_for
+from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable
 from mts_core.estimation.tablecheck import TRUE_TABLE, TableVerdict
 
@@ -44,6 +45,7 @@ class ClosedLoopRun:
     true_slip_all: list[float] = field(default_factory=list)  # m/s, true slip, every sample
     true_slip_pct_all: list[float] = field(default_factory=list)  # %, true slip, every sample
     line_table: TableVerdict = field(default_factory=TableVerdict)  # the table's check (tablecheck)
+    estimator: Any = None  # the estimator at the run's end: what it learned (fused: its fit)
 
 
 def run_closed_loop(
@@ -108,6 +110,8 @@ def run_closed_loop(
         # the plant's own line positions cannot fail the table's check: it runs on a table given
         check_table=table is not None,
     )
+    fused_cfg = getattr(stage.est, "fused", None)
+    driven_radius = float(fused_cfg.roller_radius) if fused_cfg is not None else FusedConfig().roller_radius
     logic = StepperLogic(geom)  # the driver's idle output (enabled, rate 0) for the first period
     logic.reset(0.0)
     rate = 0.0
@@ -139,7 +143,10 @@ def run_closed_loop(
             e0 is not None and e1 is not None
         ):  # the encoder reader's message reaches the estimator after the edges
             stage.on_rollers(e0.surface_speed)
-            stage.on_encoder(s.t, e1.position, e1.velocity, e0.position)
+            # the rate as the node takes it: RollerSpeeds' driven surface speed over the
+            # estimator's roller_radius (the fused fit's inertia term reads it: the last bit
+            # of (R omega) / R made the graph's run differ)
+            stage.on_encoder(s.t, e1.position, e1.surface_speed / driven_radius, e0.position)
         sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
         rollers = (
             None
@@ -176,4 +183,5 @@ def run_closed_loop(
         run.estimated_speed.append(st.velocity)
         run.command.append(cmd)
     run.line_table = stage.table_check.result() if stage.table_check else TableVerdict(TRUE_TABLE)
+    run.estimator = stage.est
     return run
