@@ -346,8 +346,8 @@ def test_the_driven_rollers_inertia_wins_each_law_a_point_at_speed(
 ) -> None:
     """Seed 0, each law on the fused estimate with its defaults: with the inertia learned the
     point meets the bars, without it the whole sheet misses (when this test was written,
-    steady / whole %: fuzzy4 0.20 / 0.31 against 0.12 / 0.60, fuzzy2 0.17 / 0.32 against
-    0.37 / 1.05, pi 0.22 / 0.30 against 0.14 / 0.58). The sheet's start is where it is won:
+    steady / whole %: fuzzy4 0.16 / 0.28 against 0.12 / 0.60, fuzzy2 0.17 / 0.31 against
+    0.37 / 1.05, pi 0.19 / 0.26 against 0.14 / 0.58). The sheet's start is where it is won:
     the harmonics no longer take up the roller's creep while it speeds up."""
     on = _inertia_point(controller, force, speed, True)
     off = _inertia_point(controller, force, speed, False)
