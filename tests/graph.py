@@ -84,15 +84,17 @@ def thread_policy(pid: int, tid: int) -> tuple[int, int]:
     return int(fields[38]), int(fields[37])
 
 
-def skip_without_sched_fifo() -> None:
-    """Skip the test where this process may not take SCHED_FIFO (no CAP_SYS_NICE or rtprio)."""
+def skip_without_sched_fifo(priority: int = 1) -> None:
+    """Skip the test where this process may not take SCHED_FIFO at ``priority`` (no
+    CAP_SYS_NICE, or an rtprio limit below it); this process's own policy is left as it was."""
     import pytest
 
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as e:
-        pytest.skip(f"SCHED_FIFO not permitted here: {e}")
+        pytest.skip(f"SCHED_FIFO {priority} not permitted here: {e}")
+    os.sched_setscheduler(0, policy, param)
 
 
 def start_node(

@@ -51,9 +51,11 @@ def _run(
     speck_sensor: int = 0,
     t0: float = 0.0,
     theta0: float = 0.0,
+    glitch: tuple[int, float] | None = None,
 ) -> tuple[FusedEstimator, np.ndarray, np.ndarray, np.ndarray]:
     """One sheet at ``speed`` through the stage, as the core loop wires it; returns the
-    estimator and, per sample, t, the estimated velocity and quality."""
+    estimator and, per sample, t, the estimated velocity and quality. ``glitch``: (sample,
+    rate rad/s) handed to the estimator in place of the encoder's rate at that sample."""
     table = _table()
     if est is None:
         est = make_estimator(EstimatorConfig(table=table), "fused", fused=fused or FusedConfig())
@@ -80,7 +82,8 @@ def _run(
             theta = theta0 + float(_roller_angle(np.array([speed * (t - t0)]), creep, ecc, phase)[0])
             s = enc.update(int(round(theta / (2 * math.pi) * COUNTS_PER_REV)) % 2**32, t)
             assert s is not None
-            stage.on_encoder(t, s.position, s.velocity)
+            rate = glitch[1] if glitch is not None and k == glitch[0] else s.velocity
+            stage.on_encoder(t, s.position, rate)
     return est, out_t, out_v, out_q
 
 
@@ -379,6 +382,22 @@ def test_at_0_2_n_the_driving_shafts_harmonic_and_the_faster_run_out_learning_wi
     assert no_harmonic[0] > 0.3, no_harmonic
     slow = _point_02(controller_params=(("runout_gain", 0.03),))
     assert slow[1] > 0.5, slow
+
+
+def test_a_rate_no_shaft_turns_at_is_left_out_of_the_inertia() -> None:
+    """One encoder sample whose rate is a counter's glitch (1e6 rad/s): in the inertia's term,
+    as its square, it would swamp the fit (measured without the guard: b's standard deviation
+    1e-17, the estimate 5000 m/s off). The edges around it are not fitted, and counted, and
+    the acceleration leaves it out: b, its uncertainty and the estimate stay about those of
+    the run without it. (Fitting those edges with the term left out, a regressor of 0, told b
+    from the offset on no evidence: its standard deviation fell from 4.2e-6 to 2e-7.)"""
+    clean, _, v_clean, _ = _run(speed=0.12, seconds=2.0)
+    hit, _, v_hit, _ = _run(speed=0.12, seconds=2.0, glitch=(600, 1e6))
+    f, g = hit.fit, clean.fit
+    assert hit.counts["fit_rate_glitch"] == 2 and "fit_rate_glitch" not in clean.counts
+    assert math.sqrt(f.P[f.I_, f.I_]) == pytest.approx(math.sqrt(g.P[g.I_, g.I_]), rel=0.05)
+    assert f.inertia_coefficient == pytest.approx(g.inertia_coefficient, abs=0.2 * math.sqrt(g.P[g.I_, g.I_]))
+    assert float(np.max(np.abs(v_hit - v_clean))) < 1e-3 * 0.12
 
 
 def test_a_missing_or_jumping_driving_angle_leaves_its_harmonic_out_and_is_counted() -> None:

@@ -323,16 +323,16 @@ def _spin(node: Any, ctx: Any) -> None:
     ex.spin_once(timeout_sec=0.02)
 
 
-@pytest.mark.realtime  # loss bounded by a flush interval of wall time
-def test_the_recorders_reading_and_writing_threads_run_at_its_real_time_priority(tmp_path: Path) -> None:
+def test_the_recorders_reading_thread_runs_at_its_real_time_priority(tmp_path: Path) -> None:
     """graph.yaml runs the recorder at SCHED_FIFO 20 in real time, so that ordinary processes
-    cannot starve it into a full history. Its samples are taken by a poll thread and written
-    by a writer thread, both started before the executor's thread went real-time: they kept
-    the normal scheduler, and the priority held only the thread that takes nothing. All
-    three run at 20 (DDS's own threads stay normal: framework.apply_realtime_scheduling)."""
+    cannot starve it into a full history. Its samples are taken by a poll thread, started
+    before the executor's thread went real-time: it kept the normal scheduler, and the
+    priority held only the thread that takes nothing. It runs at 20 now. The writer thread
+    stays normal, as DDS's own threads do: at 20, compressing a backlog without a pause, it
+    could starve the DDS threads that receive the samples it is there to keep."""
     from std_msgs.msg import String
 
-    skip_without_sched_fifo()
+    skip_without_sched_fifo(20)
     rec = start_node("bag_recorder", {"output": str(tmp_path / "bag"), "topics": ["/rig/prio"]},
                      log=tmp_path / "rec.log", env={"MTS_SCHED_FIFO": "20"})  # fmt: skip
     pub = _Pub()
@@ -351,12 +351,13 @@ def test_the_recorders_reading_and_writing_threads_run_at_its_real_time_priority
         wait_for(lambda: thread_policy(rec.pid, rec.pid) == (os.SCHED_FIFO, 20), 10.0,
                  what="the executor's thread at SCHED_FIFO 20")  # fmt: skip
         wait_for(lambda: len(threads()) == 2, 10.0, what="the poll and writer threads named")
-        assert threads() == {"bag_writer": (os.SCHED_FIFO, 20), "readers-poll": (os.SCHED_FIFO, 20)}
+        assert threads() == {"bag_writer": (os.SCHED_OTHER, 0), "readers-poll": (os.SCHED_FIFO, 20)}
     finally:
         stop(rec)
         pub.close()
 
 
+@pytest.mark.realtime  # loss bounded by a flush interval of wall time
 def test_recorder_killed_with_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     from mts_core.bag.reader import decode_messages
     from std_msgs.msg import String

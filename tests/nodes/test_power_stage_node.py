@@ -222,7 +222,7 @@ def test_the_thread_that_cuts_runs_at_the_supervisors_real_time_priority(tmp_pat
     busiest. It must run at 46 too."""
     import os
 
-    skip_without_sched_fifo()
+    skip_without_sched_fifo(46)
     log = tmp_path / "power_stage.log"
     supervisor = start_node("power_stage", _pwm_params(tmp_path), log=log, env={"MTS_SCHED_FIFO": "46"})
     try:

@@ -52,7 +52,6 @@ from mts_nodes.framework import (
     Parameters,
     PolledReaders,
     adapted_qos,
-    apply_realtime_scheduling,
     exit_process,
     interface_class,
     name_os_thread,
@@ -268,8 +267,10 @@ class BagRecorder(Node):
 
     # -- writer thread ----------------------------------------------------------------------------
     def _write_loop(self) -> None:
+        # named for ps -L; it keeps the normal scheduler: at the recorder's priority,
+        # compressing a backlog without a pause, it could starve the DDS threads (normal) that
+        # receive the samples the poll thread takes (which does run at it)
         name_os_thread("bag_writer")
-        apply_realtime_scheduling()  # the readers' priority (a starved writer's queue only grows)
         topics: dict[str, tuple[Any, ...]] = {}
         while self._running or self._queue:
             self._wake.wait(timeout=0.05)

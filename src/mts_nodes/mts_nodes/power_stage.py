@@ -123,7 +123,9 @@ class PowerStage(Node):
         self.diag.set(OK, self.logic.reason)
         self._report()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, name="power_stage_watch", daemon=True)
+        # (the key exists before the thread writes it: the executor's thread iterates kv)
+        self.diag.kv["watch_thread"] = "starting"
+        self._thread = threading.Thread(target=self._watch, name="stage_watch", daemon=True)
         self._thread.start()
 
     # -- the watch ---------------------------------------------------------------------
@@ -170,8 +172,8 @@ class PowerStage(Node):
         # the policy it started with: left so, it ran under the normal scheduler, where the
         # loop's SCHED_FIFO threads on a busy rig could starve it for up to 0.95 s a second
         # (the kernel's real-time throttling) while the driver it watches had gone silent
-        name_os_thread("power_stage_watch")
-        sched = apply_realtime_scheduling() or "normal scheduler"
+        name_os_thread("stage_watch")
+        sched = apply_realtime_scheduling(lock_memory=False) or "normal scheduler"
         self.diag.kv["watch_thread"] = f"tid {threading.get_native_id()}, {sched}"
         self.get_logger().info(f"watch thread: {self.diag.kv['watch_thread']}")
         period = self.params["check_period"]

@@ -190,7 +190,9 @@ class _EstopPath:
         self.thread.start()
 
     def _spin(self) -> None:
-        apply_realtime_scheduling()  # this thread, like the executor's, under SCHED_FIFO if asked
+        apply_realtime_scheduling(
+            lock_memory=False
+        )  # this thread, like the executor's, under SCHED_FIFO if asked
         while not self._stop.is_set() and self.node.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)

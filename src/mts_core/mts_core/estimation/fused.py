@@ -89,6 +89,13 @@ ACCEL_WINDOW = 0.02  # s: the driven shaft's angular acceleration is its rate's 
 # 40 ms measured over the grid: fuzzy4 24, 24, 23 of 30 points, pi 17, 18, 21, fuzzy2 17 each)
 
 
+def _shaft_rate_ok(rate: float) -> bool:
+    """A rate some shaft can turn at (MAX_SHAFT_RATE): one beyond is a counter's glitch, and in
+    the inertia's term (as its square) it would swamp the fit for good. An edge whose rate is
+    not is not fitted (``fit_rate_glitch`` in the counts)."""
+    return abs(rate) <= MAX_SHAFT_RATE
+
+
 @dataclass(frozen=True)
 class FusedConfig:
     """Settings of the fused estimator. Lengths m, angles rad, times s."""
@@ -374,19 +381,29 @@ class FusedEstimator:
                 return  # its angle is not known yet
             self._queue.popleft()
             angles = self._angle_at(t)
-            if angles is not None:
-                self._fit_edge(angles[0], sensor, x, angles[1], angles[2])
+            if angles is None:
+                continue
+            if self.fit.inertia and not _shaft_rate_ok(angles[2]):
+                # not fitted: the term cannot be left out of one edge (a regressor of 0 where
+                # the others read omega^2 / 2 would tell b from the offset on no evidence)
+                self._counts["fit_rate_glitch"] = self._counts.get("fit_rate_glitch", 0) + 1
+                continue
+            self._fit_edge(angles[0], sensor, x, angles[1], angles[2])
 
     def _shaft_accel(self) -> float:
         """rad/s^2, the driven shaft's angular acceleration: its rate's change from the oldest
-        sample of the last ACCEL_WINDOW to the newest (0 with one sample)."""
+        sample of the last ACCEL_WINDOW to the newest; 0 when those span less than half the
+        window (the start of the encoder's samples, after a gap: two samples close together
+        would divide their rates' quantisation by a small time) or a rate is no shaft's."""
         t_last, _, r_last, _ = self._enc[-1]
         t0, r0 = t_last, r_last
         for t, _, r, _ in reversed(self._enc):
             if t < t_last - ACCEL_WINDOW - TIME_EPS:
                 break
             t0, r0 = t, r
-        return (r_last - r0) / (t_last - t0) if t_last > t0 else 0.0
+        if t_last - t0 < 0.5 * ACCEL_WINDOW or not (_shaft_rate_ok(r0) and _shaft_rate_ok(r_last)):
+            return 0.0
+        return (r_last - r0) / (t_last - t0)
 
     def _fit_edge(
         self, theta: float, sensor: int, x: float, phi: float = math.nan, omega: float = math.nan
@@ -422,8 +439,9 @@ class FusedEstimator:
         if math.isfinite(omega1):  # (its rate not known: phi held, its velocity term left out)
             phi += omega1 * (t - te)
             v += self.fit.other_slope(phi) * omega1  # (0 when not fitted)
-        if self.fit.inertia:
-            v += self.fit.inertia_velocity(omega, self._shaft_accel())
+        alpha = self._shaft_accel() if self.fit.inertia else 0.0
+        v += self.fit.inertia_velocity(omega, alpha)  # (0 when not fitted)
+        rate = rate + alpha * (t - te) if _shaft_rate_ok(rate) else math.nan  # (as theta is extrapolated)
         position = self.fit.position(theta, 0, phi, rate)
         if self._v_prev is not None and t > self._v_prev[0]:
             T = t - self._v_prev[0]

@@ -127,7 +127,7 @@ class PolledReaders:
         # real-time, it would keep the normal scheduler, which is what the recorder's priority
         # is there to escape (ordinary processes starving it into a full history)
         name_os_thread(threading.current_thread().name)
-        apply_realtime_scheduling()
+        apply_realtime_scheduling(lock_memory=False)
         while not self._stop.is_set() and self.node.context.ok():
             t0 = time.monotonic()
             n = 0

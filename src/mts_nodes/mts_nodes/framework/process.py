@@ -133,10 +133,12 @@ SCHED_ENV = "MTS_SCHED_FIFO"  # real-time priority (1-99) the launcher asks a pr
 _REFUSED = False  # the warning below was printed
 
 
-def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
+def apply_realtime_scheduling(environ: Mapping[str, str] | None = None, lock_memory: bool = True) -> str:
     """Put the thread that runs the nodes' callbacks under SCHED_FIFO at the priority
     ``MTS_SCHED_FIFO`` names. A thread a node starts itself before that (a watch or poll
-    loop) calls it too, first thing: a thread keeps the policy it started with.
+    loop) calls it too, first thing, with ``lock_memory`` false: a thread keeps the policy it
+    started with, and the memory is locked once, by run_nodes, after start-up (a watch thread
+    that locked it first would fault the whole process in before its first look).
 
     ``run_nodes`` calls it once start-up is over (imports, numba, the nodes built, rclpy's
     and DDS's threads started) and just before the executor spins. Linux schedules each
@@ -179,6 +181,8 @@ def apply_realtime_scheduling(environ: Mapping[str, str] | None = None) -> str:
             flush=True,
         )
         return "normal scheduler"
+    if not lock_memory:
+        return f"SCHED_FIFO {priority}"
     # and no page fault in the loop: memory mapped now and later stays resident
     try:
         import ctypes
