@@ -270,7 +270,7 @@ class BagRecorder(Node):
         # named for ps -L; it keeps the normal scheduler: at the recorder's priority,
         # compressing a backlog without a pause, it could starve the DDS threads (normal) that
         # receive the samples the poll thread takes (which does run at it)
-        name_os_thread("bag_writer")
+        name_os_thread()
         topics: dict[str, tuple[Any, ...]] = {}
         while self._running or self._queue:
             self._wake.wait(timeout=0.05)

@@ -66,8 +66,7 @@ from mts_nodes.framework import (
     Param,
     ParameterError,
     Parameters,
-    apply_realtime_scheduling,
-    name_os_thread,
+    node_thread,
     run,
     stamp_to_sec,
 )
@@ -172,8 +171,7 @@ class PowerStage(Node):
         # the policy it started with: left so, it ran under the normal scheduler, where the
         # loop's SCHED_FIFO threads on a busy rig could starve it for up to 0.95 s a second
         # (the kernel's real-time throttling) while the driver it watches had gone silent
-        name_os_thread("stage_watch")
-        sched = apply_realtime_scheduling(lock_memory=False) or "normal scheduler"
+        sched = node_thread() or "normal scheduler"
         self.diag.kv["watch_thread"] = f"tid {threading.get_native_id()}, {sched}"
         self.get_logger().info(f"watch thread: {self.diag.kv['watch_thread']}")
         period = self.params["check_period"]

@@ -84,9 +84,9 @@ from mts_nodes.framework import (
     DeviceNode,
     InputGate,
     Param,
-    apply_realtime_scheduling,
     autostart_param,
     clock_seconds,
+    node_thread,
     run,
     stamp_to_ns,
     stamp_to_sec,
@@ -190,9 +190,7 @@ class _EstopPath:
         self.thread.start()
 
     def _spin(self) -> None:
-        apply_realtime_scheduling(
-            lock_memory=False
-        )  # this thread, like the executor's, under SCHED_FIFO if asked
+        node_thread()  # this thread, like the executor's, under SCHED_FIFO if asked
         while not self._stop.is_set() and self.node.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)

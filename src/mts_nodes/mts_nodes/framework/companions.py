@@ -10,7 +10,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from mts_nodes.framework.process import apply_realtime_scheduling, name_os_thread
+from mts_nodes.framework.process import node_thread
 
 # --- Companion nodes ------------------------------------------------------------------------
 READERS = "readers"  # suffix of a node's polled-readers companion (PolledReaders)
@@ -126,8 +126,7 @@ class PolledReaders:
         # one (the recorder's 20): started before run_nodes makes the executor's thread
         # real-time, it would keep the normal scheduler, which is what the recorder's priority
         # is there to escape (ordinary processes starving it into a full history)
-        name_os_thread(threading.current_thread().name)
-        apply_realtime_scheduling(lock_memory=False)
+        node_thread()
         while not self._stop.is_set() and self.node.context.ok():
             t0 = time.monotonic()
             n = 0

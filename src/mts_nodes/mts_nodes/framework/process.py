@@ -194,17 +194,29 @@ def apply_realtime_scheduling(environ: Mapping[str, str] | None = None, lock_mem
     return f"SCHED_FIFO {priority}" + (", memory locked" if locked else "")
 
 
-def name_os_thread(name: str) -> None:
-    """Give the calling thread ``name`` (its first 15 bytes) as the OS sees it (prctl
-    PR_SET_NAME: /proc/<pid>/task/<tid>/comm, ``top -H``, ``ps -L``), so that a node's own
-    threads can be told from DDS's. CPython names its threads for Python only."""
+def name_os_thread(name: str | None = None) -> None:
+    """Give the calling thread ``name`` (default: its Python name; the first 15 bytes) as the
+    OS sees it (prctl PR_SET_NAME: /proc/<pid>/task/<tid>/comm, ``top -H``, ``ps -L``), so
+    that a node's own threads can be told from DDS's. CPython names its threads for Python
+    only."""
+    import threading
+
     try:
         import ctypes
 
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+        libc.prctl(15, (name or threading.current_thread().name).encode()[:15], 0, 0, 0)  # PR_SET_NAME
     except (OSError, AttributeError):
         pass
+
+
+def node_thread() -> str:
+    """First thing in a thread a node starts itself before run_nodes makes the executor's
+    thread real-time (a watch or poll loop): the thread named to the OS after its Python name,
+    and under the process's SCHED_FIFO (a thread keeps the policy it started with; the memory
+    is locked once, by run_nodes). Returns what was done ("" without MTS_SCHED_FIFO)."""
+    name_os_thread()
+    return apply_realtime_scheduling(lock_memory=False)
 
 
 def wait_until_delivered(nodes: Sequence[Node], budget: float = 5.0) -> bool:
