@@ -114,8 +114,10 @@ def labelled(labels: dict[str, Any], metrics: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
-    """The graph-equivalent core run of ``exp``, every sample kept (ClosedLoopRun)."""
+def closed_loop_run(exp: Experiment, config_file: str | None = None, sheet_source: str = "estimate") -> Any:
+    """The graph-equivalent core run of ``exp``, every sample kept (ClosedLoopRun);
+    ``sheet_source`` ``truth``: the law reads the plant's true sheet state, an ablation with
+    no graph twin (run_closed_loop)."""
     from mts_core.estimation.lut import load_lut
     from mts_core.scenarios import scenario
     from mts_core.simulation.closed_loop import run_closed_loop
@@ -138,6 +140,7 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
         controller_overrides=dict(exp.controller_params),
         scenario=exp.scenario,
         estimator_params=dict(exp.estimator_params),
+        sheet_source=sheet_source,
     )
 
 

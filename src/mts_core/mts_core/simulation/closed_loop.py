@@ -23,6 +23,9 @@ from mts_core.estimation.fused import FusedConfig
 from mts_core.estimation.lut import LineTable
 from mts_core.estimation.tablecheck import TRUE_TABLE, TableVerdict
 
+# what the law can read as the sheet's state (run_closed_loop's sheet_source)
+SHEET_SOURCES = ("estimate", "truth")
+
 
 @dataclass
 class ClosedLoopRun:
@@ -63,6 +66,7 @@ def run_closed_loop(
     controller_overrides: dict[str, Any] | None = None,
     scenario: str = "constant",
     estimator_params: dict[str, Any] | None = None,
+    sheet_source: str = "estimate",
 ) -> ClosedLoopRun:
     """Run one sheet through the core-only loop, wired as the lockstep graph is: the same
     stage objects in the same order each sample (plant, encoders, the estimator's stage, the
@@ -81,7 +85,18 @@ def run_closed_loop(
     mts_core.control.config.estimator_defaults); ``scenario``: a name of
     :data:`mts_core.scenarios.SCENARIOS` (its plant parameters, feeds, force and target
     changes, downstream force), applied as the graph's nodes apply it.
+
+    ``sheet_source``: what the law reads as the sheet's speed and acceleration: ``estimate``
+    (the estimator's, as the graph runs) or ``truth``, an ablation the graph has no twin of
+    (a rig has no truth): the plant's true speed and acceleration, with the estimator's
+    presence and quality still gating the law, so the law acts on the same samples and the
+    run's windows are the same as with its estimate (``run.estimated_all`` stays the
+    estimate). What a point misses with the truth too is the control's, not the estimate's
+    (benchmarks/estimate_or_control.py).
     """
+    if sheet_source not in SHEET_SOURCES:
+        raise ValueError(f"sheet_source {sheet_source!r} must be one of {', '.join(SHEET_SOURCES)}")
+    oracle = sheet_source == "truth"
     from mts_core.control.stage import ControllerStage
     from mts_core.devices.encoder import EncoderChannel
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
@@ -147,7 +162,12 @@ def run_closed_loop(
             # estimator's roller_radius (the fused fit's inertia term reads it: the last bit
             # of (R omega) / R made the graph's run differ)
             stage.on_encoder(s.t, e1.position, e1.surface_speed / driven_radius, e0.position)
-        sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
+        if oracle:
+            sheet = SheetSample(
+                s.t, s.truth.sheet_velocity, s.truth.sheet_acceleration, st.sheet_present, st.quality
+            )
+        else:
+            sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
         rollers = (
             None
             if e0 is None or e1 is None
