@@ -54,52 +54,59 @@ DETENT_SUBSTEPS = 8  # substeps per detent period (a full step) when detent torq
 MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in steady running)
 
 # --- state slots (one float64 array; integers are exact below 2**53) ----------------------
-# rad, rad/s, rad, rad/s, m, m/s
+# The first N_READ slots are what the plant's step reads back after every sample (one
+# tolist of a view of them: the truth, the encoders' angles, the gate), the rest only the
+# kernel (the rates, the Newton's warm start, the line cursors).
+# rad, rad, m, m/s
 S_TH1: Final = 0
-S_OM1: Final = 1
-S_TH2: Final = 2
-S_OM2: Final = 3
-S_S: Final = 4
-S_V: Final = 5
-# field position (whole microsteps), fractional microsteps not issued
-S_MICRO: Final = 6
-S_ACC: Final = 7
-# N (nip, guide, roller-on-roller), N m
-S_F1: Final = 8
-S_F2: Final = 9
-S_F3: Final = 10
-S_F12: Final = 11
-S_TEM: Final = 12
-# rad load angle, electrical cycles slipped, full steps lost
-S_LOAD: Final = 13
-S_KWRAP: Final = 14
-S_LOST: Final = 15
-# 1: the nip's last solution (the next 6 slots) is valid
-S_PREV: Final = 16
-# slips, forces, slopes
-S_P1: Final = 17
-S_P2: Final = 18
-S_PF1: Final = 19
-S_PF2: Final = 20
-S_PE1: Final = 21
-S_PE2: Final = 22
+S_TH2: Final = 1
+S_S: Final = 2
+S_V: Final = 3
+# N (nip, guide), N m
+S_F1: Final = 4
+S_F2: Final = 5
+S_F3: Final = 6
+S_TEM: Final = 7
+# rad load angle, full steps lost
+S_LOAD: Final = 8
+S_LOST: Final = 9
 # N, the normal force the nip carries now (adjuster, run-out, sheet)
-S_NEFF: Final = 23
+S_NEFF: Final = 10
 # m/s, the rollers' surface speeds at their contact radii (the truth's)
-S_VR1: Final = 24
-S_VR2: Final = 25
-# m, m/s: the sheet's position and speed at the sample's start (the step's caller reads them
-# with the rest of the state, in one tolist)
-S_S0: Final = 26
-S_V0: Final = 27
-# the line sensors (line_edges): per sensor the number of its edges at or behind its spot
-# (the cursor), and the gate, the span of sheet coordinates at the spot (m) over which
-# neither sensor crosses an edge from its cursor (the step's caller tests a sample's end
-# against it in the same tolist, and calls line_edges only outside it)
-S_CUR0: Final = 28
-S_CUR1: Final = 29
-S_GLO: Final = 30
-S_GHI: Final = 31
+S_VR1: Final = 11
+S_VR2: Final = 12
+# m/s: the sheet's speed at the sample's start (the step's caller reads it with the rest)
+S_V0: Final = 13
+# the gate of the line sensors' search (line_edges): the span of sheet coordinates at the
+# spot (m) over which neither sensor crosses an edge from its cursor (the step's caller
+# tests a sample's end against it in the same tolist, and calls line_edges only outside it)
+S_GLO: Final = 14
+S_GHI: Final = 15
+N_READ: Final = 16
+# rad/s, rad/s
+S_OM1: Final = 16
+S_OM2: Final = 17
+# field position (whole microsteps), fractional microsteps not issued
+S_MICRO: Final = 18
+S_ACC: Final = 19
+# N, roller on roller
+S_F12: Final = 20
+# electrical cycles slipped
+S_KWRAP: Final = 21
+# 1: the nip's last solution (the next 6 slots) is valid
+S_PREV: Final = 22
+# slips, forces, slopes
+S_P1: Final = 23
+S_P2: Final = 24
+S_PF1: Final = 25
+S_PF2: Final = 26
+S_PE1: Final = 27
+S_PE2: Final = 28
+# m: the sheet's position at the sample's start
+S_S0: Final = 29
+# the line sensors: per sensor the number of its edges at or behind its spot (the cursor)
+S_CUR0: Final = 30
+S_CUR1: Final = 31
 N_STATE: Final = 32
 
 # --- constants ------------------------------------------------------------------------------
@@ -503,8 +510,33 @@ def advance(
     return n_hist
 
 
+def sample(
+    buf: Any, step_rate: float, enabled: bool, dt: float, load_torque: float, sheet_force: float,
+    present: bool, mu_n3: float,
+) -> int:  # fmt: skip
+    """:func:`advance` on the plant's one workspace array: the state (``N_STATE``), the
+    constants (``N_PARAMS``) and the history (the rest) as its consecutive slices. One array
+    to hand over, not three: compiled, each array argument costs a call about 0.1 us to
+    unbox, a tenth of the step."""
+    a = N_STATE + N_PARAMS
+    return advance(
+        buf[:N_STATE],
+        buf[N_STATE:a],
+        step_rate,
+        enabled,
+        dt,
+        load_torque,
+        sheet_force,
+        present,
+        mu_n3,
+        buf[a:],
+    )
+
+
 # (the line sensors' functions index their (4, n) array by row and column: a row taken as a
 # view of its own costs numba ~25 ns, a tenth of the search)
+
+
 def search_right(a: Any, row: int, x: float, n: int) -> int:
     """``bisect.bisect_right(a[row, :n], x)``, by its algorithm (the same index for any
     input)."""
@@ -934,7 +966,7 @@ def chain_step(
 _SUBSTEPS = (
     floor_height, chain_solve, chain_matrix, chain_dense_solve, chain_step, creep_coefficient,
     nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip,
-    solve_rollers, load_angle, advance, search_right, walk_right, set_gate, line_cursors, line_edges,
+    solve_rollers, load_angle, advance, sample, search_right, walk_right, set_gate, line_cursors, line_edges,
 )  # fmt: skip
 
 

@@ -211,9 +211,10 @@ class Plant:
     def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()
         self._kernel, self.backend = K.backend_of(backend)
-        self._st = K.new_state()
-        self._p = np.zeros(K.N_PARAMS)
-        self._hist = np.zeros(64)  # the sheet's position at each substep boundary of a sample
+        # one workspace array (kernel.sample): the integrator's state, the kernel's constants
+        # and the sheet's position at each substep boundary of a sample, as views of it
+        self._buf = np.zeros(K.N_STATE + K.N_PARAMS + 64)
+        self._views()
         self.seed = int(seed)
         cfg = self.config
         mo, ro, co, sh = cfg.motor, cfg.rollers, cfg.contact, cfg.sheet
@@ -273,10 +274,8 @@ class Plant:
         self._next_conv = 1.0 / cfg.load_cells.rate
         # the first call compiles the step (or loads it from numba's cache) now, at
         # construction, not at the first sample of a run: on a scratch copy of the state
-        self._kernel.advance(
-            self._st.copy(), self._p.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0, self._hist.copy()
-        )
-        self._advance = K.entry(self._kernel)
+        self._kernel.sample(self._buf.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0)
+        self._advance = K.entry(self._kernel, "sample")
         self._x_sensor = ls.x_sensor
         # the line sensors' search (kernel.line_edges): both sensors' edges as rows of one
         # array, the cursors and the gate in the state (no sheet yet: the gate is everything),
@@ -291,6 +290,25 @@ class Plant:
         )  # compiled now too, with the step's argument types
         self._line_edges = K.entry(self._kernel, "line_edges")
         self._jitter = ls.jitter
+
+    def _views(self) -> None:
+        """The state, the constants and the history as views of ``self._buf``, and what the
+        step reads back after each sample: the state's first N_READ slots (a tolist of 16
+        values, not 32)."""
+        a = K.N_STATE + K.N_PARAMS
+        self._st = self._buf[: K.N_STATE]
+        self._p = self._buf[K.N_STATE : a]
+        self._hist = self._buf[a:]
+        self._read = self._buf[: K.N_READ]
+
+    def _grow_history(self, n: int) -> None:
+        """Room for ``n`` substep positions (a racing rotor takes more substeps than the
+        buffer holds): a larger workspace, the state and constants carried over."""
+        a = K.N_STATE + K.N_PARAMS
+        buf = np.zeros(a + 2 * n)
+        buf[:a] = self._buf[:a]
+        self._buf = buf
+        self._views()
 
     def _set_constants(self) -> None:
         """The kernel's constants that do not follow the nip force (``self._p``)."""
@@ -412,7 +430,6 @@ class Plant:
             raise ValueError(f"sheet_force must be finite, got {sheet_force}")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
-        st = self._st
         chain = self.chain
         present = self.sheet_present
         # the guide's mu N3 over the period: the rigid sheet wholly on it; the flexible one
@@ -421,11 +438,13 @@ class Plant:
         t0 = self.t
         rate, on, h_dt = float(step_rate), bool(enabled), float(dt)
         tl, fs = float(load_torque), float(sheet_force)
-        n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
+        # typed: compiled, the values below are native ints and doubles, not boxed objects
+        # every operation on which is a generic call (0.3 us of a sample)
+        n_hist: int = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3)
         if n_hist < 0:  # more substeps than the buffer holds (a racing rotor): grow it, once
-            self._hist = np.zeros(2 * -n_hist)
-            n_hist = self._advance(st, self._p, rate, on, h_dt, tl, fs, present, mu_n3, self._hist)
-        x = st.tolist()
+            self._grow_history(-n_hist)
+            n_hist = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3)
+        x: list[float] = self._read.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
         v_start = x[K.S_V0]
         length = self._length
@@ -550,10 +569,10 @@ class Plant:
 
     def truth(self) -> PlantTruth:
         """The true state now."""
-        return self._truth(self._st.tolist(), self.sheet_present, self._length)
+        return self._truth(self._read.tolist(), self.sheet_present, self._length)
 
     def _truth(self, x: list[float], present: bool, length: float) -> PlantTruth:
-        """The truth from the state's values ``x`` (``self._st.tolist()``)."""
+        """The truth from the state's first values ``x`` (``self._read.tolist()``)."""
         s, v = (x[K.S_S], x[K.S_V]) if present else (0.0, 0.0)
         vr1 = x[K.S_VR1]
         slip = vr1 - v
