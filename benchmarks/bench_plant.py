@@ -47,13 +47,17 @@ def run_model(
     wall = 0.0
     cpu = 0.0
     samples = 0
+    length = cfg.sheet.length
     for _ in range(sheets):
         plant.feed_sheet()
         t_start = plant.t
         w0 = time.perf_counter()
         c0 = time.process_time()
-        while plant.sheet_present and plant.s < cfg.sheet.length:
-            plant.step(rate, True, period)
+        # the sheet's position from each sample's truth, as the core loop reads it (the
+        # plant's ``s`` property is a numpy read, 0.1 us: a twentieth of a sample)
+        s = plant.s
+        while s < length:
+            s = plant.step(rate, True, period).truth.sheet_position
             samples += 1
         wall += time.perf_counter() - w0
         cpu += time.process_time() - c0

@@ -132,8 +132,9 @@ def test_a_sample_crossing_more_edges_than_the_buffer_holds_loses_none() -> None
     runs = []
     for small in (False, True):
         plant = Plant(load_plant_config(None, {"profile": "testbed"}), seed=2)
-        if small:
-            plant._ebuf = np.zeros(K.E_SLOTS)  # room for one edge
+        if small:  # a workspace with room for one edge
+            plant._layout(plant._lines.shape[1], 1, plant._hist.shape[0])
+            assert plant._ebuf.shape[0] == K.E_SLOTS
         plant.feed_sheet()
         rows = []
         for i in range(2500):
@@ -145,6 +146,28 @@ def test_a_sample_crossing_more_edges_than_the_buffer_holds_loses_none() -> None
             assert plant._ebuf.shape[0] > K.E_SLOTS  # it grew
     assert runs[0] == runs[1]
     assert max(len(r[1]) for r in runs[0]) >= 2
+
+
+def test_a_sample_of_more_substeps_than_the_workspace_holds_grows_it_and_loses_nothing() -> None:
+    """A 0.3 s sample takes about 300 substeps, the workspace's history holds 64: it grows
+    (state, constants, line edges and edge buffer carried over) and the sample and the next
+    are those of a plant whose history never ran short."""
+    from mts_core.plant import Plant, load_plant_config
+
+    runs = []
+    for roomy in (False, True):
+        plant = Plant(load_plant_config(None, {"profile": "testbed"}), seed=2)
+        if roomy:
+            plant._layout(plant._lines.shape[1], plant._ebuf.shape[0] // K.E_SLOTS, 4096)
+        plant.feed_sheet()
+        rows = []
+        for dt in [0.002] * 300 + [0.3] + [0.002] * 50:
+            smp = plant.step(3000.0, True, dt)
+            rows.append((smp.t, smp.line_edges, smp.load_cells, smp.truth.sheet_position, smp.encoder_counts))
+        runs.append(rows)
+        assert plant._hist.shape[0] >= 300
+    assert runs[0] == runs[1]
+    assert len(runs[0][300][1]) > 50  # the long sample's edges
 
 
 @pytest.mark.parametrize("build", list(BUILDS))

@@ -82,32 +82,35 @@ S_V0: Final = 13
 # tests a sample's end against it in the same tolist, and calls line_edges only outside it)
 S_GLO: Final = 14
 S_GHI: Final = 15
-N_READ: Final = 16
+# the line edges the sample's search found (sample: line_edges' count, minus the count when
+# the edge buffer is too small)
+S_NEDGE: Final = 16
+N_READ: Final = 17
 # rad/s, rad/s
-S_OM1: Final = 16
-S_OM2: Final = 17
+S_OM1: Final = 17
+S_OM2: Final = 18
 # field position (whole microsteps), fractional microsteps not issued
-S_MICRO: Final = 18
-S_ACC: Final = 19
+S_MICRO: Final = 19
+S_ACC: Final = 20
 # N, roller on roller
-S_F12: Final = 20
+S_F12: Final = 21
 # electrical cycles slipped
-S_KWRAP: Final = 21
+S_KWRAP: Final = 22
 # 1: the nip's last solution (the next 6 slots) is valid
-S_PREV: Final = 22
+S_PREV: Final = 23
 # slips, forces, slopes
-S_P1: Final = 23
-S_P2: Final = 24
-S_PF1: Final = 25
-S_PF2: Final = 26
-S_PE1: Final = 27
-S_PE2: Final = 28
+S_P1: Final = 24
+S_P2: Final = 25
+S_PF1: Final = 26
+S_PF2: Final = 27
+S_PE1: Final = 28
+S_PE2: Final = 29
 # m: the sheet's position at the sample's start
-S_S0: Final = 29
+S_S0: Final = 30
 # the line sensors: per sensor the number of its edges at or behind its spot (the cursor)
-S_CUR0: Final = 30
-S_CUR1: Final = 31
-N_STATE: Final = 32
+S_CUR0: Final = 31
+S_CUR1: Final = 32
+N_STATE: Final = 33
 
 # --- constants ------------------------------------------------------------------------------
 # m, m, kg m^2, kg m^2, kg
@@ -165,7 +168,10 @@ P_RRRATIO: Final = 42
 P_CREF: Final = 43
 P_NREF: Final = 44
 P_CEXP: Final = 45
-N_PARAMS: Final = 46
+# the workspace's layout (sample): edges a line-sensor row holds, edges the edge buffer holds
+P_NLINE: Final = 46
+P_ECAP: Final = 47
+N_PARAMS: Final = 48
 
 # --- the line sensors' edges (line_edges' ``lines``, a (4, n) array: a row each) ------------
 # sensor 0's edge positions (m from the sheet's leading edge, ascending), 1.0 where the edge
@@ -510,27 +516,35 @@ def advance(
     return n_hist
 
 
+def workspace(buf: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """The plant's one workspace array as its parts, consecutive views of it: the state
+    (``N_STATE``), the constants (``N_PARAMS``), the line sensors' edges (a (4, P_NLINE)
+    array, line_edges' ``lines``), the edge buffer (``E_SLOTS`` x P_ECAP, line_edges' ``out``)
+    and the sheet's positions at the substep boundaries (the rest, advance's ``hist``)."""
+    a = N_STATE + N_PARAMS
+    p = buf[N_STATE:a]
+    nl = int(p[P_NLINE])
+    b = a + 4 * nl
+    c = b + E_SLOTS * int(p[P_ECAP])
+    return buf[:N_STATE], p, buf[a:b].reshape((4, nl)), buf[b:c], buf[c:]
+
+
 def sample(
     buf: Any, step_rate: float, enabled: bool, dt: float, load_torque: float, sheet_force: float,
-    present: bool, mu_n3: float,
+    present: bool, mu_n3: float, x0: float, t0: float,
 ) -> int:  # fmt: skip
-    """:func:`advance` on the plant's one workspace array: the state (``N_STATE``), the
-    constants (``N_PARAMS``) and the history (the rest) as its consecutive slices. One array
-    to hand over, not three: compiled, each array argument costs a call about 0.1 us to
-    unbox, a tenth of the step."""
-    a = N_STATE + N_PARAMS
-    return advance(
-        buf[:N_STATE],
-        buf[N_STATE:a],
-        step_rate,
-        enabled,
-        dt,
-        load_torque,
-        sheet_force,
-        present,
-        mu_n3,
-        buf[a:],
-    )
+    """One sample on the plant's workspace array (:func:`workspace`): :func:`advance`, then,
+    with a sheet present, :func:`line_edges` over the substeps' positions from ``t0`` (the
+    sample's start, s; ``x0`` the sensors' position, m), its count into ``S_NEDGE``. One
+    call and one array to hand over: compiled, each array argument costs a call about
+    0.1 us to unbox and a call 0.12 us, where a sample costs about 2 us. Returns advance's
+    count (negative: the history is too small, nothing was searched)."""
+    st, p, lines, out, hist = workspace(buf)
+    n_hist = advance(st, p, step_rate, enabled, dt, load_torque, sheet_force, present, mu_n3, hist)
+    st[S_NEDGE] = 0.0
+    if present and n_hist > 1:
+        st[S_NEDGE] = line_edges(st, lines, hist, n_hist, x0, t0, dt / (n_hist - 1), out)
+    return n_hist
 
 
 # (the line sensors' functions index their (4, n) array by row and column: a row taken as a
@@ -966,7 +980,7 @@ def chain_step(
 _SUBSTEPS = (
     floor_height, chain_solve, chain_matrix, chain_dense_solve, chain_step, creep_coefficient,
     nip_force, set_contact, substeps, bearing, coulomb_law, nip_law, field_torque, solve_nip,
-    solve_rollers, load_angle, advance, sample, search_right, walk_right, set_gate, line_cursors, line_edges,
+    solve_rollers, load_angle, advance, workspace, sample, search_right, walk_right, set_gate, line_cursors, line_edges,
 )  # fmt: skip
 
 

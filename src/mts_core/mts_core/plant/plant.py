@@ -213,7 +213,7 @@ class Plant:
         self._kernel, self.backend = K.backend_of(backend)
         # one workspace array (kernel.sample): the integrator's state, the kernel's constants
         # and the sheet's position at each substep boundary of a sample, as views of it
-        self._buf = np.zeros(K.N_STATE + K.N_PARAMS + 64)
+        self._buf = np.zeros(K.N_STATE + K.N_PARAMS + 64)  # no lines yet (self._layout)
         self._views()
         self.seed = int(seed)
         cfg = self.config
@@ -272,43 +272,48 @@ class Plant:
         self.sheet_present = False
         self.sheet_id = 0
         self._next_conv = 1.0 / cfg.load_cells.rate
-        # the first call compiles the step (or loads it from numba's cache) now, at
-        # construction, not at the first sample of a run: on a scratch copy of the state
-        self._kernel.sample(self._buf.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0)
-        self._advance = K.entry(self._kernel, "sample")
         self._x_sensor = ls.x_sensor
-        # the line sensors' search (kernel.line_edges): both sensors' edges as rows of one
-        # array, the cursors and the gate in the state (no sheet yet: the gate is everything),
-        # the edges found into a buffer read whole (tolist: 100 ns for 2 edges, 375 for 16),
-        # made for a sample's usual two (one a sensor) and grown when a sample crosses more
+        # the line sensors' search (kernel.line_edges, run by kernel.sample after the
+        # substeps): both sensors' edges as rows of one (4, n) part of the workspace, the
+        # cursors and the gate in the state (no sheet yet: the gate is everything), the edges
+        # found into the workspace's edge buffer, read whole (tolist: 100 ns for 2 edges, 375
+        # for 16), made for a sample's usual two (one a sensor) and grown when a sample
+        # crosses more
         s0, s1 = self._sensors
-        self._lines = np.array([s0.positions, s0.starts, s1.positions, s1.starts], dtype=np.float64)
+        self._layout(len(s0.positions), 2, 64, [s0.positions, s0.starts, s1.positions, s1.starts])
         self._st[K.S_GLO], self._st[K.S_GHI] = -math.inf, math.inf
-        self._ebuf = np.zeros(K.E_SLOTS * 2)
-        self._kernel.line_edges(
-            self._st.copy(), self._lines, self._hist.copy(), 2, 0.0, 0.0, 0.001, self._ebuf.copy()
-        )  # compiled now too, with the step's argument types
+        # the first call compiles the step (or loads it from numba's cache) now, at
+        # construction, not at the first sample of a run: on a scratch copy of the workspace
+        self._kernel.sample(self._buf.copy(), 0.0, True, 0.002, 0.0, 0.0, True, 0.0, 0.0, 0.0)
+        self._advance = K.entry(self._kernel, "sample")
+        st, _, lines_, out, hist = K.REFERENCE.workspace(self._buf.copy())
+        self._kernel.line_edges(st, lines_, hist, 2, 0.0, 0.0, 0.001, out)  # (a grown buffer's search)
         self._line_edges = K.entry(self._kernel, "line_edges")
         self._jitter = ls.jitter
 
     def _views(self) -> None:
-        """The state, the constants and the history as views of ``self._buf``, and what the
-        step reads back after each sample: the state's first N_READ slots (a tolist of 16
-        values, not 32)."""
-        a = K.N_STATE + K.N_PARAMS
-        self._st = self._buf[: K.N_STATE]
-        self._p = self._buf[K.N_STATE : a]
-        self._hist = self._buf[a:]
+        """The workspace's parts as views of ``self._buf`` (kernel.workspace), and what the
+        step reads back after each sample: the state's first N_READ slots (a tolist of 17
+        values, not 33)."""
+        self._st, self._p, self._lines, self._ebuf, self._hist = K.REFERENCE.workspace(self._buf)
         self._read = self._buf[: K.N_READ]
 
-    def _grow_history(self, n: int) -> None:
-        """Room for ``n`` substep positions (a racing rotor takes more substeps than the
-        buffer holds): a larger workspace, the state and constants carried over."""
+    def _layout(self, n_line: int, e_cap: int, n_hist: int, lines: Any = None) -> None:
+        """A new workspace for ``n_line`` edges a line-sensor row (``lines``, else the old
+        ones), ``e_cap`` edges found a sample and ``n_hist`` substep positions (a racing rotor
+        takes more substeps, or crosses more edges, than the old one holds): the state, the
+        constants, the edges and the history carried over."""
         a = K.N_STATE + K.N_PARAMS
-        buf = np.zeros(a + 2 * n)
+        old_lines, old_hist = self._lines, self._hist
+        buf = np.zeros(a + 4 * n_line + K.E_SLOTS * e_cap + n_hist)
         buf[:a] = self._buf[:a]
+        buf[K.N_STATE + K.P_NLINE] = n_line
+        buf[K.N_STATE + K.P_ECAP] = e_cap
         self._buf = buf
         self._views()
+        self._lines[:] = np.array(lines, dtype=np.float64) if lines is not None else old_lines
+        m = min(n_hist, int(old_hist.shape[0]))
+        self._hist[:m] = old_hist[:m]
 
     def _set_constants(self) -> None:
         """The kernel's constants that do not follow the nip force (``self._p``)."""
@@ -440,10 +445,11 @@ class Plant:
         tl, fs = float(load_torque), float(sheet_force)
         # typed: compiled, the values below are native ints and doubles, not boxed objects
         # every operation on which is a generic call (0.3 us of a sample)
-        n_hist: int = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3)
+        x0 = self._x_sensor
+        n_hist: int = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3, x0, t0)
         if n_hist < 0:  # more substeps than the buffer holds (a racing rotor): grow it, once
-            self._grow_history(-n_hist)
-            n_hist = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3)
+            self._layout(int(self._lines.shape[1]), int(self._ebuf.shape[0]) // K.E_SLOTS, 2 * -n_hist)
+            n_hist = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3, x0, t0)
         x: list[float] = self._read.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
         v_start = x[K.S_V0]
@@ -465,10 +471,10 @@ class Plant:
         t1 = t0 + dt
         self.t = t1
         cpr = self._counts_per_rad
-        # the line edges: none to look for when the sample ends with both spots inside the
-        # gate (line_edges' own first test) and no acquired edge waits to be reported (the
-        # DAQ's pending ones), as in most samples
-        search = not x[K.S_GLO] <= s - self._x_sensor < x[K.S_GHI]
+        # the line edges the kernel's search found (none when the sample ends with both spots
+        # inside the gate, as in most samples); nothing to do without them when no acquired
+        # edge waits to be reported (the DAQ's pending ones)
+        n_edge = int(x[K.S_NEDGE])
         if self._next_conv > t1 + 1e-12:
             cells, t_conv = None, None
         else:
@@ -479,8 +485,8 @@ class Plant:
             (math.floor(th1 * cpr) & U32, math.floor(th2 * cpr) & U32),  # devices.encoder_count
             cells,
             t_conv,
-            self._edges(t0, dt / (n_hist - 1), n_hist, search)
-            if present and (search or self._pending_edges)
+            self._edges(t0, dt / (n_hist - 1), n_hist, n_edge)
+            if present and (n_edge or self._pending_edges)
             else [],
             self._truth(x, present, length),
         )
@@ -504,20 +510,20 @@ class Plant:
             hx711_counts(half, lc.offset_right, lc.scale, lc.noise, self._rng),
         )
 
-    def _edges(self, t0: float, h: float, n_hist: int, search: bool) -> list[tuple[float, int, bool]]:
+    def _edges(self, t0: float, h: float, n_hist: int, n: int) -> list[tuple[float, int, bool]]:
         """The line edges the sensors saw while the sheet went through the positions of
-        ``self._hist[:n_hist]``, in substeps of ``h`` s from ``t0`` (``search``: the sample
-        left the gate; else only the acquisition's pending edges can be due). The search is
-        the kernel's (line_edges: cursors, gate and crossings without a Python object); here
-        the tuples of the edges it found, their jitter, drawn in its order (sensor 0's, then
-        1's, each as crossed: the noise stream as it always was), and the acquisition."""
+        ``self._hist[:n_hist]``, in substeps of ``h`` s from ``t0``: the ``n`` the kernel's
+        search found (kernel.sample's line_edges: cursors, gate and crossings without a Python
+        object; minus their count when the edge buffer was too small: grown here and searched
+        again) and the acquisition's pending edges. Here the tuples of the edges found, their
+        jitter, drawn in the search's order (sensor 0's, then 1's, each as crossed: the noise
+        stream as it always was), and the acquisition."""
         out: list[tuple[float, int, bool]] = []
         t_end = t0 + h * (n_hist - 1)
-        if search:
-            st, lines, hist, x0 = self._st, self._lines, self._hist, self._x_sensor
-            n: int = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
-            if n < 0:  # more edges than the buffer holds (a racing rotor): grow it, search again
-                self._ebuf = np.zeros(K.E_SLOTS * 2 * -n)
+        if n:
+            if n < 0:  # more edges than the buffer holds (a racing rotor): the search changed nothing
+                self._layout(int(self._lines.shape[1]), 2 * -n, int(self._hist.shape[0]))
+                st, lines, hist, x0 = self._st, self._lines, self._hist, self._x_sensor
                 n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
             if n:
                 e: list[float] = self._ebuf.tolist()
@@ -552,7 +558,8 @@ class Plant:
                 self._last_tick[i] = tick
                 ta = tick * T
             pending.append((ta, i, r))
-        pending.sort()
+        if len(pending) > 1:  # (one edge: sorted; the sort's call is a tenth of a microsecond)
+            pending.sort()
         # those acquired by the period's end: the sorted list's head. (ta, i, r) sorts before
         # (due, 2, True) exactly when ta <= due (sensors are 0 and 1), so none are due when the
         # first is not (nothing new and nothing due: most samples that get here), and all are
