@@ -10,7 +10,7 @@ it): true steady-window RMS / whole-sheet RMS in %, with the estimate and with t
 each with its distance to the bars (``x``: the larger of steady / its bar and whole / its
 bar; above 1 it misses), and the verdict:
 
-* ``meets``: the bars hold with the estimate;
+* ``meets``: the bars hold with the estimate and with the truth;
 * ``the estimate``: they miss with it and hold with the truth;
 * ``the control``: they miss with the truth too: no better estimate mends the point alone
   (the law, its feed-forwards and what they can learn in time decide it; how much nearer
@@ -25,7 +25,7 @@ Run:
         [--forces 0.2,0.3] [--speeds 0.09,0.12,0.15] [--seeds 0,1,2] [--steady-bar 0.3]
         [--whole-bar 0.5] [--jobs N]
 
-Exit status 0 (a table of findings, not a pass mark).
+Exit status 0 (a table of findings, not a pass mark); 2 for a bad option, naming it.
 """
 
 from __future__ import annotations
@@ -71,14 +71,13 @@ def verdict(est: float, tru: float) -> str:
 
 
 def floats(text: str, name: str) -> list[float]:
+    """``text``'s comma-separated numbers, at least one, each > 0 (ValueError naming --NAME)."""
     try:
         out = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise SystemExit(
-            f"estimate_or_control: --{name} {text!r} must be numbers separated by commas"
-        ) from None
+        raise ValueError(f"--{name} {text!r} must be numbers separated by commas") from None
     if not out or any(not (x > 0.0) for x in out):
-        raise SystemExit(f"estimate_or_control: --{name} {text!r}: each must be > 0")
+        raise ValueError(f"--{name} {text!r}: at least one, each > 0")
     return out
 
 
@@ -93,24 +92,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--whole-bar", type=float, default=0.5, help="%% (default 0.5)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ns = ap.parse_args(argv)
-    forces, speeds = floats(ns.forces, "forces"), floats(ns.speeds, "speeds")
+    try:
+        forces, speeds = floats(ns.forces, "forces"), floats(ns.speeds, "speeds")
+    except ValueError as e:
+        ap.error(str(e))  # exit status 2, as argparse's own
     try:
         seeds = [int(x) for x in ns.seeds.split(",") if x.strip()]
     except ValueError:
-        raise SystemExit(
-            f"estimate_or_control: --seeds {ns.seeds!r} must be integers separated by commas"
-        ) from None
+        ap.error(f"--seeds {ns.seeds!r} must be integers separated by commas")
+    if not seeds:
+        ap.error(f"--seeds {ns.seeds!r} names no seed")
     from mts_core.control.laws import CONTROLLERS
     from mts_core.estimation.counting import METHODS
 
     if ns.controller not in CONTROLLERS:
-        raise SystemExit(
-            f"estimate_or_control: --controller {ns.controller!r} must be one of {', '.join(CONTROLLERS)}"
-        )
+        ap.error(f"--controller {ns.controller!r} must be one of {', '.join(CONTROLLERS)}")
     if ns.estimator not in METHODS:
-        raise SystemExit(
-            f"estimate_or_control: --estimator {ns.estimator!r} must be one of {', '.join(METHODS)}"
-        )
+        ap.error(f"--estimator {ns.estimator!r} must be one of {', '.join(METHODS)}")
     jobs = [
         (ns.controller, ns.estimator, f, v, s, src)
         for f in forces

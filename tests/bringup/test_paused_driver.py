@@ -136,8 +136,12 @@ def test_a_driver_paused_with_the_sheet_in_the_nip_leaves_no_wound_up_command() 
         print(f"driver paused 1 s: command {ref:.5f} m/s before, at most {max(after):.5f} after ({jump * 100:+.1f} %); "
               f"sheet at most {max(m.sheet_velocity for m in resumed) * 1e3:.1f} mm/s after; "
               f"{len(paused)} samples in the last 0.5 s of the pause")  # fmt: skip
+        stamps = [t for t, _ in truth if t_stop < t < t_cont]
+        gap = max((b - a for a, b in zip(stamps, stamps[1:], strict=False)), default=t_cont - t_stop)
         assert len(paused) > 100, (
-            f"the plant sent {len(paused)} samples in the last 0.5 s of the pause (250 at 500 Hz)"
+            f"the plant sent {len(paused)} samples in the last 0.5 s of the pause (250 at 500 Hz); "
+            f"{len(stamps)} in the whole pause, the longest gap between their stamps {gap:.3f} s; "
+            f"the host stole {stolen:.2f} s of CPU time during the pause"
         )
         assert max(m.driving_roller_speed for m in paused) < 0.01, (
             f"the drive was not cut while paused: the driving roller at up to "

@@ -1,10 +1,12 @@
 """The plant's sample step as named sub-steps, compiled by numba, with the same source run by
 the interpreter as the reference.
 
-:class:`~mts_core.plant.plant.Plant` keeps its state in one float64 array (``S_*`` slots) and
-its constants in another (``P_*``); :func:`advance` integrates one sample period over its
-substeps and writes the sheet positions of every substep boundary into ``hist``, along which
-:func:`line_edges` finds the line sensors' edges (called only in a sample that leaves the gate,
+:class:`~mts_core.plant.plant.Plant` keeps one float64 workspace array (:func:`workspace`):
+its state (``S_*`` slots), its constants (``P_*``), the line sensors' edges, an edge buffer
+and the substep positions, as views of it. :func:`sample`, one call a sample, runs
+:func:`advance`, which integrates the sample period over its substeps and writes the sheet
+positions of every substep boundary into ``hist``, then :func:`line_edges`, which finds the
+line sensors' edges along them (nothing when the sample ends inside the gate,
 ``S_GLO``..``S_GHI``). The physics is the module docstring of
 :mod:`mts_core.plant.plant`; the sub-steps are:
 
@@ -55,8 +57,8 @@ MAX_NEWTON = 30  # Newton iterations for the nip forces per substep (1-2 in stea
 
 # --- state slots (one float64 array; integers are exact below 2**53) ----------------------
 # The first N_READ slots are what the plant's step reads back after every sample (one
-# tolist of a view of them: the truth, the encoders' angles, the gate), the rest only the
-# kernel (the rates, the Newton's warm start, the line cursors).
+# tolist of a view of them: the truth, the encoders' angles, the edges found), the rest only
+# the kernel (the rates, the Newton's warm start, the line sensors' cursors and gate).
 # rad, rad, m, m/s
 S_TH1: Final = 0
 S_TH2: Final = 1
@@ -77,39 +79,39 @@ S_VR1: Final = 11
 S_VR2: Final = 12
 # m/s: the sheet's speed at the sample's start (the step's caller reads it with the rest)
 S_V0: Final = 13
-# the gate of the line sensors' search (line_edges): the span of sheet coordinates at the
-# spot (m) over which neither sensor crosses an edge from its cursor (the step's caller
-# tests a sample's end against it in the same tolist, and calls line_edges only outside it)
-S_GLO: Final = 14
-S_GHI: Final = 15
 # the line edges the sample's search found (sample: line_edges' count, minus the count when
 # the edge buffer is too small)
-S_NEDGE: Final = 16
-N_READ: Final = 17
+S_NEDGE: Final = 14
+N_READ: Final = 15
 # rad/s, rad/s
-S_OM1: Final = 17
-S_OM2: Final = 18
+S_OM1: Final = 15
+S_OM2: Final = 16
 # field position (whole microsteps), fractional microsteps not issued
-S_MICRO: Final = 19
-S_ACC: Final = 20
+S_MICRO: Final = 17
+S_ACC: Final = 18
 # N, roller on roller
-S_F12: Final = 21
+S_F12: Final = 19
 # electrical cycles slipped
-S_KWRAP: Final = 22
+S_KWRAP: Final = 20
 # 1: the nip's last solution (the next 6 slots) is valid
-S_PREV: Final = 23
+S_PREV: Final = 21
 # slips, forces, slopes
-S_P1: Final = 24
-S_P2: Final = 25
-S_PF1: Final = 26
-S_PF2: Final = 27
-S_PE1: Final = 28
-S_PE2: Final = 29
+S_P1: Final = 22
+S_P2: Final = 23
+S_PF1: Final = 24
+S_PF2: Final = 25
+S_PE1: Final = 26
+S_PE2: Final = 27
 # m: the sheet's position at the sample's start
-S_S0: Final = 30
-# the line sensors: per sensor the number of its edges at or behind its spot (the cursor)
-S_CUR0: Final = 31
-S_CUR1: Final = 32
+S_S0: Final = 28
+# the line sensors: per sensor the number of its edges at or behind its spot (the cursor),
+# and the gate, the span of sheet coordinates at the spot (m) over which neither sensor
+# crosses an edge from its cursor (line_edges' first test: most samples end inside it and
+# look no further)
+S_CUR0: Final = 29
+S_CUR1: Final = 30
+S_GLO: Final = 31
+S_GHI: Final = 32
 N_STATE: Final = 33
 
 # --- constants ------------------------------------------------------------------------------
@@ -1022,8 +1024,8 @@ def compiled() -> types.SimpleNamespace:
     return _BUILT[0]
 
 
-def entry(build: types.SimpleNamespace, name: str = "advance") -> Any:
-    """The sample step's function ``name`` of ``build`` to call (``advance``, ``line_edges``):
+def entry(build: types.SimpleNamespace, name: str = "sample") -> Any:
+    """The sample step's function ``name`` of ``build`` to call (``sample``, ``line_edges``):
     for numba's, the compiled entry of the one signature the plant calls it with (its float64
     arrays, ints, floats and bools, made at the plant's construction), which skips the dispatcher's typing of ten arguments on every
     call (0.14 us of a 2-3 us sample); the dispatcher itself when there is no single compiled

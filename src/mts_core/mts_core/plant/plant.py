@@ -293,7 +293,7 @@ class Plant:
 
     def _views(self) -> None:
         """The workspace's parts as views of ``self._buf`` (kernel.workspace), and what the
-        step reads back after each sample: the state's first N_READ slots (a tolist of 17
+        step reads back after each sample: the state's first N_READ slots (a tolist of 15
         values, not 33)."""
         self._st, self._p, self._lines, self._ebuf, self._hist = K.REFERENCE.workspace(self._buf)
         self._read = self._buf[: K.N_READ]
