@@ -133,7 +133,7 @@ def test_a_sample_crossing_more_edges_than_the_buffer_holds_loses_none() -> None
     for small in (False, True):
         plant = Plant(load_plant_config(None, {"profile": "testbed"}), seed=2)
         if small:  # a workspace with room for one edge
-            plant._layout(plant._lines.shape[1], 1, plant._hist.shape[0])
+            plant._resize(edges=1)
             assert plant._ebuf.shape[0] == K.E_SLOTS
         plant.feed_sheet()
         rows = []
@@ -158,7 +158,7 @@ def test_a_sample_of_more_substeps_than_the_workspace_holds_grows_it_and_loses_n
     for roomy in (False, True):
         plant = Plant(load_plant_config(None, {"profile": "testbed"}), seed=2)
         if roomy:
-            plant._layout(plant._lines.shape[1], plant._ebuf.shape[0] // K.E_SLOTS, 4096)
+            plant._resize(substeps=4096)
         plant.feed_sheet()
         rows = []
         for dt in [0.002] * 300 + [0.3] + [0.002] * 50:

@@ -211,10 +211,6 @@ class Plant:
     def __init__(self, config: PlantConfig, seed: int = 0, backend: str | None = None) -> None:
         self.config = config.validate()
         self._kernel, self.backend = K.backend_of(backend)
-        # one workspace array (kernel.sample): the integrator's state, the kernel's constants
-        # and the sheet's position at each substep boundary of a sample, as views of it
-        self._buf = np.zeros(K.N_STATE + K.N_PARAMS + 64)  # no lines yet (self._layout)
-        self._views()
         self.seed = int(seed)
         cfg = self.config
         mo, ro, co, sh = cfg.motor, cfg.rollers, cfg.contact, cfg.sheet
@@ -225,6 +221,17 @@ class Plant:
             LineSensorModel(self.lines, ls.spot, ls.threshold, 0.0),
             LineSensorModel(self.lines, ls.spot, ls.threshold, ls.spacing * math.tan(ls.sheet_skew)),
         )
+        # one workspace array (kernel.sample, kernel.workspace): the integrator's state, the
+        # kernel's constants, both sensors' edges as rows of one (4, n) part, the edges a
+        # sample's search finds (read whole, tolist: 100 ns for 2 edges, 375 for 16; made for
+        # a sample's usual two, one a sensor) and the sheet's position at each substep boundary,
+        # as views of it; grown (_resize) for a sample that takes or crosses more
+        s0, s1 = self._sensors
+        n_line = len(s0.positions)
+        self._buf = np.zeros(K.N_STATE + K.N_PARAMS + 4 * n_line + K.E_SLOTS * 2 + 64)
+        self._buf[K.N_STATE + K.P_NLINE], self._buf[K.N_STATE + K.P_ECAP] = n_line, 2
+        self._views()
+        self._lines[:] = np.array([s0.positions, s0.starts, s1.positions, s1.starts], dtype=np.float64)
         # constants
         self.R1, self.R2 = ro.radius_driving, ro.radius_driven
         self.I_G1 = ro.n_pairs * ro.roller_mass * self.R1**2 / 2.0  # eq. (3)
@@ -274,13 +281,7 @@ class Plant:
         self._next_conv = 1.0 / cfg.load_cells.rate
         self._x_sensor = ls.x_sensor
         # the line sensors' search (kernel.line_edges, run by kernel.sample after the
-        # substeps): both sensors' edges as rows of one (4, n) part of the workspace, the
-        # cursors and the gate in the state (no sheet yet: the gate is everything), the edges
-        # found into the workspace's edge buffer, read whole (tolist: 100 ns for 2 edges, 375
-        # for 16), made for a sample's usual two (one a sensor) and grown when a sample
-        # crosses more
-        s0, s1 = self._sensors
-        self._layout(len(s0.positions), 2, 64, [s0.positions, s0.starts, s1.positions, s1.starts])
+        # substeps): the cursors and the gate in the state (no sheet yet: the gate is everything)
         self._st[K.S_GLO], self._st[K.S_GHI] = -math.inf, math.inf
         # the first call compiles the step (or loads it from numba's cache) now, at
         # construction, not at the first sample of a run: on a scratch copy of the workspace
@@ -298,20 +299,21 @@ class Plant:
         self._st, self._p, self._lines, self._ebuf, self._hist = K.REFERENCE.workspace(self._buf)
         self._read = self._buf[: K.N_READ]
 
-    def _layout(self, n_line: int, e_cap: int, n_hist: int, lines: Any = None) -> None:
-        """A new workspace for ``n_line`` edges a line-sensor row (``lines``, else the old
-        ones), ``e_cap`` edges found a sample and ``n_hist`` substep positions (a racing rotor
-        takes more substeps, or crosses more edges, than the old one holds): the state, the
-        constants, the edges and the history carried over."""
+    def _resize(self, edges: int | None = None, substeps: int | None = None) -> None:
+        """A new workspace with room for ``edges`` edges found a sample and ``substeps``
+        substep positions (None: as now; a racing rotor takes more substeps, or crosses more
+        edges, than the old one holds): the state, the constants, the lines and the history
+        carried over."""
         a = K.N_STATE + K.N_PARAMS
-        old_lines, old_hist = self._lines, self._hist
-        buf = np.zeros(a + 4 * n_line + K.E_SLOTS * e_cap + n_hist)
-        buf[:a] = self._buf[:a]
-        buf[K.N_STATE + K.P_NLINE] = n_line
-        buf[K.N_STATE + K.P_ECAP] = e_cap
-        self._buf = buf
+        old_buf, old_lines, old_hist = self._buf, self._lines, self._hist
+        n_line = int(old_lines.shape[1])
+        e_cap = int(self._ebuf.shape[0]) // K.E_SLOTS if edges is None else edges
+        n_hist = int(old_hist.shape[0]) if substeps is None else substeps
+        self._buf = np.zeros(a + 4 * n_line + K.E_SLOTS * e_cap + n_hist)
+        self._buf[:a] = old_buf[:a]
+        self._buf[K.N_STATE + K.P_ECAP] = e_cap
         self._views()
-        self._lines[:] = np.array(lines, dtype=np.float64) if lines is not None else old_lines
+        self._lines[:] = old_lines
         m = min(n_hist, int(old_hist.shape[0]))
         self._hist[:m] = old_hist[:m]
 
@@ -448,7 +450,7 @@ class Plant:
         x0 = self._x_sensor
         n_hist: int = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3, x0, t0)
         if n_hist < 0:  # more substeps than the buffer holds (a racing rotor): grow it, once
-            self._layout(int(self._lines.shape[1]), int(self._ebuf.shape[0]) // K.E_SLOTS, 2 * -n_hist)
+            self._resize(substeps=2 * -n_hist)
             n_hist = self._advance(self._buf, rate, on, h_dt, tl, fs, present, mu_n3, x0, t0)
         x: list[float] = self._read.tolist()
         th1, th2, s, v = x[K.S_TH1], x[K.S_TH2], x[K.S_S], x[K.S_V]
@@ -522,7 +524,7 @@ class Plant:
         t_end = t0 + h * (n_hist - 1)
         if n:
             if n < 0:  # more edges than the buffer holds (a racing rotor): the search changed nothing
-                self._layout(int(self._lines.shape[1]), 2 * -n, int(self._hist.shape[0]))
+                self._resize(edges=2 * -n)
                 st, lines, hist, x0 = self._st, self._lines, self._hist, self._x_sensor
                 n = self._line_edges(st, lines, hist, n_hist, x0, t0, h, self._ebuf)
             if n:
