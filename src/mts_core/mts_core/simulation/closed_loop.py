@@ -162,12 +162,10 @@ def run_closed_loop(
             # estimator's roller_radius (the fused fit's inertia term reads it: the last bit
             # of (R omega) / R made the graph's run differ)
             stage.on_encoder(s.t, e1.position, e1.surface_speed / driven_radius, e0.position)
-        if oracle:
-            sheet = SheetSample(
-                s.t, s.truth.sheet_velocity, s.truth.sheet_acceleration, st.sheet_present, st.quality
-            )
-        else:
-            sheet = SheetSample(s.t, st.velocity, st.acceleration, st.sheet_present, st.quality)
+        v_law, a_law = (
+            (s.truth.sheet_velocity, s.truth.sheet_acceleration) if oracle else (st.velocity, st.acceleration)
+        )
+        sheet = SheetSample(s.t, v_law, a_law, st.sheet_present, st.quality)
         rollers = (
             None
             if e0 is None or e1 is None
