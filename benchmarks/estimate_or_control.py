@@ -31,6 +31,7 @@ Exit status 0 (a table of findings, not a pass mark); 2 for a bad option, naming
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -38,104 +39,84 @@ from typing import Any
 SOURCES = ("estimate", "truth")
 
 
-def one(job: tuple[str, str, float, float, int, str]) -> tuple[float, float, int, str, float, float]:
-    """(force, speed, seed, source, true steady RMS %, true whole-sheet RMS %) of one run."""
-    from mts_core.experiment import Experiment, closed_loop_run, metrics_of
+def one(job: tuple[str, str, float, float, int, str]) -> dict[str, Any]:
+    """One run's envelope row (its labels and metrics, mts_core.experiment.labelled), with
+    ``sheet_source`` among its labels."""
+    from mts_core.experiment import Experiment, closed_loop_run, labelled, metrics_of
 
     controller, estimator, force, speed, seed, source = job
     exp = Experiment(controller=controller, profile="testbed", estimator=estimator,
                      normal_force=force, target=speed, seed=seed)  # fmt: skip
-    m = metrics_of(closed_loop_run(exp, sheet_source=source), exp.steady_fraction)
-    nan = float("nan")
-    return (
-        force,
-        speed,
-        seed,
-        source,
-        float(m.get("true_steady_rms_pct", nan)),
-        float(m.get("true_whole_rms_pct", nan)),
-    )
+    labels = {"controller": controller, "estimator": estimator, "normal_force_n": force,
+              "target_speed_mps": speed, "seed": seed, "sheet_source": source}  # fmt: skip
+    return labelled(labels, metrics_of(closed_loop_run(exp, sheet_source=source), exp.steady_fraction))
 
 
-def over(steady: float, whole: float, steady_bar: float, whole_bar: float) -> float:
-    """How far past the bars a run is (> 1: it misses); NaN counts as missing by far."""
-    r = max(steady / steady_bar, whole / whole_bar)
-    return r if r == r else float("inf")
-
-
-def verdict(est: float, tru: float) -> str:
-    """The point's verdict from the worst runs' ``over`` with the estimate and the truth."""
-    if est <= 1.0:
-        return "meets" if tru <= 1.0 else "the estimate helps"
-    return "the estimate" if tru <= 1.0 else "the control"
-
-
-def floats(text: str, name: str) -> list[float]:
-    """``text``'s comma-separated numbers, at least one, each > 0 (ValueError naming --NAME)."""
-    try:
-        out = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ValueError(f"--{name} {text!r} must be numbers separated by commas") from None
-    if not out or any(not (x > 0.0) for x in out):
-        raise ValueError(f"--{name} {text!r}: at least one, each > 0")
-    return out
+def verdict(est: bool, tru: bool) -> str:
+    """The point's verdict from whether it meets the bars with the estimate and the truth."""
+    if est:
+        return "meets" if tru else "the estimate helps"
+    return "the estimate" if tru else "the control"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--controller", default="fuzzy4")
-    ap.add_argument("--estimator", default="fused")
-    ap.add_argument("--forces", default="0.2,0.3", help="N (default 0.2,0.3)")
-    ap.add_argument("--speeds", default="0.09,0.12,0.15", help="m/s (default 0.09,0.12,0.15)")
-    ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--steady-bar", type=float, default=0.3, help="%% (default 0.3)")
-    ap.add_argument("--whole-bar", type=float, default=0.5, help="%% (default 0.5)")
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    ns = ap.parse_args(argv)
-    try:
-        forces, speeds = floats(ns.forces, "forces"), floats(ns.speeds, "speeds")
-    except ValueError as e:
-        ap.error(str(e))  # exit status 2, as argparse's own
-    try:
-        seeds = [int(x) for x in ns.seeds.split(",") if x.strip()]
-    except ValueError:
-        ap.error(f"--seeds {ns.seeds!r} must be integers separated by commas")
-    if not seeds:
-        ap.error(f"--seeds {ns.seeds!r} names no seed")
+    from mts_bringup.cli.options import number, number_list, seed_list
+    from mts_bringup.experiments.envelope import over_bars, point_rows
+    from mts_bringup.experiments.options import FORCE_RANGE, TARGET_SPEED_RANGE
     from mts_core.control.laws import CONTROLLERS
     from mts_core.estimation.counting import METHODS
 
-    if ns.controller not in CONTROLLERS:
-        ap.error(f"--controller {ns.controller!r} must be one of {', '.join(CONTROLLERS)}")
-    if ns.estimator not in METHODS:
-        ap.error(f"--estimator {ns.estimator!r} must be one of {', '.join(METHODS)}")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--controller", default="fuzzy4", choices=CONTROLLERS)
+    ap.add_argument("--estimator", default="fused", choices=METHODS)
+    ap.add_argument("--forces", type=number_list("forces (N)", *FORCE_RANGE), default="0.2,0.3",
+                    help="N (default 0.2,0.3)")  # fmt: skip
+    ap.add_argument("--speeds", type=number_list("speeds (m/s)", *TARGET_SPEED_RANGE), default="0.09,0.12,0.15",
+                    help="m/s (default 0.09,0.12,0.15)")  # fmt: skip
+    ap.add_argument("--seeds", type=seed_list, default="0,1,2")
+    ap.add_argument(
+        "--steady-bar", type=number("steady bar (%)", 0.0, 100.0), default=0.3, help="%% (default 0.3)"
+    )
+    ap.add_argument(
+        "--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5, help="%% (default 0.5)"
+    )
+    ap.add_argument("--jobs", type=number("jobs", 1, 1024, integer=True), default=os.cpu_count() or 1)
+    ns = ap.parse_args(argv)
     jobs = [
         (ns.controller, ns.estimator, f, v, s, src)
-        for f in forces
-        for v in speeds
-        for s in seeds
+        for f in ns.forces
+        for v in ns.speeds
+        for s in ns.seeds
         for src in SOURCES
     ]
-    with ProcessPoolExecutor(max(1, ns.jobs)) as pool:
-        results = list(pool.map(one, jobs))
-    print(f"{ns.controller} on the {ns.estimator} estimate, test-bed profile, seeds {ns.seeds}: true steady / "
+    with ProcessPoolExecutor(ns.jobs) as pool:
+        rows = list(pool.map(one, jobs))
+    seeds = ",".join(str(s) for s in ns.seeds)
+    print(f"{ns.controller} on the {ns.estimator} estimate, test-bed profile, seeds {seeds}: true steady / "
           f"whole-sheet RMS % of the worst seed (bars {ns.steady_bar} / {ns.whole_bar} %), the law reading the "
           "estimate and the truth")  # fmt: skip
     print(f"{'N':>5}{'mm/s':>6}  {'estimate':>24}  {'truth':>24}  verdict")
-    worst: dict[tuple[float, float, str], tuple[float, Any]] = {}
-    for f, v, s, src, st, wh in results:
-        key = (f, v, src)
-        o = over(st, wh, ns.steady_bar, ns.whole_bar)
-        if key not in worst or o > worst[key][0]:
-            worst[key] = (o, (s, st, wh))
+    # per source and point, as mts envelope takes them: whether every seed meets the bars,
+    # and the seed furthest over them (its figures printed, and how far over: x)
+    run = {(r["sheet_source"], r["normal_force_n"], r["target_speed_mps"], r["seed"]): r for r in rows}
+    point = {
+        (src, p["normal_force_n"], p["target_speed_mps"]): p
+        for src in SOURCES
+        for p in point_rows([r for r in rows if r["sheet_source"] == src], ns.steady_bar, ns.whole_bar)
+    }
     counts: dict[str, int] = {}
-    for f in forces:
-        for v in speeds:
-            (oe, (se, ste, whe)), (ot, (stseed, stt, wht)) = worst[(f, v, "estimate")], worst[(f, v, "truth")]
-            why = verdict(oe, ot)
+    for f in ns.forces:
+        for v in ns.speeds:
+            cells = []
+            for src in SOURCES:
+                p = point[(src, f, v)]
+                r = run[(src, f, v, p["worst_seed"])]
+                o = over_bars(r, ns.steady_bar, ns.whole_bar)
+                cells.append(f"{r.get('true_steady_rms_pct', math.nan):>6.2f} / "
+                             f"{r.get('true_whole_rms_pct', math.nan):<5.2f} x{o:<5.2f} (s{p['worst_seed']})")  # fmt: skip
+            why = verdict(point[("estimate", f, v)]["meets"], point[("truth", f, v)]["meets"])
             counts[why] = counts.get(why, 0) + 1
-            print(f"{f:>5g}{v * 1e3:>6.0f}  {ste:>6.2f} / {whe:<5.2f} x{oe:<5.2f} (s{se})"
-                  f"  {stt:>6.2f} / {wht:<5.2f} x{ot:<5.2f} (s{stseed})  {why}")  # fmt: skip
+            print(f"{f:>5g}{v * 1e3:>6.0f}  {cells[0]}  {cells[1]}  {why}")
     print("points: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items())))
     return 0
 

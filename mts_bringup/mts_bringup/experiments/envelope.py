@@ -144,7 +144,7 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
     return "; ".join(out) or "the loop"
 
 
-def _over(run: dict[str, Any], steady_bar: float, whole_bar: float) -> float:
+def over_bars(run: dict[str, Any], steady_bar: float, whole_bar: float) -> float:
     """How far ``run`` is over its bars (the larger ratio); inf for a run that did not complete
     or has no figure (it is the worst a point can have, whatever the order of its seeds)."""
     ratio = max(_num(run, "true_steady_rms_pct") / steady_bar, _num(run, "true_whole_rms_pct") / whole_bar)
@@ -171,7 +171,7 @@ def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) 
             and _num(r, "true_whole_rms_pct") <= whole_bar
             for r in runs
         )
-        worst = max(runs, key=lambda r: _over(r, steady_bar, whole_bar))
+        worst = max(runs, key=lambda r: over_bars(r, steady_bar, whole_bar))
         row["worst_seed"] = worst.get("seed")
         row["why"] = "" if row["meets"] else why(worst, steady_bar, whole_bar)
         out.append(row)
