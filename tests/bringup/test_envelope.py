@@ -85,8 +85,11 @@ def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
     ripple = why({**base, "true_turn_share": 0.9, "true_mean_share": 0.05}, 0.3, 0.5)
     assert ripple.startswith("a ripple once per roller turn (run-out): 86 %"), ripple
     assert why({**base, "true_turn_share": 0.2, "true_mean_share": 0.1}, 0.3, 0.5).startswith("the loop")
-    assert why({**base, "true_stall_fraction": 0.2, "true_turn_share": 0.2, "true_mean_share": 0.1},
-               0.3, 0.5).startswith("stick-slip")  # fmt: skip
+    stick = {**base, "true_stall_fraction": 0.2, "true_turn_share": 0.2, "true_mean_share": 0.1}
+    assert why(stick, 0.3, 0.5).startswith("stick-slip") and "nip force" not in why(stick, 0.3, 0.5)
+    swing = why({**stick, "normal_force_n": 0.1, "true_nip_force_min_n": 0.0318, "true_nip_force_max_n": 0.1758},
+                0.3, 0.5)  # fmt: skip
+    assert "the nip force swings 0.032-0.176 N (set 0.1 N)" in swing, swing
     stored = {k: v for k, v in base.items() if k != "true_stall_fraction"}
     assert why(stored, 0.3, 0.5).startswith("unknown"), why(stored, 0.3, 0.5)
     labels = {"controller": "fuzzy4", "estimator": "fused", "normal_force_n": 0.1, "target_speed_mps": 0.06}
@@ -111,3 +114,5 @@ def test_the_graph_engine_files_a_point_under_the_force_it_was_run_at(tmp_path: 
     (point,) = rows(out / "points.csv")
     assert run["normal_force_n"] == point["normal_force_n"] == "0.7"
     assert float(run["true_turn_share"]) > 0.5 and float(run["true_stall_fraction"]) == 0.0
+    # the nip force from the recorded truth: the spring's swing about the setting, as the core's
+    assert 0.5 < float(run["true_nip_force_min_n"]) < 0.7 < float(run["true_nip_force_max_n"]) < 0.9, run

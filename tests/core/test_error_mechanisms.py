@@ -40,6 +40,44 @@ def test_each_share_finds_its_own_mechanism() -> None:
     assert got["x_stall_fraction"] == pytest.approx(0.4 / 3.5, abs=0.01)
 
 
+def test_the_nip_forces_extremes_are_the_whole_sheets() -> None:
+    """The nip force's low and high over the whole-sheet window, not before it; NaN when no
+    force is given (a recording without the truth's), a force of another length refused."""
+    force = 0.1 + 0.07 * np.cos(ANGLE)
+    force[T < 0.5] = 5.0  # before the whole-sheet window: not counted
+    got = error_mechanisms(T, np.full(T.size, R), R, ANGLE, STEADY, WHOLE, force)
+    assert got.nip_force_min_n == pytest.approx(0.03, abs=1e-4) and got.nip_force_max_n == pytest.approx(
+        0.17, abs=1e-4
+    )
+    none = error_mechanisms(T, np.full(T.size, R), R, ANGLE, STEADY, WHOLE)
+    assert math.isnan(none.nip_force_min_n) and math.isnan(none.nip_force_max_n)
+    with pytest.raises(ValueError, match="nip force"):
+        error_mechanisms(T, np.full(T.size, R), R, ANGLE, STEADY, WHOLE, force[:10])
+
+
+def test_light_force_stick_slip_is_the_adjusters_spring_swinging_the_nip_force() -> None:
+    """At 0.1 N / 60 mm/s (fuzzy4, fused) the shipped spring (1000 N/m) swings the nip force with
+    the rollers' run-out to a low of about 0.03 N, where the grip mu N (0.013 N) is below the
+    sheet's drag (0.034 N): the sheet stalls (11 % of its time when this test was written). A
+    force-set nip (the spring's stiffness 0) holds the force at 0.1 N and the same law holds the
+    sheet (0.16 / 0.25 % with its own slip map; 0.26 / 1.99 % with the shipped one, made on the
+    spring): the stick-slip is the spring's, not the sensing's or the law's
+    (benchmarks/adjuster_assumption.py)."""
+
+    def run(stiffness: float) -> dict[str, float]:
+        return run_experiment(
+            Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.1, target=0.06,
+                       seed=0, plant=(("testbed.adjuster_stiffness", stiffness),))
+        )  # fmt: skip
+
+    spring, rigid = run(1000.0), run(0.0)
+    assert spring["true_stall_fraction"] > 0.05 and spring["true_nip_force_min_n"] < 0.05, spring
+    assert spring["true_nip_force_max_n"] > 0.15 and spring["true_whole_rms_pct"] > 20.0, spring
+    assert rigid["true_stall_fraction"] == 0.0, rigid
+    assert rigid["true_nip_force_min_n"] == pytest.approx(0.1) == rigid["true_nip_force_max_n"], rigid
+    assert rigid["true_whole_rms_pct"] < 3.0, rigid  # against more than 20 % on the spring
+
+
 def test_a_window_too_short_gives_nan_and_bad_shapes_are_refused() -> None:
     few = np.zeros(T.size, dtype=bool)
     few[:2] = True

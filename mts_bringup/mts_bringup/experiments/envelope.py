@@ -57,6 +57,8 @@ METRICS = (
     "true_start_share",
     "true_turn_share",
     "true_mean_share",
+    "true_nip_force_min_n",
+    "true_nip_force_max_n",
     "completed",
 )
 COLUMNS = LABELS + METRICS + ("run_hash",)
@@ -117,8 +119,15 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
             "unknown: the run has no mechanism figures (a result stored before them, or too short a window)"
         )
     if stall >= STALLED:
+        lo, hi = _num(run, "true_nip_force_min_n"), _num(run, "true_nip_force_max_n")
+        swing = (
+            f"; the nip force swings {lo:.3f}-{hi:.3f} N (set {_num(run, 'normal_force_n'):g} N) and the grip "
+            "mu N with it"
+            if math.isfinite(lo) and math.isfinite(hi)
+            else ""
+        )
         return (f"stick-slip: the sheet stalls (below half its target) {100 * stall:.0f} % of the sheet's "
-                "time: the nip's grip, not the law")  # fmt: skip
+                f"time{swing}: the nip's grip, not the law")  # fmt: skip
     out = []
     if whole > whole_bar and start >= SHARE:
         out.append(f"the sheet's start: its first 0.5 s carry {100 * start:.0f} % of the whole-sheet error")

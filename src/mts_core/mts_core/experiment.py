@@ -198,5 +198,6 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
         out.update(ripple_metrics(t[whole], v[whole], x[whole], r[whole]).as_dict("true_whole"))
         # the driving shaft's angle, from its encoder's surface speed over its nominal radius
         angle = running_integral(t, roller) / ROLLER_RADIUS
-        out.update(error_mechanisms(t, v, r, angle, sel, whole).as_dict("true"))
+        force = np.asarray(run.normal_force_all)
+        out.update(error_mechanisms(t, v, r, angle, sel, whole, force).as_dict("true"))
     return out

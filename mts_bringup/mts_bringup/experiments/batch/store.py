@@ -11,11 +11,12 @@ from typing import Any
 
 from mts_core.experiment import Experiment
 
-STORE_VERSION = 6  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics;
+STORE_VERSION = 7  # 2: single-sheet runs last until the tail leaves the nip; true_whole_* metrics;
 # 3: line_table*; 4: the error's mechanisms (true_stall_fraction, _start_share, _turn_share, _mean_share);
 # 5: the fused estimate's driving-shaft harmonic and the run-out feed-forward's step (the same
 # inputs give other figures: a result stored before is not reused); 6: the fused fit's
-# driven-roller inertia and the controller's creep started from its running mean
+# driven-roller inertia and the controller's creep started from its running mean; 7: the nip
+# force's extremes over the whole sheet (true_nip_force_min_n, _max_n)
 
 
 def _result_path(store: Path, key: str) -> Path:

@@ -190,21 +190,28 @@ class ErrorMechanisms(Figures):
     - ``turn_share``: of the steady window's variance of e, the share in its component once
       per turn of the driving shaft (the least-squares fit of cos and sin of the shaft's angle:
       what the rollers' run-out makes);
-    - ``mean_share``: of the steady window's mean square of e, the share of its mean squared."""
+    - ``mean_share``: of the steady window's mean square of e, the share of its mean squared;
+    - ``nip_force_min_n``, ``nip_force_max_n``: the true nip normal force's extremes over the
+      whole-sheet window (N; NaN without it): the grip mu N swings with it, and where it falls
+      below the sheet's drag over mu the nip slides and the sheet stalls (on the test-bed the
+      rollers' run-out through the adjuster's spring swings it, docs/batch.md)."""
 
     stall_fraction: float
     start_share: float
     turn_share: float
     mean_share: float
+    nip_force_min_n: float
+    nip_force_max_n: float
 
 
 def error_mechanisms(
     t_in: ArrayLike, v_in: ArrayLike, r_in: ArrayLike, angle_in: ArrayLike, steady_in: ArrayLike,
-    whole_in: ArrayLike,
+    whole_in: ArrayLike, force_in: ArrayLike | None = None,
 ) -> ErrorMechanisms:  # fmt: skip
     """:class:`ErrorMechanisms` of the sheet speed ``v`` (m/s) against the target ``r`` (m/s,
-    > 0) at the samples ``t`` (s), the driving shaft at ``angle`` (rad), over the samples the
-    masks ``steady`` and ``whole`` select (NaN where a window holds fewer than 3 samples)."""
+    > 0) at the samples ``t`` (s), the driving shaft at ``angle`` (rad), the true nip normal
+    force ``force`` (N, optional), over the samples the masks ``steady`` and ``whole`` select
+    (NaN where a window holds fewer than 3 samples)."""
     t = np.asarray(t_in, dtype=float)
     v = np.asarray(v_in, dtype=float)
     r = np.broadcast_to(np.asarray(r_in, dtype=float), t.shape)
@@ -216,10 +223,16 @@ def error_mechanisms(
     ok = np.isfinite(t) & np.isfinite(v) & np.isfinite(r) & np.isfinite(angle) & (r > 0)
     e = np.where(ok, 100.0 * (v - r) / np.where(r > 0, r, 1.0), 0.0)
     nan = math.nan
-    stall = start = turn = mean_share = nan
+    force = np.full(t.shape, nan) if force_in is None else np.asarray(force_in, dtype=float)
+    if force.shape != t.shape:
+        raise ValueError("the nip force must be of t's length")
+    stall = start = turn = mean_share = f_min = f_max = nan
     w = whole & ok
     if np.count_nonzero(w) >= 3:
         stall = float(np.mean(v[w] < STALL_FRACTION * r[w]))
+        fw = force[w & np.isfinite(force)]
+        if fw.size >= 3:
+            f_min, f_max = float(np.min(fw)), float(np.max(fw))
         total = float(np.sum(e[w] ** 2))
         first = w & (t < float(t[w][0]) + START_S)
         start = float(np.sum(e[first] ** 2)) / total if total > 0.0 else 0.0
@@ -234,4 +247,4 @@ def error_mechanisms(
         coef, *_ = np.linalg.lstsq(basis, es, rcond=None)
         fit = basis[:, :2] @ coef[:2]
         turn = min(1.0, float(np.mean((fit - float(np.mean(fit))) ** 2)) / var) if var > 0.0 else 0.0
-    return ErrorMechanisms(stall, start, turn, mean_share)
+    return ErrorMechanisms(stall, start, turn, mean_share, f_min, f_max)

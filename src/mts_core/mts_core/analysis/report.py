@@ -175,7 +175,9 @@ def truth_mechanisms(
     angle = running_integral(t, speed) / ROLLER_RADIUS
     in_steady = (t >= steady[0]) & (t <= steady[1]) & nip
     in_whole = (t >= whole[0]) & (t <= whole[1]) & nip
-    return error_mechanisms(t, tr["sheet_velocity"], target_at(run, t, target), angle, in_steady, in_whole)
+    return error_mechanisms(
+        t, tr["sheet_velocity"], target_at(run, t, target), angle, in_steady, in_whole, tr["normal_force"]
+    )
 
 
 def target_at(run: Run, t: NDArray[np.float64], default: float) -> NDArray[np.float64]:

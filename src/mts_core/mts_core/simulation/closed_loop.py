@@ -47,6 +47,7 @@ class ClosedLoopRun:
     roller_all: list[float] = field(default_factory=list)  # m/s, driving roller (encoder), every sample
     true_slip_all: list[float] = field(default_factory=list)  # m/s, true slip, every sample
     true_slip_pct_all: list[float] = field(default_factory=list)  # %, true slip, every sample
+    normal_force_all: list[float] = field(default_factory=list)  # N, true nip normal force, every sample
     line_table: TableVerdict = field(default_factory=TableVerdict)  # the table's check (tablecheck)
     estimator: Any = None  # the estimator at the run's end: what it learned (fused: its fit)
 
@@ -186,6 +187,7 @@ def run_closed_loop(
         run.true_slip_all.append(s.truth.slip)
         run.estimated_pos.append(st.position)
         run.true_slip_pct_all.append(s.truth.slip_percent)
+        run.normal_force_all.append(s.truth.normal_force)
         # the measured span: from the feed until the sheet, its last line read, leaves the nip
         if gone:
             continue
