@@ -4,7 +4,7 @@ through that spring, so the rollers' run-out (38 um each) swings the nip force b
 K (e1 + e2) about its setting, and the nip's grip mu1 N with it. The sheet needs, to move at
 its target, the driven shaft's drag (its encoder's and bearing's Coulomb torque and the
 bearing's viscous torque at the sheet's speed, over R2) plus the guide's friction (mu3 times
-the sheet's weight, all of it upstream at the start). Where the grip at the force's low point
+the sheet's weight). Where the grip at the force's low point
 is below that drag no law can hold the sheet: the nip slides, and the sheet stalls on the
 guide. That static force balance is this benchmark's prediction; the closed loop is the check.
 
@@ -30,7 +30,7 @@ worse"), and how many of the points the prediction decides it got right: a negat
 (the nip slides once a turn) predicts that the point misses its bars; a margin of a fifth of
 the grip or more, that the grip does not decide it (no stall, nothing worse than --limit).
 Between the two the balance says nothing: the sheet's inertia carries it through a short
-slide, and mid-sheet the guide carries less than the whole sheet's weight.
+slide.
 
 Run:
 
@@ -39,13 +39,12 @@ Run:
         [--estimator fused] [--set SECTION.NAME=VALUE ...] [--out DIR]
 
 Exit status 0 (a table of findings, not a pass mark); 1 when a verb it runs fails; 2 for a
-bad option, naming it.
+bad option, naming it (a --set is checked as the verbs check it before anything runs).
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import subprocess
 import sys
@@ -53,29 +52,39 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-G = 9.81  # m/s^2
 COMFORTABLE = 0.2  # 1: a margin of this share of the grip or more is predicted to hold
+# plant values each run sets itself, or that would leave the margins on another plant
+NOT_SET = (
+    "testbed.adjuster_stiffness",
+    "controller.slip_map_file",
+    "profile",
+    "contact.normal_force",
+    "sheet.model",
+)
 
 
 def drag(cfg: Any, speed: float) -> float:
-    """N, what the nip must pull against to move the sheet at ``speed`` (m/s) at a steady
-    speed: the driven shaft's Coulomb (encoder, bearing) and viscous torque over its radius,
-    the driven roller turning at the sheet's speed, plus the guide's friction under the whole
-    sheet (its weight all upstream at the start, the largest it is)."""
-    ro, tb, sh = cfg.rollers, cfg.testbed, cfg.sheet
+    """N, what the nip must pull against to move the (rigid) sheet at ``speed`` (m/s) at a
+    steady speed: the driven shaft's Coulomb (encoder, bearing) and viscous torque over its
+    radius, the driven roller turning at the sheet's speed (its contact not sliding), plus the
+    guide's friction under the sheet's weight."""
+    from mts_core.plant.config import G
+
+    ro, tb = cfg.rollers, cfg.testbed
     r2 = ro.radius_driven
     torque = tb.encoder_torque + ro.bearing_torque_driven + ro.bearing_viscous_driven * speed / r2
-    weight = sh.length * sh.width * sh.grammage * G
-    return torque / r2 + cfg.guide.mu * weight
+    return torque / r2 + cfg.guide.mu * cfg.sheet.mass * G
 
 
 def margin(cfg: Any, force: float, stiffness: float, speed: float) -> tuple[float, float]:
     """(N, 1): the grip at the nip force's low point, mu1 (N - K (e1 + e2)) (0 where the nip
-    opens), less :func:`drag`; and that margin over the grip at the setting, mu1 N."""
+    opens), less :func:`drag`; and that margin over the grip at the setting, mu1 N (NaN for
+    no grip)."""
     tb = cfg.testbed
     low = max(0.0, force - stiffness * (tb.runout_driving + tb.runout_driven))
     m = cfg.contact.mu_driving * low - drag(cfg, speed)
-    return m, m / (cfg.contact.mu_driving * force)
+    grip = cfg.contact.mu_driving * force
+    return m, m / grip if grip > 0.0 else math.nan
 
 
 def mts(*args: str) -> None:
@@ -83,19 +92,33 @@ def mts(*args: str) -> None:
     r = subprocess.run([sys.executable, "-m", "mts_bringup.cli", *args], capture_output=True, text=True)
     if r.returncode != 0:
         sys.stderr.write(r.stdout[-2000:] + r.stderr[-2000:])
-        raise SystemExit(f"adjuster_assumption: mts {' '.join(args[:1])} exited {r.returncode}")
+        raise SystemExit(f"adjuster_assumption: mts {args[0]} exited {r.returncode}")
 
 
-def rows_of(path: Path) -> list[dict[str, Any]]:
-    with open(path, newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
+def text(xs: list[float] | list[int]) -> str:
+    """A list as the verbs' options take it, every digit kept (str of a float round-trips)."""
+    return ",".join(str(x) for x in xs)
+
+
+def finite_or_nan(values: list[Any], pick: Any) -> float:
+    """``pick`` (min or max) of the finite values, NaN when there is none."""
+    vals = [float(v) for v in values if isinstance(v, (int, float)) and math.isfinite(v)]
+    return float(pick(vals)) if vals else math.nan
 
 
 def main(argv: list[str] | None = None) -> int:
+    import pyarrow.parquet as pq
     from mts_bringup.cli.options import number, number_list, seed_list
-    from mts_bringup.experiments.envelope import over_bars, why
-    from mts_bringup.experiments.options import FORCE_RANGE, LAW_SECTIONS, TARGET_SPEED_RANGE, parse_plant_set
+    from mts_bringup.experiments.envelope import STALLED, point_rows
+    from mts_bringup.experiments.options import (
+        FORCE_RANGE,
+        LAW_SECTIONS,
+        TARGET_SPEED_RANGE,
+        law_settings,
+        parse_plant_set,
+    )
     from mts_core.control.laws import CONTROLLERS
+    from mts_core.control.slipmap import SlipMap
     from mts_core.data import data_file
     from mts_core.estimation.counting import METHODS
     from mts_core.plant import load_plant_config
@@ -111,85 +134,80 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--estimator", default="fused", choices=METHODS)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.NAME=VALUE",
                     help="a plant parameter for every sweep and envelope (and the margins), an estimator or "
-                         "controller setting for every envelope (not testbed.adjuster_stiffness, not the slip map)")  # fmt: skip
+                         "controller setting for every envelope (not " + ", ".join(NOT_SET) + ")")  # fmt: skip
     ap.add_argument("--steady-bar", type=number("steady bar (%)", 0.0, 100.0), default=0.3)
     ap.add_argument("--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5)
     ap.add_argument("--limit", type=number("limit (%)", 0.0, 1000.0), default=2.0,
                     help="%%: a point worse than this (steady or whole) is counted (default 2)")  # fmt: skip
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="where the sweeps and envelopes go (default: a temporary directory)",
-    )
+    ap.add_argument("--out", type=Path, default=None,
+                    help="where the sweeps and envelopes go (default: a temporary directory)")  # fmt: skip
     ns = ap.parse_args(argv)
-    for item in ns.sets:
-        if item.split("=", 1)[0].strip() in ("testbed.adjuster_stiffness", "controller.slip_map_file"):
-            ap.error(f"--set {item}: this benchmark sets it itself")
-    plant_sets = [i for i in ns.sets if not i.strip().startswith(LAW_SECTIONS)]
-    try:  # the plant the margins are figured on: the one the sweeps and envelopes run
-        cfg = load_plant_config(None, {"profile": "testbed", **parse_plant_set(plant_sets)})
+    for name, values in (("--stiffness", ns.stiffness), ("--forces", ns.forces), ("--speeds", ns.speeds)):
+        if len(set(values)) != len(values):
+            ap.error(f"{name}: a value given twice")
+    try:
+        sets = parse_plant_set(ns.sets)
+        for key in sets:
+            if key in NOT_SET:
+                raise ValueError(f"--set {key}: this benchmark sets it itself")
+        law_settings(ns.sets)  # the estimator's and the controller's, as the envelope checks them
+        plant_sets = {k: v for k, v in sets.items() if not k.startswith(LAW_SECTIONS)}
+        # the plant the margins are figured on: the file the verbs read, with the plant --sets
+        cfg = load_plant_config(data_file("plant.yaml"), {"profile": "testbed", **plant_sets})
     except ValueError as e:
-        ap.error(f"--set: {e}")
-    out = ns.out or Path(tempfile.mkdtemp(prefix="mts-adjuster-"))
+        ap.error(str(e))
+    plant_args = [a for k, v in plant_sets.items() for a in ("--set", f"{k}={v}")]
+    law_args = [a for i in ns.sets if i.strip().startswith(LAW_SECTIONS) for a in ("--set", i)]
+    out = (ns.out or Path(tempfile.mkdtemp(prefix="mts-adjuster-"))).absolute()
     out.mkdir(parents=True, exist_ok=True)
-    csv_list = lambda xs: ",".join(f"{x:g}" for x in xs)  # noqa: E731
     # the sweep of the shipped map's forces and speeds (and those asked): the gain schedule reads
     # the map at the rule bases' point (0.7 N, 60 mm/s) too, so a map of fewer rows is another law
-    with open(data_file("slip_map.csv"), encoding="utf-8") as fh:
-        shipped = list(csv.DictReader(ln for ln in fh if not ln.lstrip().startswith("#")))
-    sweep_forces = sorted(set(ns.forces) | {float(r["normal_force_n"]) for r in shipped})
-    sweep_speeds = sorted(set(ns.speeds) | {float(r["roller_speed_mps"]) for r in shipped})
-    print(f"{ns.controller} on the {ns.estimator} estimate, test-bed profile, seeds {csv_list(ns.seeds)}, each "
+    shipped = SlipMap.load(data_file("slip_map.csv"))
+    sweep_forces = sorted(set(ns.forces) | set(shipped.forces))
+    sweep_speeds = sorted(set(ns.speeds) | set(shipped.roller_speeds()))
+    print(f"{ns.controller} on the {ns.estimator} estimate, test-bed profile, seeds {text(ns.seeds)}, each "
           f"stiffness with its own slip map; bars {ns.steady_bar} / {ns.whole_bar} %; out {out}")  # fmt: skip
     print(f"{'K N/m':>6}{'N':>5}{'mm/s':>6}  {'margin mN':>9} {'of grip':>7}  {'steady / whole %':>17}  "
           f"{'stall':>5}  {'nip force N':>11}  why")  # fmt: skip
     summary = []
     for k in ns.stiffness:
         d = out / f"k{k:g}"
-        spring = f"testbed.adjuster_stiffness={k:g}"
-        mts("sweep", "--profile", "testbed", "--sim-seconds", "3", "--forces", csv_list(sweep_forces),
-            "--speeds", csv_list(sweep_speeds), "--set", spring, *(a for i in plant_sets for a in ("--set", i)),
-            "--out", str(d / "sweep"), "--overwrite")  # fmt: skip
-        sets = ["--set", spring, "--set", f"controller.slip_map_file={d / 'sweep' / 'results.csv'}"]
-        for item in ns.sets:
-            sets += ["--set", item]
-        mts("envelope", "--controllers", ns.controller, "--estimators", ns.estimator, "--forces", csv_list(ns.forces),
-            "--speeds", csv_list(ns.speeds), "--seeds", csv_list(ns.seeds), *sets, "--out", str(d / "envelope"),
-            "--overwrite")  # fmt: skip
-        runs = rows_of(d / "envelope" / "envelope.csv")
-        for r in runs:  # the csv's text as the envelope's rows carry it
-            for key, v in list(r.items()):
-                try:
-                    r[key] = float(v)
-                except (TypeError, ValueError):
-                    r[key] = v == "True" if v in ("True", "False") else v
+        spring = ["--set", f"testbed.adjuster_stiffness={k}"]
+        mts("sweep", "--profile", "testbed", "--sim-seconds", "3", "--forces", text(sweep_forces),
+            "--speeds", text(sweep_speeds), *spring, *plant_args, "--out", str(d / "sweep"), "--overwrite")  # fmt: skip
+        mts("envelope", "--controllers", ns.controller, "--estimators", ns.estimator, "--forces", text(ns.forces),
+            "--speeds", text(ns.speeds), "--seeds", text(ns.seeds), *spring, *plant_args,
+            "--set", f"controller.slip_map_file={d / 'sweep' / 'results.csv'}", *law_args,
+            "--out", str(d / "envelope"), "--overwrite")  # fmt: skip
+        runs = pq.read_table(d / "envelope" / "envelope.parquet").to_pylist()  # typed, full precision
+        points = {
+            (p["normal_force_n"], p["target_speed_mps"]): p
+            for p in point_rows(runs, ns.steady_bar, ns.whole_bar)
+        }
         met = worse = held = judged = 0
         for f in ns.forces:
             for v in ns.speeds:
-                sel = [
-                    r
-                    for r in runs
-                    if math.isclose(r["normal_force_n"], f) and math.isclose(r["target_speed_mps"], v)
-                ]
-                worst = max(sel, key=lambda r: over_bars(r, ns.steady_bar, ns.whole_bar))
-                steady, whole = worst["true_steady_rms_pct"], worst["true_whole_rms_pct"]
-                stall = max(r["true_stall_fraction"] for r in sel)
-                lo = min(r["true_nip_force_min_n"] for r in sel)
-                hi = max(r["true_nip_force_max_n"] for r in sel)
-                m, share = margin(cfg, f, k, v)
-                meets = all(
-                    r["true_steady_rms_pct"] <= ns.steady_bar and r["true_whole_rms_pct"] <= ns.whole_bar
+                point = points[(f, v)]
+                sel = [r for r in runs if r["normal_force_n"] == f and r["target_speed_mps"] == v]
+                worst = next(r for r in sel if r["seed"] == point["worst_seed"])
+                stall = finite_or_nan([r.get("true_stall_fraction") for r in sel], max)
+                lo = finite_or_nan([r.get("true_nip_force_min_n") for r in sel], min)
+                hi = finite_or_nan([r.get("true_nip_force_max_n") for r in sel], max)
+                # worse than the limit, or no figure to tell (a run that did not complete)
+                bad = not all(
+                    r.get("completed") and max(r["true_steady_rms_pct"], r["true_whole_rms_pct"]) <= ns.limit
                     for r in sel
                 )
-                bad = max(max(r["true_steady_rms_pct"], r["true_whole_rms_pct"]) for r in sel) > ns.limit
-                met += meets
+                stalled = not stall < STALLED  # a NaN stall is no evidence of holding
+                m, share = margin(cfg, f, k, v)
+                met += point["meets"]
                 worse += bad
                 if m < 0.0 or share >= COMFORTABLE:  # a prediction either way
                     judged += 1
-                    held += (not meets) if m < 0.0 else (stall < 0.01 and not bad)
-                print(f"{k:>6g}{f:>5g}{v * 1e3:>6.0f}  {1e3 * m:>9.1f} {100 * share:>6.0f}%  {steady:>7.2f} / {whole:<7.2f}  "
-                      f"{100 * stall:>4.0f}%  {lo:.3f}-{hi:.3f}  {why(worst, ns.steady_bar, ns.whole_bar) or 'meets'}")  # fmt: skip
+                    held += (not point["meets"]) if m < 0.0 else not (stalled or bad)
+                print(f"{k:>6g}{f:>5g}{v * 1e3:>6.0f}  {1e3 * m:>9.1f} {100 * share:>6.0f}%  "
+                      f"{worst.get('true_steady_rms_pct', math.nan):>7.2f} / {worst.get('true_whole_rms_pct', math.nan):<7.2f}  "
+                      f"{100 * stall:>4.0f}%  {lo:.3f}-{hi:.3f}  {point['why'] or 'meets'}")  # fmt: skip
         summary.append((k, met, worse, held, judged))
     n = len(ns.forces) * len(ns.speeds)
     for k, met, worse, held, judged in summary:

@@ -90,6 +90,8 @@ def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
     swing = why({**stick, "normal_force_n": 0.1, "true_nip_force_min_n": 0.0318, "true_nip_force_max_n": 0.1758},
                 0.3, 0.5)  # fmt: skip
     assert "the nip force swings 0.032-0.176 N (set 0.1 N)" in swing, swing
+    held = why({**stick, "true_nip_force_min_n": 0.1, "true_nip_force_max_n": 0.1}, 0.3, 0.5)
+    assert "the nip force holds at 0.100 N" in held and "swings" not in held, held
     stored = {k: v for k, v in base.items() if k != "true_stall_fraction"}
     assert why(stored, 0.3, 0.5).startswith("unknown"), why(stored, 0.3, 0.5)
     labels = {"controller": "fuzzy4", "estimator": "fused", "normal_force_n": 0.1, "target_speed_mps": 0.06}

@@ -25,7 +25,7 @@ from mts_core.lines import generate
 from mts_core.simulation.closed_loop import run_closed_loop
 
 SERIES = ("t", "sheet_speed", "estimated_speed", "command", "estimated_all", "truth_all", "roller_all",
-          "target_all", "estimated_pos", "true_slip_pct_all", "meas", "present_all")
+          "target_all", "estimated_pos", "true_slip_pct_all", "normal_force_all", "meas", "present_all")
 cases = [
     dict(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.3, target=0.12, seed=3,
          controller_overrides={"runout_feedforward": True, "slip_feedforward": True, "driven_creep_time": 1.0}),

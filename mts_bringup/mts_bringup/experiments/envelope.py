@@ -120,12 +120,14 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
         )
     if stall >= STALLED:
         lo, hi = _num(run, "true_nip_force_min_n"), _num(run, "true_nip_force_max_n")
-        swing = (
-            f"; the nip force swings {lo:.3f}-{hi:.3f} N (set {_num(run, 'normal_force_n'):g} N) and the grip "
-            "mu N with it"
-            if math.isfinite(lo) and math.isfinite(hi)
-            else ""
-        )
+        swing = ""
+        if math.isfinite(lo) and math.isfinite(hi):
+            swing = (
+                f"; the nip force swings {lo:.3f}-{hi:.3f} N (set {_num(run, 'normal_force_n'):g} N) and the grip "
+                "mu N with it"
+                if hi - lo > 0.01 * hi
+                else f"; the nip force holds at {hi:.3f} N"
+            )
         return (f"stick-slip: the sheet stalls (below half its target) {100 * stall:.0f} % of the sheet's "
                 f"time{swing}: the nip's grip, not the law")  # fmt: skip
     out = []

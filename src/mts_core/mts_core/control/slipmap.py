@@ -50,6 +50,10 @@ class SlipMap:
             ) from e
         return cls(rows, str(p))
 
+    def roller_speeds(self) -> list[float]:
+        """m/s, the roller speeds of the map's rows over every force, sorted: what its sweep ran."""
+        return sorted({vr for pts in self._curves.values() for _, vr in pts})
+
     def _at_force(self, f: float, sheet_speed: float) -> float:
         pts = self._curves[f]
         vs = [p[0] for p in pts]
