@@ -1,7 +1,7 @@
 """Whose miss is it, the estimate's or the control's? Each point of the envelope run twice on
 the core loop, the same plant, sheet and seed: once as the graph runs it (the law reads the
 estimator's sheet speed and acceleration), once with the law reading the plant's true ones
-(``run_closed_loop(sheet_source="truth")``: the estimator still runs, and its presence and
+(``Experiment(sheet_source="truth")``, ``mts envelope --sheet-source truth``: the estimator still runs, and its presence and
 quality still gate the law and set the windows, so only what the law reads differs). A rig
 has no truth: this is an ablation of the simulator, with no graph twin.
 
@@ -42,14 +42,14 @@ SOURCES = ("estimate", "truth")
 def one(job: tuple[str, str, float, float, int, str]) -> dict[str, Any]:
     """One run's envelope row (its labels and metrics, mts_core.experiment.labelled), with
     ``sheet_source`` among its labels."""
-    from mts_core.experiment import Experiment, closed_loop_run, labelled, metrics_of
+    from mts_core.experiment import Experiment, run_experiment
 
     controller, estimator, force, speed, seed, source = job
-    exp = Experiment(controller=controller, profile="testbed", estimator=estimator,
-                     normal_force=force, target=speed, seed=seed)  # fmt: skip
     labels = {"controller": controller, "estimator": estimator, "normal_force_n": force,
               "target_speed_mps": speed, "seed": seed, "sheet_source": source}  # fmt: skip
-    return labelled(labels, metrics_of(closed_loop_run(exp, sheet_source=source), exp.steady_fraction))
+    return run_experiment(Experiment(controller=controller, profile="testbed", estimator=estimator,
+                                     normal_force=force, target=speed, seed=seed, sheet_source=source,
+                                     extra=labels))  # fmt: skip
 
 
 def verdict(est: bool, tru: bool) -> str:

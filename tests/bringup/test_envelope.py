@@ -72,6 +72,30 @@ def test_envelope_refuses_a_bad_argument_with_exit_2(argv: list[str], reason: st
     assert not (tmp_path / "out").exists()
 
 
+def test_the_law_reading_the_truth_is_asked_from_the_command_line_and_kept_off_the_graph(
+    tmp_path: Path,
+) -> None:
+    """--sheet-source truth: the same point with the law on the plant's true sheet state (the
+    counted lines' Fig. 11 limit cycle, about 11 %, is the estimate's: on the truth 0.14 %),
+    filed as such; the graph engine and --verify refuse it before any output exists."""
+    point = ["envelope", "--controllers", "fuzzy2", "--estimators", "counting", "--forces", "0.7",
+             "--speeds", "0.06", "--workers", "1"]  # fmt: skip
+    got = {}
+    for src in ("estimate", "truth"):
+        out = tmp_path / src
+        r = mts(*point, "--sheet-source", src, "--out", str(out), timeout=300, cwd=WS)
+        assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+        (run,) = rows(out / "envelope.csv")
+        assert run["sheet_source"] == src
+        got[src] = float(run["true_steady_rms_pct"])
+    assert got["estimate"] > 5.0 and got["truth"] < 0.5, got
+    for extra in (["--engine", "graph"], ["--verify", "1"]):
+        out = tmp_path / f"refused{len(extra[0])}"
+        r = mts(*point, "--sheet-source", "truth", *extra, "--out", str(out), timeout=120, cwd=WS)
+        assert r.returncode == 2 and "core loop's ablation" in r.stderr, r.stderr
+        assert not out.exists()
+
+
 def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
     """The shares of a run's steady error are compared on its mean square (a bias with a small
     once-per-turn wobble is a bias); a run without the figures (stored before them) is

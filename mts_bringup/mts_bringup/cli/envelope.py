@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mts_core.simulation.closed_loop import SHEET_SOURCES
+
 from mts_bringup.cli.options import (
     add_batch_options,
     add_overwrite_option,
@@ -40,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a point meets with steady RMS at or below this, %% (default 0.3)")  # fmt: skip
     p.add_argument("--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5,
                    help="... and whole-sheet RMS at or below this, %% (default 0.5)")  # fmt: skip
+    p.add_argument("--sheet-source", choices=SHEET_SOURCES, default="estimate",
+                   help="what the law reads as the sheet's speed: estimate (as a rig runs it; default) or truth "
+                        "(the plant's, an ablation: core engine only)")  # fmt: skip
     p.add_argument("--worst", type=number("worst", 0, 1000, integer=True), default=5,
                    help="worst points listed per combination (default 5)")  # fmt: skip
     add_plant_options(

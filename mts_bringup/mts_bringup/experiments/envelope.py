@@ -18,7 +18,10 @@ that misses says why (points.csv ``why``, and the printed list): stick-slip (the
 stalls), the sheet's start, a ripple once per roller turn (run-out), a bias, or the loop,
 from what the worst seed's true error is made of (mts_core.analysis.metrics.error_mechanisms).
 --verify N runs N of the results again as recorded lockstep graph runs (best and worst in
-turn) and reports the difference (verify.csv). --set applies estimator and controller
+turn) and reports the difference (verify.csv). --sheet-source truth runs the law on the plant's
+true sheet speed and acceleration in place of the estimate (the estimator still gating it and
+setting the windows): an ablation of the simulator, core engine only, that says whether a
+miss is the estimate's or the control's (docs/batch.md). --set applies estimator and controller
 settings (by their node parameters' names) to every run; --plant the plant file.
 """
 
@@ -61,7 +64,7 @@ METRICS = (
     "true_nip_force_max_n",
     "completed",
 )
-COLUMNS = LABELS + METRICS + ("run_hash",)
+COLUMNS = LABELS + ("sheet_source",) + METRICS + ("run_hash",)
 # a share above this names its mechanism in a point's "why": of the whole-sheet error (the
 # start), of the steady error's mean square (a ripple once per turn, a bias)
 SHARE = 0.5
@@ -80,7 +83,7 @@ def experiments_of(ns: Options) -> list[Any]:
                 for v in ns.speeds:
                     for seed in ns.seeds:
                         labels = {"controller": c, "estimator": e, "normal_force_n": f,
-                                  "target_speed_mps": v, "seed": seed}  # fmt: skip
+                                  "target_speed_mps": v, "seed": seed, "sheet_source": ns.sheet_source}  # fmt: skip
                         out.append(
                             Experiment(
                                 controller=c,
@@ -91,6 +94,7 @@ def experiments_of(ns: Options) -> list[Any]:
                                 profile=ns.profile,
                                 controller_params=tuple(sorted(ns.controller_params.items())),
                                 estimator_params=tuple(sorted(ns.estimator_params.items())),
+                                sheet_source=ns.sheet_source,
                                 extra=labels,
                             )  # fmt: skip
                         )
@@ -242,6 +246,11 @@ def run(ns: Options, argv: list[str]) -> int:
         raise UsageError(
             "--verify re-runs core results on the graph; with --engine graph every run is one already"
         )
+    if ns.sheet_source != "estimate" and (ns.engine == "graph" or ns.verify):
+        raise UsageError(
+            f"--sheet-source {ns.sheet_source} is the core loop's ablation (a rig has no truth): "
+            "the graph engine and --verify run the law on its estimate"
+        )
     out, plant_file = mc_dir("envelope", ns, argv)
     exps = experiments_of(ns)
     t0 = time.monotonic()
@@ -254,6 +263,8 @@ def run(ns: Options, argv: list[str]) -> int:
     write_table(points, list(points[0]), out / "points")
     bars = f"steady <= {ns.steady_bar:g} %, whole sheet <= {ns.whole_bar:g} %"
     title = f"{ns.profile} profile, seeds {','.join(map(str, ns.seeds))}, {bars}"
+    if ns.sheet_source != "estimate":
+        title += "; the law reading the plant's true sheet state (an ablation)"
     print(f"{len(rows)} runs in {wall:.1f} s; a point meets when every seed has {bars}")
     worst: list[dict[str, Any]] = []
     figures = []

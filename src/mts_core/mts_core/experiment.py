@@ -32,7 +32,9 @@ class Experiment:
     """The inputs of one run (SI). ``estimator`` '' = the profile's own (ideal: kalman,
     testbed: counting); ``seconds`` 0 = the scenario's length at the target; ``plant``,
     ``controller_params`` and ``estimator_params`` are (name, value) pairs (dotted plant names;
-    ControllerConfig fields, over the estimator's defaults; the line_velocity_estimator node's parameter names); ``table`` a look-up table CSV ('' = the plant's true line positions)."""
+    ControllerConfig fields, over the estimator's defaults; the line_velocity_estimator node's parameter names); ``table`` a look-up table CSV ('' = the plant's true line positions);
+    ``sheet_source`` what the law reads as the sheet's speed and acceleration: ``estimate``
+    (as the graph and a rig run it) or ``truth``, the core loop's ablation (run_closed_loop)."""
 
     controller: str = "open_loop"
     normal_force: float = 0.7  # N
@@ -49,6 +51,7 @@ class Experiment:
     estimator_params: tuple[tuple[str, Any], ...] = ()
     table: str = ""
     steady_fraction: float = 0.4
+    sheet_source: str = "estimate"
     extra: dict[str, Any] = field(default_factory=dict, compare=False)  # labels carried to the row
 
     def method(self) -> str:
@@ -72,6 +75,8 @@ class Experiment:
             d["estimator_params"] = [list(p) for p in self.estimator_params]
         else:
             d.pop("estimator_params")
+        if self.sheet_source == "estimate":  # (absent as the graph runs it: the same keys as before)
+            d.pop("sheet_source")
         defaults = self.controller_defaults()
         if defaults:  # the values the run uses beside controller_params (and in its key)
             d["controller_defaults"] = [[k, v] for k, v in sorted(defaults.items())]
@@ -114,9 +119,9 @@ def labelled(labels: dict[str, Any], metrics: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def closed_loop_run(exp: Experiment, config_file: str | None = None, sheet_source: str = "estimate") -> Any:
-    """The graph-equivalent core run of ``exp``, every sample kept (ClosedLoopRun);
-    ``sheet_source`` ``truth``: the law reads the plant's true sheet state, an ablation with
+def closed_loop_run(exp: Experiment, config_file: str | None = None) -> Any:
+    """The graph-equivalent core run of ``exp``, every sample kept (ClosedLoopRun); with
+    ``exp.sheet_source`` ``truth`` the law reads the plant's true sheet state, an ablation with
     no graph twin (run_closed_loop)."""
     from mts_core.estimation.lut import load_lut
     from mts_core.scenarios import scenario
@@ -140,7 +145,7 @@ def closed_loop_run(exp: Experiment, config_file: str | None = None, sheet_sourc
         controller_overrides=dict(exp.controller_params),
         scenario=exp.scenario,
         estimator_params=dict(exp.estimator_params),
-        sheet_source=sheet_source,
+        sheet_source=exp.sheet_source,
     )
 
 

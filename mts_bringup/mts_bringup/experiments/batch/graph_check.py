@@ -32,7 +32,13 @@ def plant_file_for(exp: Experiment, config_file: str | None, out: Path) -> Path:
 
 def graph_metrics(exp: Experiment, config_file: str | None, out: Path) -> dict[str, Any]:
     """``exp`` as a recorded lockstep graph run under ``out`` (its bag in out/bag), reduced to
-    the metrics the core engine reports for it (mts_core.experiment.metrics_of's names)."""
+    the metrics the core engine reports for it (mts_core.experiment.metrics_of's names). The
+    graph runs what a rig runs: an experiment whose law reads the plant's truth
+    (``sheet_source`` truth, the core loop's ablation) is refused (ValueError)."""
+    if exp.sheet_source != "estimate":
+        raise ValueError(
+            f"sheet_source {exp.sheet_source!r} is the core loop's ablation: the graph's law reads the estimate"
+        )
     from mts_core.analysis.report import steady_truth, summarize
     from mts_core.analysis.series import load_run
 
