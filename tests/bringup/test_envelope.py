@@ -96,6 +96,32 @@ def test_the_law_reading_the_truth_is_asked_from_the_command_line_and_kept_off_t
         assert not out.exists()
 
 
+def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: Path) -> None:
+    """--phases 2: each seed also runs with the driven rollers' run-out half a turn from the
+    plant's (2.0 rad -> 2.0 - pi). 0.2 N / 120 mm/s meets at the plant's phase (0.22 / 0.49 %
+    when this test was written) and misses at the other (0.96 / 0.90 %: the ripple once per
+    turn), so the point misses, filed under the phase that failed it; the ideal profile, which
+    has no run-out, refuses --phases."""
+    import math
+
+    out = tmp_path / "phases"
+    r = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.2", "--speeds", "0.12",
+            "--phases", "2", "--workers", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    runs = {round(float(x["runout_phase_driven"]), 4): x for x in rows(out / "envelope.csv")}
+    assert sorted(runs) == [round(2.0 - math.pi, 4), 2.0], runs
+    assert float(runs[2.0]["true_steady_rms_pct"]) <= 0.3 and float(runs[2.0]["true_whole_rms_pct"]) <= 0.5
+    assert float(runs[round(2.0 - math.pi, 4)]["true_steady_rms_pct"]) > 0.6
+    (point,) = rows(out / "points.csv")
+    assert point["meets"] == "False" and float(point["worst_runout_phase_driven"]) < 0, point
+    assert "run-out phase -1.14 rad" in r.stdout and "each of 2 run-out phases" in r.stdout, r.stdout
+    ideal = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.7", "--speeds", "0.06",
+                "--profile", "ideal", "--phases", "2", "--out", str(tmp_path / "ideal"), timeout=120, cwd=WS)  # fmt: skip
+    assert ideal.returncode == 2 and "has none" in ideal.stderr and not (tmp_path / "ideal").exists(), (
+        ideal.stderr
+    )
+
+
 def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
     """The shares of a run's steady error are compared on its mean square (a bias with a small
     once-per-turn wobble is a bias); a run without the figures (stored before them) is

@@ -8,7 +8,10 @@ figures are the TRUE sheet speed's: steady RMS (the last 40 % of the measured wi
 whole-sheet RMS (from 0.5 s after the first line is read until the tail leaves the nip) and
 the registration error (the sheet's position against one moving at the target, peak, over
 the whole sheet). A point meets when every seed's steady RMS <= --steady-bar and whole-sheet
-RMS <= --whole-bar.
+RMS <= --whole-bar. --phases N runs each seed at N relative run-out phases (the driven rollers'
+high point against the driving ones', the plant's and N - 1 more evenly over the turn: the
+nip force's ripple through the adjuster, and the sheet's, depend on it; a rig's sheets arrive
+at every phase), and a point meets when every one of them does.
 
 Writes DIR/envelope.csv and .parquet (one row per run), DIR/points.csv (per combination and
 point: the worst over the seeds, and whether it meets), DIR/envelope_CONTROLLER_ESTIMATOR.png
@@ -64,7 +67,7 @@ METRICS = (
     "true_nip_force_max_n",
     "completed",
 )
-COLUMNS = LABELS + ("sheet_source",) + METRICS + ("run_hash",)
+COLUMNS = LABELS + ("runout_phase_driven", "sheet_source") + METRICS + ("run_hash",)
 # a share above this names its mechanism in a point's "why": of the whole-sheet error (the
 # start), of the steady error's mean square (a ripple once per turn, a bias)
 SHARE = 0.5
@@ -72,32 +75,47 @@ MECHANISM = 0.3
 STALLED = 0.01  # 1: a sheet stalled this share of its time is stick-slip
 
 
+def runout_phases(base: float, n: int) -> list[float]:
+    """rad, the driven rollers' run-out phase of each of ``n`` runs of a point: ``base`` (the
+    plant's) and n - 1 more spread evenly over the turn, wrapped into [-pi, pi)."""
+    return [base] + [
+        (base + 2.0 * math.pi * k / n + math.pi) % (2.0 * math.pi) - math.pi for k in range(1, n)
+    ]
+
+
 def experiments_of(ns: Options) -> list[Any]:
-    """One experiment per controller, estimator, force, speed and seed, in that order."""
+    """One experiment per controller, estimator, force, speed, seed and run-out phase (--phases:
+    the driven rollers' high point against the driving ones', from the plant's), in that order."""
     from mts_core.experiment import Experiment
 
+    base = float(ns.plant.config.testbed.runout_phase_driven)
+    phases = runout_phases(base, ns.phases)
     out = []
     for c in ns.controllers:
         for e in ns.estimators:
             for f in ns.forces:
                 for v in ns.speeds:
                     for seed in ns.seeds:
-                        labels = {"controller": c, "estimator": e, "normal_force_n": f,
-                                  "target_speed_mps": v, "seed": seed, "sheet_source": ns.sheet_source}  # fmt: skip
-                        out.append(
-                            Experiment(
-                                controller=c,
-                                estimator=e,
-                                normal_force=f,
-                                target=v,
-                                seed=seed,
-                                profile=ns.profile,
-                                controller_params=tuple(sorted(ns.controller_params.items())),
-                                estimator_params=tuple(sorted(ns.estimator_params.items())),
-                                sheet_source=ns.sheet_source,
-                                extra=labels,
-                            )  # fmt: skip
-                        )
+                        for k, phase in enumerate(phases):
+                            labels = {"controller": c, "estimator": e, "normal_force_n": f,
+                                      "target_speed_mps": v, "seed": seed, "runout_phase_driven": phase,
+                                      "sheet_source": ns.sheet_source}  # fmt: skip
+                            out.append(
+                                Experiment(
+                                    controller=c,
+                                    estimator=e,
+                                    normal_force=f,
+                                    target=v,
+                                    seed=seed,
+                                    profile=ns.profile,
+                                    # the plant's own phase runs on the plant as given (its key unchanged)
+                                    plant=(("testbed.runout_phase_driven", phase),) if k else (),
+                                    controller_params=tuple(sorted(ns.controller_params.items())),
+                                    estimator_params=tuple(sorted(ns.estimator_params.items())),
+                                    sheet_source=ns.sheet_source,
+                                    extra=labels,
+                                )  # fmt: skip
+                            )
     return out
 
 
@@ -188,6 +206,7 @@ def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) 
         )
         worst = max(runs, key=lambda r: over_bars(r, steady_bar, whole_bar))
         row["worst_seed"] = worst.get("seed")
+        row["worst_runout_phase_driven"] = worst.get("runout_phase_driven", math.nan)
         row["why"] = "" if row["meets"] else why(worst, steady_bar, whole_bar)
         out.append(row)
     return out
@@ -246,6 +265,10 @@ def run(ns: Options, argv: list[str]) -> int:
         raise UsageError(
             "--verify re-runs core results on the graph; with --engine graph every run is one already"
         )
+    if ns.phases > 1 and ns.profile != "testbed":
+        raise UsageError(
+            f"--phases {ns.phases} turns the test-bed's run-out: the {ns.profile} profile has none"
+        )
     if ns.sheet_source != "estimate" and (ns.engine == "graph" or ns.verify):
         raise UsageError(
             f"--sheet-source {ns.sheet_source} is the core loop's ablation (a rig has no truth): "
@@ -263,9 +286,15 @@ def run(ns: Options, argv: list[str]) -> int:
     write_table(points, list(points[0]), out / "points")
     bars = f"steady <= {ns.steady_bar:g} %, whole sheet <= {ns.whole_bar:g} %"
     title = f"{ns.profile} profile, seeds {','.join(map(str, ns.seeds))}, {bars}"
+    if ns.phases > 1:
+        title += f", {ns.phases} run-out phases"
     if ns.sheet_source != "estimate":
         title += "; the law reading the plant's true sheet state (an ablation)"
-    print(f"{len(rows)} runs in {wall:.1f} s; a point meets when every seed has {bars}")
+    every = "every seed" if ns.phases == 1 else f"every seed at each of {ns.phases} run-out phases"
+    print(f"{len(rows)} runs in {wall:.1f} s; a point meets when {every} has {bars}")
+    if ns.phases == 1 and ns.profile == "testbed":
+        print(f"  (one relative run-out phase, the plant's: the driven rollers' high point "
+              f"{ns.plant.config.testbed.runout_phase_driven:g} rad from the driving ones'; --phases N turns it)")  # fmt: skip
     worst: list[dict[str, Any]] = []
     figures = []
     for c in ns.controllers:
@@ -285,8 +314,11 @@ def run(ns: Options, argv: list[str]) -> int:
                 + ("; those that do not, and why:" if failing else "")
             )
             for p in failing:
+                at = f"seed {p['worst_seed']}" + (
+                    f", run-out phase {p['worst_runout_phase_driven']:.2f} rad" if ns.phases > 1 else ""
+                )
                 print(f"  {p['normal_force_n']:g} N {1e3 * p['target_speed_mps']:.0f} mm/s "
-                      f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} % (seed {p['worst_seed']}): {p['why']}")  # fmt: skip
+                      f"{p['true_steady_rms_pct']:.2f} / {p['true_whole_rms_pct']:.2f} % ({at}): {p['why']}")  # fmt: skip
             figures.append(plot_envelope(points, c, e, out, title))
     if worst:
         write_table(worst, list(worst[0]), out / "worst")
