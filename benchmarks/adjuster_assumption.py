@@ -106,6 +106,15 @@ def finite_or_nan(values: list[Any], pick: Any) -> float:
     return float(pick(vals)) if vals else math.nan
 
 
+def within(run: dict[str, Any], limit: float) -> bool:
+    """Whether ``run`` completed with its steady and whole-sheet RMS both finite and at most
+    ``limit`` (%): a missing figure is no evidence of holding."""
+    figures = [run.get(c) for c in ("true_steady_rms_pct", "true_whole_rms_pct")]
+    return bool(run.get("completed")) and all(
+        isinstance(v, (int, float)) and math.isfinite(v) and v <= limit for v in figures
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     import pyarrow.parquet as pq
     from mts_bringup.cli.options import number, number_list, seed_list
@@ -194,10 +203,7 @@ def main(argv: list[str] | None = None) -> int:
                 lo = finite_or_nan([r.get("true_nip_force_min_n") for r in sel], min)
                 hi = finite_or_nan([r.get("true_nip_force_max_n") for r in sel], max)
                 # worse than the limit, or no figure to tell (a run that did not complete)
-                bad = not all(
-                    r.get("completed") and max(r["true_steady_rms_pct"], r["true_whole_rms_pct"]) <= ns.limit
-                    for r in sel
-                )
+                bad = not all(within(r, ns.limit) for r in sel)
                 stalled = not stall < STALLED  # a NaN stall is no evidence of holding
                 m, share = margin(cfg, f, k, v)
                 met += point["meets"]
@@ -205,8 +211,10 @@ def main(argv: list[str] | None = None) -> int:
                 if m < 0.0 or share >= COMFORTABLE:  # a prediction either way
                     judged += 1
                     held += (not point["meets"]) if m < 0.0 else not (stalled or bad)
+                steady = finite_or_nan([worst.get("true_steady_rms_pct")], max)
+                whole = finite_or_nan([worst.get("true_whole_rms_pct")], max)
                 print(f"{k:>6g}{f:>5g}{v * 1e3:>6.0f}  {1e3 * m:>9.1f} {100 * share:>6.0f}%  "
-                      f"{worst.get('true_steady_rms_pct', math.nan):>7.2f} / {worst.get('true_whole_rms_pct', math.nan):<7.2f}  "
+                      f"{steady:>7.2f} / {whole:<7.2f}  "
                       f"{100 * stall:>4.0f}%  {lo:.3f}-{hi:.3f}  {point['why'] or 'meets'}")  # fmt: skip
         summary.append((k, met, worse, held, judged))
     n = len(ns.forces) * len(ns.speeds)

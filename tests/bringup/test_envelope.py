@@ -90,7 +90,7 @@ def test_the_law_reading_the_truth_is_asked_from_the_command_line_and_kept_off_t
         got[src] = float(run["true_steady_rms_pct"])
     assert got["estimate"] > 5.0 and got["truth"] < 0.5, got
     for extra in (["--engine", "graph"], ["--verify", "1"]):
-        out = tmp_path / f"refused{len(extra[0])}"
+        out = tmp_path / f"refused{extra[0].strip('-')}"
         r = mts(*point, "--sheet-source", "truth", *extra, "--out", str(out), timeout=120, cwd=WS)
         assert r.returncode == 2 and "core loop's ablation" in r.stderr, r.stderr
         assert not out.exists()
@@ -114,6 +114,7 @@ def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: P
     assert float(runs[round(2.0 - math.pi, 4)]["true_steady_rms_pct"]) > 0.6
     (point,) = rows(out / "points.csv")
     assert point["meets"] == "False" and float(point["worst_runout_phase_driven"]) < 0, point
+    assert (point["seeds"], point["runs"]) == ("1", "2"), point
     assert "run-out phase -1.14 rad" in r.stdout and "each of 2 run-out phases" in r.stdout, r.stdout
     ideal = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.7", "--speeds", "0.06",
                 "--profile", "ideal", "--phases", "2", "--out", str(tmp_path / "ideal"), timeout=120, cwd=WS)  # fmt: skip

@@ -43,8 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--whole-bar", type=number("whole bar (%)", 0.0, 100.0), default=0.5,
                    help="... and whole-sheet RMS at or below this, %% (default 0.5)")  # fmt: skip
     p.add_argument("--phases", type=number("phases", 1, 36, integer=True), default=1,
-                   help="relative run-out phases each seed runs at (test-bed): the plant's and N - 1 more "
-                        "evenly over the turn; a point meets when all do (default 1: the plant's alone)")  # fmt: skip
+                   help="relative run-out phases each seed runs at (test-bed; the driven rollers' phase turned): "
+                        "the plant's and N - 1 more evenly over the turn; a point meets when all do (default 1: the "
+                        "plant's alone)")  # fmt: skip
     p.add_argument("--sheet-source", choices=SHEET_SOURCES, default="estimate",
                    help="what the law reads as the sheet's speed: estimate (as a rig runs it; default) or truth "
                         "(the plant's, an ablation: core engine only)")  # fmt: skip

@@ -9,13 +9,13 @@ whole-sheet RMS (from 0.5 s after the first line is read until the tail leaves t
 the registration error (the sheet's position against one moving at the target, peak, over
 the whole sheet). A point meets when every seed's steady RMS <= --steady-bar and whole-sheet
 RMS <= --whole-bar. --phases N runs each seed at N relative run-out phases (the driven rollers'
-high point against the driving ones', the plant's and N - 1 more evenly over the turn: the
-nip force's ripple through the adjuster, and the sheet's, depend on it; a rig's sheets arrive
-at every phase), and a point meets when every one of them does.
+run-out phase turned against the driving ones': the plant's and N - 1 more evenly over the
+turn; the nip force's ripple through the adjuster, and the sheet's, depend on it, and a rig's
+sheets arrive at every phase), and a point meets when every one of them does.
 
 Writes DIR/envelope.csv and .parquet (one row per run), DIR/points.csv (per combination and
-point: the worst over the seeds, and whether it meets), DIR/envelope_CONTROLLER_ESTIMATOR.png
-(heat maps of the three figures over force x speed, the worst seed's, each cell's value
+point: the worst over its runs, seeds and phases, and whether it meets), DIR/envelope_CONTROLLER_ESTIMATOR.png
+(heat maps of the three figures over force x speed, the worst run's, each cell's value
 written, a cell that meets framed) and DIR/worst.csv (each combination's worst points). A point
 that misses says why (points.csv ``why``, and the printed list): stick-slip (the sheet
 stalls), the sheet's start, a ripple once per roller turn (run-out), a bias, or the loop,
@@ -90,6 +90,8 @@ def experiments_of(ns: Options) -> list[Any]:
 
     base = float(ns.plant.config.testbed.runout_phase_driven)
     phases = runout_phases(base, ns.phases)
+    # the phase a row ran at; NaN on a profile without run-out
+    label_phase = (lambda p: p) if ns.profile == "testbed" else (lambda p: math.nan)
     out = []
     for c in ns.controllers:
         for e in ns.estimators:
@@ -98,7 +100,7 @@ def experiments_of(ns: Options) -> list[Any]:
                     for seed in ns.seeds:
                         for k, phase in enumerate(phases):
                             labels = {"controller": c, "estimator": e, "normal_force_n": f,
-                                      "target_speed_mps": v, "seed": seed, "runout_phase_driven": phase,
+                                      "target_speed_mps": v, "seed": seed, "runout_phase_driven": label_phase(phase),
                                       "sheet_source": ns.sheet_source}  # fmt: skip
                             out.append(
                                 Experiment(
@@ -194,7 +196,8 @@ def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) 
     out = []
     for key, runs in groups.items():
         row: dict[str, Any] = dict(zip(LABELS[:4], key, strict=True))
-        row["seeds"] = len(runs)
+        row["seeds"] = len({r.get("seed") for r in runs})
+        row["runs"] = len(runs)  # seeds x run-out phases
         for col, *_ in FIGURES:
             vals = [abs(_num(r, col)) for r in runs]
             row[col] = max(vals) if all(math.isfinite(v) for v in vals) else math.nan
@@ -249,7 +252,7 @@ def plot_envelope(
         ax.set_yticks(range(len(forces)), [f"{f:g}" for f in forces])
         ax.set_xlabel("target sheet speed (mm/s)")
         ax.set_ylabel("normal force (N)")
-        ax.set_title(f"{label} ({unit}), worst seed")
+        ax.set_title(f"{label} ({unit}), worst run")
         fig.colorbar(im, ax=ax, shrink=0.85)
     fig.suptitle(
         f"{controller}, estimator {estimator}: {title}; {met} of {len(sel)} points meet (framed in black)"
@@ -268,6 +271,10 @@ def run(ns: Options, argv: list[str]) -> int:
     if ns.phases > 1 and ns.profile != "testbed":
         raise UsageError(
             f"--phases {ns.phases} turns the test-bed's run-out: the {ns.profile} profile has none"
+        )
+    if ns.phases > 1 and ns.plant.config.testbed.runout_driven == 0.0:
+        raise UsageError(
+            f"--phases {ns.phases} turns the driven rollers' run-out: the plant has none (testbed.runout_driven 0)"
         )
     if ns.sheet_source != "estimate" and (ns.engine == "graph" or ns.verify):
         raise UsageError(
@@ -293,8 +300,9 @@ def run(ns: Options, argv: list[str]) -> int:
     every = "every seed" if ns.phases == 1 else f"every seed at each of {ns.phases} run-out phases"
     print(f"{len(rows)} runs in {wall:.1f} s; a point meets when {every} has {bars}")
     if ns.phases == 1 and ns.profile == "testbed":
-        print(f"  (one relative run-out phase, the plant's: the driven rollers' high point "
-              f"{ns.plant.config.testbed.runout_phase_driven:g} rad from the driving ones'; --phases N turns it)")  # fmt: skip
+        tb = ns.plant.config.testbed
+        print(f"  (one relative run-out phase, the plant's: driving {tb.runout_phase_driving:g} rad, driven "
+              f"{tb.runout_phase_driven:g} rad; --phases N turns the driven one)")  # fmt: skip
     worst: list[dict[str, Any]] = []
     figures = []
     for c in ns.controllers:
