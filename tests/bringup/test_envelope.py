@@ -149,6 +149,12 @@ def test_why_names_each_mechanism_on_one_basis_and_never_guesses() -> None:
     nan_seed = {**labels, **base, "seed": 0, "true_steady_rms_pct": float("nan"), "true_whole_rms_pct": 0.4}
     bad_seed = {**labels, **base, "seed": 1, "true_stall_fraction": 0.2, "true_turn_share": 0.0,
                 "true_mean_share": 0.0, "true_steady_rms_pct": 30.0, "true_whole_rms_pct": 40.0}  # fmt: skip
+    # a figure missing on either side is the worst, whichever it is; a bar of 0 divides nothing
+    from mts_bringup.experiments.envelope import over_bars
+
+    assert over_bars({**base, "true_whole_rms_pct": float("nan")}, 0.3, 0.5) == float("inf")
+    assert over_bars({**base, "true_steady_rms_pct": float("nan")}, 0.3, 0.5) == float("inf")
+    assert over_bars(base, 0.0, 4.0) == float("inf") and over_bars(base, 4.0, 4.0) == 0.5
     for order in ([nan_seed, bad_seed], [bad_seed, nan_seed]):
         (p,) = point_rows(order, 0.3, 0.5)
         assert p["worst_seed"] == 0 and not p["meets"] and p["why"].startswith("unknown"), p

@@ -180,10 +180,18 @@ def why(run: dict[str, Any], steady_bar: float, whole_bar: float) -> str:
 
 
 def over_bars(run: dict[str, Any], steady_bar: float, whole_bar: float) -> float:
-    """How far ``run`` is over its bars (the larger ratio); inf for a run that did not complete
-    or has no figure (it is the worst a point can have, whatever the order of its seeds)."""
-    ratio = max(_num(run, "true_steady_rms_pct") / steady_bar, _num(run, "true_whole_rms_pct") / whole_bar)
-    return ratio if run.get("completed") and math.isfinite(ratio) else math.inf
+    """How far ``run`` is over its bars (the larger ratio; above 1 it misses); inf for a run
+    that did not complete or lacks either figure (it is the worst a point can have, whatever
+    the order of its seeds). A bar of 0 is met only by a figure of 0 (ratio 1)."""
+    if not run.get("completed"):
+        return math.inf
+    ratios = []
+    for col, bar in (("true_steady_rms_pct", steady_bar), ("true_whole_rms_pct", whole_bar)):
+        v = _num(run, col)
+        if not math.isfinite(v):
+            return math.inf
+        ratios.append(v / bar if bar > 0.0 else (1.0 if v <= 0.0 else math.inf))
+    return max(ratios)
 
 
 def point_rows(rows: list[dict[str, Any]], steady_bar: float, whole_bar: float) -> list[dict[str, Any]]:
