@@ -106,19 +106,10 @@ def finite_or_nan(values: list[Any], pick: Any) -> float:
     return float(pick(vals)) if vals else math.nan
 
 
-def within(run: dict[str, Any], limit: float) -> bool:
-    """Whether ``run`` completed with its steady and whole-sheet RMS both finite and at most
-    ``limit`` (%): a missing figure is no evidence of holding."""
-    figures = [run.get(c) for c in ("true_steady_rms_pct", "true_whole_rms_pct")]
-    return bool(run.get("completed")) and all(
-        isinstance(v, (int, float)) and math.isfinite(v) and v <= limit for v in figures
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     import pyarrow.parquet as pq
     from mts_bringup.cli.options import number, number_list, seed_list
-    from mts_bringup.experiments.envelope import STALLED, point_rows
+    from mts_bringup.experiments.envelope import STALLED, over_bars, point_rows
     from mts_bringup.experiments.options import (
         FORCE_RANGE,
         LAW_SECTIONS,
@@ -203,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                 lo = finite_or_nan([r.get("true_nip_force_min_n") for r in sel], min)
                 hi = finite_or_nan([r.get("true_nip_force_max_n") for r in sel], max)
                 # worse than the limit, or no figure to tell (a run that did not complete)
-                bad = not all(within(r, ns.limit) for r in sel)
+                bad = any(over_bars(r, ns.limit, ns.limit) > 1.0 for r in sel)
                 stalled = not stall < STALLED  # a NaN stall is no evidence of holding
                 m, share = margin(cfg, f, k, v)
                 met += point["meets"]

@@ -90,8 +90,7 @@ def experiments_of(ns: Options) -> list[Any]:
 
     base = float(ns.plant.config.testbed.runout_phase_driven)
     phases = runout_phases(base, ns.phases)
-    # the phase a row ran at; NaN on a profile without run-out
-    label_phase = (lambda p: p) if ns.profile == "testbed" else (lambda p: math.nan)
+    has_runout = ns.profile == "testbed"  # a row's phase; NaN on a profile without run-out
     out = []
     for c in ns.controllers:
         for e in ns.estimators:
@@ -100,7 +99,7 @@ def experiments_of(ns: Options) -> list[Any]:
                     for seed in ns.seeds:
                         for k, phase in enumerate(phases):
                             labels = {"controller": c, "estimator": e, "normal_force_n": f,
-                                      "target_speed_mps": v, "seed": seed, "runout_phase_driven": label_phase(phase),
+                                      "target_speed_mps": v, "seed": seed, "runout_phase_driven": phase if has_runout else math.nan,
                                       "sheet_source": ns.sheet_source}  # fmt: skip
                             out.append(
                                 Experiment(
