@@ -1,6 +1,7 @@
 """The controller's defaults by the estimate it reads (mts_core.control.config.ESTIMATOR_DEFAULTS):
-on the fused estimate the run-out and slip-map feed-forward, the driven roller's error against
-its creep (1 s) and the gain schedule (slip_map_speed) are on; on the counted lines and the
+on the fused estimate the run-out and slip-map feed-forward, the slip map read at the load
+cells' force (with the run-out feed-forward bounded near the driving roller's own run-out), the
+driven roller's error against its creep (1 s) and the gain schedule (slip_map_speed) are on; on the counted lines and the
 Kalman filter the paper's settings (all off), where the run-out feed-forward, phased for the
 fused estimate's lag, makes fuzzy4 worse. An explicit setting wins over either."""
 
@@ -24,6 +25,8 @@ from mts_core.fields import described
 FUSED = {
     "runout_feedforward": True,
     "slip_feedforward": True,
+    "force_feedforward": True,
+    "runout_limit": 0.005,
     "driven_creep_time": 1.0,
     "gain_schedule": "slip_map_speed",
 }
@@ -39,7 +42,7 @@ def test_the_registry_names_known_methods_and_node_settings_with_values_they_acc
         assert config_for(method).check() is None
 
 
-def test_fused_turns_the_four_settings_on_and_the_other_methods_keep_the_paper_s() -> None:
+def test_fused_turns_its_settings_on_and_the_other_methods_keep_the_paper_s() -> None:
     assert estimator_defaults("fused") == FUSED
     cfg = config_for("fused")
     assert {k: getattr(cfg, k) for k in FUSED} == FUSED
@@ -51,6 +54,8 @@ def test_fused_turns_the_four_settings_on_and_the_other_methods_keep_the_paper_s
     assert paper_settings() == {
         "runout_feedforward": False,
         "slip_feedforward": False,
+        "force_feedforward": False,
+        "runout_limit": 0.02,
         "driven_creep_time": 0.0,
         "gain_schedule": "none",
     }
@@ -99,7 +104,7 @@ def _point(estimator: str, **settings: object) -> tuple[float, float]:
 
 def test_fuzzy4_fused_with_no_setting_meets_the_envelope_s_bars_where_the_paper_s_settings_miss() -> None:
     """0.3 N, 150 mm/s, seed 0: with the fused estimate's defaults fuzzy4 meets steady <= 0.3 %
-    and whole sheet <= 0.5 % (0.18 / 0.40 % measured), exactly as with the four settings given;
+    and whole sheet <= 0.5 % (0.18 / 0.40 % measured), exactly as with its settings given;
     with the paper's settings (or the run-out feed-forward alone turned off explicitly, the
     default feeding it no longer) it misses."""
     default = _point("fused")

@@ -94,25 +94,29 @@ def test_the_step_per_radian_falls_as_one_over_the_speed_above_max_rate() -> Non
 
 
 def test_on_the_fused_estimate_it_wins_fuzzy4_a_point_at_speed() -> None:
-    """0.2 N / 90 mm/s, where the adjuster makes the nip force ripple +-19 % once per turn of
-    each roller, faster than the law's trim follows: fuzzy4 on the fused estimate with its
-    defaults meets the bars with the feed-forward and misses the whole sheet's without it
-    (0.18 / 0.36 % and 0.25 / 0.97 % when this test was written). It was written at 0.3 N /
-    150 mm/s (0.16 / 0.35 % and 0.27 / 0.52 %), which meets without it since the fused fit
-    learns the driven roller's inertia (0.14 / 0.48 %); its first claim was fuzzy2's on the
-    paper's settings (docs/estimator.md)."""
+    """0.2 N / 90 mm/s with the driven rollers' high point half a turn from the plant file's
+    (2.0 - pi rad): fuzzy4 on the fused estimate with its defaults meets steady <= 0.3 % with the
+    feed-forward and misses it without (0.27 / 0.20 % and 0.44 / 0.33 % when this test was
+    written). The nip force's swing is the load cells' feed-forward's (force_feedforward): at the
+    plant's own phase that alone meets (0.16 / 0.34 %), and what is left to this one is the
+    driving roller's run-out and what the force's feed-forward, 80 conversions a second, misses
+    of the swing. It was written at 0.2 N / 90 mm/s at the plant's phase (0.18 / 0.36 % and 0.25
+    / 0.97 %, before the force's feed-forward) and at 0.3 N / 150 mm/s (before the fused fit
+    learned the driven roller's inertia); its first claim was fuzzy2's on the paper's settings
+    (docs/estimator.md)."""
     from mts_core.experiment import Experiment, run_experiment
 
     def point(ff: bool) -> tuple[float, float]:
         m = run_experiment(
             Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.2, target=0.09,
+                       plant=(("testbed.runout_phase_driven", 2.0 - math.pi),),
                        controller_params=(("runout_feedforward", ff),))
         )  # fmt: skip
         return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
 
     on, off = point(True), point(False)
     assert on[0] <= 0.3 and on[1] <= 0.5, on
-    assert off[1] > 0.5, off
+    assert off[0] > 0.3, off
 
 
 def test_on_the_counted_lines_it_is_worse_which_is_why_it_is_off_by_default() -> None:

@@ -1,4 +1,4 @@
-"""fuzzy_controller: sheet/state + rollers/surface_speeds -> feed/speed_command, controller/state.
+"""fuzzy_controller: sheet/state + rollers/surface_speeds (+ nip/force) -> feed/speed_command, controller/state.
 
 A thin adapter around :class:`mts_core.control.Controller` (laws fuzzy2, fuzzy4, pi,
 open_loop; feedforward = target sheet speed, trim added, saturation and rate limit, stale
@@ -33,6 +33,7 @@ from mts_core.control import Controller, ControllerConfig, ControlStep, RollerSa
 from mts_core.control.config import NODE_SETTINGS
 from mts_core.control.stage import ControllerStage
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
+from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from mts_interfaces.msg import ControllerState, RollerSpeeds, SheetState, SpeedCommand
@@ -113,11 +114,14 @@ class FuzzyController(Node):
         self._roller_gate = InputGate(
             self.diag, "nonfinite_roller_speed", "backwards_roller_stamp", clock=clock
         )
+        self._force_gate = InputGate(self.diag, "nonfinite_nip_force", "backwards_force_stamp", clock=clock)
         self._last_publish_wall = 0.0
         self.cmd_pub = self.create_publisher(SpeedCommand, "feed/speed_command", COMMAND_QOS)
         self.state_pub = self.create_publisher(ControllerState, "controller/state", STATE_QOS)
         self.create_subscription(SheetState, "sheet/state", self._on_sheet, SAMPLE_QOS)
         self.create_subscription(RollerSpeeds, "rollers/surface_speeds", self._on_rollers, SAMPLE_QOS)
+        # the load cells' total nip force (load_cell_reader), for force_feedforward
+        self.create_subscription(WrenchStamped, "nip/force", self._on_force, SAMPLE_QOS)
         self.create_service(SetTargetSpeed, "~/set_target_speed", self._on_set_target)
         if not self.lockstep:
             self._wall = self.get_clock()
@@ -198,6 +202,15 @@ class FuzzyController(Node):
         else:
             self._rollers = r
 
+    def _on_force(self, msg: WrenchStamped) -> None:
+        """The nip force (N, force.z) at its stamp: the controller reads the newest one stamped
+        at or before its previous step (Controller.observe_force), so in lockstep a reading
+        needs no pairing: the one of the sample being answered is never read."""
+        t = stamp_to_sec(msg.header.stamp)
+        if not self._force_gate.accept(t, msg.wrench.force.z):
+            return
+        self.ctl.observe_force(t, float(msg.wrench.force.z))
+
     def _try_lockstep(self, pending: dict[int, Any], stamp: Any, sample: Any) -> None:
         """Lockstep: hold ``sample`` under its stamp (ns) in ``pending``; once the sheet and
         the rollers sample of one stamp are both in, the law runs on the pair."""
@@ -241,6 +254,8 @@ class FuzzyController(Node):
             no_rule_fired_steps=c.no_fire_count,
             invalid_inputs=c.invalid_inputs,
             tracking_holds=c.tracking_holds,
+            nip_force=round(c.nip_force, 6),  # N the slip map was read at (nan: slip_map_force)
+            force_clamped_steps=c.force_clamped,
             mode="lockstep" if self.lockstep else "real-time",
         )
         if st is not None and st.stale_input:

@@ -101,6 +101,15 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         False, "every law starts from the slip map's roller speed for the target at slip_map_force (the "
         "slipmap law's feed-forward) instead of the target itself: the trim corrects what the map misses",
     )  # fmt: skip
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): the adjuster's spring swings
+    # the nip force with the rollers' run-out (+-19 % of 0.2 N on the test-bed), and the creep
+    # with it; the load cells measure it (docs/fuzzy.md, "The nip force's feed-forward")
+    force_feedforward: bool = setting(
+        False, "with slip_feedforward, the slip map is read at the nip force the load cells measure "
+        "(nip/force, the newest reading before the sample, no older than stale_timeout; else at "
+        "slip_map_force), carried from slip_map_force by the map's local power law slip ~ N^-p "
+        "(within half and twice slip_map_force)",
+    )  # fmt: skip
     # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): its phase is that of the fused
     # estimate's lag (0.06 rad of shaft angle); on the counted lines' 0.3 s it makes fuzzy4 worse
     # (0.37 -> 0.52 % at 0.7 N, 60 mm/s)
@@ -209,7 +218,8 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
 NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
-    "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "runout_feedforward",
+    "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "force_feedforward",
+    "runout_feedforward",
     "runout_limit", "runout_gain", "runout_max_rate", "driven_creep_time", "gain_schedule",
     "gain_schedule_limit",
 )  # fmt: skip
@@ -227,6 +237,11 @@ ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
     "fused": {
         "runout_feedforward": True,
         "slip_feedforward": True,
+        "force_feedforward": True,
+        # with the nip force's swing taken by force_feedforward, what is left to the run-out
+        # feed-forward is the driving roller's own run-out, 38 um on 10 mm (0.38 %): bounded
+        # near it, it no longer learns a first sheet's start as run-out (docs/fuzzy.md)
+        "runout_limit": 0.005,
         "driven_creep_time": 1.0,
         "gain_schedule": "slip_map_speed",
     },

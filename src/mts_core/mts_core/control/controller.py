@@ -92,12 +92,76 @@ class Controller:
         self.driven_accel = 0.0
         self.driven_creep = 0.0  # the driven roller's creep behind the sheet (driven_creep_time)
         self.driven_creep_seen = 0.0  # s of samples it was learned from
+        # the load cells' nip force, (t, N): the newest two readings. force_feedforward reads
+        # the newest stamped at or before the previous step: a conversion within the sample's
+        # own period comes with the sample, and in the graph it may or may not reach the
+        # controller before the sample's sheet state; read from the next step on, a run is the
+        # same whatever the order of delivery (and the core loop is the lockstep graph's twin)
+        self._forces: list[tuple[float, float]] = []
+        self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
+        self.force_clamped = 0  # steps whose measured force was outside [1/2, 2] x slip_map_force
         self.invalid_inputs = 0
         self.backwards = 0
         self.no_fire_count = 0
         self.stale_count = 0
         self.tracking_holds = 0  # steps whose trim growth was refused: the drive not following
         self._absent_since: float | None = None
+
+    # ------------------------------------------------------------------ the nip force
+    # the measured force is read within this factor of slip_map_force either way: a reading
+    # beyond (the nip opened, a load cell unplugged or untared) is no force the map can carry to
+    FORCE_SPAN = 2.0
+    # s: a reading stamped this close to the previous step counts as at it (a conversion on a
+    # sample instant: integer ns in the graph, a float sum in the core loop)
+    STAMP_TOLERANCE = 1e-6
+
+    def observe_force(self, t: float, force: float) -> None:
+        """The load cells' total nip force ``force`` (N) measured at ``t`` (s), for
+        ``force_feedforward``. A reading that is not finite is dropped and counted
+        (``invalid_inputs``); one stamped before the newest is counted (``backwards``) and
+        starts the history again (a clock that restarted: the node's input gate drops such
+        stamps until it resynchronises, then passes them on)."""
+        if not (math.isfinite(t) and math.isfinite(force)):
+            self.invalid_inputs += 1
+            return
+        if self._forces and t < self._forces[-1][0]:
+            self.backwards += 1
+            self._forces = []
+        self._forces = [*self._forces[-1:], (t, float(force))]
+
+    def _force_at(self, t: float) -> float | None:
+        """N, the newest measured force stamped at or before the previous step and no older
+        than stale_timeout at ``t`` (s), within FORCE_SPAN of slip_map_force (counted when it
+        was not); None when there is none (the first step, no load cells, a stale reading)."""
+        before = self.last_t
+        if before is None:
+            return None
+        for tf, f in reversed(self._forces):
+            if tf <= before + self.STAMP_TOLERANCE:
+                if t - tf > self.config.stale_timeout:
+                    return None
+                n0 = self.config.slip_map_force
+                lo, hi = n0 / self.FORCE_SPAN, n0 * self.FORCE_SPAN
+                if not lo <= f <= hi:
+                    self.force_clamped += 1
+                    f = min(hi, max(lo, f))
+                return f
+        return None
+
+    def feedforward(self, t: float, target: float) -> float:
+        """m/s, the command the law's trim is added to at ``t`` (s): the law's own (the target),
+        or with ``slip_feedforward`` the slip map's roller speed for ``target`` at the adjuster's
+        force slip_map_force, or with ``force_feedforward`` too at the nip force the load cells
+        measure (:meth:`SlipMap.roller_speed_at_force`)."""
+        cfg = self.config
+        self.nip_force = math.nan
+        if not (cfg.slip_feedforward and self.slip_map is not None):
+            return self.law.feedforward(target)
+        force = self._force_at(t) if cfg.force_feedforward and math.isfinite(t) else None  # (before last_t moves)
+        if force is None:
+            return self.slip_map.roller_speed(cfg.slip_map_force, target)
+        self.nip_force = force
+        return self.slip_map.roller_speed_at_force(cfg.slip_map_force, force, target)
 
     # ------------------------------------------------------------------ the law
     def gain_scale(self, target: float) -> float:
@@ -196,11 +260,7 @@ class Controller:
         cfg = self.config
         law = self.law
         target = cfg.target_speed
-        ff = law.feedforward(target)
-        if (
-            cfg.slip_feedforward and self.slip_map is not None
-        ):  # the map's roller speed for the target at the adjuster's force
-            ff = self.slip_map.roller_speed(cfg.slip_map_force, target)
+        ff = self.feedforward(t, target)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
             self.invalid_inputs += 1

@@ -104,3 +104,36 @@ class SlipMap:
         f0, f1 = fs[i - 1], fs[i]
         w = (normal_force - f0) / (f1 - f0)
         return (1 - w) * self._gain_at_force(f0, sheet_speed) + w * self._gain_at_force(f1, sheet_speed)
+
+    def force_exponent(self, normal_force: float, sheet_speed: float) -> float:
+        """p, how the slip ratio 1 - sheet / roller speed falls with the force around
+        ``normal_force`` (N) at ``sheet_speed`` (m/s): slip ~ N^-p, from the map's two forces
+        either side of it (at or above a force of the map: it and the next; at the top force:
+        it and the one below), 0 where the map cannot tell (one force, a slip that is not
+        positive). The creep law gives p about 1/2 (the contact's stiffness grows as sqrt N:
+        docs/plant.md); a row dominated by stick-slip (0.1 N on the shipped test-bed) is not a
+        creep and is not read below the force it brackets from above."""
+        fs = self.forces
+        if len(fs) < 2:
+            return 0.0
+        i = min(max(bisect_right(fs, normal_force) - 1, 0), len(fs) - 2)
+        f0, f1 = fs[i], fs[i + 1]
+        s0 = 1.0 - sheet_speed / self._at_force(f0, sheet_speed)
+        s1 = 1.0 - sheet_speed / self._at_force(f1, sheet_speed)
+        if not (s0 > 0.0 and s1 > 0.0):
+            return 0.0
+        p = -math.log(s1 / s0) / math.log(f1 / f0)
+        return p if math.isfinite(p) else 0.0
+
+    def roller_speed_at_force(self, normal_force: float, force: float, sheet_speed: float) -> float:
+        """m/s, the roller speed for ``sheet_speed`` (m/s) with the nip at ``force`` (N, as the
+        load cells measure it) around the adjuster's ``normal_force`` (N): the map's slip ratio
+        at ``normal_force`` (:meth:`roller_speed`) carried to ``force`` by the local power law
+        slip ~ N^-p (:meth:`force_exponent`). At ``force`` == ``normal_force`` it is
+        :meth:`roller_speed` exactly."""
+        r0 = self.roller_speed(normal_force, sheet_speed)
+        if force == normal_force or sheet_speed <= 0.0 or not (normal_force > 0.0 and force > 0.0):
+            return r0
+        s0 = 1.0 - sheet_speed / r0
+        s = s0 * (force / normal_force) ** -self.force_exponent(normal_force, sheet_speed)
+        return sheet_speed / (1.0 - s) if s < 1.0 else r0
