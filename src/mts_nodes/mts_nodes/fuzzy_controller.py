@@ -29,11 +29,11 @@ import dataclasses
 import math
 from typing import Any
 
+from geometry_msgs.msg import WrenchStamped
 from mts_core.control import Controller, ControllerConfig, ControlStep, RollerSample, SheetSample
 from mts_core.control.config import NODE_SETTINGS
 from mts_core.control.stage import ControllerStage
 from mts_core.scenarios import SCENARIOS, Timeline, scenario
-from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from mts_interfaces.msg import ControllerState, RollerSpeeds, SheetState, SpeedCommand

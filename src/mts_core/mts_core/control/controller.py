@@ -157,7 +157,9 @@ class Controller:
         self.nip_force = math.nan
         if not (cfg.slip_feedforward and self.slip_map is not None):
             return self.law.feedforward(target)
-        force = self._force_at(t) if cfg.force_feedforward and math.isfinite(t) else None  # (before last_t moves)
+        force = (
+            self._force_at(t) if cfg.force_feedforward and math.isfinite(t) else None
+        )  # (before last_t moves)
         if force is None:
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
         self.nip_force = force

@@ -150,7 +150,10 @@ def run_closed_loop(
     # the load cells' counts to force as the load_cell_reader reads them untared: its datasheet
     # calibration (mts_nodes/data/load_cells.yaml) is the simulated ADC's offsets and scale
     lc = plant.config.load_cells
-    cells = (CellCalibration(float(lc.offset_left), 1.0 / lc.scale), CellCalibration(float(lc.offset_right), 1.0 / lc.scale))
+    cells = (
+        CellCalibration(float(lc.offset_left), 1.0 / lc.scale),
+        CellCalibration(float(lc.offset_right), 1.0 / lc.scale),
+    )
     plant.feed_sheet()
     events = PlantEvents(sc)
     run = ClosedLoopRun(controller)
@@ -161,7 +164,9 @@ def run_closed_loop(
         e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
         st = stage.on_sample(s.t, s.line_edges)
         if s.load_cells is not None and s.load_cell_t is not None:  # nip/force, stamped with the conversion
-            ctl.observe_force(s.load_cell_t, cells[0].force(s.load_cells[0]) + cells[1].force(s.load_cells[1]))
+            ctl.observe_force(
+                s.load_cell_t, cells[0].force(s.load_cells[0]) + cells[1].force(s.load_cells[1])
+            )
         if (
             e0 is not None and e1 is not None
         ):  # the encoder reader's message reaches the estimator after the edges
