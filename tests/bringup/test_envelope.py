@@ -50,12 +50,20 @@ def test_envelope_writes_the_grid_its_points_and_heat_maps_and_resumes(tmp_path:
 
 @pytest.mark.graph
 def test_envelope_verify_runs_a_point_again_on_the_graph(tmp_path: Path) -> None:
+    """The point run again on the lockstep graph gives the same steady RMS within 2e-3 %. The
+    two differ only where the sheet's end is decided: the graph carries times as integer ns,
+    the core as floats, and where the last line's edge falls next to a sample instant the
+    estimator reports the sheet gone one sample apart (0.7 N / 90 mm/s: at 3.164 s, 8.4e-4 %,
+    every feed-forward value identical before it; 60 mm/s: 4.724 s, 5.4e-4 %, and 1.3e-3 % on
+    the defaults before the force's feed-forward; 4.9e-7 % at 90 mm/s there, where this test
+    first held 1e-4 %). A run that differs anywhere else differs by far more (the node ignoring
+    nip/force: 2.4e-4 m/s of sheet speed from 36 ms on)."""
     out = tmp_path / "env"
     r = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.7", "--speeds",
             "0.09", "--workers", "1", "--verify", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     (v,) = rows(out / "verify.csv")
-    assert abs(float(v["true_steady_rms_pct_diff"])) < 1e-4, v
+    assert abs(float(v["true_steady_rms_pct_diff"])) < 2e-3, v
 
 
 @pytest.mark.parametrize("argv,reason", [
@@ -98,15 +106,18 @@ def test_the_law_reading_the_truth_is_asked_from_the_command_line_and_kept_off_t
 
 def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: Path) -> None:
     """--phases 2: each seed also runs with the driven rollers' run-out half a turn from the
-    plant's (2.0 rad -> 2.0 - pi). 0.2 N / 120 mm/s meets at the plant's phase (0.22 / 0.49 %
-    when this test was written) and misses at the other (0.96 / 0.90 %: the ripple once per
-    turn), so the point misses, filed under the phase that failed it; the ideal profile, which
-    has no run-out, refuses --phases."""
+    plant's (2.0 rad -> 2.0 - pi). On the controller of before the load cells' force fed the
+    slip map (force_feedforward off, the run-out feed-forward at 2 %: the turned phase's miss is
+    what that feed-forward was shown for; docs/fuzzy.md), 0.2 N / 120 mm/s meets at the plant's
+    phase (0.22 / 0.49 % when this test was written) and misses at the other (0.96 / 0.90 %: the
+    ripple once per turn), so the point misses, filed under the phase that failed it; the ideal
+    profile, which has no run-out, refuses --phases."""
     import math
 
     out = tmp_path / "phases"
     r = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.2", "--speeds", "0.12",
-            "--phases", "2", "--workers", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
+            "--phases", "2", "--set", "controller.force_feedforward=false", "--set", "controller.runout_limit=0.02",
+            "--workers", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     runs = {round(float(x["runout_phase_driven"]), 4): x for x in rows(out / "envelope.csv")}
     assert sorted(runs) == [round(2.0 - math.pi, 4), 2.0], runs

@@ -131,7 +131,8 @@ def test_overrides_from_params_file_and_command_line(tmp_path: Path) -> None:
     assert graph.node("slip_monitor").parameters["seed_x"] == 3
 
 
-ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "driven_creep_time", "gain_schedule")
+ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "force_feedforward", "runout_limit",
+                     "driven_creep_time", "gain_schedule")  # fmt: skip
 
 
 def _estimate_settings(graph) -> dict:

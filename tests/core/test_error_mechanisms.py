@@ -72,10 +72,12 @@ def test_light_force_stick_slip_is_the_adjusters_spring_swinging_the_nip_force()
 
     spring, rigid = run(1000.0), run(0.0)
     assert spring["true_stall_fraction"] > 0.05 and spring["true_nip_force_min_n"] < 0.05, spring
-    assert spring["true_nip_force_max_n"] > 0.15 and spring["true_whole_rms_pct"] > 20.0, spring
+    # (the whole sheet 24 % when this was written, 19 % since the slip map follows the load
+    # cells' force: what the law does changes nothing of the stall)
+    assert spring["true_nip_force_max_n"] > 0.15 and spring["true_whole_rms_pct"] > 10.0, spring
     assert rigid["true_stall_fraction"] == 0.0, rigid
     assert rigid["true_nip_force_min_n"] == pytest.approx(0.1) == rigid["true_nip_force_max_n"], rigid
-    assert rigid["true_whole_rms_pct"] < 3.0, rigid  # against more than 20 % on the spring
+    assert rigid["true_whole_rms_pct"] < 3.0, rigid  # against more than 10 % on the spring
 
 
 def test_a_window_too_short_gives_nan_and_bad_shapes_are_refused() -> None:

@@ -331,12 +331,21 @@ def test_the_fit_recovers_the_plants_inertia_over_its_creep_coefficient() -> Non
         assert run.estimator.fit.inertia_coefficient == pytest.approx(J / C, rel=0.35), force
 
 
+# The fused defaults before the load cells' force fed the slip map (force_feedforward, with the
+# run-out feed-forward bounded at 0.5 %): the controller these estimator mechanisms were shown to
+# win points for. With the force's feed-forward the controller no longer leans on them at these
+# points (pi at 0.3 N / 120 mm/s 0.12 / 0.26 % without the inertia; fuzzy2 at 0.5 N / 150 mm/s
+# 0.14 / 0.50 %): each still improves the estimate (the tests above), but the points are won by
+# the force (docs/fuzzy.md, "The nip force's feed-forward").
+BEFORE_FORCE = (("force_feedforward", False), ("runout_limit", 0.02))
+
+
 def _inertia_point(controller: str, force: float, speed: float, inertia: bool) -> tuple[float, float]:
     from mts_core.experiment import Experiment, run_experiment
 
     m = run_experiment(
         Experiment(controller=controller, profile="testbed", estimator="fused", normal_force=force, target=speed,
-                   estimator_params=(("learn_inertia", inertia),))
+                   estimator_params=(("learn_inertia", inertia),), controller_params=BEFORE_FORCE)
     )  # fmt: skip
     return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
 
@@ -347,7 +356,8 @@ def _inertia_point(controller: str, force: float, speed: float, inertia: bool) -
 def test_the_driven_rollers_inertia_wins_each_law_a_point_at_speed(
     controller: str, force: float, speed: float
 ) -> None:
-    """Seed 0, each law on the fused estimate with its defaults: with the inertia learned the
+    """Seed 0, each law on the fused estimate with its defaults before the force's feed-forward
+    (BEFORE_FORCE): with the inertia learned the
     point meets the bars, without it the whole sheet misses (when this test was written,
     steady / whole %: fuzzy4 0.16 / 0.28 against 0.12 / 0.60, fuzzy2 0.17 / 0.31 against
     0.37 / 1.05, pi 0.19 / 0.26 against 0.14 / 0.58). The sheet's start is where it is won:
@@ -363,13 +373,14 @@ def _point_02(estimator_params: tuple = (), controller_params: tuple = ()) -> tu
 
     m = run_experiment(
         Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.2, target=0.06,
-                   estimator_params=estimator_params, controller_params=controller_params)
+                   estimator_params=estimator_params, controller_params=BEFORE_FORCE + controller_params)
     )  # fmt: skip
     return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
 
 
 def test_at_0_2_n_the_driving_shafts_harmonic_and_the_faster_run_out_learning_win_the_point() -> None:
-    """0.2 N / 60 mm/s, seed 0, fuzzy4 on the fused estimate with its defaults: the adjuster
+    """0.2 N / 60 mm/s, seed 0, fuzzy4 on the fused estimate with its defaults before the force's
+    feed-forward (BEFORE_FORCE): the adjuster
     makes the force ripple +-19 % once per turn of each roller, and the driven roller's creep
     (10 % there) with it, so its encoder carries a ripple in the driving shaft's angle. With
     that harmonic learned and the run-out feed-forward at its default step (0.2 per radian)
