@@ -66,6 +66,7 @@ def test_a_step_reads_the_newest_force_stamped_at_or_before_the_previous_step() 
     # no reading for longer than stale_timeout: the set force again
     _, st = ctl.step(0.2, sheet(0.2), None)
     assert math.isnan(ctl.nip_force) and st.feedforward == m.roller_speed(0.2, 0.12)
+    assert ctl.force_missing == 2  # the first step and the stale one: what /diagnostics warns of
 
 
 def test_a_bad_or_absurd_reading_is_dropped_counted_or_bounded() -> None:

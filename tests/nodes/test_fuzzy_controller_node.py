@@ -200,3 +200,63 @@ def test_a_parameter_change_keeps_the_target_in_force(probe) -> None:
         n = len(got["state"])
         wait_for(lambda: len(got["state"]) >= n + 5, 10.0, _spin(node), "states after the change")
         assert got["state"][-1].target_speed == pytest.approx(0.09)
+
+
+def test_lockstep_reads_the_nip_force_of_the_step_before_and_says_when_there_is_none(probe) -> None:
+    """force_feedforward: a nip/force reading reaches the law from the next step on (a
+    conversion within a sample's own period may arrive before or after its sheet state: read
+    from the next step, the order cannot matter), and while no reading is fresh the slip map is
+    read at slip_map_force and /diagnostics says so (a rig's load cells down must not pass
+    unseen)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from mts_core.control.slipmap import SlipMap
+    from mts_core.data import data_file
+
+    node, got, sheet, rollers = probe
+    force = node.create_publisher(WrenchStamped, "nip/force", SAMPLE_QOS)
+    diags: list = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    params = {"controller": "fuzzy4", "use_sim_time": True, "slip_feedforward": True, "force_feedforward": True,
+              "slip_map_force": 0.2, "target_speed": 0.12}  # fmt: skip
+    with processes(start_node("fuzzy_controller", params)):
+        wait_for(lambda: node.count_subscribers("nip/force") > 0 and node.count_subscribers("sheet/state") > 0,
+                 20.0, _spin(node), "controller subscriptions")  # fmt: skip
+
+        def step(k: int) -> None:
+            st = Time(sec=100, nanosec=2_000_000 * k)
+            sheet.publish(_sheet(st, 0.12))
+            rollers.publish(_rollers(st, 0.13, 0.118))
+            wait_for(lambda: len(got["state"]) >= k, 10.0, _spin(node), f"command {k}")
+
+        step(1)
+        reading = WrenchStamped()
+        reading.header.stamp = Time(sec=100, nanosec=1_000_000)  # within step 1's period: read from step 2
+        reading.wrench.force.z = 0.16
+        force.publish(reading)
+        end = node.get_clock().now().nanoseconds + 300_000_000
+        while node.get_clock().now().nanoseconds < end:
+            _spin(node)()
+        step(2)
+        m = SlipMap.load(data_file("slip_map.csv"))
+        assert got["state"][0].feedforward == pytest.approx(m.roller_speed(0.2, 0.12), rel=1e-12)
+        assert got["state"][1].feedforward == pytest.approx(
+            m.roller_speed_at_force(0.2, 0.16, 0.12), rel=1e-12
+        )
+        # 0.1 s on with no new reading (stale_timeout 0.05 s): the setting again, and a warning
+        step(3)  # (100.006 s)
+        st = Time(sec=100, nanosec=200_000_000)
+        sheet.publish(_sheet(st, 0.12))
+        rollers.publish(_rollers(st, 0.13, 0.118))
+        wait_for(lambda: len(got["state"]) >= 4, 10.0, _spin(node), "command 4")
+        assert got["state"][3].feedforward == pytest.approx(m.roller_speed(0.2, 0.12), rel=1e-12)
+
+        def warned() -> bool:  # the first step (no step before it) and the stale one, counted
+            return any(
+                "no nip/force reading" in s.message
+                and {kv.key: kv.value for kv in s.values}.get("force_missing_steps") == "2"
+                for a in diags
+                for s in a.status
+            )
+
+        wait_for(warned, 10.0, _spin(node), "the force's warning on /diagnostics")

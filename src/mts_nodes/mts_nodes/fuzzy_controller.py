@@ -256,12 +256,22 @@ class FuzzyController(Node):
             tracking_holds=c.tracking_holds,
             nip_force=round(c.nip_force, 6),  # N the slip map was read at (nan: slip_map_force)
             force_clamped_steps=c.force_clamped,
+            force_missing_steps=c.force_missing,
             mode="lockstep" if self.lockstep else "real-time",
         )
         if st is not None and st.stale_input:
             self.diag.set(WARN, f"stale input ({st.stale_reason}): holding the feedforward")
         elif st is not None and st.no_rule_fired:
             self.diag.set(WARN, "no fuzzy rule fired: trim held")
+        elif (
+            st is not None
+            and c.config.slip_feedforward
+            and c.config.force_feedforward
+            and math.isnan(c.nip_force)
+        ):
+            # the load cells are down, untared or not publishing: the law still runs, on the setting
+            self.diag.set(WARN, f"force_feedforward: no nip/force reading within stale_timeout: the slip map "
+                                f"is read at slip_map_force ({c.config.slip_map_force:g} N)")  # fmt: skip
         else:
             self.diag.set(OK, "ok")
 

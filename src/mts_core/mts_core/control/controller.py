@@ -100,6 +100,7 @@ class Controller:
         self._forces: list[tuple[float, float]] = []
         self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
         self.force_clamped = 0  # steps whose measured force was outside [1/2, 2] x slip_map_force
+        self.force_missing = 0  # force_feedforward steps with no reading fresh enough: slip_map_force read
         self.invalid_inputs = 0
         self.backwards = 0
         self.no_fire_count = 0
@@ -157,10 +158,11 @@ class Controller:
         self.nip_force = math.nan
         if not (cfg.slip_feedforward and self.slip_map is not None):
             return self.law.feedforward(target)
-        force = (
-            self._force_at(t) if cfg.force_feedforward and math.isfinite(t) else None
-        )  # (before last_t moves)
+        if not cfg.force_feedforward:
+            return self.slip_map.roller_speed(cfg.slip_map_force, target)
+        force = self._force_at(t) if math.isfinite(t) else None  # (before last_t moves)
         if force is None:
+            self.force_missing += 1
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
         self.nip_force = force
         return self.slip_map.roller_speed_at_force(cfg.slip_map_force, force, target)
