@@ -50,20 +50,18 @@ def test_envelope_writes_the_grid_its_points_and_heat_maps_and_resumes(tmp_path:
 
 @pytest.mark.graph
 def test_envelope_verify_runs_a_point_again_on_the_graph(tmp_path: Path) -> None:
-    """The point run again on the lockstep graph gives the same steady RMS within 2e-3 %. The
-    two differ only where the sheet's end is decided: the graph carries times as integer ns,
-    the core as floats, and where the last line's edge falls next to a sample instant the
-    estimator reports the sheet gone one sample apart (0.7 N / 90 mm/s: at 3.164 s, 8.4e-4 %,
-    every feed-forward value identical before it; 60 mm/s: 4.724 s, 5.4e-4 %, and 1.3e-3 % on
-    the defaults before the force's feed-forward; 4.9e-7 % at 90 mm/s there, where this test
-    first held 1e-4 %). A run that differs anywhere else differs by far more (the node ignoring
-    nip/force: 2.4e-4 m/s of sheet speed from 36 ms on)."""
+    """The point run again on the lockstep graph gives the same steady RMS within 1e-6 %
+    (2e-12 % measured). Two ties once told them apart by up to 1e-3 %: the counted lines' end
+    of a sheet (t - last edge exactly at leave_periods edge intervals, both on the DAQ's grid:
+    the graph's integer ns and the core's floats broke it apart, the sheet gone one sample
+    apart) and the table the graph's estimator read (written to 1 nm where the core reads the
+    pattern to the last bit)."""
     out = tmp_path / "env"
     r = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.7", "--speeds",
             "0.09", "--workers", "1", "--verify", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     (v,) = rows(out / "verify.csv")
-    assert abs(float(v["true_steady_rms_pct_diff"])) < 2e-3, v
+    assert abs(float(v["true_steady_rms_pct_diff"])) < 1e-6, v
 
 
 @pytest.mark.parametrize("argv,reason", [

@@ -203,3 +203,32 @@ def test_without_a_table_the_nominal_pitch_is_trusted_only_to_the_printing_toler
     # (with 2 um: 60 mm/s peak 11.8 %, RMS 3.2 %; 150 mm/s peak 152 %, RMS 7.2 %, two lines off)
     assert rel.max() < 0.10 and np.sqrt(np.mean(rel**2)) < 0.025
     assert np.max(np.abs(tr.line_index[edge] - true_line)) <= 1
+
+
+def test_the_counted_lines_end_a_sheet_at_the_same_sample_in_floats_and_in_integer_ns() -> None:
+    """Edges and samples on the DAQ's grid put t - last edge exactly on leave_periods edge
+    intervals: at that tie the sheet is still present, whether the times are the core's floats
+    or the graph's integer nanoseconds (they once broke it apart, the sheet gone one sample
+    apart at its end, 1e-3 % of a verify's steady RMS)."""
+    from mts_core.estimation.counting import CountingEstimator
+    from mts_core.estimation.estimator import EstimatorConfig
+    from mts_core.estimation.lut import LineTable
+
+    table = LineTable.uniform(4, 1.0e-3, 0.0)  # 4 lines: 8 edges a sensor
+    ns = lambda t: round(t * 1e9) * 1e-9  # noqa: E731  (the graph: integer ns, read back as seconds)
+    for clock in (lambda t: t, ns):
+        # edges every 3 ms on the DAQ's grid (summed in floats as the plant's times are), both
+        # sensors alike; the last at 21 ms + 0.3 ms of start
+        edges = [clock(0.0003 + 0.003 * k) for k in range(8)]
+        est = CountingEstimator(EstimatorConfig(table=table))
+        for k, te in enumerate(edges):
+            for sensor in (0, 1):
+                est.on_edge(te, sensor, k % 2 == 0)
+        last = edges[-1]
+        tie = clock(last + 3 * 0.003)  # exactly leave_periods (3) edge intervals after the last
+        assert est.config.leave_periods == 3.0
+        est.predict(clock(tie - 0.002))
+        est.predict(tie)
+        assert est.present, "gone at the tie"
+        est.predict(clock(tie + 0.002))
+        assert not est.present

@@ -73,7 +73,10 @@ def graph_metrics(exp: Experiment, config_file: str | None, out: Path) -> dict[s
 
         plant = Plant(load_plant_config(overrides["sim_plant"]["config_file"]), seed=exp.seed)
         save_lut(
-            LineTable.from_pattern(plant.lines), out / "lut.csv", f"the pattern of plant seed {exp.seed}"
+            LineTable.from_pattern(plant.lines),
+            out / "lut.csv",
+            f"the pattern of plant seed {exp.seed}",
+            exact=True,
         )
         est["lut_file"] = str(out / "lut.csv")
     if est:

@@ -179,7 +179,9 @@ class CountingEstimator:
         limit = c.lost_timeout
         if (at_end or self._joined) and math.isfinite(interval):
             limit = min(c.leave_periods * interval, c.lost_timeout)
-        if t - last > limit:
+        # (edges and samples on the DAQ's grid put t - last exactly on the limit: a tie the graph's
+        # integer ns and the core's floats broke apart, the sheet gone one sample apart)
+        if t - last > limit + TIME_EPS:
             self.present = False
             # lost before its last line: the sheet stopped part-way, and what moves next may be
             # that sheet again, from the line it stopped at (not after a joined sheet, whose

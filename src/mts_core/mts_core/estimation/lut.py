@@ -112,12 +112,15 @@ class LineTable:
         return cls(leading=lead, trailing=lead + thickness)
 
 
-def save_lut(table: LineTable, path: str | Path, comment: str = "") -> None:
-    """Write the project format (with the trailing column), positions in metres to 1 nm."""
+def save_lut(table: LineTable, path: str | Path, comment: str = "", exact: bool = False) -> None:
+    """Write the project format (with the trailing column), positions in metres to 1 nm, or
+    with ``exact`` to the last bit (a table a run must read back as the one it was given: the
+    graph twin of a core run; at 1 nm the two runs read different tables, and a closed loop
+    makes 1e-3 % of steady RMS of that)."""
     lines = [f"# {c}" for c in comment.splitlines() if c.strip()]
     lines.append(HEADER_TRAILING)
     for i, (lead, trail) in enumerate(zip(table.leading, table.trailing, strict=True)):
-        lines.append(f"{i},{lead:.9f},{trail:.9f}")
+        lines.append(f"{i},{float(lead)!r},{float(trail)!r}" if exact else f"{i},{lead:.9f},{trail:.9f}")
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
