@@ -46,11 +46,12 @@ def _ctl(**kw: object) -> Controller:
     return Controller(ControllerConfig(**cfg))  # type: ignore[arg-type]
 
 
-def test_a_step_reads_the_newest_force_stamped_at_or_before_the_previous_step() -> None:
-    """A conversion within the sample's own period arrives with the sample, and in the graph it
-    may reach the controller before or after the sample's sheet state: a step reads only what
-    was there at the step before, so a run is the same whatever the order (and the core loop
-    is the lockstep graph's twin)."""
+def test_a_step_reads_the_newest_force_stamped_before_the_previous_step() -> None:
+    """A conversion within the sample's own period arrives with the sample (one on a sample
+    instant, with either: a float's drift), and in the graph it may reach the controller before
+    or after the sample's sheet state: a step reads only what was stamped before the step
+    before it, so a run is the same whatever the order (and the core loop is the lockstep
+    graph's twin)."""
     m = _map()
     ctl = _ctl()
     sheet = lambda t: SheetSample(t, 0.12)  # noqa: E731
@@ -61,15 +62,22 @@ def test_a_step_reads_the_newest_force_stamped_at_or_before_the_previous_step() 
     _, st = ctl.step(0.004, sheet(0.004), None)  # reads 0.16 N (stamped before 0.002 s), not 0.24
     assert ctl.nip_force == 0.16
     assert st.feedforward == pytest.approx(m.roller_speed_at_force(0.2, 0.16, 0.12), rel=1e-12)
+    ctl.observe_force(0.004, 0.18)  # on the previous step's instant: not before it
     _, st = ctl.step(0.006, sheet(0.006), None)
     assert ctl.nip_force == 0.24
-    # no reading for longer than stale_timeout: the set force again
-    _, st = ctl.step(0.2, sheet(0.2), None)
+    _, st = ctl.step(0.008, sheet(0.008), None)
+    assert ctl.nip_force == 0.18
+    # no reading for longer than force_timeout (0.25 s): the set force again
+    _, st = ctl.step(0.4, sheet(0.4), None)
     assert math.isnan(ctl.nip_force) and st.feedforward == m.roller_speed(0.2, 0.12)
     assert ctl.force_missing == 2  # the first step and the stale one: what /diagnostics warns of
+    # a step whose time went back holds the last command: it reads nothing and misses nothing
+    ctl.step(0.3, sheet(0.3), None)
+    assert ctl.force_missing == 2 and ctl.backwards == 1
 
 
 def test_a_bad_or_absurd_reading_is_dropped_counted_or_bounded() -> None:
+    m = _map()
     ctl = _ctl()
     sheet = lambda t: SheetSample(t, 0.12)  # noqa: E731
     ctl.step(0.0, sheet(0.0), None)
@@ -77,20 +85,24 @@ def test_a_bad_or_absurd_reading_is_dropped_counted_or_bounded() -> None:
     assert ctl.invalid_inputs == 1
     ctl.step(0.002, sheet(0.002), None)
     assert math.isnan(ctl.nip_force)  # the NaN was never a reading
-    ctl.observe_force(0.002, 5.0)  # the nip can not be at 25 times its setting: bounded at twice
+    ctl.observe_force(0.001, 5.0)  # the nip can not be at 25 times its setting: bounded at twice
     ctl.step(0.004, sheet(0.004), None)
-    assert ctl.nip_force == 0.4 and ctl.force_clamped == 1
+    assert ctl.nip_force == 0.4 and ctl.nip_force_beyond == 5.0 and ctl.force_clamped == 1
     ctl.observe_force(0.003, 0.0)  # opened, or untared: half the setting
     ctl.step(0.006, sheet(0.006), None)
-    assert ctl.nip_force == 0.1 and ctl.force_clamped == 2
+    assert ctl.nip_force == 0.1 and ctl.nip_force_beyond == 0.0 and ctl.force_clamped == 2
     ctl.observe_force(0.001, 0.21)  # before the newest: counted, and the history starts again
     assert ctl.backwards == 1
     ctl.step(0.008, sheet(0.008), None)
-    assert ctl.nip_force == 0.21
+    assert ctl.nip_force == 0.21 and math.isnan(ctl.nip_force_beyond)
     # off (or without the slip map's feed-forward) the reading changes nothing
-    for kw in ({"force_feedforward": False}, {"slip_feedforward": False}):
+    for kw, ff in (
+        ({"force_feedforward": False}, m.roller_speed(0.2, 0.12)),
+        ({"slip_feedforward": False}, 0.12),
+    ):
         c = _ctl(**kw)
         c.step(0.0, sheet(0.0), None)
         c.observe_force(0.0, 0.16)
-        _, st = c.step(0.002, sheet(0.002), None)
-        assert math.isnan(c.nip_force), kw
+        c.step(0.002, sheet(0.002), None)
+        _, st = c.step(0.004, sheet(0.004), None)
+        assert math.isnan(c.nip_force) and st.feedforward == ff, kw

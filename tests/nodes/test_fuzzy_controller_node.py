@@ -203,11 +203,11 @@ def test_a_parameter_change_keeps_the_target_in_force(probe) -> None:
 
 
 def test_lockstep_reads_the_nip_force_of_the_step_before_and_says_when_there_is_none(probe) -> None:
-    """force_feedforward: a nip/force reading reaches the law from the next step on (a
-    conversion within a sample's own period may arrive before or after its sheet state: read
-    from the next step, the order cannot matter), and while no reading is fresh the slip map is
-    read at slip_map_force and /diagnostics says so (a rig's load cells down must not pass
-    unseen)."""
+    """force_feedforward: a nip/force reading reaches the law only from a step after the one it
+    came with (a conversion within a sample's own period may arrive before or after its sheet
+    state: here it arrives first, and is still not read), and while no reading is fresh the
+    slip map is read at slip_map_force and /diagnostics says so (a rig's load cells down must
+    not pass unseen)."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from mts_core.control.slipmap import SlipMap
@@ -219,36 +219,40 @@ def test_lockstep_reads_the_nip_force_of_the_step_before_and_says_when_there_is_
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
     params = {"controller": "fuzzy4", "use_sim_time": True, "slip_feedforward": True, "force_feedforward": True,
               "slip_map_force": 0.2, "target_speed": 0.12}  # fmt: skip
-    with processes(start_node("fuzzy_controller", params)):
-        wait_for(lambda: node.count_subscribers("nip/force") > 0 and node.count_subscribers("sheet/state") > 0,
-                 20.0, _spin(node), "controller subscriptions")  # fmt: skip
 
-        def step(k: int) -> None:
-            st = Time(sec=100, nanosec=2_000_000 * k)
-            sheet.publish(_sheet(st, 0.12))
-            rollers.publish(_rollers(st, 0.13, 0.118))
-            wait_for(lambda: len(got["state"]) >= k, 10.0, _spin(node), f"command {k}")
-
-        step(1)
-        reading = WrenchStamped()
-        reading.header.stamp = Time(sec=100, nanosec=1_000_000)  # within step 1's period: read from step 2
-        reading.wrench.force.z = 0.16
-        force.publish(reading)
+    def settle() -> None:  # everything published so far delivered and handled
         end = node.get_clock().now().nanoseconds + 300_000_000
         while node.get_clock().now().nanoseconds < end:
             _spin(node)()
-        step(2)
-        m = SlipMap.load(data_file("slip_map.csv"))
-        assert got["state"][0].feedforward == pytest.approx(m.roller_speed(0.2, 0.12), rel=1e-12)
-        assert got["state"][1].feedforward == pytest.approx(
-            m.roller_speed_at_force(0.2, 0.16, 0.12), rel=1e-12
-        )
-        # 0.1 s on with no new reading (stale_timeout 0.05 s): the setting again, and a warning
-        step(3)  # (100.006 s)
-        st = Time(sec=100, nanosec=200_000_000)
+
+    def reading(nanosec: int, newtons: float) -> None:
+        m = WrenchStamped()
+        m.header.stamp = Time(sec=100, nanosec=nanosec)
+        m.wrench.force.z = newtons
+        force.publish(m)
+        settle()
+
+    def step(nanosec: int, n: int) -> None:
+        st = Time(sec=100, nanosec=nanosec)
         sheet.publish(_sheet(st, 0.12))
         rollers.publish(_rollers(st, 0.13, 0.118))
-        wait_for(lambda: len(got["state"]) >= 4, 10.0, _spin(node), "command 4")
+        wait_for(lambda: len(got["state"]) >= n, 10.0, _spin(node), f"command {n}")
+
+    with processes(start_node("fuzzy_controller", params)):
+        wait_for(lambda: node.count_subscribers("nip/force") > 0 and node.count_subscribers("sheet/state") > 0,
+                 20.0, _spin(node), "controller subscriptions")  # fmt: skip
+        m = SlipMap.load(data_file("slip_map.csv"))
+        step(2_000_000, 1)
+        reading(1_000_000, 0.16)  # within step 1's period
+        reading(3_000_000, 0.24)  # within step 2's: in before step 2's sheet state, not read by it
+        step(4_000_000, 2)
+        step(6_000_000, 3)
+        feedforward = [s.feedforward for s in got["state"]]
+        assert feedforward[0] == pytest.approx(m.roller_speed(0.2, 0.12), rel=1e-12)
+        assert feedforward[1] == pytest.approx(m.roller_speed_at_force(0.2, 0.16, 0.12), rel=1e-12)
+        assert feedforward[2] == pytest.approx(m.roller_speed_at_force(0.2, 0.24, 0.12), rel=1e-12)
+        # 0.4 s on with no new reading (force_timeout 0.25 s): the setting again, and a warning
+        step(400_000_000, 4)
         assert got["state"][3].feedforward == pytest.approx(m.roller_speed(0.2, 0.12), rel=1e-12)
 
         def warned() -> bool:  # the first step (no step before it) and the stale one, counted

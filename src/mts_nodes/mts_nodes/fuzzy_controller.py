@@ -269,9 +269,15 @@ class FuzzyController(Node):
             and c.config.force_feedforward
             and math.isnan(c.nip_force)
         ):
-            # the load cells are down, untared or not publishing: the law still runs, on the setting
-            self.diag.set(WARN, f"force_feedforward: no nip/force reading within stale_timeout: the slip map "
-                                f"is read at slip_map_force ({c.config.slip_map_force:g} N)")  # fmt: skip
+            # the load cells are down or not publishing: the law still runs, on the setting
+            self.diag.set(WARN, f"force_feedforward: no nip/force reading within force_timeout "
+                                f"({c.config.force_timeout:g} s): the slip map is read at slip_map_force "
+                                f"({c.config.slip_map_force:g} N)")  # fmt: skip
+        elif st is not None and math.isfinite(c.nip_force_beyond):
+            # an untared or miscalibrated cell, or an open nip: bounded, and said
+            self.diag.set(WARN, f"force_feedforward: nip/force reads {c.nip_force_beyond:.4g} N, beyond half and "
+                                f"twice slip_map_force ({c.config.slip_map_force:g} N): the slip map is read at "
+                                f"{c.nip_force:.4g} N (tare or calibrate the load cells)")  # fmt: skip
         else:
             self.diag.set(OK, "ok")
 

@@ -106,9 +106,15 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     # with it; the load cells measure it (docs/fuzzy.md, "The nip force's feed-forward")
     force_feedforward: bool = setting(
         False, "with slip_feedforward, the slip map is read at the nip force the load cells measure "
-        "(nip/force, the newest reading before the sample, no older than stale_timeout; else at "
-        "slip_map_force), carried from slip_map_force by the map's local power law slip ~ N^-p "
+        "(nip/force, the newest reading before the previous step, no older than force_timeout; else "
+        "at slip_map_force), carried from slip_map_force by the map's local power law slip ~ N^-p "
         "(within half and twice slip_map_force)",
+    )  # fmt: skip
+    # HX711-class ADCs convert at 10 or 80 Hz: 0.25 s is two and a half periods at 10 Hz (the
+    # simulated rig's are at 80 Hz, 12.5 ms)
+    force_timeout: float = setting(
+        0.25, "force_feedforward: a nip/force reading older than this is not read (the slip map at "
+        "slip_map_force, and a warning on /diagnostics)", "s", 1e-3, 10.0,
     )  # fmt: skip
     # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): its phase is that of the fused
     # estimate's lag (0.06 rad of shaft angle); on the counted lines' 0.3 s it makes fuzzy4 worse
@@ -180,6 +186,7 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
             "slip_map_force",
             "ki_map",
             "runout_limit",
+            "force_timeout",
             "runout_gain",
             "runout_max_rate",
             "driven_creep_time",
@@ -219,7 +226,7 @@ NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "force_feedforward",
-    "runout_feedforward",
+    "force_timeout", "runout_feedforward",
     "runout_limit", "runout_gain", "runout_max_rate", "driven_creep_time", "gain_schedule",
     "gain_schedule_limit",
 )  # fmt: skip

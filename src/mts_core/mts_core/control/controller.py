@@ -93,12 +93,17 @@ class Controller:
         self.driven_creep = 0.0  # the driven roller's creep behind the sheet (driven_creep_time)
         self.driven_creep_seen = 0.0  # s of samples it was learned from
         # the load cells' nip force, (t, N): the newest two readings. force_feedforward reads
-        # the newest stamped at or before the previous step: a conversion within the sample's
-        # own period comes with the sample, and in the graph it may or may not reach the
-        # controller before the sample's sheet state; read from the next step on, a run is the
-        # same whatever the order of delivery (and the core loop is the lockstep graph's twin)
+        # the newest stamped before the previous step (by more than STAMP_TOLERANCE): a
+        # conversion within the sample's own period comes with the sample (or, its instant a
+        # float's drift past the previous sample, with the next one), and in the graph it may
+        # or may not reach the controller before the sample's sheet state; read only from a
+        # later step, a run is the same whatever the order of delivery (and the core loop is
+        # the lockstep graph's twin)
         self._forces: list[tuple[float, float]] = []
         self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
+        self.nip_force_beyond = (
+            math.nan
+        )  # N, the last step's reading when it was beyond the span (nan: within)
         self.force_clamped = 0  # steps whose measured force was outside [1/2, 2] x slip_map_force
         self.force_missing = 0  # force_feedforward steps with no reading fresh enough: slip_map_force read
         self.invalid_inputs = 0
@@ -112,8 +117,10 @@ class Controller:
     # the measured force is read within this factor of slip_map_force either way: a reading
     # beyond (the nip opened, a load cell unplugged or untared) is no force the map can carry to
     FORCE_SPAN = 2.0
-    # s: a reading stamped this close to the previous step counts as at it (a conversion on a
-    # sample instant: integer ns in the graph, a float sum in the core loop)
+    # s: a reading stamped this close to the previous step (or after it) is not read until the
+    # step after: a conversion on a sample instant, in integer ns in the graph and a float sum in
+    # the core loop, may come with either sample (conversions and samples are otherwise at least
+    # 0.5 ms apart: 80 Hz against 500 Hz)
     STAMP_TOLERANCE = 1e-6
 
     def observe_force(self, t: float, force: float) -> None:
@@ -131,20 +138,22 @@ class Controller:
         self._forces = [*self._forces[-1:], (t, float(force))]
 
     def _force_at(self, t: float) -> float | None:
-        """N, the newest measured force stamped at or before the previous step and no older
-        than stale_timeout at ``t`` (s), within FORCE_SPAN of slip_map_force (counted when it
-        was not); None when there is none (the first step, no load cells, a stale reading)."""
+        """N, the newest measured force stamped before the previous step (STAMP_TOLERANCE) and
+        no older than force_timeout at ``t`` (s), within FORCE_SPAN of slip_map_force (counted,
+        and kept in ``nip_force_beyond``, when it was not); None when there is none (the first
+        step, no load cells, a stale reading)."""
         before = self.last_t
         if before is None:
             return None
         for tf, f in reversed(self._forces):
-            if tf <= before + self.STAMP_TOLERANCE:
-                if t - tf > self.config.stale_timeout:
+            if tf < before - self.STAMP_TOLERANCE:
+                if t - tf > self.config.force_timeout:
                     return None
                 n0 = self.config.slip_map_force
                 lo, hi = n0 / self.FORCE_SPAN, n0 * self.FORCE_SPAN
                 if not lo <= f <= hi:
                     self.force_clamped += 1
+                    self.nip_force_beyond = f
                     f = min(hi, max(lo, f))
                 return f
         return None
@@ -155,12 +164,13 @@ class Controller:
         force slip_map_force, or with ``force_feedforward`` too at the nip force the load cells
         measure (:meth:`SlipMap.roller_speed_at_force`)."""
         cfg = self.config
-        self.nip_force = math.nan
+        self.nip_force = self.nip_force_beyond = math.nan
         if not (cfg.slip_feedforward and self.slip_map is not None):
             return self.law.feedforward(target)
-        if not cfg.force_feedforward:
+        if not cfg.force_feedforward or not math.isfinite(t) or (self.last_t is not None and t < self.last_t):
+            # (a step the time refuses holds the last command: nothing to read, nothing missed)
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
-        force = self._force_at(t) if math.isfinite(t) else None  # (before last_t moves)
+        force = self._force_at(t)  # (before last_t moves)
         if force is None:
             self.force_missing += 1
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
