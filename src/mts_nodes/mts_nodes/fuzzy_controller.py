@@ -204,8 +204,8 @@ class FuzzyController(Node):
 
     def _on_force(self, msg: WrenchStamped) -> None:
         """The nip force (N, force.z) at its stamp: the controller reads the newest one stamped
-        at or before its previous step (Controller.observe_force), so in lockstep a reading
-        needs no pairing: the one of the sample being answered is never read."""
+        before its previous step (Controller.observe_force), so in lockstep a reading needs no
+        pairing: one that came with the sample being answered is never read by it."""
         t = stamp_to_sec(msg.header.stamp)
         if not self._force_gate.accept(t, msg.wrench.force.z):
             return

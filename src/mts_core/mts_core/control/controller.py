@@ -101,9 +101,8 @@ class Controller:
         # the lockstep graph's twin)
         self._forces: list[tuple[float, float]] = []
         self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
-        self.nip_force_beyond = (
-            math.nan
-        )  # N, the last step's reading when it was beyond the span (nan: within)
+        # N, the last step's reading when it was beyond FORCE_SPAN (nan: within)
+        self.nip_force_beyond = math.nan
         self.force_clamped = 0  # steps whose measured force was outside [1/2, 2] x slip_map_force
         self.force_missing = 0  # force_feedforward steps with no reading fresh enough: slip_map_force read
         self.invalid_inputs = 0

@@ -153,9 +153,7 @@ def simulate(cfg: PlantConfig, drive: Drive, seed: int = 0, period: float = PERI
         sh[k] = (st.velocity, float(st.sheet_present), st.quality, st.position)
         if s.load_cells is not None:
             f_t.append(s.t)
-            f_v.append(
-                (s.load_cells[0] - lc.offset_left) / lc.scale + (s.load_cells[1] - lc.offset_right) / lc.scale
-            )
+            f_v.append(lc.force(s.load_cells))  # as the graph's load_cell_reader publishes it
         if tr is not None:
             q = s.truth
             tr[k] = (q.sheet_velocity if q.sheet_in_nip else math.nan, q.driving_roller_speed,

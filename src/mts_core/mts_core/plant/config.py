@@ -159,6 +159,13 @@ class LoadCellConfig:
     offset_right: int = -8000  # counts at zero force
     noise: float = 8.0  # counts, standard deviation of conversion noise
 
+    def force(self, counts: tuple[int, int]) -> float:
+        """N, the total force of the (left, right) counts as the load_cell_reader reads them
+        untared: its datasheet calibration (mts_nodes/data/load_cells.yaml) is these offsets and
+        1 / scale, and F = (counts - offset) * (1 / scale) per cell, summed, to the last bit."""
+        k = 1.0 / self.scale
+        return (counts[0] - float(self.offset_left)) * k + (counts[1] - float(self.offset_right)) * k
+
 
 @dataclass(frozen=True)
 class LineSensorConfig:

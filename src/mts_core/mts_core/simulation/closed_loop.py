@@ -100,7 +100,6 @@ def run_closed_loop(
     oracle = sheet_source == "truth"
     from mts_core.control.stage import ControllerStage
     from mts_core.devices.encoder import EncoderChannel
-    from mts_core.devices.load_cell import CellCalibration
     from mts_core.devices.stepper import StepperGeometry, StepperLogic
     from mts_core.estimation.counting import estimator_from_params
     from mts_core.estimation.estimator import MEASUREMENT_QUALITY, EstimatorConfig
@@ -147,13 +146,7 @@ def run_closed_loop(
         last_command=0.0,  # the rollers start at rest: the first command is rate-limited from 0
     )
     control = ControllerStage(ctl, Timeline(list(sc.targets)), origin=0.0)  # sim time, as in lockstep
-    # the load cells' counts to force as the load_cell_reader reads them untared: its datasheet
-    # calibration (mts_nodes/data/load_cells.yaml) is the simulated ADC's offsets and scale
-    lc = plant.config.load_cells
-    cells = (
-        CellCalibration(float(lc.offset_left), 1.0 / lc.scale),
-        CellCalibration(float(lc.offset_right), 1.0 / lc.scale),
-    )
+    cells = plant.config.load_cells  # counts to force as the load_cell_reader reads them
     plant.feed_sheet()
     events = PlantEvents(sc)
     run = ClosedLoopRun(controller)
@@ -164,9 +157,7 @@ def run_closed_loop(
         e0, e1 = (ch.update(c, s.t) for ch, c in zip(enc, s.encoder_counts, strict=True))
         st = stage.on_sample(s.t, s.line_edges)
         if s.load_cells is not None and s.load_cell_t is not None:  # nip/force, stamped with the conversion
-            ctl.observe_force(
-                s.load_cell_t, cells[0].force(s.load_cells[0]) + cells[1].force(s.load_cells[1])
-            )
+            ctl.observe_force(s.load_cell_t, cells.force(s.load_cells))
         if (
             e0 is not None and e1 is not None
         ):  # the encoder reader's message reaches the estimator after the edges
