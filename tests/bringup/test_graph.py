@@ -131,7 +131,7 @@ def test_overrides_from_params_file_and_command_line(tmp_path: Path) -> None:
     assert graph.node("slip_monitor").parameters["seed_x"] == 3
 
 
-ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "force_feedforward", "runout_limit",
+ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "force_feedforward", "force_by_angle", "runout_limit",
                      "driven_creep_time", "gain_schedule")  # fmt: skip
 
 

@@ -96,11 +96,11 @@ def test_the_step_per_radian_falls_as_one_over_the_speed_above_max_rate() -> Non
 def test_on_the_fused_estimate_it_wins_fuzzy4_a_point_at_speed() -> None:
     """0.2 N / 90 mm/s with the driven rollers' high point half a turn from the plant file's
     (2.0 - pi rad): fuzzy4 on the fused estimate with its defaults meets steady <= 0.3 % with the
-    feed-forward and misses it without (0.27 / 0.20 % and 0.44 / 0.33 % when this test was
-    written). The nip force's swing is the load cells' feed-forward's (force_feedforward): at the
-    plant's own phase that alone meets (0.16 / 0.34 %), and what is left to this one is the
-    driving roller's run-out and what the force's feed-forward, 80 conversions a second, misses
-    of the swing. It was written at 0.2 N / 90 mm/s at the plant's phase (0.18 / 0.36 % and 0.25
+    feed-forward and misses it without (0.22 / 0.17 % and 0.38 / 0.28 %; 0.27 / 0.20 % and 0.44 /
+    0.33 % before the force was fitted by angle, force_by_angle). The nip force's swing is the
+    load cells' feed-forward's (force_feedforward): at the plant's own phase that alone meets
+    (0.16 / 0.34 %, before the fit), and what is left to this one is the driving roller's
+    run-out and what the force's feed-forward misses of the swing. It was written at 0.2 N / 90 mm/s at the plant's phase (0.18 / 0.36 % and 0.25
     / 0.97 %, before the force's feed-forward) and at 0.3 N / 150 mm/s (before the fused fit
     learned the driven roller's inertia); its first claim was fuzzy2's on the paper's settings
     (docs/estimator.md)."""

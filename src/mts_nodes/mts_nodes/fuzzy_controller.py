@@ -257,6 +257,11 @@ class FuzzyController(Node):
             nip_force=round(c.nip_force, 6),  # N the slip map was read at (nan: slip_map_force)
             force_clamped_steps=c.force_clamped,
             force_missing_steps=c.force_missing,
+            # force_by_angle: the fitted ripple of the nip force by each shaft's angle (N: the
+            # adjuster's stiffness times each roller's run-out) and the level's steps it took
+            force_ripple_driving=round(c.force_fit.amplitudes[0], 6),
+            force_ripple_driven=round(c.force_fit.amplitudes[1], 6),
+            force_level_steps=c.force_fit.steps,
             mode="lockstep" if self.lockstep else "real-time",
         )
         if st is not None and st.stale_input:

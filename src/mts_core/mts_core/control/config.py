@@ -110,6 +110,13 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
         "at slip_map_force), carried from slip_map_force by the map's local power law slip ~ N^-p "
         "(within half and twice slip_map_force)",
     )  # fmt: skip
+    # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): a reading is 2-15 ms old
+    # when a step reads it, 0.03-0.25 rad of the force's ripple at 150 mm/s (docs/fuzzy.md)
+    force_by_angle: bool = setting(
+        False, "force_feedforward: the reading is carried from the shafts' angles of its instant to those "
+        "where the command acts (half a period ahead) by the nip force's first harmonic in each shaft's "
+        "angle, fitted to the readings (mts_core.control.nipforce); needs the shafts' angles",
+    )  # fmt: skip
     # HX711-class ADCs convert at 10 or 80 Hz: 0.25 s is two and a half periods at 10 Hz (the
     # simulated rig's are at 80 Hz, 12.5 ms)
     force_timeout: float = setting(
@@ -226,7 +233,7 @@ NODE_SETTINGS = (
     "controller", "target_speed", "rule_base_dir", "fuzzy2_file", "fuzzy4_file", "semantics", "control_period",
     "stale_timeout", "max_speed", "min_speed", "max_rate", "kp", "ki", "trim_limit", "hold_time", "min_quality",
     "tracking_tolerance", "slip_map_file", "slip_map_force", "ki_map", "slip_feedforward", "force_feedforward",
-    "force_timeout", "runout_feedforward",
+    "force_by_angle", "force_timeout", "runout_feedforward",
     "runout_limit", "runout_gain", "runout_max_rate", "driven_creep_time", "gain_schedule",
     "gain_schedule_limit",
 )  # fmt: skip
@@ -245,6 +252,7 @@ ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
         "runout_feedforward": True,
         "slip_feedforward": True,
         "force_feedforward": True,
+        "force_by_angle": True,
         # with the nip force's swing taken by force_feedforward, what is left to the run-out
         # feed-forward is the driving roller's own run-out, 38 um on 10 mm (0.38 %): bounded
         # near it, it no longer learns a first sheet's start as run-out (docs/fuzzy.md)

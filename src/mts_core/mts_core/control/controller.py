@@ -16,6 +16,7 @@ from mts_core.control.config import (
     uses_slip_map_gain,
 )
 from mts_core.control.laws import Law, LawInputs, LawState, slip_map_files
+from mts_core.control.nipforce import NipForceFit
 from mts_core.control.runout import ROLLER_RADIUS, RunoutFeedforward
 from mts_core.control.slipmap import SlipMap
 from mts_core.values import finite
@@ -41,6 +42,8 @@ class Controller:
         self.runout = RunoutFeedforward(
             self.config.runout_limit, self.config.runout_gain, self.config.runout_max_rate
         )
+        # the nip force's harmonics by shaft angle (force_by_angle): the rollers', likewise kept
+        self.force_fit = NipForceFit()
         self._gain_at: tuple[float, float, float] | None = None  # (force, target, scale) last computed
         self.reset(last_command)
 
@@ -100,6 +103,10 @@ class Controller:
         # later step, a run is the same whatever the order of delivery (and the core loop is
         # the lockstep graph's twin)
         self._forces: list[tuple[float, float]] = []
+        # force_by_angle: the readings not yet fitted, and the roller samples' shaft angles
+        # (t, driving, driven) their instants are interpolated between
+        self._force_queue: list[tuple[float, float]] = []
+        self._angles: list[tuple[float, float, float]] = []
         self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
         # N, the last step's reading when it was beyond FORCE_SPAN (nan: within)
         self.nip_force_beyond = math.nan
@@ -121,6 +128,7 @@ class Controller:
     # the core loop, may come with either sample (conversions and samples are otherwise at least
     # 0.5 ms apart: 80 Hz against 500 Hz)
     STAMP_TOLERANCE = 1e-6
+    ANGLE_HISTORY = 16  # roller samples (and readings awaiting the fit) kept: 32 ms at 500 Hz
 
     def observe_force(self, t: float, force: float) -> None:
         """The load cells' total nip force ``force`` (N) measured at ``t`` (s), for
@@ -134,13 +142,51 @@ class Controller:
         if self._forces and t < self._forces[-1][0]:
             self.backwards += 1
             self._forces = []
+            self._force_queue = []
         self._forces = [*self._forces[-1:], (t, float(force))]
+        if self.config.force_by_angle:
+            self._force_queue = [*self._force_queue[-(self.ANGLE_HISTORY - 1) :], (t, float(force))]
 
-    def _force_at(self, t: float) -> float | None:
+    def _angles_at(self, t: float) -> tuple[float, float] | None:
+        """rad, the shafts' angles (driving, driven) at ``t`` between the two roller samples
+        around it (None: not within the samples kept)."""
+        a = self._angles
+        for i in range(len(a) - 1, 0, -1):
+            t0, p0, q0 = a[i - 1]
+            t1, p1, q1 = a[i]
+            if t0 <= t <= t1:
+                w = (t - t0) / (t1 - t0)
+                return p0 + (p1 - p0) * w, q0 + (q1 - q0) * w
+            if t1 < t:
+                break
+        return None
+
+    def _fit_forces(self, rollers: RollersLike | None) -> None:
+        """force_by_angle: the step's roller sample into the angles kept, and every reading a
+        step may read (stamped before the previous step) into the fit, at its angles."""
+        if rollers is not None and finite(rollers.t, rollers.driving_angle, rollers.driven_angle):
+            if not self._angles or rollers.t > self._angles[-1][0]:
+                self._angles = [*self._angles[-(self.ANGLE_HISTORY - 1) :],
+                                (rollers.t, rollers.driving_angle, rollers.driven_angle)]  # fmt: skip
+            elif rollers.t < self._angles[-1][0] - 1.0:  # a new run's clock
+                self._angles = [(rollers.t, rollers.driving_angle, rollers.driven_angle)]
+        before = self.last_t
+        if before is None:
+            return
+        while self._force_queue and self._force_queue[0][0] < before - self.STAMP_TOLERANCE:
+            tf, f = self._force_queue.pop(0)
+            angles = self._angles_at(tf)
+            if angles is not None:
+                self.force_fit.update(f, *angles)
+
+    def _force_at(self, t: float, rollers: RollersLike | None = None) -> float | None:
         """N, the newest measured force stamped before the previous step (STAMP_TOLERANCE) and
-        no older than force_timeout at ``t`` (s), within FORCE_SPAN of slip_map_force (counted,
-        and kept in ``nip_force_beyond``, when it was not); None when there is none (the first
-        step, no load cells, a stale reading)."""
+        no older than force_timeout at ``t`` (s), with ``force_by_angle`` the force the readings'
+        fit (mts_core.control.nipforce) gives at the shafts' angles where the command acts (half
+        a period ahead, as the run-out's feed-forward reads them; the reading as it is when it
+        was not fitted or the angles are not known), within FORCE_SPAN of slip_map_force (counted, and kept in
+        ``nip_force_beyond``, when it was not); None when there is none (the first step, no
+        load cells, a stale reading)."""
         before = self.last_t
         if before is None:
             return None
@@ -148,6 +194,13 @@ class Controller:
             if tf < before - self.STAMP_TOLERANCE:
                 if t - tf > self.config.force_timeout:
                     return None
+                if self.config.force_by_angle and rollers is not None:
+                    at = self._angles_at(tf)
+                    w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
+                    lead = t - rollers.t + 0.5 * self._dt(t)
+                    to = (rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead)
+                    if at is not None and finite(*to):  # (the reading fitted: the fit's force there)
+                        f = self.force_fit.force(*to)
                 n0 = self.config.slip_map_force
                 lo, hi = n0 / self.FORCE_SPAN, n0 * self.FORCE_SPAN
                 if not lo <= f <= hi:
@@ -157,11 +210,19 @@ class Controller:
                 return f
         return None
 
-    def feedforward(self, t: float, target: float) -> float:
+    def _dt(self, t: float) -> float:
+        """s, the step's period: the time since the last step (the control period at the first
+        or a repeated one), at most 10 periods."""
+        cfg = self.config
+        dt = cfg.control_period if self.last_t is None or t == self.last_t else t - self.last_t
+        return min(dt, 10.0 * cfg.control_period)  # a long gap must not integrate a huge step
+
+    def feedforward(self, t: float, target: float, rollers: RollersLike | None = None) -> float:
         """m/s, the command the law's trim is added to at ``t`` (s): the law's own (the target),
         or with ``slip_feedforward`` the slip map's roller speed for ``target`` at the adjuster's
         force slip_map_force, or with ``force_feedforward`` too at the nip force the load cells
-        measure (:meth:`SlipMap.roller_speed_at_force`)."""
+        measure (:meth:`SlipMap.roller_speed_at_force`), with ``force_by_angle`` carried to the
+        shafts' angles of ``rollers`` (the step's roller sample) by the force's harmonics."""
         cfg = self.config
         self.nip_force = self.nip_force_beyond = math.nan
         if not (cfg.slip_feedforward and self.slip_map is not None):
@@ -169,7 +230,9 @@ class Controller:
         if not cfg.force_feedforward or not math.isfinite(t) or (self.last_t is not None and t < self.last_t):
             # (a step the time refuses holds the last command: nothing to read, nothing missed)
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
-        force = self._force_at(t)  # (before last_t moves)
+        if cfg.force_by_angle:
+            self._fit_forces(rollers)
+        force = self._force_at(t, rollers)  # (before last_t moves)
         if force is None:
             self.force_missing += 1
             return self.slip_map.roller_speed(cfg.slip_map_force, target)
@@ -273,7 +336,7 @@ class Controller:
         cfg = self.config
         law = self.law
         target = cfg.target_speed
-        ff = self.feedforward(t, target)
+        ff = self.feedforward(t, target, rollers)
         out = ControlStep(controller=law.name, target_speed=target, feedforward=ff, trim=self.state.trim)
         if not math.isfinite(t):
             self.invalid_inputs += 1
@@ -285,8 +348,7 @@ class Controller:
             out.command = self.last_command if self.last_command is not None else target
             out.stale_input, out.stale_reason = True, "time went backwards"
             return out.command, out
-        dt = cfg.control_period if self.last_t is None or t == self.last_t else t - self.last_t
-        dt = min(dt, 10.0 * cfg.control_period)  # a long gap must not integrate a huge step
+        dt = self._dt(t)
         self.last_t = t
 
         if rollers is not None:

@@ -1,0 +1,149 @@
+"""The nip force by the shafts' angles (``force_by_angle``, mts_core.control.nipforce): the
+fit of the load cells' readings to a first harmonic in each shaft's angle, how it takes a
+step of the level (a sheet entering the nip), and the force a controller's step reads with it:
+the force where the command acts, where the reading is one of an instant past."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mts_core.control import Controller, ControllerConfig, RollerSample, SheetSample
+from mts_core.control.nipforce import NipForceFit
+
+K, E1, E2, PH1, PH2 = 1000.0, 38e-6, 38e-6, 0.3, 2.0  # the test-bed's adjuster and run-out
+
+
+def _force(th1: float, th2: float, level: float = 0.2) -> float:
+    return level + K * (E1 * math.cos(th1 + PH1) + E2 * math.cos(th2 + PH2))
+
+
+def _shafts(t: float, w1: float = 17.0, creep: float = 0.1) -> tuple[float, float]:
+    """The shafts' angles at ``t``: the driven one turns slower by the creep (their relative
+    angle drifts, so the two harmonics can be told apart)."""
+    return w1 * t, w1 * (1.0 - creep) * t
+
+
+def test_the_fit_learns_both_rollers_harmonics_from_noisy_readings() -> None:
+    """80 Hz readings with the HX711's 1.5 mN of noise, 2 s at 150 mm/s: the force anywhere
+    on the two angles within 2 mN of the truth (its swing is 76 mN)."""
+    rng = np.random.default_rng(0)
+    fit = NipForceFit()
+    for i in range(160):
+        th1, th2 = _shafts(i / 80.0)
+        fit.update(_force(th1, th2) + rng.normal(0.0, 1.5e-3), th1, th2)
+    a1, a2 = fit.amplitudes
+    assert a1 == pytest.approx(K * E1, abs=2e-3) and a2 == pytest.approx(K * E2, abs=2e-3)
+    grid = np.linspace(0.0, 2.0 * math.pi, 9)
+    worst = max(abs(fit.force(p, q) - _force(p, q)) for p in grid for q in grid)
+    assert worst < 2e-3, worst
+    assert fit.steps == 0
+
+
+def test_a_sheet_entering_the_nip_is_a_step_of_the_level_not_the_ripple() -> None:
+    """The spring's force drops by k t while no sheet (t = 0.1 mm) is in the nip: 0.1 N, then
+    the sheet enters. The step is taken at once, and the harmonics learned before it stay."""
+    fit = NipForceFit()
+    n = 0
+    for i in range(120):
+        th1, th2 = _shafts(i / 80.0)
+        fit.update(_force(th1, th2, level=0.1), th1, th2)
+        n += 1
+    before = fit.amplitudes
+    th1, th2 = _shafts(n / 80.0)
+    fit.update(_force(th1, th2), th1, th2)
+    assert fit.steps == 1
+    th1, th2 = _shafts((n + 1) / 80.0)
+    assert fit.force(th1, th2) == pytest.approx(_force(th1, th2), abs=1e-3)  # the next instant's
+    assert fit.amplitudes == pytest.approx(before, abs=1e-3)
+
+
+def test_a_step_while_the_two_harmonics_are_still_one_does_not_make_the_fit_sure_of_them() -> None:
+    """A first sheet from rest: the shafts start together (their relative angle has not
+    drifted, so the readings say only the harmonics' sum), and the sheet enters a few readings
+    in. Forgetting the level's correlations at the step (what the first version did) kept
+    what those readings said of level and harmonics together as certainty in the harmonics:
+    the gate then took the real ripple for steps, over and over, and the fit never learned
+    (185 steps in a 0.2 N / 150 mm/s run, fuzzy4 at 0.51 % steady RMS). Kept, the fit
+    converges once the angles part."""
+    rng = np.random.default_rng(1)
+    fit = NipForceFit()
+    th1 = th2 = 0.0
+    for i in range(1, 200):
+        # from rest to 17 rad/s over the first 8 readings; the driven roller behind by its creep
+        # (30 % on the first turn, 10 % after); both rollers' high points near the start angle
+        d1 = 0.21 * min(1.0, i / 8.0)
+        th1, th2 = th1 + d1, th2 + d1 * (0.7 if th1 < 2.0 * math.pi else 0.9)
+        level = 0.1 if i < 4 else 0.2
+        f = level + K * (E1 * math.cos(th1) + E2 * math.cos(th2 - 0.1)) + rng.normal(0.0, 1.5e-3)
+        fit.update(f, th1, th2)
+    assert fit.steps == 1, fit.steps
+    grid = np.linspace(0.0, 2.0 * math.pi, 9)
+    true = lambda p, q: 0.2 + K * (E1 * math.cos(p) + E2 * math.cos(q - 0.1))  # noqa: E731
+    worst = max(abs(fit.force(p, q) - true(p, q)) for p in grid for q in grid)
+    assert worst < 3e-3, worst
+
+
+def _ctl(by_angle: bool) -> Controller:
+    return Controller(
+        ControllerConfig(
+            controller="fuzzy4",
+            slip_feedforward=True,
+            force_feedforward=True,
+            force_by_angle=by_angle,
+            slip_map_force=0.2,
+            target_speed=0.15,
+        )  # fmt: skip
+    )
+
+
+def _drive(ctl: Controller, seconds: float) -> list[tuple[float, float]]:
+    """500 Hz steps with roller samples of the shafts' angles and an 80 Hz reading each 12.5 ms
+    (the simulated rig's timing): (the force the step read, the true force half a period
+    ahead, where its command acts)."""
+    w1, w2 = 17.0, 15.3
+    out = []
+    next_conv = 0.0
+    for k in range(1, int(seconds / 0.002) + 1):
+        t = k * 0.002
+        while next_conv <= t - 1e-12:  # the conversions of the period, sent with the sample
+            ctl.observe_force(next_conv, _force(w1 * next_conv, w2 * next_conv))
+            next_conv += 1.0 / 80.0
+        rollers = RollerSample(t, w1 * 0.01, w2 * 0.01, w1 * t, w2 * t)
+        ctl.step(t, SheetSample(t, 0.15), rollers)
+        out.append((ctl.nip_force, _force(w1 * (t + 0.001), w2 * (t + 0.001))))
+    return out
+
+
+def test_a_step_reads_the_force_where_its_command_acts_not_the_newest_reading() -> None:
+    """The readings a step may use are 2-15 ms old (stamped before the previous step, at
+    80 Hz): at 2.7 Hz that is up to 0.25 rad of the ripple. With the fit, the force a step reads
+    is the one half a period ahead, to a fraction of the swing; without, the reading's age."""
+    late = _drive(_ctl(True), 3.0)[-500:]
+    err_fit = max(abs(a - b) for a, b in late)
+    plain = _drive(_ctl(False), 3.0)[-500:]
+    err_plain = max(abs(a - b) for a, b in plain)
+    assert err_fit < 1e-3, err_fit
+    assert err_plain > 10e-3, err_plain  # a quarter of the 38 mN amplitude's slope, and more
+
+
+def test_on_the_test_bed_it_wins_fuzzy4_the_fastest_light_point() -> None:
+    """0.2 N / 150 mm/s, the driven rollers' high point a sixth of a turn from the plant file's
+    (2.0 - pi / 3 rad), seed 0: fuzzy4 on the fused estimate with its defaults meets the steady
+    bar (0.22 / 0.30 % steady / whole when this test was written) and without the fit, the
+    newest reading as it is, misses it (0.39 / 0.38 %): at 150 mm/s the reading's age is a
+    quarter of a radian of the force's ripple."""
+    from mts_core.experiment import Experiment, run_experiment
+
+    def point(by_angle: bool) -> tuple[float, float]:
+        m = run_experiment(
+            Experiment(controller="fuzzy4", profile="testbed", estimator="fused", normal_force=0.2, target=0.15,
+                       plant=(("testbed.runout_phase_driven", 2.0 - math.pi / 3.0),),
+                       controller_params=(("force_by_angle", by_angle),))
+        )  # fmt: skip
+        return float(m["true_steady_rms_pct"]), float(m["true_whole_rms_pct"])
+
+    on, off = point(True), point(False)
+    assert on[0] <= 0.3 and on[1] <= 0.5, on
+    assert off[0] > 0.3, off
