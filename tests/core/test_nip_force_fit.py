@@ -147,3 +147,60 @@ def test_on_the_test_bed_it_wins_fuzzy4_the_fastest_light_point() -> None:
     on, off = point(True), point(False)
     assert on[0] <= 0.3 and on[1] <= 0.5, on
     assert off[0] > 0.3, off
+
+
+def _drive_at(ctl: Controller, seconds: float, rate: float, first: bool = True) -> list[tuple[float, float]]:
+    """As _drive, readings at ``rate`` Hz; ``first``: a reading is sent before the step of its
+    sample (else after it: the graph's other order)."""
+    w1, w2 = 17.0, 15.3
+    out = []
+    next_conv = 0.0
+    for k in range(1, int(seconds / 0.002) + 1):
+        t = k * 0.002
+        late = []
+        while next_conv <= t - 1e-12:
+            late.append((next_conv, _force(w1 * next_conv, w2 * next_conv)))
+            next_conv += 1.0 / rate
+        if first:
+            for r in late:
+                ctl.observe_force(*r)
+        ctl.step(t, SheetSample(t, 0.15), RollerSample(t, w1 * 0.01, w2 * 0.01, w1 * t, w2 * t))
+        if not first:
+            for r in late:
+                ctl.observe_force(*r)
+        out.append((ctl.nip_force, _force(w1 * (t + 0.001), w2 * (t + 0.001))))
+    return out
+
+
+def test_a_slow_converter_s_reading_is_read_through_the_fit_until_the_next() -> None:
+    """An HX711 at 10 Hz: a reading stays the newest for 100 ms, far longer than the roller
+    samples its angles were interpolated between are kept; every step till the next reads the
+    fit's force where its command acts (the first version went back to the reading as it is
+    once its angles were no longer kept: 360 of 500 steps, up to 75 mN off)."""
+    late = _drive_at(_ctl(True), 5.0, 10.0)[-500:]
+    assert max(abs(a - b) for a, b in late) < 2e-3
+
+
+def test_the_fit_is_the_same_whatever_the_order_a_reading_and_its_sample_arrive_in() -> None:
+    """In the graph a conversion of a sample's period may reach the controller before or after
+    that sample's sheet state: the fit takes a reading only from a step after it, so the force
+    every step reads is the same either way (the core loop is the lockstep graph's twin)."""
+    a = _drive_at(_ctl(True), 1.0, 80.0, first=True)
+    b = _drive_at(_ctl(True), 1.0, 80.0, first=False)
+    assert [x for x, _ in a] == [x for x, _ in b]
+
+
+def test_turned_on_mid_run_it_reads_the_reading_until_the_fit_has_taken_one() -> None:
+    """force_by_angle turned on between a reading and the step that reads it: that reading
+    never went to the fit, so the step reads it as it is (the first version read the empty
+    fit's 0 N, clamped to half the setting and warned of as an untared cell)."""
+    from dataclasses import replace
+
+    ctl = _ctl(False)
+    t = 0.002
+    ctl.step(t, SheetSample(t, 0.15), RollerSample(t, 0.17, 0.153, 0.034, 0.0306))
+    ctl.observe_force(0.004, 0.21)  # on the next sample's instant: read two steps on
+    ctl.reconfigure(replace(ctl.config, force_by_angle=True))
+    for t in (0.004, 0.006, 0.008):
+        ctl.step(t, SheetSample(t, 0.15), RollerSample(t, 0.17, 0.153, 17.0 * t, 15.3 * t))
+    assert ctl.nip_force == 0.21 and ctl.force_clamped == 0

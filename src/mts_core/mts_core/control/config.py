@@ -113,9 +113,9 @@ class ControllerConfig(SlipMapConfig, FuzzyConfig, PIConfig):
     # off by default, on for the fused estimate (ESTIMATOR_DEFAULTS): a reading is 2-15 ms old
     # when a step reads it, 0.03-0.25 rad of the force's ripple at 150 mm/s (docs/fuzzy.md)
     force_by_angle: bool = setting(
-        False, "force_feedforward: the reading is carried from the shafts' angles of its instant to those "
-        "where the command acts (half a period ahead) by the nip force's first harmonic in each shaft's "
-        "angle, fitted to the readings (mts_core.control.nipforce); needs the shafts' angles",
+        False, "force_feedforward: the force read is the one where the command acts (the shafts' angles "
+        "half a period ahead) from a fit of the readings to a first harmonic in each shaft's angle "
+        "(mts_core.control.nipforce), not the newest reading as it is; needs the shafts' angles",
     )  # fmt: skip
     # HX711-class ADCs convert at 10 or 80 Hz: 0.25 s is two and a half periods at 10 Hz (the
     # simulated rig's are at 80 Hz, 12.5 ms)

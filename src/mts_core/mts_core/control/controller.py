@@ -87,7 +87,8 @@ class Controller:
 
     def reset(self, last_command: float | None = None) -> None:
         """Forget what the law learned, the time and command history and the counters;
-        ``last_command`` as in the constructor."""
+        ``last_command`` as in the constructor. What is the rollers' is kept: the run-out's
+        weights and the nip force's fit (its counts too)."""
         self.state = LawState()
         self.last_t: float | None = None
         self.last_command: float | None = last_command
@@ -107,6 +108,7 @@ class Controller:
         # (t, driving, driven) their instants are interpolated between
         self._force_queue: list[tuple[float, float]] = []
         self._angles: list[tuple[float, float, float]] = []
+        self._fitted_t = math.nan  # the stamp of the newest reading the fit took
         self.nip_force = math.nan  # N, the force the last step read the slip map at (nan: slip_map_force)
         # N, the last step's reading when it was beyond FORCE_SPAN (nan: within)
         self.nip_force_beyond = math.nan
@@ -128,7 +130,10 @@ class Controller:
     # the core loop, may come with either sample (conversions and samples are otherwise at least
     # 0.5 ms apart: 80 Hz against 500 Hz)
     STAMP_TOLERANCE = 1e-6
-    ANGLE_HISTORY = 16  # roller samples (and readings awaiting the fit) kept: 32 ms at 500 Hz
+    ANGLE_HISTORY = 16  # roller samples (and readings awaiting the fit) kept: 30 ms at 500 Hz
+    # a reading's angles are interpolated between two roller samples at most this many control
+    # periods apart (a gap in the samples: not across it)
+    ANGLE_GAP = 10.0
 
     def observe_force(self, t: float, force: float) -> None:
         """The load cells' total nip force ``force`` (N) measured at ``t`` (s), for
@@ -149,12 +154,15 @@ class Controller:
 
     def _angles_at(self, t: float) -> tuple[float, float] | None:
         """rad, the shafts' angles (driving, driven) at ``t`` between the two roller samples
-        around it (None: not within the samples kept)."""
+        around it (None: not within the samples kept, or those further apart than ANGLE_GAP
+        periods)."""
         a = self._angles
         for i in range(len(a) - 1, 0, -1):
             t0, p0, q0 = a[i - 1]
             t1, p1, q1 = a[i]
             if t0 <= t <= t1:
+                if t1 - t0 > self.ANGLE_GAP * self.config.control_period:
+                    return None
                 w = (t - t0) / (t1 - t0)
                 return p0 + (p1 - p0) * w, q0 + (q1 - q0) * w
             if t1 < t:
@@ -178,14 +186,16 @@ class Controller:
             angles = self._angles_at(tf)
             if angles is not None:
                 self.force_fit.update(f, *angles)
+                self._fitted_t = tf
 
     def _force_at(self, t: float, rollers: RollersLike | None = None) -> float | None:
         """N, the newest measured force stamped before the previous step (STAMP_TOLERANCE) and
-        no older than force_timeout at ``t`` (s), with ``force_by_angle`` the force the readings'
-        fit (mts_core.control.nipforce) gives at the shafts' angles where the command acts (half
-        a period ahead, as the run-out's feed-forward reads them; the reading as it is when it
-        was not fitted or the angles are not known), within FORCE_SPAN of slip_map_force (counted, and kept in
-        ``nip_force_beyond``, when it was not); None when there is none (the first step, no
+        no older than force_timeout at ``t`` (s); with ``force_by_angle``, once the fit has
+        taken that reading, the force the readings' fit (mts_core.control.nipforce) gives at
+        the shafts' angles where the command acts (half a period ahead, as the run-out's
+        feed-forward reads them; the reading as it is when the fit has not taken it, its angles
+        not known, or the rollers' not); within FORCE_SPAN of slip_map_force (counted, and kept
+        in ``nip_force_beyond``, when it was not); None when there is none (the first step, no
         load cells, a stale reading)."""
         before = self.last_t
         if before is None:
@@ -194,12 +204,11 @@ class Controller:
             if tf < before - self.STAMP_TOLERANCE:
                 if t - tf > self.config.force_timeout:
                     return None
-                if self.config.force_by_angle and rollers is not None:
-                    at = self._angles_at(tf)
+                if self.config.force_by_angle and rollers is not None and self._fitted_t == tf:
                     w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
                     lead = t - rollers.t + 0.5 * self._dt(t)
                     to = (rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead)
-                    if at is not None and finite(*to):  # (the reading fitted: the fit's force there)
+                    if finite(*to):
                         f = self.force_fit.force(*to)
                 n0 = self.config.slip_map_force
                 lo, hi = n0 / self.FORCE_SPAN, n0 * self.FORCE_SPAN
@@ -221,8 +230,9 @@ class Controller:
         """m/s, the command the law's trim is added to at ``t`` (s): the law's own (the target),
         or with ``slip_feedforward`` the slip map's roller speed for ``target`` at the adjuster's
         force slip_map_force, or with ``force_feedforward`` too at the nip force the load cells
-        measure (:meth:`SlipMap.roller_speed_at_force`), with ``force_by_angle`` carried to the
-        shafts' angles of ``rollers`` (the step's roller sample) by the force's harmonics."""
+        measure (:meth:`SlipMap.roller_speed_at_force`), with ``force_by_angle`` the force the
+        readings' fit gives where the command acts, by the shafts' angles of ``rollers`` (the
+        step's roller sample)."""
         cfg = self.config
         self.nip_force = self.nip_force_beyond = math.nan
         if not (cfg.slip_feedforward and self.slip_map is not None):

@@ -15,8 +15,9 @@ The fit: a linear Kalman filter on the readings, each at the shafts' angles of i
     N(theta1, theta2) = c + a1 sin(theta1) + b1 cos(theta1) + a2 sin(theta2) + b2 cos(theta2)
 
 the level ``c`` a random walk per reading (the adjuster drifts; a step beyond the gate, a
-sheet's thickness entering or leaving the nip, takes the level's prior variance again, so that
-reading sets the level and teaches the harmonics little), the harmonics constant
+sheet's thickness entering or leaving the nip, adds the level's prior variance to its own, the
+correlations kept, so that reading sets the level and teaches the harmonics little; a single
+glitch is two steps, there and back), the harmonics constant
 (the rollers'; kept from sheet to sheet). The force where the command acts is the fit's at
 the shafts' angles there. Not the newest reading carried by the harmonics from its angles:
 that carries its conversion noise too (1.5 mN, piecewise constant at 80 Hz), and at 0.2 N /
@@ -70,10 +71,10 @@ class NipForceFit:
         S = float(h @ Ph) + READING_NOISE**2
         y = force - float(h @ self.x)
         if self.fitted > 0 and abs(y) > max(STEP_SIGMA * math.sqrt(S), STEP_MIN):
-            # a step of the level: its variance back to the prior's, so this reading sets it
-            # and the harmonics learn from it only what their correlation with it says (the
-            # correlations kept: zeroed, what the first readings said of the level and the
-            # harmonics together would stay in the harmonics as certainty they do not have)
+            # a step of the level: the prior's variance added to the level's, so this reading
+            # sets it and the harmonics learn from it only what their correlation with it says
+            # (the correlations kept: zeroed, what the first readings said of the level and
+            # the harmonics together would stay in the harmonics as certainty they do not have)
             self.steps += 1
             self.P[0, 0] += LEVEL_PRIOR**2
             Ph = self.P @ h
@@ -84,17 +85,14 @@ class NipForceFit:
         self.P = 0.5 * (self.P + self.P.T)
         self.fitted += 1
 
-    def harmonic(self, theta1: float, theta2: float) -> float:
-        """N, the harmonics' part of the force at the shafts' angles."""
-        a1, b1, a2, b2 = (float(v) for v in self.x[1:])
-        return a1 * math.sin(theta1) + b1 * math.cos(theta1) + a2 * math.sin(theta2) + b2 * math.cos(theta2)
-
     def force(self, theta1: float, theta2: float) -> float:
         """N, the fitted force at the shafts' angles (rad): the level and the harmonics."""
         return float(self._h(theta1, theta2) @ self.x)
 
     @property
     def amplitudes(self) -> tuple[float, float]:
-        """N, the ripple's amplitude by the driving shaft's angle and by the driven's."""
+        """N, the ripple's amplitude by the driving shaft's angle and by the driven's (while the
+        two shafts turn together only their sum is known: the split is the prior's until their
+        relative angle has moved)."""
         a1, b1, a2, b2 = (float(v) for v in self.x[1:])
         return math.hypot(a1, b1), math.hypot(a2, b2)
