@@ -61,7 +61,7 @@ def test_light_force_stick_slip_is_the_adjusters_spring_swinging_the_nip_force()
     sheet's drag (0.034 N): the sheet stalls (11 % of its time when this test was written). A
     force-set nip (the spring's stiffness 0) holds the force at 0.1 N and the same law holds the
     sheet (0.16 / 0.25 % with its own slip map; 0.26 / 1.99 % with the shipped one, made on the
-    spring): the stick-slip is the spring's, not the sensing's or the law's
+    spring, 0.30 / 2.00 % with force_by_angle): the stick-slip is the spring's, not the sensing's or the law's
     (benchmarks/adjuster_assumption.py)."""
 
     def run(stiffness: float) -> dict[str, float]:
@@ -71,7 +71,10 @@ def test_light_force_stick_slip_is_the_adjusters_spring_swinging_the_nip_force()
         )  # fmt: skip
 
     spring, rigid = run(1000.0), run(0.0)
-    assert spring["true_stall_fraction"] > 0.05 and spring["true_nip_force_min_n"] < 0.05, spring
+    # the stall's share is the law's to move a little, the stall is not: 11 % when this was
+    # written, 5.0 % with the slip map read at the load cells' force, 4.5 % with that force read
+    # where the command acts (force_by_angle); on the force-set nip 0 either way
+    assert spring["true_stall_fraction"] > 0.02 and spring["true_nip_force_min_n"] < 0.05, spring
     # (the whole sheet 24 % when this was written, 19 % since the slip map follows the load
     # cells' force: what the law does changes nothing of the stall)
     assert spring["true_nip_force_max_n"] > 0.15 and spring["true_whole_rms_pct"] > 10.0, spring
