@@ -220,3 +220,18 @@ def test_time_going_backwards_never_ramps():
     logic.command(0.06, 1.0)
     assert logic.update(0.5).speed == 0.0
     assert logic.update(1.002).speed == pytest.approx(0.004)
+
+
+def test_the_ramp_is_the_same_on_float_sample_times_and_on_the_graph_s_nanoseconds() -> None:
+    """The core loop's sample times are float sums of the period, the graph's integer ns over
+    1e9: their last bits differ, and the ramp summed the difference into step rates 4.5e-13
+    apart from 20 ms on (which a sheet entering a light nip made runs 8e-3 % of steady RMS
+    apart, 0.2 N / 150 mm/s). The ramp's interval is taken to the nanosecond: the same rates."""
+    core, graph = StepperLogic(StepperGeometry()), StepperLogic(StepperGeometry())
+    t = 0.0
+    for k in range(1, 400):
+        t += 0.002  # the core loop's time
+        tg = (k * 2_000_000) * 1e-9  # the graph's: the stamp's ns as the node reads them
+        core.command(0.15, t)
+        graph.command(0.15, tg)
+        assert core.update(t).step_rate == graph.update(tg).step_rate, k

@@ -214,7 +214,11 @@ class StepperLogic:
             dt = 0.0  # clock stepped back (sim time reset): hold, never ramp backwards
         else:
             self._last_update = t
-        dt = min(dt, self.max_dt)
+        # to the nanosecond, the clock's resolution in the graph (integer ns stamps): the core
+        # loop's float sample times (a sum of periods) and the graph's (ns / 1e9) differ in
+        # their last bits, and the ramp summed those into step rates 4.5e-13 apart from 20 ms on,
+        # which a sheet entering a light nip turned into runs 8e-3 % of steady RMS apart
+        dt = round(min(dt, self.max_dt) * 1e9) * 1e-9
         if not self.watchdog_tripped and self.watchdog_expired(t):
             self.watchdog_tripped = True
             self.watchdog_trips += 1
