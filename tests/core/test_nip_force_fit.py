@@ -187,7 +187,7 @@ def test_the_fit_is_the_same_whatever_the_order_a_reading_and_its_sample_arrive_
     every step reads is the same either way (the core loop is the lockstep graph's twin)."""
     a = _drive_at(_ctl(True), 1.0, 80.0, first=True)
     b = _drive_at(_ctl(True), 1.0, 80.0, first=False)
-    assert [x for x, _ in a] == [x for x, _ in b]
+    np.testing.assert_array_equal([x for x, _ in a], [x for x, _ in b])  # (the first step's nan too)
 
 
 def test_turned_on_mid_run_it_reads_the_reading_until_the_fit_has_taken_one() -> None:
