@@ -246,6 +246,7 @@ class FuzzyController(Node):
 
     def _update_diag(self, st: ControlStep | None) -> None:
         c = self.ctl
+        ripple = c.force_fit.amplitudes
         self.diag.kv.update(
             controller=c.config.controller,
             target_speed=c.config.target_speed,
@@ -259,8 +260,8 @@ class FuzzyController(Node):
             force_missing_steps=c.force_missing,
             # force_by_angle: the fitted ripple of the nip force by each shaft's angle (N: the
             # adjuster's stiffness times each roller's run-out) and the level's steps it took
-            force_ripple_driving=round(c.force_fit.amplitudes[0], 6),
-            force_ripple_driven=round(c.force_fit.amplitudes[1], 6),
+            force_ripple_driving=round(ripple[0], 6),
+            force_ripple_driven=round(ripple[1], 6),
             force_level_steps=c.force_fit.steps,
             mode="lockstep" if self.lockstep else "real-time",
         )

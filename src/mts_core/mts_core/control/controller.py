@@ -205,9 +205,7 @@ class Controller:
                 if t - tf > self.config.force_timeout:
                     return None
                 if self.config.force_by_angle and rollers is not None and self._fitted_t == tf:
-                    w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
-                    lead = t - rollers.t + 0.5 * self._dt(t)
-                    to = (rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead)
+                    to = self._acting_angles(t, rollers, self._dt(t))
                     if finite(*to):
                         f = self.force_fit.force(*to)
                 n0 = self.config.slip_map_force
@@ -218,6 +216,15 @@ class Controller:
                     f = min(hi, max(lo, f))
                 return f
         return None
+
+    @staticmethod
+    def _acting_angles(t: float, rollers: RollersLike, dt: float) -> tuple[float, float]:
+        """rad, the shafts' angles (driving, driven) where a command sent at ``t`` (s) acts: half
+        the step's period ``dt`` ahead, from the roller sample's angles at its rates (what the
+        run-out's factor and force_by_angle's force are read at)."""
+        lead = t - rollers.t + 0.5 * dt
+        w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
+        return rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead
 
     def _dt(self, t: float) -> float:
         """s, the step's period: the time since the last step (the control period at the first
@@ -416,10 +423,7 @@ class Controller:
                 self.runout.observe(rollers.driving_angle, rollers.driven_angle, -e / target, w1)
         law_cmd = cmd_raw
         if cfg.runout_feedforward and rollers is not None:
-            # at the angles half a period ahead: where the command will act
-            lead = t - rollers.t + 0.5 * dt
-            w1, w2 = rollers.driving / ROLLER_RADIUS, rollers.driven / ROLLER_RADIUS
-            cmd_raw *= self.runout.factor(rollers.driving_angle + w1 * lead, rollers.driven_angle + w2 * lead)
+            cmd_raw *= self.runout.factor(*self._acting_angles(t, rollers, dt))
         cmd = min(cfg.max_speed, max(cfg.min_speed, cmd_raw))
         out.saturated = cmd != cmd_raw
         if self.last_command is not None:
