@@ -28,6 +28,7 @@ FUSED = {
     "force_feedforward": True,
     "force_by_angle": True,
     "runout_limit": 0.005,
+    "runout_max_rate": 0.9,
     "driven_creep_time": 1.0,
     "gain_schedule": "slip_map_speed",
 }
@@ -58,6 +59,7 @@ def test_fused_turns_its_settings_on_and_the_other_methods_keep_the_paper_s() ->
         "force_feedforward": False,
         "force_by_angle": False,
         "runout_limit": 0.02,
+        "runout_max_rate": 1.8,
         "driven_creep_time": 0.0,
         "gain_schedule": "none",
     }

@@ -257,6 +257,12 @@ ESTIMATOR_DEFAULTS: dict[str, dict[str, Any]] = {
         # feed-forward is the driving roller's own run-out, 38 um on 10 mm (0.38 %): bounded
         # near it, it no longer learns a first sheet's start as run-out (docs/fuzzy.md)
         "runout_limit": 0.005,
+        # and so it need not learn as fast as when it carried the force's swing: at 1.8 per s
+        # (a time constant of 1.6 turns at 150 mm/s) its learning rode fuzzy4's own trim swing,
+        # which follows the driven roller's creep ripple and so the shafts' relative phase;
+        # 0.6 is too slow for a first sheet at 90 mm/s (docs/fuzzy.md, "How fast the run-out
+        # feed-forward learns")
+        "runout_max_rate": 0.9,
         "driven_creep_time": 1.0,
         "gain_schedule": "slip_map_speed",
     },
