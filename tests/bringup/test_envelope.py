@@ -105,8 +105,9 @@ def test_the_law_reading_the_truth_is_asked_from_the_command_line_and_kept_off_t
 def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: Path) -> None:
     """--phases 2: each seed also runs with the driven rollers' run-out half a turn from the
     plant's (2.0 rad -> 2.0 - pi). On the controller of before the load cells' force fed the
-    slip map (force_feedforward off, the run-out feed-forward at 2 %: the turned phase's miss is
-    what that feed-forward was shown for; docs/fuzzy.md), 0.2 N / 120 mm/s meets at the plant's
+    slip map (force_feedforward off, the run-out feed-forward at 2 % and learning at up to 1.8
+    per second: the turned phase's miss is what that feed-forward was shown for;
+    docs/fuzzy.md), 0.2 N / 120 mm/s meets at the plant's
     phase (0.22 / 0.49 % when this test was written) and misses at the other (0.96 / 0.90 %: the
     ripple once per turn), so the point misses, filed under the phase that failed it; the ideal
     profile, which has no run-out, refuses --phases."""
@@ -115,7 +116,8 @@ def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: P
     out = tmp_path / "phases"
     r = mts("envelope", "--controllers", "fuzzy4", "--estimators", "fused", "--forces", "0.2", "--speeds", "0.12",
             "--phases", "2", "--set", "controller.force_feedforward=false", "--set", "controller.runout_limit=0.02",
-            "--workers", "1", "--out", str(out), timeout=300, cwd=WS)  # fmt: skip
+            "--set", "controller.runout_max_rate=1.8", "--workers", "1", "--out", str(out), timeout=300,
+            cwd=WS)  # fmt: skip
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     runs = {round(float(x["runout_phase_driven"]), 4): x for x in rows(out / "envelope.csv")}
     assert sorted(runs) == [round(2.0 - math.pi, 4), 2.0], runs

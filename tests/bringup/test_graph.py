@@ -132,7 +132,7 @@ def test_overrides_from_params_file_and_command_line(tmp_path: Path) -> None:
 
 
 ESTIMATE_SETTINGS = ("runout_feedforward", "slip_feedforward", "force_feedforward", "force_by_angle", "runout_limit",
-                     "driven_creep_time", "gain_schedule")  # fmt: skip
+                     "runout_max_rate", "driven_creep_time", "gain_schedule")  # fmt: skip
 
 
 def _estimate_settings(graph) -> dict:
