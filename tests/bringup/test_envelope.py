@@ -107,10 +107,10 @@ def test_phases_turn_the_run_out_and_a_point_meets_only_at_every_one(tmp_path: P
     plant's (2.0 rad -> 2.0 - pi). On the controller of before the load cells' force fed the
     slip map (force_feedforward off, the run-out feed-forward at 2 % and learning at up to 1.8
     per second: the turned phase's miss is what that feed-forward was shown for;
-    docs/fuzzy.md), 0.2 N / 120 mm/s meets at the plant's
-    phase (0.22 / 0.49 % when this test was written) and misses at the other (0.96 / 0.90 %: the
-    ripple once per turn), so the point misses, filed under the phase that failed it; the ideal
-    profile, which has no run-out, refuses --phases."""
+    docs/fuzzy.md), 0.2 N / 120 mm/s meets at the plant's phase (0.22 / 0.49 % when this test
+    was written) and misses at the other (0.96 / 0.90 %: the ripple once per turn), so the
+    point misses, filed under the phase that failed it; the ideal profile, which has no
+    run-out, refuses --phases."""
     import math
 
     out = tmp_path / "phases"

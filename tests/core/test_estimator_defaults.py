@@ -108,7 +108,8 @@ def _point(estimator: str, **settings: object) -> tuple[float, float]:
 
 def test_fuzzy4_fused_with_no_setting_meets_the_envelope_s_bars_where_the_paper_s_settings_miss() -> None:
     """0.3 N, 150 mm/s, seed 0: with the fused estimate's defaults fuzzy4 meets steady <= 0.3 %
-    and whole sheet <= 0.5 % (0.18 / 0.40 % measured), exactly as with its settings given;
+    and whole sheet <= 0.5 % (0.18 / 0.40 % when written; 0.17 / 0.26 % with the defaults' run-out
+    learning at 0.9 per second), exactly as with its settings given;
     with the paper's settings (or the run-out feed-forward alone turned off explicitly, the
     default feeding it no longer) it misses."""
     default = _point("fused")

@@ -336,8 +336,9 @@ def test_the_fit_recovers_the_plants_inertia_over_its_creep_coefficient() -> Non
 # win points for. With the force's feed-forward the controller no longer leans on them at these
 # points (pi at 0.3 N / 120 mm/s 0.12 / 0.26 % without the inertia; fuzzy2 at 0.5 N / 150 mm/s
 # 0.14 / 0.50 %): each still improves the estimate (the tests above), but the points are won by
-# the force (docs/fuzzy.md, "The nip force's feed-forward").
-BEFORE_FORCE = (("force_feedforward", False), ("runout_limit", 0.02))
+# the force (docs/fuzzy.md, "The nip force's feed-forward"). Its run-out feed-forward learned at
+# up to 1.8 per second (the fused defaults' 0.9 came after the force's feed-forward).
+BEFORE_FORCE = (("force_feedforward", False), ("runout_limit", 0.02), ("runout_max_rate", 1.8))
 
 
 def _inertia_point(controller: str, force: float, speed: float, inertia: bool) -> tuple[float, float]:

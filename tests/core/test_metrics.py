@@ -49,3 +49,29 @@ def test_bad_input_is_refused_by_name() -> None:
         step_metrics([0, 1], [0, 1], 0.0)
     with pytest.raises(ValueError, match="equal length"):
         step_metrics([0, 1, 2], [0, 1], 0.06)
+
+
+def test_the_steady_window_takes_the_same_samples_on_float_sums_and_on_nanoseconds() -> None:
+    """The core loop's sample instants are float sums of the 2 ms period, the graph's integer
+    nanoseconds over 1e9. A steady window's start computed from its ends can fall exactly on
+    an instant; steady_start takes it less 1 ns, so both clocks select the same samples. The
+    start as the ends give it (t0 + 0.6 (t1 - t0)) splits them at some windows: a verify at
+    0.2 N / 150 mm/s, seed 0, was one sample apart (1.8e-4 % of steady RMS)."""
+    from mts_core.analysis.metrics import steady_start
+
+    n, period = 1200, 0.002
+    summed, t = [], 0.0
+    for _ in range(n):
+        t += period
+        summed.append(t)
+    floats = np.array(summed)
+    stamps = np.arange(1, n + 1) * 2_000_000 / 1e9
+    split_raw = split = 0
+    for i0 in range(0, 200, 3):
+        for i1 in range(900, 1100, 7):
+            raw = [x >= x[i0] + 0.6 * (x[i1] - x[i0]) for x in (floats, stamps)]
+            eps = [x >= steady_start(float(x[i0]), float(x[i1]), 0.4) for x in (floats, stamps)]
+            split_raw += bool((raw[0] != raw[1]).any())
+            split += bool((eps[0] != eps[1]).any())
+    assert split_raw > 0  # the tie is there to be broken
+    assert split == 0

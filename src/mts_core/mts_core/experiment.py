@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mts_core.analysis.metrics import error_mechanisms, ripple_metrics, running_integral
+from mts_core.analysis.metrics import error_mechanisms, ripple_metrics, running_integral, steady_start
 from mts_core.analysis.report import whole_window
 from mts_core.control.runout import ROLLER_RADIUS
 
@@ -166,7 +166,7 @@ def metrics_of(run: Any, steady_fraction: float = 0.4) -> dict[str, Any]:
     mask = np.zeros_like(meas)
     mask[idx[0] : idx[-1] + 1] = meas[idx[0] : idx[-1] + 1]
     t0, t1 = float(t[mask][0]), float(t[mask][-1])
-    ts = t0 + (1.0 - steady_fraction) * (t1 - t0)
+    ts = steady_start(t0, t1, steady_fraction)  # (the graph's report takes the same)
     steady = (t >= ts) & (t <= t1)
     st_meas = steady & mask
     target = float(r[-1])

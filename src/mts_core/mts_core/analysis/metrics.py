@@ -43,10 +43,25 @@ class StepMetrics:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
+# s: a sample this close to a window's computed start is in the window. The start is computed
+# from the window's ends, which are sample instants (2 ms multiples), and can fall exactly on
+# an instant; the core loop's instants are float sums of the period, the graph's integer
+# nanoseconds over 1e9, so rounding alone decided whether that sample was in (a verify at
+# 0.2 N / 150 mm/s, seed 0, differed by one sample: 1.8e-4 % of steady RMS)
+WINDOW_EPS = 1e-9
+
+
+def steady_start(t0: float, t1: float, steady_fraction: float) -> float:
+    """s, the start of the steady window over [t0, t1] (s): its last ``steady_fraction``, less
+    WINDOW_EPS, so a sample on the start is in it whichever clock stamped it. Compare
+    ``t >= steady_start(...)``."""
+    return t0 + (1.0 - steady_fraction) * (t1 - t0) - WINDOW_EPS
+
+
 def steady_slice(t: NDArray[np.float64], steady_fraction: float) -> slice:
     if t.size == 0:
         return slice(0, 0)
-    t_start = t[0] + (1.0 - steady_fraction) * (t[-1] - t[0])
+    t_start = steady_start(float(t[0]), float(t[-1]), steady_fraction)
     i0 = int(np.searchsorted(t, t_start, side="left"))
     return slice(min(i0, t.size - 1), t.size)
 

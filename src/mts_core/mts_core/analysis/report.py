@@ -17,6 +17,7 @@ from mts_core.analysis.metrics import (
     ripple_metrics,
     running_integral,
     steady_slice,
+    steady_start,
     step_metrics,
 )
 from mts_core.analysis.series import Run, Series
@@ -119,7 +120,7 @@ def ripple_windows(run: Run, steady_fraction: float = 0.4) -> dict[str, tuple[fl
     if not mask.any():
         return {}
     t0, t1 = float(s.t[mask][0]), float(s.t[mask][-1])
-    ts = t0 + (1.0 - steady_fraction) * (t1 - t0)
+    ts = steady_start(t0, t1, steady_fraction)
     out = {"steady": (ts, t1)}
     if run.has("truth"):
         tr = run["truth"]
