@@ -75,3 +75,31 @@ def test_the_steady_window_takes_the_same_samples_on_float_sums_and_on_nanosecon
             split += bool((eps[0] != eps[1]).any())
     assert split_raw > 0  # the tie is there to be broken
     assert split == 0
+
+
+def test_the_whole_sheet_window_takes_the_same_samples_on_float_sums_and_on_nanoseconds() -> None:
+    """The whole sheet starts 0.5 s after the first sample the sheet is present: a sample
+    instant plus 0.5 s is an instant, the same tie as the steady window's start (a float sum
+    of periods plus 0.5 falls on either side of the float sum 250 periods on)."""
+    from mts_core.analysis.report import WHOLE_SHEET_DELAY, whole_window
+
+    n, period = 1200, 0.002
+    summed, t = [], 0.0
+    for _ in range(n):
+        t += period
+        summed.append(t)
+    floats = np.array(summed)
+    stamps = np.arange(1, n + 1) * 2_000_000 / 1e9
+    in_nip = np.ones(n, dtype=bool)
+    split_raw = split = 0
+    for i0 in range(0, 600):
+        present = np.arange(n) >= i0
+        raw = [x >= x[i0] + WHOLE_SHEET_DELAY for x in (floats, stamps)]
+        windows = [whole_window(x, present, x, in_nip) for x in (floats, stamps)]
+        starts = [
+            int(np.searchsorted(x, w[0], side="left")) for x, w in zip((floats, stamps), windows, strict=True)
+        ]
+        split_raw += bool((raw[0] != raw[1]).any())
+        split += starts[0] != starts[1]
+    assert split_raw > 0  # the tie is there to be broken
+    assert split == 0

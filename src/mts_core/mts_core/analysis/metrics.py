@@ -43,11 +43,12 @@ class StepMetrics:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
-# s: a sample this close to a window's computed start is in the window. The start is computed
-# from the window's ends, which are sample instants (2 ms multiples), and can fall exactly on
-# an instant; the core loop's instants are float sums of the period, the graph's integer
-# nanoseconds over 1e9, so rounding alone decided whether that sample was in (a verify at
-# 0.2 N / 150 mm/s, seed 0, differed by one sample: 1.8e-4 % of steady RMS)
+# s: a sample this close to a window's computed start is in the window. A start computed from
+# sample instants (2 ms multiples: the steady window's from its ends, the whole sheet's as the
+# first present sample plus 0.5 s) can fall exactly on an instant; the core loop's instants are
+# float sums of the period, the graph's integer nanoseconds over 1e9, so rounding alone decided
+# whether that sample was in (a verify at 0.2 N / 150 mm/s, seed 0, differed by one sample:
+# 1.8e-4 % of steady RMS)
 WINDOW_EPS = 1e-9
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mts_core.analysis.metrics import (
+    WINDOW_EPS,
     ErrorMechanisms,
     RippleMetrics,
     StepMetrics,
@@ -144,7 +145,9 @@ def whole_window(
     then on (the recorded run's and the core loop's, alike); None without either."""
     if not present.any():
         return None
-    tw = float(t_sheet[present][0]) + WHOLE_SHEET_DELAY
+    # (less WINDOW_EPS: a sample instant plus 0.5 s is a sample instant, which the core's float
+    # instants and the graph's ns ones would put on different sides)
+    tw = float(t_sheet[present][0]) + WHOLE_SHEET_DELAY - WINDOW_EPS
     nip = in_nip & (t_truth >= tw)
     if not nip.any():
         return None
