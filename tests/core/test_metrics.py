@@ -51,6 +51,16 @@ def test_bad_input_is_refused_by_name() -> None:
         step_metrics([0, 1, 2], [0, 1], 0.06)
 
 
+def _two_clocks(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """s, ``n`` sample instants 2 ms apart as the core loop has them (float sums of the period)
+    and as the graph's stamps give them (integer ns over 1e9)."""
+    summed, t = [], 0.0
+    for _ in range(n):
+        t += 0.002
+        summed.append(t)
+    return np.array(summed), np.arange(1, n + 1) * 2_000_000 / 1e9
+
+
 def test_the_steady_window_takes_the_same_samples_on_float_sums_and_on_nanoseconds() -> None:
     """The core loop's sample instants are float sums of the 2 ms period, the graph's integer
     nanoseconds over 1e9. A steady window's start computed from its ends can fall exactly on
@@ -59,13 +69,8 @@ def test_the_steady_window_takes_the_same_samples_on_float_sums_and_on_nanosecon
     0.2 N / 150 mm/s, seed 0, was one sample apart (1.8e-4 % of steady RMS)."""
     from mts_core.analysis.metrics import steady_start
 
-    n, period = 1200, 0.002
-    summed, t = [], 0.0
-    for _ in range(n):
-        t += period
-        summed.append(t)
-    floats = np.array(summed)
-    stamps = np.arange(1, n + 1) * 2_000_000 / 1e9
+    n = 1200
+    floats, stamps = _two_clocks(n)
     split_raw = split = 0
     for i0 in range(0, 200, 3):
         for i1 in range(900, 1100, 7):
@@ -83,13 +88,8 @@ def test_the_whole_sheet_window_takes_the_same_samples_on_float_sums_and_on_nano
     of periods plus 0.5 falls on either side of the float sum 250 periods on)."""
     from mts_core.analysis.report import WHOLE_SHEET_DELAY, whole_window
 
-    n, period = 1200, 0.002
-    summed, t = [], 0.0
-    for _ in range(n):
-        t += period
-        summed.append(t)
-    floats = np.array(summed)
-    stamps = np.arange(1, n + 1) * 2_000_000 / 1e9
+    n = 1200
+    floats, stamps = _two_clocks(n)
     in_nip = np.ones(n, dtype=bool)
     split_raw = split = 0
     for i0 in range(0, 600):
